@@ -1,0 +1,123 @@
+"""Body-fixed pinhole camera: attitude, projection, Jacobian, field of view, noise.
+
+Conventions (paper Sec. II): L_c is the rotation from the inertial frame to the camera frame,
+the optical axis is the camera X axis, X_c = L_c X = [Xc, Yc, Zc] (eq. 4), and the pinhole
+model with focal length f = 1 gives h(X_c) = [Yc/Xc, Zc/Xc] (eq. 5).
+
+Every function broadcasts over leading batch axes: a vector has shape ``(..., 3)``, an
+attitude ``(..., 3, 3)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+CAMERA_MODES = ("inertial", "los0", "gimbal", "velocity")
+"""Attitude modes: ``inertial`` L_c = I; ``los0`` boresight fixed along the initial true line
+of sight; ``gimbal`` boresight on the predicted estimate of the tracked point; ``velocity``
+boresight along the vehicle velocity V_v."""
+
+_EZ = np.array([0.0, 0.0, 1.0])
+_EY = np.array([0.0, 1.0, 0.0])
+
+
+def attitude_from_boresight(boresight: Array) -> Array:
+    """Rotation L_c whose first row is the unit boresight (optical axis).
+
+    The camera Z axis is the inertial Z axis made perpendicular to the boresight (inertial Y
+    when the boresight is vertical), and Y completes a right-handed frame, so a boresight along
+    inertial X gives L_c = I.
+
+    Args:
+        boresight: optical axis in the inertial frame, shape ``(..., 3)``, any non-zero length.
+
+    Returns:
+        L_c, shape ``(..., 3, 3)``; rows are the camera axes in inertial coordinates.
+    """
+    b = np.asarray(boresight, dtype=float)
+    norm = np.linalg.norm(b, axis=-1, keepdims=True)
+    if np.any(norm == 0.0) or not np.all(np.isfinite(norm)):
+        raise ValueError(f"camera boresight must be finite and non-zero, got {b!r}")
+    b = b / norm
+    ref = np.where(np.abs(b[..., 2:3]) > 1.0 - 1e-9, _EY, _EZ)
+    z = ref - np.sum(ref * b, axis=-1, keepdims=True) * b
+    z = z / np.linalg.norm(z, axis=-1, keepdims=True)
+    y = np.cross(z, b)
+    return np.stack([b, y, z], axis=-2)
+
+
+def to_camera(attitude: Array, rel_position: Array) -> Array:
+    """X_c = L_c X (eq. 4). Shapes ``(..., 3, 3)`` and ``(..., 3)`` -> ``(..., 3)`` [ft]."""
+    return np.einsum("...ij,...j->...i", attitude, rel_position)
+
+
+def project(cam_position: Array) -> Array:
+    """Pinhole image point h(X_c) = [Yc/Xc, Zc/Xc] (eq. 5), f = 1.
+
+    Args:
+        cam_position: X_c, shape ``(..., 3)`` [ft]; Xc must be non-zero.
+
+    Returns:
+        h, shape ``(..., 2)`` [dimensionless image units].
+    """
+    return cam_position[..., 1:] / cam_position[..., :1]
+
+
+def hbar(image_point: Array) -> Array:
+    """Hbar = [-h, I] (eq. 15 without the 1/Xc and L_c factors), shape ``(..., 2, 3)``."""
+    out = np.zeros(image_point.shape[:-1] + (2, 3))
+    out[..., 0, 0] = -image_point[..., 0]
+    out[..., 1, 0] = -image_point[..., 1]
+    out[..., 0, 1] = 1.0
+    out[..., 1, 2] = 1.0
+    return out
+
+
+def measurement_jacobian(attitude: Array, rel_position: Array) -> Array:
+    """H = dh/dX = (1/Xc) [-h, I] L_c (eq. 15), shape ``(..., 2, 3)`` [1/ft]."""
+    xc = to_camera(attitude, rel_position)
+    return hbar(project(xc)) @ attitude / xc[..., 0, None, None]
+
+
+def in_fov(cam_position: Array, fov_deg: float | None) -> Array:
+    """Whether a point is in front of the camera and inside its circular field of view.
+
+    Args:
+        cam_position: X_c, shape ``(..., 3)`` [ft].
+        fov_deg: half angle of the field of view [deg]; ``None`` for no limit (any point with
+            Xc > 0 is seen).
+
+    Returns:
+        Boolean array of shape ``(...)``.
+    """
+    depth = cam_position[..., 0]
+    if fov_deg is None:
+        return depth > 0.0
+    lateral = np.hypot(cam_position[..., 1], cam_position[..., 2])
+    return (depth > 0.0) & (lateral <= depth * np.tan(np.radians(fov_deg)))
+
+
+def noise_std(depth: Array, sigma: float) -> Array:
+    """Image noise standard deviation sigma/|Xc| (eq. 6, R = sigma^2/Xc^2 I) [image units]."""
+    return sigma / np.abs(depth)
+
+
+def measure(cam_position: Array, sigma: float, rng: np.random.Generator | None) -> Array:
+    """Noisy image point z = h(X_c) + nu, nu ~ N(0, sigma^2/Xc^2 I) with the TRUE depth (eq. 6).
+
+    Args:
+        cam_position: true X_c, shape ``(..., 3)`` [ft] with Xc > 0.
+        sigma: noise scale [ft in image units at unit depth].
+        rng: generator for the noise; ``None`` gives the noise-free image point.
+
+    Returns:
+        z, shape ``(..., 2)``.
+    """
+    h = project(cam_position)
+    if rng is None:
+        return h
+    std = noise_std(cam_position[..., 0], sigma)[..., None]
+    return h + std * rng.standard_normal(h.shape)

@@ -1,0 +1,66 @@
+"""Point-mass kinematics of the vehicle and its relative state to a stationary point.
+
+All functions are pure and broadcast over any leading batch axes: a position has shape
+``(..., 3)`` [ft], a velocity ``(..., 3)`` [ft/s], an acceleration ``(..., 3)`` [ft/s^2].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+
+def propagate_vehicle(
+    position: Array, velocity: Array, accel: Array, dt: float
+) -> tuple[Array, Array]:
+    """Exact discretisation of X_v' = V_v, V_v' = a_v with a held constant over ``dt``.
+
+    (eq. 1, 9): X_v(k+1) = X_v + V_v d + a d^2/2, V_v(k+1) = V_v + a d.
+
+    Args:
+        position: vehicle position X_v, shape ``(..., 3)`` [ft].
+        velocity: vehicle velocity V_v, shape ``(..., 3)`` [ft/s].
+        accel: vehicle acceleration a_v, shape ``(..., 3)`` [ft/s^2].
+        dt: step d [s].
+
+    Returns:
+        ``(position, velocity)`` at t + dt, same shapes.
+    """
+    new_position = position + velocity * dt + (0.5 * dt * dt) * accel  # (eq. 9) [ft]
+    new_velocity = velocity + accel * dt  # (eq. 9) [ft/s]
+    return new_position, new_velocity
+
+
+def propagate_relative_position(
+    rel_position: Array, vehicle_velocity: Array, accel: Array, dt: float
+) -> Array:
+    """Relative position X = X_t - X_v of a stationary point after one step (eq. 3, 9).
+
+    With V = -V_v: X(k+1) = X + V d - a d^2/2 (the relative position falls as the vehicle
+    accelerates towards it).
+
+    Args:
+        rel_position: X, shape ``(..., 3)`` [ft].
+        vehicle_velocity: V_v, shape ``(..., 3)`` [ft/s].
+        accel: a_v, shape ``(..., 3)`` [ft/s^2].
+        dt: step d [s].
+
+    Returns:
+        X at t + dt, shape ``(..., 3)`` [ft].
+    """
+    return rel_position - vehicle_velocity * dt - (0.5 * dt * dt) * accel  # (eq. 9, 10) [ft]
+
+
+def transition_matrices(dt: float) -> tuple[Array, Array]:
+    """Discrete transition of the 6-state relative system x = [X; V] (eq. 9).
+
+    Returns:
+        ``(Phi, G_k)``: Phi = [[I, d I], [0, I]] of shape ``(6, 6)`` and
+        G_k = -[d^2/2 I; d I] of shape ``(6, 3)``.
+    """
+    eye = np.eye(3)
+    phi = np.block([[eye, dt * eye], [np.zeros((3, 3)), eye]])  # (eq. 9)
+    g_k = -np.vstack([0.5 * dt * dt * eye, dt * eye])  # (eq. 9)
+    return phi, g_k

@@ -1,0 +1,401 @@
+"""Pure math of the paper's guidance laws (eqs. 18-44).
+
+Finite-horizon LQ terminal law (estimated optimal, EO) in matrix and closed form, the
+one-step-ahead (OSA) suboptimal extra maneuver with its analytic gradient, and the 3-D
+collision cone with its aiming point. Every function broadcasts over leading batch axes; a time
+to go ``T`` [s] may be a float or an array of the batch shape.
+
+Notation follows ``EQUATIONS.md``: terminal weight S_f = diag(sx I, sv I), control weight B (I
+for the rendezvous; diag(inf, 1, 1) in the obstacle mission, i.e. an axis mask E = diag(0,1,1)),
+step d, time to go T, T1 = T - d.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vision_guidance_env.camera import hbar, project, to_camera
+
+Array = NDArray[np.float64]
+
+
+# --------------------------------------------------------------------------------------------
+# Estimated optimal (LQ terminal) law
+# --------------------------------------------------------------------------------------------
+def lq_lambda(T: ArrayLike, sx: float, sv: float) -> Array:
+    """Lambda(T) = 1 + sv T + sx T^3/3 + sx sv T^4/12 (eq. 35). T [s]."""
+    T = np.asarray(T, dtype=float)
+    return 1.0 + sv * T + sx * T**3 / 3.0 + sx * sv * T**4 / 12.0  # (eq. 35)
+
+
+def lq_gains(T: ArrayLike, sx: float, sv: float) -> tuple[Array, Array]:
+    """Per-axis gains of the closed-form LQ terminal law (eq. 34, 43).
+
+    a = k1 (X_aim - X_v) - k2 (V_v - V_f) with
+    k1 = (sx T + sx sv T^2/2) / Lambda [1/s^2] and k2 = (sx T^2 + sx sv T^3/3 + sv) / Lambda
+    [1/s]. (The extracted eq. 34 reads ``sx T^2/2`` in k2; eq. 18 gives ``sx T^2``.)
+
+    Args:
+        T: time to go, scalar or array [s], T >= 0.
+        sx: terminal position weight [1/ft^2 units of cost].
+        sv: terminal velocity weight.
+
+    Returns:
+        ``(k1, k2)`` with the shape of ``T``.
+    """
+    T = np.asarray(T, dtype=float)
+    lam = lq_lambda(T, sx, sv)
+    k1 = (sx * T + 0.5 * sx * sv * T**2) / lam  # (eq. 34) [1/s^2]
+    k2 = (sx * T**2 + sx * sv * T**3 / 3.0 + sv) / lam  # (eq. 34, corrected) [1/s]
+    return k1, k2
+
+
+def lq_accel(
+    rel_aim: Array,
+    vehicle_velocity: Array,
+    final_velocity: ArrayLike,
+    T: ArrayLike,
+    sx: float,
+    sv: float,
+) -> Array:
+    """Closed-form LQ terminal acceleration a = k1 (X_aim - X_v) - k2 (V_v - V_f) (eq. 34, 43).
+
+    With the estimate in place of the truth this is the estimated optimal law (eq. 20).
+
+    Args:
+        rel_aim: X_aim - X_v (for the rendezvous the estimated relative position X_hat),
+            shape ``(..., 3)`` [ft].
+        vehicle_velocity: V_v, shape ``(..., 3)`` [ft/s].
+        final_velocity: desired terminal vehicle velocity V_f, broadcastable to ``(..., 3)``
+            [ft/s] (0 for the rendezvous).
+        T: time to go, shape ``(...)`` or scalar [s].
+        sx, sv: terminal weights.
+
+    Returns:
+        a_v, shape ``(..., 3)`` [ft/s^2], on every axis (mask uncontrolled axes yourself).
+    """
+    k1, k2 = lq_gains(T, sx, sv)
+    return k1[..., None] * rel_aim - k2[..., None] * (vehicle_velocity - final_velocity)
+
+
+def state_transition(T: ArrayLike) -> Array:
+    """e^{F T} = [[I, T I], [0, I]] for F = [[0, I], [0, 0]], shape ``(6, 6)`` (eq. 8)."""
+    eye = np.eye(3)
+    return np.block([[eye, float(T) * eye], [np.zeros((3, 3)), eye]])
+
+
+def gramian(T: float, b_inv: ArrayLike) -> Array:
+    """Gram(T) = int_0^T e^{F s} G B^-1 G^T e^{F^T s} ds (eq. 18), shape ``(6, 6)``.
+
+    For G = [0; -I] this is [[T^3/3, T^2/2], [T^2/2, T]] (x) B^-1.
+
+    Args:
+        T: horizon [s].
+        b_inv: B^-1, shape ``(3, 3)`` (use diag(0, 1, 1) for B = diag(inf, 1, 1)).
+    """
+    block = np.array([[T**3 / 3.0, T**2 / 2.0], [T**2 / 2.0, T]])
+    return np.kron(block, np.asarray(b_inv, dtype=float))
+
+
+_G = np.vstack([np.zeros((3, 3)), -np.eye(3)])  # (eq. 8)
+
+
+def lq_accel_matrix(x: Array, x_f: Array, T: float, s_f: Array, b_inv: Array) -> Array:
+    """Matrix form of the LQ terminal law (eq. 18 / 20), one state at a time.
+
+    a = -B^-1 G^T e^{F^T T} S_f (I + Gram(T) S_f)^-1 (e^{F T} x - x_f).
+
+    Args:
+        x: relative state [X; V], shape ``(6,)`` [ft, ft/s].
+        x_f: desired terminal relative state, shape ``(6,)``.
+        T: time to go [s].
+        s_f: terminal weight, shape ``(6, 6)``.
+        b_inv: B^-1, shape ``(3, 3)``.
+
+    Returns:
+        a_v, shape ``(3,)`` [ft/s^2].
+    """
+    phi = state_transition(T)
+    gram = gramian(T, b_inv)
+    inner = np.linalg.solve(np.eye(6) + gram @ s_f, phi @ x - x_f)
+    return -b_inv @ _G.T @ phi.T @ s_f @ inner  # (eq. 18)
+
+
+# --------------------------------------------------------------------------------------------
+# One-step-ahead suboptimal law
+# --------------------------------------------------------------------------------------------
+def osa_beta(T1: ArrayLike, d: float, sx: float, sv: float) -> Array:
+    """beta_{k+1} of the scalar form B_{k+1} = (beta / Lambda(T1)) I (eq. 36-37).
+
+    beta = Lambda(T1) d + sx d^2 (T1 + d/2)^2 + sx sv d^2 T1 (T1^2/3 + T1 d/2 + d^2/4)
+    + sv d^2 (the last term is dropped by the extracted text).
+
+    Args:
+        T1: time to go after the step, t_f - t_{k+1} [s].
+        d: step [s].
+    """
+    T1 = np.asarray(T1, dtype=float)
+    return (
+        lq_lambda(T1, sx, sv) * d
+        + sx * d**2 * (T1 + 0.5 * d) ** 2
+        + sx * sv * d**2 * T1 * (T1**2 / 3.0 + T1 * d / 2.0 + d**2 / 4.0)
+        + sv * d**2
+    )  # (eq. 37, corrected)
+
+
+def osa_s(T1: ArrayLike, sx: float, sv: float) -> Array:
+    """s_{k+1} = sx^2 T1^3/3 (1 + sv T1/4) of S_{k+1} = (s / Lambda(T1)) P E P (eq. 36-37)."""
+    T1 = np.asarray(T1, dtype=float)
+    return sx**2 * T1**3 / 3.0 * (1.0 + sv * T1 / 4.0)  # (eq. 37)
+
+
+def osa_b_matrix(T1: float, d: float, s_f: Array, b: Array) -> Array:
+    """Matrix form of B_{k+1} (eq. 28), for B invertible (the rendezvous), shape ``(3, 3)``.
+
+    B_{k+1} = G_k^T e^{F^T T1} (I + Gram(T1) S_f)^-T S_f e^{F T1} G_k + B d.
+    """
+    phi = state_transition(T1)
+    gram = gramian(T1, np.linalg.inv(b))
+    g_k = -np.vstack([0.5 * d * d * np.eye(3), d * np.eye(3)])  # (eq. 9)
+    core = np.linalg.inv(np.eye(6) + gram @ s_f).T @ s_f
+    return g_k.T @ phi.T @ core @ phi @ g_k + b * d  # (eq. 28)
+
+
+def osa_s_matrix(P: Array, T1: float, s_f: Array, b_inv: Array) -> Array:
+    """Matrix form of S_{k+1} = P^- W P^- (eq. 29), position block, shape ``(3, 3)``.
+
+    W = [e^{F^T T1} S_f Gram(T1) S_f (I + Gram(T1) S_f)^-1 e^{F T1}]_{XX}.
+    """
+    phi = state_transition(T1)
+    gram = gramian(T1, b_inv)
+    w = phi.T @ s_f @ gram @ s_f @ np.linalg.inv(np.eye(6) + gram @ s_f) @ phi  # (eq. 29)
+    return P @ w[:3, :3] @ P
+
+
+def osa_weight(P: Array, T1: ArrayLike, sx: float, sv: float, axis_mask: ArrayLike) -> Array:
+    """Scalar form S_{k+1} = (s / Lambda(T1)) P E P (eq. 36), shape ``(..., 3, 3)``.
+
+    Args:
+        P: predicted position covariance P^-_{k+1}, shape ``(..., 3, 3)`` [ft^2].
+        T1: time to go after the step, shape ``(...)`` or scalar [s].
+        axis_mask: diagonal of E, shape ``(3,)`` (1 on controlled axes).
+    """
+    coeff = osa_s(T1, sx, sv) / lq_lambda(T1, sx, sv)
+    pe = P * np.asarray(axis_mask, dtype=float)  # P E
+    return coeff[..., None, None] * (pe @ P)
+
+
+def _osa_terms(pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float):
+    xc = to_camera(attitude, pred_estimate)
+    hb = hbar(project(xc))  # (..., 2, 3)
+    pc = attitude @ P @ np.swapaxes(attitude, -1, -2)  # Pc = L_c P L_c^T
+    sc = attitude @ S @ np.swapaxes(attitude, -1, -2)  # Sc = L_c S L_c^T
+    hbt = np.swapaxes(hb, -1, -2)
+    gamma = hb @ pc @ hbt  # Gamma = Hbar Pc Hbar^T + sigma^2 I
+    gamma[..., 0, 0] += sigma**2
+    gamma[..., 1, 1] += sigma**2
+    return xc, hb, pc, sc, gamma
+
+
+def _inv2(m: Array) -> Array:
+    det = m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] * m[..., 1, 0]
+    out = np.empty_like(m)
+    out[..., 0, 0] = m[..., 1, 1]
+    out[..., 1, 1] = m[..., 0, 0]
+    out[..., 0, 1] = -m[..., 0, 1]
+    out[..., 1, 0] = -m[..., 1, 0]
+    return out / det[..., None, None]
+
+
+def osa_objective(pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float) -> Array:
+    """Expected cost decrease of the next update, f = tr[Sc Hbar^T Gamma^-1 Hbar] (eq. 30, 38).
+
+    Equal to tr[S H^T (H P H^T + R)^-1 H] because the 1/Xc factors cancel when R uses the
+    predicted depth.
+
+    Args:
+        pred_estimate: X_hat^-_{k+1}(Delta_a), shape ``(..., 3)`` [ft].
+        P: P^-_{k+1}, shape ``(..., 3, 3)`` [ft^2].
+        S: S_{k+1}, shape ``(..., 3, 3)``.
+        attitude: L_c(t_{k+1}), shape ``(..., 3, 3)``.
+        sigma: image noise scale.
+
+    Returns:
+        f, shape ``(...)``.
+    """
+    _, hb, _, sc, gamma = _osa_terms(pred_estimate, P, S, attitude, sigma)
+    m = sc @ np.swapaxes(hb, -1, -2) @ _inv2(gamma) @ hb
+    return np.trace(m, axis1=-2, axis2=-1)
+
+
+def osa_gradient(
+    pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float, d: float
+) -> Array:
+    """Analytic gradient of f with respect to Delta_a (eqs. 38-40, corrected).
+
+    X_hat^-(Delta_a) = X_hat*^- - (d^2/2) Delta_a, so with dHbar_i = d^2/(2 Xc) [Hbar L_c e_i,
+    0, 0] and dGamma_i = dHbar_i Pc Hbar^T + Hbar Pc dHbar_i^T:
+    df/dDelta_a_i = 2 tr[Sc Hbar^T Gamma^-1 dHbar_i] - tr[Hbar Sc Hbar^T Gamma^-1 dGamma_i
+    Gamma^-1]. Writing dHbar_i = v_i e_1^T, both traces reduce to vector products:
+    grad = (d^2 / Xc) (Hbar L_c)^T (Gamma^-1 Hbar Sc e_1 - Q Hbar Pc e_1),
+    Q = Gamma^-1 Hbar Sc Hbar^T Gamma^-1. L_c is held fixed.
+
+    Returns:
+        grad f, shape ``(..., 3)`` [1/(ft/s^2) units of f].
+    """
+    xc, hb, pc, sc, gamma = _osa_terms(pred_estimate, P, S, attitude, sigma)
+    g_inv = _inv2(gamma)
+    hbt = np.swapaxes(hb, -1, -2)
+    a = np.einsum("...ij,...j->...i", g_inv @ hb, sc[..., :, 0])  # Gamma^-1 Hbar Sc e_1
+    q = g_inv @ hb @ sc @ hbt @ g_inv
+    w = np.einsum("...ij,...j->...i", hb, pc[..., :, 0])  # Hbar Pc e_1
+    u = a - np.einsum("...ij,...j->...i", q, w)
+    m = hb @ attitude  # Hbar L_c, (..., 2, 3)
+    grad = np.einsum("...ji,...j->...i", m, u)
+    return (d * d / xc[..., 0])[..., None] * grad  # (eq. 38-40)
+
+
+def osa_gradient_fd(
+    pred_estimate: Array,
+    P: Array,
+    S: Array,
+    attitude: Array,
+    sigma: float,
+    d: float,
+    step: float = 1e-4,
+) -> Array:
+    """Central finite-difference gradient of f (test path for ``osa_gradient``), one filter.
+
+    Args:
+        step: perturbation of Delta_a [ft/s^2].
+
+    Returns:
+        grad f, shape ``(3,)``.
+    """
+    grad = np.empty(3)
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = step
+        plus = osa_objective(pred_estimate - 0.5 * d * d * e, P, S, attitude, sigma)
+        minus = osa_objective(pred_estimate + 0.5 * d * d * e, P, S, attitude, sigma)
+        grad[i] = (plus - minus) / (2.0 * step)
+    return grad
+
+
+def osa_delta_a(
+    pred_estimate: Array,
+    P: Array,
+    attitude: Array,
+    T1: ArrayLike,
+    d: float,
+    sx: float,
+    sv: float,
+    sigma: float,
+    axis_mask: ArrayLike = (1.0, 1.0, 1.0),
+    gradient: str = "analytic",
+) -> Array:
+    """OSA extra maneuver Delta_a = 1/2 B_{k+1}^-1 grad f |_{Delta_a=0} (eq. 32, 36-38).
+
+    Per controlled axis Delta_a = (Lambda(T1) / (2 beta)) df/dDelta_a; zero on uncontrolled
+    axes. The caller sets it to zero where no measurement is expected at t_{k+1}. At the last
+    step T1 = 0, so s = 0 and Delta_a = 0.
+
+    Args:
+        pred_estimate: X_hat*^-_{k+1}, the prediction under the EO acceleration, ``(..., 3)``.
+        P: P^-_{k+1} = P_k, shape ``(..., 3, 3)`` [ft^2].
+        attitude: L_c(t_{k+1}), shape ``(..., 3, 3)``.
+        T1: t_f - t_{k+1} >= 0, shape ``(...)`` or scalar [s].
+        d: step [s].
+        sx, sv: terminal weights.
+        sigma: image noise scale.
+        axis_mask: diagonal of E (1 on controlled axes).
+        gradient: ``"analytic"`` or ``"fd"`` (central differences; one filter only).
+
+    Returns:
+        Delta_a, shape ``(..., 3)`` [ft/s^2].
+    """
+    mask = np.asarray(axis_mask, dtype=float)
+    T1 = np.maximum(np.asarray(T1, dtype=float), 0.0)
+    S = osa_weight(P, T1, sx, sv, mask)  # (eq. 36)
+    if gradient == "analytic":
+        grad = osa_gradient(pred_estimate, P, S, attitude, sigma, d)
+    elif gradient == "fd":
+        grad = osa_gradient_fd(pred_estimate, P, S, attitude, sigma, d)
+    else:
+        raise ValueError(f"gradient must be 'analytic' or 'fd', got {gradient!r}")
+    scale = lq_lambda(T1, sx, sv) / (2.0 * osa_beta(T1, d, sx, sv))  # (eq. 32, 36)
+    return scale[..., None] * grad * mask
+
+
+# --------------------------------------------------------------------------------------------
+# Collision cone (eq. 44 and Fig. 8)
+# --------------------------------------------------------------------------------------------
+def _unit(v: Array) -> tuple[Array, Array]:
+    n = np.linalg.norm(v, axis=-1)
+    return v / np.where(n > 0.0, n, 1.0)[..., None], n
+
+
+def collision_cone(
+    rel_obstacle: Array,
+    vehicle_velocity: Array,
+    d_min: float,
+    side_hint: Array | None = None,
+    margin: float = 0.0,
+) -> tuple[Array, Array]:
+    """3-D collision cone test and aiming point (paper V.B.2, Fig. 8).
+
+    In the plane of r = X_obs - X_v and V_v, the obstacle is critical when it is ahead
+    (r . V_v > 0) and the angle between V_v and r is below the cone half angle
+    alpha = asin(d / |r|), d = d_min + margin. The aiming point is the tangent point of the cone
+    with the safety circle on the side V_v already leans to:
+    X_ap - X_v = r + d (-sin(alpha) e_r + cos(alpha) e_perp).
+
+    Choices the paper leaves open (documented in the obstacle env):
+    * side when V_v is parallel to r: the side of ``side_hint`` (e.g. the waypoint), then the
+      inertial +Z axis, then +Y, each made perpendicular to r;
+    * estimate inside the safety circle (|r| <= d): critical while ahead, aiming at the abeam
+      point r + d e_perp;
+    * recomputed at every step from the current estimate and velocity (no memory).
+
+    Args:
+        rel_obstacle: estimated r, shape ``(..., 3)`` [ft].
+        vehicle_velocity: V_v, shape ``(..., 3)`` [ft/s].
+        d_min: minimum separation [ft].
+        side_hint: vector whose perpendicular part picks the side when V_v is parallel to r,
+            shape ``(..., 3)``, optional.
+        margin: extra radius added to d_min for the aiming point [ft] (0 = the paper).
+
+    Returns:
+        ``(critical, rel_aim)``: boolean ``(...)`` and X_ap - X_v of shape ``(..., 3)`` [ft]
+        (meaningful where critical).
+    """
+    radius = d_min + margin
+    e_r, dist = _unit(rel_obstacle)
+    speed = np.linalg.norm(vehicle_velocity, axis=-1)
+    along = np.sum(vehicle_velocity * e_r, axis=-1)
+    perp = vehicle_velocity - along[..., None] * e_r
+    tol = 1e-9 * np.maximum(speed, 1.0)
+    candidates = [perp]
+    if side_hint is not None:
+        hint = np.broadcast_to(side_hint, rel_obstacle.shape)
+        candidates.append(hint - np.sum(hint * e_r, axis=-1)[..., None] * e_r)
+    for axis in (np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])):
+        candidates.append(axis - (e_r @ axis)[..., None] * e_r)
+    chosen = candidates[-1]
+    for cand in reversed(candidates[:-1]):
+        ok = np.linalg.norm(cand, axis=-1) > tol
+        chosen = np.where(ok[..., None], cand, chosen)
+    e_perp, _ = _unit(chosen)
+
+    inside = dist <= radius
+    sin_alpha = np.where(inside, 1.0, radius / np.where(dist > 0.0, dist, 1.0))
+    cos_alpha = np.sqrt(np.maximum(1.0 - sin_alpha**2, 0.0))
+    # angle(V_v, r) < alpha  <=>  cos(angle) > cos(alpha), with the obstacle ahead
+    cos_angle = along / np.where(speed > 0.0, speed, 1.0)
+    ahead = along > 0.0
+    critical = ahead & (inside | (cos_angle > cos_alpha))
+    tangent = rel_obstacle + radius * (-sin_alpha[..., None] * e_r + cos_alpha[..., None] * e_perp)
+    abeam = rel_obstacle + radius * e_perp
+    rel_aim = np.where(inside[..., None], abeam, tangent)
+    return critical, rel_aim
