@@ -354,8 +354,9 @@ def collision_cone(
     Choices the paper leaves open (documented in the obstacle env):
     * side when V_v is parallel to r: the side of ``side_hint`` (e.g. the waypoint), then the
       inertial +Z axis, then +Y, each made perpendicular to r;
-    * estimate inside the safety circle (|r| <= d): critical while ahead, aiming at the abeam
-      point r + d e_perp;
+    * estimate inside the safety circle (|r| <= d): not critical (the cone is undefined; the
+      caller falls back to its nominal law), which reproduces the paper's behaviour of
+      cutting slightly inside the circle with perfect estimates;
     * recomputed at every step from the current estimate and velocity (no memory).
 
     Args:
@@ -368,7 +369,7 @@ def collision_cone(
 
     Returns:
         ``(critical, rel_aim)``: boolean ``(...)`` and X_ap - X_v of shape ``(..., 3)`` [ft]
-        (meaningful where critical).
+        (meaningful where critical; where |r| <= d it is r - d e_r).
     """
     radius = d_min + margin
     e_r, dist = _unit(rel_obstacle)
@@ -394,8 +395,6 @@ def collision_cone(
     # angle(V_v, r) < alpha  <=>  cos(angle) > cos(alpha), with the obstacle ahead
     cos_angle = along / np.where(speed > 0.0, speed, 1.0)
     ahead = along > 0.0
-    critical = ahead & (inside | (cos_angle > cos_alpha))
-    tangent = rel_obstacle + radius * (-sin_alpha[..., None] * e_r + cos_alpha[..., None] * e_perp)
-    abeam = rel_obstacle + radius * e_perp
-    rel_aim = np.where(inside[..., None], abeam, tangent)
+    critical = ahead & ~inside & (cos_angle > cos_alpha)
+    rel_aim = rel_obstacle + radius * (-sin_alpha[..., None] * e_r + cos_alpha[..., None] * e_perp)
     return critical, rel_aim

@@ -1,0 +1,294 @@
+"""The paper's guidance laws as policies with Stable-Baselines3's ``predict()``.
+
+A policy decodes the observation (the EKF output and the vehicle's own state) with the env's
+observation layout, calls the pure math of ``vision_guidance_env.guidance`` and returns the
+action in units of ``a_max``. It reads only the observation and static mission parameters
+(weights, step, noise scale, camera mode, speed, separation), never the true state. Every
+method takes one observation ``(n,)`` or a batch ``(B, n)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from vision_guidance_env import camera, guidance
+from vision_guidance_env.dynamics import propagate_relative_position
+from vision_guidance_env.envs.base import VisionGuidanceEnv
+from vision_guidance_env.envs.obstacle_avoidance import N_OBSTACLES
+from vision_guidance_env.layout import unpack_covariance
+
+Array = NDArray[np.float64]
+
+
+def _base_env(env: Any) -> VisionGuidanceEnv:
+    base = getattr(env, "unwrapped", env)
+    if not isinstance(base, VisionGuidanceEnv):
+        raise TypeError(
+            f"expected a vision-guidance env (or a wrapper of one), got {type(env).__name__}"
+        )
+    return base
+
+
+class ScriptedPolicy:
+    """Common decoding and ``predict()`` of the scripted guidance laws.
+
+    Args:
+        env: a ``RendezvousEnv`` or ``ObstacleAvoidanceEnv`` (wrappers allowed); only its
+            static parameters are read.
+        osa: add the one-step-ahead maneuver Delta_a (eq. 23, 32).
+        gradient: ``"analytic"`` (eqs. 38-40) or ``"fd"`` (central differences, for tests).
+        margin: obstacle mission only: extra radius [ft] of the collision cone's safety circle
+            for the aiming point. 0 is the paper; a positive margin is the labelled
+            ``*-margin`` variant.
+    """
+
+    name = "scripted"
+    osa = False
+
+    def __init__(self, env: gym.Env | Any, gradient: str = "analytic", margin: float = 0.0) -> None:
+        base = _base_env(env)
+        if gradient not in ("analytic", "fd"):
+            raise ValueError(f"gradient must be 'analytic' or 'fd', got {gradient!r}")
+        self.gradient = gradient
+        if not np.isfinite(margin) or margin < 0.0:
+            raise ValueError(f"margin must be a finite number >= 0 [ft], got {margin!r}")
+        self.margin = float(margin)
+        self.mission = base.mission
+        self.layout = base.layout
+        self.observation_space = base.observation_space
+        self.action_space = base.action_space
+        self.controlled_axes = list(base.controlled_axes)
+        self.axis_mask = base.axis_mask.copy()
+        self.dt = base.dt
+        self.sigma = base.sigma
+        self.sx, self.sv = base.sx, base.sv
+        self.a_max = base.a_max
+        self.camera_mode = base.camera_mode
+        self.fov_deg = base.fov_deg
+        self.min_depth = base.min_depth
+        if self.mission == "obstacle_avoidance":
+            self.u = base.u  # type: ignore[attr-defined]
+            self.d_min = base.d_min  # type: ignore[attr-defined]
+            self.sx_ap = base.sx_ap  # type: ignore[attr-defined]
+            self.sv_ap = base.sv_ap  # type: ignore[attr-defined]
+            self.final_velocity = np.array([self.u, 0.0, 0.0])  # V_f [ft/s]
+
+    # ----------------------------------------------------------------------------------------
+    def predict(
+        self,
+        observation: NDArray[np.floating] | Any,
+        state: tuple[NDArray, ...] | None = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], tuple[NDArray, ...] | None]:
+        """SB3 ``PolicyPredictor.predict``: observation(s) -> (action(s), state).
+
+        Args:
+            observation: ``(n,)`` or ``(B, n)`` raw env observation(s).
+            state, episode_start: unused (the laws are memoryless); ``state`` is returned.
+            deterministic: unused (the laws are deterministic).
+
+        Returns:
+            ``(action, state)``: action ``(n_act,)`` or ``(B, n_act)`` float32 in [-1, 1].
+        """
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        batch = obs[None, :] if single else obs
+        if batch.ndim != 2 or batch.shape[1] != self.layout.size:
+            raise ValueError(
+                f"observation must have shape ({self.layout.size},) or (B, {self.layout.size}), "
+                f"got {obs.shape}"
+            )
+        accel = self.acceleration(batch)
+        action = np.clip(accel[:, self.controlled_axes] / self.a_max, -1.0, 1.0)
+        action = action.astype(np.float32)
+        return (action[0] if single else action), state
+
+    def acceleration(self, obs: Array) -> Array:
+        """Commanded acceleration [ft/s^2], shape ``(B, 3)``, before clipping to ``a_max``."""
+        if self.mission == "rendezvous":
+            return self._rendezvous(obs)
+        return self._obstacle(obs)
+
+    # ----------------------------------------------------------------------------------------
+    def _next_attitude(
+        self,
+        boresight: Array,
+        velocity_next: Array,
+        gimbal_point: Array | None = None,
+        gimbal_ok: Array | None = None,
+    ) -> Array:
+        """Camera attitude L_c(t_{k+1}) the env will use, held fixed in the OSA gradient.
+
+        Args:
+            boresight: observed boresight at t_k, ``(B, 3)`` (los0 keeps it).
+            velocity_next: V_v(t_{k+1}) under the EO acceleration, ``(B, 3)`` [ft/s].
+            gimbal_point: predicted estimate the gimbal points at, ``(B, 3)`` [ft].
+            gimbal_ok: where the gimbal has a point to follow (else it looks along V_v).
+        """
+        b = boresight.shape[0]
+        if self.camera_mode == "inertial":
+            return np.broadcast_to(np.eye(3), (b, 3, 3))
+        if self.camera_mode == "los0":
+            return camera.attitude_from_boresight(boresight)
+        if self.camera_mode == "gimbal" and gimbal_point is not None:
+            ok = np.ones(b, dtype=bool) if gimbal_ok is None else gimbal_ok
+            ok = ok & (np.linalg.norm(gimbal_point, axis=-1) > 0.0)
+            return camera.attitude_from_boresight(
+                np.where(ok[:, None], gimbal_point, velocity_next)
+            )
+        return camera.attitude_from_boresight(velocity_next)
+
+    def _expected_measurement(self, attitude: Array, pred_estimate: Array) -> Array:
+        """Whether a measurement is expected at t_{k+1} (in FOV, depth >= min_depth)."""
+        cam = camera.to_camera(attitude, pred_estimate)
+        return camera.in_fov(cam, self.fov_deg) & (cam[..., 0] >= self.min_depth)
+
+    def _delta_a(
+        self,
+        pred_estimate: Array,
+        P: Array,
+        attitude: Array,
+        T1: Array,
+        d: Array,
+        sx: float,
+        sv: float,
+    ) -> Array:
+        if self.gradient == "fd":
+            return np.stack(
+                [
+                    guidance.osa_delta_a(
+                        pred_estimate[i],
+                        P[i],
+                        attitude[i],
+                        T1[i],
+                        float(d[i]),
+                        sx,
+                        sv,
+                        self.sigma,
+                        self.axis_mask,
+                        gradient="fd",
+                    )
+                    for i in range(len(d))
+                ]
+            )
+        return guidance.osa_delta_a(
+            pred_estimate, P, attitude, T1, d, sx, sv, self.sigma, self.axis_mask
+        )
+
+    # ----------------------------------------------------------------------------------------
+    def _rendezvous(self, obs: Array) -> Array:
+        lay = self.layout
+        est = obs[:, lay["estimate"]]  # X_hat [ft]
+        vel = obs[:, lay["velocity"]]  # V_v [ft/s]
+        T = obs[:, lay["time_to_go"].start]  # [s]
+        a_eo = guidance.lq_accel(est, vel, 0.0, T, self.sx, self.sv)  # (eq. 20, 34)
+        if not self.osa:
+            return a_eo
+        d = np.minimum(self.dt, T)  # the env's next step [s]
+        P = unpack_covariance(obs[:, lay["covariance"]])  # P^-_{k+1} = P_k [ft^2]
+        pred = propagate_relative_position(est, vel, a_eo, d[:, None])  # (eq. 31) X*^-
+        attitude = self._next_attitude(obs[:, lay["boresight"]], vel + a_eo * d[:, None], pred)
+        delta = self._delta_a(pred, P, attitude, T - d, d, self.sx, self.sv)  # (eq. 32)
+        expected = self._expected_measurement(attitude, pred)
+        return a_eo + np.where(expected[:, None], delta, 0.0)  # (eq. 23)
+
+    def _obstacle(self, obs: Array) -> Array:
+        lay = self.layout
+        b = obs.shape[0]
+        vel = obs[:, lay["velocity"]]  # V_v [ft/s]
+        rel_wp = obs[:, lay["waypoint"]]  # X_wp - X_v [ft]
+        T_wp = obs[:, lay["time_to_go"].start]  # [s]
+        det = np.stack([obs[:, lay[f"obstacle{i}_detected"].start] > 0.5 for i in range(2)], 1)
+        est = np.stack([obs[:, lay[f"obstacle{i}_estimate"]] for i in range(N_OBSTACLES)], 1)
+        cov = np.stack([obs[:, lay[f"obstacle{i}_covariance"]] for i in range(N_OBSTACLES)], 1)
+        critical, rel_aim = guidance.collision_cone(
+            est, vel[:, None, :], self.d_min, side_hint=rel_wp[:, None, :], margin=self.margin
+        )
+        critical &= det & (rel_aim[..., 0] > 0.0)
+        dist = np.where(critical, np.linalg.norm(est, axis=-1), np.inf)
+        j = np.argmin(dist, axis=1)  # closest critical obstacle
+        rows = np.arange(b)
+        avoid = critical[rows, j]
+        aim = rel_aim[rows, j]  # X_ap - X_v [ft]
+        T_ap = aim[:, 0] / self.u  # (eq. 44) t_ap - t_k [s]
+        a_ap = guidance.lq_accel(aim, vel, self.final_velocity, T_ap, self.sx_ap, self.sv_ap)
+        a_wp = guidance.lq_accel(rel_wp, vel, self.final_velocity, T_wp, self.sx, self.sv)
+        a_eo = np.where(avoid[:, None], a_ap, a_wp) * self.axis_mask  # (eq. 43, 44)
+        if not self.osa:
+            return a_eo
+        d = np.minimum(self.dt, T_wp)  # the env's next step [s]
+        pred_all = propagate_relative_position(
+            est, vel[:, None, :], a_eo[:, None, :], d[:, None, None]
+        )
+        pred = pred_all[rows, j]
+        P = unpack_covariance(cov[rows, j])
+        # the gimbal follows the nearest detected obstacle ahead (the env's rule)
+        ahead = det & (est[..., 0] > 0.0)
+        k = np.argmin(np.where(ahead, np.linalg.norm(est, axis=-1), np.inf), axis=1)
+        attitude = self._next_attitude(
+            obs[:, lay["boresight"]], vel + a_eo * d[:, None], pred_all[rows, k], ahead[rows, k]
+        )
+        T1 = np.maximum(T_ap - d, 0.0)
+        delta = self._delta_a(pred, P, attitude, T1, d, self.sx_ap, self.sv_ap)  # (eq. 32)
+        expected = self._expected_measurement(attitude, pred) & avoid
+        return a_eo + np.where(expected[:, None], delta, 0.0)  # (eq. 23)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(mission={self.mission!r}, camera={self.camera_mode!r})"
+
+
+class EstimatedOptimalPolicy(ScriptedPolicy):
+    """Estimated optimal (EO) law: the LQ terminal law with the EKF estimate (eq. 20, 34, 43).
+
+    Rendezvous: a = k1 X_hat - k2 V_v. Obstacle mission: the waypoint law (eq. 43) on Y and Z,
+    or, when a detected obstacle's estimate is critical by the 3-D collision cone, the same law
+    towards the cone's aiming point with V_f = [u, 0, 0] (eq. 44), for the closest critical one.
+    """
+
+    name = "eo"
+    osa = False
+
+
+class OSASuboptimalPolicy(ScriptedPolicy):
+    """One-step-ahead suboptimal law: EO plus the dual-control maneuver Delta_a (eq. 23, 32).
+
+    Delta_a = 1/2 B_{k+1}^-1 grad f, the expected drop in cost from the next measurement, with
+    the analytic gradient (eqs. 36-40). Zero where no measurement is expected at t_{k+1}; in the
+    obstacle mission only while avoiding, from the avoided obstacle's EKF, on Y and Z.
+    """
+
+    name = "osa"
+    osa = True
+
+
+POLICIES: dict[str, type[ScriptedPolicy]] = {
+    "eo": EstimatedOptimalPolicy,
+    "osa": OSASuboptimalPolicy,
+}
+
+MARGIN_VARIANT = 3.0
+"""Safety-circle margin [ft] of the labelled ``eo-margin`` / ``osa-margin`` variants."""
+
+POLICY_NAMES = ("eo", "osa", "eo-margin", "osa-margin")
+
+
+def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
+    """Scripted policy by name for ``env``.
+
+    ``"eo"`` and ``"osa"`` are the paper's laws; ``"eo-margin"`` and ``"osa-margin"`` add a
+    3 ft margin to the collision cone's safety circle (an improved-geometry variant, not the
+    paper; identical to the plain laws in the rendezvous).
+    """
+    base, _, variant = name.partition("-")
+    if base not in POLICIES or variant not in ("", "margin"):
+        raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")
+    if variant == "margin":
+        kwargs.setdefault("margin", MARGIN_VARIANT)
+    policy = POLICIES[base](env, **kwargs)
+    policy.name = name
+    return policy

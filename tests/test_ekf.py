@@ -1,0 +1,360 @@
+"""Tests of vision_guidance_env.ekf against an independent textbook EKF written here."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vision_guidance_env.camera import attitude_from_boresight, in_fov, measure, to_camera
+from vision_guidance_env.ekf import expected_depth, nees, predict, update
+
+MIN_TRUE_DEPTH = 1.0  # ft, gate of EQUATIONS.md
+
+
+# --------------------------------------------------------------------------------------------
+# Independent reference: plain numpy, Jacobian derived by the quotient rule
+# --------------------------------------------------------------------------------------------
+def ref_h(attitude: np.ndarray, x: np.ndarray) -> np.ndarray:
+    l1, l2, l3 = attitude
+    return np.array([l2 @ x / (l1 @ x), l3 @ x / (l1 @ x)])
+
+
+def ref_jacobian(attitude: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """d/dX (l_j . X)/(l_1 . X) = (l_j (l_1 . X) - (l_j . X) l_1) / (l_1 . X)^2."""
+    l1, l2, l3 = attitude
+    q = l1 @ x
+    return np.vstack([(l2 * q - (l2 @ x) * l1) / q**2, (l3 * q - (l3 @ x) * l1) / q**2])
+
+
+def ref_update(
+    x: np.ndarray, P: np.ndarray, z: np.ndarray, attitude: np.ndarray, sigma: float
+) -> tuple[np.ndarray, np.ndarray]:
+    depth = attitude[0] @ x
+    H = ref_jacobian(attitude, x)
+    R = (sigma**2 / depth**2) * np.eye(2)
+    K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+    x_new = x + K @ (z - ref_h(attitude, x))
+    ikh = np.eye(3) - K @ H
+    P_new = ikh @ P @ ikh.T + K @ R @ K.T
+    return x_new, P_new
+
+
+def test_reference_jacobian_matches_finite_differences() -> None:
+    """Guard the reference itself."""
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        L = attitude_from_boresight(rng.normal(size=3))
+        x = L.T @ np.array([rng.uniform(5, 80), *rng.uniform(-20, 20, 2)])
+        fd = np.empty((2, 3))
+        for j in range(3):
+            e = np.zeros(3)
+            e[j] = 1e-5
+            fd[:, j] = (ref_h(L, x + e) - ref_h(L, x - e)) / 2e-5
+        np.testing.assert_allclose(ref_jacobian(L, x), fd, rtol=0, atol=1e-8)
+
+
+# --------------------------------------------------------------------------------------------
+# Scenario: stationary target, moving vehicle, camera attitude per step, gated updates
+# --------------------------------------------------------------------------------------------
+@dataclass
+class Scenario:
+    target: np.ndarray  # (3,) ft
+    velocity: np.ndarray  # (3,) ft/s, initial vehicle velocity
+    est0: np.ndarray  # (3,) ft, initial estimate of the relative position
+    P0: np.ndarray  # (3, 3) ft^2
+    sigma: float
+    dt: float
+    steps: int
+    camera: str  # "inertial", "velocity", "gimbal", "random"
+    fov_deg: float | None
+    accel_scale: float
+
+
+def make_scenario(seed: int, **overrides: object) -> Scenario:
+    rng = np.random.default_rng(seed)
+    target = np.array([100.0, 20.0, 20.0]) + rng.uniform(-30.0, 30.0, 3)
+    a = rng.normal(size=(3, 3))
+    kwargs: dict[str, object] = dict(
+        target=target,
+        velocity=np.array([10.0, 2.0, 0.0]) + rng.uniform(-3.0, 3.0, 3),
+        est0=target + rng.uniform(-30.0, 30.0, 3),
+        P0=400.0 * np.eye(3) + 50.0 * (a @ a.T),
+        sigma=float(rng.uniform(0.3, 3.0)),
+        dt=0.1,
+        steps=150,
+        camera="random",
+        fov_deg=None,
+        accel_scale=2.0,
+    )
+    kwargs.update(overrides)
+    return Scenario(**kwargs)  # type: ignore[arg-type]
+
+
+def camera_attitude(
+    mode: str, rng: np.random.Generator, velocity: np.ndarray, true_rel: np.ndarray, est: np.ndarray
+) -> np.ndarray:
+    if mode == "inertial":
+        return np.eye(3)
+    if mode == "velocity":
+        return attitude_from_boresight(velocity)
+    if mode == "gimbal":
+        return attitude_from_boresight(est)
+    # random attitude around the true line of sight (sometimes far off it)
+    return attitude_from_boresight(true_rel / np.linalg.norm(true_rel) + rng.normal(0.0, 0.4, 3))
+
+
+def run_filter(
+    sc: Scenario, seed: int, check: bool = False
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[tuple[np.ndarray, np.ndarray]], int, int]:
+    """Fly the vehicle, gate the update like an env, run ekf.update and the reference side by side.
+
+    Returns the module trajectory, the reference trajectory, the number of updates and the
+    number of skipped updates.
+    """
+    rng = np.random.default_rng(seed)
+    vehicle = np.zeros(3)
+    velocity = sc.velocity.copy()
+    est = sc.est0 - vehicle
+    P = sc.P0.copy()
+    ref_est, ref_P = est.copy(), P.copy()
+    traj: list[tuple[np.ndarray, np.ndarray]] = []
+    ref_traj: list[tuple[np.ndarray, np.ndarray]] = []
+    n_update = n_skip = 0
+    for _ in range(sc.steps):
+        accel = rng.normal(0.0, sc.accel_scale, 3)
+        est = predict(est, velocity, accel, sc.dt)
+        ref_est = ref_est - velocity * sc.dt - 0.5 * sc.dt**2 * accel
+        vehicle = vehicle + velocity * sc.dt + 0.5 * sc.dt**2 * accel
+        velocity = velocity + accel * sc.dt
+        true_rel = sc.target - vehicle
+        L = camera_attitude(sc.camera, rng, velocity, true_rel, est)
+        cam_true = to_camera(L, true_rel)
+        seen = (
+            bool(in_fov(cam_true, sc.fov_deg))
+            and cam_true[0] >= MIN_TRUE_DEPTH
+            and float(expected_depth(L, est)) > 0.0
+        )
+        if seen:
+            z = measure(cam_true, sc.sigma, rng)
+            est, P = update(est, P, z, L, sc.sigma)
+            ref_est, ref_P = ref_update(ref_est, ref_P, z, L, sc.sigma)
+            n_update += 1
+        else:
+            n_skip += 1
+        if check:
+            assert np.array_equal(P, P.T), "covariance lost exact symmetry"
+            assert np.all(np.isfinite(P)) and np.all(np.isfinite(est))
+            np.linalg.cholesky(P)  # raises if not positive definite
+            assert np.linalg.eigvalsh(P).min() > 0.0
+        traj.append((est.copy(), P.copy()))
+        ref_traj.append((ref_est.copy(), ref_P.copy()))
+    return traj, ref_traj, n_update, n_skip
+
+
+def assert_traj_close(
+    traj: list[tuple[np.ndarray, np.ndarray]], ref_traj: list[tuple[np.ndarray, np.ndarray]]
+) -> None:
+    for k, ((e, P), (re, rP)) in enumerate(zip(traj, ref_traj, strict=True)):
+        np.testing.assert_allclose(e, re, rtol=1e-8, atol=1e-8, err_msg=f"estimate at step {k}")
+        scale = np.abs(rP).max()
+        np.testing.assert_allclose(P, rP, rtol=0, atol=1e-8 * scale, err_msg=f"P at step {k}")
+
+
+# --------------------------------------------------------------------------------------------
+# Equality with the reference
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("camera", ["inertial", "velocity", "gimbal", "random"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_update_equals_textbook_ekf_on_random_sequences(camera: str, seed: int) -> None:
+    sc = make_scenario(seed, camera=camera, steps=80)
+    traj, ref_traj, n_update, _ = run_filter(sc, seed + 100)
+    assert n_update > 40
+    assert_traj_close(traj, ref_traj)
+    # the filter actually learned something: the covariance shrank a lot
+    assert np.trace(traj[-1][1]) < 0.5 * np.trace(sc.P0)
+
+
+def test_single_update_equals_reference_at_random_points() -> None:
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        L = attitude_from_boresight(rng.normal(size=3))
+        x = L.T @ np.array([rng.uniform(0.5, 200.0), *rng.uniform(-100.0, 100.0, 2)])
+        a = rng.normal(size=(3, 3))
+        P = a @ a.T * rng.uniform(0.1, 500.0) + 1e-3 * np.eye(3)
+        z = ref_h(L, x) + rng.normal(0.0, 0.05, 2)
+        sigma = float(rng.uniform(0.1, 3.0))
+        e, Pn = update(x, P, z, L, sigma)
+        re, rPn = ref_update(x, P, z, L, sigma)
+        np.testing.assert_allclose(e, re, rtol=1e-9, atol=1e-9 * np.abs(x).max())
+        np.testing.assert_allclose(Pn, rPn, rtol=0, atol=1e-9 * np.abs(rPn).max())
+
+
+def test_update_closed_form_on_axis() -> None:
+    """L = I, estimate on the optical axis, P = p I: lateral variance p s^2 / (p + s^2)."""
+    D, p, sigma = 40.0, 25.0, 2.0
+    x = np.array([D, 0.0, 0.0])
+    z = np.array([0.01, -0.02])
+    e, Pn = update(x, p * np.eye(3), z, np.eye(3), sigma)
+    gain = p * D / (p + sigma**2)
+    np.testing.assert_allclose(e, [D, gain * 0.01, gain * -0.02], rtol=1e-13)
+    np.testing.assert_allclose(
+        Pn, np.diag([p, p * sigma**2 / (p + sigma**2), p * sigma**2 / (p + sigma**2)]), rtol=1e-13
+    )
+
+
+def test_batch_of_filters_equals_each_filter_alone() -> None:
+    rng = np.random.default_rng(77)
+    n = 7
+    target = np.array([100.0, 20.0, 20.0]) + rng.uniform(-20, 20, (n, 3))
+    vehicle = np.zeros((n, 3))
+    velocity = np.array([10.0, 2.0, 0.0]) + rng.uniform(-2, 2, (n, 3))
+    est = target + rng.uniform(-20, 20, (n, 3))
+    a = rng.normal(size=(n, 3, 3))
+    P = 400.0 * np.eye(3) + 30.0 * a @ np.swapaxes(a, -1, -2)
+    singles = [(est[i].copy(), P[i].copy()) for i in range(n)]
+    sigma, dt = 1.0, 0.1
+    for _ in range(40):
+        accel = rng.normal(0.0, 2.0, (n, 3))
+        est = predict(est, velocity, accel, dt)
+        singles = [(predict(e, velocity[i], accel[i], dt), p) for i, (e, p) in enumerate(singles)]
+        vehicle = vehicle + velocity * dt + 0.5 * dt**2 * accel
+        velocity = velocity + accel * dt
+        true_rel = target - vehicle
+        L = attitude_from_boresight(true_rel + rng.normal(0.0, 5.0, (n, 3)))
+        z = measure(to_camera(L, true_rel), sigma, rng)
+        assert np.all(expected_depth(L, est) > 0.0)
+        est, P = update(est, P, z, L, sigma)
+        singles = [update(e, p, z[i], L[i], sigma) for i, (e, p) in enumerate(singles)]
+        for i, (e, p) in enumerate(singles):
+            np.testing.assert_allclose(est[i], e, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(P[i], p, rtol=1e-12, atol=1e-12)
+    assert est.shape == (n, 3) and P.shape == (n, 3, 3)
+
+
+def test_batched_update_with_gating_mask() -> None:
+    """Env-style batch gating with np.where keeps the prediction where not seen."""
+    rng = np.random.default_rng(4)
+    est = np.array([[50.0, 1.0, 2.0], [-30.0, 0.0, 0.0], [20.0, -3.0, 4.0]])
+    P = np.broadcast_to(100.0 * np.eye(3), (3, 3, 3)).copy()
+    L = np.broadcast_to(np.eye(3), (3, 3, 3))
+    z = rng.normal(0.0, 0.05, (3, 2))
+    depth = expected_depth(L, est)
+    np.testing.assert_array_equal(depth, [50.0, -30.0, 20.0])
+    seen = depth > 0.0
+    with np.errstate(all="ignore"):
+        upd_e, upd_P = update(est, P, z, L, 1.0)
+    new_e = np.where(seen[:, None], upd_e, est)
+    new_P = np.where(seen[:, None, None], upd_P, P)
+    np.testing.assert_array_equal(new_e[1], est[1])
+    np.testing.assert_array_equal(new_P[1], P[1])
+    for i in (0, 2):
+        e, p = ref_update(est[i], P[i], z[i], L[i], 1.0)
+        np.testing.assert_allclose(new_e[i], e, rtol=1e-12)
+        np.testing.assert_allclose(new_P[i], p, rtol=1e-12, atol=1e-12)
+
+
+def test_predict_is_exact_relative_kinematics() -> None:
+    est = np.array([100.0, 20.0, 20.0])
+    vel = np.array([10.0, 2.0, 0.0])
+    acc = np.array([1.0, -2.0, 4.0])
+    np.testing.assert_allclose(
+        predict(est, vel, acc, 0.5), [100.0 - 5.0 - 0.125, 20.0 - 1.0 + 0.25, 20.0 - 0.5], 1e-15
+    )
+
+
+def test_noise_free_update_at_truth_keeps_estimate_and_shrinks_covariance() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        L = attitude_from_boresight(rng.normal(size=3))
+        x = L.T @ np.array([rng.uniform(5, 100), *rng.uniform(-30, 30, 2)])
+        a = rng.normal(size=(3, 3))
+        P = 100.0 * a @ a.T + np.eye(3)
+        e, Pn = update(x, P, ref_h(L, x), L, 1.0)
+        np.testing.assert_allclose(e, x, rtol=1e-13, atol=1e-12)
+        # information only removes uncertainty: P - P_new is positive semi-definite
+        assert np.linalg.eigvalsh(P - Pn).min() > -1e-9 * np.abs(P).max()
+        assert np.trace(Pn) < np.trace(P)
+
+
+# --------------------------------------------------------------------------------------------
+# Properties over long gated sequences: exact symmetry and positive definiteness
+# --------------------------------------------------------------------------------------------
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    camera=st.sampled_from(["inertial", "velocity", "gimbal", "random"]),
+    fov_deg=st.sampled_from([None, 15.0, 30.0, 60.0]),
+    sigma=st.floats(0.05, 5.0),
+    accel_scale=st.floats(0.0, 6.0),
+    dt=st.sampled_from([0.05, 0.1, 0.2]),
+)
+def test_covariance_stays_symmetric_positive_definite(
+    seed: int,
+    camera: str,
+    fov_deg: float | None,
+    sigma: float,
+    accel_scale: float,
+    dt: float,
+) -> None:
+    # 300 steps (15-60 s): the vehicle passes the target region (x ~ 70-130 ft at ~10 ft/s) and
+    # leaves it behind, so the true point crosses behind the camera and out of a limited field of view
+    sc = make_scenario(
+        seed,
+        camera=camera,
+        fov_deg=fov_deg,
+        sigma=sigma,
+        accel_scale=accel_scale,
+        dt=dt,
+        steps=300,
+    )
+    traj, ref_traj, _, _ = run_filter(sc, seed, check=True)
+    assert_traj_close(traj, ref_traj)
+    P_last = traj[-1][1]
+    assert np.linalg.eigvalsh(P_last).min() > 0.0
+    assert np.trace(P_last) <= np.trace(sc.P0) * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("camera", ["inertial", "velocity"])
+def test_gating_branches_are_exercised_when_flying_past(camera: str) -> None:
+    sc = make_scenario(3, camera=camera, fov_deg=45.0, steps=300, accel_scale=0.5)
+    traj, ref_traj, n_update, n_skip = run_filter(sc, 3, check=True)
+    assert n_update > 20
+    assert n_skip > 50  # the target ends up behind the vehicle
+    assert_traj_close(traj, ref_traj)
+
+
+# --------------------------------------------------------------------------------------------
+# NEES and expected depth
+# --------------------------------------------------------------------------------------------
+def test_nees_of_known_errors() -> None:
+    assert float(nees(np.array([2.0, 3.0, 4.0]), np.diag([4.0, 9.0, 16.0]))) == pytest.approx(
+        3.0, rel=1e-14
+    )
+    assert float(nees(np.zeros(3), np.eye(3))) == 0.0
+    rng = np.random.default_rng(21)
+    A = rng.normal(size=(6, 3, 3)) + 3.0 * np.eye(3)
+    w = rng.normal(size=(6, 3))
+    P = A @ np.swapaxes(A, -1, -2)
+    err = np.einsum("nij,nj->ni", A, w)  # e = A w  =>  e^T (A A^T)^-1 e = |w|^2
+    out = nees(err, P)
+    assert out.shape == (6,)
+    np.testing.assert_allclose(out, np.sum(w**2, axis=-1), rtol=1e-10)
+
+
+def test_nees_is_chi2_on_average_for_consistent_errors() -> None:
+    rng = np.random.default_rng(8)
+    A = np.array([[3.0, 0.0, 0.0], [1.0, 2.0, 0.0], [-1.0, 0.5, 4.0]])
+    err = rng.standard_normal((20000, 3)) @ A.T
+    mean = float(np.mean(nees(err, np.broadcast_to(A @ A.T, (20000, 3, 3)))))
+    assert mean == pytest.approx(3.0, abs=0.1)  # std of the mean is sqrt(6/20000) = 0.017
+
+
+def test_expected_depth() -> None:
+    L = attitude_from_boresight(np.array([1.0, 1.0, 0.0]))
+    np.testing.assert_allclose(
+        expected_depth(L, np.array([3.0, 1.0, 5.0])), 4.0 / np.sqrt(2.0), rtol=1e-14
+    )

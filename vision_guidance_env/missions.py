@@ -1,0 +1,139 @@
+"""Scenario constants of the paper's two missions and the random distributions RL trains on.
+
+Units: ft, s. Positions are inertial; the vehicle starts at the origin in every scenario.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+# Paper V.A: rendezvous with a stationary target.
+PAPER_RENDEZVOUS_TARGET = np.array([100.0, 20.0, 20.0])  # [ft]
+PAPER_RENDEZVOUS_VELOCITY = np.array([10.0, 2.0, 0.0])  # V_v(0) [ft/s]
+STRAIGHT_IN_VELOCITY = np.array([10.0, 2.0, 2.0])  # variant: V_v(0) points at the target [ft/s]
+PAPER_RENDEZVOUS_TF = 20.0  # t_f [s]
+PAPER_RENDEZVOUS_ESTIMATE_ERROR = np.array([-20.0, -20.0, -20.0])  # X_hat_0 - X(0) [ft]
+
+# Paper V.B: waypoint tracking with vision-based obstacle avoidance.
+PAPER_WAYPOINT = np.array([100.0, 20.0, 20.0])  # X_wp [ft]
+PAPER_OBSTACLES = np.array([[30.0, 6.0, 6.0], [60.0, 20.0, 15.0]])  # X_obs [ft]
+PAPER_OBSTACLE_VELOCITY = np.array([10.0, 2.0, 2.0])  # V_v(0) [ft/s]
+PAPER_OBSTACLE_ESTIMATE_SCALE = 1.5  # X_hat = 1.5 X at first sight (+50 %)
+
+# Random distributions (scenario="random").
+RANDOM_TARGET_LOW = np.array([70.0, -30.0, -30.0])  # [ft]
+RANDOM_TARGET_HIGH = np.array([130.0, 30.0, 30.0])  # [ft]
+RANDOM_VELOCITY_LOW = np.array([8.0, -3.0, -3.0])  # [ft/s]
+RANDOM_VELOCITY_HIGH = np.array([12.0, 3.0, 3.0])  # [ft/s]
+RANDOM_WAYPOINT_LATERAL = 30.0  # waypoint Y, Z ~ U(-30, 30) [ft]
+RANDOM_OBSTACLE_FRACTIONS = ((0.25, 0.40), (0.55, 0.75))  # along the initial path to X_wp
+RANDOM_OBSTACLE_LATERAL_STD = 4.0  # Y, Z offset from the path ~ N(0, 4^2) [ft]
+RANDOM_MIN_DEPTH_FRACTION = 0.25  # initial estimate depth >= 25 % of the true depth
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Initial truth of one episode.
+
+    Attributes:
+        vehicle_velocity: V_v(0), shape ``(3,)`` [ft/s]; the vehicle starts at the origin.
+        points: true inertial positions of the tracked points (the target, or the obstacles),
+            shape ``(N, 3)`` [ft].
+        waypoint: X_wp for the obstacle mission, shape ``(3,)`` [ft], else ``None``.
+        estimate_rule: how an estimate is initialised when a point is first seen:
+            ``"offset"`` X_hat = X + ``estimate_offset``; ``"scale"`` X_hat = scale X (a pure
+            range error); ``"gaussian"`` X_hat = X + N(0, P0).
+        estimate_offset: the ``"offset"`` rule's error, shape ``(3,)`` [ft].
+        estimate_scale: the ``"scale"`` rule's factor.
+    """
+
+    vehicle_velocity: Array
+    points: Array
+    waypoint: Array | None = None
+    estimate_rule: str = "gaussian"
+    estimate_offset: Array | None = None
+    estimate_scale: float = 1.0
+
+
+def rendezvous_scenario(
+    kind: str, rng: np.random.Generator, initial_velocity: Array | None
+) -> Scenario:
+    """Paper V.A geometry (``kind="paper"``) or a draw from the random distribution.
+
+    Random: target ~ U([70, -30, -30], [130, 30, 30]) ft, V_v(0) ~ U([8, -3, -3], [12, 3, 3])
+    ft/s, initial estimate X + N(0, P0).
+    """
+    if kind == "paper":
+        velocity = PAPER_RENDEZVOUS_VELOCITY if initial_velocity is None else initial_velocity
+        return Scenario(
+            vehicle_velocity=np.array(velocity, dtype=float),
+            points=PAPER_RENDEZVOUS_TARGET[None, :].copy(),
+            estimate_rule="offset",
+            estimate_offset=PAPER_RENDEZVOUS_ESTIMATE_ERROR.copy(),
+        )
+    target = rng.uniform(RANDOM_TARGET_LOW, RANDOM_TARGET_HIGH)
+    velocity = rng.uniform(RANDOM_VELOCITY_LOW, RANDOM_VELOCITY_HIGH)
+    if initial_velocity is not None:
+        velocity = np.array(initial_velocity, dtype=float)
+    return Scenario(vehicle_velocity=velocity, points=target[None, :], estimate_rule="gaussian")
+
+
+def obstacle_scenario(
+    kind: str, rng: np.random.Generator, initial_velocity: Array | None, speed: float
+) -> Scenario:
+    """Paper V.B geometry (``kind="paper"``) or a draw from the random distribution.
+
+    Random: waypoint [100, U(-30, 30), U(-30, 30)] ft; V_v(0) = u X_wp / X_wp,x (pointing at
+    the waypoint); obstacle i at fraction f_i of the path, f_1 ~ U(0.25, 0.40),
+    f_2 ~ U(0.55, 0.75), plus N(0, 4^2) ft on Y and Z; estimate at first sight X + N(0, P0)
+    with the estimated depth at least 25 % of the true one.
+    """
+    if kind == "paper":
+        velocity = PAPER_OBSTACLE_VELOCITY if initial_velocity is None else initial_velocity
+        velocity = np.array(velocity, dtype=float)
+        velocity[0] = speed
+        return Scenario(
+            vehicle_velocity=velocity,
+            points=PAPER_OBSTACLES.copy(),
+            waypoint=PAPER_WAYPOINT.copy(),
+            estimate_rule="scale",
+            estimate_scale=PAPER_OBSTACLE_ESTIMATE_SCALE,
+        )
+    lateral = rng.uniform(-RANDOM_WAYPOINT_LATERAL, RANDOM_WAYPOINT_LATERAL, size=2)
+    waypoint = np.array([PAPER_WAYPOINT[0], lateral[0], lateral[1]])
+    fractions = np.array([rng.uniform(lo, hi) for lo, hi in RANDOM_OBSTACLE_FRACTIONS])
+    points = fractions[:, None] * waypoint[None, :]
+    points[:, 1:] += rng.normal(0.0, RANDOM_OBSTACLE_LATERAL_STD, size=(len(fractions), 2))
+    if initial_velocity is None:
+        velocity = speed * waypoint / waypoint[0]
+    else:
+        velocity = np.array(initial_velocity, dtype=float)
+        velocity[0] = speed
+    return Scenario(
+        vehicle_velocity=velocity, points=points, waypoint=waypoint, estimate_rule="gaussian"
+    )
+
+
+def initial_estimate(
+    scenario: Scenario, rel_position: Array, p0_std: float, rng: np.random.Generator
+) -> Array:
+    """Initial estimate of a relative position X when its point is first seen, shape ``(3,)``.
+
+    Follows ``scenario.estimate_rule``; the Gaussian rule redraws until the estimated X depth
+    is at least 25 % of the true one (an estimate behind the camera would never be updated).
+    """
+    if scenario.estimate_rule == "offset":
+        assert scenario.estimate_offset is not None
+        return rel_position + scenario.estimate_offset
+    if scenario.estimate_rule == "scale":
+        return scenario.estimate_scale * rel_position
+    for _ in range(1000):
+        est = rel_position + rng.normal(0.0, p0_std, size=3)
+        if est[0] >= RANDOM_MIN_DEPTH_FRACTION * rel_position[0]:
+            return est
+    return rel_position.copy()
