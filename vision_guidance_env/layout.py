@@ -13,16 +13,26 @@ _COV_ROWS = np.array([i for i, _ in COV_INDEX])
 _COV_COLS = np.array([j for _, j in COV_INDEX])
 
 
+BOUND_POSITION = 1.0e5  # [ft]
+BOUND_COVARIANCE = 1.0e9  # [ft^2]
+BOUND_VELOCITY = 1.0e4  # [ft/s]
+BOUND_TIME = 1.0e5  # [s]
+
+
 @dataclass(frozen=True)
 class Field:
-    """One named block of the observation vector."""
+    """One named block of the observation vector.
+
+    Bounds are finite (observations are clipped to them) and far outside any value a working
+    filter reaches.
+    """
 
     name: str
     size: int
     unit: str
     description: str
-    low: float = -np.inf
-    high: float = np.inf
+    low: float = -BOUND_POSITION
+    high: float = BOUND_POSITION
 
 
 @dataclass

@@ -264,7 +264,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         # 4. observe
         obs = self._checked_observation()
         # 5-6. reward terms, terminated
-        terminated = self._time_to_go() <= _TIME_EPS
+        terminated = bool(self._time_to_go() <= _TIME_EPS)
         control = 0.5 * float(accel @ accel) * d  # 1/2 a^T B a d (B = I on controlled axes)
         safety = self._safety_cost(d)
         self._control_cost += control
@@ -344,7 +344,8 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             )
         if not np.array_equal(self._covs, np.swapaxes(self._covs, -1, -2)):
             raise FloatingPointError(f"EKF covariance lost symmetry at t={self._time:.3f} s")
-        return self._observe()
+        obs = self._observe()
+        return np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
 
     def _inertial_estimates(self) -> Array:
         return self._estimates + self._position

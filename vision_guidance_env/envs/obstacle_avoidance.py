@@ -9,7 +9,14 @@ from numpy.typing import NDArray
 
 from vision_guidance_env import missions
 from vision_guidance_env.envs.base import VisionGuidanceEnv, _check_number
-from vision_guidance_env.layout import Field, ObservationLayout, pack_covariance
+from vision_guidance_env.layout import (
+    BOUND_COVARIANCE,
+    BOUND_TIME,
+    BOUND_VELOCITY,
+    Field,
+    ObservationLayout,
+    pack_covariance,
+)
 from vision_guidance_env.missions import Scenario
 
 N_OBSTACLES = 2
@@ -23,22 +30,31 @@ def _obstacle_fields(i: int) -> list[Field]:
             f"obstacle{i}_estimate",
             3,
             "ft",
-            f"EKF estimate of obstacle {i} relative to the vehicle (0 until detected)",
+            f"EKF estimate of obstacle {i} minus X_v (0 until seen)",
         ),
         Field(
             f"obstacle{i}_covariance",
             6,
             "ft^2",
-            f"obstacle {i} EKF covariance P11, P22, P33, P12, P13, P23 (0 until detected)",
+            f"obstacle {i} EKF covariance, P11 ... P23 (0 until seen)",
+            -BOUND_COVARIANCE,
+            BOUND_COVARIANCE,
         ),
     ]
 
 
 OBSTACLE_LAYOUT = ObservationLayout(
     [
-        Field("velocity", 3, "ft/s", "vehicle velocity V_v (inertial)"),
+        Field(
+            "velocity",
+            3,
+            "ft/s",
+            "vehicle velocity V_v (inertial)",
+            -BOUND_VELOCITY,
+            BOUND_VELOCITY,
+        ),
         Field("waypoint", 3, "ft", "waypoint relative to the vehicle X_wp - X_v (known)"),
-        Field("time_to_go", 1, "s", "T = (X_wp,x - X_v,x) / u", 0.0, np.inf),
+        Field("time_to_go", 1, "s", "T = (X_wp,x - X_v,x) / u", 0.0, BOUND_TIME),
         Field("boresight", 3, "-", "unit camera optical axis at t (first row of L_c)", -1, 1),
     ]
     + [f for i in range(N_OBSTACLES) for f in _obstacle_fields(i)]
@@ -78,7 +94,20 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     ``Box(32,)`` float32, physical units, no scaling (normalise with ``VecNormalize`` for RL).
     An obstacle's entries are 0 until it is first seen:
 
-    {layout}
+    | Index | Name | Unit | Description |
+    |---|---|---|---|
+    | 0-2 | `velocity` | ft/s | vehicle velocity V_v (inertial) |
+    | 3-5 | `waypoint` | ft | waypoint relative to the vehicle X_wp - X_v (known) |
+    | 6 | `time_to_go` | s | T = (X_wp,x - X_v,x) / u |
+    | 7-9 | `boresight` | - | unit camera optical axis at t (first row of L_c) |
+    | 10 | `obstacle0_detected` | - | 1 once obstacle 0 has been seen |
+    | 11 | `obstacle0_measured` | - | 1 if obstacle 0 was measured this step |
+    | 12-14 | `obstacle0_estimate` | ft | EKF estimate of obstacle 0 minus X_v (0 until seen) |
+    | 15-20 | `obstacle0_covariance` | ft^2 | obstacle 0 EKF covariance, P11 ... P23 (0 until seen) |
+    | 21 | `obstacle1_detected` | - | 1 once obstacle 1 has been seen |
+    | 22 | `obstacle1_measured` | - | 1 if obstacle 1 was measured this step |
+    | 23-25 | `obstacle1_estimate` | ft | EKF estimate of obstacle 1 minus X_v (0 until seen) |
+    | 26-31 | `obstacle1_covariance` | ft^2 | obstacle 1 EKF covariance, P11 ... P23 (0 until seen) |
 
     ## Rewards
 
@@ -213,8 +242,3 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
         if done:
             info["min_obstacle_distance"] = self._min_distance.copy()
             info["safety_violation"] = bool(np.any(self._min_distance < self.d_min))
-
-
-ObstacleAvoidanceEnv.__doc__ = (ObstacleAvoidanceEnv.__doc__ or "").replace(
-    "{layout}", OBSTACLE_LAYOUT.markdown().replace("\n", "\n    ")
-)

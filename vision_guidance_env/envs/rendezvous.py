@@ -9,7 +9,14 @@ from numpy.typing import NDArray
 
 from vision_guidance_env import missions
 from vision_guidance_env.envs.base import VisionGuidanceEnv, _check_number
-from vision_guidance_env.layout import Field, ObservationLayout, pack_covariance
+from vision_guidance_env.layout import (
+    BOUND_COVARIANCE,
+    BOUND_TIME,
+    BOUND_VELOCITY,
+    Field,
+    ObservationLayout,
+    pack_covariance,
+)
 from vision_guidance_env.missions import Scenario
 
 RENDEZVOUS_LAYOUT = ObservationLayout(
@@ -17,9 +24,23 @@ RENDEZVOUS_LAYOUT = ObservationLayout(
         Field(
             "estimate", 3, "ft", "EKF estimate of the relative target position X_hat = X_t - X_v"
         ),
-        Field("covariance", 6, "ft^2", "EKF covariance P: P11, P22, P33, P12, P13, P23"),
-        Field("velocity", 3, "ft/s", "vehicle velocity V_v (inertial)"),
-        Field("time_to_go", 1, "s", "T = t_f - t", 0.0, np.inf),
+        Field(
+            "covariance",
+            6,
+            "ft^2",
+            "EKF covariance P: P11, P22, P33, P12, P13, P23",
+            -BOUND_COVARIANCE,
+            BOUND_COVARIANCE,
+        ),
+        Field(
+            "velocity",
+            3,
+            "ft/s",
+            "vehicle velocity V_v (inertial)",
+            -BOUND_VELOCITY,
+            BOUND_VELOCITY,
+        ),
+        Field("time_to_go", 1, "s", "T = t_f - t", 0.0, BOUND_TIME),
         Field("measured", 1, "-", "1 if a measurement updated the EKF this step, else 0", 0, 1),
         Field("boresight", 3, "-", "unit camera optical axis at t (first row of L_c)", -1, 1),
     ]
@@ -54,7 +75,14 @@ class RendezvousEnv(VisionGuidanceEnv):
 
     ``Box(17,)`` float32, physical units, no scaling (normalise with ``VecNormalize`` for RL):
 
-    {layout}
+    | Index | Name | Unit | Description |
+    |---|---|---|---|
+    | 0-2 | `estimate` | ft | EKF estimate of the relative target position X_hat = X_t - X_v |
+    | 3-8 | `covariance` | ft^2 | EKF covariance P: P11, P22, P33, P12, P13, P23 |
+    | 9-11 | `velocity` | ft/s | vehicle velocity V_v (inertial) |
+    | 12 | `time_to_go` | s | T = t_f - t |
+    | 13 | `measured` | - | 1 if a measurement updated the EKF this step, else 0 |
+    | 14-16 | `boresight` | - | unit camera optical axis at t (first row of L_c) |
 
     ## Rewards
 
@@ -134,8 +162,3 @@ class RendezvousEnv(VisionGuidanceEnv):
         rel_v = -self._velocity  # true V(t_f) [ft/s]
         j_t = 0.5 * (self.sx * float(rel @ rel) + self.sv * float(rel_v @ rel_v))  # (eq. 7, 33)
         return j_t, float(np.linalg.norm(rel))
-
-
-RendezvousEnv.__doc__ = (RendezvousEnv.__doc__ or "").replace(
-    "{layout}", RENDEZVOUS_LAYOUT.markdown().replace("\n", "\n    ")
-)
