@@ -36,7 +36,7 @@ def _obstacle_fields(i: int) -> list[Field]:
             f"obstacle{i}_covariance",
             6,
             "ft^2",
-            f"obstacle {i} EKF covariance, P11 ... P23 (0 until seen)",
+            f"obstacle {i} EKF covariance P11 ... P23 (0 until seen)",
             -BOUND_COVARIANCE,
             BOUND_COVARIANCE,
         ),
@@ -103,11 +103,11 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     | 10 | `obstacle0_detected` | - | 1 once obstacle 0 has been seen |
     | 11 | `obstacle0_measured` | - | 1 if obstacle 0 was measured this step |
     | 12-14 | `obstacle0_estimate` | ft | EKF estimate of obstacle 0 minus X_v (0 until seen) |
-    | 15-20 | `obstacle0_covariance` | ft^2 | obstacle 0 EKF covariance, P11 ... P23 (0 until seen) |
+    | 15-20 | `obstacle0_covariance` | ft^2 | obstacle 0 EKF covariance P11 ... P23 (0 until seen) |
     | 21 | `obstacle1_detected` | - | 1 once obstacle 1 has been seen |
     | 22 | `obstacle1_measured` | - | 1 if obstacle 1 was measured this step |
     | 23-25 | `obstacle1_estimate` | ft | EKF estimate of obstacle 1 minus X_v (0 until seen) |
-    | 26-31 | `obstacle1_covariance` | ft^2 | obstacle 1 EKF covariance, P11 ... P23 (0 until seen) |
+    | 26-31 | `obstacle1_covariance` | ft^2 | obstacle 1 EKF covariance P11 ... P23 (0 until seen) |
 
     ## Rewards
 
