@@ -1,0 +1,1 @@
+"""Evaluation, figures and training of vision-guidance policies (``vision-guidance`` CLI)."""

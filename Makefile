@@ -1,0 +1,36 @@
+# Quick start: `make demo` (EO vs OSA table and the paper's figures) and `make test`.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+EPISODES ?= 100
+
+.PHONY: demo test lint venv install-demo install-dev clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+venv: $(BIN)/python
+
+install-demo: venv
+	$(BIN)/pip install -q -e ".[plot]"
+
+# torch is pinned to the CPU build first so that the train extra does not pull a CUDA build
+install-dev: venv
+	$(BIN)/pip install -q "torch==2.13.0"
+	$(BIN)/pip install -q -e ".[dev]"
+
+demo: install-demo
+	$(BIN)/vision-guidance demo --episodes $(EPISODES) --out results
+
+test: install-dev
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/python -m pytest -n 2 tests
+
+lint: install-dev
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+clean:
+	rm -rf results .pytest_cache .ruff_cache

@@ -1,0 +1,168 @@
+"""Command line: ``vision-guidance {evaluate, figures, demo}`` (also ``python -m train``)."""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import vision_guidance_env
+from policies import POLICY_NAMES
+
+DEMO_ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
+
+
+def _env_kwargs(pairs: list[str]) -> dict[str, Any]:
+    """``key=value`` pairs; values are Python literals (parsed safely) or plain strings."""
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, raw = pair.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"error: --env-kwargs entry {pair!r} is not key=value")
+        try:
+            out[key] = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            out[key] = raw
+    return out
+
+
+def _machine() -> str:
+    import os
+
+    return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def _progress(total: int, desc: str):
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return None, None
+    bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=False, disable=None)
+    return bar, bar.update
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from train.evaluate import evaluate, markdown_table, write_results
+
+    env_kwargs = _env_kwargs(args.env_kwargs)
+    out_dir = Path(args.out)
+    for env_id in args.env:
+        if env_id not in vision_guidance_env.ENV_IDS:
+            known = list(vision_guidance_env.ENV_IDS)
+            print(f"error: unknown env id {env_id!r}; choose from {known}", file=sys.stderr)
+            return 2
+        bar, update = _progress(args.episodes * len(args.policy), env_id)
+        t0 = time.perf_counter()
+        try:
+            results = evaluate(env_id, args.policy, args.episodes, args.seed, env_kwargs, update)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        finally:
+            if bar is not None:
+                bar.close()
+        elapsed = time.perf_counter() - t0
+        stem = env_id.split("/")[-1].lower()
+        meta = {
+            "env_id": env_id,
+            "env_kwargs": env_kwargs,
+            "policies": list(args.policy),
+            "episodes": args.episodes,
+            "seeds": [args.seed, args.seed + args.episodes - 1],
+            "machine": _machine(),
+            "wall_time_s": elapsed,
+            "command": " ".join(sys.argv),
+            "version": vision_guidance_env.__version__,
+        }
+        paths = write_results(results, out_dir, stem, meta)
+        print(
+            f"\n### {env_id}  ({args.episodes} episodes, seeds {args.seed}-"
+            f"{args.seed + args.episodes - 1}, {env_kwargs or 'default config'}; "
+            f"median (5-95 %))\n"
+        )
+        print(markdown_table(results))
+        print(f"\n{elapsed:.1f} s on {_machine()}; wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def cmd_figures(args: argparse.Namespace) -> int:
+    from train.figures import make_figures
+
+    paths = make_figures(Path(args.out), seed=args.seed, **_env_kwargs(args.env_kwargs))
+    for p in paths:
+        print(p)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """EO vs OSA on both missions over ``--episodes`` seeds, then the figures.
+
+    The obstacle mission also runs the labelled ``*-margin`` variants (identical to the plain
+    laws in the rendezvous, so not repeated there).
+    """
+    runs = [
+        (DEMO_ENVS[0], ["eo", "osa"]),
+        (DEMO_ENVS[1], ["eo", "osa", "eo-margin", "osa-margin"]),
+    ]
+    for env_id, policies in runs:
+        ns = argparse.Namespace(
+            env=[env_id],
+            policy=policies,
+            episodes=args.episodes,
+            seed=args.seed,
+            env_kwargs=[],
+            out=args.out,
+        )
+        rc = cmd_evaluate(ns)
+        if rc:
+            return rc
+    fig_dir = str(Path(args.out) / "figures")
+    return cmd_figures(argparse.Namespace(out=fig_dir, seed=args.seed, env_kwargs=[]))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vision-guidance",
+        description="Monocular-vision guidance: evaluate the paper's laws, draw its figures.",
+    )
+    parser.add_argument("--version", action="version", version=vision_guidance_env.__version__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    ev = sub.add_parser("evaluate", help="Monte Carlo comparison of policies on the same seeds")
+    ev.add_argument("--env", nargs="+", default=[DEMO_ENVS[0]], help="env id(s)")
+    ev.add_argument(
+        "--policy", nargs="+", default=["eo", "osa"], help=f"policies: {', '.join(POLICY_NAMES)}"
+    )
+    ev.add_argument("--episodes", type=int, default=100, help="episodes per policy")
+    ev.add_argument("--seed", type=int, default=0, help="first seed")
+    ev.add_argument(
+        "--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="env config, e.g. dt=0.05"
+    )
+    ev.add_argument("--out", default="results", help="output folder for CSV/JSON")
+    ev.set_defaults(func=cmd_evaluate)
+
+    fig = sub.add_parser("figures", help="the paper's figures from one seeded run of each mission")
+    fig.add_argument("--seed", type=int, default=0)
+    fig.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE")
+    fig.add_argument("--out", default="results/figures")
+    fig.set_defaults(func=cmd_figures)
+
+    demo = sub.add_parser("demo", help="EO vs OSA on both missions, table and figures")
+    demo.add_argument("--episodes", type=int, default=100)
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--out", default="results")
+    demo.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

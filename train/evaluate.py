@@ -1,0 +1,181 @@
+"""One evaluation harness for scripted laws and trained agents (common random numbers).
+
+Every policy is run on the same seeds ``seed, seed + 1, ...``: episode ``i`` of every policy
+starts from the same scenario draw and, as far as the trajectories agree, the same noise.
+Anything with SB3's ``predict(obs, state, episode_start, deterministic)`` can be scored.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import vision_guidance_env  # noqa: F401  (registers the ids)
+from policies import POLICY_NAMES, make_policy
+
+METRICS: dict[str, str] = {
+    "miss_distance": "miss [ft]",
+    "terminal_cost": "J_t",
+    "control_cost": "J_c",
+    "safety_cost": "J_s",
+    "cost": "J",
+    "min_obstacle_distance": "min obstacle dist [ft]",
+    "final_estimation_error": "final est. error [ft]",
+    "decision_us": "decision [us/step]",
+}
+"""Per-episode metrics and their table headers."""
+
+
+@dataclass
+class PolicyResult:
+    """Per-episode metrics of one policy."""
+
+    name: str
+    episodes: list[dict[str, float]] = field(default_factory=list)
+
+    def column(self, key: str) -> np.ndarray:
+        return np.array([ep[key] for ep in self.episodes if key in ep], dtype=float)
+
+    def summary(self) -> dict[str, Any]:
+        """Median and 5-95 % range of each metric, and the safety violation rate."""
+        out: dict[str, Any] = {"policy": self.name, "episodes": len(self.episodes)}
+        for key in METRICS:
+            values = self.column(key)
+            if values.size:
+                out[key] = {
+                    "median": float(np.median(values)),
+                    "p05": float(np.percentile(values, 5)),
+                    "p95": float(np.percentile(values, 95)),
+                }
+        violations = self.column("violation")
+        if violations.size:
+            out["violation_rate"] = float(violations.mean())
+        return out
+
+
+def load_policy(spec: str, env: gym.Env) -> Any:
+    """A policy from its command-line spec: one of ``POLICY_NAMES``."""
+    if spec in POLICY_NAMES:
+        return make_policy(spec, env)
+    raise ValueError(f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)}")
+
+
+def run_episode(env: gym.Env, policy: Any, seed: int) -> dict[str, float]:
+    """Run one episode with ``policy.predict`` and return its metrics."""
+    obs, info = env.reset(seed=seed)
+    episode_start = np.ones((1,), dtype=bool)
+    state = None
+    decision = 0.0
+    steps = 0
+    total_reward = 0.0
+    while True:
+        t0 = time.perf_counter()
+        action, state = policy.predict(
+            obs, state=state, episode_start=episode_start, deterministic=True
+        )
+        decision += time.perf_counter() - t0
+        episode_start = np.zeros((1,), dtype=bool)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total_reward += float(reward)
+        steps += 1
+        if terminated or truncated:
+            break
+    metrics = {
+        "seed": float(seed),
+        "return": total_reward,
+        "miss_distance": float(info["miss_distance"]),
+        "terminal_cost": float(info["terminal_cost"]),
+        "control_cost": float(info["control_cost"]),
+        "cost": float(info["cost"]),
+        "final_estimation_error": float(np.nanmean(info["estimation_error_norm"])),
+        "decision_us": 1e6 * decision / steps,
+        "steps": float(steps),
+    }
+    if "min_obstacle_distance" in info:
+        metrics["safety_cost"] = float(info["safety_cost"])
+        metrics["min_obstacle_distance"] = float(np.min(info["min_obstacle_distance"]))
+        metrics["violation"] = float(info["safety_violation"])
+    return metrics
+
+
+def evaluate(
+    env_id: str,
+    policy_specs: Sequence[str],
+    episodes: int,
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[PolicyResult]:
+    """Score each policy on the same ``episodes`` seeds ``seed .. seed + episodes - 1``."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    env = gym.make(env_id, **(env_kwargs or {}))
+    results = []
+    for spec in policy_specs:
+        policy = load_policy(spec, env)
+        result = PolicyResult(spec)
+        for i in range(episodes):
+            result.episodes.append(run_episode(env, policy, seed + i))
+            if progress is not None:
+                progress(1)
+        results.append(result)
+    env.close()
+    return results
+
+
+def _fmt(x: float) -> str:
+    if not np.isfinite(x):
+        return "nan"
+    ax = abs(x)
+    if ax >= 1e4 or (0 < ax < 1e-2):
+        return f"{x:.3g}"
+    if ax >= 100:
+        return f"{x:.0f}"
+    return f"{x:.3g}" if ax < 1 else f"{x:.2f}"
+
+
+def markdown_table(results: Sequence[PolicyResult]) -> str:
+    """Median (5-95 %) of each metric, one row per policy."""
+    summaries = [r.summary() for r in results]
+    keys = [k for k in METRICS if any(k in s for s in summaries)]
+    has_violation = any("violation_rate" in s for s in summaries)
+    header = ["policy"] + [METRICS[k] for k in keys] + (["violation rate"] if has_violation else [])
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for s in summaries:
+        cells = [s["policy"]]
+        for k in keys:
+            v = s.get(k)
+            cells.append(
+                "-" if v is None else f"{_fmt(v['median'])} ({_fmt(v['p05'])}-{_fmt(v['p95'])})"
+            )
+        if has_violation:
+            cells.append(f"{s.get('violation_rate', float('nan')):.2f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_results(
+    results: Sequence[PolicyResult], out_dir: Path, stem: str, meta: dict[str, Any]
+) -> list[Path]:
+    """Per-episode CSV and summary JSON under ``out_dir``; returns the paths written."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / f"{stem}.csv"
+    keys = sorted({k for r in results for ep in r.episodes for k in ep})
+    with csv_path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["policy", *keys])
+        for r in results:
+            for ep in r.episodes:
+                writer.writerow([r.name, *[ep.get(k, "") for k in keys]])
+    json_path = out_dir / f"{stem}.json"
+    payload = {**meta, "summary": [r.summary() for r in results]}
+    json_path.write_text(json.dumps(payload, indent=2))
+    return [csv_path, json_path]
