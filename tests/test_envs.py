@@ -1,0 +1,276 @@
+"""The mission envs: API conformance, determinism, reward = -J, bad input, vectorisation."""
+
+from __future__ import annotations
+
+import pickle
+import re
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import SubprocVecEnv
+
+import vision_guidance_env
+from policies import make_policy
+from vision_guidance_env.envs import RendezvousEnv
+
+RDV = "VisionGuidance/Rendezvous-v0"
+OBS = "VisionGuidance/ObstacleAvoidance-v0"
+IDS = [RDV, OBS]
+
+
+def rollout(env: gym.Env, seed: int, policy: str | None = "eo") -> dict:
+    """Run one episode; return observations, rewards and infos."""
+    pol = make_policy(policy, env) if policy else None
+    obs, info = env.reset(seed=seed)
+    out = {"obs": [obs], "rewards": [], "infos": [info]}
+    rng = np.random.default_rng(seed)
+    while True:
+        action = pol.predict(obs)[0] if pol else rng.uniform(-1, 1, env.action_space.shape)
+        obs, reward, terminated, truncated, info = env.step(action)
+        out["obs"].append(obs)
+        out["rewards"].append(reward)
+        out["infos"].append(info)
+        if terminated or truncated:
+            return out
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("camera", ["inertial", "los0", "gimbal", "velocity"])
+def test_checkers_pass_without_warnings(env_id: str, camera: str) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = gym.make(env_id, camera=camera, fov_deg=30.0)
+        check_env(env.unwrapped, skip_render_check=True)
+        sb3_check_env(env.unwrapped, warn=True)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_registration_is_idempotent_and_module_form_works(env_id: str) -> None:
+    vision_guidance_env.register()
+    vision_guidance_env.register()
+    env = gym.make(f"vision_guidance_env:{env_id}")
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("scenario", ["paper", "random"])
+def test_same_seed_same_episode_bit_for_bit(env_id: str, scenario: str) -> None:
+    a = rollout(gym.make(env_id, scenario=scenario), seed=7, policy=None)
+    b = rollout(gym.make(env_id, scenario=scenario), seed=7, policy=None)
+    c = rollout(gym.make(env_id, scenario=scenario), seed=8, policy=None)
+    assert len(a["obs"]) == len(b["obs"])
+    for x, y in zip(a["obs"], b["obs"], strict=True):
+        assert np.array_equal(x, y)
+    assert a["rewards"] == b["rewards"]
+    assert not np.array_equal(a["obs"][-1], c["obs"][-1])
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("policy", ["eo", "osa", None])
+def test_return_equals_minus_cost_computed_independently(env_id: str, policy: str | None) -> None:
+    env = gym.make(env_id)
+    run = rollout(env, seed=3, policy=policy)
+    base = env.unwrapped
+    infos = run["infos"]
+    final = infos[-1]
+    times = np.array([i["time"] for i in infos])
+    d = np.diff(times)
+    accel = np.array([i["accel"] for i in infos[1:]])
+    j_c = 0.5 * np.sum(np.sum(accel**2, axis=1) * d)  # 1/2 int a^T B a dt
+    if env_id == RDV:
+        rel = base._points[0] - base._position
+        j_t = 0.5 * (100.0 * rel @ rel + 10.0 * base._velocity @ base._velocity)
+        j_s = 0.0
+    else:
+        dx = (base._position - base.waypoint)[1:]
+        dv = (base._velocity - np.array([10.0, 0.0, 0.0]))[1:]
+        j_t = 0.5 * (100.0 * dx @ dx + 10.0 * dv @ dv)
+        dist = np.array([i["obstacle_distance"] for i in infos[1:]])
+        j_s = 0.5 * 100.0 * np.sum(np.sum(np.maximum(10.0 - dist, 0.0) ** 2, axis=1) * d)
+        assert np.allclose(final["min_obstacle_distance"], dist.min(axis=0))
+    total = float(np.sum(run["rewards"]))
+    assert total == pytest.approx(-(j_c + j_t + j_s), rel=1e-9, abs=1e-9)
+    assert final["control_cost"] == pytest.approx(j_c, rel=1e-9)
+    assert final["terminal_cost"] == pytest.approx(j_t, rel=1e-9, abs=1e-12)
+    assert final["cost"] == pytest.approx(-total, rel=1e-9)
+    terms = [i["reward_terms"] for i in infos[1:]]
+    assert sum(sum(t.values()) for t in terms) == pytest.approx(total, rel=1e-12)
+
+
+def test_episode_lengths_and_final_step() -> None:
+    run = rollout(gym.make(RDV), seed=0)
+    assert len(run["rewards"]) == 200  # t_f / dt
+    assert run["infos"][-1]["time"] == pytest.approx(20.0)
+    run = rollout(gym.make(RDV, dt=0.3), seed=0)  # 20 / 0.3 is not an integer
+    assert len(run["rewards"]) == 67
+    assert run["infos"][-1]["time"] == pytest.approx(20.0, abs=1e-9)
+    run = rollout(gym.make(OBS), seed=0)
+    assert len(run["rewards"]) == 100  # (X_wp - X_v(0)) / (u dt)
+    assert run["infos"][-1]["miss_distance"] < 1.0
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_info_has_estimation_error_and_nees_every_step(env_id: str) -> None:
+    run = rollout(gym.make(env_id), seed=1)
+    n = 1 if env_id == RDV else 2
+    for info in run["infos"]:
+        assert info["estimation_error"].shape == (n, 3)
+        assert info["nees"].shape == (n,)
+        assert np.all(np.isfinite(info["nees"]))
+        assert np.all(info["nees"] >= 0.0)
+    final = run["infos"][-1]
+    for key in ("miss_distance", "terminal_cost", "control_cost", "cost"):
+        assert np.isfinite(final[key])
+    # the paper's initial error: -20 ft on each axis (rendezvous), +50 % of X (obstacles)
+    first = run["infos"][0]["estimation_error"]
+    if env_id == RDV:
+        assert np.allclose(first[0], [20.0, 20.0, 20.0])
+    else:
+        assert np.allclose(first[0], -0.5 * np.array([30.0, 6.0, 6.0]))
+
+
+def test_noise_free_filter_converges_and_nees_is_consistent_with_noise() -> None:
+    run = rollout(gym.make(RDV, noise=False), seed=0, policy="osa")
+    assert run["infos"][-1]["estimation_error_norm"][0] < 0.5
+    # with noise, the time-averaged NEES of the well-excited OSA run is of order 3 (3 states)
+    nees = [
+        np.mean([i["nees"][0] for i in rollout(gym.make(RDV), s, "osa")["infos"][50:]])
+        for s in range(5)
+    ]
+    assert 0.3 < np.median(nees) < 30.0
+
+
+def test_observation_layout_matches_docstring_tables() -> None:
+    from vision_guidance_env.envs import ObstacleAvoidanceEnv, RendezvousEnv
+
+    for cls in (RendezvousEnv, ObstacleAvoidanceEnv):
+        doc = re.sub(r"\s+", " ", cls.__doc__ or "")
+        table = re.sub(r"\s+", " ", cls.observation_layout().markdown())
+        assert table in doc
+        assert f"Box({cls.observation_layout().size},)" in doc
+        for section in (
+            "Description",
+            "Mission",
+            "Action Space",
+            "Observation Space",
+            "Rewards",
+            "Starting State",
+            "Episode End",
+            "Arguments",
+            "Version History",
+        ):
+            assert f"## {section}" in (cls.__doc__ or "")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "pattern"),
+    [
+        ({"dtt": 0.1}, r"unknown config key\(s\) \['dtt'\]"),
+        ({"dt": -0.1}, r"'dt' must be > 0, got -0.1"),
+        ({"dt": float("nan")}, r"'dt' must be finite, got nan"),
+        ({"sigma": "big"}, r"'sigma' must be a number, got 'big'"),
+        ({"camera": "fisheye"}, r"'camera' must be one of .*got 'fisheye'"),
+        ({"fov_deg": 120.0}, r"'fov_deg' .* must be in \(0, 90\), got 120.0"),
+        ({"noise": "yes"}, r"'noise' must be True or False, got 'yes'"),
+        ({"scenario": "hard"}, r"'scenario' must be 'paper' or 'random', got 'hard'"),
+        ({"initial_velocity": [10, 2]}, r"'initial_velocity' must be 3 finite numbers"),
+        ({"a_max": 0}, r"'a_max' must be > 0, got 0"),
+    ],
+)
+def test_bad_config_raises_naming_key_and_value(kwargs: dict, pattern: str) -> None:
+    with pytest.raises(ValueError, match=pattern):
+        gym.make(RDV, **kwargs)
+
+
+def test_bad_obstacle_config_and_t_f() -> None:
+    with pytest.raises(ValueError, match=r"'d_min' must be > 0, got -1"):
+        gym.make(OBS, d_min=-1)
+    with pytest.raises(ValueError, match=r"'t_f' must be > 0, got 0"):
+        gym.make(RDV, t_f=0)
+    with pytest.raises(ValueError, match=r"render_mode must be one of .*got 'ascii'"):
+        RendezvousEnv(render_mode="ascii")
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_nan_and_inf_actions_raise_and_big_actions_are_clipped(env_id: str) -> None:
+    env = gym.make(env_id).unwrapped
+    env.reset(seed=0)
+    n = env.action_space.shape[0]
+    bad = np.zeros(n, dtype=np.float32)
+    bad[0] = np.nan
+    with pytest.raises(ValueError, match="action must be finite"):
+        env.step(bad)
+    bad[0] = np.inf
+    with pytest.raises(ValueError, match="action must be finite, got .*inf"):
+        env.step(bad)
+    with pytest.raises(ValueError, match=r"action must have shape"):
+        env.step(np.zeros(n + 1))
+    _, _, _, _, info = env.step(np.full(n, 5.0))
+    assert info["action_clipped"] is True
+    assert np.allclose(info["accel"][list(env.controlled_axes)], env.a_max)
+    _, _, _, _, info = env.step(np.full(n, 0.5))
+    assert info["action_clipped"] is False
+
+
+def test_step_before_reset_and_after_end_raise() -> None:
+    env = gym.make(RDV, t_f=0.2).unwrapped
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(3))
+    env.reset(seed=0)
+    env.step(np.zeros(3))
+    _, _, terminated, _, _ = env.step(np.zeros(3))
+    assert terminated
+    with pytest.raises(RuntimeError, match="episode has ended"):
+        env.step(np.zeros(3))
+
+
+def test_obstacle_action_controls_only_y_and_z() -> None:
+    env = gym.make(OBS).unwrapped
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([1.0, -1.0], dtype=np.float32))
+    assert info["accel"][0] == 0.0
+    assert info["accel"][1] == pytest.approx(env.a_max)
+    assert env._velocity[0] == pytest.approx(10.0)
+
+
+def test_limited_fov_gates_measurements() -> None:
+    # the target leaves a narrow inertial FOV (it starts 15.8 deg off the X axis)
+    run = rollout(gym.make(RDV, fov_deg=10.0), seed=0)
+    assert not any(i["measured"][0] for i in run["infos"][1:5])
+    run = rollout(gym.make(RDV, fov_deg=30.0), seed=0)
+    assert all(i["measured"][0] for i in run["infos"][1:50])
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("start_method", ["fork", "spawn"])
+def test_env_pickles_and_runs_in_subprocvecenv(env_id: str, start_method: str) -> None:
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    clone = pickle.loads(pickle.dumps(env.unwrapped))
+    assert clone.config == env.unwrapped.config
+    # a spawned worker has not imported the package: the "module:id" form registers it there
+    worker_id = env_id if start_method == "fork" else f"vision_guidance_env:{env_id}"
+    vec = make_vec_env(
+        worker_id,
+        n_envs=2,
+        seed=11,
+        vec_env_cls=SubprocVecEnv,
+        vec_env_kwargs={"start_method": start_method},
+    )
+    try:
+        obs = vec.reset()
+        ref0, _ = gym.make(env_id).reset(seed=11)
+        ref1, _ = gym.make(env_id).reset(seed=12)
+        assert np.array_equal(obs[0], ref0) and np.array_equal(obs[1], ref1)
+        for _ in range(5):
+            obs, rewards, dones, infos = vec.step(np.zeros((2,) + env.action_space.shape))
+        assert obs.shape == (2,) + env.observation_space.shape
+        assert np.all(np.isfinite(rewards))
+    finally:
+        vec.close()
