@@ -1,0 +1,91 @@
+"""The ``vision-guidance`` command line, run as a subprocess like a user would."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "train", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_evaluate_writes_table_csv_and_json(tmp_path: Path) -> None:
+    out = tmp_path / "res"
+    proc = run_cli(
+        "evaluate",
+        "--env",
+        "VisionGuidance/Rendezvous-v0",
+        "--policy",
+        "eo",
+        "osa",
+        "--episodes",
+        "3",
+        "--seed",
+        "5",
+        "--out",
+        str(out),
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "| policy | miss [ft] |" in proc.stdout
+    assert "| eo |" in proc.stdout and "| osa |" in proc.stdout
+    rows = list(csv.DictReader((out / "rendezvous-v0.csv").open()))
+    assert [r["policy"] for r in rows] == ["eo"] * 3 + ["osa"] * 3
+    assert [float(r["seed"]) for r in rows[:3]] == [5.0, 6.0, 7.0]  # same seeds for all
+    meta = json.loads((out / "rendezvous-v0.json").read_text())
+    assert meta["episodes"] == 3 and meta["seeds"] == [5, 7]
+    eo = meta["summary"][0]
+    med = sorted(float(r["miss_distance"]) for r in rows[:3])[1]
+    assert eo["miss_distance"]["median"] == pytest.approx(med)
+
+
+def test_evaluate_obstacle_mission_reports_violations(tmp_path: Path) -> None:
+    proc = run_cli(
+        "evaluate",
+        "--env",
+        "VisionGuidance/ObstacleAvoidance-v0",
+        "--policy",
+        "osa-margin",
+        "--episodes",
+        "2",
+        "--env-kwargs",
+        "noise=False",
+        "--out",
+        str(tmp_path),
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "violation rate" in proc.stdout and "min obstacle dist" in proc.stdout
+    meta = json.loads((tmp_path / "obstacleavoidance-v0.json").read_text())
+    assert meta["env_kwargs"] == {"noise": False}
+    assert meta["summary"][0]["violation_rate"] == 0.0
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["evaluate", "--env", "VisionGuidance/Nope-v0", "--episodes", "1"], "Nope-v0"),
+        (["evaluate", "--policy", "lqr", "--episodes", "1"], "unknown policy 'lqr'"),
+        (["evaluate", "--episodes", "0"], "episodes must be >= 1"),
+        (["evaluate", "--env-kwargs", "dt=-1", "--episodes", "1"], "'dt' must be > 0"),
+        (["evaluate", "--env-kwargs", "nokey", "--episodes", "1"], "'nokey' is not key=value"),
+    ],
+)
+def test_bad_cli_input_exits_nonzero_naming_it(
+    tmp_path: Path, args: list[str], message: str
+) -> None:
+    proc = run_cli(*args, "--out", str(tmp_path), cwd=tmp_path)
+    assert proc.returncode != 0
+    assert message in proc.stderr
