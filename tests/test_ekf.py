@@ -300,8 +300,9 @@ def test_covariance_stays_symmetric_positive_definite(
     accel_scale: float,
     dt: float,
 ) -> None:
-    # 300 steps (15-60 s): the vehicle passes the target region (x ~ 70-130 ft at ~10 ft/s) and
-    # leaves it behind, so the true point crosses behind the camera and out of a limited field of view
+    # 300 steps (15-60 s): the vehicle passes the target region (x ~ 70-130 ft at ~10 ft/s)
+    # and leaves it behind, so the true point crosses behind the camera and out of a limited
+    # field of view
     sc = make_scenario(
         seed,
         camera=camera,
