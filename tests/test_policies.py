@@ -98,7 +98,7 @@ def test_osa_analytic_equals_finite_difference_policy() -> None:
         obs = collect_observations(env_id, 30, seed=5)
         analytic = OSASuboptimalPolicy(env).acceleration(obs.astype(float))
         fd = OSASuboptimalPolicy(env, gradient="fd").acceleration(obs.astype(float))
-        np.testing.assert_allclose(analytic, fd, rtol=1e-4, atol=1e-6)
+        np.testing.assert_allclose(analytic, fd, rtol=1e-6, atol=1e-8)
 
 
 def test_osa_adds_zero_when_no_measurement_is_expected() -> None:

@@ -263,16 +263,20 @@ def osa_gradient_fd(
     attitude: Array,
     sigma: float,
     d: float,
-    step: float = 1e-4,
+    step: float | None = None,
 ) -> Array:
     """Central finite-difference gradient of f (test path for ``osa_gradient``), one filter.
 
     Args:
-        step: perturbation of Delta_a [ft/s^2].
+        step: perturbation of Delta_a [ft/s^2]; ``None`` scales it to the geometry,
+            2e-5 |Xc| / d^2 (a relative perturbation of the predicted position of 1e-5).
 
     Returns:
         grad f, shape ``(3,)``.
     """
+    if step is None:
+        depth = abs(float(to_camera(attitude, pred_estimate)[..., 0]))
+        step = 2e-5 * max(depth, 1.0) / (d * d)
     grad = np.empty(3)
     for i in range(3):
         e = np.zeros(3)
@@ -387,6 +391,7 @@ def collision_cone(
     for cand in reversed(candidates[:-1]):
         ok = np.linalg.norm(cand, axis=-1) > tol
         chosen = np.where(ok[..., None], cand, chosen)
+    chosen = chosen - np.sum(chosen * e_r, axis=-1)[..., None] * e_r  # re-orthogonalise
     e_perp, _ = _unit(chosen)
 
     inside = dist <= radius
