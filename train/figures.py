@@ -1,0 +1,541 @@
+"""The paper's simulation figures (Watanabe, Johnson and Calise 2007, Figs. 2-7 and 9-15).
+
+``make_figures(out_dir, seed)`` runs one episode of each mission (paper scenario) with the
+estimated-optimal ("eo") and the one-step-ahead suboptimal ("osa") laws and writes PNGs with
+both laws overlaid, labelled as in the paper ("OSA Suboptimal", "Estimated Optimal").
+``run_episode(env, policy, seed)`` is the per-episode recording it uses, reusable elsewhere.
+
+Usage: ``python -m train.figures OUT_DIR [--seed 0]``. Needs matplotlib
+(``pip install 'vision-guidance[plot]'``); it draws with the object-oriented API on an Agg
+canvas, so it never opens a window and leaves pyplot's state alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+import vision_guidance_env  # noqa: F401  (registers the env ids)
+from policies import make_policy
+from vision_guidance_env import ObstacleAvoidanceEnv, RendezvousEnv
+from vision_guidance_env.render import sphere_wireframe
+
+MISSIONS: dict[str, tuple[str, type]] = {
+    "rendezvous": ("VisionGuidance/Rendezvous-v0", RendezvousEnv),
+    "obstacle": ("VisionGuidance/ObstacleAvoidance-v0", ObstacleAvoidanceEnv),
+}
+"""File prefix -> (env id, env class) of the two missions."""
+
+POLICIES = ("osa", "eo")
+"""Laws compared in every figure, in drawing order."""
+
+LABELS = {"osa": "OSA Suboptimal", "eo": "Estimated Optimal"}
+"""The paper's legend of each law."""
+
+_STYLE = {
+    "osa": {"color": "tab:blue", "ls": "-", "lw": 1.5},
+    "eo": {"color": "tab:red", "ls": "--", "lw": 1.5},
+}
+_OBSTACLE_COLORS = {"osa": ("tab:blue", "tab:cyan"), "eo": ("tab:red", "tab:orange")}
+_AXES = ("x", "y", "z")
+_DPI = 100
+
+FIGURES = {
+    "rendezvous": (
+        "fig02_trajectory",
+        "fig03_velocity",
+        "fig04_acceleration",
+        "fig05_estimation_error",
+        "fig06_error_std",
+        "fig07_costs",
+    ),
+    "obstacle": (
+        "fig09_trajectory",
+        "fig10_velocity",
+        "fig11_acceleration",
+        "fig12_obstacle_distance",
+        "fig13_control_cost",
+        "fig14_estimation_error",
+        "fig15_error_std",
+    ),
+}
+"""Figure names (without the mission prefix and ``.png``) written for each mission."""
+
+Run = dict[str, NDArray[Any]]
+
+
+# --------------------------------------------------------------------------------------------
+# recording
+# --------------------------------------------------------------------------------------------
+def _sample(base: Any, info: dict[str, Any]) -> dict[str, NDArray[Any]]:
+    """One row of the recording: the env's state and ``info`` at the current time."""
+    detected = np.asarray(info["detected"], dtype=bool)
+    sigma = np.sqrt(np.diagonal(base._covs, axis1=-2, axis2=-1)).copy()  # (N, 3) [ft]
+    sigma[~detected] = np.nan
+    estimate = base._estimates + base._position  # inertial estimates (N, 3) [ft]
+    estimate[~detected] = np.nan
+    row = {
+        "time": np.asarray(float(info["time"])),
+        "position": np.array(base._position, dtype=float),
+        "velocity": np.array(base._velocity, dtype=float),
+        "accel": np.array(info["accel"], dtype=float),
+        "estimation_error": np.array(info["estimation_error"], dtype=float),
+        "sigma": sigma,
+        "estimate": estimate,
+        "control_cost": np.asarray(float(info["control_cost"])),
+        "detected": detected.copy(),
+        "measured": np.asarray(info["measured"], dtype=bool).copy(),
+    }
+    if "obstacle_distance" in info:
+        row["obstacle_distance"] = np.array(info["obstacle_distance"], dtype=float)
+    return row
+
+
+SAMPLE_KEYS = (
+    "time",
+    "position",
+    "velocity",
+    "accel",
+    "estimation_error",
+    "sigma",
+    "estimate",
+    "control_cost",
+    "detected",
+    "measured",
+)
+"""Keys of ``run_episode`` holding one row per time t_0 .. t_K (``obstacle_distance`` too, in
+the obstacle mission)."""
+
+
+def run_episode(env: gym.Env, policy: Any, seed: int) -> Run:
+    """Run one episode and record it.
+
+    The policy sees only the observation: the action is ``policy.predict(obs)[0]`` (the SB3
+    protocol, so a trained model works too). The true state is read from ``env.unwrapped``
+    for the record only.
+
+    Args:
+        env: a vision-guidance env from ``gymnasium.make`` (wrappers allowed).
+        policy: anything with SB3's ``predict(observation, deterministic=...)``.
+        seed: seed of ``env.reset``.
+
+    Returns:
+        Arrays with one row per time t_0 = 0, t_1, ..., t_K = t_f (K steps), N tracked points:
+
+        - ``time`` (K+1,) [s];
+        - ``position`` X_v (K+1, 3) [ft], ``velocity`` V_v (K+1, 3) [ft/s];
+        - ``accel`` (K+1, 3) [ft/s^2]: ``info["accel"]``, row k is the acceleration applied
+          over [t_{k-1}, t_k] (row 0 is zero: nothing applied before t_0);
+        - ``estimation_error`` X - X_hat (K+1, N, 3) [ft], ``sigma`` sqrt(diag P)
+          (K+1, N, 3) [ft], ``estimate`` inertial X_hat + X_v (K+1, N, 3) [ft], all NaN while
+          a point is undetected; ``detected``, ``measured`` (K+1, N) bool;
+        - ``control_cost`` cumulative J_c (K+1,);
+        - ``obstacle_distance`` (K+1, N) [ft] (obstacle mission only);
+
+        and per episode: ``terminal_cost`` J_t, ``safety_cost`` J_s, ``cost`` J = J_t + J_c +
+        J_s, ``miss_distance`` [ft], ``return`` (sum of rewards, = -J), ``points`` (N, 3) true
+        positions [ft], ``safety_radius`` [ft] (NaN for the rendezvous), ``waypoint`` (3,)
+        [ft] (NaN for the rendezvous) and ``min_obstacle_distance`` (N,) [ft] (obstacle mission
+        only), as numpy arrays (0-d for scalars).
+    """
+    base = env.unwrapped
+    obs, info = env.reset(seed=seed)
+    rows = [_sample(base, info)]
+    total_reward = 0.0
+    done = False
+    while not done:
+        action = policy.predict(obs, deterministic=True)[0]
+        obs, reward, terminated, truncated, info = env.step(action)
+        total_reward += float(reward)
+        rows.append(_sample(base, info))
+        done = bool(terminated or truncated)
+    run: Run = {key: np.stack([row[key] for row in rows]) for key in rows[0]}
+    nan = float("nan")
+    run["terminal_cost"] = np.asarray(float(info.get("terminal_cost", nan)))
+    run["safety_cost"] = np.asarray(float(info.get("safety_cost", nan)))
+    run["cost"] = np.asarray(float(info.get("cost", nan)))
+    run["miss_distance"] = np.asarray(float(info.get("miss_distance", nan)))
+    run["return"] = np.asarray(total_reward)
+    run["points"] = np.array(base._points, dtype=float)
+    run["safety_radius"] = np.asarray(float(getattr(base, "d_min", nan)))
+    scenario = base._scenario
+    waypoint = None if scenario is None else scenario.waypoint
+    run["waypoint"] = np.full(3, nan) if waypoint is None else np.array(waypoint, dtype=float)
+    if "min_obstacle_distance" in info:
+        run["min_obstacle_distance"] = np.array(info["min_obstacle_distance"], dtype=float)
+    return run
+
+
+# --------------------------------------------------------------------------------------------
+# drawing helpers
+# --------------------------------------------------------------------------------------------
+def _new_figure(figsize: tuple[float, float]) -> Any:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=_DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.savefig(path, dpi=_DPI)
+    return path
+
+
+def _accel_steps(run: Run) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Times and accelerations for a ``steps-post`` plot: the value on [t_k, t_{k+1})."""
+    accel = run["accel"][1:]
+    return run["time"], np.concatenate([accel, accel[-1:]])
+
+
+def _stacked(
+    runs: dict[str, Run],
+    path: Path,
+    title: str,
+    ylabels: Sequence[str],
+    series: Callable[[Run], tuple[NDArray[np.float64], NDArray[np.float64]]],
+    steps: bool = False,
+) -> Path:
+    """One panel per component, both laws overlaid (Figs. 3-6, 10, 11)."""
+    fig = _new_figure((6.4, 1.9 * len(ylabels) + 0.8))
+    axes = fig.subplots(len(ylabels), 1, sharex=True, squeeze=False)[:, 0]
+    for name in POLICIES:
+        t, values = series(runs[name])
+        for j, ax in enumerate(axes):
+            ax.plot(
+                t,
+                values[:, j],
+                label=LABELS[name],
+                drawstyle="steps-post" if steps else "default",
+                **_STYLE[name],
+            )
+    for ax, ylabel in zip(axes, ylabels, strict=True):
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _per_obstacle(
+    runs: dict[str, Run],
+    path: Path,
+    title: str,
+    ylabels: Sequence[str],
+    key: str,
+) -> Path:
+    """Figs. 14, 15: one panel per axis, each law and obstacle overlaid."""
+    fig = _new_figure((6.4, 6.5))
+    axes = fig.subplots(3, 1, sharex=True, squeeze=False)[:, 0]
+    for name in POLICIES:
+        run = runs[name]
+        for i in range(run[key].shape[1]):
+            color = _OBSTACLE_COLORS[name][i % 2]
+            for j, ax in enumerate(axes):
+                ax.plot(
+                    run["time"],
+                    run[key][:, i, j],
+                    color=color,
+                    ls=_STYLE[name]["ls"],
+                    lw=1.3,
+                    label=f"{LABELS[name]}: Obstacle{i + 1}",
+                )
+    for ax, ylabel in zip(axes, ylabels, strict=True):
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=7)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _trajectory(runs: dict[str, Run], path: Path, title: str, obstacle: bool) -> Path:
+    """Figs. 2, 9: 3-D trajectories with the target, or the waypoint and the obstacles."""
+    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3-D projection)
+
+    fig = _new_figure((7.0, 5.6))
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    for name in POLICIES:
+        pos = runs[name]["position"]
+        ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], label=LABELS[name], **_STYLE[name])
+    ref = runs[POLICIES[0]]
+    points = ref["points"]
+    if not obstacle:
+        ax.scatter(*points[0], color="k", marker="*", s=120, depthshade=False, label="Target")
+    else:
+        wp = ref["waypoint"]
+        ax.scatter(*wp, color="k", marker="D", s=50, depthshade=False, label="Waypoint")
+        ax.scatter(
+            points[:, 0],
+            points[:, 1],
+            points[:, 2],
+            color="k",
+            marker="o",
+            s=40,
+            depthshade=False,
+            label="Obstacle Position",
+        )
+        radius = float(ref["safety_radius"])
+        for i, point in enumerate(points):
+            x, y, z = sphere_wireframe(point, radius, n=17)
+            ax.plot_wireframe(
+                x,
+                y,
+                z,
+                color="gray",
+                lw=0.4,
+                alpha=0.5,
+                label="Obstacle Safety Boundary" if i == 0 else None,
+            )
+            ax.text(point[0], point[1], point[2] + radius + 2.0, f"Obstacle{i + 1}", fontsize=8)
+        box = np.concatenate([runs[n]["position"] for n in POLICIES] + [points - radius])
+        box = np.concatenate([box, points + radius, wp[None, :]])
+        lo, hi = box.min(axis=0), box.max(axis=0)
+        ax.set_box_aspect(tuple(np.maximum(hi - lo, 0.3 * float(np.max(hi - lo)))))
+    ax.set_xlabel("X [ft]")
+    ax.set_ylabel("Y [ft]")
+    ax.set_zlabel("Z [ft]")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _cost_text(runs: dict[str, Run], key: str, fmt: str = "{:.4g}") -> str:
+    return "\n".join(f"{LABELS[n]}: {fmt.format(float(runs[n][key]))}" for n in POLICIES)
+
+
+def _control_cost(runs: dict[str, Run], path: Path, title: str, obstacle: bool) -> Path:
+    """Figs. 7, 13: the control cost J_c(t), with the totals of each law annotated."""
+    fig = _new_figure((6.4, 4.8))
+    ax = fig.add_subplot(1, 1, 1)
+    for name in POLICIES:
+        ax.plot(runs[name]["time"], runs[name]["control_cost"], label=LABELS[name], **_STYLE[name])
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("$J_c$: Control Cost")
+    ax.grid(True, alpha=0.3)
+    top = max(float(np.nanmax(runs[n]["control_cost"])) for n in POLICIES)
+    ax.set_ylim(0.0, 1.6 * max(top, 1e-9))  # room for the annotations above the curves
+    ax.legend(loc="upper left", fontsize=8)
+    box = {"boxstyle": "round", "facecolor": "white", "alpha": 0.85, "edgecolor": "0.6"}
+    if not obstacle:
+        notes = [
+            (0.36, "Terminal Tracking Error $J_t$\n" + _cost_text(runs, "terminal_cost")),
+            (0.685, "Total Cost $J$\n" + _cost_text(runs, "cost")),
+        ]
+    else:
+        notes = [
+            (
+                0.36,
+                "\n".join(
+                    f"{LABELS[n]}: $J_t$ {float(runs[n]['terminal_cost']):.4g}, "
+                    f"$J_s$ {float(runs[n]['safety_cost']):.4g}, $J$ {float(runs[n]['cost']):.4g}"
+                    for n in POLICIES
+                ),
+            )
+        ]
+    for x, text in notes:
+        ax.text(
+            x,
+            0.97,
+            text,
+            transform=ax.transAxes,
+            ha="left",
+            va="top",
+            fontsize=8,
+            bbox=box,
+        )
+    ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _obstacle_distance(runs: dict[str, Run], path: Path, title: str) -> Path:
+    """Fig. 12: distance to each obstacle, with the minimum separation line."""
+    fig = _new_figure((6.4, 4.8))
+    ax = fig.add_subplot(1, 1, 1)
+    for name in POLICIES:
+        run = runs[name]
+        for i in range(run["obstacle_distance"].shape[1]):
+            ax.plot(
+                run["time"],
+                run["obstacle_distance"][:, i],
+                color=_OBSTACLE_COLORS[name][i % 2],
+                ls=_STYLE[name]["ls"],
+                lw=1.4,
+                label=f"{LABELS[name]}: Obstacle{i + 1}",
+            )
+    d_min = float(runs[POLICIES[0]]["safety_radius"])
+    ax.axhline(d_min, color="k", lw=1.0, ls="-.")
+    t_end = max(float(runs[n]["time"][-1]) for n in POLICIES)
+    ax.text(t_end, d_min - 1.0, f"Minimum Distance ({d_min:g} ft)", ha="right", va="top")
+    ax.set_ylim(bottom=0.0)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("Distance to Obstacles [ft]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper center", fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------------------------
+# figures of each mission
+# --------------------------------------------------------------------------------------------
+def _rendezvous_figures(runs: dict[str, Run], out: Path) -> list[Path]:
+    p = "rendezvous_"
+    return [
+        _trajectory(runs, out / f"{p}fig02_trajectory.png", "Vehicle Trajectory and Target", False),
+        _stacked(
+            runs,
+            out / f"{p}fig03_velocity.png",
+            "Vehicle Velocity",
+            [f"$V_{a}$ [ft/s]" for a in _AXES],
+            lambda r: (r["time"], r["velocity"]),
+        ),
+        _stacked(
+            runs,
+            out / f"{p}fig04_acceleration.png",
+            "Vehicle Acceleration",
+            [f"$a_{a}$ [ft/s$^2$]" for a in _AXES],
+            _accel_steps,
+            steps=True,
+        ),
+        _stacked(
+            runs,
+            out / f"{p}fig05_estimation_error.png",
+            "Position Estimation Error",
+            [f"$e_{a}$ [ft]" for a in _AXES],
+            lambda r: (r["time"], r["estimation_error"][:, 0]),
+        ),
+        _stacked(
+            runs,
+            out / f"{p}fig06_error_std.png",
+            "Error Standard Deviation",
+            [f"$\\sigma_{a}$ [ft]" for a in _AXES],
+            lambda r: (r["time"], r["sigma"][:, 0]),
+        ),
+        _control_cost(
+            runs,
+            out / f"{p}fig07_costs.png",
+            "Control Cost, Terminal Tracking Error and Total Cost",
+            False,
+        ),
+    ]
+
+
+def _obstacle_figures(runs: dict[str, Run], out: Path) -> list[Path]:
+    p = "obstacle_"
+    axes = list(ObstacleAvoidanceEnv.controlled_axes)
+    return [
+        _trajectory(
+            runs, out / f"{p}fig09_trajectory.png", "Vehicle Trajectory and Obstacles", True
+        ),
+        _stacked(
+            runs,
+            out / f"{p}fig10_velocity.png",
+            "Vehicle Velocity",
+            [f"$V_{a}$ [ft/s]" for a in _AXES],
+            lambda r: (r["time"], r["velocity"]),
+        ),
+        _stacked(
+            runs,
+            out / f"{p}fig11_acceleration.png",
+            "Vehicle Acceleration",
+            [f"$a_{_AXES[j]}$ [ft/s$^2$]" for j in axes],
+            lambda r: (r["time"], _accel_steps(r)[1][:, axes]),
+            steps=True,
+        ),
+        _obstacle_distance(
+            runs, out / f"{p}fig12_obstacle_distance.png", "Distance from Obstacles"
+        ),
+        _control_cost(runs, out / f"{p}fig13_control_cost.png", "Control Cost", True),
+        _per_obstacle(
+            runs,
+            out / f"{p}fig14_estimation_error.png",
+            "Position Estimation Error",
+            [f"$e_{a}$ [ft]" for a in _AXES],
+            "estimation_error",
+        ),
+        _per_obstacle(
+            runs,
+            out / f"{p}fig15_error_std.png",
+            "Error Standard Deviation",
+            [f"$\\sigma_{a}$ [ft]" for a in _AXES],
+            "sigma",
+        ),
+    ]
+
+
+def _split_kwargs(env_kwargs: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The env config keys each mission accepts; a key neither accepts raises ValueError."""
+    known = {m: set(cls.default_config()) for m, (_, cls) in MISSIONS.items()}
+    unknown = sorted(set(env_kwargs) - set().union(*known.values()))
+    if unknown:
+        raise ValueError(
+            f"unknown env config key(s) {unknown}; allowed: {sorted(set().union(*known.values()))}"
+        )
+    return {m: {k: v for k, v in env_kwargs.items() if k in keys} for m, keys in known.items()}
+
+
+def make_figures(out_dir: str | Path, seed: int = 0, **env_kwargs: Any) -> list[Path]:
+    """Run both missions with both laws and write the paper's figures as PNGs.
+
+    Args:
+        out_dir: folder for the PNGs (created if missing).
+        seed: seed of every episode (one episode per mission and law).
+        **env_kwargs: env config passed to ``gymnasium.make``; each mission gets the keys its
+            ``default_config()`` has (``scenario`` defaults to ``"paper"``).
+
+    Returns:
+        Paths of the 13 written files: ``rendezvous_fig02_trajectory.png`` ...
+        ``rendezvous_fig07_costs.png`` and ``obstacle_fig09_trajectory.png`` ...
+        ``obstacle_fig15_error_std.png`` (names in ``FIGURES``).
+
+    Raises:
+        ImportError: matplotlib is not installed.
+        ValueError: a key of ``env_kwargs`` is no env config key.
+    """
+    from vision_guidance_env.render import require_matplotlib
+
+    require_matplotlib()
+    kwargs = _split_kwargs(env_kwargs)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for mission, (env_id, _) in MISSIONS.items():
+        config = {"scenario": "paper", **kwargs[mission]}
+        runs: dict[str, Run] = {}
+        for name in POLICIES:
+            env = gym.make(env_id, **config)
+            try:
+                runs[name] = run_episode(env, make_policy(name, env), seed)
+            finally:
+                env.close()
+        draw = _rendezvous_figures if mission == "rendezvous" else _obstacle_figures
+        written += draw(runs, out)
+    return written
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m train.figures OUT_DIR [--seed N]``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out_dir", help="folder for the PNGs")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every episode")
+    args = parser.parse_args(argv)
+    for path in make_figures(args.out_dir, seed=args.seed):
+        print(path)
+
+
+if __name__ == "__main__":
+    main()
