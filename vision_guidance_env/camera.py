@@ -82,6 +82,17 @@ def measurement_jacobian(attitude: Array, rel_position: Array) -> Array:
     return hbar(project(xc)) @ attitude / xc[..., 0, None, None]
 
 
+def inv2(m: Array) -> Array:
+    """Inverse of 2x2 matrices by the adjugate, shape ``(..., 2, 2)`` (no LAPACK call)."""
+    det = m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] * m[..., 1, 0]
+    out = np.empty_like(m)
+    out[..., 0, 0] = m[..., 1, 1]
+    out[..., 1, 1] = m[..., 0, 0]
+    out[..., 0, 1] = -m[..., 0, 1]
+    out[..., 1, 0] = -m[..., 1, 0]
+    return out / det[..., None, None]
+
+
 def in_fov(cam_position: Array, fov_deg: float | None) -> Array:
     """Whether a point is in front of the camera and inside its circular field of view.
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env.camera import hbar, project, to_camera
+from vision_guidance_env.camera import hbar, inv2, project, to_camera
 from vision_guidance_env.dynamics import propagate_relative_position
 
 Array = NDArray[np.float64]
@@ -73,13 +73,7 @@ def update(
     s = jac @ pht  # H P H^T, (..., 2, 2)
     s[..., 0, 0] += r
     s[..., 1, 1] += r
-    det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
-    s_inv = np.empty_like(s)
-    s_inv[..., 0, 0] = s[..., 1, 1]
-    s_inv[..., 1, 1] = s[..., 0, 0]
-    s_inv[..., 0, 1] = -s[..., 0, 1]
-    s_inv[..., 1, 0] = -s[..., 1, 0]
-    s_inv /= det[..., None, None]
+    s_inv = inv2(s)
     gain = pht @ s_inv  # (eq. 14), (..., 3, 2)
     innovation = measurement - h
     new_estimate = estimate + np.einsum("...ij,...j->...i", gain, innovation)  # (eq. 12)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vision_guidance_env.camera import hbar, project, to_camera
+from vision_guidance_env.camera import hbar, inv2, project, to_camera
 
 Array = NDArray[np.float64]
 
@@ -198,16 +198,6 @@ def _osa_terms(pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma:
     return xc, hb, pc, sc, gamma
 
 
-def _inv2(m: Array) -> Array:
-    det = m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] * m[..., 1, 0]
-    out = np.empty_like(m)
-    out[..., 0, 0] = m[..., 1, 1]
-    out[..., 1, 1] = m[..., 0, 0]
-    out[..., 0, 1] = -m[..., 0, 1]
-    out[..., 1, 0] = -m[..., 1, 0]
-    return out / det[..., None, None]
-
-
 def osa_objective(pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float) -> Array:
     """Expected cost decrease of the next update, f = tr[Sc Hbar^T Gamma^-1 Hbar] (eq. 30, 38).
 
@@ -225,7 +215,7 @@ def osa_objective(pred_estimate: Array, P: Array, S: Array, attitude: Array, sig
         f, shape ``(...)``.
     """
     _, hb, _, sc, gamma = _osa_terms(pred_estimate, P, S, attitude, sigma)
-    m = sc @ np.swapaxes(hb, -1, -2) @ _inv2(gamma) @ hb
+    m = sc @ np.swapaxes(hb, -1, -2) @ inv2(gamma) @ hb
     return np.trace(m, axis1=-2, axis2=-1)
 
 
@@ -245,7 +235,7 @@ def osa_gradient(
         grad f, shape ``(..., 3)`` [1/(ft/s^2) units of f].
     """
     xc, hb, pc, sc, gamma = _osa_terms(pred_estimate, P, S, attitude, sigma)
-    g_inv = _inv2(gamma)
+    g_inv = inv2(gamma)
     hbt = np.swapaxes(hb, -1, -2)
     a = np.einsum("...ij,...j->...i", g_inv @ hb, sc[..., :, 0])  # Gamma^-1 Hbar Sc e_1
     q = g_inv @ hb @ sc @ hbt @ g_inv

@@ -35,6 +35,14 @@ class Field:
     high: float = BOUND_POSITION
 
 
+VELOCITY_FIELD = Field(
+    "velocity", 3, "ft/s", "vehicle velocity V_v (inertial)", -BOUND_VELOCITY, BOUND_VELOCITY
+)
+BORESIGHT_FIELD = Field(
+    "boresight", 3, "-", "unit camera optical axis at t (first row of L_c)", -1.0, 1.0
+)
+
+
 @dataclass
 class ObservationLayout:
     """Ordered fields of a flat observation vector, with named slices."""

@@ -10,9 +10,10 @@ from numpy.typing import NDArray
 from vision_guidance_env import missions
 from vision_guidance_env.envs.base import VisionGuidanceEnv, _check_number
 from vision_guidance_env.layout import (
+    BORESIGHT_FIELD,
     BOUND_COVARIANCE,
     BOUND_TIME,
-    BOUND_VELOCITY,
+    VELOCITY_FIELD,
     Field,
     ObservationLayout,
     pack_covariance,
@@ -45,17 +46,10 @@ def _obstacle_fields(i: int) -> list[Field]:
 
 OBSTACLE_LAYOUT = ObservationLayout(
     [
-        Field(
-            "velocity",
-            3,
-            "ft/s",
-            "vehicle velocity V_v (inertial)",
-            -BOUND_VELOCITY,
-            BOUND_VELOCITY,
-        ),
+        VELOCITY_FIELD,
         Field("waypoint", 3, "ft", "waypoint relative to the vehicle X_wp - X_v (known)"),
         Field("time_to_go", 1, "s", "T = (X_wp,x - X_v,x) / u", 0.0, BOUND_TIME),
-        Field("boresight", 3, "-", "unit camera optical axis at t (first row of L_c)", -1, 1),
+        BORESIGHT_FIELD,
     ]
     + [f for i in range(N_OBSTACLES) for f in _obstacle_fields(i)]
 )

@@ -10,9 +10,10 @@ from numpy.typing import NDArray
 from vision_guidance_env import missions
 from vision_guidance_env.envs.base import VisionGuidanceEnv, _check_number
 from vision_guidance_env.layout import (
+    BORESIGHT_FIELD,
     BOUND_COVARIANCE,
     BOUND_TIME,
-    BOUND_VELOCITY,
+    VELOCITY_FIELD,
     Field,
     ObservationLayout,
     pack_covariance,
@@ -32,17 +33,10 @@ RENDEZVOUS_LAYOUT = ObservationLayout(
             -BOUND_COVARIANCE,
             BOUND_COVARIANCE,
         ),
-        Field(
-            "velocity",
-            3,
-            "ft/s",
-            "vehicle velocity V_v (inertial)",
-            -BOUND_VELOCITY,
-            BOUND_VELOCITY,
-        ),
+        VELOCITY_FIELD,
         Field("time_to_go", 1, "s", "T = t_f - t", 0.0, BOUND_TIME),
         Field("measured", 1, "-", "1 if a measurement updated the EKF this step, else 0", 0, 1),
-        Field("boresight", 3, "-", "unit camera optical axis at t (first row of L_c)", -1, 1),
+        BORESIGHT_FIELD,
     ]
 )
 
