@@ -124,10 +124,32 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return cmd_figures(argparse.Namespace(out=fig_dir, seed=args.seed, env_kwargs=[]))
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    if args.algo != "ppo":
+        print(f"error: unknown algo {args.algo!r}; choose from ['ppo']", file=sys.stderr)
+        return 2
+    if args.env not in vision_guidance_env.ENV_IDS:
+        known = list(vision_guidance_env.ENV_IDS)
+        print(f"error: unknown env id {args.env!r}; choose from {known}", file=sys.stderr)
+        return 2
+    from train.ppo import load_hyperparams, train
+
+    try:
+        hp = load_hyperparams(args.env, args.agent, args.smoke, args.hyperparams)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    run_dir = train(args.env, args.agent, args.seed, hp, args.out, progress_bar=args.progress)
+    print((run_dir / "final_eval.json").read_text())
+    print(f"run folder: {run_dir}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vision-guidance",
-        description="Monocular-vision guidance: evaluate the paper's laws, draw its figures.",
+        description="Monocular-vision guidance: evaluate the paper's laws and PPO agents, draw the "
+        "paper's figures, train agents.",
     )
     parser.add_argument("--version", action="version", version=vision_guidance_env.__version__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -135,7 +157,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("evaluate", help="Monte Carlo comparison of policies on the same seeds")
     ev.add_argument("--env", nargs="+", default=[DEMO_ENVS[0]], help="env id(s)")
     ev.add_argument(
-        "--policy", nargs="+", default=["eo", "osa"], help=f"policies: {', '.join(POLICY_NAMES)}"
+        "--policy",
+        nargs="+",
+        default=["eo", "osa"],
+        help=f"policies: {', '.join(POLICY_NAMES)}, ppo:RUN_DIR",
     )
     ev.add_argument("--episodes", type=int, default=100, help="episodes per policy")
     ev.add_argument("--seed", type=int, default=0, help="first seed")
@@ -150,6 +175,17 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE")
     fig.add_argument("--out", default="results/figures")
     fig.set_defaults(func=cmd_figures)
+
+    tr = sub.add_parser("train", help="train a PPO agent (plain or residual on EO)")
+    tr.add_argument("--env", default=DEMO_ENVS[0])
+    tr.add_argument("--algo", default="ppo")
+    tr.add_argument("--agent", default="plain", choices=["plain", "residual"])
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
+    tr.add_argument("--smoke", action="store_true", help="the tiny test configuration")
+    tr.add_argument("--no-progress", dest="progress", action="store_false")
+    tr.add_argument("--out", default="runs")
+    tr.set_defaults(func=cmd_train)
 
     demo = sub.add_parser("demo", help="EO vs OSA on both missions, table and figures")
     demo.add_argument("--episodes", type=int, default=100)

@@ -62,10 +62,17 @@ class PolicyResult:
 
 
 def load_policy(spec: str, env: gym.Env) -> Any:
-    """A policy from its command-line spec: one of ``POLICY_NAMES``."""
+    """A policy from its command-line spec: one of ``POLICY_NAMES`` or ``ppo:RUN_DIR``."""
     if spec in POLICY_NAMES:
         return make_policy(spec, env)
-    raise ValueError(f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)}")
+    if spec.startswith("ppo:"):
+        from train.ppo import TrainedAgent
+
+        path = Path(spec[4:])
+        if not (path / "best_model.zip").exists():
+            raise ValueError(f"no trained model in {str(path)!r} (expected best_model.zip)")
+        return TrainedAgent(path)
+    raise ValueError(f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)} or ppo:RUN_DIR")
 
 
 def run_episode(env: gym.Env, policy: Any, seed: int) -> dict[str, float]:

@@ -1,0 +1,61 @@
+"""Residual agent interface: a learned correction on top of the estimated optimal law."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from policies.scripted import EstimatedOptimalPolicy
+
+
+class ResidualEOWrapper(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
+    """Action = EO action + ``scale`` * residual, clipped to [-1, 1] (units of ``a_max``).
+
+    The agent's action is a residual in [-1, 1]; the wrapper adds it, scaled by ``scale``, to
+    the estimated optimal law's action computed from the latest observation (the same
+    observation the agent sees, so the residual agent acts on the observation only). A zero
+    residual reproduces EO exactly. ``info["eo_action"]`` and ``info["residual"]`` report the
+    two parts of each step.
+
+    Args:
+        env: a vision-guidance env.
+        scale: size of the largest residual in units of ``a_max`` (default 0.25).
+    """
+
+    def __init__(self, env: gym.Env, scale: float = 0.25) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, scale=scale)
+        gym.ActionWrapper.__init__(self, env)
+        if not np.isfinite(scale) or scale <= 0.0:
+            raise ValueError(f"residual scale must be a finite number > 0, got {scale!r}")
+        self.scale = float(scale)
+        self.eo = EstimatedOptimalPolicy(env)
+        shape = env.action_space.shape
+        self.action_space = spaces.Box(-1.0, 1.0, shape=shape, dtype=np.float32)
+        self._last_obs: NDArray[np.float32] | None = None
+        self._eo_action: NDArray[np.float32] | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._last_obs = obs
+        return obs, info
+
+    def action(self, action: NDArray[np.floating]) -> NDArray[np.float32]:
+        if self._last_obs is None:
+            raise RuntimeError("call reset() before step()")
+        residual = np.asarray(action, dtype=np.float64)
+        if not np.all(np.isfinite(residual)):
+            raise ValueError(f"residual action must be finite, got {residual!r}")
+        self._eo_action = self.eo.predict(self._last_obs)[0]
+        total = self._eo_action + self.scale * np.clip(residual, -1.0, 1.0)
+        return np.clip(total, -1.0, 1.0).astype(np.float32)
+
+    def step(self, action: NDArray[np.floating]):
+        obs, reward, terminated, truncated, info = self.env.step(self.action(action))
+        info["eo_action"] = self._eo_action
+        info["residual"] = np.asarray(action, dtype=np.float32)
+        self._last_obs = obs
+        return obs, reward, terminated, truncated, info

@@ -1,0 +1,160 @@
+"""PPO training (smoke run as a subprocess), the trained-agent interface, the residual wrapper."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import vision_guidance_env  # noqa: F401
+from policies import EstimatedOptimalPolicy
+from policies.residual import ResidualEOWrapper
+from train.ppo import TrainedAgent, load_hyperparams
+
+RDV = "VisionGuidance/Rendezvous-v0"
+OBS = "VisionGuidance/ObstacleAvoidance-v0"
+
+
+def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "train", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("runs")
+    proc = run_cli(
+        "train",
+        "--env",
+        RDV,
+        "--agent",
+        "residual",
+        "--seed",
+        "3",
+        "--smoke",
+        "--no-progress",
+        "--out",
+        str(out),
+        cwd=out,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return out / "Rendezvous-v0" / "ppo-residual_seed3"
+
+
+def test_smoke_training_saves_model_config_and_evaluation(smoke_run: Path) -> None:
+    for name in (
+        "best_model.zip",
+        "best_vecnormalize.pkl",
+        "config.yml",
+        "config.json",
+        "command.txt",
+        "meta.json",
+        "final_eval.json",
+        "evaluations.csv",
+    ):
+        assert (smoke_run / name).exists(), name
+    config = json.loads((smoke_run / "config.json").read_text())
+    assert config["hyperparams"]["n_timesteps"] == 1024 and config["seed"] == 3
+    meta = json.loads((smoke_run / "meta.json").read_text())
+    assert meta["timesteps"] >= 1024
+    final = json.loads((smoke_run / "final_eval.json").read_text())
+    assert set(final) == {"paper", "random"}
+    assert np.isfinite(final["paper"]["median_cost"])
+    assert "train" in (smoke_run / "command.txt").read_text()
+
+
+def test_save_load_round_trip_gives_identical_deterministic_actions(smoke_run: Path) -> None:
+    a, b = TrainedAgent(smoke_run), TrainedAgent(smoke_run)
+    env = gym.make(RDV, scenario="random")
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        act_a, _ = a.predict(obs, deterministic=True)
+        act_b, _ = b.predict(obs, deterministic=True)
+        assert np.array_equal(act_a, act_b)
+        obs, *_ = env.step(act_a)
+
+
+def test_trained_agent_is_evaluated_beside_the_laws(smoke_run: Path, tmp_path: Path) -> None:
+    proc = run_cli(
+        "evaluate",
+        "--env",
+        RDV,
+        "--policy",
+        "eo",
+        f"ppo:{smoke_run}",
+        "--episodes",
+        "2",
+        "--out",
+        str(tmp_path),
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert f"| ppo:{smoke_run} |" in proc.stdout
+
+
+@pytest.mark.parametrize("env_id", [RDV, OBS])
+def test_residual_wrapper_passes_checkers_and_zero_residual_is_eo(env_id: str) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # gymnasium always notes that a wrapper is not the raw env; nothing else may warn
+        warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
+        check_env(ResidualEOWrapper(gym.make(env_id)), skip_render_check=True)
+        sb3_check_env(ResidualEOWrapper(gym.make(env_id)))
+    wrapped = ResidualEOWrapper(gym.make(env_id), scale=0.25)
+    plain = gym.make(env_id)
+    eo = EstimatedOptimalPolicy(plain)
+    obs_w, _ = wrapped.reset(seed=4)
+    obs_p, _ = plain.reset(seed=4)
+    zero = np.zeros(wrapped.action_space.shape, dtype=np.float32)
+    for _ in range(30):
+        obs_w, r_w, *_ = wrapped.step(zero)
+        obs_p, r_p, *_ = plain.step(eo.predict(obs_p)[0])
+        assert np.array_equal(obs_w, obs_p) and r_w == r_p
+    _, _, _, _, info = wrapped.step(np.ones_like(zero))
+    assert np.allclose(
+        info["accel"][list(plain.unwrapped.controlled_axes)] / 10.0
+        if env_id == RDV
+        else info["accel"][1:] / 30.0,
+        np.clip(info["eo_action"] + 0.25, -1.0, 1.0),
+        atol=1e-6,
+    )
+
+
+def test_hyperparams_resolve_and_reject_unknown_keys() -> None:
+    hp = load_hyperparams(RDV, "residual", smoke=True, overrides=["learning_rate=0.001"])
+    assert hp["n_timesteps"] == 1024 and hp["learning_rate"] == 0.001
+    assert hp["policy_kwargs"]["log_std_init"] == -2.0  # the residual block
+    with pytest.raises(ValueError, match="unknown hyperparameter 'lr'"):
+        load_hyperparams(RDV, overrides=["lr=0.1"])
+    # values are parsed with literal_eval: code is kept as a plain string, never run
+    assert load_hyperparams(RDV, overrides=["policy=__import__('os')"])["policy"] == (
+        "__import__('os')"
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["train", "--env", "VisionGuidance/Nope-v0", "--smoke"], "unknown env id"),
+        (["train", "--smoke", "--hyperparams", "nope=1"], "unknown hyperparameter 'nope'"),
+        (["train", "--algo", "sac", "--smoke"], "unknown algo 'sac'"),
+        (["evaluate", "--policy", "ppo:/no/such/run", "--episodes", "1"], "/no/such/run"),
+    ],
+)
+def test_bad_train_cli_input_exits_nonzero(tmp_path: Path, args: list[str], message: str) -> None:
+    proc = run_cli(*args, "--out", str(tmp_path), cwd=tmp_path)
+    assert proc.returncode != 0
+    assert message in proc.stderr

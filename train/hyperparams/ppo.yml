@@ -1,0 +1,64 @@
+# PPO hyperparameters keyed by env id (rl-baselines3-zoo style). `residual:` overrides the block
+# for the residual agent (action = an extra acceleration on top of EO); `smoke:` is the tiny
+# configuration the tests train with. Override anything with --hyperparams key=value.
+VisionGuidance/Rendezvous-v0:
+  n_timesteps: 200000
+  n_envs: 8
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.999
+  gae_lambda: 0.95
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+  normalize: true
+  clip_reward: 100000.0   # VecNormalize's default (10) made PPO diverge on this cost scale
+  scenario: random
+  residual_scale: 0.25
+  eval_freq: 10000        # environment steps between evaluations
+  eval_episodes: 20
+  residual:
+    learning_rate: 0.0001
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
+  smoke:
+    n_timesteps: 1024
+    n_envs: 2
+    n_steps: 128
+    batch_size: 128
+    n_epochs: 2
+    eval_freq: 512
+    eval_episodes: 2
+
+VisionGuidance/ObstacleAvoidance-v0:
+  n_timesteps: 200000
+  n_envs: 8
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.999
+  gae_lambda: 0.95
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+  normalize: true
+  clip_reward: 100000.0
+  scenario: random
+  residual_scale: 0.25
+  eval_freq: 10000
+  eval_episodes: 20
+  residual:
+    learning_rate: 0.0001
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
+  smoke:
+    n_timesteps: 1024
+    n_envs: 2
+    n_steps: 128
+    batch_size: 128
+    n_epochs: 2
+    eval_freq: 512
+    eval_episodes: 2

@@ -1,0 +1,319 @@
+"""PPO agents (plain and residual-on-EO) trained with Stable-Baselines3 on the random scenario.
+
+A run folder holds everything needed to reproduce and reuse it: ``config.yml`` (the resolved
+hyperparameters), ``command.txt``, ``meta.json`` (package version, git commit, machine, wall
+time), ``best_model.zip`` + ``best_vecnormalize.pkl`` (the checkpoint with the best evaluation
+median J), ``evaluations.csv`` (the learning curve, with EO and OSA on the same seeds) and
+``final_eval.json``.
+"""
+
+from __future__ import annotations
+
+import ast
+import csv
+import json
+import platform
+import subprocess
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import vision_guidance_env
+from policies import EstimatedOptimalPolicy, make_policy
+from policies.residual import ResidualEOWrapper
+
+AGENTS = ("plain", "residual")
+EVAL_SEED = 10_000  # first seed of the fixed evaluation episodes (disjoint from training)
+TRAIN_KEYS = {
+    "n_timesteps",
+    "n_envs",
+    "policy",
+    "n_steps",
+    "batch_size",
+    "n_epochs",
+    "gamma",
+    "gae_lambda",
+    "learning_rate",
+    "clip_range",
+    "ent_coef",
+    "vf_coef",
+    "max_grad_norm",
+    "policy_kwargs",
+    "normalize",
+    "clip_reward",
+    "scenario",
+    "residual_scale",
+    "eval_freq",
+    "eval_episodes",
+}
+PPO_KEYS = {
+    "n_steps",
+    "batch_size",
+    "n_epochs",
+    "gamma",
+    "gae_lambda",
+    "learning_rate",
+    "clip_range",
+    "ent_coef",
+    "vf_coef",
+    "max_grad_norm",
+    "policy_kwargs",
+}
+
+
+def load_hyperparams(
+    env_id: str, agent: str = "plain", smoke: bool = False, overrides: list[str] | None = None
+) -> dict[str, Any]:
+    """Hyperparameters of ``train/hyperparams/ppo.yml`` for ``env_id``, resolved.
+
+    The env's block, then its ``residual:`` block for the residual agent, then ``smoke:`` if
+    asked, then ``key=value`` overrides (values parsed with ``ast.literal_eval``, never eval).
+    """
+    import yaml
+
+    if agent not in AGENTS:
+        raise ValueError(f"unknown agent {agent!r}; choose from {list(AGENTS)}")
+    text = resources.files("train").joinpath("hyperparams/ppo.yml").read_text()
+    table = yaml.safe_load(text)
+    if env_id not in table:
+        raise ValueError(f"unknown env id {env_id!r}; hyperparameters exist for {sorted(table)}")
+    block = dict(table[env_id])
+    residual = block.pop("residual", {}) or {}
+    smoke_block = block.pop("smoke", {}) or {}
+    if agent == "residual":
+        block.update(residual)
+    if smoke:
+        block.update(smoke_block)
+    for pair in overrides or []:
+        key, sep, raw = pair.partition("=")
+        if not sep:
+            raise ValueError(f"hyperparameter override {pair!r} is not key=value")
+        if key not in TRAIN_KEYS:
+            raise ValueError(f"unknown hyperparameter {key!r}; allowed: {sorted(TRAIN_KEYS)}")
+        try:
+            block[key] = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            block[key] = raw
+    return block
+
+
+def make_env(env_id: str, agent: str, scenario: str, residual_scale: float) -> gym.Env:
+    """Training / evaluation env: the mission env, wrapped for the residual agent."""
+    env = gym.make(env_id, scenario=scenario)
+    if agent == "residual":
+        env = ResidualEOWrapper(env, scale=residual_scale)
+    return env
+
+
+class TrainedAgent:
+    """A trained PPO agent with SB3's ``predict()`` on RAW env observations.
+
+    Applies the saved observation normalisation and, for the residual agent, adds the
+    residual to the EO action, so it plugs into the same evaluation harness as the scripted
+    laws.
+
+    Args:
+        run_dir: a run folder written by ``train``.
+        checkpoint: ``"best"`` (the best evaluation) or ``"final"``.
+    """
+
+    def __init__(self, run_dir: str | Path, checkpoint: str = "best") -> None:
+        from stable_baselines3 import PPO
+
+        run_dir = Path(run_dir)
+        model_path = run_dir / f"{checkpoint}_model.zip"
+        if not model_path.exists():
+            raise FileNotFoundError(f"no trained model at {model_path}")
+        self.config = json.loads((run_dir / "config.json").read_text())
+        self.model = PPO.load(model_path, device="cpu")
+        stats = run_dir / f"{checkpoint}_vecnormalize.pkl"
+        self.obs_rms = None
+        self.clip_obs = 10.0
+        self.epsilon = 1e-8
+        if stats.exists():
+            import pickle
+
+            with stats.open("rb") as fh:
+                vn = pickle.load(fh)
+            self.obs_rms, self.clip_obs, self.epsilon = vn.obs_rms, vn.clip_obs, vn.epsilon
+        self.agent = self.config["agent"]
+        self.residual_scale = float(self.config["hyperparams"].get("residual_scale", 0.25))
+        self.name = f"ppo-{self.agent}"
+        self._eo: EstimatedOptimalPolicy | None = None
+        if self.agent == "residual":
+            self._eo = EstimatedOptimalPolicy(gym.make(self.config["env_id"]))
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        if self.obs_rms is None:
+            return obs
+        z = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
+        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float32)
+        action, _ = self.model.predict(self.normalize(obs), deterministic=deterministic)
+        action = np.clip(action, -1.0, 1.0)
+        if self._eo is not None:
+            eo = self._eo.predict(obs)[0]
+            action = np.clip(eo + self.residual_scale * action, -1.0, 1.0)
+        return action.astype(np.float32), state
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).resolve().parent,
+            timeout=5,
+        )
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _median_cost(policy: Any, env: gym.Env, seeds: list[int]) -> float:
+    from train.evaluate import run_episode
+
+    return float(np.median([run_episode(env, policy, s)["cost"] for s in seeds]))
+
+
+def train(
+    env_id: str,
+    agent: str = "plain",
+    seed: int = 0,
+    hyperparams: dict[str, Any] | None = None,
+    out_dir: str | Path = "runs",
+    progress_bar: bool = True,
+) -> Path:
+    """Train one PPO agent; returns its run folder. See the module docstring for its contents."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    torch.set_num_threads(1)  # the default of 2 threads ran 10x slower on a busy 2-core box
+    hp = dict(hyperparams or load_hyperparams(env_id, agent))
+    if env_id not in vision_guidance_env.ENV_IDS:
+        raise ValueError(
+            f"unknown env id {env_id!r}; choose from {list(vision_guidance_env.ENV_IDS)}"
+        )
+    run_dir = Path(out_dir) / env_id.split("/")[-1] / f"ppo-{agent}_seed{seed}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config = {"env_id": env_id, "algo": "ppo", "agent": agent, "seed": seed, "hyperparams": hp}
+    (run_dir / "config.json").write_text(json.dumps(config, indent=2))
+    try:
+        import yaml
+
+        (run_dir / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+    except ImportError:  # pragma: no cover
+        pass
+    (run_dir / "command.txt").write_text(" ".join(sys.argv) + "\n")
+
+    scenario, scale = hp.get("scenario", "random"), float(hp.get("residual_scale", 0.25))
+    venv = make_vec_env(
+        lambda: make_env(env_id, agent, scenario, scale),
+        n_envs=int(hp["n_envs"]),
+        seed=seed,
+        vec_env_cls=DummyVecEnv,
+    )
+    if hp.get("normalize", True):
+        venv = VecNormalize(
+            venv,
+            norm_obs=True,
+            norm_reward=True,
+            clip_reward=float(hp.get("clip_reward", 1e5)),
+            gamma=hp["gamma"],
+        )
+    ppo_kwargs = {k: v for k, v in hp.items() if k in PPO_KEYS}
+    model = PPO(
+        hp.get("policy", "MlpPolicy"),
+        venv,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+        tensorboard_log=str(run_dir / "tb"),
+        **ppo_kwargs,
+    )
+
+    eval_env = gym.make(env_id, scenario=scenario)
+    seeds = list(range(EVAL_SEED, EVAL_SEED + int(hp["eval_episodes"])))
+    baselines = {
+        name: _median_cost(make_policy(name, eval_env), eval_env, seeds) for name in ("eo", "osa")
+    }
+    curve_path = run_dir / "evaluations.csv"
+    with curve_path.open("w", newline="") as fh:
+        csv.writer(fh).writerow(["timesteps", "median_cost", "eo_median_cost", "osa_median_cost"])
+
+    class EvalAgainstLaws(BaseCallback):
+        """Every ``eval_freq`` env steps: median J on fixed seeds; keep the best checkpoint."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.best = np.inf
+            self.next_eval = int(hp["eval_freq"])
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += int(hp["eval_freq"])
+                self.evaluate()
+            return True
+
+        def evaluate(self) -> None:
+            model.save(run_dir / "final_model.zip")
+            if isinstance(venv, VecNormalize):
+                venv.save(str(run_dir / "final_vecnormalize.pkl"))
+            cost = _median_cost(TrainedAgent(run_dir, "final"), eval_env, seeds)
+            self.logger.record("eval/median_cost", cost)
+            with curve_path.open("a", newline="") as fh:
+                csv.writer(fh).writerow(
+                    [self.num_timesteps, cost, baselines["eo"], baselines["osa"]]
+                )
+            if cost < self.best:
+                self.best = cost
+                model.save(run_dir / "best_model.zip")
+                if isinstance(venv, VecNormalize):
+                    venv.save(str(run_dir / "best_vecnormalize.pkl"))
+
+    callback = EvalAgainstLaws()
+    t0 = time.perf_counter()
+    model.learn(
+        total_timesteps=int(hp["n_timesteps"]), callback=callback, progress_bar=progress_bar
+    )
+    callback.evaluate()
+    wall = time.perf_counter() - t0
+    final = {}
+    for scen in ("paper", "random"):
+        env = gym.make(env_id, scenario=scen)
+        agent_policy = TrainedAgent(run_dir, "best")
+        final[scen] = {
+            "seeds": [EVAL_SEED, EVAL_SEED + len(seeds) - 1],
+            "median_cost": _median_cost(agent_policy, env, seeds),
+            "eo_median_cost": _median_cost(make_policy("eo", env), env, seeds),
+            "osa_median_cost": _median_cost(make_policy("osa", env), env, seeds),
+        }
+    (run_dir / "final_eval.json").write_text(json.dumps(final, indent=2))
+    meta = {
+        "version": vision_guidance_env.__version__,
+        "git_commit": _git_commit(),
+        "machine": f"{platform.machine()}, Python {platform.python_version()}",
+        "wall_time_s": wall,
+        "timesteps": int(model.num_timesteps),
+        "best_eval_median_cost": callback.best,
+    }
+    (run_dir / "meta.json").write_text(json.dumps(meta, indent=2))
+    venv.close()
+    return run_dir
