@@ -124,6 +124,9 @@ class ScriptedPolicy:
     ) -> Array:
         """Camera attitude L_c(t_{k+1}) the env will use, held fixed in the OSA gradient.
 
+        Evaluated at Delta_a = 0 (EQUATIONS.md: hold L_c(t_{k+1}) fixed): for the velocity and
+        gimbal cameras the env's actual attitude also moves a little with Delta_a.
+
         Args:
             boresight: observed boresight at t_k, ``(B, 3)`` (los0 keeps it).
             velocity_next: V_v(t_{k+1}) under the EO acceleration, ``(B, 3)`` [ft/s].
@@ -191,11 +194,14 @@ class ScriptedPolicy:
             return a_eo
         d = np.minimum(self.dt, T)  # the env's next step [s]
         P = unpack_covariance(obs[:, lay["covariance"]])  # P^-_{k+1} = P_k [ft^2]
-        pred = propagate_relative_position(est, vel, a_eo, d[:, None])  # (eq. 31) X*^-
-        attitude = self._next_attitude(obs[:, lay["boresight"]], vel + a_eo * d[:, None], pred)
-        delta = self._delta_a(pred, P, attitude, T - d, d, self.sx, self.sv)  # (eq. 32)
+        a_next = self._applied(a_eo)  # what the env will apply at Delta_a = 0
+        pred = propagate_relative_position(est, vel, a_next, d[:, None])  # (eq. 31) X*^-
+        attitude = self._next_attitude(obs[:, lay["boresight"]], vel + a_next * d[:, None], pred)
         expected = self._expected_measurement(attitude, pred)
-        return a_eo + np.where(expected[:, None], delta, 0.0)  # (eq. 23)
+        delta = self._delta_a(
+            self._safe(pred, expected, attitude), P, attitude, T - d, d, self.sx, self.sv
+        )
+        return a_eo + np.where(expected[:, None], delta, 0.0)  # (eq. 23, 32)
 
     def _obstacle(self, obs: Array) -> Array:
         lay = self.layout
@@ -203,7 +209,9 @@ class ScriptedPolicy:
         vel = obs[:, lay["velocity"]]  # V_v [ft/s]
         rel_wp = obs[:, lay["waypoint"]]  # X_wp - X_v [ft]
         T_wp = obs[:, lay["time_to_go"].start]  # [s]
-        det = np.stack([obs[:, lay[f"obstacle{i}_detected"].start] > 0.5 for i in range(2)], 1)
+        det = np.stack(
+            [obs[:, lay[f"obstacle{i}_detected"].start] > 0.5 for i in range(N_OBSTACLES)], 1
+        )
         est = np.stack([obs[:, lay[f"obstacle{i}_estimate"]] for i in range(N_OBSTACLES)], 1)
         cov = np.stack([obs[:, lay[f"obstacle{i}_covariance"]] for i in range(N_OBSTACLES)], 1)
         critical, rel_aim = guidance.collision_cone(
@@ -222,8 +230,9 @@ class ScriptedPolicy:
         if not self.osa:
             return a_eo
         d = np.minimum(self.dt, T_wp)  # the env's next step [s]
+        a_next = self._applied(a_eo)  # what the env will apply at Delta_a = 0
         pred_all = propagate_relative_position(
-            est, vel[:, None, :], a_eo[:, None, :], d[:, None, None]
+            est, vel[:, None, :], a_next[:, None, :], d[:, None, None]
         )
         pred = pred_all[rows, j]
         P = unpack_covariance(cov[rows, j])
@@ -231,12 +240,23 @@ class ScriptedPolicy:
         ahead = det & (est[..., 0] > 0.0)
         k = np.argmin(np.where(ahead, np.linalg.norm(est, axis=-1), np.inf), axis=1)
         attitude = self._next_attitude(
-            obs[:, lay["boresight"]], vel + a_eo * d[:, None], pred_all[rows, k], ahead[rows, k]
+            obs[:, lay["boresight"]], vel + a_next * d[:, None], pred_all[rows, k], ahead[rows, k]
         )
         T1 = np.maximum(T_ap - d, 0.0)
-        delta = self._delta_a(pred, P, attitude, T1, d, self.sx_ap, self.sv_ap)  # (eq. 32)
         expected = self._expected_measurement(attitude, pred) & avoid
+        pred = self._safe(pred, expected, attitude)
+        delta = self._delta_a(pred, P, attitude, T1, d, self.sx_ap, self.sv_ap)  # (eq. 32)
         return a_eo + np.where(expected[:, None], delta, 0.0)  # (eq. 23)
+
+    def _applied(self, accel: Array) -> Array:
+        """The acceleration the env applies for a command: clipped to +-a_max [ft/s^2]."""
+        return np.clip(accel, -self.a_max, self.a_max) * self.axis_mask
+
+    @staticmethod
+    def _safe(pred: Array, expected: Array, attitude: Array) -> Array:
+        """Replace predictions where no measurement is expected (their Delta_a is discarded)
+        by the unit boresight, so that no division by a zero depth happens."""
+        return np.where(expected[:, None], pred, attitude[:, 0, :])
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(mission={self.mission!r}, camera={self.camera_mode!r})"

@@ -81,6 +81,7 @@ def test_evaluate_obstacle_mission_reports_violations(tmp_path: Path) -> None:
         (["evaluate", "--episodes", "0"], "episodes must be >= 1"),
         (["evaluate", "--env-kwargs", "dt=-1", "--episodes", "1"], "'dt' must be > 0"),
         (["evaluate", "--env-kwargs", "nokey", "--episodes", "1"], "'nokey' is not key=value"),
+        (["evaluate", "--seed", "-1", "--episodes", "1"], "error: "),
     ],
 )
 def test_bad_cli_input_exits_nonzero_naming_it(

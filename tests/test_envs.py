@@ -41,12 +41,39 @@ def rollout(env: gym.Env, seed: int, policy: str | None = "eo") -> dict:
 
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("camera", ["inertial", "los0", "gimbal", "velocity"])
-def test_checkers_pass_without_warnings(env_id: str, camera: str) -> None:
+@pytest.mark.parametrize("fov_deg", [None, 30.0])
+def test_checkers_pass_without_warnings(env_id: str, camera: str, fov_deg: float | None) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make(env_id, camera=camera, fov_deg=30.0)
+        env = gym.make(env_id, camera=camera, fov_deg=fov_deg)
         check_env(env.unwrapped, skip_render_check=True)
         sb3_check_env(env.unwrapped, warn=True)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_checker_with_rgb_array_render_passes_without_warnings(env_id: str) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = gym.make(env_id, render_mode="rgb_array")
+        check_env(env.unwrapped, skip_render_check=False)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("policy", ["eo", "osa"])
+def test_perfect_estimates_raise_no_floating_point_warnings(env_id: str, policy: str) -> None:
+    # with a perfect prior and no noise the vehicle reaches an obstacle's depth exactly 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = gym.make(env_id, noise=False)
+        pol = make_policy(policy, env)
+        obs, _ = env.reset(seed=0)
+        base = env.unwrapped
+        base._estimates = (base._points - base._position).copy()
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(pol.predict(obs)[0])
+            done = terminated or truncated
+        assert np.all(np.isfinite(info["nees"]))
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -93,7 +120,9 @@ def test_return_equals_minus_cost_computed_independently(env_id: str, policy: st
         j_t = 0.5 * (100.0 * dx @ dx + 10.0 * dv @ dv)
         dist = np.array([i["obstacle_distance"] for i in infos[1:]])
         j_s = 0.5 * 100.0 * np.sum(np.sum(np.maximum(10.0 - dist, 0.0) ** 2, axis=1) * d)
-        assert np.allclose(final["min_obstacle_distance"], dist.min(axis=0))
+        # the closest approach is taken along the path: at most the sampled minimum
+        assert np.all(final["min_obstacle_distance"] <= dist.min(axis=0))
+        assert np.all(final["min_obstacle_distance"] >= dist.min(axis=0) - 0.1)
     total = float(np.sum(run["rewards"]))
     assert total == pytest.approx(-(j_c + j_t + j_s), rel=1e-9, abs=1e-9)
     assert final["control_cost"] == pytest.approx(j_c, rel=1e-9)
@@ -181,6 +210,13 @@ def test_observation_layout_matches_docstring_tables() -> None:
         ({"scenario": "hard"}, r"'scenario' must be 'paper' or 'random', got 'hard'"),
         ({"initial_velocity": [10, 2]}, r"'initial_velocity' must be 3 finite numbers"),
         ({"a_max": 0}, r"'a_max' must be > 0, got 0"),
+        ({"sigma": 0.0}, r"'sigma' must be > 0, got 0.0"),
+        ({"initial_velocity": "abc"}, r"'initial_velocity' must be 3 finite numbers .*'abc'"),
+        (
+            {"camera": "velocity", "initial_velocity": [0, 0, 0]},
+            r"'initial_velocity' must be non-zero with camera='velocity'",
+        ),
+        ({"dtt": 0.5}, r"\(given \{'dtt': 0.5\}\)"),
     ],
 )
 def test_bad_config_raises_naming_key_and_value(kwargs: dict, pattern: str) -> None:
@@ -211,6 +247,8 @@ def test_nan_and_inf_actions_raise_and_big_actions_are_clipped(env_id: str) -> N
         env.step(bad)
     with pytest.raises(ValueError, match=r"action must have shape"):
         env.step(np.zeros(n + 1))
+    with pytest.raises(ValueError, match=r"action must be numbers, got 'up'"):
+        env.step("up")
     _, _, _, _, info = env.step(np.full(n, 5.0))
     assert info["action_clipped"] is True
     assert np.allclose(info["accel"][list(env.controlled_axes)], env.a_max)
@@ -274,3 +312,21 @@ def test_env_pickles_and_runs_in_subprocvecenv(env_id: str, start_method: str) -
         assert np.all(np.isfinite(rewards))
     finally:
         vec.close()
+
+
+def test_los0_camera_points_along_the_initial_estimate_not_the_truth() -> None:
+    env = gym.make(RDV, camera="los0")
+    obs, _ = env.reset(seed=0)
+    base = env.unwrapped
+    lay = base.layout
+    est = obs[lay["estimate"]].astype(float)
+    truth = (base._points[0] - base._position).astype(float)
+    assert np.allclose(obs[lay["boresight"]], est / np.linalg.norm(est), atol=1e-6)
+    assert not np.allclose(obs[lay["boresight"]], truth / np.linalg.norm(truth), atol=1e-3)
+    obs, *_ = env.step(np.zeros(3, dtype=np.float32))
+    assert np.allclose(obs[lay["boresight"]], est / np.linalg.norm(est), atol=1e-6)
+
+
+def test_render_fps_follows_dt() -> None:
+    assert gym.make(RDV, dt=0.05).unwrapped.metadata["render_fps"] == 20
+    assert gym.make(RDV).unwrapped.metadata["render_fps"] == 10

@@ -92,9 +92,10 @@ def test_run_episode_arrays_are_consistent(
     if n_points == 2:
         assert run["obstacle_distance"].shape == (n, 2)
         assert run["min_obstacle_distance"].shape == (2,)
-        np.testing.assert_allclose(
-            run["min_obstacle_distance"], run["obstacle_distance"].min(axis=0)
-        )
+        # the env takes the closest approach along the path: at most the sampled minimum
+        sampled = run["obstacle_distance"].min(axis=0)
+        assert np.all(run["min_obstacle_distance"] <= sampled)
+        assert np.all(run["min_obstacle_distance"] >= sampled - 0.1)
     # time runs from 0 to t_f, one row per step
     assert run["time"][0] == 0.0
     assert run["time"][-1] == pytest.approx(t_end)

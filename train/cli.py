@@ -10,6 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
+
 import vision_guidance_env
 from policies import POLICY_NAMES
 
@@ -59,7 +61,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         try:
             results = evaluate(env_id, args.policy, args.episodes, args.seed, env_kwargs, update)
-        except ValueError as exc:
+        except (ValueError, gym.error.Error) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         finally:

@@ -27,6 +27,7 @@ METRICS: dict[str, str] = {
     "control_cost": "J_c",
     "safety_cost": "J_s",
     "cost": "J",
+    "cost_paper": "J_t+J_c",
     "min_obstacle_distance": "min obstacle dist [ft]",
     "final_estimation_error": "final est. error [ft]",
     "decision_us": "decision [us/step]",
@@ -108,6 +109,7 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> dict[str, float]:
     }
     if "min_obstacle_distance" in info:
         metrics["safety_cost"] = float(info["safety_cost"])
+        metrics["cost_paper"] = metrics["terminal_cost"] + metrics["control_cost"]  # eq. 42
         metrics["min_obstacle_distance"] = float(np.min(info["min_obstacle_distance"]))
         metrics["violation"] = float(info["safety_violation"])
     return metrics

@@ -33,6 +33,7 @@ RANDOM_VELOCITY_HIGH = np.array([12.0, 3.0, 3.0])  # [ft/s]
 RANDOM_WAYPOINT_LATERAL = 30.0  # waypoint Y, Z ~ U(-30, 30) [ft]
 RANDOM_OBSTACLE_FRACTIONS = ((0.25, 0.40), (0.55, 0.75))  # along the initial path to X_wp
 RANDOM_OBSTACLE_LATERAL_STD = 4.0  # Y, Z offset from the path ~ N(0, 4^2) [ft]
+RANDOM_VELOCITY_JITTER = 1.0  # V_v(0) Y, Z offset ~ U(-1, 1) from the waypoint line [ft/s]
 RANDOM_MIN_DEPTH_FRACTION = 0.25  # initial estimate depth >= 25 % of the true depth
 
 
@@ -89,9 +90,9 @@ def obstacle_scenario(
     """Paper V.B geometry (``kind="paper"``) or a draw from the random distribution.
 
     Random: waypoint [100, U(-30, 30), U(-30, 30)] ft; V_v(0) = u X_wp / X_wp,x (pointing at
-    the waypoint); obstacle i at fraction f_i of the path, f_1 ~ U(0.25, 0.40),
-    f_2 ~ U(0.55, 0.75), plus N(0, 4^2) ft on Y and Z; estimate at first sight X + N(0, P0)
-    with the estimated depth at least 25 % of the true one.
+    the waypoint) plus U(-1, 1) ft/s on Y and Z; obstacle i at fraction f_i of the path,
+    f_1 ~ U(0.25, 0.40), f_2 ~ U(0.55, 0.75), plus N(0, 4^2) ft on Y and Z; estimate at first
+    sight X + N(0, P0) (see ``initial_estimate`` for the depth guard).
     """
     if kind == "paper":
         velocity = PAPER_OBSTACLE_VELOCITY if initial_velocity is None else initial_velocity
@@ -111,6 +112,7 @@ def obstacle_scenario(
     points[:, 1:] += rng.normal(0.0, RANDOM_OBSTACLE_LATERAL_STD, size=(len(fractions), 2))
     if initial_velocity is None:
         velocity = speed * waypoint / waypoint[0]
+        velocity[1:] += rng.uniform(-RANDOM_VELOCITY_JITTER, RANDOM_VELOCITY_JITTER, size=2)
     else:
         velocity = np.array(initial_velocity, dtype=float)
         velocity[0] = speed
@@ -119,21 +121,20 @@ def obstacle_scenario(
     )
 
 
-def initial_estimate(
-    scenario: Scenario, rel_position: Array, p0_std: float, rng: np.random.Generator
-) -> Array:
+def initial_estimate(scenario: Scenario, rel_position: Array, p0_std: float, noise: Array) -> Array:
     """Initial estimate of a relative position X when its point is first seen, shape ``(3,)``.
 
-    Follows ``scenario.estimate_rule``; the Gaussian rule redraws until the estimated X depth
-    is at least 25 % of the true one (an estimate behind the camera would never be updated).
+    Follows ``scenario.estimate_rule``. The Gaussian rule uses X + p0_std * ``noise`` (a
+    standard normal draw made at reset); where that estimate's X depth would be below 25 % of
+    the true one (an estimate behind the camera is never updated), the sign of the X error is
+    flipped, which keeps the error's size and distribution of directions.
     """
     if scenario.estimate_rule == "offset":
         assert scenario.estimate_offset is not None
         return rel_position + scenario.estimate_offset
     if scenario.estimate_rule == "scale":
         return scenario.estimate_scale * rel_position
-    for _ in range(1000):
-        est = rel_position + rng.normal(0.0, p0_std, size=3)
-        if est[0] >= RANDOM_MIN_DEPTH_FRACTION * rel_position[0]:
-            return est
-    return rel_position.copy()
+    error = p0_std * np.asarray(noise, dtype=float)
+    if rel_position[0] + error[0] < RANDOM_MIN_DEPTH_FRACTION * rel_position[0]:
+        error[0] = abs(error[0])
+    return rel_position + error

@@ -39,7 +39,10 @@ def _check_number(key: str, value: Any, *, positive: bool = False, nonneg: bool 
 
 
 def _check_vector(key: str, value: Any) -> Array:
-    arr = np.asarray(value, dtype=float) if value is not None else None
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
     if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"config {key!r} must be 3 finite numbers [ft/s], got {value!r}")
     return arr
@@ -88,14 +91,15 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         config = self.default_config()
         unknown = sorted(set(user) - set(config))
         if unknown:
+            given = {k: user[k] for k in unknown}
             raise ValueError(
-                f"unknown config key(s) {unknown} for {type(self).__name__}; "
+                f"unknown config key(s) {unknown} for {type(self).__name__} (given {given}); "
                 f"allowed: {sorted(config)}"
             )
         config.update(user)
-        for key in ("dt", "a_max", "p0_std", "sx", "min_depth"):
+        for key in ("dt", "sigma", "a_max", "p0_std", "sx", "min_depth"):
             config[key] = _check_number(key, config[key], positive=True)
-        for key in ("sigma", "sv"):
+        for key in ("sv",):
             config[key] = _check_number(key, config[key], nonneg=True)
         if config["camera"] not in camera.CAMERA_MODES:
             raise ValueError(
@@ -117,6 +121,11 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             config["initial_velocity"] = _check_vector(
                 "initial_velocity", config["initial_velocity"]
             )
+            if config["camera"] == "velocity" and not np.any(config["initial_velocity"]):
+                raise ValueError(
+                    "config 'initial_velocity' must be non-zero with camera='velocity' "
+                    f"(the boresight is along V_v), got {config['initial_velocity']!r}"
+                )
         return config
 
     # ----------------------------------------------------------------------------------------
@@ -130,6 +139,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             )
         self.render_mode = render_mode
         self.config = self._validate(config)
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.config["dt"]))}
         c = self.config
         self.dt: float = c["dt"]
         self.sigma: float = c["sigma"]
@@ -181,8 +191,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return 0
 
     def _los0_direction(self) -> Array:
-        """Direction of the los0 camera's fixed boresight (the initial true line of sight)."""
-        return self._points[0] - self._position
+        """Direction of the los0 camera's fixed boresight: the initial ESTIMATED line of sight
+        to the first point (the camera is pointed with what the vehicle knows)."""
+        return self._estimates[0]
 
     def _mission_info(self, info: dict[str, Any], done: bool) -> None:
         """Add mission-specific entries to ``info``."""
@@ -211,13 +222,18 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._terminal = 0.0
         self._miss = float("nan")
         self._accel = np.zeros(3)
+        # estimate errors at first sight, drawn now so that the noise stream that follows
+        # does not depend on when a point is first seen
+        self._first_sight_noise = self.np_random.standard_normal((n, 3))
+        # a point is known from the start (a prior), or once the camera sees it (t = 0 too)
+        rel = self._points - self._position
+        for i in np.flatnonzero(self._known_at_start()):
+            self._init_point(i, rel[i])
         self._los0 = camera.attitude_from_boresight(self._los0_direction())
         self._attitude = self._camera_attitude(None)
-        # a point is known once the camera sees it (t = 0 included), or from the start
-        rel = self._points - self._position
         cam = camera.to_camera(self._attitude, rel)
         visible = camera.in_fov(cam, self.fov_deg) & (cam[:, 0] >= self.min_depth)
-        for i in np.flatnonzero(visible | self._known_at_start()):
+        for i in np.flatnonzero(visible & ~self._detected):
             self._init_point(i, rel[i])
         self._attitude = self._camera_attitude(None)
         self._trajectory = [self._position.copy()]
@@ -238,7 +254,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _init_point(self, i: int, rel: Array) -> None:
         assert self._scenario is not None
-        self._estimates[i] = initial_estimate(self._scenario, rel, self.p0_std, self.np_random)
+        self._estimates[i] = initial_estimate(
+            self._scenario, rel, self.p0_std, self._first_sight_noise[i]
+        )
         self._covs[i] = self.p0_std**2 * np.eye(3)  # P0 [ft^2]
         self._detected[i] = True
 
@@ -254,6 +272,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         d = min(self.dt, self._time_to_go())  # the last step may be shorter [s]
         # 2. simulate
         old_velocity = self._velocity
+        self._step_start = (self._position, old_velocity, accel)  # for in-step geometry
         self._position, self._velocity = propagate_vehicle(self._position, self._velocity, accel, d)
         self._time += d
         self._steps += 1
@@ -287,7 +306,10 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     # pieces of the step
     # ----------------------------------------------------------------------------------------
     def _action_to_accel(self, action: Any) -> tuple[Array, bool]:
-        a = np.asarray(action, dtype=float)
+        try:
+            a = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be numbers, got {action!r}") from None
         n = len(self.controlled_axes)
         if a.shape != (n,):
             a = a.reshape(-1) if a.size == n else a
@@ -327,9 +349,10 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         update = visible & self._detected & (depth_hat > 0.0)
         new_est, new_cov = predicted, self._covs
         if np.any(update):
-            upd_est, upd_cov = ekf.update(predicted, self._covs, z, attitude, self.sigma)
-            new_est = np.where(update[:, None], upd_est, predicted)
-            new_cov = np.where(update[:, None, None], upd_cov, self._covs)
+            new_est, new_cov = predicted.copy(), self._covs.copy()
+            new_est[update], new_cov[update] = ekf.update(  # gated rows only
+                predicted[update], self._covs[update], z[update], attitude, self.sigma
+            )
         self._estimates, self._covs = new_est, new_cov
         for i in np.flatnonzero(visible & ~self._detected):
             self._init_point(i, rel[i])

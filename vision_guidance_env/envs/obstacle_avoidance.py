@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vision_guidance_env import missions
+from vision_guidance_env.dynamics import propagate_vehicle
 from vision_guidance_env.envs.base import VisionGuidanceEnv, _check_number
 from vision_guidance_env.layout import (
     BORESIGHT_FIELD,
@@ -21,6 +22,7 @@ from vision_guidance_env.layout import (
 from vision_guidance_env.missions import Scenario
 
 N_OBSTACLES = 2
+_SUBSTEPS = np.linspace(0.0, 1.0, 9)  # fractions of a step where the closest approach is sampled
 
 
 def _obstacle_fields(i: int) -> list[Field]:
@@ -114,18 +116,21 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
 
     ``scenario="paper"``: the paper's geometry above (``initial_velocity`` may override V_v(0);
     its X component is replaced by u). ``scenario="random"``: waypoint [100, U(-30, 30),
-    U(-30, 30)] ft, V_v(0) = u X_wp / X_wp,x, obstacle i at fraction f_i of the initial path
-    (f_1 ~ U(0.25, 0.40), f_2 ~ U(0.55, 0.75)) plus N(0, 4^2) ft on Y and Z, estimate at first
-    sight X + N(0, P0) with estimated depth >= 25 % of the true depth.
+    U(-30, 30)] ft, V_v(0) = u X_wp / X_wp,x + U(-1, 1) ft/s on Y and Z, obstacle i at
+    fraction f_i of the initial path (f_1 ~ U(0.25, 0.40), f_2 ~ U(0.55, 0.75)) plus
+    N(0, 4^2) ft on Y and Z, estimate at first
+    sight X + N(0, P0) (the X error's sign flipped where the estimated depth would fall below
+    25 % of the true depth). There is no measurement at t = 0: the first update is at t = d.
 
     ## Episode End
 
     Terminated when X_v,x reaches X_wp,x (t = t_f; a final shorter step if needed). No
     truncation. ``info`` at the end holds ``miss_distance`` |X_v - X_wp| [ft],
     ``terminal_cost``, ``control_cost``, ``safety_cost``, ``cost`` J,
-    ``min_obstacle_distance`` (2,) [ft] (sampled each step) and ``safety_violation``; every step
-    holds ``estimation_error`` (2, 3) [ft], ``nees`` (2,) (NaN while an obstacle is undetected),
-    ``obstacle_distance`` (2,) [ft], ``measured``, ``detected`` and ``accel`` [ft/s^2].
+    ``min_obstacle_distance`` (2,) [ft] (along the path, 8 samples per step) and
+    ``safety_violation``; every step holds ``estimation_error`` (2, 3) [ft], ``nees`` (2,)
+    (NaN while an obstacle is undetected), ``obstacle_distance`` (2,) [ft], ``measured``,
+    ``detected`` and ``accel`` [ft/s^2].
 
     ## Arguments
 
@@ -205,7 +210,12 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
 
     def _safety_cost(self, d: float) -> float:
         dist = self._distances()
-        self._min_distance = np.minimum(self._min_distance, dist)
+        # closest approach along the step's exact path, sampled at 8 sub-steps (eq. 9)
+        pos, vel, accel = self._step_start
+        tau = _SUBSTEPS * d
+        path = propagate_vehicle(pos, vel, accel, tau[:, None])[0]  # (9, 3) [ft]
+        along = np.linalg.norm(self._points[:, None, :] - path[None, :, :], axis=-1)
+        self._min_distance = np.minimum(self._min_distance, along.min(axis=1))
         depth = np.maximum(self.d_min - dist, 0.0)  # [ft]
         return 0.5 * self.safety_weight * float(depth @ depth) * d
 

@@ -89,7 +89,9 @@ class RendezvousEnv(VisionGuidanceEnv):
     ``scenario="paper"``: the paper's geometry above (``initial_velocity`` may override V_v(0),
     e.g. the straight-in variant [10, 2, 2]). ``scenario="random"``: target
     ~ U([70, -30, -30], [130, 30, 30]) ft, V_v(0) ~ U([8, -3, -3], [12, 3, 3]) ft/s, initial
-    estimate X + N(0, P0). The target is known from t = 0 (a prior estimate).
+    estimate X + N(0, P0) (the X error's sign flipped where the estimated depth would fall
+    below 25 % of the true depth). The target is known from t = 0 (a prior estimate); there
+    is no measurement at t = 0: the first update is at t = d.
 
     ## Episode End
 
