@@ -140,7 +140,8 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     V_v) | "velocity", ``fov_deg`` [deg] None, ``noise`` True, ``min_depth`` [ft] 1.0,
     ``scenario`` "paper" | "random", ``initial_velocity`` [ft/s] None, ``a_max`` [ft/s^2] 30,
     ``sx`` 100, ``sv`` 10 (waypoint), ``sx_ap`` 100, ``sv_ap`` 10 (aiming point), ``p0_std``
-    [ft] 20, ``u`` [ft/s] 10, ``d_min`` [ft] 10, ``safety_weight`` 100, ``render_mode``.
+    [ft] 20, ``u`` [ft/s] 10, ``d_min`` [ft] 10, ``safety_weight`` 100, ``render_mode``
+    None | "rgb_array" | "human" ("rgb_array" frames are uint8 of shape (480, 960, 3)).
 
     ## Version History
 

@@ -106,7 +106,8 @@ class RendezvousEnv(VisionGuidanceEnv):
     ``dt`` [s] 0.1, ``sigma`` 1.0, ``camera`` "inertial" | "los0" | "gimbal" | "velocity",
     ``fov_deg`` [deg] None, ``noise`` True, ``min_depth`` [ft] 1.0, ``scenario`` "paper" |
     "random", ``initial_velocity`` [ft/s] None, ``a_max`` [ft/s^2] 10, ``sx`` 100, ``sv`` 10,
-    ``p0_std`` [ft] 20, ``t_f`` [s] 20, ``render_mode`` None | "rgb_array" | "human".
+    ``p0_std`` [ft] 20, ``t_f`` [s] 20, ``render_mode``
+    None | "rgb_array" | "human" ("rgb_array" frames are uint8 of shape (480, 960, 3)).
 
     ## Version History
 
