@@ -68,7 +68,7 @@ def test_evaluate_obstacle_mission_reports_violations(tmp_path: Path) -> None:
     )
     assert proc.returncode == 0, proc.stderr
     assert "violation rate" in proc.stdout and "min obstacle dist" in proc.stdout
-    meta = json.loads((tmp_path / "obstacleavoidance-v0.json").read_text())
+    meta = json.loads((tmp_path / "obstacleavoidance-v0_noise-False.json").read_text())
     assert meta["env_kwargs"] == {"noise": False}
     assert meta["summary"][0]["violation_rate"] == 0.0
 

@@ -158,3 +158,24 @@ def test_bad_train_cli_input_exits_nonzero(tmp_path: Path, args: list[str], mess
     proc = run_cli(*args, "--out", str(tmp_path), cwd=tmp_path)
     assert proc.returncode != 0
     assert message in proc.stderr
+
+
+@pytest.mark.parametrize("env_id", [RDV, OBS])
+def test_cost_to_go_shaping_changes_the_return_by_a_policy_free_constant(env_id: str) -> None:
+    from train.wrappers import CostToGoShaping
+
+    shaped_env = CostToGoShaping(gym.make(env_id))
+    eo = EstimatedOptimalPolicy(shaped_env)
+    for policy in ("eo", "zero"):
+        obs, _ = shaped_env.reset(seed=1)
+        phi0 = shaped_env.potential(obs)
+        shaped = unshaped = 0.0
+        done = False
+        while not done:
+            act = eo.predict(obs)[0] if policy == "eo" else np.zeros(eo.action_space.shape)
+            obs, r, terminated, truncated, info = shaped_env.step(act)
+            shaped += r
+            unshaped += info["unshaped_reward"]
+            done = terminated or truncated
+        assert shaped == pytest.approx(unshaped - phi0, rel=1e-9, abs=1e-6)
+        assert unshaped == pytest.approx(-info["cost"], rel=1e-12)

@@ -68,7 +68,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             if bar is not None:
                 bar.close()
         elapsed = time.perf_counter() - t0
-        stem = env_id.split("/")[-1].lower()
+        stem = env_id.split("/")[-1].lower() + "".join(
+            f"_{k}-{v}" for k, v in sorted(env_kwargs.items())
+        )
+        stem = "".join(c if c.isalnum() or c in "-_." else "" for c in stem)
         meta = {
             "env_id": env_id,
             "env_kwargs": env_kwargs,
@@ -84,7 +87,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(
             f"\n### {env_id}  ({args.episodes} episodes, seeds {args.seed}-"
             f"{args.seed + args.episodes - 1}, {env_kwargs or 'default config'}; "
-            f"median (5-95 %))\n"
+            f"median [95 % CI] (5-95 %))\n"
         )
         print(markdown_table(results))
         print(f"\n{elapsed:.1f} s on {_machine()}; wrote {', '.join(str(p) for p in paths)}")
@@ -95,33 +98,55 @@ def cmd_figures(args: argparse.Namespace) -> int:
     from train.figures import make_figures
 
     paths = make_figures(Path(args.out), seed=args.seed, **_env_kwargs(args.env_kwargs))
+    from train.figures import learning_curve
+
+    for env_id in DEMO_ENVS:
+        runs = [Path(spec[4:]) for spec in shipped_agents(env_id)]
+        if runs:
+            name = env_id.split("/")[-1].split("-")[0].lower()
+            title = f"{env_id}: PPO learning curves (evaluation on fixed seeds)"
+            paths.append(learning_curve(runs, Path(args.out) / f"{name}_learning_curve.png", title))
     for p in paths:
         print(p)
     return 0
 
 
+def shipped_agents(env_id: str) -> list[str]:
+    """``ppo:RUN_DIR`` specs of the agents shipped in ``agents/`` for ``env_id``."""
+    root = Path(__file__).resolve().parents[1] / "agents" / env_id.split("/")[-1]
+    return [f"ppo:{p}" for p in sorted(root.glob("ppo-*")) if (p / "best_model.zip").exists()]
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
-    """EO vs OSA on both missions over ``--episodes`` seeds, then the figures.
+    """EO vs OSA (and the shipped PPO agents) on both missions, on the paper scenario and the
+    random distribution, over ``--episodes`` seeds; then the figures.
 
     The obstacle mission also runs the labelled ``*-margin`` variants (identical to the plain
     laws in the rendezvous, so not repeated there).
     """
-    runs = [
+    try:
+        import stable_baselines3  # noqa: F401
+
+        have_sb3 = True
+    except ImportError:
+        have_sb3 = False
+    for env_id, laws in (
         (DEMO_ENVS[0], ["eo", "osa"]),
         (DEMO_ENVS[1], ["eo", "osa", "eo-margin", "osa-margin"]),
-    ]
-    for env_id, policies in runs:
-        ns = argparse.Namespace(
-            env=[env_id],
-            policy=policies,
-            episodes=args.episodes,
-            seed=args.seed,
-            env_kwargs=[],
-            out=args.out,
-        )
-        rc = cmd_evaluate(ns)
-        if rc:
-            return rc
+    ):
+        agents = shipped_agents(env_id) if have_sb3 else []
+        for scenario in ("paper", "random"):
+            ns = argparse.Namespace(
+                env=[env_id],
+                policy=laws + agents,
+                episodes=args.episodes,
+                seed=args.seed,
+                env_kwargs=[] if scenario == "paper" else ["scenario=random"],
+                out=args.out,
+            )
+            rc = cmd_evaluate(ns)
+            if rc:
+                return rc
     fig_dir = str(Path(args.out) / "figures")
     return cmd_figures(argparse.Namespace(out=fig_dir, seed=args.seed, env_kwargs=[]))
 

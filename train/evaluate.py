@@ -46,13 +46,16 @@ class PolicyResult:
         return np.array([ep[key] for ep in self.episodes if key in ep], dtype=float)
 
     def summary(self) -> dict[str, Any]:
-        """Median and 5-95 % range of each metric, and the safety violation rate."""
+        """Median with its bootstrap 95 % confidence interval and the 5-95 % range of each
+        metric, and the safety violation rate."""
         out: dict[str, Any] = {"policy": self.name, "episodes": len(self.episodes)}
         for key in METRICS:
             values = self.column(key)
             if values.size:
+                lo, hi = bootstrap_median_ci(values)
                 out[key] = {
                     "median": float(np.median(values)),
+                    "ci95": [lo, hi],
                     "p05": float(np.percentile(values, 5)),
                     "p95": float(np.percentile(values, 95)),
                 }
@@ -60,6 +63,20 @@ class PolicyResult:
         if violations.size:
             out["violation_rate"] = float(violations.mean())
         return out
+
+
+def bootstrap_median_ci(
+    values: np.ndarray, n_boot: int = 2000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float]:
+    """Percentile-bootstrap confidence interval of the median (fixed resampling seed)."""
+    values = np.asarray(values, dtype=float)
+    if values.size == 1:
+        return float(values[0]), float(values[0])
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, values.size, size=(n_boot, values.size))
+    medians = np.median(values[idx], axis=1)
+    alpha = 100.0 * (1.0 - level) / 2.0
+    return float(np.percentile(medians, alpha)), float(np.percentile(medians, 100.0 - alpha))
 
 
 def load_policy(spec: str, env: gym.Env) -> Any:
@@ -152,7 +169,7 @@ def _fmt(x: float) -> str:
 
 
 def markdown_table(results: Sequence[PolicyResult]) -> str:
-    """Median (5-95 %) of each metric, one row per policy."""
+    """``median [95 % CI of the median] (5-95 % range)`` of each metric, a row per policy."""
     summaries = [r.summary() for r in results]
     keys = [k for k in METRICS if any(k in s for s in summaries)]
     has_violation = any("violation_rate" in s for s in summaries)
@@ -162,8 +179,12 @@ def markdown_table(results: Sequence[PolicyResult]) -> str:
         cells = [s["policy"]]
         for k in keys:
             v = s.get(k)
+            if v is None:
+                cells.append("-")
+                continue
+            lo, hi = v["ci95"]
             cells.append(
-                "-" if v is None else f"{_fmt(v['median'])} ({_fmt(v['p05'])}-{_fmt(v['p95'])})"
+                f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}] ({_fmt(v['p05'])}-{_fmt(v['p95'])})"
             )
         if has_violation:
             cells.append(f"{s.get('violation_rate', float('nan')):.2f}")

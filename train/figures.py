@@ -527,6 +527,48 @@ def make_figures(out_dir: str | Path, seed: int = 0, **env_kwargs: Any) -> list[
     return written
 
 
+def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str) -> Path:
+    """Evaluation median J against environment steps for training runs of one mission.
+
+    Reads each run's ``evaluations.csv`` (written by ``train.ppo.train``); EO and OSA, scored
+    on the same evaluation seeds, are horizontal lines.
+
+    Args:
+        run_dirs: run folders of one mission (e.g. the plain and the residual agent).
+        path: PNG to write.
+        title: figure title.
+    """
+    import csv
+
+    from vision_guidance_env.render import require_matplotlib
+
+    require_matplotlib()
+    fig = _new_figure((6.4, 4.2))
+    ax = fig.add_subplot(1, 1, 1)
+    baselines: dict[str, float] = {}
+    for run in map(Path, run_dirs):
+        rows = list(csv.DictReader((run / "evaluations.csv").open()))
+        steps = [int(float(r["timesteps"])) for r in rows]
+        cost = [float(r["median_cost"]) for r in rows]
+        ax.plot(steps, cost, marker="o", ms=3, label=run.name.split("_")[0].upper())
+        baselines = {
+            "Estimated Optimal": float(rows[0]["eo_median_cost"]),
+            "OSA Suboptimal": float(rows[0]["osa_median_cost"]),
+        }
+    for (label, value), style in zip(baselines.items(), ("--", ":"), strict=False):
+        ax.axhline(value, ls=style, color="k", lw=1.2, label=f"{label} ({value:.3g})")
+    ax.set_yscale("log")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("evaluation median J")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return _save(fig, out)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """``python -m train.figures OUT_DIR [--seed N]``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

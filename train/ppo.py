@@ -50,6 +50,9 @@ TRAIN_KEYS = {
     "residual_scale",
     "eval_freq",
     "eval_episodes",
+    "shaping",
+    "use_sde",
+    "sde_sample_freq",
 }
 PPO_KEYS = {
     "n_steps",
@@ -63,6 +66,8 @@ PPO_KEYS = {
     "vf_coef",
     "max_grad_norm",
     "policy_kwargs",
+    "use_sde",
+    "sde_sample_freq",
 }
 
 
@@ -102,9 +107,16 @@ def load_hyperparams(
     return block
 
 
-def make_env(env_id: str, agent: str, scenario: str, residual_scale: float) -> gym.Env:
-    """Training / evaluation env: the mission env, wrapped for the residual agent."""
+def make_env(
+    env_id: str, agent: str, scenario: str, residual_scale: float, shaping: bool = False
+) -> gym.Env:
+    """Training env: the mission env, with cost-to-go shaping if asked (training only), and
+    wrapped for the residual agent."""
     env = gym.make(env_id, scenario=scenario)
+    if shaping:
+        from train.wrappers import CostToGoShaping
+
+        env = CostToGoShaping(env)
     if agent == "residual":
         env = ResidualEOWrapper(env, scale=residual_scale)
     return env
@@ -225,7 +237,7 @@ def train(
 
     scenario, scale = hp.get("scenario", "random"), float(hp.get("residual_scale", 0.25))
     venv = make_vec_env(
-        lambda: make_env(env_id, agent, scenario, scale),
+        lambda: make_env(env_id, agent, scenario, scale, bool(hp.get("shaping", False))),
         n_envs=int(hp["n_envs"]),
         seed=seed,
         vec_env_cls=DummyVecEnv,

@@ -393,3 +393,39 @@ def collision_cone(
     critical = ahead & ~inside & (cos_angle > cos_alpha)
     rel_aim = rel_obstacle + radius * (-sin_alpha[..., None] * e_r + cos_alpha[..., None] * e_perp)
     return critical, rel_aim
+
+
+def lq_cost_to_go(
+    rel_aim: Array,
+    rel_velocity: Array,
+    T: ArrayLike,
+    sx: float,
+    sv: float,
+    axis_mask: ArrayLike = (1.0, 1.0, 1.0),
+) -> Array:
+    """Optimal cost to go J* of the LQ terminal problem with full information (eq. 19).
+
+    J* = 1/2 (e^{F T} x - x_f)^T (I + Gram(T) S_f)^-T S_f (e^{F T} x - x_f), per axis with
+    position error p = X_aim - X_v and velocity error v = V_f - V_v (relative motion):
+    e^{F T} x - x_f = [p + T v; v]. Summed over the controlled axes of ``axis_mask``.
+
+    Args:
+        rel_aim: p, shape ``(..., 3)`` [ft].
+        rel_velocity: v, shape ``(..., 3)`` [ft/s].
+        T: time to go, shape ``(...)`` or scalar [s].
+
+    Returns:
+        J*, shape ``(...)``.
+    """
+    T = np.asarray(T, dtype=float)[..., None]
+    p = rel_aim + T * rel_velocity  # e^{F T} x, position part
+    v = rel_velocity
+    # M = (I + Gram S_f)^-1 ... per axis: A = I + [[T^3/3, T^2/2], [T^2/2, T]] diag(sx, sv)
+    a11, a12 = 1.0 + sx * T**3 / 3.0, sv * T**2 / 2.0
+    a21, a22 = sx * T**2 / 2.0, 1.0 + sv * T
+    det = a11 * a22 - a12 * a21  # = Lambda(T)
+    # y = A^-1 [p; v]; J = 1/2 [p; v]^T S_f y   (A^-T S_f = S_f A^-1, both symmetric forms)
+    y1 = (a22 * p - a12 * v) / det
+    y2 = (-a21 * p + a11 * v) / det
+    per_axis = 0.5 * (sx * p * y1 + sv * v * y2)
+    return np.sum(per_axis * np.asarray(axis_mask, dtype=float), axis=-1)  # (eq. 19)
