@@ -12,10 +12,13 @@ $(BIN)/python:
 
 venv: $(BIN)/python
 
+# the demo scores the shipped PPO agents too, so it needs the train extra (torch pinned first)
 install-demo: venv
-	$(BIN)/pip install -q -e ".[plot]"
+	$(BIN)/pip install -q "torch==2.13.0"
+	$(BIN)/pip install -q -e ".[plot,train]"
 
-# torch is pinned to the CPU build first so that the train extra does not pull a CUDA build
+# torch is pinned first to 2.13.0, the CPU build the project is tested with, so that the
+# train extra's unpinned torch does not resolve to another (CUDA) build
 install-dev: venv
 	$(BIN)/pip install -q "torch==2.13.0"
 	$(BIN)/pip install -q -e ".[dev]"

@@ -1,28 +1,36 @@
 # PPO hyperparameters keyed by env id (rl-baselines3-zoo style). `residual:` overrides the block
 # for the residual agent (action = an extra acceleration on top of EO); `smoke:` is the tiny
 # configuration the tests train with. Override anything with --hyperparams key=value.
+# Plain agents: 600k steps; residual agents: 100k steps (the residual agent is best early and
+# then drifts: the run keeps the checkpoint with the best evaluation median J).
 VisionGuidance/Rendezvous-v0:
-  n_timesteps: 200000
+  n_timesteps: 600000
   n_envs: 8
   policy: MlpPolicy
-  n_steps: 256
+  n_steps: 1024
   batch_size: 256
   n_epochs: 10
-  gamma: 0.999
-  gae_lambda: 0.95
-  learning_rate: 0.0003
+  gamma: 1.0              # finite-horizon episodic cost: no discount
+  gae_lambda: 0.99
+  learning_rate: 0.0001
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
   normalize: true
   clip_reward: 100000.0   # VecNormalize's default (10) made PPO diverge on this cost scale
+  shaping: true           # cost-to-go potential (training only, see train/wrappers.py)
   scenario: random
   residual_scale: 0.25
-  eval_freq: 10000        # environment steps between evaluations
+  eval_freq: 25000        # environment steps between evaluations
   eval_episodes: 20
   residual:
-    learning_rate: 0.0001
+    n_timesteps: 100000
+    n_steps: 256
+    gamma: 0.999
+    gae_lambda: 0.95
+    shaping: false
     policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
+    eval_freq: 10000
   smoke:
     n_timesteps: 1024
     n_envs: 2
@@ -33,27 +41,33 @@ VisionGuidance/Rendezvous-v0:
     eval_episodes: 2
 
 VisionGuidance/ObstacleAvoidance-v0:
-  n_timesteps: 200000
+  n_timesteps: 600000
   n_envs: 8
   policy: MlpPolicy
-  n_steps: 256
+  n_steps: 1024
   batch_size: 256
   n_epochs: 10
-  gamma: 0.999
-  gae_lambda: 0.95
-  learning_rate: 0.0003
+  gamma: 1.0              # finite-horizon episodic cost: no discount
+  gae_lambda: 0.99
+  learning_rate: 0.0001
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
   normalize: true
-  clip_reward: 100000.0
+  clip_reward: 100000.0   # VecNormalize's default (10) made PPO diverge on this cost scale
+  shaping: true           # cost-to-go potential (training only, see train/wrappers.py)
   scenario: random
   residual_scale: 0.25
-  eval_freq: 10000
+  eval_freq: 25000        # environment steps between evaluations
   eval_episodes: 20
   residual:
-    learning_rate: 0.0001
+    n_timesteps: 100000
+    n_steps: 256
+    gamma: 0.999
+    gae_lambda: 0.95
+    shaping: false
     policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
+    eval_freq: 10000
   smoke:
     n_timesteps: 1024
     n_envs: 2

@@ -1,0 +1,99 @@
+"""Per-step cost of the envs and the policies, against CartPole-v1, in one process.
+
+Usage: ``python benchmarks/bench_step.py [--steps 20000] [--repeats 5]``
+
+Prints a markdown table: microseconds per env step (single env through ``gymnasium.make``,
+with pre-generated actions) and per policy decision, and the ratios against CartPole-v1.
+Each figure is the best of ``--repeats`` runs (the least disturbed by the rest of the
+machine). Never a test: timings depend on the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+
+import vision_guidance_env  # noqa: F401
+from policies import make_policy
+
+ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
+
+
+def best_of(fn: Callable[[], float], repeats: int) -> float:
+    return min(fn() for _ in range(repeats))
+
+
+def env_step_us(env_id: str, steps: int, **kwargs) -> float:
+    """Mean wall time of ``env.step`` [us], actions drawn beforehand, resets excluded."""
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(steps)]
+    step = env.step
+    total = 0.0
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = step(a)
+        if terminated or truncated:
+            t1 = time.perf_counter()
+            env.reset()
+            t0 += time.perf_counter() - t1
+    total = time.perf_counter() - t0
+    env.close()
+    return 1e6 * total / steps
+
+
+def decision_us(env_id: str, policy: str, steps: int) -> float:
+    """Mean wall time of ``policy.predict`` on single observations [us]."""
+    env = gym.make(env_id)
+    pol = make_policy(policy, env)
+    observations = []
+    obs, _ = env.reset(seed=0)
+    while len(observations) < min(steps, 2000):
+        observations.append(obs)
+        obs, _, terminated, truncated, _ = env.step(pol.predict(obs)[0])
+        if terminated or truncated:
+            obs, _ = env.reset()
+    reps = max(1, steps // len(observations))
+    predict = pol.predict
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        for o in observations:
+            predict(o)
+    return 1e6 * (time.perf_counter() - t0) / (reps * len(observations))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args(argv)
+    n, r = args.steps, args.repeats
+
+    cart = best_of(lambda: env_step_us("CartPole-v1", n), r)
+    rows = [("CartPole-v1 step", cart, 1.0)]
+    for env_id in ENVS:
+        us = best_of(lambda env_id=env_id: env_step_us(env_id, n), r)
+        rows.append((f"{env_id} step", us, us / cart))
+    for env_id in ENVS:
+        for policy in ("eo", "osa"):
+            us = best_of(lambda e=env_id, p=policy: decision_us(e, p, n), r)
+            rows.append((f"{env_id} {policy} predict", us, us / cart))
+
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+          f"{platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}")
+    print(f"best of {r} runs of {n} steps\n")
+    print("| what | us per call | x CartPole-v1 step |")
+    print("|---|---|---|")
+    for name, us, ratio in rows:
+        print(f"| {name} | {us:.1f} | {ratio:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
