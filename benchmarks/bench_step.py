@@ -86,8 +86,10 @@ def main(argv: list[str] | None = None) -> None:
             us = best_of(lambda e=env_id, p=policy: decision_us(e, p, n), r)
             rows.append((f"{env_id} {policy} predict", us, us / cart))
 
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-          f"{platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}"
+    )
     print(f"best of {r} runs of {n} steps\n")
     print("| what | us per call | x CartPole-v1 step |")
     print("|---|---|---|")

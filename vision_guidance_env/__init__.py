@@ -18,11 +18,28 @@ ENV_IDS = {
 }
 
 
+VECTOR_ENTRY_POINTS = {
+    "VisionGuidance/Rendezvous-v0": "vision_guidance_env.envs.vector:RendezvousVectorEnv",
+    "VisionGuidance/ObstacleAvoidance-v0": (
+        "vision_guidance_env.envs.vector:ObstacleAvoidanceVectorEnv"
+    ),
+}
+
+
 def register() -> None:
-    """Register the environment ids with gymnasium (idempotent)."""
+    """Register the environment ids with gymnasium (idempotent).
+
+    Each id has a native batched ``vector_entry_point``:
+    ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
+    """
     for env_id, entry_point in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry_point, disable_env_checker=False)
+            gym.register(
+                id=env_id,
+                entry_point=entry_point,
+                vector_entry_point=VECTOR_ENTRY_POINTS[env_id],
+                disable_env_checker=False,
+            )
 
 
 register()
@@ -35,6 +52,7 @@ from vision_guidance_env.envs import (  # noqa: E402
 
 __all__ = [
     "ENV_IDS",
+    "VECTOR_ENTRY_POINTS",
     "ObstacleAvoidanceEnv",
     "RendezvousEnv",
     "VisionGuidanceEnv",

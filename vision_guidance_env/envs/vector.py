@@ -1,0 +1,379 @@
+"""Native batched vector envs: N episodes stepped with array operations over a batch axis.
+
+``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **config)``.
+The physics, camera, EKF and costs are the same pure functions as the single envs, called on
+arrays of shape ``(N, P, ...)`` (P points per env); the observation layout, configuration and
+validation are the single env's. Autoreset follows gymnasium 1.x ``NEXT_STEP`` semantics: the
+step after an episode ends resets that env (its action is ignored, reward 0, not terminated).
+
+``info`` holds ``time`` (N,), ``measured`` (N, P), ``estimation_error_norm`` (N, P) [ft] every
+step and, where an episode ended this step (mask ``_cost`` etc.), ``cost``, ``terminal_cost``,
+``control_cost``, ``safety_cost``, ``miss_distance`` and, for obstacles,
+``min_obstacle_distance`` (N, P) and ``safety_violation``. The per-step NEES of the single env
+is left out to keep the batched step cheap.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from vision_guidance_env import camera, ekf, missions
+from vision_guidance_env.dynamics import propagate_vehicle
+from vision_guidance_env.envs.base import _TIME_EPS, VisionGuidanceEnv
+from vision_guidance_env.envs.obstacle_avoidance import _SUBSTEPS, ObstacleAvoidanceEnv
+from vision_guidance_env.envs.rendezvous import RendezvousEnv
+from vision_guidance_env.layout import pack_covariance
+
+Array = NDArray[np.float64]
+
+
+class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
+    """Batched twin of a mission env (``single_env_class``); see the module docstring."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+    single_env_class: type[VisionGuidanceEnv] = VisionGuidanceEnv
+
+    def __init__(self, num_envs: int = 1, **config: Any) -> None:
+        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        config.pop("render_mode", None)
+        # the single env validates the configuration and holds the static parameters
+        self.proto = proto = self.single_env_class(**config)
+        self.num_envs = int(num_envs)
+        self.config = proto.config
+        self.layout = proto.layout
+        self.mission = proto.mission
+        self.controlled_axes = proto.controlled_axes
+        self.single_observation_space = proto.observation_space
+        self.single_action_space = proto.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._axes = list(self.controlled_axes)
+        self._low = self.single_observation_space.low
+        self._high = self.single_observation_space.high
+        self._ready = False
+
+    # ----------------------------------------------------------------------------------------
+    # scenario set-up of a subset of envs
+    # ----------------------------------------------------------------------------------------
+    def _make_scenario(self, rng: np.random.Generator) -> missions.Scenario:
+        raise NotImplementedError
+
+    def _known_at_start(self) -> bool:
+        return False
+
+    def _allocate(self, n_points: int) -> None:
+        n = self.num_envs
+        self.pos = np.zeros((n, 3))  # X_v [ft]
+        self.vel = np.zeros((n, 3))  # V_v [ft/s]
+        self.points = np.zeros((n, n_points, 3))  # true point positions [ft]
+        self.est = np.zeros((n, n_points, 3))  # X_hat, relative [ft]
+        self.cov = np.zeros((n, n_points, 3, 3)) + np.eye(3)  # P [ft^2]
+        self.detected = np.zeros((n, n_points), dtype=bool)
+        self.measured = np.zeros((n, n_points), dtype=bool)
+        self.first_noise = np.zeros((n, n_points, 3))
+        self.time = np.zeros(n)  # t [s]
+        self.control = np.zeros(n)  # J_c
+        self.safety = np.zeros(n)  # J_s
+        self.los0 = np.zeros((n, 3, 3)) + np.eye(3)
+        self.attitude = np.zeros((n, 3, 3)) + np.eye(3)
+        self.waypoint = np.zeros((n, 3))
+        self.min_dist = np.full((n, n_points), np.inf)
+        self.rules: list[missions.Scenario | None] = [None] * n
+        self.prev_done = np.zeros(n, dtype=bool)
+
+    def _reset_envs(self, idx: NDArray[np.int_]) -> None:
+        p = self.proto
+        for i in idx:
+            sc = self._make_scenario(self.np_random)
+            self.rules[i] = sc
+            self.pos[i] = 0.0
+            self.vel[i] = sc.vehicle_velocity
+            self.points[i] = sc.points
+            if sc.waypoint is not None:
+                self.waypoint[i] = sc.waypoint
+            self.time[i] = 0.0
+            self.control[i] = 0.0
+            self.safety[i] = 0.0
+            self.detected[i] = False
+            self.measured[i] = False
+            self.est[i] = 0.0
+            self.cov[i] = np.eye(3)
+            self.first_noise[i] = self.np_random.standard_normal(self.first_noise.shape[1:])
+            rel = self.points[i] - self.pos[i]
+            if self._known_at_start():
+                for k in range(rel.shape[0]):
+                    self._init_point(i, k, rel[k])
+            self.los0[i] = camera.attitude_from_boresight(self._los0_direction(i))
+            self.attitude[i] = self._attitude_rows(np.array([i]), None)[0]
+            cam = camera.to_camera(self.attitude[i], rel)
+            visible = camera.in_fov(cam, p.fov_deg) & (cam[:, 0] >= p.min_depth)
+            for k in np.flatnonzero(visible & ~self.detected[i]):
+                self._init_point(i, k, rel[k])
+            self.attitude[i] = self._attitude_rows(np.array([i]), None)[0]
+            self.min_dist[i] = np.linalg.norm(self.points[i] - self.pos[i], axis=-1)
+
+    def _init_point(self, i: int, k: int, rel: Array) -> None:
+        sc = self.rules[i]
+        assert sc is not None
+        p = self.proto
+        self.est[i, k] = missions.initial_estimate(sc, rel, p.p0_std, self.first_noise[i, k])
+        self.cov[i, k] = p.p0_std**2 * np.eye(3)
+        self.detected[i, k] = True
+
+    def _los0_direction(self, i: int) -> Array:
+        return self.est[i, 0]
+
+    # ----------------------------------------------------------------------------------------
+    # camera
+    # ----------------------------------------------------------------------------------------
+    def _gimbal_rows(self, idx: NDArray[np.int_], est: Array) -> tuple[Array, Array]:
+        """``(point index, usable)`` of the point the gimbal follows in each env of idx."""
+        return np.zeros(len(idx), dtype=int), self.detected[idx, 0]
+
+    def _attitude_rows(self, idx: NDArray[np.int_], predicted: Array | None) -> Array:
+        mode = self.proto.camera_mode
+        n = len(idx)
+        if mode == "inertial":
+            return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+        if mode == "los0":
+            return self.los0[idx].copy()
+        boresight = self.vel[idx]
+        if mode == "gimbal":
+            est = self.est[idx] if predicted is None else predicted
+            k, ok = self._gimbal_rows(idx, self.est[idx])
+            point = est[np.arange(n), k]
+            ok = ok & (np.linalg.norm(point, axis=-1) > 0.0)
+            boresight = np.where(ok[:, None], point, boresight)
+        return camera.attitude_from_boresight(boresight)
+
+    # ----------------------------------------------------------------------------------------
+    # gymnasium vector API
+    # ----------------------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        self._reset_envs(np.arange(self.num_envs))
+        self.prev_done[:] = False
+        self._ready = True
+        return self._observe(), {"time": self.time.copy()}
+
+    def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+        if not self._ready:
+            raise RuntimeError("call reset() before step()")
+        p = self.proto
+        try:
+            a = np.asarray(actions, dtype=float).reshape(self.action_space.shape)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"actions must be numbers of shape {self.action_space.shape}, got {actions!r}"
+            ) from None
+        if not np.all(np.isfinite(a)):
+            bad = np.argwhere(~np.isfinite(a))[0]
+            raise ValueError(f"action of env {bad[0]} must be finite, got {a[bad[0]]!r}")
+        accel = np.zeros((self.num_envs, 3))
+        accel[:, self._axes] = p.a_max * np.clip(a, -1.0, 1.0)  # [ft/s^2]
+        T = self._time_to_go()
+        d = np.minimum(p.dt, np.maximum(T, 0.0))  # [s]
+        # simulate
+        old_pos, old_vel = self.pos, self.vel
+        self.pos, self.vel = propagate_vehicle(old_pos, old_vel, accel, d[:, None])
+        self.time = self.time + d
+        # filter
+        predicted = ekf.predict(self.est, old_vel[:, None, :], accel[:, None, :], d[:, None, None])
+        everyone = np.arange(self.num_envs)
+        self.attitude = att = self._attitude_rows(everyone, predicted)
+        rel = self.points - self.pos[:, None, :]
+        cam = np.einsum("nij,npj->npi", att, rel)
+        z = camera.measure(np.where(cam[..., :1] > 0.0, cam, 1.0), p.sigma, self._rng())
+        visible = camera.in_fov(cam, p.fov_deg) & (cam[..., 0] >= p.min_depth)
+        depth_hat = np.einsum("nj,npj->np", att[:, 0, :], predicted)
+        update = visible & self.detected & (depth_hat > 0.0)
+        est, cov = predicted, self.cov
+        if np.any(update):
+            est, cov = predicted.copy(), cov.copy()
+            rows_att = np.broadcast_to(att[:, None], cov.shape)[update]
+            est[update], cov[update] = ekf.update(  # gated rows only
+                predicted[update], self.cov[update], z[update], rows_att, p.sigma
+            )
+        self.est, self.cov = est, cov
+        new = visible & ~self.detected
+        for i, k in np.argwhere(new):
+            self._init_point(int(i), int(k), rel[i, k])
+        self.measured = update
+        if not (np.all(np.isfinite(self.est)) and np.all(np.isfinite(self.cov))):
+            raise FloatingPointError("EKF produced a non-finite state in the batched env")
+        # rewards and termination
+        control = 0.5 * np.sum(accel * accel, axis=1) * d  # 1/2 a^T B a d
+        safety = self._safety_cost(old_pos, old_vel, accel, d)
+        self.control += control
+        self.safety += safety
+        terminated = self._time_to_go() <= _TIME_EPS
+        info: dict[str, Any] = {
+            "time": self.time.copy(),
+            "measured": self.measured.copy(),
+            "estimation_error_norm": np.linalg.norm(rel - self.est, axis=-1),
+        }
+        terminal = np.zeros(self.num_envs)
+        if np.any(terminated):
+            j_t, miss = self._terminal_cost()
+            terminal = np.where(terminated, j_t, 0.0)
+            self._end_info(info, terminated, j_t, miss)
+        reward = -(control + safety + terminal)
+        # NEXT_STEP autoreset of the envs whose episode ended on the previous step
+        if np.any(self.prev_done):
+            idx = np.flatnonzero(self.prev_done)
+            self._reset_envs(idx)
+            reward[idx] = 0.0
+            terminated[idx] = False
+        self.prev_done = terminated.copy()
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        return self._observe(), reward, terminated, truncated, info
+
+    def _rng(self) -> np.random.Generator | None:
+        return self.np_random if self.proto.noise else None
+
+    def _end_info(self, info: dict[str, Any], done: Array, j_t: Array, miss: Array) -> None:
+        values = {
+            "terminal_cost": j_t,
+            "control_cost": self.control,
+            "safety_cost": self.safety,
+            "cost": j_t + self.control + self.safety,
+            "miss_distance": miss,
+        }
+        for key, v in values.items():
+            info[key] = np.where(done, v, np.nan)
+            info[f"_{key}"] = done.copy()
+
+    # ----------------------------------------------------------------------------------------
+    # mission hooks
+    # ----------------------------------------------------------------------------------------
+    def _time_to_go(self) -> Array:
+        raise NotImplementedError
+
+    def _safety_cost(self, pos: Array, vel: Array, accel: Array, d: Array) -> Array:
+        return np.zeros(self.num_envs)
+
+    def _terminal_cost(self) -> tuple[Array, Array]:
+        raise NotImplementedError
+
+    def _observe(self) -> NDArray[np.float32]:
+        raise NotImplementedError
+
+    def _clip(self, obs: Array) -> NDArray[np.float32]:
+        out = obs.astype(np.float32)
+        return np.clip(out, self._low, self._high, out=out)
+
+
+class RendezvousVectorEnv(VisionGuidanceVectorEnv):
+    """Batched ``RendezvousEnv`` (same config keys, observation and reward)."""
+
+    single_env_class = RendezvousEnv
+
+    def __init__(self, num_envs: int = 1, **config: Any) -> None:
+        super().__init__(num_envs, **config)
+        self._allocate(1)
+        self.t_f = self.proto.t_f  # type: ignore[attr-defined]
+
+    def _make_scenario(self, rng: np.random.Generator) -> missions.Scenario:
+        c = self.config
+        return missions.rendezvous_scenario(c["scenario"], rng, c["initial_velocity"])
+
+    def _known_at_start(self) -> bool:
+        return True
+
+    def _time_to_go(self) -> Array:
+        return self.t_f - self.time
+
+    def _terminal_cost(self) -> tuple[Array, Array]:
+        rel = self.points[:, 0] - self.pos  # true X(t_f) [ft]
+        p = self.proto
+        j_t = 0.5 * (p.sx * np.sum(rel**2, axis=1) + p.sv * np.sum(self.vel**2, axis=1))
+        return j_t, np.linalg.norm(rel, axis=1)  # (eq. 7, 33)
+
+    def _observe(self) -> NDArray[np.float32]:
+        lay = self.layout
+        obs = np.empty((self.num_envs, lay.size))
+        obs[:, lay["estimate"]] = self.est[:, 0]
+        obs[:, lay["covariance"]] = pack_covariance(self.cov[:, 0])
+        obs[:, lay["velocity"]] = self.vel
+        obs[:, lay["time_to_go"].start] = np.maximum(self._time_to_go(), 0.0)
+        obs[:, lay["measured"].start] = self.measured[:, 0]
+        obs[:, lay["boresight"]] = self.attitude[:, 0, :]
+        return self._clip(obs)
+
+
+class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
+    """Batched ``ObstacleAvoidanceEnv`` (same config keys, observation and reward)."""
+
+    single_env_class = ObstacleAvoidanceEnv
+
+    def __init__(self, num_envs: int = 1, **config: Any) -> None:
+        super().__init__(num_envs, **config)
+        self._allocate(2)
+        p = self.proto
+        self.u, self.d_min = p.u, p.d_min  # type: ignore[attr-defined]
+        self.final_velocity = np.array([self.u, 0.0, 0.0])
+
+    def _make_scenario(self, rng: np.random.Generator) -> missions.Scenario:
+        c = self.config
+        return missions.obstacle_scenario(c["scenario"], rng, c["initial_velocity"], self.u)
+
+    def _los0_direction(self, i: int) -> Array:
+        return self.waypoint[i] - self.pos[i]
+
+    def _gimbal_rows(self, idx: NDArray[np.int_], est: Array) -> tuple[Array, Array]:
+        ahead = self.detected[idx] & (est[..., 0] > 0.0)
+        k = np.argmin(np.where(ahead, np.linalg.norm(est, axis=-1), np.inf), axis=1)
+        return k, ahead[np.arange(len(idx)), k]
+
+    def _time_to_go(self) -> Array:
+        return (self.waypoint[:, 0] - self.pos[:, 0]) / self.u  # (eq. 41) [s]
+
+    def _safety_cost(self, pos: Array, vel: Array, accel: Array, d: Array) -> Array:
+        tau = _SUBSTEPS[None, :, None] * d[:, None, None]  # (N, 9, 1) [s]
+        path = propagate_vehicle(pos[:, None, :], vel[:, None, :], accel[:, None, :], tau)[0]
+        along = np.linalg.norm(self.points[:, :, None, :] - path[:, None, :, :], axis=-1)
+        self.min_dist = np.minimum(self.min_dist, along.min(axis=2))
+        dist = np.linalg.norm(self.points - self.pos[:, None, :], axis=-1)
+        depth = np.maximum(self.d_min - dist, 0.0)  # [ft]
+        w = self.proto.safety_weight  # type: ignore[attr-defined]
+        return 0.5 * w * np.sum(depth**2, axis=1) * d
+
+    def _terminal_cost(self) -> tuple[Array, Array]:
+        dx = self.pos - self.waypoint
+        dv = self.vel - self.final_velocity
+        p = self.proto
+        mask = p.axis_mask
+        j_t = 0.5 * (p.sx * (dx**2 @ mask) + p.sv * (dv**2 @ mask))  # (eq. 42)
+        return j_t, np.linalg.norm(dx, axis=1)
+
+    def _end_info(self, info: dict[str, Any], done: Array, j_t: Array, miss: Array) -> None:
+        super()._end_info(info, done, j_t, miss)
+        info["min_obstacle_distance"] = np.where(done[:, None], self.min_dist, np.nan)
+        info["_min_obstacle_distance"] = done.copy()
+        info["safety_violation"] = done & np.any(self.min_dist < self.d_min, axis=1)
+        info["_safety_violation"] = done.copy()
+
+    def _observe(self) -> NDArray[np.float32]:
+        lay = self.layout
+        obs = np.empty((self.num_envs, lay.size))
+        obs[:, lay["velocity"]] = self.vel
+        obs[:, lay["waypoint"]] = self.waypoint - self.pos
+        obs[:, lay["time_to_go"].start] = np.maximum(self._time_to_go(), 0.0)
+        obs[:, lay["boresight"]] = self.attitude[:, 0, :]
+        det = self.detected
+        for i in range(self.points.shape[1]):
+            obs[:, lay[f"obstacle{i}_detected"].start] = det[:, i]
+            obs[:, lay[f"obstacle{i}_measured"].start] = self.measured[:, i]
+            obs[:, lay[f"obstacle{i}_estimate"]] = np.where(det[:, i, None], self.est[:, i], 0.0)
+            cov = pack_covariance(self.cov[:, i])
+            obs[:, lay[f"obstacle{i}_covariance"]] = np.where(det[:, i, None], cov, 0.0)
+        return self._clip(obs)
