@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 
@@ -36,6 +37,7 @@ def test_evaluate_writes_table_csv_and_json(tmp_path: Path) -> None:
         "5",
         "--out",
         str(out),
+        "--no-vectorized",
         cwd=tmp_path,
     )
     assert proc.returncode == 0, proc.stderr
@@ -45,7 +47,7 @@ def test_evaluate_writes_table_csv_and_json(tmp_path: Path) -> None:
     assert [r["policy"] for r in rows] == ["eo"] * 3 + ["osa"] * 3
     assert [float(r["seed"]) for r in rows[:3]] == [5.0, 6.0, 7.0]  # same seeds for all
     meta = json.loads((out / "rendezvous-v0.json").read_text())
-    assert meta["episodes"] == 3 and meta["seeds"] == [5, 7]
+    assert meta["episodes"] == 3 and meta["seeds"] == [5, 7] and not meta["vectorized"]
     eo = meta["summary"][0]
     med = sorted(float(r["miss_distance"]) for r in rows[:3])[1]
     assert eo["miss_distance"]["median"] == pytest.approx(med)
@@ -90,3 +92,28 @@ def test_bad_cli_input_exits_nonzero_naming_it(
     proc = run_cli(*args, "--out", str(tmp_path), cwd=tmp_path)
     assert proc.returncode != 0
     assert message in proc.stderr
+
+
+def test_vectorized_evaluation_matches_its_own_episodes(tmp_path: Path) -> None:
+    proc = run_cli(
+        "evaluate",
+        "--policy",
+        "eo",
+        "osa",
+        "--episodes",
+        "40",
+        "--seed",
+        "2",
+        "--out",
+        str(tmp_path),
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "batched env, batch seed(s) 2-2" in proc.stdout
+    rows = list(csv.DictReader((tmp_path / "rendezvous-v0.csv").open()))
+    assert len(rows) == 80
+    meta = json.loads((tmp_path / "rendezvous-v0.json").read_text())
+    eo_cost = sorted(float(r["cost"]) for r in rows if r["policy"] == "eo")
+    osa_cost = sorted(float(r["cost"]) for r in rows if r["policy"] == "osa")
+    assert meta["summary"][0]["cost"]["median"] == pytest.approx(np.median(eo_cost))
+    assert np.median(osa_cost) < 0.2 * np.median(eo_cost)

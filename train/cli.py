@@ -60,7 +60,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         bar, update = _progress(args.episodes * len(args.policy), env_id)
         t0 = time.perf_counter()
         try:
-            results = evaluate(env_id, args.policy, args.episodes, args.seed, env_kwargs, update)
+            results = evaluate(
+                env_id, args.policy, args.episodes, args.seed, env_kwargs, update, args.vectorized
+            )
         except (ValueError, gym.error.Error) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
@@ -78,16 +80,24 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "policies": list(args.policy),
             "episodes": args.episodes,
             "seeds": [args.seed, args.seed + args.episodes - 1],
+            "vectorized": args.vectorized,
             "machine": _machine(),
             "wall_time_s": elapsed,
             "command": " ".join(sys.argv),
             "version": vision_guidance_env.__version__,
         }
+        if args.vectorized:
+            from train.evaluate import BATCH
+
+            n_batches = -(-args.episodes // BATCH)
+            meta["seeds"] = list(range(args.seed, args.seed + n_batches))
+            seeds = f"batched env, batch seed(s) {args.seed}-{args.seed + n_batches - 1}"
+        else:
+            seeds = f"single env, seeds {args.seed}-{args.seed + args.episodes - 1}"
         paths = write_results(results, out_dir, stem, meta)
         print(
-            f"\n### {env_id}  ({args.episodes} episodes, seeds {args.seed}-"
-            f"{args.seed + args.episodes - 1}, {env_kwargs or 'default config'}; "
-            f"median [95 % CI] (5-95 %))\n"
+            f"\n### {env_id}  ({args.episodes} episodes, {seeds}, "
+            f"{env_kwargs or 'default config'}; median [95 % CI] (5-95 %))\n"
         )
         print(markdown_table(results))
         print(f"\n{elapsed:.1f} s on {_machine()}; wrote {', '.join(str(p) for p in paths)}")
@@ -195,6 +205,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="env config, e.g. dt=0.05"
     )
     ev.add_argument("--out", default="results", help="output folder for CSV/JSON")
+    ev.add_argument(
+        "--no-vectorized",
+        dest="vectorized",
+        action="store_false",
+        help="run single envs on seeds seed..seed+N-1 instead of the batched env",
+    )
     ev.set_defaults(func=cmd_evaluate)
 
     fig = sub.add_parser("figures", help="the paper's figures from one seeded run of each mission")

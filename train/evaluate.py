@@ -132,6 +132,61 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> dict[str, float]:
     return metrics
 
 
+BATCH = 1000
+"""Largest batch of the vectorised evaluation."""
+
+
+def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[str, float]]:
+    """Run one episode in each env of a batched vector env; metrics of each, in env order.
+
+    Every env is reset with the batch seed ``seed``; the batch is stepped until each env has
+    ended its first episode (later, autoreset episodes are not scored).
+    """
+    n = vec.num_envs
+    obs, _ = vec.reset(seed=seed)
+    done = np.zeros(n, dtype=bool)
+    out: list[dict[str, float] | None] = [None] * n
+    returns = np.zeros(n)
+    steps = np.zeros(n)
+    decision = 0.0
+    n_steps = 0
+    while not np.all(done):
+        t0 = time.perf_counter()
+        action, _ = policy.predict(obs, deterministic=True)
+        decision += time.perf_counter() - t0
+        n_steps += 1
+        obs, reward, terminated, truncated, info = vec.step(action)
+        live = ~done
+        returns[live] += reward[live]
+        steps[live] += 1
+        ended = live & (terminated | truncated)
+        for i in np.flatnonzero(ended):
+            err = info["estimation_error_norm"][i][info["detected"][i]]
+            m = {
+                "seed": float(seed),
+                "index": float(i),
+                "return": float(returns[i]),
+                "miss_distance": float(info["miss_distance"][i]),
+                "terminal_cost": float(info["terminal_cost"][i]),
+                "control_cost": float(info["control_cost"][i]),
+                "cost": float(info["cost"][i]),
+                "final_estimation_error": float(np.mean(err)) if err.size else float("nan"),
+                "steps": float(steps[i]),
+            }
+            if "min_obstacle_distance" in info:
+                m["safety_cost"] = float(info["safety_cost"][i])
+                m["cost_paper"] = m["terminal_cost"] + m["control_cost"]  # eq. 42
+                m["min_obstacle_distance"] = float(np.min(info["min_obstacle_distance"][i]))
+                m["violation"] = float(info["safety_violation"][i])
+            out[i] = m
+        done |= ended
+    per_step = 1e6 * decision / (n_steps * n)
+    for m in out:
+        assert m is not None
+        m["decision_us"] = per_step
+    return out  # type: ignore[return-value]
+
+
 def evaluate(
     env_id: str,
     policy_specs: Sequence[str],
@@ -139,19 +194,38 @@ def evaluate(
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
     progress: Callable[[int], None] | None = None,
+    vectorized: bool = True,
 ) -> list[PolicyResult]:
-    """Score each policy on the same ``episodes`` seeds ``seed .. seed + episodes - 1``."""
+    """Score each policy on the same episodes (common random numbers).
+
+    ``vectorized=True`` (the default) runs the episodes in the native batched env, in batches
+    of at most ``BATCH`` seeded ``seed, seed + 1, ...``; every policy sees the same scenario
+    draws and measurement-noise stream. ``vectorized=False`` runs the single env on the seeds
+    ``seed .. seed + episodes - 1`` (decision time then is that of one observation).
+    """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    env = gym.make(env_id, **(env_kwargs or {}))
+    kwargs = env_kwargs or {}
+    env = gym.make(env_id, **kwargs)
     results = []
     for spec in policy_specs:
         policy = load_policy(spec, env)
         result = PolicyResult(spec)
-        for i in range(episodes):
-            result.episodes.append(run_episode(env, policy, seed + i))
-            if progress is not None:
-                progress(1)
+        if vectorized:
+            for b, start in enumerate(range(0, episodes, BATCH)):
+                n = min(BATCH, episodes - start)
+                vec = gym.make_vec(
+                    env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs
+                )
+                result.episodes += run_batch(vec, policy, seed + b)
+                vec.close()
+                if progress is not None:
+                    progress(n)
+        else:
+            for i in range(episodes):
+                result.episodes.append(run_episode(env, policy, seed + i))
+                if progress is not None:
+                    progress(1)
         results.append(result)
     env.close()
     return results

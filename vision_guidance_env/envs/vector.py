@@ -6,7 +6,8 @@ arrays of shape ``(N, P, ...)`` (P points per env); the observation layout, conf
 validation are the single env's. Autoreset follows gymnasium 1.x ``NEXT_STEP`` semantics: the
 step after an episode ends resets that env (its action is ignored, reward 0, not terminated).
 
-``info`` holds ``time`` (N,), ``measured`` (N, P), ``estimation_error_norm`` (N, P) [ft] every
+``info`` holds ``time`` (N,), ``measured`` and ``detected`` (N, P), ``estimation_error_norm``
+(N, P) [ft] every
 step and, where an episode ended this step (mask ``_cost`` etc.), ``cost``, ``terminal_cost``,
 ``control_cost``, ``safety_cost``, ``miss_distance`` and, for obstacles,
 ``min_obstacle_distance`` (N, P) and ``safety_violation``. The per-step NEES of the single env
@@ -219,6 +220,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         info: dict[str, Any] = {
             "time": self.time.copy(),
             "measured": self.measured.copy(),
+            "detected": self.detected.copy(),
             "estimation_error_norm": np.linalg.norm(rel - self.est, axis=-1),
         }
         terminal = np.zeros(self.num_envs)
