@@ -11,10 +11,13 @@ point ``(..., 2)``, a camera attitude ``(..., 3, 3)``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env.camera import hbar, inv2, project, to_camera
+from vision_guidance_env.camera import to_camera
 from vision_guidance_env.dynamics import propagate_relative_position
 
 Array = NDArray[np.float64]
@@ -37,6 +40,100 @@ def predict(estimate: Array, vehicle_velocity: Array, accel: Array, dt: float) -
     return propagate_relative_position(estimate, vehicle_velocity, accel, dt)
 
 
+def update_components(
+    x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float
+) -> tuple[tuple, tuple]:
+    """EKF update (eqs. 12-16, Joseph form) written entry by entry: the fast kernel.
+
+    Works unchanged on Python floats (one filter: about 250 float operations, no numpy call)
+    and on numpy arrays of any common shape (a batch: one vectorised operation per entry), so
+    the single and the batched envs share this one implementation.
+
+    With Xc = L_c X_hat, h = [Yc/Xc, Zc/Xc] and M = Hbar L_c (so H = M / Xc, eq. 15) and
+    R = sigma^2/Xc^2 I (eq. 16), the depth cancels: G = M P M^T + sigma^2 I = Xc^2 (H P H^T + R),
+    K = Xc P M^T G^-1 (eq. 14), K H = Q M with Q = P M^T G^-1, K R K^T = sigma^2 Q Q^T, so
+    X_hat' = X_hat + Xc Q (z - h) (eq. 12) and P' = (I - Q M) P (I - Q M)^T + sigma^2 Q Q^T
+    (eq. 13, Joseph form), symmetric by construction (only the upper triangle is computed).
+
+    Args:
+        x: predicted estimate (x, y, z) [ft].
+        p: predicted covariance upper triangle (P11, P12, P13, P22, P23, P33) [ft^2].
+        z: image point (zy, zz).
+        att: camera attitude L_c row by row (l00, l01, l02, l10, ..., l22).
+        sigma: image noise scale.
+
+    Returns:
+        ``(x', p')`` in the same layouts.
+    """
+    x0, x1, x2 = x
+    a, b, c, d, e, f = p
+    l00, l01, l02, l10, l11, l12, l20, l21, l22 = att
+    c0 = l00 * x0 + l01 * x1 + l02 * x2  # Xc (eq. 4) [ft]
+    c1 = l10 * x0 + l11 * x1 + l12 * x2
+    c2 = l20 * x0 + l21 * x1 + l22 * x2
+    h1 = c1 / c0  # (eq. 5)
+    h2 = c2 / c0
+    # M = Hbar L_c, Hbar = [-h, I] (eq. 15 without 1/Xc)
+    m10, m11, m12 = l10 - h1 * l00, l11 - h1 * l01, l12 - h1 * l02
+    m20, m21, m22 = l20 - h2 * l00, l21 - h2 * l01, l22 - h2 * l02
+    # U = P M^T (3 x 2)
+    u01 = a * m10 + b * m11 + c * m12
+    u11 = b * m10 + d * m11 + e * m12
+    u21 = c * m10 + e * m11 + f * m12
+    u02 = a * m20 + b * m21 + c * m22
+    u12 = b * m20 + d * m21 + e * m22
+    u22 = c * m20 + e * m21 + f * m22
+    s2 = sigma * sigma
+    g11 = m10 * u01 + m11 * u11 + m12 * u21 + s2  # G = M P M^T + sigma^2 I
+    g12 = m10 * u02 + m11 * u12 + m12 * u22
+    g22 = m20 * u02 + m21 * u12 + m22 * u22 + s2
+    det = g11 * g22 - g12 * g12
+    i11, i12, i22 = g22 / det, -g12 / det, g11 / det  # G^-1
+    # Q = U G^-1 = K / Xc (eq. 14)
+    q01, q02 = u01 * i11 + u02 * i12, u01 * i12 + u02 * i22
+    q11, q12 = u11 * i11 + u12 * i12, u11 * i12 + u12 * i22
+    q21, q22 = u21 * i11 + u22 * i12, u21 * i12 + u22 * i22
+    n1 = (z[0] - h1) * c0  # Xc (z - h)
+    n2 = (z[1] - h2) * c0
+    new_x = (x0 + q01 * n1 + q02 * n2, x1 + q11 * n1 + q12 * n2, x2 + q21 * n1 + q22 * n2)
+    # A = I - Q M (= I - K H)
+    a00 = 1.0 - (q01 * m10 + q02 * m20)
+    a01 = -(q01 * m11 + q02 * m21)
+    a02 = -(q01 * m12 + q02 * m22)
+    a10 = -(q11 * m10 + q12 * m20)
+    a11 = 1.0 - (q11 * m11 + q12 * m21)
+    a12 = -(q11 * m12 + q12 * m22)
+    a20 = -(q21 * m10 + q22 * m20)
+    a21 = -(q21 * m11 + q22 * m21)
+    a22 = 1.0 - (q21 * m12 + q22 * m22)
+    # B = A P
+    b00, b01, b02 = (
+        a00 * a + a01 * b + a02 * c,
+        a00 * b + a01 * d + a02 * e,
+        a00 * c + a01 * e + a02 * f,
+    )
+    b10, b11, b12 = (
+        a10 * a + a11 * b + a12 * c,
+        a10 * b + a11 * d + a12 * e,
+        a10 * c + a11 * e + a12 * f,
+    )
+    b20, b21, b22 = (
+        a20 * a + a21 * b + a22 * c,
+        a20 * b + a21 * d + a22 * e,
+        a20 * c + a21 * e + a22 * f,
+    )
+    # P' = B A^T + sigma^2 Q Q^T (eq. 13, Joseph form), upper triangle
+    new_p = (
+        b00 * a00 + b01 * a01 + b02 * a02 + s2 * (q01 * q01 + q02 * q02),
+        b00 * a10 + b01 * a11 + b02 * a12 + s2 * (q01 * q11 + q02 * q12),
+        b00 * a20 + b01 * a21 + b02 * a22 + s2 * (q01 * q21 + q02 * q22),
+        b10 * a10 + b11 * a11 + b12 * a12 + s2 * (q11 * q11 + q12 * q12),
+        b10 * a20 + b11 * a21 + b12 * a22 + s2 * (q11 * q21 + q12 * q22),
+        b20 * a20 + b21 * a21 + b22 * a22 + s2 * (q21 * q21 + q22 * q22),
+    )
+    return new_x, new_p
+
+
 def update(
     estimate: Array,
     covariance: Array,
@@ -44,12 +141,13 @@ def update(
     attitude: Array,
     sigma: float,
 ) -> tuple[Array, Array]:
-    """EKF measurement update with the pinhole model (eqs. 12-16), Joseph form.
+    """EKF measurement update with the pinhole model (eqs. 12-16), Joseph form, on arrays.
 
     H = (1/Xc_hat) [-h, I] L_c (eq. 15) and R = sigma^2/Xc_hat^2 I (eq. 16) use the predicted
     depth Xc_hat. K = P H^T (H P H^T + R)^-1 (eq. 14), X_hat = X_hat^- + K (z - h(X_c_hat))
     (eq. 12), P = (I - K H) P (I - K H)^T + K R K^T (eq. 13 in Joseph form, which keeps P
-    symmetric positive definite); the result is symmetrised exactly.
+    symmetric positive definite); the result is exactly symmetric. Computed by
+    ``update_components`` on the entries of the arrays.
 
     The caller gates the update: it must only be applied where the predicted depth is positive
     (and the point was seen); elsewhere keep the prediction.
@@ -64,30 +162,45 @@ def update(
     Returns:
         ``(estimate, covariance)`` after the update, shapes ``(..., 3)`` and ``(..., 3, 3)``.
     """
-    xc = to_camera(attitude, estimate)
-    depth = xc[..., 0]
-    h = project(xc)
-    jac = hbar(h) @ attitude / depth[..., None, None]  # (eq. 15) [1/ft]
-    r = (sigma / depth) ** 2  # (eq. 16), R = r I
-    pht = covariance @ np.swapaxes(jac, -1, -2)  # (..., 3, 2)
-    s = jac @ pht  # H P H^T, (..., 2, 2)
-    s[..., 0, 0] += r
-    s[..., 1, 1] += r
-    s_inv = inv2(s)
-    gain = pht @ s_inv  # (eq. 14), (..., 3, 2)
-    innovation = measurement - h
-    new_estimate = estimate + np.einsum("...ij,...j->...i", gain, innovation)  # (eq. 12)
-    ikh = np.eye(3) - gain @ jac
-    new_cov = ikh @ covariance @ np.swapaxes(ikh, -1, -2)  # (eq. 13), Joseph form
-    new_cov = new_cov + r[..., None, None] * (gain @ np.swapaxes(gain, -1, -2))
-    new_cov = 0.5 * (new_cov + np.swapaxes(new_cov, -1, -2))
-    return new_estimate, new_cov
+    x = np.moveaxis(np.asarray(estimate, dtype=float), -1, 0)
+    P = np.asarray(covariance, dtype=float)
+    p = (P[..., 0, 0], P[..., 0, 1], P[..., 0, 2], P[..., 1, 1], P[..., 1, 2], P[..., 2, 2])
+    z = np.moveaxis(np.asarray(measurement, dtype=float), -1, 0)
+    att = np.asarray(attitude, dtype=float)
+    att = tuple(att[..., i, j] for i in range(3) for j in range(3))
+    new_x, new_p = update_components(tuple(x), p, tuple(z), att, sigma)
+    shape = np.broadcast_shapes(*(np.shape(v) for v in new_p))
+    out_x = np.stack(np.broadcast_arrays(*new_x), axis=-1)
+    out_p = np.empty(shape + (3, 3))
+    for (i, j), v in zip(_UPPER, new_p, strict=True):
+        out_p[..., i, j] = v
+        out_p[..., j, i] = v
+    return out_x, out_p
+
+
+_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def nees_components(error: Sequence, p: Sequence) -> Any:
+    """NEES e^T P^-1 e from the error (ex, ey, ez) and P's upper triangle, by the adjugate.
+
+    Works on floats and on arrays, like ``update_components``.
+    """
+    x, y, z = error
+    a, b, c, d, e, f = p
+    i00, i01, i02 = d * f - e * e, c * e - b * f, b * e - c * d
+    i11, i12, i22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * i00 + b * i01 + c * i02
+    quad = i00 * x * x + i11 * y * y + i22 * z * z + 2.0 * (i01 * x * y + i02 * x * z + i12 * y * z)
+    return quad / det
 
 
 def nees(error: Array, covariance: Array) -> Array:
     """Normalised estimation error squared e^T P^-1 e, shapes ``(..., 3)``, ``(..., 3, 3)``."""
-    sol = np.linalg.solve(covariance, error[..., None])[..., 0]
-    return np.sum(error * sol, axis=-1)
+    e = np.moveaxis(np.asarray(error, dtype=float), -1, 0)
+    P = np.asarray(covariance, dtype=float)
+    p = (P[..., 0, 0], P[..., 0, 1], P[..., 0, 2], P[..., 1, 1], P[..., 1, 2], P[..., 2, 2])
+    return np.asarray(nees_components(tuple(e), p))
 
 
 def expected_depth(attitude: Array, estimate: Array) -> Array:

@@ -16,13 +16,28 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from vision_guidance_env import camera, ekf
-from vision_guidance_env.dynamics import propagate_vehicle
-from vision_guidance_env.layout import ObservationLayout
+from vision_guidance_env.dynamics import propagate_relative_position, propagate_vehicle
+from vision_guidance_env.layout import BOUND_VELOCITY, ObservationLayout, unpack_covariance
 from vision_guidance_env.missions import Scenario, initial_estimate
 
 Array = NDArray[np.float64]
 
 _TIME_EPS = 1e-9  # [s] time-to-go below which the episode has ended
+_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # L_c = I, row-major
+
+
+def _flat(attitude: Array) -> tuple[float, ...]:
+    """A (3, 3) attitude as a row-major 9-tuple of floats."""
+    return tuple(np.asarray(attitude, dtype=float).ravel().tolist())
+
+
+def _rotate(att: tuple[float, ...], v: list[float]) -> tuple[float, float, float]:
+    """L_c v for a row-major 9-tuple L_c (eq. 4)."""
+    return (
+        att[0] * v[0] + att[1] * v[1] + att[2] * v[2],
+        att[3] * v[0] + att[4] * v[1] + att[5] * v[2],
+        att[6] * v[0] + att[7] * v[1] + att[8] * v[2],
+    )
 
 
 def _check_number(key: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -160,6 +175,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self._renderer: Any = None
         self._scenario: Scenario | None = None
+        self._tan_fov = math.tan(math.radians(self.fov_deg)) if self.fov_deg is not None else 0.0
 
     # ----------------------------------------------------------------------------------------
     # mission hooks
@@ -206,37 +222,38 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         super().reset(seed=seed)
         self._scenario = sc = self._make_scenario()
-        self._position = np.zeros(3)  # X_v [ft]
-        self._velocity = np.array(sc.vehicle_velocity, dtype=float)  # V_v [ft/s]
-        self._points = np.array(sc.points, dtype=float)  # true point positions [ft]
-        n = len(self._points)
+        # the state is kept in Python floats: one filter step is ~250 float operations, far
+        # cheaper than the same math as numpy calls on 3x3 arrays (~1 us each)
+        self._pos = [0.0, 0.0, 0.0]  # X_v [ft]
+        self._vel = [float(v) for v in sc.vehicle_velocity]  # V_v [ft/s]
+        self._pts = [[float(v) for v in pt] for pt in sc.points]  # true points [ft]
+        n = len(self._pts)
         self._time = 0.0  # t_k [s]
         self._steps = 0
-        self._estimates = np.zeros((n, 3))  # X_hat, relative [ft]
-        self._covs = np.zeros((n, 3, 3)) + np.eye(3)  # P [ft^2]
-        self._detected = np.zeros(n, dtype=bool)
-        self._measured = np.zeros(n, dtype=bool)
-        self._image = np.zeros((n, 2))  # last measured image points z
+        self._est = [[0.0, 0.0, 0.0] for _ in range(n)]  # X_hat, relative [ft]
+        self._cov = [(1.0, 0.0, 0.0, 1.0, 0.0, 1.0)] * n  # P upper triangle [ft^2]
+        self._det = [False] * n
+        self._meas = [False] * n
+        self._img = [[0.0, 0.0] for _ in range(n)]  # last measured image points z
         self._control_cost = 0.0  # J_c
         self._safety_cost_total = 0.0
         self._terminal = 0.0
         self._miss = float("nan")
-        self._accel = np.zeros(3)
+        self._acc = [0.0, 0.0, 0.0]
         # estimate errors at first sight, drawn now so that the noise stream that follows
         # does not depend on when a point is first seen
         self._first_sight_noise = self.np_random.standard_normal((n, 3))
         # a point is known from the start (a prior), or once the camera sees it (t = 0 too)
-        rel = self._points - self._position
+        rel = [[pt[j] - self._pos[j] for j in range(3)] for pt in self._pts]
         for i in np.flatnonzero(self._known_at_start()):
-            self._init_point(i, rel[i])
-        self._los0 = camera.attitude_from_boresight(self._los0_direction())
-        self._attitude = self._camera_attitude(None)
-        cam = camera.to_camera(self._attitude, rel)
-        visible = camera.in_fov(cam, self.fov_deg) & (cam[:, 0] >= self.min_depth)
-        for i in np.flatnonzero(visible & ~self._detected):
-            self._init_point(i, rel[i])
-        self._attitude = self._camera_attitude(None)
-        self._trajectory = [self._position.copy()]
+            self._init_point(int(i), rel[i])
+        self._los0 = _flat(camera.attitude_from_boresight(self._los0_direction()))
+        self._att = self._camera_attitude(None)
+        for i in range(n):
+            if not self._det[i] and self._visible(_rotate(self._att, rel[i])):
+                self._init_point(i, rel[i])
+        self._att = self._camera_attitude(None)
+        self._trajectory = [tuple(self._pos)]
         self._estimate_history = [self._inertial_estimates()]
         self._on_reset()
         obs = self._checked_observation()
@@ -250,41 +267,48 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _known_at_start(self) -> NDArray[np.bool_]:
         """Points with a prior estimate at t = 0 even if not in view (default: none)."""
-        return np.zeros(len(self._points), dtype=bool)
+        return np.zeros(len(self._pts), dtype=bool)
 
-    def _init_point(self, i: int, rel: Array) -> None:
+    def _init_point(self, i: int, rel: list[float]) -> None:
         assert self._scenario is not None
-        self._estimates[i] = initial_estimate(
-            self._scenario, rel, self.p0_std, self._first_sight_noise[i]
+        est = initial_estimate(
+            self._scenario, np.array(rel), self.p0_std, self._first_sight_noise[i]
         )
-        self._covs[i] = self.p0_std**2 * np.eye(3)  # P0 [ft^2]
-        self._detected[i] = True
+        self._est[i] = [float(v) for v in est]
+        p0 = self.p0_std**2  # P0 = p0_std^2 I [ft^2]
+        self._cov[i] = (p0, 0.0, 0.0, p0, 0.0, p0)
+        self._det[i] = True
 
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self._scenario is None:
             raise RuntimeError("call reset() before step()")
-        if self._time_to_go() <= _TIME_EPS:
+        T = self._time_to_go()
+        if T <= _TIME_EPS:
             raise RuntimeError("episode has ended: call reset() before step()")
         # 1. action -> acceleration
         accel, clipped = self._action_to_accel(action)
-        d = min(self.dt, self._time_to_go())  # the last step may be shorter [s]
-        # 2. simulate
-        old_velocity = self._velocity
-        self._step_start = (self._position, old_velocity, accel)  # for in-step geometry
-        self._position, self._velocity = propagate_vehicle(self._position, self._velocity, accel, d)
+        d = self.dt if self.dt < T else T  # the last step may be shorter [s]
+        # 2. simulate (eq. 9), per axis
+        old_pos, old_vel = self._pos, self._vel
+        self._step_start = (old_pos, old_vel, accel)  # for in-step geometry
+        moved = [propagate_vehicle(old_pos[j], old_vel[j], accel[j], d) for j in range(3)]
+        self._pos = [m[0] for m in moved]
+        self._vel = [m[1] for m in moved]
         self._time += d
         self._steps += 1
         # 3. filter
-        self._filter(old_velocity, accel, d)
-        self._trajectory.append(self._position.copy())
-        self._estimate_history.append(self._inertial_estimates())
+        self._filter(old_vel, accel, d)
+        if self.render_mode is not None:  # histories are only drawn
+            self._trajectory.append(tuple(self._pos))
+            self._estimate_history.append(self._inertial_estimates())
         # 4. observe
         obs = self._checked_observation()
         # 5-6. reward terms, terminated
-        terminated = bool(self._time_to_go() <= _TIME_EPS)
-        control = 0.5 * float(accel @ accel) * d  # 1/2 a^T B a d (B = I on controlled axes)
+        terminated = self._time_to_go() <= _TIME_EPS
+        ax, ay, az = accel
+        control = 0.5 * (ax * ax + ay * ay + az * az) * d  # 1/2 a^T B a d (B = I on axes)
         safety = self._safety_cost(d)
         self._control_cost += control
         self._safety_cost_total += safety
@@ -294,7 +318,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._terminal = terminal
         reward = -(control + safety + terminal)
         # 7. info
-        self._accel = accel
+        self._acc = accel
         info = self._info(done=terminated)
         info["action_clipped"] = clipped
         info["reward_terms"] = {"control": -control, "safety": -safety, "terminal": -terminal}
@@ -305,90 +329,126 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     # ----------------------------------------------------------------------------------------
     # pieces of the step
     # ----------------------------------------------------------------------------------------
-    def _action_to_accel(self, action: Any) -> tuple[Array, bool]:
-        try:
-            a = np.asarray(action, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be numbers, got {action!r}") from None
+    def _action_to_accel(self, action: Any) -> tuple[list[float], bool]:
         n = len(self.controlled_axes)
-        if a.shape != (n,):
-            a = a.reshape(-1) if a.size == n else a
-            if a.shape != (n,):
+        if isinstance(action, np.ndarray) and action.shape == (n,):
+            a = action.tolist()
+        else:
+            try:
+                arr = np.asarray(action, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"action must be numbers, got {action!r}") from None
+            if arr.size != n:
                 raise ValueError(f"action must have shape ({n},), got shape {np.shape(action)}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {np.asarray(action)!r}")
-        clipped_a = np.clip(a, -1.0, 1.0)
-        accel = np.zeros(3)
-        accel[list(self.controlled_axes)] = self.a_max * clipped_a  # [ft/s^2]
-        return accel, bool(np.any(clipped_a != a))
+            a = arr.reshape(-1).tolist()
+        clipped = False
+        accel = [0.0, 0.0, 0.0]
+        for axis, v in zip(self.controlled_axes, a, strict=True):
+            if not math.isfinite(v):
+                raise ValueError(f"action must be finite, got {np.asarray(action)!r}")
+            if v > 1.0 or v < -1.0:
+                clipped = True
+                v = 1.0 if v > 1.0 else -1.0
+            accel[axis] = self.a_max * v  # [ft/s^2]
+        return accel, clipped
 
-    def _camera_attitude(self, predicted: Array | None) -> Array:
-        """L_c at the current time; ``predicted`` are the predicted relative estimates."""
+    def _camera_attitude(self, predicted: list[list[float]] | None) -> tuple[float, ...]:
+        """L_c (row-major 9-tuple) at the current time; ``predicted``: predicted estimates."""
         mode = self.camera_mode
         if mode == "inertial":
-            return np.eye(3)
+            return _IDENTITY
         if mode == "los0":
             return self._los0
         if mode == "gimbal":
             idx = self._gimbal_index()
-            est = self._estimates if predicted is None else predicted
-            if idx is not None and self._detected[idx] and np.linalg.norm(est[idx]) > 0.0:
-                return camera.attitude_from_boresight(est[idx])
-        return camera.attitude_from_boresight(self._velocity)
+            est = self._est if predicted is None else predicted
+            if idx is not None and self._det[idx] and any(est[idx]):
+                return _flat(camera.attitude_from_boresight(np.array(est[idx])))
+        return _flat(camera.attitude_from_boresight(np.array(self._vel)))
 
-    def _filter(self, old_velocity: Array, accel: Array, d: float) -> None:
+    def _visible(self, cam: tuple[float, float, float]) -> bool:
+        """In the field of view (camera.in_fov) and deeper than ``min_depth``."""
+        depth = cam[0]
+        if depth < self.min_depth or depth <= 0.0:
+            return False
+        return self.fov_deg is None or math.hypot(cam[1], cam[2]) <= depth * self._tan_fov
+
+    def _filter(self, old_vel: list[float], accel: list[float], d: float) -> None:
         """EKF predict for every known point, then measure and update where visible."""
-        predicted = ekf.predict(self._estimates, old_velocity, accel, d)  # (eq. 10)
-        self._attitude = attitude = self._camera_attitude(predicted)
-        rel = self._points - self._position
-        cam = camera.to_camera(attitude, rel)
-        rng = self.np_random if self.noise else None
-        z = camera.measure(np.where(cam[:, :1] > 0.0, cam, 1.0), self.sigma, rng)  # (eq. 6)
-        visible = camera.in_fov(cam, self.fov_deg) & (cam[:, 0] >= self.min_depth)
-        depth_hat = ekf.expected_depth(attitude, predicted)
-        update = visible & self._detected & (depth_hat > 0.0)
-        new_est, new_cov = predicted, self._covs
-        if np.any(update):
-            new_est, new_cov = predicted.copy(), self._covs.copy()
-            new_est[update], new_cov[update] = ekf.update(  # gated rows only
-                predicted[update], self._covs[update], z[update], attitude, self.sigma
-            )
-        self._estimates, self._covs = new_est, new_cov
-        for i in np.flatnonzero(visible & ~self._detected):
-            self._init_point(i, rel[i])
-        self._measured = update
-        self._image = np.where(visible[:, None], z, self._image)
+        n = len(self._pts)
+        predicted = [  # (eq. 10), per axis
+            [propagate_relative_position(e[j], old_vel[j], accel[j], d) for j in range(3)]
+            for e in self._est
+        ]
+        self._att = att = self._camera_attitude(predicted)
+        noise = self.np_random.standard_normal(2 * n).tolist() if self.noise else None
+        pos = self._pos
+        for i, pt in enumerate(self._pts):
+            rel = [pt[0] - pos[0], pt[1] - pos[1], pt[2] - pos[2]]
+            cam = _rotate(att, rel)  # true X_c (eq. 4)
+            depth = cam[0] if cam[0] > 0.0 else 1.0
+            z = [cam[1] / depth, cam[2] / depth]  # (eq. 5)
+            if noise is not None:  # nu ~ N(0, sigma^2/Xc^2 I), true depth (eq. 6)
+                std = self.sigma / depth
+                z[0] += std * noise[2 * i]
+                z[1] += std * noise[2 * i + 1]
+            visible = self._visible(cam)
+            self._meas[i] = False
+            if visible and self._det[i]:
+                est = predicted[i]
+                depth_hat = att[0] * est[0] + att[1] * est[1] + att[2] * est[2]
+                if depth_hat > 0.0:  # gated update (eqs. 12-16)
+                    new_x, self._cov[i] = ekf.update_components(
+                        est, self._cov[i], z, att, self.sigma
+                    )
+                    predicted[i] = list(new_x)
+                    self._meas[i] = True
+            self._est[i] = predicted[i]
+            if visible:
+                self._img[i] = z
+                if not self._det[i]:
+                    self._init_point(i, rel)
 
     def _checked_observation(self) -> NDArray[np.float32]:
-        if not (np.all(np.isfinite(self._estimates)) and np.all(np.isfinite(self._covs))):
-            raise FloatingPointError(
-                f"EKF produced a non-finite state at t={self._time:.3f} s: "
-                f"estimates={self._estimates!r}, covariances={self._covs!r}"
-            )
-        if not np.array_equal(self._covs, np.swapaxes(self._covs, -1, -2)):
-            raise FloatingPointError(f"EKF covariance lost symmetry at t={self._time:.3f} s")
-        obs = self._observe()
-        return np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
+        for e, p in zip(self._est, self._cov, strict=True):
+            if not all(map(math.isfinite, e)) or not all(map(math.isfinite, p)):
+                raise FloatingPointError(
+                    f"EKF produced a non-finite state at t={self._time:.3f} s: "
+                    f"estimates={self._est!r}, covariances={self._cov!r}"
+                )
+        values = self._observe()
+        obs = np.array(values, dtype=np.float32)
+        # flags, boresight and time to go are in bounds by construction; the smallest of the
+        # other bounds is BOUND_VELOCITY, so clip only past it (a diverged filter)
+        if max(values) > BOUND_VELOCITY or min(values) < -BOUND_VELOCITY:
+            np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
+        return obs
 
-    def _inertial_estimates(self) -> Array:
-        return self._estimates + self._position
+    def _inertial_estimates(self) -> list[tuple[float, float, float]]:
+        pos = self._pos
+        return [(e[0] + pos[0], e[1] + pos[1], e[2] + pos[2]) for e in self._est]
 
     def _info(self, done: bool) -> dict[str, Any]:
-        rel = self._points - self._position
-        err = rel - self._estimates  # estimation error [ft]
-        err = np.where(self._detected[:, None], err, np.nan)
-        nees = np.full(len(rel), np.nan)
-        if np.any(self._detected):
-            det = self._detected
-            nees[det] = ekf.nees(err[det], self._covs[det])
+        pos = self._pos
+        errors, norms, nees = [], [], []
+        for pt, e, p, det in zip(self._pts, self._est, self._cov, self._det, strict=True):
+            if det:
+                err = (pt[0] - pos[0] - e[0], pt[1] - pos[1] - e[1], pt[2] - pos[2] - e[2])
+                errors.append(err)
+                norms.append(math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2))
+                nees.append(ekf.nees_components(err, p))
+            else:
+                errors.append((math.nan,) * 3)
+                norms.append(math.nan)
+                nees.append(math.nan)
         info: dict[str, Any] = {
             "time": self._time,
-            "estimation_error": err,
-            "estimation_error_norm": np.linalg.norm(err, axis=-1),
-            "nees": nees,
-            "measured": self._measured.copy(),
-            "detected": self._detected.copy(),
-            "accel": self._accel.copy(),
+            "estimation_error": np.array(errors),  # true minus estimated X [ft]
+            "estimation_error_norm": np.array(norms),
+            "nees": np.array(nees),
+            "measured": np.array(self._meas),
+            "detected": np.array(self._det),
+            "accel": np.array(self._acc),
             "control_cost": self._control_cost,
         }
         self._mission_info(info, done)
@@ -398,6 +458,49 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             info["safety_cost"] = self._safety_cost_total
             info["cost"] = self._terminal + self._control_cost + self._safety_cost_total
         return info
+
+    # ----------------------------------------------------------------------------------------
+    # the state as arrays (for missions' once-per-episode code, rendering and analysis)
+    # ----------------------------------------------------------------------------------------
+    @property
+    def _position(self) -> Array:
+        return np.array(self._pos)
+
+    @property
+    def _velocity(self) -> Array:
+        return np.array(self._vel)
+
+    @property
+    def _points(self) -> Array:
+        return np.array(self._pts)
+
+    @property
+    def _estimates(self) -> Array:
+        return np.array(self._est)
+
+    @_estimates.setter
+    def _estimates(self, value: Array) -> None:
+        self._est = [[float(v) for v in row] for row in np.asarray(value)]
+
+    @property
+    def _covs(self) -> Array:
+        return unpack_covariance(np.array(self._cov)[:, [0, 3, 5, 1, 2, 4]])
+
+    @property
+    def _detected(self) -> NDArray[np.bool_]:
+        return np.array(self._det)
+
+    @property
+    def _measured(self) -> NDArray[np.bool_]:
+        return np.array(self._meas)
+
+    @property
+    def _attitude(self) -> Array:
+        return np.array(self._att).reshape(3, 3)
+
+    @property
+    def _image(self) -> Array:
+        return np.array(self._img)
 
     # ----------------------------------------------------------------------------------------
     # rendering
@@ -410,7 +513,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "trajectory": np.array(self._trajectory),  # (K, 3) [ft]
             "estimate_history": np.array(self._estimate_history),  # (K, N, 3) [ft]
             "points": self._points.copy(),  # (N, 3) true [ft]
-            "estimates": self._inertial_estimates(),  # (N, 3) [ft]
+            "estimates": np.array(self._inertial_estimates()),  # (N, 3) [ft]
             "rel_estimates": self._estimates.copy(),  # (N, 3) [ft]
             "covariances": self._covs.copy(),  # (N, 3, 3) [ft^2]
             "detected": self._detected.copy(),

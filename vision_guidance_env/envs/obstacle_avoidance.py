@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -17,11 +18,11 @@ from vision_guidance_env.layout import (
     VELOCITY_FIELD,
     Field,
     ObservationLayout,
-    pack_covariance,
 )
 from vision_guidance_env.missions import Scenario
 
 N_OBSTACLES = 2
+_UNSEEN = [0.0] * 11  # an undetected obstacle's 11 observation entries
 _SUBSTEPS = np.linspace(0.0, 1.0, 9)  # fractions of a step where the closest approach is sampled
 
 
@@ -186,6 +187,8 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
         )
 
     def _on_reset(self) -> None:
+        assert self._scenario is not None and self._scenario.waypoint is not None
+        self._wp = [float(v) for v in self._scenario.waypoint]
         self._min_distance = self._distances()
 
     def _distances(self) -> NDArray[np.float64]:
@@ -197,22 +200,24 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
         return self._scenario.waypoint
 
     def _time_to_go(self) -> float:
-        return (self.waypoint[0] - self._position[0]) / self.u  # (eq. 41) [s]
+        return (self._wp[0] - self._pos[0]) / self.u  # (eq. 41) [s]
 
     def _los0_direction(self) -> NDArray[np.float64]:
         return self.waypoint - self._position
 
     def _gimbal_index(self) -> int | None:
-        ahead = self._detected & (self._estimates[:, 0] > 0.0)
-        if not np.any(ahead):
-            return None
-        dist = np.where(ahead, np.linalg.norm(self._estimates, axis=-1), np.inf)
-        return int(np.argmin(dist))
+        best, best_dist = None, math.inf
+        for i, (e, det) in enumerate(zip(self._est, self._det, strict=True)):
+            if det and e[0] > 0.0:
+                dist = math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2)
+                if dist < best_dist:
+                    best, best_dist = i, dist
+        return best
 
     def _safety_cost(self, d: float) -> float:
         dist = self._distances()
         # closest approach along the step's exact path, sampled at 8 sub-steps (eq. 9)
-        pos, vel, accel = self._step_start
+        pos, vel, accel = (np.array(v) for v in self._step_start)
         tau = _SUBSTEPS * d
         path = propagate_vehicle(pos, vel, accel, tau[:, None])[0]  # (9, 3) [ft]
         along = np.linalg.norm(self._points[:, None, :] - path[None, :, :], axis=-1)
@@ -220,19 +225,20 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
         depth = np.maximum(self.d_min - dist, 0.0)  # [ft]
         return 0.5 * self.safety_weight * float(depth @ depth) * d
 
-    def _observe(self) -> NDArray[np.float32]:
-        obs = np.empty(self.layout.size, dtype=np.float32)
-        lay = self.layout
-        obs[lay["velocity"]] = self._velocity
-        obs[lay["waypoint"]] = self.waypoint - self._position
-        obs[lay["time_to_go"]] = max(self._time_to_go(), 0.0)
-        obs[lay["boresight"]] = self._attitude[0]
-        for i in range(N_OBSTACLES):
-            det = bool(self._detected[i])
-            obs[lay[f"obstacle{i}_detected"]] = float(det)
-            obs[lay[f"obstacle{i}_measured"]] = float(self._measured[i])
-            obs[lay[f"obstacle{i}_estimate"]] = self._estimates[i] if det else 0.0
-            obs[lay[f"obstacle{i}_covariance"]] = pack_covariance(self._covs[i]) if det else 0.0
+    def _observe(self) -> list[float]:
+        pos, wp = self._pos, self._wp
+        obs = [
+            *self._vel,
+            wp[0] - pos[0], wp[1] - pos[1], wp[2] - pos[2],
+            max(self._time_to_go(), 0.0),
+            *self._att[:3],
+        ]  # fmt: skip
+        for e, p, det, meas in zip(self._est, self._cov, self._det, self._meas, strict=True):
+            if det:
+                a, b, c, d, ee, f = p
+                obs += [1.0, 1.0 if meas else 0.0, *e, a, d, f, b, c, ee]
+            else:
+                obs += _UNSEEN
         return obs
 
     def _terminal_cost(self) -> tuple[float, float]:

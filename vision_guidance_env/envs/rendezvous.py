@@ -16,7 +16,6 @@ from vision_guidance_env.layout import (
     VELOCITY_FIELD,
     Field,
     ObservationLayout,
-    pack_covariance,
 )
 from vision_guidance_env.missions import Scenario
 
@@ -143,16 +142,16 @@ class RendezvousEnv(VisionGuidanceEnv):
     def _time_to_go(self) -> float:
         return self.t_f - self._time
 
-    def _observe(self) -> NDArray[np.float32]:
-        obs = np.empty(self.layout.size, dtype=np.float32)
-        lay = self.layout
-        obs[lay["estimate"]] = self._estimates[0]
-        obs[lay["covariance"]] = pack_covariance(self._covs[0])
-        obs[lay["velocity"]] = self._velocity
-        obs[lay["time_to_go"]] = max(self._time_to_go(), 0.0)
-        obs[lay["measured"]] = float(self._measured[0])
-        obs[lay["boresight"]] = self._attitude[0]
-        return obs
+    def _observe(self) -> list[float]:
+        a, b, c, d, e, f = self._cov[0]  # P upper triangle
+        return [
+            *self._est[0],
+            a, d, f, b, c, e,  # P11, P22, P33, P12, P13, P23
+            *self._vel,
+            max(self._time_to_go(), 0.0),
+            1.0 if self._meas[0] else 0.0,
+            *self._att[:3],  # boresight: first row of L_c
+        ]  # fmt: skip
 
     def _terminal_cost(self) -> tuple[float, float]:
         rel = self._points[0] - self._position  # true X(t_f) [ft]
