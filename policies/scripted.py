@@ -9,6 +9,7 @@ method takes one observation ``(n,)`` or a batch ``(B, n)``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -22,6 +23,49 @@ from vision_guidance_env.envs.obstacle_avoidance import N_OBSTACLES
 from vision_guidance_env.layout import unpack_covariance
 
 Array = NDArray[np.float64]
+
+
+_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+class _FloatOps:
+    """min / max / clip / where and the FOV test on Python floats."""
+
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+
+    @staticmethod
+    def clip(v: float, lo: float, hi: float) -> float:
+        return lo if v < lo else hi if v > hi else v
+
+    @staticmethod
+    def where(c: bool, a: float, b: float) -> float:
+        return a if c else b
+
+    @staticmethod
+    def expected(c0: float, c1: float, c2: float, min_depth: float, tan_fov: float | None) -> bool:
+        if c0 < min_depth:
+            return False
+        return tan_fov is None or math.hypot(c1, c2) <= c0 * tan_fov
+
+
+class _ArrayOps:
+    """The same operations on numpy arrays of a batch."""
+
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+    clip = staticmethod(np.clip)
+    where = staticmethod(np.where)
+
+    @staticmethod
+    def expected(c0: Array, c1: Array, c2: Array, min_depth: float, tan_fov: float | None) -> Array:
+        ok = c0 >= min_depth
+        if tan_fov is not None:
+            ok &= np.hypot(c1, c2) <= c0 * tan_fov
+        return ok
+
+
+_FLOAT, _ARRAY = _FloatOps(), _ArrayOps()
 
 
 def _base_env(env: Any) -> VisionGuidanceEnv:
@@ -70,6 +114,9 @@ class ScriptedPolicy:
         self.camera_mode = base.camera_mode
         self.fov_deg = base.fov_deg
         self.min_depth = base.min_depth
+        self._tan_fov = None if self.fov_deg is None else math.tan(math.radians(self.fov_deg))
+        self._mask3 = tuple(float(m) for m in self.axis_mask)
+        self._slices = self.layout.slices
         if self.mission == "obstacle_avoidance":
             self.u = base.u  # type: ignore[attr-defined]
             self.d_min = base.d_min  # type: ignore[attr-defined]
@@ -95,6 +142,15 @@ class ScriptedPolicy:
         Returns:
             ``(action, state)``: action ``(n_act,)`` or ``(B, n_act)`` float32 in [-1, 1].
         """
+        if (
+            self.mission == "rendezvous"
+            and isinstance(observation, np.ndarray)
+            and observation.shape == (self.layout.size,)
+        ):  # one observation: the law in Python floats, no numpy call on tiny arrays
+            accel = self._rendezvous_law(observation.tolist())
+            a_max = self.a_max
+            action = [max(-1.0, min(1.0, v / a_max)) for v in accel]
+            return np.array(action, dtype=np.float32), state
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
         batch = obs[None, :] if single else obs
@@ -185,23 +241,90 @@ class ScriptedPolicy:
 
     # ----------------------------------------------------------------------------------------
     def _rendezvous(self, obs: Array) -> Array:
-        lay = self.layout
-        est = obs[:, lay["estimate"]]  # X_hat [ft]
-        vel = obs[:, lay["velocity"]]  # V_v [ft/s]
-        T = obs[:, lay["time_to_go"].start]  # [s]
-        a_eo = guidance.lq_accel(est, vel, 0.0, T, self.sx, self.sv)  # (eq. 20, 34)
+        accel = self._rendezvous_law(list(obs.T))  # columns: the same law on arrays
+        return np.stack(np.broadcast_arrays(*accel), axis=-1)
+
+    def _rendezvous_law(self, o: list) -> tuple:
+        """EO (eq. 20, 34) and OSA (eq. 23, 32) for the rendezvous, entry by entry.
+
+        ``o`` is one observation as floats, or the observation's columns as arrays of a batch;
+        the same code serves both (only min/clip/where differ, see ``_Ops``).
+        """
+        ops = _FLOAT if isinstance(o[0], float) else _ARRAY
+        lay = self._slices
+        ex, ey, ez = o[lay["estimate"]]  # X_hat [ft]
+        vx, vy, vz = o[lay["velocity"]]  # V_v [ft/s]
+        T = o[lay["time_to_go"]][0]  # [s]
+        k1, k2 = guidance.lq_gains(T, self.sx, self.sv)  # (eq. 34)
+        a_eo = (k1 * ex - k2 * vx, k1 * ey - k2 * vy, k1 * ez - k2 * vz)  # (eq. 20)
         if not self.osa:
             return a_eo
-        d = np.minimum(self.dt, T)  # the env's next step [s]
-        P = unpack_covariance(obs[:, lay["covariance"]])  # P^-_{k+1} = P_k [ft^2]
-        a_next = self._applied(a_eo)  # what the env will apply at Delta_a = 0
-        pred = propagate_relative_position(est, vel, a_next, d[:, None])  # (eq. 31) X*^-
-        attitude = self._next_attitude(obs[:, lay["boresight"]], vel + a_next * d[:, None], pred)
-        expected = self._expected_measurement(attitude, pred)
-        delta = self._delta_a(
-            self._safe(pred, expected, attitude), P, attitude, T - d, d, self.sx, self.sv
-        )
-        return a_eo + np.where(expected[:, None], delta, 0.0)  # (eq. 23, 32)
+        d = ops.minimum(self.dt, T)  # the env's next step [s]
+        a_next = tuple(ops.clip(a, -self.a_max, self.a_max) for a in a_eo)  # applied at 0
+        hd2 = 0.5 * d * d
+        pred = (
+            ex - vx * d - hd2 * a_next[0],
+            ey - vy * d - hd2 * a_next[1],
+            ez - vz * d - hd2 * a_next[2],
+        )  # (eq. 31) X*^-, fmt: skip
+        att = self._next_attitude_components(
+            ops, o[lay["boresight"]], pred,
+            (vx + a_next[0] * d, vy + a_next[1] * d, vz + a_next[2] * d),
+        )  # fmt: skip
+        c0 = att[0] * pred[0] + att[1] * pred[1] + att[2] * pred[2]
+        c1 = att[3] * pred[0] + att[4] * pred[1] + att[5] * pred[2]
+        c2 = att[6] * pred[0] + att[7] * pred[1] + att[8] * pred[2]
+        expected = ops.expected(c0, c1, c2, self.min_depth, self._tan_fov)
+        if ops is _FLOAT and not expected:
+            return a_eo
+        c11, c22, c33, c12, c13, c23 = o[lay["covariance"]]
+        p6 = (c11, c12, c13, c22, c23, c33)  # P^-_{k+1} = P_k, upper triangle [ft^2]
+        if ops is _ARRAY:  # rows without a measurement: any point on the boresight (discarded)
+            pred = tuple(np.where(expected, pred[i], att[i]) for i in range(3))
+        T1 = ops.maximum(T - d, 0.0)
+        delta = self._delta_components(pred, p6, att, T1, d, self.sx, self.sv)  # (eq. 32)
+        return tuple(a_eo[i] + ops.where(expected, delta[i], 0.0) for i in range(3))  # (eq. 23)
+
+    def _delta_components(self, pred, p6, att, T1, d, sx: float, sv: float) -> tuple:
+        """Delta_a = (Lambda(T1) / (2 beta)) grad f on the controlled axes (eq. 32, 36)."""
+        if self.gradient == "fd":  # test path: central differences, one filter at a time
+            n = int(np.size(pred[0]))
+
+            def rows(values: tuple) -> Array:
+                return np.stack([np.broadcast_to(np.asarray(v, float), (n,)) for v in values], -1)
+
+            P = unpack_covariance(rows(tuple(p6[k] for k in (0, 3, 5, 1, 2, 4))))
+            L, x = rows(att).reshape(n, 3, 3), rows(pred)
+            T1a, da = rows((T1,))[:, 0], rows((d,))[:, 0]
+            out = np.stack([
+                guidance.osa_delta_a(x[i], P[i], L[i], T1a[i], float(da[i]), sx, sv,
+                                     self.sigma, self.axis_mask, gradient="fd")
+                for i in range(n)
+            ])  # fmt: skip
+            if isinstance(pred[0], float):
+                return tuple(float(v) for v in out[0])
+            return tuple(out[:, i] for i in range(3))
+        coeff = guidance.osa_s(T1, sx, sv) / guidance.lq_lambda(T1, sx, sv)
+        w6 = guidance.osa_weight_components(p6, coeff, self._mask3)  # S_{k+1} (eq. 36)
+        grad = guidance.osa_gradient_components(pred, p6, w6, att, self.sigma, d)
+        scale = guidance.lq_lambda(T1, sx, sv) / (2.0 * guidance.osa_beta(T1, d, sx, sv))
+        return tuple(scale * g * m for g, m in zip(grad, self._mask3, strict=True))
+
+    def _next_attitude_components(self, ops, boresight, pred, velocity_next) -> tuple:
+        """L_c(t_{k+1}) row-major (9 entries), held fixed in the OSA gradient (at Delta_a = 0)."""
+        mode = self.camera_mode
+        if mode == "inertial":
+            return _IDENTITY
+        if mode == "los0":
+            axis = boresight
+        elif mode == "gimbal":
+            axis = pred
+        else:
+            axis = velocity_next
+        L = camera.attitude_from_boresight(np.stack(np.broadcast_arrays(*axis), axis=-1))
+        if ops is _FLOAT:
+            return tuple(L.ravel().tolist())
+        return tuple(L[..., i, j] for i in range(3) for j in range(3))
 
     def _obstacle(self, obs: Array) -> Array:
         lay = self.layout

@@ -12,6 +12,9 @@ step d, time to go T, T1 = T - d.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -24,8 +27,7 @@ Array = NDArray[np.float64]
 # Estimated optimal (LQ terminal) law
 # --------------------------------------------------------------------------------------------
 def lq_lambda(T: ArrayLike, sx: float, sv: float) -> Array:
-    """Lambda(T) = 1 + sv T + sx T^3/3 + sx sv T^4/12 (eq. 35). T [s]."""
-    T = np.asarray(T, dtype=float)
+    """Lambda(T) = 1 + sv T + sx T^3/3 + sx sv T^4/12 (eq. 35). T [s], a float or an array."""
     return 1.0 + sv * T + sx * T**3 / 3.0 + sx * sv * T**4 / 12.0  # (eq. 35)
 
 
@@ -42,9 +44,8 @@ def lq_gains(T: ArrayLike, sx: float, sv: float) -> tuple[Array, Array]:
         sv: terminal velocity weight.
 
     Returns:
-        ``(k1, k2)`` with the shape of ``T``.
+        ``(k1, k2)`` with the shape of ``T`` (floats for a float ``T``).
     """
-    T = np.asarray(T, dtype=float)
     lam = lq_lambda(T, sx, sv)
     k1 = (sx * T + 0.5 * sx * sv * T**2) / lam  # (eq. 34) [1/s^2]
     k2 = (sx * T**2 + sx * sv * T**3 / 3.0 + sv) / lam  # (eq. 34, corrected) [1/s]
@@ -75,7 +76,7 @@ def lq_accel(
     Returns:
         a_v, shape ``(..., 3)`` [ft/s^2], on every axis (mask uncontrolled axes yourself).
     """
-    k1, k2 = lq_gains(T, sx, sv)
+    k1, k2 = lq_gains(np.asarray(T, dtype=float), sx, sv)
     return k1[..., None] * rel_aim - k2[..., None] * (vehicle_velocity - final_velocity)
 
 
@@ -135,7 +136,6 @@ def osa_beta(T1: ArrayLike, d: float, sx: float, sv: float) -> Array:
         T1: time to go after the step, t_f - t_{k+1} [s].
         d: step [s].
     """
-    T1 = np.asarray(T1, dtype=float)
     return (
         lq_lambda(T1, sx, sv) * d
         + sx * d**2 * (T1 + 0.5 * d) ** 2
@@ -146,7 +146,6 @@ def osa_beta(T1: ArrayLike, d: float, sx: float, sv: float) -> Array:
 
 def osa_s(T1: ArrayLike, sx: float, sv: float) -> Array:
     """s_{k+1} = sx^2 T1^3/3 (1 + sv T1/4) of S_{k+1} = (s / Lambda(T1)) P E P (eq. 36-37)."""
-    T1 = np.asarray(T1, dtype=float)
     return sx**2 * T1**3 / 3.0 * (1.0 + sv * T1 / 4.0)  # (eq. 37)
 
 
@@ -181,6 +180,7 @@ def osa_weight(P: Array, T1: ArrayLike, sx: float, sv: float, axis_mask: ArrayLi
         T1: time to go after the step, shape ``(...)`` or scalar [s].
         axis_mask: diagonal of E, shape ``(3,)`` (1 on controlled axes).
     """
+    T1 = np.asarray(T1, dtype=float)
     coeff = osa_s(T1, sx, sv) / lq_lambda(T1, sx, sv)
     pe = P * np.asarray(axis_mask, dtype=float)  # P E
     return coeff[..., None, None] * (pe @ P)
@@ -219,31 +219,127 @@ def osa_objective(pred_estimate: Array, P: Array, S: Array, attitude: Array, sig
     return np.trace(m, axis1=-2, axis2=-1)
 
 
+def osa_gradient_components(
+    x: Sequence, p: Sequence, w: Sequence, att: Sequence, sigma: float, d: Any
+) -> tuple:
+    """Analytic OSA gradient (eqs. 38-40, corrected) entry by entry: the fast kernel.
+
+    Works on floats and on arrays alike (see ``ekf.update_components``). With M = Hbar L_c
+    (2 x 3) and l = the boresight (first row of L_c), the camera-frame products reduce to
+    Hbar Pc Hbar^T = M P M^T, Hbar Pc e_1 = M P l, Hbar Sc Hbar^T = M S M^T,
+    Hbar Sc e_1 = M S l, and grad = (d^2 / Xc) M^T (Gamma^-1 M S l - Q M P l) with
+    Gamma = M P M^T + sigma^2 I and Q = Gamma^-1 M S M^T Gamma^-1 (see ``osa_gradient``).
+
+    Args:
+        x: predicted estimate X_hat*^-_{k+1} (x, y, z) [ft].
+        p: P^-_{k+1} upper triangle (P11, P12, P13, P22, P23, P33) [ft^2].
+        w: S_{k+1} upper triangle, same layout.
+        att: L_c(t_{k+1}) row-major (9 entries).
+        sigma: image noise scale.
+        d: step [s].
+
+    Returns:
+        The gradient (g_x, g_y, g_z).
+    """
+    x0, x1, x2 = x
+    a, b, c, dd, e, f = p
+    sa, sb, sc, sd, se, sf = w
+    l00, l01, l02, l10, l11, l12, l20, l21, l22 = att
+    c0 = l00 * x0 + l01 * x1 + l02 * x2  # Xc (eq. 4)
+    h1 = (l10 * x0 + l11 * x1 + l12 * x2) / c0  # (eq. 5)
+    h2 = (l20 * x0 + l21 * x1 + l22 * x2) / c0
+    m10, m11, m12 = l10 - h1 * l00, l11 - h1 * l01, l12 - h1 * l02  # M = Hbar L_c
+    m20, m21, m22 = l20 - h2 * l00, l21 - h2 * l01, l22 - h2 * l02
+    # P M^T, P l and S M^T, S l
+    u01 = a * m10 + b * m11 + c * m12
+    u11 = b * m10 + dd * m11 + e * m12
+    u21 = c * m10 + e * m11 + f * m12
+    u02 = a * m20 + b * m21 + c * m22
+    u12 = b * m20 + dd * m21 + e * m22
+    u22 = c * m20 + e * m21 + f * m22
+    pl0, pl1, pl2 = (
+        a * l00 + b * l01 + c * l02,
+        b * l00 + dd * l01 + e * l02,
+        c * l00 + e * l01 + f * l02,
+    )
+    v01 = sa * m10 + sb * m11 + sc * m12
+    v11 = sb * m10 + sd * m11 + se * m12
+    v21 = sc * m10 + se * m11 + sf * m12
+    v02 = sa * m20 + sb * m21 + sc * m22
+    v12 = sb * m20 + sd * m21 + se * m22
+    v22 = sc * m20 + se * m21 + sf * m22
+    sl0, sl1, sl2 = (
+        sa * l00 + sb * l01 + sc * l02,
+        sb * l00 + sd * l01 + se * l02,
+        sc * l00 + se * l01 + sf * l02,
+    )
+    s2 = sigma * sigma
+    g11 = m10 * u01 + m11 * u11 + m12 * u21 + s2  # Gamma (eq. 38)
+    g12 = m10 * u02 + m11 * u12 + m12 * u22
+    g22 = m20 * u02 + m21 * u12 + m22 * u22 + s2
+    det = g11 * g22 - g12 * g12
+    i11, i12, i22 = g22 / det, -g12 / det, g11 / det
+    n11 = m10 * v01 + m11 * v11 + m12 * v21  # M S M^T
+    n12 = m10 * v02 + m11 * v12 + m12 * v22
+    n22 = m20 * v02 + m21 * v12 + m22 * v22
+    w1 = m10 * pl0 + m11 * pl1 + m12 * pl2  # M P l
+    w2 = m20 * pl0 + m21 * pl1 + m22 * pl2
+    t1 = m10 * sl0 + m11 * sl1 + m12 * sl2  # M S l
+    t2 = m20 * sl0 + m21 * sl1 + m22 * sl2
+    # y = Gamma^-1 w, then Q w = Gamma^-1 (M S M^T) y
+    y1, y2 = i11 * w1 + i12 * w2, i12 * w1 + i22 * w2
+    r1, r2 = t1 - (n11 * y1 + n12 * y2), t2 - (n12 * y1 + n22 * y2)
+    u1, u2 = i11 * r1 + i12 * r2, i12 * r1 + i22 * r2  # Gamma^-1 (M S l - M S M^T Gamma^-1 M P l)
+    k = d * d / c0
+    return (k * (m10 * u1 + m20 * u2), k * (m11 * u1 + m21 * u2), k * (m12 * u1 + m22 * u2))
+
+
+def osa_weight_components(p: Sequence, coeff: Any, mask: Sequence) -> tuple:
+    """S_{k+1} = coeff P E P (eq. 36) from P's upper triangle; E = diag(mask)."""
+    a, b, c, d, e, f = p
+    e0, e1, e2 = mask
+    return (
+        coeff * (a * e0 * a + b * e1 * b + c * e2 * c),
+        coeff * (a * e0 * b + b * e1 * d + c * e2 * e),
+        coeff * (a * e0 * c + b * e1 * e + c * e2 * f),
+        coeff * (b * e0 * b + d * e1 * d + e * e2 * e),
+        coeff * (b * e0 * c + d * e1 * e + e * e2 * f),
+        coeff * (c * e0 * c + e * e1 * e + f * e2 * f),
+    )
+
+
+def _upper(M: Array) -> tuple:
+    return (M[..., 0, 0], M[..., 0, 1], M[..., 0, 2], M[..., 1, 1], M[..., 1, 2], M[..., 2, 2])
+
+
 def osa_gradient(
-    pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float, d: float
+    pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float, d: ArrayLike
 ) -> Array:
-    """Analytic gradient of f with respect to Delta_a (eqs. 38-40, corrected).
+    """Analytic gradient of f with respect to Delta_a (eqs. 38-40, corrected), on arrays.
 
     X_hat^-(Delta_a) = X_hat*^- - (d^2/2) Delta_a, so with dHbar_i = d^2/(2 Xc) [Hbar L_c e_i,
     0, 0] and dGamma_i = dHbar_i Pc Hbar^T + Hbar Pc dHbar_i^T:
     df/dDelta_a_i = 2 tr[Sc Hbar^T Gamma^-1 dHbar_i] - tr[Hbar Sc Hbar^T Gamma^-1 dGamma_i
     Gamma^-1]. Writing dHbar_i = v_i e_1^T, both traces reduce to vector products:
     grad = (d^2 / Xc) (Hbar L_c)^T (Gamma^-1 Hbar Sc e_1 - Q Hbar Pc e_1),
-    Q = Gamma^-1 Hbar Sc Hbar^T Gamma^-1. L_c is held fixed.
+    Q = Gamma^-1 Hbar Sc Hbar^T Gamma^-1. L_c is held fixed. Computed by
+    ``osa_gradient_components``.
 
     Returns:
         grad f, shape ``(..., 3)`` [1/(ft/s^2) units of f].
     """
-    xc, hb, pc, sc, gamma = _osa_terms(pred_estimate, P, S, attitude, sigma)
-    g_inv = inv2(gamma)
-    hbt = np.swapaxes(hb, -1, -2)
-    a = np.einsum("...ij,...j->...i", g_inv @ hb, sc[..., :, 0])  # Gamma^-1 Hbar Sc e_1
-    q = g_inv @ hb @ sc @ hbt @ g_inv
-    w = np.einsum("...ij,...j->...i", hb, pc[..., :, 0])  # Hbar Pc e_1
-    u = a - np.einsum("...ij,...j->...i", q, w)
-    m = hb @ attitude  # Hbar L_c, (..., 2, 3)
-    grad = np.einsum("...ji,...j->...i", m, u)
-    return (d * d / xc[..., 0])[..., None] * grad  # (eq. 38-40)
+    x = np.moveaxis(np.asarray(pred_estimate, dtype=float), -1, 0)
+    L = np.asarray(attitude, dtype=float)
+    att = tuple(L[..., i, j] for i in range(3) for j in range(3))
+    grad = osa_gradient_components(
+        tuple(x),
+        _upper(np.asarray(P, float)),
+        _upper(np.asarray(S, float)),
+        att,
+        sigma,
+        np.asarray(d, dtype=float),
+    )
+    return np.stack(np.broadcast_arrays(*grad), axis=-1)
 
 
 def osa_gradient_fd(
