@@ -23,6 +23,7 @@ import vision_guidance_env  # noqa: F401
 from policies import make_policy
 
 ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
+VEC = "vector_entry_point"
 
 
 def best_of(fn: Callable[[], float], repeats: int) -> float:
@@ -69,6 +70,26 @@ def decision_us(env_id: str, policy: str, steps: int) -> float:
     return 1e6 * (time.perf_counter() - t0) / (reps * len(observations))
 
 
+def vector_step_us(env_id: str, n: int, mode: str, steps: int, policy: str | None) -> float:
+    """Wall time per env-step [us] of a vector env of ``n`` envs (``policy`` decides, batched,
+    inside the timing; ``None``: pre-drawn random actions)."""
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode)
+    obs, _ = vec.reset(seed=0)
+    vec.action_space.seed(0)
+    pol = None
+    if policy is not None:
+        single = vec.unwrapped.proto if mode == "vector_entry_point" else gym.make(env_id)
+        pol = make_policy(policy, single)
+    actions = [vec.action_space.sample() for _ in range(min(steps, 50))]
+    t0 = time.perf_counter()
+    for k in range(steps):
+        action = pol.predict(obs)[0] if pol is not None else actions[k % len(actions)]
+        obs, *_ = vec.step(action)
+    elapsed = time.perf_counter() - t0
+    vec.close()
+    return 1e6 * elapsed / (steps * n)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000)
@@ -86,6 +107,19 @@ def main(argv: list[str] | None = None) -> None:
             us = best_of(lambda e=env_id, p=policy: decision_us(e, p, n), r)
             rows.append((f"{env_id} {policy} predict", us, us / cart))
 
+    rdv = ENVS[0]
+    vector_rows: list[tuple[str, float, float | None]] = []
+    for n_envs in (1, 64, 1024):
+        k = max(20, 20000 // n_envs)
+        cp = best_of(lambda n=n_envs, k=k: vector_step_us("CartPole-v1", n, VEC, k, None), r)
+        vector_rows.append((f"CartPole-v1 vector N={n_envs}, random actions", cp, None))
+        for pol in ("eo", "osa"):
+            us = best_of(lambda n=n_envs, k=k, p=pol: vector_step_us(rdv, n, VEC, k, p), r)
+            vector_rows.append((f"{rdv} vector N={n_envs}, {pol} batched", us, cp))
+    sync = best_of(lambda: vector_step_us(rdv, 64, "sync", 20, "eo"), r)
+    vec64 = next(us for name, us, _ in vector_rows if name.endswith("N=64, eo batched"))
+    vector_rows.append((f"{rdv} sync N=64, eo batched", sync, None))
+
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}"
@@ -95,6 +129,11 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|")
     for name, us, ratio in rows:
         print(f"| {name} | {us:.1f} | {ratio:.2f} |")
+    print("\n| vector env | us per env-step | x CartPole-v1 vector, same N |")
+    print("|---|---|---|")
+    for name, us, ref in vector_rows:
+        print(f"| {name} | {us:.3f} | {'' if ref is None else f'{us / ref:.2f}'} |")
+    print(f"\nnative batched vs sync at N=64 (EO): {sync / vec64:.0f}x the throughput")
 
 
 if __name__ == "__main__":

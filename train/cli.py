@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import json
 import platform
 import sys
 import time
@@ -182,6 +183,18 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_final_eval(args: argparse.Namespace) -> int:
+    from train.ppo import final_evaluation
+
+    for run in args.run:
+        path = Path(run)
+        if not (path / "best_model.zip").exists():
+            print(f"error: no trained model in {str(path)!r}", file=sys.stderr)
+            return 2
+        print(path, json.dumps(final_evaluation(path), indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vision-guidance",
@@ -229,6 +242,12 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--no-progress", dest="progress", action="store_false")
     tr.add_argument("--out", default="runs")
     tr.set_defaults(func=cmd_train)
+
+    fe = sub.add_parser(
+        "final-eval", help="re-score trained runs on their fixed seeds (writes final_eval.json)"
+    )
+    fe.add_argument("run", nargs="+", help="run folder(s)")
+    fe.set_defaults(func=cmd_final_eval)
 
     demo = sub.add_parser("demo", help="EO vs OSA on both missions, table and figures")
     demo.add_argument("--episodes", type=int, default=100)

@@ -202,6 +202,33 @@ def _median_cost(policy: Any, env: gym.Env, seeds: list[int]) -> float:
     return float(np.median([run_episode(env, policy, s)["cost"] for s in seeds]))
 
 
+def final_evaluation(run_dir: str | Path, episodes: int = 20) -> dict[str, Any]:
+    """Score a run's best checkpoint, EO and OSA on the fixed seeds of both scenarios.
+
+    Single envs on seeds ``EVAL_SEED .. EVAL_SEED + episodes - 1``; writes and returns
+    ``final_eval.json`` (the numbers the tests reproduce for a shipped agent), with the
+    package version and git commit that produced them.
+    """
+    run_dir = Path(run_dir)
+    config = json.loads((run_dir / "config.json").read_text())
+    env_id = config["env_id"]
+    seeds = list(range(EVAL_SEED, EVAL_SEED + episodes))
+    final: dict[str, Any] = {}
+    for scen in ("paper", "random"):
+        env = gym.make(env_id, scenario=scen)
+        agent_policy = TrainedAgent(run_dir, "best")
+        final[scen] = {
+            "seeds": [seeds[0], seeds[-1]],
+            "median_cost": _median_cost(agent_policy, env, seeds),
+            "eo_median_cost": _median_cost(make_policy("eo", env), env, seeds),
+            "osa_median_cost": _median_cost(make_policy("osa", env), env, seeds),
+        }
+    final["version"] = vision_guidance_env.__version__
+    final["git_commit"] = _git_commit()
+    (run_dir / "final_eval.json").write_text(json.dumps(final, indent=2))
+    return final
+
+
 def train(
     env_id: str,
     agent: str = "plain",
@@ -307,17 +334,7 @@ def train(
     )
     callback.evaluate()
     wall = time.perf_counter() - t0
-    final = {}
-    for scen in ("paper", "random"):
-        env = gym.make(env_id, scenario=scen)
-        agent_policy = TrainedAgent(run_dir, "best")
-        final[scen] = {
-            "seeds": [EVAL_SEED, EVAL_SEED + len(seeds) - 1],
-            "median_cost": _median_cost(agent_policy, env, seeds),
-            "eo_median_cost": _median_cost(make_policy("eo", env), env, seeds),
-            "osa_median_cost": _median_cost(make_policy("osa", env), env, seeds),
-        }
-    (run_dir / "final_eval.json").write_text(json.dumps(final, indent=2))
+    final_evaluation(run_dir, len(seeds))
     meta = {
         "version": vision_guidance_env.__version__,
         "git_commit": _git_commit(),
