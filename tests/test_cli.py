@@ -117,3 +117,17 @@ def test_vectorized_evaluation_matches_its_own_episodes(tmp_path: Path) -> None:
     osa_cost = sorted(float(r["cost"]) for r in rows if r["policy"] == "osa")
     assert meta["summary"][0]["cost"]["median"] == pytest.approx(np.median(eo_cost))
     assert np.median(osa_cost) < 0.2 * np.median(eo_cost)
+
+
+def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -> None:
+    proc = run_cli("demo", "--episodes", "3", "--out", str(tmp_path), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    for stem in ("rendezvous-v0", "obstacleavoidance-v0"):
+        for suffix in ("", "_scenario-random"):
+            meta = json.loads((tmp_path / f"{stem}{suffix}.json").read_text())
+            names = [s["policy"] for s in meta["summary"]]
+            assert names[:2] == ["eo", "osa"]
+            assert sum(n.startswith("ppo:") for n in names) == 2  # plain and residual
+    figures = tmp_path / "figures"
+    assert (figures / "rendezvous_learning_curve.png").stat().st_size > 0
+    assert len(list(figures.glob("*.png"))) == 15

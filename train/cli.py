@@ -154,6 +154,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 seed=args.seed,
                 env_kwargs=[] if scenario == "paper" else ["scenario=random"],
                 out=args.out,
+                vectorized=True,
             )
             rc = cmd_evaluate(ns)
             if rc:
