@@ -307,7 +307,7 @@ class ScriptedPolicy:
         coeff = guidance.osa_s(T1, sx, sv) / guidance.lq_lambda(T1, sx, sv)
         w6 = guidance.osa_weight_components(p6, coeff, self._mask3)  # S_{k+1} (eq. 36)
         grad = guidance.osa_gradient_components(pred, p6, w6, att, self.sigma, d)
-        scale = guidance.lq_lambda(T1, sx, sv) / (2.0 * guidance.osa_beta(T1, d, sx, sv))
+        scale = guidance.osa_scale(T1, d, sx, sv)  # 0 once the episode is over (d = 0)
         return tuple(scale * g * m for g, m in zip(grad, self._mask3, strict=True))
 
     def _next_attitude_components(self, ops, boresight, pred, velocity_next) -> tuple:

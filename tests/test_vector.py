@@ -116,3 +116,18 @@ def test_noisy_batched_medians_agree_with_the_single_env() -> None:
     lo_s, hi_s = bootstrap_median_ci(np.array(single))
     lo_b, hi_b = bootstrap_median_ci(batched)
     assert lo_s <= hi_b and lo_b <= hi_s  # the 95 % intervals of the medians overlap
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_osa_acts_on_terminal_observations_across_autoreset_without_warnings(env_id: str) -> None:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        vec = make_vec(env_id, 4)
+        pol = make_policy("osa", vec.unwrapped.proto)
+        obs, _ = vec.reset(seed=0)
+        for _ in range(210):  # through the end, the terminal observation and the autoreset
+            action = pol.predict(obs)[0]
+            assert np.all(np.isfinite(action))
+            obs, *_ = vec.step(action)

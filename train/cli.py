@@ -196,6 +196,53 @@ def cmd_final_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+REPORT_COLUMNS = {
+    "rendezvous": ["miss_distance", "terminal_cost", "control_cost", "cost"],
+    "obstacle": [
+        "cost_paper",
+        "safety_cost",
+        "cost",
+        "min_obstacle_distance",
+        "violation_rate",
+    ],
+}
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Compact markdown tables (median [95 % CI]) from the JSON files ``evaluate`` wrote."""
+    from train.evaluate import METRICS, _fmt
+
+    paths = sorted(Path(args.results).glob("*.json"))
+    if not paths:
+        print(f"error: no result JSON files in {args.results!r}", file=sys.stderr)
+        return 2
+    for path in paths:
+        meta = json.loads(path.read_text())
+        kind = "rendezvous" if "Rendezvous" in meta["env_id"] else "obstacle"
+        cols = REPORT_COLUMNS[kind]
+        names = ["violation rate" if c == "violation_rate" else METRICS[c] for c in cols]
+        print(
+            f"\n`{path.name}`: {meta['env_id']}, {meta['episodes']} episodes, "
+            f"{meta['env_kwargs'] or 'default config'}\n"
+        )
+        print("| policy | " + " | ".join(names) + " |")
+        print("|---" * (len(cols) + 1) + "|")
+        for summary in meta["summary"]:
+            name = summary["policy"]
+            if name.startswith("ppo:"):
+                name = "PPO " + Path(name[4:]).name.split("_")[0].removeprefix("ppo-")
+            cells = []
+            for c in cols:
+                v = summary.get(c)
+                if c == "violation_rate":
+                    cells.append("-" if v is None else f"{v:.2f}")
+                else:
+                    lo, hi = v["ci95"]
+                    cells.append(f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}]")
+            print(f"| {name} | " + " | ".join(cells) + " |")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vision-guidance",
@@ -249,6 +296,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fe.add_argument("run", nargs="+", help="run folder(s)")
     fe.set_defaults(func=cmd_final_eval)
+
+    rep = sub.add_parser("report", help="compact tables from the JSON files of evaluate")
+    rep.add_argument("results", nargs="?", default="results")
+    rep.set_defaults(func=cmd_report)
 
     demo = sub.add_parser("demo", help="EO vs OSA on both missions, table and figures")
     demo.add_argument("--episodes", type=int, default=100)

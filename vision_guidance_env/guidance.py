@@ -149,6 +149,19 @@ def osa_s(T1: ArrayLike, sx: float, sv: float) -> Array:
     return sx**2 * T1**3 / 3.0 * (1.0 + sv * T1 / 4.0)  # (eq. 37)
 
 
+def osa_scale(T1: Any, d: Any, sx: float, sv: float) -> Any:
+    """Lambda(T1) / (2 beta): Delta_a per unit of grad f on a controlled axis (eq. 32, 36).
+
+    0 where the step d is 0 (beta = 0: an episode that has ended has no next measurement).
+    Floats or arrays.
+    """
+    beta = osa_beta(T1, d, sx, sv)
+    if isinstance(beta, np.ndarray):
+        safe = np.where(beta > 0.0, beta, 1.0)
+        return np.where(beta > 0.0, lq_lambda(T1, sx, sv) / (2.0 * safe), 0.0)
+    return lq_lambda(T1, sx, sv) / (2.0 * beta) if beta > 0.0 else 0.0
+
+
 def osa_b_matrix(T1: float, d: float, s_f: Array, b: Array) -> Array:
     """Matrix form of B_{k+1} (eq. 28), for B invertible (the rendezvous), shape ``(3, 3)``.
 
@@ -414,7 +427,7 @@ def osa_delta_a(
         grad = osa_gradient_fd(pred_estimate, P, S, attitude, sigma, d)
     else:
         raise ValueError(f"gradient must be 'analytic' or 'fd', got {gradient!r}")
-    scale = lq_lambda(T1, sx, sv) / (2.0 * osa_beta(T1, d, sx, sv))  # (eq. 32, 36)
+    scale = np.asarray(osa_scale(T1, d, sx, sv))  # (eq. 32, 36)
     return scale[..., None] * grad * mask
 
 
