@@ -2,7 +2,7 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-EPISODES ?= 100
+EPISODES ?= 1000
 
 .PHONY: demo test lint venv install-demo install-dev clean
 

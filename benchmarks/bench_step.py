@@ -116,9 +116,9 @@ def main(argv: list[str] | None = None) -> None:
         for pol in ("eo", "osa"):
             us = best_of(lambda n=n_envs, k=k, p=pol: vector_step_us(rdv, n, VEC, k, p), r)
             vector_rows.append((f"{rdv} vector N={n_envs}, {pol} batched", us, cp))
-    sync = best_of(lambda: vector_step_us(rdv, 64, "sync", 20, "eo"), r)
-    vec64 = next(us for name, us, _ in vector_rows if name.endswith("N=64, eo batched"))
-    vector_rows.append((f"{rdv} sync N=64, eo batched", sync, None))
+    sync = best_of(lambda: vector_step_us(rdv, 1024, "sync", 10, "eo"), r)
+    native = next(us for name, us, _ in vector_rows if name.endswith("N=1024, eo batched"))
+    vector_rows.append((f"{rdv} sync N=1024, eo batched", sync, None))
 
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|")
     for name, us, ref in vector_rows:
         print(f"| {name} | {us:.3f} | {'' if ref is None else f'{us / ref:.2f}'} |")
-    print(f"\nnative batched vs sync at N=64 (EO): {sync / vec64:.0f}x the throughput")
+    print(f"\nnative batched vs sync at N=1024 (EO): {sync / native:.0f}x the throughput")
 
 
 if __name__ == "__main__":

@@ -72,7 +72,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 bar.close()
         elapsed = time.perf_counter() - t0
         stem = env_id.split("/")[-1].lower() + "".join(
-            f"_{k}-{v}" for k, v in sorted(env_kwargs.items())
+            f"_{k}-{str(v).replace(', ', '-')}" for k, v in sorted(env_kwargs.items())
         )
         stem = "".join(c if c.isalnum() or c in "-_." else "" for c in stem)
         meta = {
@@ -302,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.set_defaults(func=cmd_report)
 
     demo = sub.add_parser("demo", help="EO vs OSA on both missions, table and figures")
-    demo.add_argument("--episodes", type=int, default=100)
+    demo.add_argument("--episodes", type=int, default=1000)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--out", default="results")
     demo.set_defaults(func=cmd_demo)
