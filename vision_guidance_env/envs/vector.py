@@ -16,6 +16,7 @@ is left out to keep the batched step cheap.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -29,9 +30,11 @@ from vision_guidance_env.dynamics import propagate_vehicle
 from vision_guidance_env.envs.base import _TIME_EPS, VisionGuidanceEnv
 from vision_guidance_env.envs.obstacle_avoidance import _SUBSTEPS, ObstacleAvoidanceEnv
 from vision_guidance_env.envs.rendezvous import RendezvousEnv
-from vision_guidance_env.layout import pack_covariance
 
 Array = NDArray[np.float64]
+_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # L_c = I, row-major
+_DIAG = [0, 3, 5]  # P11, P22, P33 in the upper-triangle order P11 P12 P13 P22 P23 P33
+_OBS_ORDER = [0, 3, 5, 1, 2, 4]  # upper triangle -> the observation's P11 P22 P33 P12 P13 P23
 
 
 class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
@@ -74,8 +77,11 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.pos = np.zeros((n, 3))  # X_v [ft]
         self.vel = np.zeros((n, 3))  # V_v [ft/s]
         self.points = np.zeros((n, n_points, 3))  # true point positions [ft]
-        self.est = np.zeros((n, n_points, 3))  # X_hat, relative [ft]
-        self.cov = np.zeros((n, n_points, 3, 3)) + np.eye(3)  # P [ft^2]
+        # estimates and covariances component-major, each component a contiguous (N, P) array
+        # for the entry-by-entry EKF kernel
+        self.est = np.zeros((3, n, n_points))  # X_hat components, relative [ft]
+        self.cov = np.zeros((6, n, n_points))  # P upper triangle P11 P12 P13 P22 P23 P33 [ft^2]
+        self.cov[_DIAG] = 1.0
         self.detected = np.zeros((n, n_points), dtype=bool)
         self.measured = np.zeros((n, n_points), dtype=bool)
         self.first_noise = np.zeros((n, n_points, 3))
@@ -104,8 +110,9 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             self.safety[i] = 0.0
             self.detected[i] = False
             self.measured[i] = False
-            self.est[i] = 0.0
-            self.cov[i] = np.eye(3)
+            self.est[:, i] = 0.0
+            self.cov[:, i] = 0.0
+            self.cov[_DIAG, i] = 1.0
             self.first_noise[i] = self.np_random.standard_normal(self.first_noise.shape[1:])
             rel = self.points[i] - self.pos[i]
             if self._known_at_start():
@@ -124,12 +131,13 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         sc = self.rules[i]
         assert sc is not None
         p = self.proto
-        self.est[i, k] = missions.initial_estimate(sc, rel, p.p0_std, self.first_noise[i, k])
-        self.cov[i, k] = p.p0_std**2 * np.eye(3)
+        self.est[:, i, k] = missions.initial_estimate(sc, rel, p.p0_std, self.first_noise[i, k])
+        self.cov[:, i, k] = 0.0
+        self.cov[_DIAG, i, k] = p.p0_std**2  # P0 [ft^2]
         self.detected[i, k] = True
 
     def _los0_direction(self, i: int) -> Array:
-        return self.est[i, 0]
+        return self.est[:, i, 0]
 
     # ----------------------------------------------------------------------------------------
     # camera
@@ -147,8 +155,9 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             return self.los0[idx].copy()
         boresight = self.vel[idx]
         if mode == "gimbal":
-            est = self.est[idx] if predicted is None else predicted
-            k, ok = self._gimbal_rows(idx, self.est[idx])
+            current = np.moveaxis(self.est[:, idx], 0, -1)  # (n, P, 3)
+            est = current if predicted is None else np.moveaxis(predicted[:, idx], 0, -1)
+            k, ok = self._gimbal_rows(idx, current)
             point = est[np.arange(n), k]
             ok = ok & (np.linalg.norm(point, axis=-1) > 0.0)
             boresight = np.where(ok[:, None], point, boresight)
@@ -188,28 +197,43 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.pos, self.vel = propagate_vehicle(old_pos, old_vel, accel, d[:, None])
         self.time = self.time + d
         # filter
-        predicted = ekf.predict(self.est, old_vel[:, None, :], accel[:, None, :], d[:, None, None])
+        predicted = ekf.predict(  # (eq. 10), component-major (3, N, P)
+            self.est, old_vel.T[:, :, None], accel.T[:, :, None], d[None, :, None]
+        )
         everyone = np.arange(self.num_envs)
         self.attitude = att = self._attitude_rows(everyone, predicted)
         rel = self.points - self.pos[:, None, :]
-        cam = np.einsum("nij,npj->npi", att, rel)
+        inertial = p.camera_mode == "inertial"
+        cam = rel if inertial else np.einsum("nij,npj->npi", att, rel)  # (eq. 4)
         z = camera.measure(np.where(cam[..., :1] > 0.0, cam, 1.0), p.sigma, self._rng())
         visible = camera.in_fov(cam, p.fov_deg) & (cam[..., 0] >= p.min_depth)
-        depth_hat = np.einsum("nj,npj->np", att[:, 0, :], predicted)
+        if inertial:
+            depth_hat = predicted[0]
+            att_c: tuple = _IDENTITY
+        else:
+            depth_hat = np.einsum("nj,jnp->np", att[:, 0, :], predicted)
+            att_c = tuple(att[:, None, i, j] for i in range(3) for j in range(3))
         update = visible & self.detected & (depth_hat > 0.0)
         est, cov = predicted, self.cov
         if np.any(update):
-            est, cov = predicted.copy(), cov.copy()
-            rows_att = np.broadcast_to(att[:, None], cov.shape)[update]
-            est[update], cov[update] = ekf.update(  # gated rows only
-                predicted[update], self.cov[update], z[update], rows_att, p.sigma
-            )
+            # every row through the component kernel (cheaper than gathering the gated rows);
+            # rows not updated get a harmless point on the boresight and are discarded
+            x_c = predicted
+            if not np.all(update):
+                x_c = np.where(update, predicted, att[:, 0, :].T[:, :, None])
+            new_x, new_p = ekf.update_components(
+                tuple(x_c), tuple(cov), (z[..., 0], z[..., 1]), att_c, p.sigma
+            )  # (eqs. 12-16)
+            est, cov = np.stack(new_x), np.stack(new_p)
+            if not np.all(update):
+                est = np.where(update, est, predicted)
+                cov = np.where(update, cov, self.cov)
         self.est, self.cov = est, cov
         new = visible & ~self.detected
         for i, k in np.argwhere(new):
             self._init_point(int(i), int(k), rel[i, k])
         self.measured = update
-        if not (np.all(np.isfinite(self.est)) and np.all(np.isfinite(self.cov))):
+        if not math.isfinite(float(self.est.sum()) + float(self.cov.sum())):  # NaN/inf anywhere
             raise FloatingPointError("EKF produced a non-finite state in the batched env")
         # rewards and termination
         control = 0.5 * np.sum(accel * accel, axis=1) * d  # 1/2 a^T B a d
@@ -221,7 +245,9 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             "time": self.time.copy(),
             "measured": self.measured.copy(),
             "detected": self.detected.copy(),
-            "estimation_error_norm": np.linalg.norm(rel - self.est, axis=-1),
+            "estimation_error_norm": np.sqrt(
+                sum((rel[..., c] - self.est[c]) ** 2 for c in range(3))
+            ),
         }
         terminal = np.zeros(self.num_envs)
         if np.any(terminated):
@@ -303,8 +329,8 @@ class RendezvousVectorEnv(VisionGuidanceVectorEnv):
     def _observe(self) -> NDArray[np.float32]:
         lay = self.layout
         obs = np.empty((self.num_envs, lay.size))
-        obs[:, lay["estimate"]] = self.est[:, 0]
-        obs[:, lay["covariance"]] = pack_covariance(self.cov[:, 0])
+        obs[:, lay["estimate"]] = self.est[:, :, 0].T
+        obs[:, lay["covariance"]] = self.cov[_OBS_ORDER, :, 0].T
         obs[:, lay["velocity"]] = self.vel
         obs[:, lay["time_to_go"].start] = np.maximum(self._time_to_go(), 0.0)
         obs[:, lay["measured"].start] = self.measured[:, 0]
@@ -375,7 +401,9 @@ class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
         for i in range(self.points.shape[1]):
             obs[:, lay[f"obstacle{i}_detected"].start] = det[:, i]
             obs[:, lay[f"obstacle{i}_measured"].start] = self.measured[:, i]
-            obs[:, lay[f"obstacle{i}_estimate"]] = np.where(det[:, i, None], self.est[:, i], 0.0)
-            cov = pack_covariance(self.cov[:, i])
+            obs[:, lay[f"obstacle{i}_estimate"]] = np.where(
+                det[:, i, None], self.est[:, :, i].T, 0.0
+            )
+            cov = self.cov[_OBS_ORDER, :, i].T
             obs[:, lay[f"obstacle{i}_covariance"]] = np.where(det[:, i, None], cov, 0.0)
         return self._clip(obs)
