@@ -71,7 +71,7 @@ def test_smoke_training_saves_model_config_and_evaluation(smoke_run: Path) -> No
     meta = json.loads((smoke_run / "meta.json").read_text())
     assert meta["timesteps"] >= 1024
     final = json.loads((smoke_run / "final_eval.json").read_text())
-    assert set(final) == {"paper", "random"}
+    assert {"paper", "random", "version", "git_commit"} == set(final)
     assert np.isfinite(final["paper"]["median_cost"])
     assert "train" in (smoke_run / "command.txt").read_text()
 
