@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import ast
 import json
 import platform
 import sys
@@ -20,17 +19,13 @@ DEMO_ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v
 
 
 def _env_kwargs(pairs: list[str]) -> dict[str, Any]:
-    """``key=value`` pairs; values are Python literals (parsed safely) or plain strings."""
-    out: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, raw = pair.partition("=")
-        if not sep or not key:
-            raise SystemExit(f"error: --env-kwargs entry {pair!r} is not key=value")
-        try:
-            out[key] = ast.literal_eval(raw)
-        except (ValueError, SyntaxError):
-            out[key] = raw
-    return out
+    """``--env-kwargs key=value`` pairs (values parsed safely); exits naming a bad entry."""
+    from train.evaluate import parse_assignments
+
+    try:
+        return parse_assignments(pairs, "--env-kwargs entry")
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
 
 
 def _machine() -> str:

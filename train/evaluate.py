@@ -7,6 +7,7 @@ Anything with SB3's ``predict(obs, state, episode_start, deterministic)`` can be
 
 from __future__ import annotations
 
+import ast
 import csv
 import json
 import time
@@ -63,6 +64,25 @@ class PolicyResult:
         if violations.size:
             out["violation_rate"] = float(violations.mean())
         return out
+
+
+def parse_assignments(pairs: Sequence[str], what: str) -> dict[str, Any]:
+    """``key=value`` strings to a dict; values are Python literals parsed with
+    ``ast.literal_eval`` (never eval), else kept as plain strings.
+
+    Raises:
+        ValueError: an entry is not ``key=value`` (``what`` names the option in the message).
+    """
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, raw = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"{what} {pair!r} is not key=value")
+        try:
+            out[key] = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            out[key] = raw
+    return out
 
 
 def bootstrap_median_ci(

@@ -9,7 +9,6 @@ median J), ``evaluations.csv`` (the learning curve, with EO and OSA on the same 
 
 from __future__ import annotations
 
-import ast
 import csv
 import json
 import platform
@@ -26,34 +25,10 @@ import numpy as np
 import vision_guidance_env
 from policies import EstimatedOptimalPolicy, make_policy
 from policies.residual import ResidualEOWrapper
+from train.evaluate import parse_assignments
 
 AGENTS = ("plain", "residual")
 EVAL_SEED = 10_000  # first seed of the fixed evaluation episodes (disjoint from training)
-TRAIN_KEYS = {
-    "n_timesteps",
-    "n_envs",
-    "policy",
-    "n_steps",
-    "batch_size",
-    "n_epochs",
-    "gamma",
-    "gae_lambda",
-    "learning_rate",
-    "clip_range",
-    "ent_coef",
-    "vf_coef",
-    "max_grad_norm",
-    "policy_kwargs",
-    "normalize",
-    "clip_reward",
-    "scenario",
-    "residual_scale",
-    "eval_freq",
-    "eval_episodes",
-    "shaping",
-    "use_sde",
-    "sde_sample_freq",
-}
 PPO_KEYS = {
     "n_steps",
     "batch_size",
@@ -69,6 +44,20 @@ PPO_KEYS = {
     "use_sde",
     "sde_sample_freq",
 }
+"""Keys passed on to ``stable_baselines3.PPO``."""
+TRAIN_KEYS = PPO_KEYS | {
+    "n_timesteps",
+    "n_envs",
+    "policy",
+    "normalize",
+    "clip_reward",
+    "scenario",
+    "residual_scale",
+    "eval_freq",
+    "eval_episodes",
+    "shaping",
+}
+"""Every key a hyperparameter block may set."""
 
 
 def load_hyperparams(
@@ -94,16 +83,10 @@ def load_hyperparams(
         block.update(residual)
     if smoke:
         block.update(smoke_block)
-    for pair in overrides or []:
-        key, sep, raw = pair.partition("=")
-        if not sep:
-            raise ValueError(f"hyperparameter override {pair!r} is not key=value")
+    for key, value in parse_assignments(overrides or [], "hyperparameter override").items():
         if key not in TRAIN_KEYS:
             raise ValueError(f"unknown hyperparameter {key!r}; allowed: {sorted(TRAIN_KEYS)}")
-        try:
-            block[key] = ast.literal_eval(raw)
-        except (ValueError, SyntaxError):
-            block[key] = raw
+        block[key] = value
     return block
 
 

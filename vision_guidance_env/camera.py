@@ -10,6 +10,9 @@ attitude ``(..., 3, 3)``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -132,3 +135,59 @@ def measure(cam_position: Array, sigma: float, rng: np.random.Generator | None) 
         return h
     std = noise_std(cam_position[..., 0], sigma)[..., None]
     return h + std * rng.standard_normal(h.shape)
+
+
+# --------------------------------------------------------------------------------------------
+# entry-by-entry pieces shared by the EKF and OSA kernels (floats or arrays alike)
+# --------------------------------------------------------------------------------------------
+def pinhole_rows(x: Sequence, att: Sequence) -> tuple:
+    """Depth, image point and M = Hbar L_c of a relative position, entry by entry.
+
+    Args:
+        x: relative position (x, y, z) [ft].
+        att: L_c row-major (9 entries).
+
+    Returns:
+        ``(Xc, h1, h2, m)`` with Xc = (L_c x)_1 (eq. 4), h = [Yc/Xc, Zc/Xc] (eq. 5) and
+        m = (m10, m11, m12, m20, m21, m22), the rows of M = [-h, I] L_c, so that the
+        measurement Jacobian is H = M / Xc (eq. 15).
+    """
+    x0, x1, x2 = x
+    l00, l01, l02, l10, l11, l12, l20, l21, l22 = att
+    c0 = l00 * x0 + l01 * x1 + l02 * x2  # Xc (eq. 4) [ft]
+    h1 = (l10 * x0 + l11 * x1 + l12 * x2) / c0  # (eq. 5)
+    h2 = (l20 * x0 + l21 * x1 + l22 * x2) / c0
+    m = (
+        l10 - h1 * l00, l11 - h1 * l01, l12 - h1 * l02,
+        l20 - h2 * l00, l21 - h2 * l01, l22 - h2 * l02,
+    )  # fmt: skip
+    return c0, h1, h2, m
+
+
+def sym_mt(p: Sequence, m: Sequence) -> tuple:
+    """U = P M^T (3 x 2) for a symmetric P given by its upper triangle, entry by entry.
+
+    Returns:
+        ``(u01, u11, u21, u02, u12, u22)``: the two columns of U.
+    """
+    a, b, c, d, e, f = p
+    m10, m11, m12, m20, m21, m22 = m
+    return (
+        a * m10 + b * m11 + c * m12,
+        b * m10 + d * m11 + e * m12,
+        c * m10 + e * m11 + f * m12,
+        a * m20 + b * m21 + c * m22,
+        b * m20 + d * m21 + e * m22,
+        c * m20 + e * m21 + f * m22,
+    )
+
+
+def mu_plus(m: Sequence, u: Sequence, s2: Any) -> tuple:
+    """M U + s2 I (2 x 2, symmetric when U = P M^T): ``(g11, g12, g22)``."""
+    m10, m11, m12, m20, m21, m22 = m
+    u01, u11, u21, u02, u12, u22 = u
+    return (
+        m10 * u01 + m11 * u11 + m12 * u21 + s2,
+        m10 * u02 + m11 * u12 + m12 * u22,
+        m20 * u02 + m21 * u12 + m22 * u22 + s2,
+    )

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env.camera import to_camera
+from vision_guidance_env.camera import mu_plus, pinhole_rows, sym_mt, to_camera
 from vision_guidance_env.dynamics import propagate_relative_position
 
 Array = NDArray[np.float64]
@@ -67,26 +67,12 @@ def update_components(
     """
     x0, x1, x2 = x
     a, b, c, d, e, f = p
-    l00, l01, l02, l10, l11, l12, l20, l21, l22 = att
-    c0 = l00 * x0 + l01 * x1 + l02 * x2  # Xc (eq. 4) [ft]
-    c1 = l10 * x0 + l11 * x1 + l12 * x2
-    c2 = l20 * x0 + l21 * x1 + l22 * x2
-    h1 = c1 / c0  # (eq. 5)
-    h2 = c2 / c0
-    # M = Hbar L_c, Hbar = [-h, I] (eq. 15 without 1/Xc)
-    m10, m11, m12 = l10 - h1 * l00, l11 - h1 * l01, l12 - h1 * l02
-    m20, m21, m22 = l20 - h2 * l00, l21 - h2 * l01, l22 - h2 * l02
-    # U = P M^T (3 x 2)
-    u01 = a * m10 + b * m11 + c * m12
-    u11 = b * m10 + d * m11 + e * m12
-    u21 = c * m10 + e * m11 + f * m12
-    u02 = a * m20 + b * m21 + c * m22
-    u12 = b * m20 + d * m21 + e * m22
-    u22 = c * m20 + e * m21 + f * m22
+    c0, h1, h2, m = pinhole_rows(x, att)  # Xc, h (eqs. 4-5), M = Hbar L_c (eq. 15)
+    m10, m11, m12, m20, m21, m22 = m
+    u = sym_mt(p, m)  # U = P M^T
+    u01, u11, u21, u02, u12, u22 = u
     s2 = sigma * sigma
-    g11 = m10 * u01 + m11 * u11 + m12 * u21 + s2  # G = M P M^T + sigma^2 I
-    g12 = m10 * u02 + m11 * u12 + m12 * u22
-    g22 = m20 * u02 + m21 * u12 + m22 * u22 + s2
+    g11, g12, g22 = mu_plus(m, u, s2)  # G = M P M^T + sigma^2 I
     det = g11 * g22 - g12 * g12
     i11, i12, i22 = g22 / det, -g12 / det, g11 / det  # G^-1
     # Q = U G^-1 = K / Xc (eq. 14)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vision_guidance_env.camera import hbar, inv2, project, to_camera
+from vision_guidance_env.camera import hbar, inv2, mu_plus, pinhole_rows, project, sym_mt, to_camera
 
 Array = NDArray[np.float64]
 
@@ -254,47 +254,23 @@ def osa_gradient_components(
     Returns:
         The gradient (g_x, g_y, g_z).
     """
-    x0, x1, x2 = x
     a, b, c, dd, e, f = p
     sa, sb, sc, sd, se, sf = w
-    l00, l01, l02, l10, l11, l12, l20, l21, l22 = att
-    c0 = l00 * x0 + l01 * x1 + l02 * x2  # Xc (eq. 4)
-    h1 = (l10 * x0 + l11 * x1 + l12 * x2) / c0  # (eq. 5)
-    h2 = (l20 * x0 + l21 * x1 + l22 * x2) / c0
-    m10, m11, m12 = l10 - h1 * l00, l11 - h1 * l01, l12 - h1 * l02  # M = Hbar L_c
-    m20, m21, m22 = l20 - h2 * l00, l21 - h2 * l01, l22 - h2 * l02
-    # P M^T, P l and S M^T, S l
-    u01 = a * m10 + b * m11 + c * m12
-    u11 = b * m10 + dd * m11 + e * m12
-    u21 = c * m10 + e * m11 + f * m12
-    u02 = a * m20 + b * m21 + c * m22
-    u12 = b * m20 + dd * m21 + e * m22
-    u22 = c * m20 + e * m21 + f * m22
-    pl0, pl1, pl2 = (
-        a * l00 + b * l01 + c * l02,
-        b * l00 + dd * l01 + e * l02,
-        c * l00 + e * l01 + f * l02,
-    )
-    v01 = sa * m10 + sb * m11 + sc * m12
-    v11 = sb * m10 + sd * m11 + se * m12
-    v21 = sc * m10 + se * m11 + sf * m12
-    v02 = sa * m20 + sb * m21 + sc * m22
-    v12 = sb * m20 + sd * m21 + se * m22
-    v22 = sc * m20 + se * m21 + sf * m22
-    sl0, sl1, sl2 = (
-        sa * l00 + sb * l01 + sc * l02,
-        sb * l00 + sd * l01 + se * l02,
-        sc * l00 + se * l01 + sf * l02,
-    )
-    s2 = sigma * sigma
-    g11 = m10 * u01 + m11 * u11 + m12 * u21 + s2  # Gamma (eq. 38)
-    g12 = m10 * u02 + m11 * u12 + m12 * u22
-    g22 = m20 * u02 + m21 * u12 + m22 * u22 + s2
+    l00, l01, l02 = att[0], att[1], att[2]  # boresight l
+    c0, _, _, m = pinhole_rows(x, att)  # Xc, M = Hbar L_c (eqs. 4-5, 15)
+    m10, m11, m12, m20, m21, m22 = m
+    u = sym_mt(p, m)  # P M^T
+    v = sym_mt(w, m)  # S M^T
+    pl0 = a * l00 + b * l01 + c * l02  # P l
+    pl1 = b * l00 + dd * l01 + e * l02
+    pl2 = c * l00 + e * l01 + f * l02
+    sl0 = sa * l00 + sb * l01 + sc * l02  # S l
+    sl1 = sb * l00 + sd * l01 + se * l02
+    sl2 = sc * l00 + se * l01 + sf * l02
+    g11, g12, g22 = mu_plus(m, u, sigma * sigma)  # Gamma (eq. 38)
     det = g11 * g22 - g12 * g12
     i11, i12, i22 = g22 / det, -g12 / det, g11 / det
-    n11 = m10 * v01 + m11 * v11 + m12 * v21  # M S M^T
-    n12 = m10 * v02 + m11 * v12 + m12 * v22
-    n22 = m20 * v02 + m21 * v12 + m22 * v22
+    n11, n12, n22 = mu_plus(m, v, 0.0)  # M S M^T
     w1 = m10 * pl0 + m11 * pl1 + m12 * pl2  # M P l
     w2 = m20 * pl0 + m21 * pl1 + m22 * pl2
     t1 = m10 * sl0 + m11 * sl1 + m12 * sl2  # M S l
