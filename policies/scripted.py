@@ -304,10 +304,10 @@ class ScriptedPolicy:
             if isinstance(pred[0], float):
                 return tuple(float(v) for v in out[0])
             return tuple(out[:, i] for i in range(3))
-        coeff = guidance.osa_s(T1, sx, sv) / guidance.lq_lambda(T1, sx, sv)
-        w6 = guidance.osa_weight_components(p6, coeff, self._mask3)  # S_{k+1} (eq. 36)
-        grad = guidance.osa_gradient_components(pred, p6, w6, att, self.sigma, d)
-        scale = guidance.osa_scale(T1, d, sx, sv)  # 0 once the episode is over (d = 0)
+        lam = guidance.lq_lambda(T1, sx, sv)  # Lambda(T1) (eq. 35)
+        w6 = guidance.osa_weight_components(p6, guidance.osa_s(T1, sx, sv) / lam, self._mask3)
+        grad = guidance.osa_gradient_components(pred, p6, w6, att, self.sigma, d)  # S: eq. 36
+        scale = guidance.osa_scale(T1, d, sx, sv, lam)  # 0 once the episode is over (d = 0)
         return tuple(scale * g * m for g, m in zip(grad, self._mask3, strict=True))
 
     def _next_attitude_components(self, ops, boresight, pred, velocity_next) -> tuple:

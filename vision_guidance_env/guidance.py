@@ -126,7 +126,7 @@ def lq_accel_matrix(x: Array, x_f: Array, T: float, s_f: Array, b_inv: Array) ->
 # --------------------------------------------------------------------------------------------
 # One-step-ahead suboptimal law
 # --------------------------------------------------------------------------------------------
-def osa_beta(T1: ArrayLike, d: float, sx: float, sv: float) -> Array:
+def osa_beta(T1: ArrayLike, d: float, sx: float, sv: float, lam: Any = None) -> Array:
     """beta_{k+1} of the scalar form B_{k+1} = (beta / Lambda(T1)) I (eq. 36-37).
 
     beta = Lambda(T1) d + sx d^2 (T1 + d/2)^2 + sx sv d^2 T1 (T1^2/3 + T1 d/2 + d^2/4)
@@ -135,9 +135,11 @@ def osa_beta(T1: ArrayLike, d: float, sx: float, sv: float) -> Array:
     Args:
         T1: time to go after the step, t_f - t_{k+1} [s].
         d: step [s].
+        lam: Lambda(T1) if already computed.
     """
+    lam = lq_lambda(T1, sx, sv) if lam is None else lam
     return (
-        lq_lambda(T1, sx, sv) * d
+        lam * d
         + sx * d**2 * (T1 + 0.5 * d) ** 2
         + sx * sv * d**2 * T1 * (T1**2 / 3.0 + T1 * d / 2.0 + d**2 / 4.0)
         + sv * d**2
@@ -149,17 +151,18 @@ def osa_s(T1: ArrayLike, sx: float, sv: float) -> Array:
     return sx**2 * T1**3 / 3.0 * (1.0 + sv * T1 / 4.0)  # (eq. 37)
 
 
-def osa_scale(T1: Any, d: Any, sx: float, sv: float) -> Any:
+def osa_scale(T1: Any, d: Any, sx: float, sv: float, lam: Any = None) -> Any:
     """Lambda(T1) / (2 beta): Delta_a per unit of grad f on a controlled axis (eq. 32, 36).
 
     0 where the step d is 0 (beta = 0: an episode that has ended has no next measurement).
-    Floats or arrays.
+    Floats or arrays; ``lam`` is Lambda(T1) if already computed.
     """
-    beta = osa_beta(T1, d, sx, sv)
+    lam = lq_lambda(T1, sx, sv) if lam is None else lam
+    beta = osa_beta(T1, d, sx, sv, lam)
     if isinstance(beta, np.ndarray):
         safe = np.where(beta > 0.0, beta, 1.0)
-        return np.where(beta > 0.0, lq_lambda(T1, sx, sv) / (2.0 * safe), 0.0)
-    return lq_lambda(T1, sx, sv) / (2.0 * beta) if beta > 0.0 else 0.0
+        return np.where(beta > 0.0, lam / (2.0 * safe), 0.0)
+    return lam / (2.0 * beta) if beta > 0.0 else 0.0
 
 
 def osa_b_matrix(T1: float, d: float, s_f: Array, b: Array) -> Array:
