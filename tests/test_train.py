@@ -76,15 +76,31 @@ def test_smoke_training_saves_model_config_and_evaluation(smoke_run: Path) -> No
     assert "train" in (smoke_run / "command.txt").read_text()
 
 
-def test_save_load_round_trip_gives_identical_deterministic_actions(smoke_run: Path) -> None:
-    a, b = TrainedAgent(smoke_run), TrainedAgent(smoke_run)
+def test_save_load_round_trip_gives_identical_deterministic_actions(
+    smoke_run: Path, tmp_path: Path
+) -> None:
+    import shutil
+
+    original = TrainedAgent(smoke_run)
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    original.model.save(copy / "best_model.zip")  # save the loaded model again
+    for name in ("best_vecnormalize.pkl", "config.json"):
+        shutil.copy(smoke_run / name, copy / name)
+    reloaded = TrainedAgent(copy)
     env = gym.make(RDV, scenario="random")
     obs, _ = env.reset(seed=0)
+    batch = []
     for _ in range(20):
-        act_a, _ = a.predict(obs, deterministic=True)
-        act_b, _ = b.predict(obs, deterministic=True)
+        act_a, _ = original.predict(obs, deterministic=True)
+        act_b, _ = reloaded.predict(obs, deterministic=True)
         assert np.array_equal(act_a, act_b)
+        batch.append(obs)
         obs, *_ = env.step(act_a)
+    # a batch of observations gives the same actions as one at a time
+    together, _ = reloaded.predict(np.array(batch))
+    one_by_one = np.array([reloaded.predict(o)[0] for o in batch])
+    np.testing.assert_allclose(together, one_by_one, atol=1e-6)
 
 
 def test_trained_agent_is_evaluated_beside_the_laws(smoke_run: Path, tmp_path: Path) -> None:
