@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
 import time
 from collections.abc import Callable
 
@@ -21,6 +22,8 @@ import numpy as np
 
 import vision_guidance_env  # noqa: F401
 from policies import make_policy
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # numpy_reference.py
 
 ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
 VEC = "vector_entry_point"
@@ -48,6 +51,24 @@ def env_step_us(env_id: str, steps: int, **kwargs) -> float:
     total = time.perf_counter() - t0
     env.close()
     return 1e6 * total / steps
+
+
+def numpy_reference_us(steps: int) -> float:
+    """Mean wall time of the straightforward numpy step [us] (no gymnasium wrappers)."""
+    from numpy_reference import NumpyRendezvous
+
+    env = NumpyRendezvous()
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.05, 0.05, size=(steps, 3))
+    t0 = time.perf_counter()
+    for k, a in enumerate(actions):
+        if k % 200 == 199:
+            t1 = time.perf_counter()
+            env.reset(seed=k)
+            t0 += time.perf_counter() - t1
+        env.step(a)
+    return 1e6 * (time.perf_counter() - t0) / steps
 
 
 def decision_us(env_id: str, policy: str, steps: int) -> float:
@@ -102,6 +123,9 @@ def main(argv: list[str] | None = None) -> None:
     for env_id in ENVS:
         us = best_of(lambda env_id=env_id: env_step_us(env_id, n), r)
         rows.append((f"{env_id} step", us, us / cart))
+    ref = best_of(lambda: numpy_reference_us(n), r)
+    rows.append(("straightforward numpy rendezvous step (benchmarks/numpy_reference.py)", ref,
+                 ref / cart))  # fmt: skip
     for env_id in ENVS:
         for policy in ("eo", "osa"):
             us = best_of(lambda e=env_id, p=policy: decision_us(e, p, n), r)
