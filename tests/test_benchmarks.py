@@ -1,0 +1,35 @@
+"""The benchmark's straightforward numpy step is the same physics as the env (noise-free)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import vision_guidance_env  # noqa: F401
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from numpy_reference import NumpyRendezvous  # noqa: E402
+
+
+class _NoNoise:
+    def standard_normal(self, n: int) -> np.ndarray:
+        return np.zeros(n)
+
+
+def test_numpy_reference_step_matches_the_env_over_an_episode() -> None:
+    ref = NumpyRendezvous()
+    ref.reset(seed=0)
+    ref.rng = _NoNoise()
+    env = gym.make("VisionGuidance/Rendezvous-v0", noise=False).unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        a = rng.uniform(-0.05, 0.05, 3).astype(np.float32)
+        ref.step(a)
+        env.step(a)
+    np.testing.assert_allclose(ref.est, env._estimates[0], atol=1e-9)
+    np.testing.assert_allclose(ref.P, env._covs[0], atol=1e-9)
+    np.testing.assert_allclose(ref.pos, env._position, atol=1e-12)
