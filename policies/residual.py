@@ -12,6 +12,14 @@ from numpy.typing import NDArray
 from policies.scripted import EstimatedOptimalPolicy
 
 
+def residual_action(eo_action: NDArray, residual: NDArray, scale: float) -> NDArray[np.float32]:
+    """clip(EO action + scale * clip(residual, -1, 1), -1, 1) in float32: the one formula the
+    wrapper (training) and the trained agent (evaluation) both use."""
+    res = np.clip(np.asarray(residual, dtype=np.float32), -1.0, 1.0)
+    total = np.asarray(eo_action, dtype=np.float32) + np.float32(scale) * res
+    return np.clip(total, -1.0, 1.0).astype(np.float32)
+
+
 class ResidualEOWrapper(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     """Action = EO action + ``scale`` * residual, clipped to [-1, 1] (units of ``a_max``).
 
@@ -50,12 +58,14 @@ class ResidualEOWrapper(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if not np.all(np.isfinite(residual)):
             raise ValueError(f"residual action must be finite, got {residual!r}")
         self._eo_action = self.eo.predict(self._last_obs)[0]
-        total = self._eo_action + self.scale * np.clip(residual, -1.0, 1.0)
-        return np.clip(total, -1.0, 1.0).astype(np.float32)
+        return residual_action(self._eo_action, residual, self.scale)
 
-    def step(self, action: NDArray[np.floating]):
+    def step(
+        self, action: NDArray[np.floating]
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Step the env with the EO action plus the scaled residual; see the class docstring."""
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))
         info["eo_action"] = self._eo_action
-        info["residual"] = np.asarray(action, dtype=np.float32)
+        info["residual"] = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)  # applied
         self._last_obs = obs
         return obs, reward, terminated, truncated, info

@@ -17,15 +17,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vision_guidance_env import camera, guidance
+from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_relative_position
 from vision_guidance_env.envs.base import VisionGuidanceEnv
 from vision_guidance_env.envs.obstacle_avoidance import N_OBSTACLES
 from vision_guidance_env.layout import unpack_covariance
 
 Array = NDArray[np.float64]
-
-
-_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 class _FloatOps:

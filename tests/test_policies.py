@@ -130,11 +130,18 @@ def test_osa_delta_a_matches_eq32_by_hand() -> None:
         np.testing.assert_allclose(a_osa - a_eo, 0.5 * np.linalg.solve(B, grad), rtol=1e-4)
 
 
-def test_policies_keep_no_reference_to_the_env() -> None:
+def test_policies_depend_on_the_observation_only() -> None:
     for env_id in (RDV, OBS):
         env = gym.make(env_id)
         policy = OSASuboptimalPolicy(env)
-        assert not any(isinstance(v, gym.Env) for v in vars(policy).values())
+        obs, _ = env.reset(seed=0)
+        before = policy.predict(obs)[0]
+        base = env.unwrapped
+        base._pts = [[p + 37.0 for p in pt] for pt in base._pts]  # move the true points away
+        for _ in range(5):
+            env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        env.close()
+        np.testing.assert_array_equal(policy.predict(obs)[0], before)
 
 
 def test_bad_policy_inputs() -> None:

@@ -195,3 +195,19 @@ def test_cost_to_go_shaping_changes_the_return_by_a_policy_free_constant(env_id:
             done = terminated or truncated
         assert shaped == pytest.approx(unshaped - phi0, rel=1e-9, abs=1e-6)
         assert unshaped == pytest.approx(-info["cost"], rel=1e-12)
+
+
+def test_trained_residual_agent_takes_eo_from_the_env_it_acts_in(smoke_run: Path) -> None:
+    env = gym.make(RDV, a_max=5.0)
+    agent = TrainedAgent(smoke_run, env=env)
+    assert agent._eo is not None and agent._eo.a_max == 5.0
+    assert TrainedAgent(smoke_run)._eo.a_max == 10.0  # the default config, as in training
+
+
+def test_shaping_requires_no_discount(tmp_path: Path) -> None:
+    from train.ppo import train
+
+    hp = load_hyperparams(RDV, "plain", smoke=True, overrides=["gamma=0.99"])
+    assert hp["shaping"] is True
+    with pytest.raises(ValueError, match="shaping=True needs gamma=1"):
+        train(RDV, "plain", 0, hp, tmp_path, progress_bar=False)

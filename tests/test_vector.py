@@ -131,3 +131,41 @@ def test_osa_acts_on_terminal_observations_across_autoreset_without_warnings(env
             action = pol.predict(obs)[0]
             assert np.all(np.isfinite(action))
             obs, *_ = vec.step(action)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("camera", ["inertial", "los0", "gimbal", "velocity"])
+def test_one_env_batch_equals_the_single_env_with_noise_on_random_scenarios(
+    env_id: str, camera: str
+) -> None:
+    kwargs = {"scenario": "random", "camera": camera, "fov_deg": 30.0}
+    for seed in (0, 1):
+        ref_obs, ref_info = single_run(env_id, "osa", seed, **kwargs)
+        vec = make_vec(env_id, 1, **kwargs)
+        pol = make_policy("osa", vec.unwrapped.proto)
+        obs, _ = vec.reset(seed=seed)
+        for k in range(1, len(ref_obs)):
+            obs, _, terminated, _, info = vec.step(pol.predict(obs)[0])
+            np.testing.assert_allclose(obs[0], ref_obs[k], atol=1e-9)
+        assert terminated[0]
+        assert info["cost"][0] == pytest.approx(ref_info["cost"], rel=1e-9)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_episode_reports_match_gymnasium_sync_vectorisation_across_autoreset(env_id: str) -> None:
+    """Each finished episode is reported once, on its last step, as in the sync vector env."""
+    n, steps = 2, 205
+    counts = {}
+    for mode in ("vector_entry_point", "sync"):
+        vec = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode)
+        pol = make_policy("eo", gym.make(env_id))
+        obs, _ = vec.reset(seed=0)
+        ends = []
+        for k in range(steps):
+            obs, _, terminated, truncated, info = vec.step(pol.predict(obs)[0])
+            ends += [(k, i) for i in np.flatnonzero(terminated | truncated)]
+            if mode == "vector_entry_point":
+                reported = np.flatnonzero(info.get("_cost", np.zeros(n, bool)))
+                assert set(reported) == set(np.flatnonzero(terminated))
+        counts[mode] = ends
+    assert counts["vector_entry_point"] == counts["sync"]

@@ -106,10 +106,10 @@ def load_policy(spec: str, env: gym.Env) -> Any:
     if spec.startswith("ppo:"):
         from train.ppo import TrainedAgent
 
-        path = Path(spec[4:])
-        if not (path / "best_model.zip").exists():
-            raise ValueError(f"no trained model in {str(path)!r} (expected best_model.zip)")
-        return TrainedAgent(path)
+        try:
+            return TrainedAgent(Path(spec[4:]), env=env)
+        except FileNotFoundError as exc:
+            raise ValueError(str(exc)) from None
     raise ValueError(f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)} or ppo:RUN_DIR")
 
 

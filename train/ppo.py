@@ -15,6 +15,7 @@ import platform
 import subprocess
 import sys
 import time
+from functools import partial
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -24,11 +25,13 @@ import numpy as np
 
 import vision_guidance_env
 from policies import EstimatedOptimalPolicy, make_policy
-from policies.residual import ResidualEOWrapper
+from policies.residual import ResidualEOWrapper, residual_action
 from train.evaluate import parse_assignments
 
 AGENTS = ("plain", "residual")
-EVAL_SEED = 10_000  # first seed of the fixed evaluation episodes (disjoint from training)
+EVAL_SEED = 10_000  # first seed of the checkpoint-selection episodes (disjoint from training)
+FINAL_SEED = 20_000  # first seed of the final evaluation (disjoint from the selection seeds)
+FINAL_EPISODES = 100
 PPO_KEYS = {
     "n_steps",
     "batch_size",
@@ -56,6 +59,7 @@ TRAIN_KEYS = PPO_KEYS | {
     "eval_freq",
     "eval_episodes",
     "shaping",
+    "vec_env",
 }
 """Every key a hyperparameter block may set."""
 
@@ -83,6 +87,9 @@ def load_hyperparams(
         block.update(residual)
     if smoke:
         block.update(smoke_block)
+    unknown = sorted(set(block) - TRAIN_KEYS)
+    if unknown:
+        raise ValueError(f"unknown hyperparameter(s) {unknown} in ppo.yml for {env_id}")
     for key, value in parse_assignments(overrides or [], "hyperparameter override").items():
         if key not in TRAIN_KEYS:
             raise ValueError(f"unknown hyperparameter {key!r}; allowed: {sorted(TRAIN_KEYS)}")
@@ -95,7 +102,9 @@ def make_env(
 ) -> gym.Env:
     """Training env: the mission env, with cost-to-go shaping if asked (training only), and
     wrapped for the residual agent."""
-    env = gym.make(env_id, scenario=scenario)
+    from stable_baselines3.common.monitor import Monitor
+
+    env = Monitor(gym.make(env_id, scenario=scenario))  # episode stats of the true -J
     if shaping:
         from train.wrappers import CostToGoShaping
 
@@ -115,15 +124,20 @@ class TrainedAgent:
     Args:
         run_dir: a run folder written by ``train``.
         checkpoint: ``"best"`` (the best evaluation) or ``"final"``.
+        env: the env the agent acts in; the residual agent's EO takes its static parameters
+            from it (default: the env id's default config, the training config).
     """
 
-    def __init__(self, run_dir: str | Path, checkpoint: str = "best") -> None:
+    def __init__(
+        self, run_dir: str | Path, checkpoint: str = "best", env: gym.Env | None = None
+    ) -> None:
         from stable_baselines3 import PPO
 
         run_dir = Path(run_dir)
         model_path = run_dir / f"{checkpoint}_model.zip"
-        if not model_path.exists():
-            raise FileNotFoundError(f"no trained model at {model_path}")
+        for required in (model_path, run_dir / "config.json"):
+            if not required.exists():
+                raise FileNotFoundError(f"no trained run in {str(run_dir)!r}: {required} missing")
         self.config = json.loads((run_dir / "config.json").read_text())
         self.model = PPO.load(model_path, device="cpu")
         stats = run_dir / f"{checkpoint}_vecnormalize.pkl"
@@ -141,7 +155,8 @@ class TrainedAgent:
         self.name = f"ppo-{self.agent}"
         self._eo: EstimatedOptimalPolicy | None = None
         if self.agent == "residual":
-            self._eo = EstimatedOptimalPolicy(gym.make(self.config["env_id"]))
+            # EO from the env it is evaluated in (its static parameters: a_max, sx, ...)
+            self._eo = EstimatedOptimalPolicy(env or gym.make(self.config["env_id"]))
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         if self.obs_rms is None:
@@ -160,8 +175,7 @@ class TrainedAgent:
         action, _ = self.model.predict(self.normalize(obs), deterministic=deterministic)
         action = np.clip(action, -1.0, 1.0)
         if self._eo is not None:
-            eo = self._eo.predict(obs)[0]
-            action = np.clip(eo + self.residual_scale * action, -1.0, 1.0)
+            action = residual_action(self._eo.predict(obs)[0], action, self.residual_scale)
         return action.astype(np.float32), state
 
 
@@ -185,21 +199,22 @@ def _median_cost(policy: Any, env: gym.Env, seeds: list[int]) -> float:
     return float(np.median([run_episode(env, policy, s)["cost"] for s in seeds]))
 
 
-def final_evaluation(run_dir: str | Path, episodes: int = 20) -> dict[str, Any]:
-    """Score a run's best checkpoint, EO and OSA on the fixed seeds of both scenarios.
+def final_evaluation(run_dir: str | Path, episodes: int = FINAL_EPISODES) -> dict[str, Any]:
+    """Score a run's best checkpoint, EO and OSA on fixed seeds of both scenarios.
 
-    Single envs on seeds ``EVAL_SEED .. EVAL_SEED + episodes - 1``; writes and returns
+    Single envs on seeds ``FINAL_SEED .. FINAL_SEED + episodes - 1``, disjoint from the seeds
+    that selected the checkpoint (so the number is not a selection maximum); writes and returns
     ``final_eval.json`` (the numbers the tests reproduce for a shipped agent), with the
     package version and git commit that produced them.
     """
     run_dir = Path(run_dir)
     config = json.loads((run_dir / "config.json").read_text())
     env_id = config["env_id"]
-    seeds = list(range(EVAL_SEED, EVAL_SEED + episodes))
+    seeds = list(range(FINAL_SEED, FINAL_SEED + episodes))
     final: dict[str, Any] = {}
     for scen in ("paper", "random"):
         env = gym.make(env_id, scenario=scen)
-        agent_policy = TrainedAgent(run_dir, "best")
+        agent_policy = TrainedAgent(run_dir, "best", env)
         final[scen] = {
             "seeds": [seeds[0], seeds[-1]],
             "median_cost": _median_cost(agent_policy, env, seeds),
@@ -224,8 +239,7 @@ def train(
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     torch.set_num_threads(1)  # the default of 2 threads ran 10x slower on a busy 2-core box
     hp = dict(hyperparams or load_hyperparams(env_id, agent))
@@ -246,12 +260,21 @@ def train(
     (run_dir / "command.txt").write_text(" ".join(sys.argv) + "\n")
 
     scenario, scale = hp.get("scenario", "random"), float(hp.get("residual_scale", 0.25))
-    venv = make_vec_env(
-        lambda: make_env(env_id, agent, scenario, scale, bool(hp.get("shaping", False))),
-        n_envs=int(hp["n_envs"]),
-        seed=seed,
-        vec_env_cls=DummyVecEnv,
-    )
+    shaping = bool(hp.get("shaping", False))
+    if shaping and float(hp["gamma"]) != 1.0:
+        raise ValueError(
+            "shaping=True needs gamma=1 (the shaping term is undiscounted), "
+            f"got gamma={hp['gamma']}"
+        )
+    vec_kind = hp.get("vec_env", "dummy")
+    if vec_kind not in ("dummy", "subproc"):
+        raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_kind!r}")
+    fns = [partial(make_env, env_id, agent, scenario, scale, shaping)] * int(hp["n_envs"])
+    if vec_kind == "subproc":  # spawned workers import the package through make_env
+        venv = SubprocVecEnv(fns, start_method="spawn")
+    else:
+        venv = DummyVecEnv(fns)
+    venv.seed(seed)  # env i is reset with seed + i
     if hp.get("normalize", True):
         venv = VecNormalize(
             venv,

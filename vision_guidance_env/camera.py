@@ -23,6 +23,9 @@ CAMERA_MODES = ("inertial", "los0", "gimbal", "velocity")
 of sight; ``gimbal`` boresight on the predicted estimate of the tracked point; ``velocity``
 boresight along the vehicle velocity V_v."""
 
+IDENTITY_ROWS = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+"""L_c = I (the inertial camera) as a row-major 9-tuple, the layout of the float kernels."""
+
 _EZ = np.array([0.0, 0.0, 1.0])
 _EY = np.array([0.0, 1.0, 0.0])
 

@@ -16,6 +16,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from vision_guidance_env import camera, ekf
+from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_relative_position, propagate_vehicle
 from vision_guidance_env.layout import BOUND_VELOCITY, ObservationLayout, unpack_covariance
 from vision_guidance_env.missions import Scenario, initial_estimate
@@ -23,7 +24,6 @@ from vision_guidance_env.missions import Scenario, initial_estimate
 Array = NDArray[np.float64]
 
 _TIME_EPS = 1e-9  # [s] time-to-go below which the episode has ended
-_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # L_c = I, row-major
 
 
 def _flat(attitude: Array) -> tuple[float, ...]:

@@ -7,11 +7,13 @@ validation are the single env's. Autoreset follows gymnasium 1.x ``NEXT_STEP`` s
 step after an episode ends resets that env (its action is ignored, reward 0, not terminated).
 
 ``info`` holds ``time`` (N,), ``measured`` and ``detected`` (N, P), ``estimation_error_norm``
-(N, P) [ft] every
+(N, P) [ft] (NaN while a point is unseen) every
 step and, where an episode ended this step (mask ``_cost`` etc.), ``cost``, ``terminal_cost``,
 ``control_cost``, ``safety_cost``, ``miss_distance`` and, for obstacles,
-``min_obstacle_distance`` (N, P) and ``safety_violation``. The per-step NEES of the single env
-is left out to keep the batched step cheap.
+``min_obstacle_distance`` (N, P) and ``safety_violation``. On an autoreset step the info
+describes the new episode. To keep the batched step cheap, the single env's per-step
+``nees``, ``estimation_error``, ``accel``, ``action_clipped``, ``reward_terms`` and
+``obstacle_distance`` are left out.
 """
 
 from __future__ import annotations
@@ -26,13 +28,13 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from vision_guidance_env import camera, ekf, missions
+from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_vehicle
 from vision_guidance_env.envs.base import _TIME_EPS, VisionGuidanceEnv
 from vision_guidance_env.envs.obstacle_avoidance import _SUBSTEPS, ObstacleAvoidanceEnv
 from vision_guidance_env.envs.rendezvous import RendezvousEnv
 
 Array = NDArray[np.float64]
-_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # L_c = I, row-major
 _DIAG = [0, 3, 5]  # P11, P22, P33 in the upper-triangle order P11 P12 P13 P22 P23 P33
 _OBS_ORDER = [0, 3, 5, 1, 2, 4]  # upper triangle -> the observation's P11 P22 P33 P12 P13 P23
 
@@ -46,7 +48,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     def __init__(self, num_envs: int = 1, **config: Any) -> None:
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        config.pop("render_mode", None)
+        if config.pop("render_mode", None) is not None:
+            raise ValueError("the batched env does not render; make a single env to render")
         # the single env validates the configuration and holds the static parameters
         self.proto = proto = self.single_env_class(**config)
         self.num_envs = int(num_envs)
@@ -180,11 +183,14 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             raise RuntimeError("call reset() before step()")
         p = self.proto
         try:
-            a = np.asarray(actions, dtype=float).reshape(self.action_space.shape)
+            a = np.asarray(actions, dtype=float)
         except (TypeError, ValueError):
+            a = None
+        if a is None or a.shape != self.action_space.shape:
             raise ValueError(
-                f"actions must be numbers of shape {self.action_space.shape}, got {actions!r}"
-            ) from None
+                f"actions must be numbers of shape {self.action_space.shape}, "
+                f"got {np.shape(actions)}"
+            )
         if not np.all(np.isfinite(a)):
             bad = np.argwhere(~np.isfinite(a))[0]
             raise ValueError(f"action of env {bad[0]} must be finite, got {a[bad[0]]!r}")
@@ -240,28 +246,30 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         safety = self._safety_cost(old_pos, old_vel, accel, d)
         self.control += control
         self.safety += safety
-        terminated = self._time_to_go() <= _TIME_EPS
-        info: dict[str, Any] = {
-            "time": self.time.copy(),
-            "measured": self.measured.copy(),
-            "detected": self.detected.copy(),
-            "estimation_error_norm": np.sqrt(
-                sum((rel[..., c] - self.est[c]) ** 2 for c in range(3))
-            ),
-        }
+        # an env whose episode ended on the previous step is reset now (NEXT_STEP autoreset):
+        # its step above is discarded, it neither ends nor reports an episode again
+        terminated = (self._time_to_go() <= _TIME_EPS) & ~self.prev_done
         terminal = np.zeros(self.num_envs)
+        end_info: dict[str, Any] = {}
         if np.any(terminated):
             j_t, miss = self._terminal_cost()
             terminal = np.where(terminated, j_t, 0.0)
-            self._end_info(info, terminated, j_t, miss)
+            self._end_info(end_info, terminated, j_t, miss)
         reward = -(control + safety + terminal)
-        # NEXT_STEP autoreset of the envs whose episode ended on the previous step
         if np.any(self.prev_done):
             idx = np.flatnonzero(self.prev_done)
             self._reset_envs(idx)
             reward[idx] = 0.0
-            terminated[idx] = False
         self.prev_done = terminated.copy()
+        rel = self.points - self.pos[:, None, :]  # after the resets: info describes obs
+        err = np.sqrt(sum((rel[..., c] - self.est[c]) ** 2 for c in range(3)))
+        info: dict[str, Any] = {
+            "time": self.time.copy(),
+            "measured": self.measured.copy(),
+            "detected": self.detected.copy(),
+            "estimation_error_norm": np.where(self.detected, err, np.nan),  # NaN: unseen
+            **end_info,
+        }
         truncated = np.zeros(self.num_envs, dtype=bool)
         return self._observe(), reward, terminated, truncated, info
 
