@@ -158,6 +158,8 @@ def main(argv: list[str] | None = None) -> None:
     for name, us, ref in vector_rows:
         print(f"| {name} | {us:.3f} | {'' if ref is None else f'{us / ref:.2f}'} |")
     print(f"\nnative batched vs sync at N=1024 (EO): {sync / native:.0f}x the throughput")
+    env_us = rows[1][1]
+    print(f"Rendezvous-v0 step vs the straightforward numpy step: {env_us / ref:.2f}x the time")
 
 
 if __name__ == "__main__":

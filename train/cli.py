@@ -44,6 +44,7 @@ def _progress(total: int, desc: str):
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    """``vision-guidance evaluate``: table on stdout, CSV/JSON under ``--out``; 2 on bad input."""
     from train.evaluate import evaluate, markdown_table, write_results
 
     env_kwargs = _env_kwargs(args.env_kwargs)
@@ -101,6 +102,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_figures(args: argparse.Namespace) -> int:
+    """``vision-guidance figures``: the paper's figures and the shipped agents' learning curves."""
     from train.figures import make_figures
 
     paths = make_figures(Path(args.out), seed=args.seed, **_env_kwargs(args.env_kwargs))
@@ -141,6 +143,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
         (DEMO_ENVS[1], ["eo", "osa", "eo-margin", "osa-margin"]),
     ):
         agents = shipped_agents(env_id) if have_sb3 else []
+        if not agents:
+            print(
+                f"note: no shipped PPO agents for {env_id} (needs the train extra and agents/ "
+                "of a source checkout); scoring the scripted laws only",
+                file=sys.stderr,
+            )
         for scenario in ("paper", "random"):
             ns = argparse.Namespace(
                 env=[env_id],
@@ -159,6 +167,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    """``vision-guidance train``: one PPO run; 2 on an unknown algo, env id or hyperparameter."""
     if args.algo != "ppo":
         print(f"error: unknown algo {args.algo!r}; choose from ['ppo']", file=sys.stderr)
         return 2
@@ -180,6 +189,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_final_eval(args: argparse.Namespace) -> int:
+    """``vision-guidance final-eval RUN...``: re-score runs, rewrite their final_eval.json."""
     from train.ppo import final_evaluation
 
     for run in args.run:

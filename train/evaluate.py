@@ -44,6 +44,7 @@ class PolicyResult:
     episodes: list[dict[str, float]] = field(default_factory=list)
 
     def column(self, key: str) -> np.ndarray:
+        """One metric over the episodes that have it, shape ``(episodes,)``."""
         return np.array([ep[key] for ep in self.episodes if key in ep], dtype=float)
 
     def summary(self) -> dict[str, Any]:

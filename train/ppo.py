@@ -159,6 +159,7 @@ class TrainedAgent:
             self._eo = EstimatedOptimalPolicy(env or gym.make(self.config["env_id"]))
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """The saved VecNormalize observation normalisation: clip((obs - mean) / std)."""
         if self.obs_rms is None:
             return obs
         z = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
@@ -171,6 +172,8 @@ class TrainedAgent:
         episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
+        """SB3 ``predict`` on raw observations ``(n,)`` or ``(B, n)``; returns actions in
+        [-1, 1] and ``state`` unchanged."""
         obs = np.asarray(observation, dtype=np.float32)
         action, _ = self.model.predict(self.normalize(obs), deterministic=deterministic)
         action = np.clip(action, -1.0, 1.0)

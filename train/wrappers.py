@@ -34,6 +34,7 @@ class CostToGoShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._phi = 0.0
 
     def potential(self, obs: np.ndarray) -> float:
+        """Phi(s) = -J*(estimate, velocity, time to go) of one observation (eq. 19)."""
         lay = self._layout
         o = np.asarray(obs, dtype=np.float64)
         vel = o[lay["velocity"]]
@@ -46,12 +47,14 @@ class CostToGoShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
             )
         return -float(cost)
 
-    def reset(self, **kwargs: Any):
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the env and remember Phi(s_0)."""
         obs, info = self.env.reset(**kwargs)
         self._phi = self.potential(obs)
         return obs, info
 
-    def step(self, action: Any):
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Step; the reward is r + Phi(s') - Phi(s) with Phi = 0 at the end."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         phi = 0.0 if terminated else self.potential(obs)
         info["unshaped_reward"] = reward

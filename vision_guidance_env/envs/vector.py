@@ -172,6 +172,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset every env; ``seed`` seeds the one generator of the whole batch."""
         super().reset(seed=seed)
         self._reset_envs(np.arange(self.num_envs))
         self.prev_done[:] = False
@@ -179,6 +180,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         return self._observe(), {"time": self.time.copy()}
 
     def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+        """Step all envs with actions of shape ``(N, n_act)``; NEXT_STEP autoreset."""
         if not self._ready:
             raise RuntimeError("call reset() before step()")
         p = self.proto
