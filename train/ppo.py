@@ -343,7 +343,7 @@ def train(
     )
     callback.evaluate()
     wall = time.perf_counter() - t0
-    final_evaluation(run_dir, len(seeds))
+    final_evaluation(run_dir)
     meta = {
         "version": vision_guidance_env.__version__,
         "git_commit": _git_commit(),
