@@ -155,8 +155,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"| {name} | {us:.1f} | {ratio:.2f} |")
     print("\n| vector env | us per env-step | x CartPole-v1 vector, same N |")
     print("|---|---|---|")
-    for name, us, ref in vector_rows:
-        print(f"| {name} | {us:.3f} | {'' if ref is None else f'{us / ref:.2f}'} |")
+    for name, us, base_us in vector_rows:
+        print(f"| {name} | {us:.3f} | {'' if base_us is None else f'{us / base_us:.2f}'} |")
     print(f"\nnative batched vs sync at N=1024 (EO): {sync / native:.0f}x the throughput")
     env_us = rows[1][1]
     print(f"Rendezvous-v0 step vs the straightforward numpy step: {env_us / ref:.2f}x the time")
