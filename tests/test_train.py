@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -17,20 +15,11 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import vision_guidance_env  # noqa: F401
 from policies import EstimatedOptimalPolicy
 from policies.residual import ResidualEOWrapper
+from tests.cli_runner import run_cli
 from train.ppo import TrainedAgent, load_hyperparams
 
 RDV = "VisionGuidance/Rendezvous-v0"
 OBS = "VisionGuidance/ObstacleAvoidance-v0"
-
-
-def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "train", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
 
 
 @pytest.fixture(scope="module")
