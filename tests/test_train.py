@@ -200,3 +200,13 @@ def test_shaping_requires_no_discount(tmp_path: Path) -> None:
     assert hp["shaping"] is True
     with pytest.raises(ValueError, match="shaping=True needs gamma=1"):
         train(RDV, "plain", 0, hp, tmp_path, progress_bar=False)
+
+
+def test_subprocess_workers_train_too(tmp_path: Path) -> None:
+    proc = run_cli(
+        "train", "--env", OBS, "--agent", "residual", "--smoke", "--no-progress",
+        "--hyperparams", "vec_env=subproc", "n_timesteps=256", "--out", str(tmp_path),
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "ObstacleAvoidance-v0" / "ppo-residual_seed0" / "best_model.zip").exists()

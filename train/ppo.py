@@ -60,6 +60,7 @@ TRAIN_KEYS = PPO_KEYS | {
     "eval_episodes",
     "shaping",
     "vec_env",
+    "final_episodes",
 }
 """Every key a hyperparameter block may set."""
 
@@ -343,7 +344,7 @@ def train(
     )
     callback.evaluate()
     wall = time.perf_counter() - t0
-    final_evaluation(run_dir)
+    final_evaluation(run_dir, int(hp.get("final_episodes", FINAL_EPISODES)))
     meta = {
         "version": vision_guidance_env.__version__,
         "git_commit": _git_commit(),

@@ -23,6 +23,7 @@ VisionGuidance/Rendezvous-v0:
   residual_scale: 0.25
   eval_freq: 25000        # environment steps between evaluations
   eval_episodes: 20
+  final_episodes: 100     # final evaluation on seeds 20000.. (disjoint from selection)
   residual:
     n_timesteps: 100000
     n_steps: 256
@@ -39,6 +40,7 @@ VisionGuidance/Rendezvous-v0:
     n_epochs: 2
     eval_freq: 512
     eval_episodes: 2
+    final_episodes: 3
 
 VisionGuidance/ObstacleAvoidance-v0:
   n_timesteps: 600000
@@ -60,6 +62,7 @@ VisionGuidance/ObstacleAvoidance-v0:
   residual_scale: 0.25
   eval_freq: 25000        # environment steps between evaluations
   eval_episodes: 20
+  final_episodes: 100     # final evaluation on seeds 20000.. (disjoint from selection)
   residual:
     n_timesteps: 100000
     n_steps: 256
@@ -76,3 +79,4 @@ VisionGuidance/ObstacleAvoidance-v0:
     n_epochs: 2
     eval_freq: 512
     eval_episodes: 2
+    final_episodes: 3
