@@ -115,6 +115,12 @@ class ScriptedPolicy:
         self._tan_fov = None if self.fov_deg is None else math.tan(math.radians(self.fov_deg))
         self._mask3 = tuple(float(m) for m in self.axis_mask)
         self._slices = self.layout.slices
+        self._time_cache: dict[tuple[float, float], tuple[float, float]] = {}
+        if self.mission == "rendezvous":
+            self._starts = tuple(
+                self._slices[k].start
+                for k in ("estimate", "covariance", "velocity", "time_to_go", "boresight")
+            )
         if self.mission == "obstacle_avoidance":
             self.u = base.u  # type: ignore[attr-defined]
             self.d_min = base.d_min  # type: ignore[attr-defined]
@@ -249,16 +255,21 @@ class ScriptedPolicy:
         the same code serves both (only min/clip/where differ, see ``_Ops``).
         """
         ops = _FLOAT if isinstance(o[0], float) else _ARRAY
-        lay = self._slices
-        ex, ey, ez = o[lay["estimate"]]  # X_hat [ft]
-        vx, vy, vz = o[lay["velocity"]]  # V_v [ft/s]
-        T = o[lay["time_to_go"]][0]  # [s]
+        i_est, i_cov, i_vel, i_t, i_bore = self._starts
+        ex, ey, ez = o[i_est], o[i_est + 1], o[i_est + 2]  # X_hat [ft]
+        vx, vy, vz = o[i_vel], o[i_vel + 1], o[i_vel + 2]  # V_v [ft/s]
+        T = o[i_t]  # [s]
         k1, k2 = guidance.lq_gains(T, self.sx, self.sv)  # (eq. 34)
         a_eo = (k1 * ex - k2 * vx, k1 * ey - k2 * vy, k1 * ez - k2 * vz)  # (eq. 20)
         if not self.osa:
             return a_eo
         d = ops.minimum(self.dt, T)  # the env's next step [s]
-        a_next = tuple(ops.clip(a, -self.a_max, self.a_max) for a in a_eo)  # applied at 0
+        a_max = self.a_max
+        a_next = (  # what the env applies at Delta_a = 0
+            ops.clip(a_eo[0], -a_max, a_max),
+            ops.clip(a_eo[1], -a_max, a_max),
+            ops.clip(a_eo[2], -a_max, a_max),
+        )
         hd2 = 0.5 * d * d
         pred = (
             ex - vx * d - hd2 * a_next[0],
@@ -266,7 +277,7 @@ class ScriptedPolicy:
             ez - vz * d - hd2 * a_next[2],
         )  # (eq. 31) X*^-, fmt: skip
         att = self._next_attitude_components(
-            ops, o[lay["boresight"]], pred,
+            ops, o[i_bore : i_bore + 3], pred,
             (vx + a_next[0] * d, vy + a_next[1] * d, vz + a_next[2] * d),
         )  # fmt: skip
         c0 = att[0] * pred[0] + att[1] * pred[1] + att[2] * pred[2]
@@ -275,13 +286,15 @@ class ScriptedPolicy:
         expected = ops.expected(c0, c1, c2, self.min_depth, self._tan_fov)
         if ops is _FLOAT and not expected:
             return a_eo
-        c11, c22, c33, c12, c13, c23 = o[lay["covariance"]]
+        c11, c22, c33, c12, c13, c23 = o[i_cov : i_cov + 6]
         p6 = (c11, c12, c13, c22, c23, c33)  # P^-_{k+1} = P_k, upper triangle [ft^2]
         if ops is _ARRAY:  # rows without a measurement: any point on the boresight (discarded)
             pred = tuple(np.where(expected, pred[i], att[i]) for i in range(3))
         T1 = ops.maximum(T - d, 0.0)
         delta = self._delta_components(pred, p6, att, T1, d, self.sx, self.sv)  # (eq. 32)
-        return tuple(a_eo[i] + ops.where(expected, delta[i], 0.0) for i in range(3))  # (eq. 23)
+        if ops is _FLOAT:  # (eq. 23)
+            return (a_eo[0] + delta[0], a_eo[1] + delta[1], a_eo[2] + delta[2])
+        return tuple(a_eo[i] + np.where(expected, delta[i], 0.0) for i in range(3))
 
     def _delta_components(self, pred, p6, att, T1, d, sx: float, sv: float) -> tuple:
         """Delta_a = (Lambda(T1) / (2 beta)) grad f on the controlled axes (eq. 32, 36)."""
@@ -302,11 +315,25 @@ class ScriptedPolicy:
             if isinstance(pred[0], float):
                 return tuple(float(v) for v in out[0])
             return tuple(out[:, i] for i in range(3))
+        coeff, scale = self._time_terms(T1, d, sx, sv)
+        w6 = guidance.osa_weight_components(p6, coeff, self._mask3)  # S_{k+1} (eq. 36)
+        grad = guidance.osa_gradient_components(pred, p6, w6, att, self.sigma, d)
+        m0, m1, m2 = self._mask3
+        return (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
+
+    def _time_terms(self, T1: Any, d: Any, sx: float, sv: float) -> tuple:
+        """``(s / Lambda(T1), Lambda(T1) / (2 beta))`` of eqs. 36-37 and 32: terms that depend
+        on the times only, memoised for one observation (T takes the values t_f - k d)."""
+        key = (T1, d) if isinstance(T1, float) else None
+        if key is not None and key in self._time_cache:
+            return self._time_cache[key]
         lam = guidance.lq_lambda(T1, sx, sv)  # Lambda(T1) (eq. 35)
-        w6 = guidance.osa_weight_components(p6, guidance.osa_s(T1, sx, sv) / lam, self._mask3)
-        grad = guidance.osa_gradient_components(pred, p6, w6, att, self.sigma, d)  # S: eq. 36
-        scale = guidance.osa_scale(T1, d, sx, sv, lam)  # 0 once the episode is over (d = 0)
-        return tuple(scale * g * m for g, m in zip(grad, self._mask3, strict=True))
+        terms = (guidance.osa_s(T1, sx, sv) / lam, guidance.osa_scale(T1, d, sx, sv, lam))
+        if key is not None:
+            if len(self._time_cache) > 4096:
+                self._time_cache.clear()
+            self._time_cache[key] = terms
+        return terms
 
     def _next_attitude_components(self, ops, boresight, pred, velocity_next) -> tuple:
         """L_c(t_{k+1}) row-major (9 entries), held fixed in the OSA gradient (at Delta_a = 0)."""
