@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from vision_guidance_env.camera import attitude_from_boresight, in_fov, measure, to_camera
@@ -108,9 +108,13 @@ def camera_attitude(
 
 
 def run_filter(
-    sc: Scenario, seed: int, check: bool = False
+    sc: Scenario, seed: int, check: bool = False, sync: bool = False
 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[tuple[np.ndarray, np.ndarray]], int, int]:
     """Fly the vehicle, gate the update like an env, run ekf.update and the reference side by side.
+
+    With ``sync`` the reference restarts every step from the module's predicted state, so the
+    comparison is of each update, not of rounding differences compounded over hundreds of
+    steps (which an ill-conditioned long run amplifies whatever the implementation).
 
     Returns the module trajectory, the reference trajectory, the number of updates and the
     number of skipped updates.
@@ -128,6 +132,8 @@ def run_filter(
         accel = rng.normal(0.0, sc.accel_scale, 3)
         est = predict(est, velocity, accel, sc.dt)
         ref_est = ref_est - velocity * sc.dt - 0.5 * sc.dt**2 * accel
+        if sync:
+            ref_est, ref_P = est.copy(), P.copy()
         vehicle = vehicle + velocity * sc.dt + 0.5 * sc.dt**2 * accel
         velocity = velocity + accel * sc.dt
         true_rel = sc.target - vehicle
@@ -292,6 +298,7 @@ def test_noise_free_update_at_truth_keeps_estimate_and_shrinks_covariance() -> N
     accel_scale=st.floats(0.0, 6.0),
     dt=st.sampled_from([0.05, 0.1, 0.2]),
 )
+@example(seed=352444, camera="random", fov_deg=None, sigma=0.0625, accel_scale=4.0, dt=0.1)
 def test_covariance_stays_symmetric_positive_definite(
     seed: int,
     camera: str,
@@ -312,7 +319,7 @@ def test_covariance_stays_symmetric_positive_definite(
         dt=dt,
         steps=300,
     )
-    traj, ref_traj, _, _ = run_filter(sc, seed, check=True)
+    traj, ref_traj, _, _ = run_filter(sc, seed, check=True, sync=True)
     assert_traj_close(traj, ref_traj)
     P_last = traj[-1][1]
     assert np.linalg.eigvalsh(P_last).min() > 0.0
