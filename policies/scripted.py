@@ -307,11 +307,7 @@ class ScriptedPolicy:
             P = unpack_covariance(rows(tuple(p6[k] for k in (0, 3, 5, 1, 2, 4))))
             L, x = rows(att).reshape(n, 3, 3), rows(pred)
             T1a, da = rows((T1,))[:, 0], rows((d,))[:, 0]
-            out = np.stack([
-                guidance.osa_delta_a(x[i], P[i], L[i], T1a[i], float(da[i]), sx, sv,
-                                     self.sigma, self.axis_mask, gradient="fd")
-                for i in range(n)
-            ])  # fmt: skip
+            out = self._delta_a(x, P, L, T1a, da, sx, sv)
             if isinstance(pred[0], float):
                 return tuple(float(v) for v in out[0])
             return tuple(out[:, i] for i in range(3))
