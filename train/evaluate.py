@@ -114,6 +114,31 @@ def load_policy(spec: str, env: gym.Env) -> Any:
     raise ValueError(f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)} or ppo:RUN_DIR")
 
 
+def episode_metrics(
+    final: dict[str, Any], seed: int, total_reward: float, steps: int
+) -> dict[str, float]:
+    """Metrics of one finished episode from its last ``info`` (single env, or one env's slice
+    of a batched env's info)."""
+    err = np.asarray(final["estimation_error_norm"], dtype=float)
+    err = err[np.isfinite(err)]  # NaN while a point is undetected
+    metrics = {
+        "seed": float(seed),
+        "return": float(total_reward),
+        "miss_distance": float(final["miss_distance"]),
+        "terminal_cost": float(final["terminal_cost"]),
+        "control_cost": float(final["control_cost"]),
+        "cost": float(final["cost"]),
+        "final_estimation_error": float(np.mean(err)) if err.size else float("nan"),
+        "steps": float(steps),
+    }
+    if "min_obstacle_distance" in final:
+        metrics["safety_cost"] = float(final["safety_cost"])
+        metrics["cost_paper"] = metrics["terminal_cost"] + metrics["control_cost"]  # eq. 42
+        metrics["min_obstacle_distance"] = float(np.min(final["min_obstacle_distance"]))
+        metrics["violation"] = float(final["safety_violation"])
+    return metrics
+
+
 def run_episode(env: gym.Env, policy: Any, seed: int) -> dict[str, float]:
     """Run one episode with ``policy.predict`` and return its metrics."""
     obs, info = env.reset(seed=seed)
@@ -134,22 +159,8 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> dict[str, float]:
         steps += 1
         if terminated or truncated:
             break
-    metrics = {
-        "seed": float(seed),
-        "return": total_reward,
-        "miss_distance": float(info["miss_distance"]),
-        "terminal_cost": float(info["terminal_cost"]),
-        "control_cost": float(info["control_cost"]),
-        "cost": float(info["cost"]),
-        "final_estimation_error": float(np.nanmean(info["estimation_error_norm"])),
-        "decision_us": 1e6 * decision / steps,
-        "steps": float(steps),
-    }
-    if "min_obstacle_distance" in info:
-        metrics["safety_cost"] = float(info["safety_cost"])
-        metrics["cost_paper"] = metrics["terminal_cost"] + metrics["control_cost"]  # eq. 42
-        metrics["min_obstacle_distance"] = float(np.min(info["min_obstacle_distance"]))
-        metrics["violation"] = float(info["safety_violation"])
+    metrics = episode_metrics(info, seed, total_reward, steps)
+    metrics["decision_us"] = 1e6 * decision / steps
     return metrics
 
 
@@ -182,23 +193,9 @@ def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[st
         steps[live] += 1
         ended = live & (terminated | truncated)
         for i in np.flatnonzero(ended):
-            err = info["estimation_error_norm"][i][info["detected"][i]]
-            m = {
-                "seed": float(seed),
-                "index": float(i),
-                "return": float(returns[i]),
-                "miss_distance": float(info["miss_distance"][i]),
-                "terminal_cost": float(info["terminal_cost"][i]),
-                "control_cost": float(info["control_cost"][i]),
-                "cost": float(info["cost"][i]),
-                "final_estimation_error": float(np.mean(err)) if err.size else float("nan"),
-                "steps": float(steps[i]),
-            }
-            if "min_obstacle_distance" in info:
-                m["safety_cost"] = float(info["safety_cost"][i])
-                m["cost_paper"] = m["terminal_cost"] + m["control_cost"]  # eq. 42
-                m["min_obstacle_distance"] = float(np.min(info["min_obstacle_distance"][i]))
-                m["violation"] = float(info["safety_violation"][i])
+            final = {k: v[i] for k, v in info.items() if not k.startswith("_")}
+            m = episode_metrics(final, seed, float(returns[i]), int(steps[i]))
+            m["index"] = float(i)
             out[i] = m
         done |= ended
     per_step = 1e6 * decision / (n_steps * n)
