@@ -6,6 +6,8 @@ All functions are pure and broadcast over any leading batch axes: a position has
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -64,3 +66,45 @@ def transition_matrices(dt: float) -> tuple[Array, Array]:
     phi = np.block([[eye, dt * eye], [np.zeros((3, 3)), eye]])  # (eq. 9)
     g_k = -np.vstack([0.5 * dt * dt * eye, dt * eye])  # (eq. 9)
     return phi, g_k
+
+
+def propagate_vehicle_components(
+    position: Sequence, velocity: Sequence, accel: Sequence, dt: float
+) -> tuple[list, list]:
+    """``propagate_vehicle`` on the three components of each vector (eq. 1, 9).
+
+    The components may be Python floats (the single env: no numpy call) or arrays of one
+    common shape (the component-major batched env).
+
+    Args:
+        position: (X, Y, Z) of X_v [ft].
+        velocity: (X, Y, Z) of V_v [ft/s].
+        accel: (X, Y, Z) of a_v [ft/s^2].
+        dt: step d [s].
+
+    Returns:
+        ``([X, Y, Z], [VX, VY, VZ])`` at t + dt.
+    """
+    x, y, z = position
+    vx, vy, vz = velocity
+    ax, ay, az = accel
+    h = 0.5 * dt * dt
+    return (
+        [x + vx * dt + h * ax, y + vy * dt + h * ay, z + vz * dt + h * az],  # (eq. 9) [ft]
+        [vx + ax * dt, vy + ay * dt, vz + az * dt],  # (eq. 9) [ft/s]
+    )
+
+
+def propagate_relative_components(
+    rel_position: Sequence, vehicle_velocity: Sequence, accel: Sequence, dt: float
+) -> list:
+    """``propagate_relative_position`` on the three components of each vector (eq. 3, 9).
+
+    Components are floats or arrays of one common shape, as in
+    ``propagate_vehicle_components``. Returns [X, Y, Z] of X at t + dt [ft].
+    """
+    x, y, z = rel_position
+    vx, vy, vz = vehicle_velocity
+    ax, ay, az = accel
+    h = 0.5 * dt * dt
+    return [x - vx * dt - h * ax, y - vy * dt - h * ay, z - vz * dt - h * az]  # (eq. 9, 10)

@@ -17,7 +17,10 @@ from numpy.typing import NDArray
 
 from vision_guidance_env import camera, ekf
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
-from vision_guidance_env.dynamics import propagate_relative_position, propagate_vehicle
+from vision_guidance_env.dynamics import (
+    propagate_relative_components,
+    propagate_vehicle_components,
+)
 from vision_guidance_env.layout import BOUND_VELOCITY, ObservationLayout, unpack_covariance
 from vision_guidance_env.missions import Scenario, initial_estimate
 
@@ -62,6 +65,8 @@ def _check_vector(key: str, value: Any) -> Array:
         raise ValueError(f"config {key!r} must be 3 finite numbers [ft/s], got {value!r}")
     return arr
 
+
+_NAN_ROW = (math.nan,) * 5
 
 class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """Common machinery of the vision-guidance missions (see the mission classes' docstrings).
@@ -240,6 +245,8 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._terminal = 0.0
         self._miss = float("nan")
         self._acc = [0.0, 0.0, 0.0]
+        self._noise_buf: list[float] = []  # image noise of the coming steps (_draw_noise)
+        self._noise_at = 0
         # estimate errors at first sight, drawn now so that the noise stream that follows
         # does not depend on when a point is first seen
         self._first_sight_noise = self.np_random.standard_normal((n, 3))
@@ -287,19 +294,17 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         T = self._time_to_go()
         if T <= _TIME_EPS:
             raise RuntimeError("episode has ended: call reset() before step()")
-        # 1. action -> acceleration
+        # 1. action -> acceleration [ft/s^2]
         accel, clipped = self._action_to_accel(action)
         d = self.dt if self.dt < T else T  # the last step may be shorter [s]
-        # 2. simulate (eq. 9), per axis
+        # 2. simulate (eq. 9)
         old_pos, old_vel = self._pos, self._vel
         self._step_start = (old_pos, old_vel, accel)  # for in-step geometry
-        moved = [propagate_vehicle(old_pos[j], old_vel[j], accel[j], d) for j in range(3)]
-        self._pos = [m[0] for m in moved]
-        self._vel = [m[1] for m in moved]
+        self._pos, self._vel = propagate_vehicle_components(old_pos, old_vel, accel, d)
         self._time += d
         self._steps += 1
         # 3. filter
-        self._filter(old_vel, accel, d)
+        self._filter(old_vel, accel, d, T)
         if self.render_mode is not None:  # histories are only drawn
             self._trajectory.append(tuple(self._pos))
             self._estimate_history.append(self._inertial_estimates())
@@ -330,6 +335,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     # pieces of the step
     # ----------------------------------------------------------------------------------------
     def _action_to_accel(self, action: Any) -> tuple[list[float], bool]:
+        """Validated action -> a_v [ft/s^2] on the inertial axes, and whether it was clipped."""
         n = len(self.controlled_axes)
         if isinstance(action, np.ndarray) and action.shape == (n,):
             a = action.tolist()
@@ -341,6 +347,11 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             if arr.size != n:
                 raise ValueError(f"action must have shape ({n},), got shape {np.shape(action)}")
             a = arr.reshape(-1).tolist()
+        a_max = self.a_max
+        if n == 3:
+            a0, a1, a2 = a
+            if -1.0 <= a0 <= 1.0 and -1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0:  # False for NaN
+                return [a_max * a0, a_max * a1, a_max * a2], False
         clipped = False
         accel = [0.0, 0.0, 0.0]
         for axis, v in zip(self.controlled_axes, a, strict=True):
@@ -349,7 +360,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             if v > 1.0 or v < -1.0:
                 clipped = True
                 v = 1.0 if v > 1.0 else -1.0
-            accel[axis] = self.a_max * v  # [ft/s^2]
+            accel[axis] = a_max * v  # [ft/s^2]
         return accel, clipped
 
     def _camera_attitude(self, predicted: list[list[float]] | None) -> tuple[float, ...]:
@@ -373,55 +384,77 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             return False
         return self.fov_deg is None or math.hypot(cam[1], cam[2]) <= depth * self._tan_fov
 
-    def _filter(self, old_vel: list[float], accel: list[float], d: float) -> None:
-        """EKF predict for every known point, then measure and update where visible."""
-        n = len(self._pts)
-        predicted = [  # (eq. 10), per axis
-            [propagate_relative_position(e[j], old_vel[j], accel[j], d) for j in range(3)]
-            for e in self._est
-        ]
+    def _filter(self, old_vel: list[float], accel: list[float], d: float, T: float) -> None:
+        """EKF predict for every known point, then measure and update where visible.
+
+        ``T`` is the time to go at the start of the step [s] (sizes the noise blocks).
+        """
+        pts = self._pts
+        predicted = [propagate_relative_components(e, old_vel, accel, d) for e in self._est]
         self._att = att = self._camera_attitude(predicted)
-        noise = self.np_random.standard_normal(2 * n).tolist() if self.noise else None
+        if self.noise:
+            noise, k = self._noise_buf, self._noise_at
+            if k == len(noise):  # draw the next block
+                noise, k = self._draw_noise(T), 0
+            self._noise_at = k + 2 * len(pts)
         pos = self._pos
-        for i, pt in enumerate(self._pts):
-            rel = [pt[0] - pos[0], pt[1] - pos[1], pt[2] - pos[2]]
-            cam = _rotate(att, rel)  # true X_c (eq. 4)
-            depth = cam[0] if cam[0] > 0.0 else 1.0
+        px, py, pz = pos
+        min_depth, tan_fov, sigma = self.min_depth, self._tan_fov, self.sigma
+        meas, det, cov, img = self._meas, self._det, self._cov, self._img
+        for i, pt in enumerate(pts):
+            rel = [pt[0] - px, pt[1] - py, pt[2] - pz]
+            cam = rel if att is _IDENTITY else _rotate(att, rel)  # true X_c (eq. 4)
+            depth = cam[0]
+            # visible: deeper than min_depth and inside the field of view (camera.in_fov)
+            visible = depth >= min_depth and (
+                tan_fov == 0.0 or math.hypot(cam[1], cam[2]) <= depth * tan_fov
+            )
+            if not visible:
+                meas[i] = False
+                self._est[i] = predicted[i]
+                continue
             z = [cam[1] / depth, cam[2] / depth]  # (eq. 5)
-            if noise is not None:  # nu ~ N(0, sigma^2/Xc^2 I), true depth (eq. 6)
-                std = self.sigma / depth
-                z[0] += std * noise[2 * i]
-                z[1] += std * noise[2 * i + 1]
-            visible = self._visible(cam)
-            self._meas[i] = False
-            if visible and self._det[i]:
-                est = predicted[i]
+            if self.noise:  # nu ~ N(0, sigma^2/Xc^2 I), true depth (eq. 6)
+                std = sigma / depth
+                z[0] += std * noise[k + 2 * i]
+                z[1] += std * noise[k + 2 * i + 1]
+            img[i] = z
+            est = predicted[i]
+            meas[i] = False
+            if det[i]:
                 depth_hat = att[0] * est[0] + att[1] * est[1] + att[2] * est[2]
                 if depth_hat > 0.0:  # gated update (eqs. 12-16)
-                    new_x, self._cov[i] = ekf.update_components(
-                        est, self._cov[i], z, att, self.sigma
-                    )
-                    predicted[i] = list(new_x)
-                    self._meas[i] = True
-            self._est[i] = predicted[i]
-            if visible:
-                self._img[i] = z
-                if not self._det[i]:
-                    self._init_point(i, rel)
+                    est, cov[i] = ekf.update_components(est, cov[i], z, att, sigma)
+                    meas[i] = True
+                self._est[i] = est
+            else:
+                self._est[i] = est
+                self._init_point(i, rel)
+
+    def _draw_noise(self, T: float) -> list[float]:
+        """The next block of image noise: 2 standard normals per point per step, for as many
+        steps as surely remain (at least one). The numbers are those a per-step draw from
+        ``np_random`` would give, in the same order, and no more are drawn than the episode
+        uses, so the stream continues identically into the next episode."""
+        steps = max(1, int((T - _TIME_EPS) / self.dt))
+        self._noise_buf = self.np_random.standard_normal(2 * len(self._pts) * steps).tolist()
+        return self._noise_buf
 
     def _checked_observation(self) -> NDArray[np.float32]:
+        values = self._observe()
+        # the common case in one pass: everything finite (a NaN fails the comparison) and
+        # within the smallest field bound (BOUND_VELOCITY)
+        if sum(map(abs, values)) <= BOUND_VELOCITY:
+            return np.array(values, dtype=np.float32)
         for e, p in zip(self._est, self._cov, strict=True):
             if not all(map(math.isfinite, e)) or not all(map(math.isfinite, p)):
                 raise FloatingPointError(
                     f"EKF produced a non-finite state at t={self._time:.3f} s: "
                     f"estimates={self._est!r}, covariances={self._cov!r}"
                 )
-        values = self._observe()
         obs = np.array(values, dtype=np.float32)
-        # flags, boresight and time to go are in bounds by construction; the smallest of the
-        # other bounds is BOUND_VELOCITY, so clip only past it (a diverged filter)
-        if max(values) > BOUND_VELOCITY or min(values) < -BOUND_VELOCITY:
-            np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
+        # flags, boresight and time to go are in bounds by construction; clip the rest
+        np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
         return obs
 
     def _inertial_estimates(self) -> list[tuple[float, float, float]]:
@@ -430,24 +463,27 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _info(self, done: bool) -> dict[str, Any]:
         pos = self._pos
-        errors, norms, nees = [], [], []
+        px, py, pz = pos
+        rows = []  # per point: error (3), its norm, NEES
+        nan_row = _NAN_ROW
         for pt, e, p, det in zip(self._pts, self._est, self._cov, self._det, strict=True):
             if det:
-                err = (pt[0] - pos[0] - e[0], pt[1] - pos[1] - e[1], pt[2] - pos[2] - e[2])
-                errors.append(err)
-                norms.append(math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2))
-                nees.append(ekf.nees_components(err, p))
+                ex, ey, ez = pt[0] - px - e[0], pt[1] - py - e[1], pt[2] - pz - e[2]
+                rows.append(
+                    (ex, ey, ez, math.sqrt(ex * ex + ey * ey + ez * ez),
+                     ekf.nees_components((ex, ey, ez), p))
+                )  # fmt: skip
             else:
-                errors.append((math.nan,) * 3)
-                norms.append(math.nan)
-                nees.append(math.nan)
+                rows.append(nan_row)
+        diag = np.array(rows)
+        flags = np.array((self._meas, self._det))
         info: dict[str, Any] = {
             "time": self._time,
-            "estimation_error": np.array(errors),  # true minus estimated X [ft]
-            "estimation_error_norm": np.array(norms),
-            "nees": np.array(nees),
-            "measured": np.array(self._meas),
-            "detected": np.array(self._det),
+            "estimation_error": diag[:, :3],  # true minus estimated X [ft]
+            "estimation_error_norm": diag[:, 3],
+            "nees": diag[:, 4],
+            "measured": flags[0],
+            "detected": flags[1],
             "accel": np.array(self._acc),
             "control_cost": self._control_cost,
         }
