@@ -101,7 +101,7 @@ def test_same_seed_same_episode_bit_for_bit(env_id: str, scenario: str) -> None:
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("policy", ["eo", "osa", None])
 def test_return_equals_minus_cost_computed_independently(env_id: str, policy: str | None) -> None:
-    env = gym.make(env_id)
+    env = gym.make(env_id, diagnostics=True)
     run = rollout(env, seed=3, policy=policy)
     base = env.unwrapped
     infos = run["infos"]
@@ -146,7 +146,7 @@ def test_episode_lengths_and_final_step() -> None:
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_info_has_estimation_error_and_nees_every_step(env_id: str) -> None:
-    run = rollout(gym.make(env_id), seed=1)
+    run = rollout(gym.make(env_id, diagnostics=True), seed=1)
     n = 1 if env_id == RDV else 2
     for info in run["infos"]:
         assert info["estimation_error"].shape == (n, 3)
@@ -164,12 +164,34 @@ def test_info_has_estimation_error_and_nees_every_step(env_id: str) -> None:
         assert np.allclose(first[0], -0.5 * np.array([30.0, 6.0, 6.0]))
 
 
+DIAGNOSTIC_KEYS = {"estimation_error", "estimation_error_norm", "nees", "measured", "detected"}
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_diagnostics_switch_changes_only_the_per_step_info(env_id: str) -> None:
+    """Without ``diagnostics`` the same episode runs; only the last info has the diagnostics."""
+    plain = rollout(gym.make(env_id, scenario="random"), seed=5, policy="osa")
+    full = rollout(gym.make(env_id, scenario="random", diagnostics=True), seed=5, policy="osa")
+    np.testing.assert_array_equal(np.array(plain["obs"]), np.array(full["obs"]))
+    assert plain["rewards"] == full["rewards"]
+    for info in plain["infos"][:-1]:
+        assert not DIAGNOSTIC_KEYS & set(info)
+        assert {"time", "control_cost"} <= set(info)
+    last, last_full = plain["infos"][-1], full["infos"][-1]
+    assert set(last) == set(last_full)
+    for key in last:
+        np.testing.assert_array_equal(last[key], last_full[key], err_msg=key)
+    assert DIAGNOSTIC_KEYS <= set(last)
+    with pytest.raises(ValueError, match="'diagnostics' must be True or False, got 1"):
+        gym.make(env_id, diagnostics=1)
+
+
 def test_noise_free_filter_converges_and_nees_is_consistent_with_noise() -> None:
-    run = rollout(gym.make(RDV, noise=False), seed=0, policy="osa")
+    run = rollout(gym.make(RDV, noise=False, diagnostics=True), seed=0, policy="osa")
     assert run["infos"][-1]["estimation_error_norm"][0] < 0.5
     # with noise, the time-averaged NEES of the well-excited OSA run is of order 3 (3 states)
     nees = [
-        np.mean([i["nees"][0] for i in rollout(gym.make(RDV), s, "osa")["infos"][50:]])
+        np.mean([i["nees"][0] for i in rollout(gym.make(RDV, diagnostics=True), s, "osa")["infos"][50:]])
         for s in range(5)
     ]
     assert 0.3 < np.median(nees) < 30.0
@@ -235,7 +257,7 @@ def test_bad_obstacle_config_and_t_f() -> None:
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_nan_and_inf_actions_raise_and_big_actions_are_clipped(env_id: str) -> None:
-    env = gym.make(env_id).unwrapped
+    env = gym.make(env_id, diagnostics=True).unwrapped
     env.reset(seed=0)
     n = env.action_space.shape[0]
     bad = np.zeros(n, dtype=np.float32)
@@ -269,7 +291,7 @@ def test_step_before_reset_and_after_end_raise() -> None:
 
 
 def test_obstacle_action_controls_only_y_and_z() -> None:
-    env = gym.make(OBS).unwrapped
+    env = gym.make(OBS, diagnostics=True).unwrapped
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([1.0, -1.0], dtype=np.float32))
     assert info["accel"][0] == 0.0
@@ -279,9 +301,9 @@ def test_obstacle_action_controls_only_y_and_z() -> None:
 
 def test_limited_fov_gates_measurements() -> None:
     # the target leaves a narrow inertial FOV (it starts 15.8 deg off the X axis)
-    run = rollout(gym.make(RDV, fov_deg=10.0), seed=0)
+    run = rollout(gym.make(RDV, fov_deg=10.0, diagnostics=True), seed=0)
     assert not any(i["measured"][0] for i in run["infos"][1:5])
-    run = rollout(gym.make(RDV, fov_deg=30.0), seed=0)
+    run = rollout(gym.make(RDV, fov_deg=30.0, diagnostics=True), seed=0)
     assert all(i["measured"][0] for i in run["infos"][1:50])
 
 

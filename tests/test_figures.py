@@ -72,7 +72,7 @@ class _SpyPolicy:
 def test_run_episode_arrays_are_consistent(
     env_id: str, n_points: int, t_end: float, law: str
 ) -> None:
-    env = gym.make(env_id)
+    env = gym.make(env_id, diagnostics=True)
     spy = _SpyPolicy(make_policy(law, env))
     run = run_episode(env, spy, seed=0)
     env.close()
@@ -123,8 +123,14 @@ def test_run_episode_arrays_are_consistent(
     assert np.all(np.isnan(run["estimation_error"][undetected]))
 
 
+def test_run_episode_needs_per_step_diagnostics() -> None:
+    env = gym.make("VisionGuidance/Rendezvous-v0")
+    with pytest.raises(ValueError, match="diagnostics=True"):
+        run_episode(env, make_policy("eo", env), seed=0)
+
+
 def test_run_episode_is_reproducible() -> None:
-    env = gym.make("VisionGuidance/Rendezvous-v0", t_f=2.0)
+    env = gym.make("VisionGuidance/Rendezvous-v0", t_f=2.0, diagnostics=True)
     policy = make_policy("osa", env)
     a, b = run_episode(env, policy, seed=3), run_episode(env, policy, seed=3)
     env.close()

@@ -34,7 +34,7 @@ def _frames_of_episode(env_id: str, n_frames: int = 4, **config: Any) -> dict[st
     Renders at most ``n_frames`` frames plus the first frame after each change of the
     ``measured`` flags (e.g. a point leaving the field of view).
     """
-    env = gym.make(env_id, render_mode="rgb_array", **config)
+    env = gym.make(env_id, render_mode="rgb_array", diagnostics=True, **config)
     policy = make_policy("osa", env)
     obs, info = env.reset(seed=0)
     frames = [env.render()]

@@ -118,7 +118,7 @@ def test_residual_wrapper_passes_checkers_and_zero_residual_is_eo(env_id: str) -
         warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
         check_env(ResidualEOWrapper(gym.make(env_id)), skip_render_check=True)
         sb3_check_env(ResidualEOWrapper(gym.make(env_id)))
-    wrapped = ResidualEOWrapper(gym.make(env_id), scale=0.25)
+    wrapped = ResidualEOWrapper(gym.make(env_id, diagnostics=True), scale=0.25)
     plain = gym.make(env_id)
     eo = EstimatedOptimalPolicy(plain)
     obs_w, _ = wrapped.reset(seed=4)

@@ -121,7 +121,8 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> Run:
     for the record only.
 
     Args:
-        env: a vision-guidance env from ``gymnasium.make`` (wrappers allowed).
+        env: a vision-guidance env from ``gymnasium.make`` (wrappers allowed) made with
+            ``diagnostics=True`` (the per-step info this records).
         policy: anything with SB3's ``predict(observation, deterministic=...)``.
         seed: seed of ``env.reset``.
 
@@ -145,6 +146,11 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> Run:
         only), as numpy arrays (0-d for scalars).
     """
     base = env.unwrapped
+    if not getattr(base, "diagnostics", False):
+        raise ValueError(
+            f"run_episode records per-step diagnostics: make the env with diagnostics=True "
+            f"(got {base.spec.id if base.spec else type(base).__name__} without them)"
+        )
     obs, info = env.reset(seed=seed)
     rows = [_sample(base, info)]
     total_reward = 0.0
@@ -514,7 +520,7 @@ def make_figures(out_dir: str | Path, seed: int = 0, **env_kwargs: Any) -> list[
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     for mission, (env_id, _) in MISSIONS.items():
-        config = {"scenario": "paper", **kwargs[mission]}
+        config = {"scenario": "paper", **kwargs[mission], "diagnostics": True}
         runs: dict[str, Run] = {}
         for name in POLICIES:
             env = gym.make(env_id, **config)

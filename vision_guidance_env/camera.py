@@ -143,28 +143,41 @@ def measure(cam_position: Array, sigma: float, rng: np.random.Generator | None) 
 # --------------------------------------------------------------------------------------------
 # entry-by-entry pieces shared by the EKF and OSA kernels (floats or arrays alike)
 # --------------------------------------------------------------------------------------------
-def pinhole_rows(x: Sequence, att: Sequence) -> tuple:
-    """Depth, image point and M = Hbar L_c of a relative position, entry by entry.
+def innovation_terms(x: Sequence, p: Sequence, att: Sequence, s2: Any) -> tuple:
+    """The pinhole measurement terms shared by the EKF update and the OSA gradient.
+
+    With Xc = (L_c x)_1 (eq. 4), h = [Yc/Xc, Zc/Xc] (eq. 5) and M = [-h, I] L_c, the
+    measurement Jacobian is H = M / Xc (eq. 15); U = P M^T and G = M P M^T + s2 I.
 
     Args:
         x: relative position (x, y, z) [ft].
+        p: P's upper triangle (P11, P12, P13, P22, P23, P33) [ft^2].
         att: L_c row-major (9 entries).
+        s2: sigma^2, added to the diagonal of G.
 
     Returns:
-        ``(Xc, h1, h2, m)`` with Xc = (L_c x)_1 (eq. 4), h = [Yc/Xc, Zc/Xc] (eq. 5) and
-        m = (m10, m11, m12, m20, m21, m22), the rows of M = [-h, I] L_c, so that the
-        measurement Jacobian is H = M / Xc (eq. 15).
+        The flat 18-tuple ``(Xc, h1, h2, m10, m11, m12, m20, m21, m22, u01, u11, u21, u02,
+        u12, u22, g11, g12, g22)`` (one tuple: this runs per filter step, where every call
+        and intermediate tuple costs as much as a dozen float operations).
     """
     x0, x1, x2 = x
+    a, b, c, d, e, f = p
     l00, l01, l02, l10, l11, l12, l20, l21, l22 = att
     c0 = l00 * x0 + l01 * x1 + l02 * x2  # Xc (eq. 4) [ft]
     h1 = (l10 * x0 + l11 * x1 + l12 * x2) / c0  # (eq. 5)
     h2 = (l20 * x0 + l21 * x1 + l22 * x2) / c0
-    m = (
-        l10 - h1 * l00, l11 - h1 * l01, l12 - h1 * l02,
-        l20 - h2 * l00, l21 - h2 * l01, l22 - h2 * l02,
-    )  # fmt: skip
-    return c0, h1, h2, m
+    m10, m11, m12 = l10 - h1 * l00, l11 - h1 * l01, l12 - h1 * l02  # M = [-h, I] L_c
+    m20, m21, m22 = l20 - h2 * l00, l21 - h2 * l01, l22 - h2 * l02
+    u01 = a * m10 + b * m11 + c * m12  # U = P M^T
+    u11 = b * m10 + d * m11 + e * m12
+    u21 = c * m10 + e * m11 + f * m12
+    u02 = a * m20 + b * m21 + c * m22
+    u12 = b * m20 + d * m21 + e * m22
+    u22 = c * m20 + e * m21 + f * m22
+    g11 = m10 * u01 + m11 * u11 + m12 * u21 + s2  # G = M U + s2 I
+    g12 = m10 * u02 + m11 * u12 + m12 * u22
+    g22 = m20 * u02 + m21 * u12 + m22 * u22 + s2
+    return c0, h1, h2, m10, m11, m12, m20, m21, m22, u01, u11, u21, u02, u12, u22, g11, g12, g22
 
 
 def sym_mt(p: Sequence, m: Sequence) -> tuple:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env.camera import mu_plus, pinhole_rows, sym_mt, to_camera
+from vision_guidance_env.camera import innovation_terms, to_camera
 from vision_guidance_env.dynamics import propagate_relative_position
 
 Array = NDArray[np.float64]
@@ -67,12 +67,11 @@ def update_components(
     """
     x0, x1, x2 = x
     a, b, c, d, e, f = p
-    c0, h1, h2, m = pinhole_rows(x, att)  # Xc, h (eqs. 4-5), M = Hbar L_c (eq. 15)
-    m10, m11, m12, m20, m21, m22 = m
-    u = sym_mt(p, m)  # U = P M^T
-    u01, u11, u21, u02, u12, u22 = u
     s2 = sigma * sigma
-    g11, g12, g22 = mu_plus(m, u, s2)  # G = M P M^T + sigma^2 I
+    # Xc, h (eqs. 4-5), M = Hbar L_c (eq. 15), U = P M^T, G = M P M^T + sigma^2 I
+    c0, h1, h2, m10, m11, m12, m20, m21, m22, u01, u11, u21, u02, u12, u22, g11, g12, g22 = (
+        innovation_terms(x, p, att, s2)
+    )
     det = g11 * g22 - g12 * g12
     i11, i12, i22 = g22 / det, -g12 / det, g11 / det  # G^-1
     # Q = U G^-1 = K / Xc (eq. 14)

@@ -18,7 +18,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vision_guidance_env.camera import hbar, inv2, mu_plus, pinhole_rows, project, sym_mt, to_camera
+from vision_guidance_env.camera import (
+    hbar,
+    innovation_terms,
+    inv2,
+    mu_plus,
+    project,
+    sym_mt,
+    to_camera,
+)
 
 Array = NDArray[np.float64]
 
@@ -260,9 +268,11 @@ def osa_gradient_components(
     a, b, c, dd, e, f = p
     sa, sb, sc, sd, se, sf = w
     l00, l01, l02 = att[0], att[1], att[2]  # boresight l
-    c0, _, _, m = pinhole_rows(x, att)  # Xc, M = Hbar L_c (eqs. 4-5, 15)
-    m10, m11, m12, m20, m21, m22 = m
-    u = sym_mt(p, m)  # P M^T
+    # Xc, M = Hbar L_c (eqs. 4-5, 15), P M^T, Gamma = M P M^T + sigma^2 I (eq. 38)
+    c0, _, _, m10, m11, m12, m20, m21, m22, *_, g11, g12, g22 = innovation_terms(
+        x, p, att, sigma * sigma
+    )
+    m = (m10, m11, m12, m20, m21, m22)
     v = sym_mt(w, m)  # S M^T
     pl0 = a * l00 + b * l01 + c * l02  # P l
     pl1 = b * l00 + dd * l01 + e * l02
@@ -270,7 +280,6 @@ def osa_gradient_components(
     sl0 = sa * l00 + sb * l01 + sc * l02  # S l
     sl1 = sb * l00 + sd * l01 + se * l02
     sl2 = sc * l00 + se * l01 + sf * l02
-    g11, g12, g22 = mu_plus(m, u, sigma * sigma)  # Gamma (eq. 38)
     det = g11 * g22 - g12 * g12
     i11, i12, i22 = g22 / det, -g12 / det, g11 / det
     n11, n12, n22 = mu_plus(m, v, 0.0)  # M S M^T

@@ -68,6 +68,7 @@ def _check_vector(key: str, value: Any) -> Array:
 
 _NAN_ROW = (math.nan,) * 5
 
+
 class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """Common machinery of the vision-guidance missions (see the mission classes' docstrings).
 
@@ -105,6 +106,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "sx": 100.0,  # terminal position weight s_x
             "sv": 10.0,  # terminal velocity weight s_v
             "p0_std": 20.0,  # initial estimate standard deviation, P0 = p0_std^2 I [ft]
+            "diagnostics": False,  # truth diagnostics in every step's info (else: last only)
         }
 
     def _validate(self, user: dict[str, Any]) -> dict[str, Any]:
@@ -131,8 +133,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             if fov >= 90.0:
                 raise ValueError(f"config 'fov_deg' (half angle) must be in (0, 90), got {fov!r}")
             config["fov_deg"] = fov
-        if not isinstance(config["noise"], (bool, np.bool_)):
-            raise ValueError(f"config 'noise' must be True or False, got {config['noise']!r}")
+        for key in ("noise", "diagnostics"):
+            if not isinstance(config[key], (bool, np.bool_)):
+                raise ValueError(f"config {key!r} must be True or False, got {config[key]!r}")
         if config["scenario"] not in ("paper", "random"):
             raise ValueError(
                 f"config 'scenario' must be 'paper' or 'random', got {config['scenario']!r}"
@@ -166,6 +169,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.camera_mode: str = c["camera"]
         self.fov_deg: float | None = c["fov_deg"]
         self.noise: bool = bool(c["noise"])
+        self.diagnostics: bool = bool(c["diagnostics"])
         self.min_depth: float = c["min_depth"]
         self.a_max: float = c["a_max"]
         self.sx: float = c["sx"]
@@ -216,8 +220,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         to the first point (the camera is pointed with what the vehicle knows)."""
         return self._estimates[0]
 
-    def _mission_info(self, info: dict[str, Any], done: bool) -> None:
-        """Add mission-specific entries to ``info``."""
+    def _mission_info(self, info: dict[str, Any], done: bool, diagnostics: bool) -> None:
+        """Add mission-specific entries to ``info`` (``diagnostics``: also the per-step ones
+        that ``diagnostics`` asks for)."""
 
     # ----------------------------------------------------------------------------------------
     # gymnasium API
@@ -462,10 +467,22 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return [(e[0] + pos[0], e[1] + pos[1], e[2] + pos[2]) for e in self._est]
 
     def _info(self, done: bool) -> dict[str, Any]:
-        pos = self._pos
-        px, py, pz = pos
+        info: dict[str, Any] = {"time": self._time, "control_cost": self._control_cost}
+        diagnostics = done or self.diagnostics
+        if diagnostics:
+            self._diagnostics(info)
+        self._mission_info(info, done, diagnostics)
+        if done:
+            info["terminal_cost"] = self._terminal
+            info["miss_distance"] = self._miss
+            info["safety_cost"] = self._safety_cost_total
+            info["cost"] = self._terminal + self._control_cost + self._safety_cost_total
+        return info
+
+    def _diagnostics(self, info: dict[str, Any]) -> None:
+        """The per-point truth diagnostics (see the ``diagnostics`` config key)."""
+        px, py, pz = self._pos
         rows = []  # per point: error (3), its norm, NEES
-        nan_row = _NAN_ROW
         for pt, e, p, det in zip(self._pts, self._est, self._cov, self._det, strict=True):
             if det:
                 ex, ey, ez = pt[0] - px - e[0], pt[1] - py - e[1], pt[2] - pz - e[2]
@@ -474,26 +491,15 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                      ekf.nees_components((ex, ey, ez), p))
                 )  # fmt: skip
             else:
-                rows.append(nan_row)
+                rows.append(_NAN_ROW)
         diag = np.array(rows)
         flags = np.array((self._meas, self._det))
-        info: dict[str, Any] = {
-            "time": self._time,
-            "estimation_error": diag[:, :3],  # true minus estimated X [ft]
-            "estimation_error_norm": diag[:, 3],
-            "nees": diag[:, 4],
-            "measured": flags[0],
-            "detected": flags[1],
-            "accel": np.array(self._acc),
-            "control_cost": self._control_cost,
-        }
-        self._mission_info(info, done)
-        if done:
-            info["terminal_cost"] = self._terminal
-            info["miss_distance"] = self._miss
-            info["safety_cost"] = self._safety_cost_total
-            info["cost"] = self._terminal + self._control_cost + self._safety_cost_total
-        return info
+        info["estimation_error"] = diag[:, :3]  # true minus estimated X [ft]
+        info["estimation_error_norm"] = diag[:, 3]  # [ft]
+        info["nees"] = diag[:, 4]
+        info["measured"] = flags[0]
+        info["detected"] = flags[1]
+        info["accel"] = np.array(self._acc)  # [ft/s^2]
 
     # ----------------------------------------------------------------------------------------
     # the state as arrays (for missions' once-per-episode code, rendering and analysis)

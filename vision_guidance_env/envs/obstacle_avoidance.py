@@ -248,8 +248,9 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
         j_t = 0.5 * (self.sx * float(dx**2 @ mask) + self.sv * float(dv**2 @ mask))  # (eq. 42)
         return j_t, float(np.linalg.norm(dx))
 
-    def _mission_info(self, info: dict[str, Any], done: bool) -> None:
-        info["obstacle_distance"] = self._distances()
+    def _mission_info(self, info: dict[str, Any], done: bool, diagnostics: bool) -> None:
+        if diagnostics:
+            info["obstacle_distance"] = self._distances()
         if done:
             info["min_obstacle_distance"] = self._min_distance.copy()
             info["safety_violation"] = bool(np.any(self._min_distance < self.d_min))
