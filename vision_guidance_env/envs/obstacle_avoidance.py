@@ -129,9 +129,9 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     truncation. ``info`` at the end holds ``miss_distance`` |X_v - X_wp| [ft],
     ``terminal_cost``, ``control_cost``, ``safety_cost``, ``cost`` J,
     ``min_obstacle_distance`` (2,) [ft] (along the path, 8 samples per step) and
-    ``safety_violation``; every step holds ``estimation_error`` (2, 3) [ft], ``nees`` (2,)
+    ``safety_violation``, and the diagnostics ``estimation_error`` (2, 3) [ft], ``nees`` (2,)
     (NaN while an obstacle is undetected), ``obstacle_distance`` (2,) [ft], ``measured``,
-    ``detected`` and ``accel`` [ft/s^2].
+    ``detected`` and ``accel`` [ft/s^2]; with ``diagnostics=True`` every step holds them.
 
     ## Arguments
 
@@ -141,7 +141,8 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     V_v) | "velocity", ``fov_deg`` [deg] None, ``noise`` True, ``min_depth`` [ft] 1.0,
     ``scenario`` "paper" | "random", ``initial_velocity`` [ft/s] None, ``a_max`` [ft/s^2] 30,
     ``sx`` 100, ``sv`` 10 (waypoint), ``sx_ap`` 100, ``sv_ap`` 10 (aiming point), ``p0_std``
-    [ft] 20, ``u`` [ft/s] 10, ``d_min`` [ft] 10, ``safety_weight`` 100, ``render_mode``
+    [ft] 20, ``u`` [ft/s] 10, ``d_min`` [ft] 10, ``safety_weight`` 100, ``diagnostics``
+    False (truth diagnostics in every step's ``info``), ``render_mode``
     None | "rgb_array" | "human" ("rgb_array" frames are uint8 of shape (480, 960, 3)).
 
     ## Version History

@@ -96,8 +96,10 @@ class RendezvousEnv(VisionGuidanceEnv):
 
     Terminated at t = t_f (t_f/dt steps; a final shorter step if dt does not divide t_f). No
     truncation. ``info`` at the end holds ``miss_distance`` [ft], ``terminal_cost`` J_t,
-    ``control_cost`` J_c and ``cost`` J; every step holds ``estimation_error`` (1, 3) [ft],
-    ``estimation_error_norm``, ``nees``, ``measured`` and ``accel`` [ft/s^2].
+    ``control_cost`` J_c, ``cost`` J and the diagnostics ``estimation_error`` (1, 3) [ft],
+    ``estimation_error_norm``, ``nees``, ``measured``, ``detected`` and ``accel`` [ft/s^2];
+    with ``diagnostics=True`` every step holds the diagnostics (they cost about a third of a
+    step, so they are off by default).
 
     ## Arguments
 
@@ -105,7 +107,7 @@ class RendezvousEnv(VisionGuidanceEnv):
     ``dt`` [s] 0.1, ``sigma`` 1.0, ``camera`` "inertial" | "los0" | "gimbal" | "velocity",
     ``fov_deg`` [deg] None, ``noise`` True, ``min_depth`` [ft] 1.0, ``scenario`` "paper" |
     "random", ``initial_velocity`` [ft/s] None, ``a_max`` [ft/s^2] 10, ``sx`` 100, ``sv`` 10,
-    ``p0_std`` [ft] 20, ``t_f`` [s] 20, ``render_mode``
+    ``p0_std`` [ft] 20, ``t_f`` [s] 20, ``diagnostics`` False, ``render_mode``
     None | "rgb_array" | "human" ("rgb_array" frames are uint8 of shape (480, 960, 3)).
 
     ## Version History

@@ -6,11 +6,11 @@ arrays of shape ``(N, P, ...)`` (P points per env); the observation layout, conf
 validation are the single env's. Autoreset follows gymnasium 1.x ``NEXT_STEP`` semantics: the
 step after an episode ends resets that env (its action is ignored, reward 0, not terminated).
 
-``info`` holds ``time`` (N,), ``measured`` and ``detected`` (N, P), ``estimation_error_norm``
-(N, P) [ft] (NaN while a point is unseen) every
-step and, where an episode ended this step (mask ``_cost`` etc.), ``cost``, ``terminal_cost``,
-``control_cost``, ``safety_cost``, ``miss_distance`` and, for obstacles,
-``min_obstacle_distance`` (N, P) and ``safety_violation``. On an autoreset step the info
+``info`` holds ``time`` (N,) every step and, where an episode ended this step (mask ``_cost``
+etc.), ``cost``, ``terminal_cost``, ``control_cost``, ``safety_cost``, ``miss_distance``,
+``estimation_error_norm`` (N, P) [ft] (NaN while a point is unseen) and, for obstacles,
+``min_obstacle_distance`` (N, P) and ``safety_violation``; with ``diagnostics=True``,
+``measured``, ``detected`` and ``estimation_error_norm`` (N, P) every step. On an autoreset step the info
 describes the new episode. To keep the batched step cheap, the single env's per-step
 ``nees``, ``estimation_error``, ``accel``, ``action_clipped``, ``reward_terms`` and
 ``obstacle_distance`` are left out.
@@ -263,15 +263,20 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             self._reset_envs(idx)
             reward[idx] = 0.0
         self.prev_done = terminated.copy()
-        rel = self.points - self.pos[:, None, :]  # after the resets: info describes obs
-        err = np.sqrt(sum((rel[..., c] - self.est[c]) ** 2 for c in range(3)))
-        info: dict[str, Any] = {
-            "time": self.time.copy(),
-            "measured": self.measured.copy(),
-            "detected": self.detected.copy(),
-            "estimation_error_norm": np.where(self.detected, err, np.nan),  # NaN: unseen
-            **end_info,
-        }
+        info: dict[str, Any] = {"time": self.time.copy(), **end_info}
+        if self.proto.diagnostics or np.any(terminated):
+            # after the resets: info describes obs; without ``diagnostics``, only the envs
+            # whose episode ended (the final estimation error), as in the single env
+            rel = self.points - self.pos[:, None, :]
+            err = np.sqrt(sum((rel[..., c] - self.est[c]) ** 2 for c in range(3)))
+            err = np.where(self.detected, err, np.nan)  # NaN: unseen
+            if self.proto.diagnostics:
+                info["measured"] = self.measured.copy()
+                info["detected"] = self.detected.copy()
+                info["estimation_error_norm"] = err
+            else:
+                info["estimation_error_norm"] = np.where(terminated[:, None], err, np.nan)
+                info["_estimation_error_norm"] = terminated.copy()
         truncated = np.zeros(self.num_envs, dtype=bool)
         return self._observe(), reward, terminated, truncated, info
 
