@@ -395,8 +395,12 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         ``T`` is the time to go at the start of the step [s] (sizes the noise blocks).
         """
         pts = self._pts
-        predicted = [propagate_relative_components(e, old_vel, accel, d) for e in self._est]
-        self._att = att = self._camera_attitude(predicted)
+        if len(pts) == 1:  # (eq. 10); the common case without a comprehension's frame
+            predicted = [propagate_relative_components(self._est[0], old_vel, accel, d)]
+        else:
+            predicted = [propagate_relative_components(e, old_vel, accel, d) for e in self._est]
+        att = _IDENTITY if self.camera_mode == "inertial" else self._camera_attitude(predicted)
+        self._att = att
         if self.noise:
             noise, k = self._noise_buf, self._noise_at
             if k == len(noise):  # draw the next block
