@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vision_guidance_env import missions
-from vision_guidance_env.dynamics import propagate_vehicle
+from vision_guidance_env.dynamics import propagate_vehicle_components
 from vision_guidance_env.envs.base import VisionGuidanceEnv, _check_number
 from vision_guidance_env.layout import (
     BORESIGHT_FIELD,
@@ -24,6 +24,7 @@ from vision_guidance_env.missions import Scenario
 N_OBSTACLES = 2
 _UNSEEN = [0.0] * 11  # an undetected obstacle's 11 observation entries
 _SUBSTEPS = np.linspace(0.0, 1.0, 9)  # fractions of a step where the closest approach is sampled
+_SUBSTEPS_LIST = _SUBSTEPS.tolist()
 
 
 def _obstacle_fields(i: int) -> list[Field]:
@@ -190,7 +191,8 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     def _on_reset(self) -> None:
         assert self._scenario is not None and self._scenario.waypoint is not None
         self._wp = [float(v) for v in self._scenario.waypoint]
-        self._min_distance = self._distances()
+        # squared closest approach to each obstacle so far [ft^2]
+        self._min_d2 = [float(v) ** 2 for v in self._distances()]
 
     def _distances(self) -> NDArray[np.float64]:
         return np.linalg.norm(self._points - self._position, axis=-1)
@@ -216,15 +218,24 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
         return best
 
     def _safety_cost(self, d: float) -> float:
-        dist = self._distances()
+        start, vel, accel = self._step_start
+        pts, best = self._pts, self._min_d2
         # closest approach along the step's exact path, sampled at 8 sub-steps (eq. 9)
-        pos, vel, accel = (np.array(v) for v in self._step_start)
-        tau = _SUBSTEPS * d
-        path = propagate_vehicle(pos, vel, accel, tau[:, None])[0]  # (9, 3) [ft]
-        along = np.linalg.norm(self._points[:, None, :] - path[None, :, :], axis=-1)
-        self._min_distance = np.minimum(self._min_distance, along.min(axis=1))
-        depth = np.maximum(self.d_min - dist, 0.0)  # [ft]
-        return 0.5 * self.safety_weight * float(depth @ depth) * d
+        for frac in _SUBSTEPS_LIST:
+            (px, py, pz), _ = propagate_vehicle_components(start, vel, accel, frac * d)
+            for i, pt in enumerate(pts):
+                dx, dy, dz = pt[0] - px, pt[1] - py, pt[2] - pz
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 < best[i]:
+                    best[i] = d2
+        px, py, pz = self._pos
+        total = 0.0
+        for pt in pts:
+            dx, dy, dz = pt[0] - px, pt[1] - py, pt[2] - pz
+            depth = self.d_min - math.sqrt(dx * dx + dy * dy + dz * dz)  # [ft]
+            if depth > 0.0:
+                total += depth * depth
+        return 0.5 * self.safety_weight * total * d
 
     def _observe(self) -> list[float]:
         pos, wp = self._pos, self._wp
@@ -253,5 +264,6 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
         if diagnostics:
             info["obstacle_distance"] = self._distances()
         if done:
-            info["min_obstacle_distance"] = self._min_distance.copy()
-            info["safety_violation"] = bool(np.any(self._min_distance < self.d_min))
+            min_distance = np.sqrt(self._min_d2)  # [ft]
+            info["min_obstacle_distance"] = min_distance
+            info["safety_violation"] = bool(np.any(min_distance < self.d_min))
