@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from vision_guidance_env import camera, guidance
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
-from vision_guidance_env.dynamics import propagate_relative_position
+from vision_guidance_env.dynamics import propagate_relative_components
 from vision_guidance_env.envs.base import VisionGuidanceEnv
 from vision_guidance_env.envs.obstacle_avoidance import N_OBSTACLES
 from vision_guidance_env.layout import unpack_covariance
@@ -26,19 +26,8 @@ from vision_guidance_env.layout import unpack_covariance
 Array = NDArray[np.float64]
 
 
-class _FloatOps:
-    """min / max / clip / where and the FOV test on Python floats."""
-
-    minimum = staticmethod(min)
-    maximum = staticmethod(max)
-
-    @staticmethod
-    def clip(v: float, lo: float, hi: float) -> float:
-        return lo if v < lo else hi if v > hi else v
-
-    @staticmethod
-    def where(c: bool, a: float, b: float) -> float:
-        return a if c else b
+class _FloatOps(guidance.FloatOps):
+    """Elementwise operations and the FOV test on Python floats."""
 
     @staticmethod
     def expected(c0: float, c1: float, c2: float, min_depth: float, tan_fov: float | None) -> bool:
@@ -47,13 +36,8 @@ class _FloatOps:
         return tan_fov is None or math.hypot(c1, c2) <= c0 * tan_fov
 
 
-class _ArrayOps:
+class _ArrayOps(guidance.ArrayOps):
     """The same operations on numpy arrays of a batch."""
-
-    minimum = staticmethod(np.minimum)
-    maximum = staticmethod(np.maximum)
-    clip = staticmethod(np.clip)
-    where = staticmethod(np.where)
 
     @staticmethod
     def expected(c0: Array, c1: Array, c2: Array, min_depth: float, tan_fov: float | None) -> Array:
@@ -64,6 +48,7 @@ class _ArrayOps:
 
 
 _FLOAT, _ARRAY = _FloatOps(), _ArrayOps()
+_OBSTACLE_FIELDS = ("detected", "estimate", "covariance")
 
 
 def _base_env(env: Any) -> VisionGuidanceEnv:
@@ -122,6 +107,13 @@ class ScriptedPolicy:
                 for k in ("estimate", "covariance", "velocity", "time_to_go", "boresight")
             )
         if self.mission == "obstacle_avoidance":
+            self._starts = tuple(
+                self._slices[k].start for k in ("velocity", "waypoint", "time_to_go", "boresight")
+            )
+            self._obstacle_starts = tuple(
+                tuple(self._slices[f"obstacle{i}_{k}"].start for k in _OBSTACLE_FIELDS)
+                for i in range(N_OBSTACLES)
+            )
             self.u = base.u  # type: ignore[attr-defined]
             self.d_min = base.d_min  # type: ignore[attr-defined]
             self.sx_ap = base.sx_ap  # type: ignore[attr-defined]
@@ -146,14 +138,14 @@ class ScriptedPolicy:
         Returns:
             ``(action, state)``: action ``(n_act,)`` or ``(B, n_act)`` float32 in [-1, 1].
         """
-        if (
-            self.mission == "rendezvous"
-            and isinstance(observation, np.ndarray)
-            and observation.shape == (self.layout.size,)
-        ):  # one observation: the law in Python floats, no numpy call on tiny arrays
-            accel = self._rendezvous_law(observation.tolist())
+        if isinstance(observation, np.ndarray) and observation.shape == (self.layout.size,):
+            # one observation: the law in Python floats, no numpy call on tiny arrays
+            o = observation.tolist()
+            accel = (
+                self._rendezvous_law(o) if self.mission == "rendezvous" else self._obstacle_law(o)
+            )
             a_max = self.a_max
-            action = [max(-1.0, min(1.0, v / a_max)) for v in accel]
+            action = [max(-1.0, min(1.0, accel[i] / a_max)) for i in self.controlled_axes]
             return np.array(action, dtype=np.float32), state
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
@@ -175,42 +167,6 @@ class ScriptedPolicy:
         return self._obstacle(obs)
 
     # ----------------------------------------------------------------------------------------
-    def _next_attitude(
-        self,
-        boresight: Array,
-        velocity_next: Array,
-        gimbal_point: Array | None = None,
-        gimbal_ok: Array | None = None,
-    ) -> Array:
-        """Camera attitude L_c(t_{k+1}) the env will use, held fixed in the OSA gradient.
-
-        Evaluated at Delta_a = 0 (EQUATIONS.md: hold L_c(t_{k+1}) fixed): for the velocity and
-        gimbal cameras the env's actual attitude also moves a little with Delta_a.
-
-        Args:
-            boresight: observed boresight at t_k, ``(B, 3)`` (los0 keeps it).
-            velocity_next: V_v(t_{k+1}) under the EO acceleration, ``(B, 3)`` [ft/s].
-            gimbal_point: predicted estimate the gimbal points at, ``(B, 3)`` [ft].
-            gimbal_ok: where the gimbal has a point to follow (else it looks along V_v).
-        """
-        b = boresight.shape[0]
-        if self.camera_mode == "inertial":
-            return np.broadcast_to(np.eye(3), (b, 3, 3))
-        if self.camera_mode == "los0":
-            return camera.attitude_from_boresight(boresight)
-        if self.camera_mode == "gimbal" and gimbal_point is not None:
-            ok = np.ones(b, dtype=bool) if gimbal_ok is None else gimbal_ok
-            ok = ok & (np.linalg.norm(gimbal_point, axis=-1) > 0.0)
-            return camera.attitude_from_boresight(
-                np.where(ok[:, None], gimbal_point, velocity_next)
-            )
-        return camera.attitude_from_boresight(velocity_next)
-
-    def _expected_measurement(self, attitude: Array, pred_estimate: Array) -> Array:
-        """Whether a measurement is expected at t_{k+1} (in FOV, depth >= min_depth)."""
-        cam = camera.to_camera(attitude, pred_estimate)
-        return camera.in_fov(cam, self.fov_deg) & (cam[..., 0] >= self.min_depth)
-
     def _delta_a(
         self,
         pred_estimate: Array,
@@ -270,12 +226,7 @@ class ScriptedPolicy:
             ops.clip(a_eo[1], -a_max, a_max),
             ops.clip(a_eo[2], -a_max, a_max),
         )
-        hd2 = 0.5 * d * d
-        pred = (
-            ex - vx * d - hd2 * a_next[0],
-            ey - vy * d - hd2 * a_next[1],
-            ez - vz * d - hd2 * a_next[2],
-        )  # (eq. 31) X*^-, fmt: skip
+        pred = propagate_relative_components((ex, ey, ez), (vx, vy, vz), a_next, d)  # (eq. 31)
         att = self._next_attitude_components(
             ops, o[i_bore : i_bore + 3], pred,
             (vx + a_next[0] * d, vy + a_next[1] * d, vz + a_next[2] * d),
@@ -331,8 +282,16 @@ class ScriptedPolicy:
             self._time_cache[key] = terms
         return terms
 
-    def _next_attitude_components(self, ops, boresight, pred, velocity_next) -> tuple:
-        """L_c(t_{k+1}) row-major (9 entries), held fixed in the OSA gradient (at Delta_a = 0)."""
+    def _next_attitude_components(
+        self, ops, boresight, pred, velocity_next, gimbal_ok: Any = None
+    ) -> tuple:
+        """L_c(t_{k+1}) row-major (9 entries), held fixed in the OSA gradient (at Delta_a = 0).
+
+        Evaluated at Delta_a = 0 (EQUATIONS.md: hold L_c(t_{k+1}) fixed): for the velocity and
+        gimbal cameras the env's actual attitude also moves a little with Delta_a. ``pred``
+        is the predicted estimate the gimbal follows (where ``gimbal_ok`` and it is non-zero,
+        if ``gimbal_ok`` is given), else the camera looks along ``velocity_next``, V_v(t_{k+1}).
+        """
         mode = self.camera_mode
         if mode == "inertial":
             return _IDENTITY
@@ -340,6 +299,9 @@ class ScriptedPolicy:
             axis = boresight
         elif mode == "gimbal":
             axis = pred
+            if gimbal_ok is not None:
+                ok = gimbal_ok & ((pred[0] != 0.0) | (pred[1] != 0.0) | (pred[2] != 0.0))
+                axis = ops.select(ok, tuple(pred), tuple(velocity_next))
         else:
             axis = velocity_next
         L = camera.attitude_from_boresight(np.stack(np.broadcast_arrays(*axis), axis=-1))
@@ -348,59 +310,86 @@ class ScriptedPolicy:
         return tuple(L[..., i, j] for i in range(3) for j in range(3))
 
     def _obstacle(self, obs: Array) -> Array:
-        lay = self.layout
-        b = obs.shape[0]
-        vel = obs[:, lay["velocity"]]  # V_v [ft/s]
-        rel_wp = obs[:, lay["waypoint"]]  # X_wp - X_v [ft]
-        T_wp = obs[:, lay["time_to_go"].start]  # [s]
-        det = np.stack(
-            [obs[:, lay[f"obstacle{i}_detected"].start] > 0.5 for i in range(N_OBSTACLES)], 1
+        accel = self._obstacle_law(list(obs.T))  # columns: the same law on arrays
+        return np.stack(np.broadcast_arrays(*accel), axis=-1)
+
+    def _obstacle_law(self, o: list) -> tuple:
+        """EO (eq. 43, 44) and OSA (eq. 23, 32) for the obstacle mission, entry by entry.
+
+        Like ``_rendezvous_law``: ``o`` is one observation as floats or the observation's
+        columns as arrays. The waypoint law on Y and Z, or, when a detected obstacle's
+        estimate is critical by the collision cone, the law towards the aiming point of the
+        closest critical one; OSA adds Delta_a from that obstacle's EKF.
+        """
+        ops = _FLOAT if isinstance(o[0], float) else _ARRAY
+        i_vel, i_wp, i_t, i_bore = self._starts
+        vel = (o[i_vel], o[i_vel + 1], o[i_vel + 2])  # V_v [ft/s]
+        wp = (o[i_wp], o[i_wp + 1], o[i_wp + 2])  # X_wp - X_v [ft]
+        T_wp = o[i_t]  # [s]
+        radius = self.d_min + self.margin  # [ft]
+        # the closest critical obstacle (the first on ties) and the nearest detected one
+        # ahead (the gimbal camera's, the env's rule), searched in obstacle order
+        avoid = gimbal_ok = False
+        best = best_g = math.inf
+        aim = (0.0, 0.0, 0.0)
+        avoided_est = gimbal_est = (0.0, 0.0, 0.0)  # X_hat_obs - X_v [ft]
+        avoided_cov = (0.0,) * 6
+        for i_det, i_est, i_cov in self._obstacle_starts:
+            det = o[i_det] > 0.5
+            if ops is _FLOAT and not det:
+                continue
+            est = (o[i_est], o[i_est + 1], o[i_est + 2])
+            dist = ops.sqrt(est[0] * est[0] + est[1] * est[1] + est[2] * est[2])
+            critical, aim_i = guidance.collision_cone_components(est, vel, radius, wp, ops)
+            critical = critical & det & (aim_i[0] > 0.0)
+            closer = critical & (dist < best)
+            best = ops.where(closer, dist, best)
+            aim = ops.select(closer, aim_i, aim)
+            avoided_est = ops.select(closer, est, avoided_est)
+            avoided_cov = ops.select(closer, tuple(o[i_cov : i_cov + 6]), avoided_cov)
+            avoid = avoid | critical
+            ahead = det & (est[0] > 0.0)
+            nearer = ahead & (dist < best_g)
+            best_g = ops.where(nearer, dist, best_g)
+            gimbal_est = ops.select(nearer, est, gimbal_est)
+            gimbal_ok = gimbal_ok | ahead
+        k1, k2 = guidance.lq_gains(T_wp, self.sx, self.sv)  # (eq. 43), V_f = [u, 0, 0]
+        a_wp = (k1 * wp[1] - k2 * vel[1], k1 * wp[2] - k2 * vel[2])
+        if ops is _FLOAT and not avoid:
+            return (0.0, a_wp[0], a_wp[1])
+        # aim point reached when X_v,x = X_ap,x (eq. 44): T_ap = t_ap - t_k [s]
+        T_ap = ops.where(avoid, aim[0], 0.0) / self.u
+        k1, k2 = guidance.lq_gains(T_ap, self.sx_ap, self.sv_ap)
+        a_eo = (  # (eq. 43, 44) on Y and Z; X is not controlled
+            0.0,
+            ops.where(avoid, k1 * aim[1] - k2 * vel[1], a_wp[0]),
+            ops.where(avoid, k1 * aim[2] - k2 * vel[2], a_wp[1]),
         )
-        est = np.stack([obs[:, lay[f"obstacle{i}_estimate"]] for i in range(N_OBSTACLES)], 1)
-        cov = np.stack([obs[:, lay[f"obstacle{i}_covariance"]] for i in range(N_OBSTACLES)], 1)
-        critical, rel_aim = guidance.collision_cone(
-            est, vel[:, None, :], self.d_min, side_hint=rel_wp[:, None, :], margin=self.margin
-        )
-        critical &= det & (rel_aim[..., 0] > 0.0)
-        dist = np.where(critical, np.linalg.norm(est, axis=-1), np.inf)
-        j = np.argmin(dist, axis=1)  # closest critical obstacle
-        rows = np.arange(b)
-        avoid = critical[rows, j]
-        aim = rel_aim[rows, j]  # X_ap - X_v [ft]
-        T_ap = aim[:, 0] / self.u  # (eq. 44) t_ap - t_k [s]
-        a_ap = guidance.lq_accel(aim, vel, self.final_velocity, T_ap, self.sx_ap, self.sv_ap)
-        a_wp = guidance.lq_accel(rel_wp, vel, self.final_velocity, T_wp, self.sx, self.sv)
-        a_eo = np.where(avoid[:, None], a_ap, a_wp) * self.axis_mask  # (eq. 43, 44)
         if not self.osa:
             return a_eo
-        d = np.minimum(self.dt, T_wp)  # the env's next step [s]
-        a_next = self._applied(a_eo)  # what the env will apply at Delta_a = 0
-        pred_all = propagate_relative_position(
-            est, vel[:, None, :], a_next[:, None, :], d[:, None, None]
-        )
-        pred = pred_all[rows, j]
-        P = unpack_covariance(cov[rows, j])
-        # the gimbal follows the nearest detected obstacle ahead (the env's rule)
-        ahead = det & (est[..., 0] > 0.0)
-        k = np.argmin(np.where(ahead, np.linalg.norm(est, axis=-1), np.inf), axis=1)
-        attitude = self._next_attitude(
-            obs[:, lay["boresight"]], vel + a_next * d[:, None], pred_all[rows, k], ahead[rows, k]
-        )
-        T1 = np.maximum(T_ap - d, 0.0)
-        expected = self._expected_measurement(attitude, pred) & avoid
-        pred = self._safe(pred, expected, attitude)
-        delta = self._delta_a(pred, P, attitude, T1, d, self.sx_ap, self.sv_ap)  # (eq. 32)
-        return a_eo + np.where(expected[:, None], delta, 0.0)  # (eq. 23)
-
-    def _applied(self, accel: Array) -> Array:
-        """The acceleration the env applies for a command: clipped to +-a_max [ft/s^2]."""
-        return np.clip(accel, -self.a_max, self.a_max) * self.axis_mask
-
-    @staticmethod
-    def _safe(pred: Array, expected: Array, attitude: Array) -> Array:
-        """Replace predictions where no measurement is expected (their Delta_a is discarded)
-        by the unit boresight, so that no division by a zero depth happens."""
-        return np.where(expected[:, None], pred, attitude[:, 0, :])
+        d = ops.minimum(self.dt, T_wp)  # the env's next step [s]
+        a_max = self.a_max
+        a_next = (0.0, ops.clip(a_eo[1], -a_max, a_max), ops.clip(a_eo[2], -a_max, a_max))
+        pred = propagate_relative_components(avoided_est, vel, a_next, d)  # (eq. 31) X*^-
+        att = self._next_attitude_components(
+            ops, o[i_bore : i_bore + 3], propagate_relative_components(gimbal_est, vel, a_next, d),
+            tuple(vel[i] + a_next[i] * d for i in range(3)), gimbal_ok,
+        )  # fmt: skip
+        c0 = att[0] * pred[0] + att[1] * pred[1] + att[2] * pred[2]
+        c1 = att[3] * pred[0] + att[4] * pred[1] + att[5] * pred[2]
+        c2 = att[6] * pred[0] + att[7] * pred[1] + att[8] * pred[2]
+        expected = ops.expected(c0, c1, c2, self.min_depth, self._tan_fov) & avoid
+        if ops is _FLOAT and not expected:
+            return a_eo
+        c11, c22, c33, c12, c13, c23 = avoided_cov
+        p6 = (c11, c12, c13, c22, c23, c33)  # P^-_{k+1} = P_k, upper triangle [ft^2]
+        if ops is _ARRAY:  # rows without a measurement: any point on the boresight (discarded)
+            pred = tuple(np.where(expected, pred[i], att[i]) for i in range(3))
+        T1 = ops.maximum(T_ap - d, 0.0)
+        delta = self._delta_components(pred, p6, att, T1, d, self.sx_ap, self.sv_ap)  # (eq. 32)
+        if ops is _FLOAT:  # (eq. 23)
+            return (a_eo[0] + delta[0], a_eo[1] + delta[1], a_eo[2] + delta[2])
+        return tuple(a_eo[i] + np.where(expected, delta[i], 0.0) for i in range(3))
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(mission={self.mission!r}, camera={self.camera_mode!r})"

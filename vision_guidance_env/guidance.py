@@ -12,6 +12,7 @@ step d, time to go T, T1 = T - d.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -420,11 +421,100 @@ def osa_delta_a(
 
 
 # --------------------------------------------------------------------------------------------
+# Elementwise operations on floats or on arrays, for the entry-by-entry kernels
+# --------------------------------------------------------------------------------------------
+class FloatOps:
+    """sqrt / min / max / clip / where / select on Python floats (one filter, no numpy call)."""
+
+    sqrt = staticmethod(math.sqrt)
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+
+    @staticmethod
+    def clip(v: float, lo: float, hi: float) -> float:
+        return lo if v < lo else hi if v > hi else v
+
+    @staticmethod
+    def where(c: bool, a: float, b: float) -> float:
+        return a if c else b
+
+    @staticmethod
+    def select(c: bool, a: tuple, b: tuple) -> tuple:
+        """``a`` where ``c`` else ``b``, for tuples of components."""
+        return a if c else b
+
+
+class ArrayOps:
+    """The same operations on numpy arrays of a batch (elementwise)."""
+
+    sqrt = staticmethod(np.sqrt)
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+    clip = staticmethod(np.clip)
+    where = staticmethod(np.where)
+
+    @staticmethod
+    def select(c: Array, a: tuple, b: tuple) -> tuple:
+        return tuple(np.where(c, x, y) for x, y in zip(a, b, strict=True))
+
+
+FLOAT_OPS, ARRAY_OPS = FloatOps(), ArrayOps()
+
+
+# --------------------------------------------------------------------------------------------
 # Collision cone (eq. 44 and Fig. 8)
 # --------------------------------------------------------------------------------------------
-def _unit(v: Array) -> tuple[Array, Array]:
-    n = np.linalg.norm(v, axis=-1)
-    return v / np.where(n > 0.0, n, 1.0)[..., None], n
+def collision_cone_components(
+    r: Sequence, v: Sequence, radius: float, side_hint: Sequence | None, ops: Any
+) -> tuple:
+    """``collision_cone`` entry by entry: the fast kernel, on floats or arrays.
+
+    Args:
+        r: (x, y, z) of the estimated X_obs - X_v [ft].
+        v: (x, y, z) of V_v [ft/s].
+        radius: d_min + margin [ft].
+        side_hint: (x, y, z) of the side hint, or ``None``.
+        ops: ``FLOAT_OPS`` for floats, ``ARRAY_OPS`` for arrays of one common shape.
+
+    Returns:
+        ``(critical, (ax, ay, az))`` as in ``collision_cone``.
+    """
+    rx, ry, rz = r
+    vx, vy, vz = v
+    dist = ops.sqrt(rx * rx + ry * ry + rz * rz)  # |r| [ft]
+    n = ops.where(dist > 0.0, dist, 1.0)
+    ex, ey, ez = rx / n, ry / n, rz / n  # e_r
+    speed = ops.sqrt(vx * vx + vy * vy + vz * vz)  # [ft/s]
+    along = vx * ex + vy * ey + vz * ez  # V_v . e_r
+
+    def perp(a: Any, b: Any, c: Any) -> tuple:  # the part of (a, b, c) perpendicular to r
+        s = a * ex + b * ey + c * ez
+        return a - s * ex, b - s * ey, c - s * ez
+
+    # side: V_v's perpendicular part, else the hint's, else +Z's, else +Y's
+    tol = 1e-9 * ops.maximum(speed, 1.0)
+    candidates = [(vx - along * ex, vy - along * ey, vz - along * ez)]
+    if side_hint is not None:
+        candidates.append(perp(*side_hint))
+    candidates += [perp(0.0, 0.0, 1.0), perp(0.0, 1.0, 0.0)]
+    chosen = candidates[-1]
+    for cand in reversed(candidates[:-1]):
+        ok = ops.sqrt(cand[0] * cand[0] + cand[1] * cand[1] + cand[2] * cand[2]) > tol
+        chosen = ops.select(ok, cand, chosen)
+    px, py, pz = perp(*chosen)  # re-orthogonalise
+    pn = ops.sqrt(px * px + py * py + pz * pz)
+    pn = ops.where(pn > 0.0, pn, 1.0)
+    px, py, pz = px / pn, py / pn, pz / pn  # e_perp
+
+    outside = dist > radius
+    sin_alpha = ops.where(outside, radius / n, 1.0)  # sin(alpha) = radius / |r|
+    cos_alpha = ops.sqrt(ops.maximum(1.0 - sin_alpha * sin_alpha, 0.0))
+    # angle(V_v, r) < alpha  <=>  cos(angle) > cos(alpha), with the obstacle ahead
+    cos_angle = along / ops.where(speed > 0.0, speed, 1.0)
+    critical = (along > 0.0) & outside & (cos_angle > cos_alpha)
+    s_r, s_p = radius * sin_alpha, radius * cos_alpha
+    aim = (rx - s_r * ex + s_p * px, ry - s_r * ey + s_p * py, rz - s_r * ez + s_p * pz)
+    return critical, aim
 
 
 def collision_cone(
@@ -450,6 +540,8 @@ def collision_cone(
       cutting slightly inside the circle with perfect estimates;
     * recomputed at every step from the current estimate and velocity (no memory).
 
+    Computed by ``collision_cone_components`` on the components of the arrays.
+
     Args:
         rel_obstacle: estimated r, shape ``(..., 3)`` [ft].
         vehicle_velocity: V_v, shape ``(..., 3)`` [ft/s].
@@ -462,34 +554,23 @@ def collision_cone(
         ``(critical, rel_aim)``: boolean ``(...)`` and X_ap - X_v of shape ``(..., 3)`` [ft]
         (meaningful where critical; where |r| <= d it is r - d e_r).
     """
-    radius = d_min + margin
-    e_r, dist = _unit(rel_obstacle)
-    speed = np.linalg.norm(vehicle_velocity, axis=-1)
-    along = np.sum(vehicle_velocity * e_r, axis=-1)
-    perp = vehicle_velocity - along[..., None] * e_r
-    tol = 1e-9 * np.maximum(speed, 1.0)
-    candidates = [perp]
+    r = np.asarray(rel_obstacle, dtype=float)
+    v = np.asarray(vehicle_velocity, dtype=float)
+    shape = np.broadcast_shapes(r.shape, v.shape)
+    r, v = np.broadcast_to(r, shape), np.broadcast_to(v, shape)
+    hint = None
     if side_hint is not None:
-        hint = np.broadcast_to(side_hint, rel_obstacle.shape)
-        candidates.append(hint - np.sum(hint * e_r, axis=-1)[..., None] * e_r)
-    for axis in (np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])):
-        candidates.append(axis - (e_r @ axis)[..., None] * e_r)
-    chosen = candidates[-1]
-    for cand in reversed(candidates[:-1]):
-        ok = np.linalg.norm(cand, axis=-1) > tol
-        chosen = np.where(ok[..., None], cand, chosen)
-    chosen = chosen - np.sum(chosen * e_r, axis=-1)[..., None] * e_r  # re-orthogonalise
-    e_perp, _ = _unit(chosen)
-
-    inside = dist <= radius
-    sin_alpha = np.where(inside, 1.0, radius / np.where(dist > 0.0, dist, 1.0))
-    cos_alpha = np.sqrt(np.maximum(1.0 - sin_alpha**2, 0.0))
-    # angle(V_v, r) < alpha  <=>  cos(angle) > cos(alpha), with the obstacle ahead
-    cos_angle = along / np.where(speed > 0.0, speed, 1.0)
-    ahead = along > 0.0
-    critical = ahead & ~inside & (cos_angle > cos_alpha)
-    rel_aim = rel_obstacle + radius * (-sin_alpha[..., None] * e_r + cos_alpha[..., None] * e_perp)
-    return critical, rel_aim
+        hint = tuple(
+            np.broadcast_to(np.asarray(side_hint, dtype=float), shape)[..., i] for i in range(3)
+        )
+    critical, aim = collision_cone_components(
+        tuple(r[..., i] for i in range(3)),
+        tuple(v[..., i] for i in range(3)),
+        d_min + margin,
+        hint,
+        ARRAY_OPS,
+    )
+    return np.asarray(critical), np.stack(np.broadcast_arrays(*aim), axis=-1)
 
 
 def lq_cost_to_go(
