@@ -191,7 +191,9 @@ def test_noise_free_filter_converges_and_nees_is_consistent_with_noise() -> None
     assert run["infos"][-1]["estimation_error_norm"][0] < 0.5
     # with noise, the time-averaged NEES of the well-excited OSA run is of order 3 (3 states)
     nees = [
-        np.mean([i["nees"][0] for i in rollout(gym.make(RDV, diagnostics=True), s, "osa")["infos"][50:]])
+        np.mean(
+            [i["nees"][0] for i in rollout(gym.make(RDV, diagnostics=True), s, "osa")["infos"][50:]]
+        )
         for s in range(5)
     ]
     assert 0.3 < np.median(nees) < 30.0

@@ -464,6 +464,16 @@ FLOAT_OPS, ARRAY_OPS = FloatOps(), ArrayOps()
 # --------------------------------------------------------------------------------------------
 # Collision cone (eq. 44 and Fig. 8)
 # --------------------------------------------------------------------------------------------
+def _normal_part(a: Sequence, e: Sequence) -> tuple:
+    """The part of ``a`` normal to the unit vector ``e``, by components."""
+    s = a[0] * e[0] + a[1] * e[1] + a[2] * e[2]
+    return a[0] - s * e[0], a[1] - s * e[1], a[2] - s * e[2]
+
+
+def _norm(a: Sequence, ops: Any) -> Any:
+    return ops.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
 def collision_cone_components(
     r: Sequence, v: Sequence, radius: float, side_hint: Sequence | None, ops: Any
 ) -> tuple:
@@ -477,7 +487,8 @@ def collision_cone_components(
         ops: ``FLOAT_OPS`` for floats, ``ARRAY_OPS`` for arrays of one common shape.
 
     Returns:
-        ``(critical, (ax, ay, az))`` as in ``collision_cone``.
+        ``(critical, (ax, ay, az))`` as in ``collision_cone`` (on floats the aim point is
+        not computed when the obstacle is not critical: it is then r).
     """
     rx, ry, rz = r
     vx, vy, vz = v
@@ -486,32 +497,29 @@ def collision_cone_components(
     ex, ey, ez = rx / n, ry / n, rz / n  # e_r
     speed = ops.sqrt(vx * vx + vy * vy + vz * vz)  # [ft/s]
     along = vx * ex + vy * ey + vz * ez  # V_v . e_r
-
-    def perp(a: Any, b: Any, c: Any) -> tuple:  # the part of (a, b, c) perpendicular to r
-        s = a * ex + b * ey + c * ez
-        return a - s * ex, b - s * ey, c - s * ez
-
-    # side: V_v's perpendicular part, else the hint's, else +Z's, else +Y's
-    tol = 1e-9 * ops.maximum(speed, 1.0)
-    candidates = [(vx - along * ex, vy - along * ey, vz - along * ez)]
-    if side_hint is not None:
-        candidates.append(perp(*side_hint))
-    candidates += [perp(0.0, 0.0, 1.0), perp(0.0, 1.0, 0.0)]
-    chosen = candidates[-1]
-    for cand in reversed(candidates[:-1]):
-        ok = ops.sqrt(cand[0] * cand[0] + cand[1] * cand[1] + cand[2] * cand[2]) > tol
-        chosen = ops.select(ok, cand, chosen)
-    px, py, pz = perp(*chosen)  # re-orthogonalise
-    pn = ops.sqrt(px * px + py * py + pz * pz)
-    pn = ops.where(pn > 0.0, pn, 1.0)
-    px, py, pz = px / pn, py / pn, pz / pn  # e_perp
-
     outside = dist > radius
     sin_alpha = ops.where(outside, radius / n, 1.0)  # sin(alpha) = radius / |r|
     cos_alpha = ops.sqrt(ops.maximum(1.0 - sin_alpha * sin_alpha, 0.0))
     # angle(V_v, r) < alpha  <=>  cos(angle) > cos(alpha), with the obstacle ahead
     cos_angle = along / ops.where(speed > 0.0, speed, 1.0)
     critical = (along > 0.0) & outside & (cos_angle > cos_alpha)
+    if critical is False:  # one obstacle on floats, not critical: no aim point needed
+        return critical, (rx, ry, rz)
+
+    e = (ex, ey, ez)
+    tol = 1e-9 * ops.maximum(speed, 1.0)
+    side = (vx - along * ex, vy - along * ey, vz - along * ez)  # V_v's part normal to r
+    ok = _norm(side, ops) > tol
+    if ok is not True:  # fall back (where needed) on the hint's, then +Z's, then +Y's part
+        fallback = _normal_part((0.0, 1.0, 0.0), e)
+        for vec in ((0.0, 0.0, 1.0), side_hint) if side_hint is not None else ((0.0, 0.0, 1.0),):
+            cand = _normal_part(vec, e)
+            fallback = ops.select(_norm(cand, ops) > tol, cand, fallback)
+        side = ops.select(ok, side, fallback)
+    px, py, pz = _normal_part(side, e)  # re-orthogonalise
+    pn = ops.sqrt(px * px + py * py + pz * pz)
+    pn = ops.where(pn > 0.0, pn, 1.0)
+    px, py, pz = px / pn, py / pn, pz / pn  # e_perp
     s_r, s_p = radius * sin_alpha, radius * cos_alpha
     aim = (rx - s_r * ex + s_p * px, ry - s_r * ey + s_p * py, rz - s_r * ez + s_p * pz)
     return critical, aim

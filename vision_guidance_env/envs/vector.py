@@ -10,8 +10,8 @@ step after an episode ends resets that env (its action is ignored, reward 0, not
 etc.), ``cost``, ``terminal_cost``, ``control_cost``, ``safety_cost``, ``miss_distance``,
 ``estimation_error_norm`` (N, P) [ft] (NaN while a point is unseen) and, for obstacles,
 ``min_obstacle_distance`` (N, P) and ``safety_violation``; with ``diagnostics=True``,
-``measured``, ``detected`` and ``estimation_error_norm`` (N, P) every step. On an autoreset step the info
-describes the new episode. To keep the batched step cheap, the single env's per-step
+``measured``, ``detected`` and ``estimation_error_norm`` (N, P) every step. On an autoreset
+step the info describes the new episode. To keep the batched step cheap, the single env's per-step
 ``nees``, ``estimation_error``, ``accel``, ``action_clipped``, ``reward_terms`` and
 ``obstacle_distance`` are left out.
 """
