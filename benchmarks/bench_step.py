@@ -27,6 +27,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # numpy_referenc
 
 ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
 VEC = "vector_entry_point"
+EPISODE_STEPS = 200  # a rendezvous episode (t_f / dt)
 
 
 def best_of(fn: Callable[[], float], repeats: int) -> float:
@@ -93,7 +94,8 @@ def decision_us(env_id: str, policy: str, steps: int) -> float:
 
 def vector_step_us(env_id: str, n: int, mode: str, steps: int, policy: str | None) -> float:
     """Wall time per env-step [us] of a vector env of ``n`` envs (``policy`` decides, batched,
-    inside the timing; ``None``: pre-drawn random actions)."""
+    inside the timing; ``None``: pre-drawn random actions). Autoresets are inside the timing:
+    use ``steps`` of at least an episode for the aggregate throughput."""
     vec = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode)
     obs, _ = vec.reset(seed=0)
     vec.action_space.seed(0)
@@ -134,13 +136,13 @@ def main(argv: list[str] | None = None) -> None:
     rdv = ENVS[0]
     vector_rows: list[tuple[str, float, float | None]] = []
     for n_envs in (1, 64, 1024):
-        k = max(20, 20000 // n_envs)
+        k = max(EPISODE_STEPS + 2, 20000 // n_envs)  # whole episodes, autoresets included
         cp = best_of(lambda n=n_envs, k=k: vector_step_us("CartPole-v1", n, VEC, k, None), r)
         vector_rows.append((f"CartPole-v1 vector N={n_envs}, random actions", cp, None))
         for pol in ("eo", "osa"):
             us = best_of(lambda n=n_envs, k=k, p=pol: vector_step_us(rdv, n, VEC, k, p), r)
             vector_rows.append((f"{rdv} vector N={n_envs}, {pol} batched", us, cp))
-    sync = best_of(lambda: vector_step_us(rdv, 1024, "sync", 10, "eo"), r)
+    sync = best_of(lambda: vector_step_us(rdv, 1024, "sync", EPISODE_STEPS + 2, "eo"), r)
     native = next(us for name, us, _ in vector_rows if name.endswith("N=1024, eo batched"))
     vector_rows.append((f"{rdv} sync N=1024, eo batched", sync, None))
 

@@ -147,7 +147,7 @@ class ScriptedPolicy:
             a_max = self.a_max
             action = [max(-1.0, min(1.0, accel[i] / a_max)) for i in self.controlled_axes]
             return np.array(action, dtype=np.float32), state
-        obs = np.asarray(observation, dtype=np.float64)
+        obs = np.asarray(observation)
         single = obs.ndim == 1
         batch = obs[None, :] if single else obs
         if batch.ndim != 2 or batch.shape[1] != self.layout.size:
@@ -155,16 +155,22 @@ class ScriptedPolicy:
                 f"observation must have shape ({self.layout.size},) or (B, {self.layout.size}), "
                 f"got {obs.shape}"
             )
-        accel = self.acceleration(batch)
-        action = np.clip(accel[:, self.controlled_axes] / self.a_max, -1.0, 1.0)
-        action = action.astype(np.float32)
+        accel = self._law_columns(batch)
+        command = np.stack(np.broadcast_arrays(*(accel[i] for i in self.controlled_axes)), axis=1)
+        action = np.clip(command / self.a_max, -1.0, 1.0).astype(np.float32)
         return (action[0] if single else action), state
 
     def acceleration(self, obs: Array) -> Array:
         """Commanded acceleration [ft/s^2], shape ``(B, 3)``, before clipping to ``a_max``."""
+        return np.stack(np.broadcast_arrays(*self._law_columns(obs)), axis=-1)
+
+    def _law_columns(self, obs: Array) -> tuple:
+        """The law on the columns of a batch ``(B, n)``: the acceleration's 3 components."""
+        # one copy: float64, contiguous rows of the transpose
+        columns = list(np.ascontiguousarray(obs.T, dtype=np.float64))
         if self.mission == "rendezvous":
-            return self._rendezvous(obs)
-        return self._obstacle(obs)
+            return self._rendezvous_law(columns)
+        return self._obstacle_law(columns)
 
     # ----------------------------------------------------------------------------------------
     def _delta_a(
@@ -200,10 +206,6 @@ class ScriptedPolicy:
         )
 
     # ----------------------------------------------------------------------------------------
-    def _rendezvous(self, obs: Array) -> Array:
-        accel = self._rendezvous_law(list(obs.T))  # columns: the same law on arrays
-        return np.stack(np.broadcast_arrays(*accel), axis=-1)
-
     def _rendezvous_law(self, o: list) -> tuple:
         """EO (eq. 20, 34) and OSA (eq. 23, 32) for the rendezvous, entry by entry.
 
@@ -308,10 +310,6 @@ class ScriptedPolicy:
         if ops is _FLOAT:
             return tuple(L.ravel().tolist())
         return tuple(L[..., i, j] for i in range(3) for j in range(3))
-
-    def _obstacle(self, obs: Array) -> Array:
-        accel = self._obstacle_law(list(obs.T))  # columns: the same law on arrays
-        return np.stack(np.broadcast_arrays(*accel), axis=-1)
 
     def _obstacle_law(self, o: list) -> tuple:
         """EO (eq. 43, 44) and OSA (eq. 23, 32) for the obstacle mission, entry by entry.

@@ -37,7 +37,8 @@ Array = NDArray[np.float64]
 # --------------------------------------------------------------------------------------------
 def lq_lambda(T: ArrayLike, sx: float, sv: float) -> Array:
     """Lambda(T) = 1 + sv T + sx T^3/3 + sx sv T^4/12 (eq. 35). T [s], a float or an array."""
-    return 1.0 + sv * T + sx * T**3 / 3.0 + sx * sv * T**4 / 12.0  # (eq. 35)
+    # (eq. 35) in Horner form: products only (a power costs ~10 array operations)
+    return 1.0 + T * (sv + T * T * (sx / 3.0 + (sx * sv / 12.0) * T))
 
 
 def lq_gains(T: ArrayLike, sx: float, sv: float) -> tuple[Array, Array]:
@@ -56,8 +57,8 @@ def lq_gains(T: ArrayLike, sx: float, sv: float) -> tuple[Array, Array]:
         ``(k1, k2)`` with the shape of ``T`` (floats for a float ``T``).
     """
     lam = lq_lambda(T, sx, sv)
-    k1 = (sx * T + 0.5 * sx * sv * T**2) / lam  # (eq. 34) [1/s^2]
-    k2 = (sx * T**2 + sx * sv * T**3 / 3.0 + sv) / lam  # (eq. 34, corrected) [1/s]
+    k1 = sx * T * (1.0 + (0.5 * sv) * T) / lam  # (eq. 34) [1/s^2]
+    k2 = (sv + sx * T * T * (1.0 + (sv / 3.0) * T)) / lam  # (eq. 34, corrected) [1/s]
     return k1, k2
 
 

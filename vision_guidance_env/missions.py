@@ -122,19 +122,30 @@ def obstacle_scenario(
 
 
 def initial_estimate(scenario: Scenario, rel_position: Array, p0_std: float, noise: Array) -> Array:
-    """Initial estimate of a relative position X when its point is first seen, shape ``(3,)``.
+    """Initial estimate of relative positions X when their points are first seen.
 
     Follows ``scenario.estimate_rule``. The Gaussian rule uses X + p0_std * ``noise`` (a
     standard normal draw made at reset); where that estimate's X depth would be below 25 % of
     the true one (an estimate behind the camera is never updated), the sign of the X error is
     flipped, which keeps the error's size and distribution of directions.
+
+    Args:
+        scenario: gives the rule (the same for a batch of envs of one config).
+        rel_position: X, shape ``(..., 3)`` [ft].
+        p0_std: initial standard deviation [ft].
+        noise: standard normal draws, shape ``(..., 3)``.
+
+    Returns:
+        X_hat, shape ``(..., 3)`` [ft].
     """
+    rel_position = np.asarray(rel_position, dtype=float)
     if scenario.estimate_rule == "offset":
         assert scenario.estimate_offset is not None
         return rel_position + scenario.estimate_offset
     if scenario.estimate_rule == "scale":
         return scenario.estimate_scale * rel_position
-    error = p0_std * np.asarray(noise, dtype=float)
-    if rel_position[0] + error[0] < RANDOM_MIN_DEPTH_FRACTION * rel_position[0]:
-        error[0] = abs(error[0])
+    error = p0_std * np.array(noise, dtype=float)
+    depth = rel_position[..., 0]
+    flip = depth + error[..., 0] < RANDOM_MIN_DEPTH_FRACTION * depth
+    error[..., 0] = np.where(flip, np.abs(error[..., 0]), error[..., 0])
     return rel_position + error

@@ -62,8 +62,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._axes = list(self.controlled_axes)
-        self._low = self.single_observation_space.low
-        self._high = self.single_observation_space.high
+        self._fields = {f.name: f for f in self.layout.fields}
         self._ready = False
 
     # ----------------------------------------------------------------------------------------
@@ -99,48 +98,63 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.prev_done = np.zeros(n, dtype=bool)
 
     def _reset_envs(self, idx: NDArray[np.int_]) -> None:
+        """New episodes in the envs ``idx``: the draws env by env (the single env's order),
+        the rest as array operations over ``idx``."""
         p = self.proto
-        for i in idx:
-            sc = self._make_scenario(self.np_random)
+        n_points = self.points.shape[1]
+        rng = self.np_random
+        scenarios = []
+        first_noise = np.empty((len(idx), n_points, 3))
+        for j in range(len(idx)):
+            scenarios.append(self._make_scenario(rng))
+            first_noise[j] = rng.standard_normal((n_points, 3))
+        for i, sc in zip(idx, scenarios, strict=True):
             self.rules[i] = sc
-            self.pos[i] = 0.0
-            self.vel[i] = sc.vehicle_velocity
-            self.points[i] = sc.points
-            if sc.waypoint is not None:
-                self.waypoint[i] = sc.waypoint
-            self.time[i] = 0.0
-            self.control[i] = 0.0
-            self.safety[i] = 0.0
-            self.detected[i] = False
-            self.measured[i] = False
-            self.est[:, i] = 0.0
-            self.cov[:, i] = 0.0
-            self.cov[_DIAG, i] = 1.0
-            self.first_noise[i] = self.np_random.standard_normal(self.first_noise.shape[1:])
-            rel = self.points[i] - self.pos[i]
-            if self._known_at_start():
-                for k in range(rel.shape[0]):
-                    self._init_point(i, k, rel[k])
-            self.los0[i] = camera.attitude_from_boresight(self._los0_direction(i))
-            self.attitude[i] = self._attitude_rows(np.array([i]), None)[0]
-            cam = camera.to_camera(self.attitude[i], rel)
-            visible = camera.in_fov(cam, p.fov_deg) & (cam[:, 0] >= p.min_depth)
-            for k in np.flatnonzero(visible & ~self.detected[i]):
-                self._init_point(i, k, rel[k])
-            self.attitude[i] = self._attitude_rows(np.array([i]), None)[0]
-            self.min_dist[i] = np.linalg.norm(self.points[i] - self.pos[i], axis=-1)
+        sc = scenarios[0]  # every env of the batch follows the same estimate rule
+        self.pos[idx] = 0.0
+        self.vel[idx] = [s.vehicle_velocity for s in scenarios]
+        self.points[idx] = [s.points for s in scenarios]
+        if sc.waypoint is not None:
+            self.waypoint[idx] = [s.waypoint for s in scenarios]
+        self.first_noise[idx] = first_noise
+        self.time[idx] = 0.0
+        self.control[idx] = 0.0
+        self.safety[idx] = 0.0
+        self.detected[idx] = False
+        self.measured[idx] = False
+        self.est[:, idx] = 0.0
+        self.cov[:, idx] = 0.0
+        for c in _DIAG:
+            self.cov[c, idx] = 1.0
+        rel = self.points[idx] - self.pos[idx, None, :]  # (k, P, 3) [ft]
+        if self._known_at_start():
+            self._init_points(idx, np.ones((len(idx), n_points), dtype=bool), rel)
+        self.los0[idx] = camera.attitude_from_boresight(self._los0_direction(idx))
+        att = self._attitude_rows(idx, None)
+        cam = camera.to_camera(att[:, None, :, :], rel)
+        visible = camera.in_fov(cam, p.fov_deg) & (cam[..., 0] >= p.min_depth)
+        self._init_points(idx, visible & ~self.detected[idx], rel)
+        self.attitude[idx] = self._attitude_rows(idx, None)
+        self.min_dist[idx] = np.linalg.norm(rel, axis=-1)
 
-    def _init_point(self, i: int, k: int, rel: Array) -> None:
-        sc = self.rules[i]
-        assert sc is not None
+    def _init_points(self, idx: NDArray[np.int_], new: NDArray[np.bool_], rel: Array) -> None:
+        """First sight of the points ``new`` (k, P) of the envs ``idx`` at ``rel`` (k, P, 3)."""
+        if not np.any(new):
+            return
         p = self.proto
-        self.est[:, i, k] = missions.initial_estimate(sc, rel, p.p0_std, self.first_noise[i, k])
-        self.cov[:, i, k] = 0.0
-        self.cov[_DIAG, i, k] = p.p0_std**2  # P0 [ft^2]
-        self.detected[i, k] = True
+        sc = self.rules[int(idx[0])]
+        assert sc is not None
+        est = missions.initial_estimate(sc, rel, p.p0_std, self.first_noise[idx])  # (k, P, 3)
+        p0 = p.p0_std**2  # P0 [ft^2]
+        for c in range(3):
+            self.est[c, idx] = np.where(new, est[..., c], self.est[c, idx])
+        for c, v in enumerate((p0, 0.0, 0.0, p0, 0.0, p0)):
+            self.cov[c, idx] = np.where(new, v, self.cov[c, idx])
+        self.detected[idx] |= new
 
-    def _los0_direction(self, i: int) -> Array:
-        return self.est[:, i, 0]
+    def _los0_direction(self, idx: NDArray[np.int_]) -> Array:
+        """Direction of the los0 boresight of the envs ``idx``, shape (k, 3)."""
+        return self.est[:, idx, 0].T
 
     # ----------------------------------------------------------------------------------------
     # camera
@@ -193,11 +207,14 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
                 f"actions must be numbers of shape {self.action_space.shape}, "
                 f"got {np.shape(actions)}"
             )
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(float(a.sum())) and not np.all(np.isfinite(a)):
             bad = np.argwhere(~np.isfinite(a))[0]
             raise ValueError(f"action of env {bad[0]} must be finite, got {a[bad[0]]!r}")
-        accel = np.zeros((self.num_envs, 3))
-        accel[:, self._axes] = p.a_max * np.clip(a, -1.0, 1.0)  # [ft/s^2]
+        if len(self._axes) == 3:
+            accel = p.a_max * np.clip(a, -1.0, 1.0)  # [ft/s^2]
+        else:
+            accel = np.zeros((self.num_envs, 3))
+            accel[:, self._axes] = p.a_max * np.clip(a, -1.0, 1.0)
         T = self._time_to_go()
         d = np.minimum(p.dt, np.maximum(T, 0.0))  # [s]
         # simulate
@@ -208,10 +225,12 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         predicted = ekf.predict(  # (eq. 10), component-major (3, N, P)
             self.est, old_vel.T[:, :, None], accel.T[:, :, None], d[None, :, None]
         )
-        everyone = np.arange(self.num_envs)
-        self.attitude = att = self._attitude_rows(everyone, predicted)
-        rel = self.points - self.pos[:, None, :]
         inertial = p.camera_mode == "inertial"
+        if inertial:  # L_c = I throughout
+            att = self.attitude
+        else:
+            self.attitude = att = self._attitude_rows(np.arange(self.num_envs), predicted)
+        rel = self.points - self.pos[:, None, :]
         cam = rel if inertial else np.einsum("nij,npj->npi", att, rel)  # (eq. 4)
         z = camera.measure(np.where(cam[..., :1] > 0.0, cam, 1.0), p.sigma, self._rng())
         visible = camera.in_fov(cam, p.fov_deg) & (cam[..., 0] >= p.min_depth)
@@ -238,13 +257,14 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
                 cov = np.where(update, cov, self.cov)
         self.est, self.cov = est, cov
         new = visible & ~self.detected
-        for i, k in np.argwhere(new):
-            self._init_point(int(i), int(k), rel[i, k])
+        if np.any(new):
+            rows = np.flatnonzero(np.any(new, axis=1))
+            self._init_points(rows, new[rows], rel[rows])
         self.measured = update
         if not math.isfinite(float(self.est.sum()) + float(self.cov.sum())):  # NaN/inf anywhere
             raise FloatingPointError("EKF produced a non-finite state in the batched env")
         # rewards and termination
-        control = 0.5 * np.sum(accel * accel, axis=1) * d  # 1/2 a^T B a d
+        control = 0.5 * np.einsum("ij,ij->i", accel, accel) * d  # 1/2 a^T B a d
         safety = self._safety_cost(old_pos, old_vel, accel, d)
         self.control += control
         self.safety += safety
@@ -310,9 +330,13 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     def _observe(self) -> NDArray[np.float32]:
         raise NotImplementedError
 
-    def _clip(self, obs: Array) -> NDArray[np.float32]:
-        out = obs.astype(np.float32)
-        return np.clip(out, self._low, self._high, out=out)
+    def _put(self, obs: NDArray[np.float32], name: str, values: Any) -> None:
+        """Write ``values`` into the field ``name`` of ``obs`` (N, size), clipped to the
+        field's bounds (reached only by a diverged filter)."""
+        sl = self.layout[name]
+        field = self._fields[name]
+        out = obs[:, sl] if field.size > 1 else obs[:, sl.start]
+        np.clip(values, field.low, field.high, out=out)
 
 
 class RendezvousVectorEnv(VisionGuidanceVectorEnv):
@@ -343,14 +367,14 @@ class RendezvousVectorEnv(VisionGuidanceVectorEnv):
 
     def _observe(self) -> NDArray[np.float32]:
         lay = self.layout
-        obs = np.empty((self.num_envs, lay.size))
-        obs[:, lay["estimate"]] = self.est[:, :, 0].T
-        obs[:, lay["covariance"]] = self.cov[_OBS_ORDER, :, 0].T
-        obs[:, lay["velocity"]] = self.vel
-        obs[:, lay["time_to_go"].start] = np.maximum(self._time_to_go(), 0.0)
-        obs[:, lay["measured"].start] = self.measured[:, 0]
+        obs = np.empty((self.num_envs, lay.size), dtype=np.float32)
+        self._put(obs, "estimate", self.est[:, :, 0].T)
+        self._put(obs, "covariance", self.cov[_OBS_ORDER, :, 0].T)
+        self._put(obs, "velocity", self.vel)
+        self._put(obs, "time_to_go", np.maximum(self._time_to_go(), 0.0))
+        obs[:, lay["measured"].start] = self.measured[:, 0]  # flags, unit boresight: in bounds
         obs[:, lay["boresight"]] = self.attitude[:, 0, :]
-        return self._clip(obs)
+        return obs
 
 
 class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
@@ -369,8 +393,8 @@ class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
         c = self.config
         return missions.obstacle_scenario(c["scenario"], rng, c["initial_velocity"], self.u)
 
-    def _los0_direction(self, i: int) -> Array:
-        return self.waypoint[i] - self.pos[i]
+    def _los0_direction(self, idx: NDArray[np.int_]) -> Array:
+        return self.waypoint[idx] - self.pos[idx]
 
     def _gimbal_rows(self, idx: NDArray[np.int_], est: Array) -> tuple[Array, Array]:
         ahead = self.detected[idx] & (est[..., 0] > 0.0)
@@ -407,18 +431,18 @@ class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
 
     def _observe(self) -> NDArray[np.float32]:
         lay = self.layout
-        obs = np.empty((self.num_envs, lay.size))
-        obs[:, lay["velocity"]] = self.vel
-        obs[:, lay["waypoint"]] = self.waypoint - self.pos
-        obs[:, lay["time_to_go"].start] = np.maximum(self._time_to_go(), 0.0)
-        obs[:, lay["boresight"]] = self.attitude[:, 0, :]
+        obs = np.empty((self.num_envs, lay.size), dtype=np.float32)
+        self._put(obs, "velocity", self.vel)
+        self._put(obs, "waypoint", self.waypoint - self.pos)
+        self._put(obs, "time_to_go", np.maximum(self._time_to_go(), 0.0))
+        obs[:, lay["boresight"]] = self.attitude[:, 0, :]  # unit: in bounds
         det = self.detected
         for i in range(self.points.shape[1]):
             obs[:, lay[f"obstacle{i}_detected"].start] = det[:, i]
             obs[:, lay[f"obstacle{i}_measured"].start] = self.measured[:, i]
-            obs[:, lay[f"obstacle{i}_estimate"]] = np.where(
-                det[:, i, None], self.est[:, :, i].T, 0.0
+            self._put(
+                obs, f"obstacle{i}_estimate", np.where(det[:, i, None], self.est[:, :, i].T, 0.0)
             )
             cov = self.cov[_OBS_ORDER, :, i].T
-            obs[:, lay[f"obstacle{i}_covariance"]] = np.where(det[:, i, None], cov, 0.0)
-        return self._clip(obs)
+            self._put(obs, f"obstacle{i}_covariance", np.where(det[:, i, None], cov, 0.0))
+        return obs
