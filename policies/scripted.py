@@ -229,10 +229,13 @@ class ScriptedPolicy:
             ops.clip(a_eo[2], -a_max, a_max),
         )
         pred = propagate_relative_components((ex, ey, ez), (vx, vy, vz), a_next, d)  # (eq. 31)
-        att = self._next_attitude_components(
-            ops, o[i_bore : i_bore + 3], pred,
-            (vx + a_next[0] * d, vy + a_next[1] * d, vz + a_next[2] * d),
-        )  # fmt: skip
+        if self.camera_mode == "inertial":
+            att = _IDENTITY
+        else:
+            att = self._next_attitude_components(
+                ops, o[i_bore : i_bore + 3], pred,
+                (vx + a_next[0] * d, vy + a_next[1] * d, vz + a_next[2] * d),
+            )  # fmt: skip
         c0 = att[0] * pred[0] + att[1] * pred[1] + att[2] * pred[2]
         c1 = att[3] * pred[0] + att[4] * pred[1] + att[5] * pred[2]
         c2 = att[6] * pred[0] + att[7] * pred[1] + att[8] * pred[2]
@@ -274,8 +277,10 @@ class ScriptedPolicy:
         """``(s / Lambda(T1), Lambda(T1) / (2 beta))`` of eqs. 36-37 and 32: terms that depend
         on the times only, memoised for one observation (T takes the values t_f - k d)."""
         key = (T1, d) if isinstance(T1, float) else None
-        if key is not None and key in self._time_cache:
-            return self._time_cache[key]
+        if key is not None:
+            terms = self._time_cache.get(key)
+            if terms is not None:
+                return terms
         lam = guidance.lq_lambda(T1, sx, sv)  # Lambda(T1) (eq. 35)
         terms = (guidance.osa_s(T1, sx, sv) / lam, guidance.osa_scale(T1, d, sx, sv, lam))
         if key is not None:

@@ -178,32 +178,3 @@ def innovation_terms(x: Sequence, p: Sequence, att: Sequence, s2: Any) -> tuple:
     g12 = m10 * u02 + m11 * u12 + m12 * u22
     g22 = m20 * u02 + m21 * u12 + m22 * u22 + s2
     return c0, h1, h2, m10, m11, m12, m20, m21, m22, u01, u11, u21, u02, u12, u22, g11, g12, g22
-
-
-def sym_mt(p: Sequence, m: Sequence) -> tuple:
-    """U = P M^T (3 x 2) for a symmetric P given by its upper triangle, entry by entry.
-
-    Returns:
-        ``(u01, u11, u21, u02, u12, u22)``: the two columns of U.
-    """
-    a, b, c, d, e, f = p
-    m10, m11, m12, m20, m21, m22 = m
-    return (
-        a * m10 + b * m11 + c * m12,
-        b * m10 + d * m11 + e * m12,
-        c * m10 + e * m11 + f * m12,
-        a * m20 + b * m21 + c * m22,
-        b * m20 + d * m21 + e * m22,
-        c * m20 + e * m21 + f * m22,
-    )
-
-
-def mu_plus(m: Sequence, u: Sequence, s2: Any) -> tuple:
-    """M U + s2 I (2 x 2, symmetric when U = P M^T): ``(g11, g12, g22)``."""
-    m10, m11, m12, m20, m21, m22 = m
-    u01, u11, u21, u02, u12, u22 = u
-    return (
-        m10 * u01 + m11 * u11 + m12 * u21 + s2,
-        m10 * u02 + m11 * u12 + m12 * u22,
-        m20 * u02 + m21 * u12 + m22 * u22 + s2,
-    )

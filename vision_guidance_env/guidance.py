@@ -23,9 +23,7 @@ from vision_guidance_env.camera import (
     hbar,
     innovation_terms,
     inv2,
-    mu_plus,
     project,
-    sym_mt,
     to_camera,
 )
 
@@ -267,28 +265,27 @@ def osa_gradient_components(
     Returns:
         The gradient (g_x, g_y, g_z).
     """
-    a, b, c, dd, e, f = p
     sa, sb, sc, sd, se, sf = w
     l00, l01, l02 = att[0], att[1], att[2]  # boresight l
-    # Xc, M = Hbar L_c (eqs. 4-5, 15), P M^T, Gamma = M P M^T + sigma^2 I (eq. 38)
-    c0, _, _, m10, m11, m12, m20, m21, m22, *_, g11, g12, g22 = innovation_terms(
-        x, p, att, sigma * sigma
+    # Xc, M = Hbar L_c (eqs. 4-5, 15), U = P M^T, Gamma = M P M^T + sigma^2 I (eq. 38)
+    c0, _h1, _h2, m10, m11, m12, m20, m21, m22, u01, u11, u21, u02, u12, u22, g11, g12, g22 = (
+        innovation_terms(x, p, att, sigma * sigma)
     )
-    m = (m10, m11, m12, m20, m21, m22)
-    v = sym_mt(w, m)  # S M^T
-    pl0 = a * l00 + b * l01 + c * l02  # P l
-    pl1 = b * l00 + dd * l01 + e * l02
-    pl2 = c * l00 + e * l01 + f * l02
-    sl0 = sa * l00 + sb * l01 + sc * l02  # S l
-    sl1 = sb * l00 + sd * l01 + se * l02
-    sl2 = sc * l00 + se * l01 + sf * l02
     det = g11 * g22 - g12 * g12
-    i11, i12, i22 = g22 / det, -g12 / det, g11 / det
-    n11, n12, n22 = mu_plus(m, v, 0.0)  # M S M^T
-    w1 = m10 * pl0 + m11 * pl1 + m12 * pl2  # M P l
-    w2 = m20 * pl0 + m21 * pl1 + m22 * pl2
-    t1 = m10 * sl0 + m11 * sl1 + m12 * sl2  # M S l
-    t2 = m20 * sl0 + m21 * sl1 + m22 * sl2
+    i11, i12, i22 = g22 / det, -g12 / det, g11 / det  # Gamma^-1
+    v01 = sa * m10 + sb * m11 + sc * m12  # V = S M^T
+    v11 = sb * m10 + sd * m11 + se * m12
+    v21 = sc * m10 + se * m11 + sf * m12
+    v02 = sa * m20 + sb * m21 + sc * m22
+    v12 = sb * m20 + sd * m21 + se * m22
+    v22 = sc * m20 + se * m21 + sf * m22
+    n11 = m10 * v01 + m11 * v11 + m12 * v21  # M S M^T = M V
+    n12 = m10 * v02 + m11 * v12 + m12 * v22
+    n22 = m20 * v02 + m21 * v12 + m22 * v22
+    w1 = u01 * l00 + u11 * l01 + u21 * l02  # M P l = U^T l
+    w2 = u02 * l00 + u12 * l01 + u22 * l02
+    t1 = v01 * l00 + v11 * l01 + v21 * l02  # M S l = V^T l
+    t2 = v02 * l00 + v12 * l01 + v22 * l02
     # y = Gamma^-1 w, then Q w = Gamma^-1 (M S M^T) y
     y1, y2 = i11 * w1 + i12 * w2, i12 * w1 + i22 * w2
     r1, r2 = t1 - (n11 * y1 + n12 * y2), t2 - (n12 * y1 + n22 * y2)
