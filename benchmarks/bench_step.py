@@ -11,6 +11,7 @@ machine). Never a test: timings depend on the machine.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import sys
@@ -27,11 +28,18 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # numpy_referenc
 
 ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
 VEC = "vector_entry_point"
+REFERENCE = "straightforward numpy rendezvous step (benchmarks/numpy_reference.py)"
 EPISODE_STEPS = 200  # a rendezvous episode (t_f / dt)
 
 
-def best_of(fn: Callable[[], float], repeats: int) -> float:
-    return min(fn() for _ in range(repeats))
+def interleaved_best(cases: dict[str, Callable[[], float]], repeats: int) -> dict[str, float]:
+    """Best (least disturbed) of ``repeats`` runs of every case, the cases taken in turn in
+    each round, so that a slow spell of a shared machine hits all of them alike."""
+    best = dict.fromkeys(cases, math.inf)
+    for _ in range(repeats):
+        for name, fn in cases.items():
+            best[name] = min(best[name], fn())
+    return best
 
 
 def env_step_us(env_id: str, steps: int, **kwargs) -> float:
@@ -120,37 +128,46 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     n, r = args.steps, args.repeats
 
-    cart = best_of(lambda: env_step_us("CartPole-v1", n), r)
-    rows = [("CartPole-v1 step", cart, 1.0)]
+    rdv, obs_id = ENVS
+    cases: dict[str, Callable[[], float]] = {
+        "CartPole-v1 step": lambda: env_step_us("CartPole-v1", n)
+    }
     for env_id in ENVS:
-        us = best_of(lambda env_id=env_id: env_step_us(env_id, n), r)
-        rows.append((f"{env_id} step", us, us / cart))
-    ref = best_of(lambda: numpy_reference_us(n), r)
-    rows.append(("straightforward numpy rendezvous step (benchmarks/numpy_reference.py)", ref,
-                 ref / cart))  # fmt: skip
+        cases[f"{env_id} step"] = lambda e=env_id: env_step_us(e, n)
+    cases[REFERENCE] = lambda: numpy_reference_us(n)
     for env_id in ENVS:
         for policy in ("eo", "osa"):
-            us = best_of(lambda e=env_id, p=policy: decision_us(e, p, n), r)
-            rows.append((f"{env_id} {policy} predict", us, us / cart))
+            cases[f"{env_id} {policy} predict"] = lambda e=env_id, p=policy: decision_us(e, p, n)
+    single = interleaved_best(cases, r)
+    cart = single["CartPole-v1 step"]
+    rows = [(name, us, us / cart) for name, us in single.items()]
 
-    rdv = ENVS[0]
-    vector_rows: list[tuple[str, float, float | None]] = []
+    vector_cases: dict[str, Callable[[], float]] = {}
+    baselines: dict[str, str] = {}
     for n_envs in (1, 64, 1024):
         k = max(EPISODE_STEPS + 2, 20000 // n_envs)  # whole episodes, autoresets included
-        cp = best_of(lambda n=n_envs, k=k: vector_step_us("CartPole-v1", n, VEC, k, None), r)
-        vector_rows.append((f"CartPole-v1 vector N={n_envs}, random actions", cp, None))
+        cp = f"CartPole-v1 vector N={n_envs}, random actions"
+        vector_cases[cp] = lambda n=n_envs, k=k: vector_step_us("CartPole-v1", n, VEC, k, None)
         for pol in ("eo", "osa"):
-            us = best_of(lambda n=n_envs, k=k, p=pol: vector_step_us(rdv, n, VEC, k, p), r)
-            vector_rows.append((f"{rdv} vector N={n_envs}, {pol} batched", us, cp))
-    sync = best_of(lambda: vector_step_us(rdv, 1024, "sync", EPISODE_STEPS + 2, "eo"), r)
-    native = next(us for name, us, _ in vector_rows if name.endswith("N=1024, eo batched"))
-    vector_rows.append((f"{rdv} sync N=1024, eo batched", sync, None))
+            name = f"{rdv} vector N={n_envs}, {pol} batched"
+            vector_cases[name] = lambda n=n_envs, k=k, p=pol: vector_step_us(rdv, n, VEC, k, p)
+            baselines[name] = cp
+    sync_name = f"{rdv} sync N=1024, eo batched"
+    vector_cases[sync_name] = lambda: vector_step_us(rdv, 1024, "sync", EPISODE_STEPS + 2, "eo")
+    vector = interleaved_best(vector_cases, r)
+    vector_rows = [
+        (name, us, vector[baselines[name]] if name in baselines else None)
+        for name, us in vector.items()
+    ]
+    native = vector[f"{rdv} vector N=1024, eo batched"]
+    sync = vector[sync_name]
+    ref = single[REFERENCE]
 
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}"
     )
-    print(f"best of {r} runs of {n} steps\n")
+    print(f"best of {r} interleaved runs of {n} steps (vector envs: whole episodes)\n")
     print("| what | us per call | x CartPole-v1 step |")
     print("|---|---|---|")
     for name, us, ratio in rows:
@@ -160,8 +177,29 @@ def main(argv: list[str] | None = None) -> None:
     for name, us, base_us in vector_rows:
         print(f"| {name} | {us:.3f} | {'' if base_us is None else f'{us / base_us:.2f}'} |")
     print(f"\nnative batched vs sync at N=1024 (EO): {sync / native:.0f}x the throughput")
-    env_us = rows[1][1]
+    env_us = single[f"{rdv} step"]
     print(f"Rendezvous-v0 step vs the straightforward numpy step: {env_us / ref:.2f}x the time")
+    eo, osa = single[f"{rdv} eo predict"], single[f"{rdv} osa predict"]
+    obs_step = single[f"{obs_id} step"]
+    obs_eo, obs_osa = single[f"{obs_id} eo predict"], single[f"{obs_id} osa predict"]
+    targets = [
+        ("Rendezvous-v0 step <= 1.5x CartPole-v1 step", env_us / cart, 1.5),
+        ("Rendezvous OSA predict <= 3x EO predict", osa / eo, 3.0),
+        ("ObstacleAvoidance OSA predict <= 3x EO predict", obs_osa / obs_eo, 3.0),
+        ('Rendezvous OSA predict / its step ("well under": <= 0.5)', osa / env_us, 0.5),
+        (
+            'ObstacleAvoidance OSA predict / its step ("well under": <= 0.5)',
+            obs_osa / obs_step,
+            0.5,
+        ),
+        ("N=1024 rendezvous + EO, us per env-step <= 0.5", native, 0.5),
+        ("native vs sync throughput at N=1024 >= 20x", sync / native, 20.0),
+    ]
+    print("\n| target | measured | bound | met |")
+    print("|---|---|---|---|")
+    for name, value, bound in targets:
+        met = value >= bound if name.endswith(">= 20x") else value <= bound
+        print(f"| {name} | {value:.2f} | {bound:g} | {'yes' if met else 'no'} |")
 
 
 if __name__ == "__main__":

@@ -268,8 +268,10 @@ class ScriptedPolicy:
                 return tuple(float(v) for v in out[0])
             return tuple(out[:, i] for i in range(3))
         coeff, scale = self._time_terms(T1, d, sx, sv)
-        w6 = guidance.osa_weight_components(p6, coeff, self._mask3)  # S_{k+1} (eq. 36)
-        grad = guidance.osa_gradient_components(pred, p6, w6, att, self.sigma, d)
+        # S_{k+1} = coeff P E P (eq. 36) enters the kernel as (coeff, E)
+        grad = guidance.osa_gradient_components(
+            pred, p6, None, att, self.sigma, d, coeff=coeff, mask=self._mask3
+        )
         m0, m1, m2 = self._mask3
         return (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
 

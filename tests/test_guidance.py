@@ -26,11 +26,13 @@ from vision_guidance_env.guidance import (
     osa_beta,
     osa_delta_a,
     osa_gradient,
+    osa_gradient_components,
     osa_gradient_fd,
     osa_objective,
     osa_s,
     osa_s_matrix,
     osa_weight,
+    osa_weight_components,
     state_transition,
 )
 
@@ -326,6 +328,26 @@ def test_osa_objective_equals_direct_expression(
     f_direct = direct_objective(X, P, S, L, sigma)
     np.testing.assert_allclose(f, f_direct, rtol=1e-9, atol=1e-12 * np.abs(S).max())
     assert f >= -1e-9 * np.abs(S).max()  # trace of a product of PSD matrices
+
+
+@pytest.mark.parametrize("mask", MASKS)
+@pytest.mark.parametrize("seed", range(20))
+def test_osa_kernel_weight_by_coefficient_equals_weight_matrix(
+    seed: int, mask: tuple[float, float, float]
+) -> None:
+    """S = coeff P E P passed as (coeff, E) gives the gradient of S passed entry by entry."""
+    T1, d = 3.0 + seed * 0.5, 0.1
+    X, P, S, L, sigma = draw_case(seed, T1, mask)
+    upper = (P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2])
+    coeff = osa_s(T1, SX, SV) / lq_lambda(T1, SX, SV)
+    att = tuple(L.ravel())
+    w = osa_weight_components(upper, coeff, mask)
+    np.testing.assert_allclose(w, [S[0, 0], S[0, 1], S[0, 2], S[1, 1], S[1, 2], S[2, 2]])
+    by_matrix = osa_gradient_components(tuple(X), upper, w, att, sigma, d)
+    by_coeff = osa_gradient_components(tuple(X), upper, None, att, sigma, d, coeff, mask)
+    scale = np.abs(by_matrix).max()
+    np.testing.assert_allclose(by_coeff, by_matrix, rtol=1e-10, atol=1e-12 * scale)
+    assert scale > 0.0
 
 
 def test_osa_objective_value_by_hand() -> None:

@@ -244,7 +244,14 @@ def osa_objective(pred_estimate: Array, P: Array, S: Array, attitude: Array, sig
 
 
 def osa_gradient_components(
-    x: Sequence, p: Sequence, w: Sequence, att: Sequence, sigma: float, d: Any
+    x: Sequence,
+    p: Sequence,
+    w: Sequence | None,
+    att: Sequence,
+    sigma: float,
+    d: Any,
+    coeff: Any = None,
+    mask: Sequence | None = None,
 ) -> tuple:
     """Analytic OSA gradient (eqs. 38-40, corrected) entry by entry: the fast kernel.
 
@@ -253,19 +260,21 @@ def osa_gradient_components(
     Hbar Pc Hbar^T = M P M^T, Hbar Pc e_1 = M P l, Hbar Sc Hbar^T = M S M^T,
     Hbar Sc e_1 = M S l, and grad = (d^2 / Xc) M^T (Gamma^-1 M S l - Q M P l) with
     Gamma = M P M^T + sigma^2 I and Q = Gamma^-1 M S M^T Gamma^-1 (see ``osa_gradient``).
+    S enters only through V = S M^T; for the OSA weight S = coeff P E P (eq. 36) that is
+    V = coeff P E U with U = P M^T, cheaper than forming S.
 
     Args:
         x: predicted estimate X_hat*^-_{k+1} (x, y, z) [ft].
         p: P^-_{k+1} upper triangle (P11, P12, P13, P22, P23, P33) [ft^2].
-        w: S_{k+1} upper triangle, same layout.
+        w: S_{k+1} upper triangle, same layout; or ``None`` with ``coeff`` and ``mask``.
         att: L_c(t_{k+1}) row-major (9 entries).
         sigma: image noise scale.
         d: step [s].
+        coeff, mask: S_{k+1} = coeff P diag(mask) P (eq. 36), used when ``w`` is ``None``.
 
     Returns:
         The gradient (g_x, g_y, g_z).
     """
-    sa, sb, sc, sd, se, sf = w
     l00, l01, l02 = att[0], att[1], att[2]  # boresight l
     # Xc, M = Hbar L_c (eqs. 4-5, 15), U = P M^T, Gamma = M P M^T + sigma^2 I (eq. 38)
     c0, _h1, _h2, m10, m11, m12, m20, m21, m22, u01, u11, u21, u02, u12, u22, g11, g12, g22 = (
@@ -273,12 +282,26 @@ def osa_gradient_components(
     )
     det = g11 * g22 - g12 * g12
     i11, i12, i22 = g22 / det, -g12 / det, g11 / det  # Gamma^-1
-    v01 = sa * m10 + sb * m11 + sc * m12  # V = S M^T
-    v11 = sb * m10 + sd * m11 + se * m12
-    v21 = sc * m10 + se * m11 + sf * m12
-    v02 = sa * m20 + sb * m21 + sc * m22
-    v12 = sb * m20 + sd * m21 + se * m22
-    v22 = sc * m20 + se * m21 + sf * m22
+    if w is None:  # V = coeff P E U
+        assert mask is not None
+        a, b, c, dd, e, f = p
+        e0, e1, e2 = mask
+        y01, y11, y21 = coeff * e0 * u01, coeff * e1 * u11, coeff * e2 * u21  # coeff E U
+        y02, y12, y22 = coeff * e0 * u02, coeff * e1 * u12, coeff * e2 * u22
+        v01 = a * y01 + b * y11 + c * y21
+        v11 = b * y01 + dd * y11 + e * y21
+        v21 = c * y01 + e * y11 + f * y21
+        v02 = a * y02 + b * y12 + c * y22
+        v12 = b * y02 + dd * y12 + e * y22
+        v22 = c * y02 + e * y12 + f * y22
+    else:  # V = S M^T
+        sa, sb, sc, sd, se, sf = w
+        v01 = sa * m10 + sb * m11 + sc * m12
+        v11 = sb * m10 + sd * m11 + se * m12
+        v21 = sc * m10 + se * m11 + sf * m12
+        v02 = sa * m20 + sb * m21 + sc * m22
+        v12 = sb * m20 + sd * m21 + se * m22
+        v22 = sc * m20 + se * m21 + sf * m22
     n11 = m10 * v01 + m11 * v11 + m12 * v21  # M S M^T = M V
     n12 = m10 * v02 + m11 * v12 + m12 * v22
     n22 = m20 * v02 + m21 * v12 + m22 * v22
