@@ -103,11 +103,15 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         p = self.proto
         n_points = self.points.shape[1]
         rng = self.np_random
-        scenarios = []
-        first_noise = np.empty((len(idx), n_points, 3))
-        for j in range(len(idx)):
-            scenarios.append(self._make_scenario(rng))
-            first_noise[j] = rng.standard_normal((n_points, 3))
+        if self.config["scenario"] == "paper":  # a fixed geometry: nothing drawn but the noise
+            scenarios = [self._make_scenario(rng)] * len(idx)
+            first_noise = rng.standard_normal((len(idx), n_points, 3))
+        else:
+            scenarios = []
+            first_noise = np.empty((len(idx), n_points, 3))
+            for j in range(len(idx)):
+                scenarios.append(self._make_scenario(rng))
+                first_noise[j] = rng.standard_normal((n_points, 3))
         for i, sc in zip(idx, scenarios, strict=True):
             self.rules[i] = sc
         sc = scenarios[0]  # every env of the batch follows the same estimate rule
