@@ -133,11 +133,36 @@ def measure(cam_position: Array, sigma: float, rng: np.random.Generator | None) 
     Returns:
         z, shape ``(..., 2)``.
     """
-    h = project(cam_position)
-    if rng is None:
-        return h
-    std = noise_std(cam_position[..., 0], sigma)[..., None]
-    return h + std * rng.standard_normal(h.shape)
+    c = np.asarray(cam_position, dtype=float)
+    noise = None if rng is None else rng.standard_normal(c.shape[:-1] + (2,))
+    z1, z2 = measure_components(
+        c[..., 0], c[..., 1], c[..., 2], sigma,
+        None if noise is None else noise[..., 0], None if noise is None else noise[..., 1],
+    )  # fmt: skip
+    return np.stack((z1, z2), axis=-1)
+
+
+def measure_components(
+    c0: Any, c1: Any, c2: Any, sigma: float, n1: Any = None, n2: Any = None
+) -> tuple[Any, Any]:
+    """``measure`` entry by entry, on floats (one point) or arrays of one shape (a batch).
+
+    z = [Yc/Xc, Zc/Xc] (eq. 5) + (sigma/|Xc|) [n1, n2] (eq. 6), with n1, n2 standard normal
+    draws, or no noise when they are ``None``.
+
+    Args:
+        c0, c1, c2: the components of the true X_c [ft], Xc = c0 > 0.
+        sigma: noise scale.
+        n1, n2: standard normal draws, or ``None``.
+
+    Returns:
+        ``(z1, z2)``.
+    """
+    z1, z2 = c1 / c0, c2 / c0  # (eq. 5)
+    if n1 is None:
+        return z1, z2
+    std = sigma / abs(c0)  # (eq. 6)
+    return z1 + std * n1, z2 + std * n2
 
 
 # --------------------------------------------------------------------------------------------

@@ -422,11 +422,12 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 meas[i] = False
                 self._est[i] = predicted[i]
                 continue
-            z = [cam[1] / depth, cam[2] / depth]  # (eq. 5)
-            if self.noise:  # nu ~ N(0, sigma^2/Xc^2 I), true depth (eq. 6)
-                std = sigma / depth
-                z[0] += std * noise[k + 2 * i]
-                z[1] += std * noise[k + 2 * i + 1]
+            if self.noise:  # nu ~ N(0, sigma^2/Xc^2 I), true depth (eqs. 5-6)
+                z = camera.measure_components(
+                    depth, cam[1], cam[2], sigma, noise[k + 2 * i], noise[k + 2 * i + 1]
+                )
+            else:
+                z = camera.measure_components(depth, cam[1], cam[2], sigma)
             img[i] = z
             est = predicted[i]
             meas[i] = False

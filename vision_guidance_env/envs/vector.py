@@ -236,7 +236,13 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             self.attitude = att = self._attitude_rows(np.arange(self.num_envs), predicted)
         rel = self.points - self.pos[:, None, :]
         cam = rel if inertial else np.einsum("nij,npj->npi", att, rel)  # (eq. 4)
-        z = camera.measure(np.where(cam[..., :1] > 0.0, cam, 1.0), p.sigma, self._rng())
+        c0 = cam[..., 0]
+        depth = np.where(c0 > 0.0, c0, 1.0)  # [ft], 1 where not in front (z discarded)
+        noise = self.np_random.standard_normal(c0.shape + (2,)) if p.noise else None
+        z = camera.measure_components(
+            depth, cam[..., 1], cam[..., 2], p.sigma,
+            None if noise is None else noise[..., 0], None if noise is None else noise[..., 1],
+        )  # fmt: skip
         visible = camera.in_fov(cam, p.fov_deg) & (cam[..., 0] >= p.min_depth)
         if inertial:
             depth_hat = predicted[0]
@@ -253,7 +259,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             if not np.all(update):
                 x_c = np.where(update, predicted, att[:, 0, :].T[:, :, None])
             new_x, new_p = ekf.update_components(
-                tuple(x_c), tuple(cov), (z[..., 0], z[..., 1]), att_c, p.sigma
+                tuple(x_c), tuple(cov), z, att_c, p.sigma
             )  # (eqs. 12-16)
             est, cov = np.stack(new_x), np.stack(new_p)
             if not np.all(update):
@@ -304,9 +310,6 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         truncated = np.zeros(self.num_envs, dtype=bool)
         return self._observe(), reward, terminated, truncated, info
 
-    def _rng(self) -> np.random.Generator | None:
-        return self.np_random if self.proto.noise else None
-
     def _end_info(self, info: dict[str, Any], done: Array, j_t: Array, miss: Array) -> None:
         values = {
             "terminal_cost": j_t,
@@ -334,13 +337,18 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     def _observe(self) -> NDArray[np.float32]:
         raise NotImplementedError
 
-    def _put(self, obs: NDArray[np.float32], name: str, values: Any) -> None:
-        """Write ``values`` into the field ``name`` of ``obs`` (N, size), clipped to the
-        field's bounds (reached only by a diverged filter)."""
+    def _put(self, rows: NDArray[np.float32], name: str, values: Any) -> None:
+        """Write ``values`` (component-major: (size, N) or (N,)) into the field ``name`` of
+        the transposed observation ``rows`` (n, N), clipped to the field's bounds (reached
+        only by a diverged filter). Contiguous rows, then one transpose: cheaper than
+        writing strided columns."""
         sl = self.layout[name]
         field = self._fields[name]
-        out = obs[:, sl] if field.size > 1 else obs[:, sl.start]
+        out = rows[sl] if field.size > 1 else rows[sl.start]
         np.clip(values, field.low, field.high, out=out)
+
+    def _rows(self) -> NDArray[np.float32]:
+        return np.empty((self.layout.size, self.num_envs), dtype=np.float32)
 
 
 class RendezvousVectorEnv(VisionGuidanceVectorEnv):
@@ -371,14 +379,14 @@ class RendezvousVectorEnv(VisionGuidanceVectorEnv):
 
     def _observe(self) -> NDArray[np.float32]:
         lay = self.layout
-        obs = np.empty((self.num_envs, lay.size), dtype=np.float32)
-        self._put(obs, "estimate", self.est[:, :, 0].T)
-        self._put(obs, "covariance", self.cov[_OBS_ORDER, :, 0].T)
-        self._put(obs, "velocity", self.vel)
-        self._put(obs, "time_to_go", np.maximum(self._time_to_go(), 0.0))
-        obs[:, lay["measured"].start] = self.measured[:, 0]  # flags, unit boresight: in bounds
-        obs[:, lay["boresight"]] = self.attitude[:, 0, :]
-        return obs
+        rows = self._rows()
+        self._put(rows, "estimate", self.est[:, :, 0])
+        self._put(rows, "covariance", self.cov[_OBS_ORDER, :, 0])
+        self._put(rows, "velocity", self.vel.T)
+        self._put(rows, "time_to_go", np.maximum(self._time_to_go(), 0.0))
+        rows[lay["measured"].start] = self.measured[:, 0]  # flags, unit boresight: in bounds
+        rows[lay["boresight"]] = self.attitude[:, 0, :].T
+        return np.ascontiguousarray(rows.T)
 
 
 class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
@@ -435,18 +443,16 @@ class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
 
     def _observe(self) -> NDArray[np.float32]:
         lay = self.layout
-        obs = np.empty((self.num_envs, lay.size), dtype=np.float32)
-        self._put(obs, "velocity", self.vel)
-        self._put(obs, "waypoint", self.waypoint - self.pos)
-        self._put(obs, "time_to_go", np.maximum(self._time_to_go(), 0.0))
-        obs[:, lay["boresight"]] = self.attitude[:, 0, :]  # unit: in bounds
+        rows = self._rows()
+        self._put(rows, "velocity", self.vel.T)
+        self._put(rows, "waypoint", (self.waypoint - self.pos).T)
+        self._put(rows, "time_to_go", np.maximum(self._time_to_go(), 0.0))
+        rows[lay["boresight"]] = self.attitude[:, 0, :].T  # unit: in bounds
         det = self.detected
         for i in range(self.points.shape[1]):
-            obs[:, lay[f"obstacle{i}_detected"].start] = det[:, i]
-            obs[:, lay[f"obstacle{i}_measured"].start] = self.measured[:, i]
-            self._put(
-                obs, f"obstacle{i}_estimate", np.where(det[:, i, None], self.est[:, :, i].T, 0.0)
-            )
-            cov = self.cov[_OBS_ORDER, :, i].T
-            self._put(obs, f"obstacle{i}_covariance", np.where(det[:, i, None], cov, 0.0))
-        return obs
+            rows[lay[f"obstacle{i}_detected"].start] = det[:, i]
+            rows[lay[f"obstacle{i}_measured"].start] = self.measured[:, i]
+            self._put(rows, f"obstacle{i}_estimate", np.where(det[:, i], self.est[:, :, i], 0.0))
+            cov = self.cov[_OBS_ORDER, :, i]
+            self._put(rows, f"obstacle{i}_covariance", np.where(det[:, i], cov, 0.0))
+        return np.ascontiguousarray(rows.T)
