@@ -49,6 +49,26 @@ def test_noise_free_batched_env_reproduces_the_single_env(
 
 
 @pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("noise", [False, True])
+def test_batched_env_reproduces_a_shorter_last_step(env_id: str, noise: bool) -> None:
+    """dt = 0.15 s divides neither t_f = 20 s nor the 10 s to the waypoint: the last step is
+    shorter, in the batched env as in the single env (with noise: one env, same stream)."""
+    kwargs = {"noise": noise, "dt": 0.15}
+    ref_obs, ref_info = single_run(env_id, "osa", 0, **kwargs)
+    n = 1 if noise else 3
+    vec = make_vec(env_id, n, **kwargs)
+    pol = make_policy("osa", vec.unwrapped.proto)
+    obs, _ = vec.reset(seed=0)
+    for k in range(1, len(ref_obs)):
+        obs, reward, terminated, truncated, info = vec.step(pol.predict(obs)[0])
+        np.testing.assert_allclose(obs, np.broadcast_to(ref_obs[k], obs.shape), atol=1e-9)
+    assert np.all(terminated)
+    lay = vec.unwrapped.layout
+    assert ref_obs[-2][lay["time_to_go"].start] < 0.15 - 1e-6  # a shorter step was taken
+    np.testing.assert_allclose(info["cost"], ref_info["cost"], rtol=1e-9)
+
+
+@pytest.mark.parametrize("env_id", IDS)
 def test_next_step_autoreset_and_reward_zero_on_the_reset_step(env_id: str) -> None:
     vec = make_vec(env_id, 3, scenario="random")
     pol = make_policy("eo", vec.unwrapped.proto)

@@ -143,7 +143,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
 
     def _init_points(self, idx: NDArray[np.int_], new: NDArray[np.bool_], rel: Array) -> None:
         """First sight of the points ``new`` (k, P) of the envs ``idx`` at ``rel`` (k, P, 3)."""
-        if not np.any(new):
+        if not new.any():
             return
         p = self.proto
         sc = self.rules[int(idx[0])]
@@ -220,14 +220,19 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             accel = np.zeros((self.num_envs, 3))
             accel[:, self._axes] = p.a_max * np.clip(a, -1.0, 1.0)
         T = self._time_to_go()
-        d = np.minimum(p.dt, np.maximum(T, 0.0))  # [s]
+        if T.min() >= p.dt:  # the common case: one full step d for every env [s]
+            d: Any = p.dt
+            d_rows, d_cols = d, d
+        else:  # some envs take a last, shorter step
+            d = np.minimum(p.dt, np.maximum(T, 0.0))
+            d_rows, d_cols = d[:, None], d[None, :, None]
         # simulate
         old_pos, old_vel = self.pos, self.vel
-        self.pos, self.vel = propagate_vehicle(old_pos, old_vel, accel, d[:, None])
+        self.pos, self.vel = propagate_vehicle(old_pos, old_vel, accel, d_rows)
         self.time = self.time + d
         # filter
         predicted = ekf.predict(  # (eq. 10), component-major (3, N, P)
-            self.est, old_vel.T[:, :, None], accel.T[:, :, None], d[None, :, None]
+            self.est, old_vel.T[:, :, None], accel.T[:, :, None], d_cols
         )
         inertial = p.camera_mode == "inertial"
         if inertial:  # L_c = I throughout
@@ -252,22 +257,22 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             att_c = tuple(att[:, None, i, j] for i in range(3) for j in range(3))
         update = visible & self.detected & (depth_hat > 0.0)
         est, cov = predicted, self.cov
-        if np.any(update):
+        if update.any():
             # every row through the component kernel (cheaper than gathering the gated rows);
             # rows not updated get a harmless point on the boresight and are discarded
             x_c = predicted
-            if not np.all(update):
+            if not update.all():
                 x_c = np.where(update, predicted, att[:, 0, :].T[:, :, None])
             new_x, new_p = ekf.update_components(
                 tuple(x_c), tuple(cov), z, att_c, p.sigma
             )  # (eqs. 12-16)
             est, cov = np.stack(new_x), np.stack(new_p)
-            if not np.all(update):
+            if not update.all():
                 est = np.where(update, est, predicted)
                 cov = np.where(update, cov, self.cov)
         self.est, self.cov = est, cov
         new = visible & ~self.detected
-        if np.any(new):
+        if new.any():
             rows = np.flatnonzero(np.any(new, axis=1))
             self._init_points(rows, new[rows], rel[rows])
         self.measured = update
@@ -283,18 +288,18 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         terminated = (self._time_to_go() <= _TIME_EPS) & ~self.prev_done
         terminal = np.zeros(self.num_envs)
         end_info: dict[str, Any] = {}
-        if np.any(terminated):
+        if terminated.any():
             j_t, miss = self._terminal_cost()
             terminal = np.where(terminated, j_t, 0.0)
             self._end_info(end_info, terminated, j_t, miss)
         reward = -(control + safety + terminal)
-        if np.any(self.prev_done):
+        if self.prev_done.any():
             idx = np.flatnonzero(self.prev_done)
             self._reset_envs(idx)
             reward[idx] = 0.0
         self.prev_done = terminated.copy()
         info: dict[str, Any] = {"time": self.time.copy(), **end_info}
-        if self.proto.diagnostics or np.any(terminated):
+        if self.proto.diagnostics or terminated.any():
             # after the resets: info describes obs; without ``diagnostics``, only the envs
             # whose episode ended (the final estimation error), as in the single env
             rel = self.points - self.pos[:, None, :]
@@ -328,7 +333,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     def _time_to_go(self) -> Array:
         raise NotImplementedError
 
-    def _safety_cost(self, pos: Array, vel: Array, accel: Array, d: Array) -> Array:
+    def _safety_cost(self, pos: Array, vel: Array, accel: Array, d: Array | float) -> Array:
+        """Safety cost of the last step of duration ``d`` (per env, or one for all) [s]."""
         return np.zeros(self.num_envs)
 
     def _terminal_cost(self) -> tuple[Array, Array]:
@@ -416,7 +422,8 @@ class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
     def _time_to_go(self) -> Array:
         return (self.waypoint[:, 0] - self.pos[:, 0]) / self.u  # (eq. 41) [s]
 
-    def _safety_cost(self, pos: Array, vel: Array, accel: Array, d: Array) -> Array:
+    def _safety_cost(self, pos: Array, vel: Array, accel: Array, d: Array | float) -> Array:
+        d = np.broadcast_to(d, (self.num_envs,))
         tau = _SUBSTEPS[None, :, None] * d[:, None, None]  # (N, 9, 1) [s]
         path = propagate_vehicle(pos[:, None, :], vel[:, None, :], accel[:, None, :], tau)[0]
         along = np.linalg.norm(self.points[:, :, None, :] - path[:, None, :, :], axis=-1)
