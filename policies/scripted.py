@@ -236,10 +236,7 @@ class ScriptedPolicy:
                 ops, o[i_bore : i_bore + 3], pred,
                 (vx + a_next[0] * d, vy + a_next[1] * d, vz + a_next[2] * d),
             )  # fmt: skip
-        c0 = att[0] * pred[0] + att[1] * pred[1] + att[2] * pred[2]
-        c1 = att[3] * pred[0] + att[4] * pred[1] + att[5] * pred[2]
-        c2 = att[6] * pred[0] + att[7] * pred[1] + att[8] * pred[2]
-        expected = ops.expected(c0, c1, c2, self.min_depth, self._tan_fov)
+        expected = self._expected(ops, att, pred)
         if ops is _FLOAT and not expected:
             return a_eo
         c11, c22, c33, c12, c13, c23 = o[i_cov : i_cov + 6]
@@ -251,6 +248,17 @@ class ScriptedPolicy:
         if ops is _FLOAT:  # (eq. 23)
             return (a_eo[0] + delta[0], a_eo[1] + delta[1], a_eo[2] + delta[2])
         return tuple(a_eo[i] + np.where(expected, delta[i], 0.0) for i in range(3))
+
+    def _expected(self, ops: Any, att: tuple, pred: Any) -> Any:
+        """Whether the env will measure the predicted point at t_{k+1}: X_c = L_c X*^-
+        (eq. 4) in the field of view and at least ``min_depth`` deep."""
+        if att is _IDENTITY:
+            c0, c1, c2 = pred
+        else:
+            c0 = att[0] * pred[0] + att[1] * pred[1] + att[2] * pred[2]
+            c1 = att[3] * pred[0] + att[4] * pred[1] + att[5] * pred[2]
+            c2 = att[6] * pred[0] + att[7] * pred[1] + att[8] * pred[2]
+        return ops.expected(c0, c1, c2, self.min_depth, self._tan_fov)
 
     def _delta_components(self, pred, p6, att, T1, d, sx: float, sv: float) -> tuple:
         """Delta_a = (Lambda(T1) / (2 beta)) grad f on the controlled axes (eq. 32, 36)."""
@@ -380,10 +388,7 @@ class ScriptedPolicy:
             ops, o[i_bore : i_bore + 3], propagate_relative_components(gimbal_est, vel, a_next, d),
             tuple(vel[i] + a_next[i] * d for i in range(3)), gimbal_ok,
         )  # fmt: skip
-        c0 = att[0] * pred[0] + att[1] * pred[1] + att[2] * pred[2]
-        c1 = att[3] * pred[0] + att[4] * pred[1] + att[5] * pred[2]
-        c2 = att[6] * pred[0] + att[7] * pred[1] + att[8] * pred[2]
-        expected = ops.expected(c0, c1, c2, self.min_depth, self._tan_fov) & avoid
+        expected = self._expected(ops, att, pred) & avoid
         if ops is _FLOAT and not expected:
             return a_eo
         c11, c22, c33, c12, c13, c23 = avoided_cov
