@@ -1,6 +1,6 @@
 """Per-step cost of the envs and the policies, against CartPole-v1, in one process.
 
-Usage: ``python benchmarks/bench_step.py [--steps 20000] [--repeats 5]``
+Usage: ``python benchmarks/bench_step.py [--steps 20000] [--repeats 5] [--sizes 1 64 1024]``
 
 Prints a markdown table: microseconds per env step (single env through ``gymnasium.make``,
 with pre-generated actions) and per policy decision, and the ratios against CartPole-v1.
@@ -125,8 +125,13 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--sizes", type=int, nargs="+", default=[1, 64, 1024], help="vector env sizes N"
+    )
     args = parser.parse_args(argv)
     n, r = args.steps, args.repeats
+    sizes = sorted(args.sizes)
+    big = sizes[-1]  # the size of the batched-vs-sync comparison and of the 0.5 us target
 
     rdv, obs_id = ENVS
     cases: dict[str, Callable[[], float]] = {
@@ -134,6 +139,7 @@ def main(argv: list[str] | None = None) -> None:
     }
     for env_id in ENVS:
         cases[f"{env_id} step"] = lambda e=env_id: env_step_us(e, n)
+    cases[f"{rdv} step, diagnostics=True"] = lambda: env_step_us(rdv, n, diagnostics=True)
     cases[REFERENCE] = lambda: numpy_reference_us(n)
     for env_id in ENVS:
         for policy in ("eo", "osa"):
@@ -144,22 +150,22 @@ def main(argv: list[str] | None = None) -> None:
 
     vector_cases: dict[str, Callable[[], float]] = {}
     baselines: dict[str, str] = {}
-    for n_envs in (1, 64, 1024):
-        k = max(EPISODE_STEPS + 2, 20000 // n_envs)  # whole episodes, autoresets included
+    for n_envs in sizes:
+        k = max(EPISODE_STEPS + 2, n // n_envs)  # whole episodes, autoresets included
         cp = f"CartPole-v1 vector N={n_envs}, random actions"
         vector_cases[cp] = lambda n=n_envs, k=k: vector_step_us("CartPole-v1", n, VEC, k, None)
         for pol in ("eo", "osa"):
             name = f"{rdv} vector N={n_envs}, {pol} batched"
             vector_cases[name] = lambda n=n_envs, k=k, p=pol: vector_step_us(rdv, n, VEC, k, p)
             baselines[name] = cp
-    sync_name = f"{rdv} sync N=1024, eo batched"
-    vector_cases[sync_name] = lambda: vector_step_us(rdv, 1024, "sync", EPISODE_STEPS + 2, "eo")
+    sync_name = f"{rdv} sync N={big}, eo batched"
+    vector_cases[sync_name] = lambda: vector_step_us(rdv, big, "sync", EPISODE_STEPS + 2, "eo")
     vector = interleaved_best(vector_cases, r)
     vector_rows = [
         (name, us, vector[baselines[name]] if name in baselines else None)
         for name, us in vector.items()
     ]
-    native = vector[f"{rdv} vector N=1024, eo batched"]
+    native = vector[f"{rdv} vector N={big}, eo batched"]
     sync = vector[sync_name]
     ref = single[REFERENCE]
 
@@ -176,7 +182,7 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|")
     for name, us, base_us in vector_rows:
         print(f"| {name} | {us:.3f} | {'' if base_us is None else f'{us / base_us:.2f}'} |")
-    print(f"\nnative batched vs sync at N=1024 (EO): {sync / native:.0f}x the throughput")
+    print(f"\nnative batched vs sync at N={big} (EO): {sync / native:.0f}x the throughput")
     env_us = single[f"{rdv} step"]
     print(f"Rendezvous-v0 step vs the straightforward numpy step: {env_us / ref:.2f}x the time")
     eo, osa = single[f"{rdv} eo predict"], single[f"{rdv} osa predict"]
@@ -192,8 +198,8 @@ def main(argv: list[str] | None = None) -> None:
             obs_osa / obs_step,
             0.5,
         ),
-        ("N=1024 rendezvous + EO, us per env-step <= 0.5", native, 0.5),
-        ("native vs sync throughput at N=1024 >= 20x", sync / native, 20.0),
+        (f"N={big} rendezvous + EO, us per env-step <= 0.5", native, 0.5),
+        (f"native vs sync throughput at N={big} >= 20x", sync / native, 20.0),
     ]
     print("\n| target | measured | bound | met |")
     print("|---|---|---|---|")

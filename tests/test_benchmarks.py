@@ -33,3 +33,15 @@ def test_numpy_reference_step_matches_the_env_over_an_episode() -> None:
     np.testing.assert_allclose(ref.est, env._estimates[0], atol=1e-9)
     np.testing.assert_allclose(ref.P, env._covs[0], atol=1e-9)
     np.testing.assert_allclose(ref.pos, env._position, atol=1e-12)
+
+
+def test_benchmark_script_runs_and_prints_its_tables(capsys) -> None:
+    """A tiny run of the benchmark (no timing is asserted: the figures depend on the machine)."""
+    from bench_step import main
+
+    main(["--steps", "300", "--repeats", "1", "--sizes", "1", "4"])
+    out = capsys.readouterr().out
+    assert "| CartPole-v1 step |" in out
+    assert "VisionGuidance/Rendezvous-v0 vector N=4, eo batched" in out
+    assert "| N=4 rendezvous + EO, us per env-step <= 0.5 |" in out
+    assert out.count("| yes |") + out.count("| no |") == 7
