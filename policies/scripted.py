@@ -237,14 +237,27 @@ class ScriptedPolicy:
                 (vx + a_next[0] * d, vy + a_next[1] * d, vz + a_next[2] * d),
             )  # fmt: skip
         expected = self._expected(ops, att, pred)
+        cov = o[i_cov : i_cov + 6]
+        return self._with_delta(ops, a_eo, expected, pred, cov, att, T, d, self.sx, self.sv)
+
+    def _with_delta(self, ops, a_eo, expected, pred, cov, att, T, d, sx: float, sv: float) -> tuple:
+        """EO plus the OSA maneuver where a measurement is expected (eq. 23, 32).
+
+        Args:
+            a_eo: the EO acceleration [ft/s^2]; expected: where the env will measure.
+            pred: X*^-_{k+1} [ft]; att: L_c(t_{k+1}) row-major.
+            cov: the observation's P11, P22, P33, P12, P13, P23 of that point [ft^2].
+            T: time to go of the law's terminal condition [s]; d: the next step [s].
+            sx, sv: the law's terminal weights.
+        """
         if ops is _FLOAT and not expected:
             return a_eo
-        c11, c22, c33, c12, c13, c23 = o[i_cov : i_cov + 6]
+        c11, c22, c33, c12, c13, c23 = cov
         p6 = (c11, c12, c13, c22, c23, c33)  # P^-_{k+1} = P_k, upper triangle [ft^2]
         if ops is _ARRAY:  # rows without a measurement: any point on the boresight (discarded)
             pred = tuple(np.where(expected, pred[i], att[i]) for i in range(3))
         T1 = ops.maximum(T - d, 0.0)
-        delta = self._delta_components(pred, p6, att, T1, d, self.sx, self.sv)  # (eq. 32)
+        delta = self._delta_components(pred, p6, att, T1, d, sx, sv)  # (eq. 32)
         if ops is _FLOAT:  # (eq. 23)
             return (a_eo[0] + delta[0], a_eo[1] + delta[1], a_eo[2] + delta[2])
         return tuple(a_eo[i] + np.where(expected, delta[i], 0.0) for i in range(3))
@@ -389,17 +402,9 @@ class ScriptedPolicy:
             tuple(vel[i] + a_next[i] * d for i in range(3)), gimbal_ok,
         )  # fmt: skip
         expected = self._expected(ops, att, pred) & avoid
-        if ops is _FLOAT and not expected:
-            return a_eo
-        c11, c22, c33, c12, c13, c23 = avoided_cov
-        p6 = (c11, c12, c13, c22, c23, c33)  # P^-_{k+1} = P_k, upper triangle [ft^2]
-        if ops is _ARRAY:  # rows without a measurement: any point on the boresight (discarded)
-            pred = tuple(np.where(expected, pred[i], att[i]) for i in range(3))
-        T1 = ops.maximum(T_ap - d, 0.0)
-        delta = self._delta_components(pred, p6, att, T1, d, self.sx_ap, self.sv_ap)  # (eq. 32)
-        if ops is _FLOAT:  # (eq. 23)
-            return (a_eo[0] + delta[0], a_eo[1] + delta[1], a_eo[2] + delta[2])
-        return tuple(a_eo[i] + np.where(expected, delta[i], 0.0) for i in range(3))
+        return self._with_delta(
+            ops, a_eo, expected, pred, avoided_cov, att, T_ap, d, self.sx_ap, self.sv_ap
+        )
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(mission={self.mission!r}, camera={self.camera_mode!r})"
