@@ -164,6 +164,22 @@ def test_info_has_estimation_error_and_nees_every_step(env_id: str) -> None:
         assert np.allclose(first[0], -0.5 * np.array([30.0, 6.0, 6.0]))
 
 
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("dt", [0.1, 0.15])
+def test_an_episode_draws_exactly_its_image_noise(env_id: str, dt: float) -> None:
+    """The image noise is drawn in blocks, but no more than two normals per point and step:
+    after an episode the generator is where step-by-step draws would have left it, so the
+    next, unseeded episode is the same either way."""
+    env = gym.make(env_id, scenario="random", dt=dt).unwrapped
+    run = rollout(env, seed=11, policy="osa")
+    ref = gym.make(env_id, scenario="random", dt=dt).unwrapped
+    ref.reset(seed=11)  # the same draws at reset
+    steps, n_points = len(run["rewards"]), len(ref._pts)
+    for _ in range(steps):
+        ref.np_random.standard_normal(2 * n_points)
+    assert env.np_random.bit_generator.state == ref.np_random.bit_generator.state
+
+
 DIAGNOSTIC_KEYS = {"estimation_error", "estimation_error_norm", "nees", "measured", "detected"}
 
 
