@@ -9,9 +9,11 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from vision_guidance_env.camera import (
+    IDENTITY_ROWS,
     attitude_from_boresight,
     hbar,
     in_fov,
+    innovation_terms,
     measure,
     measurement_jacobian,
     noise_std,
@@ -180,3 +182,25 @@ def test_measure_reproducible_and_depth_dependent() -> None:
     # same normal draws scaled by 1/Xc: the far point is 10x less noisy
     std = np.random.default_rng(7).standard_normal((2, 2))
     np.testing.assert_allclose(z1, std / xc[:, :1], rtol=1e-14)
+
+
+def test_innovation_terms_identity_shortcut_equals_the_general_formula() -> None:
+    """L_c = I takes a shortcut (no products with 0 and 1): the same numbers, on floats and on
+    arrays, as the general formula with an equal attitude that is not the shared constant."""
+    general = tuple(float(v) for v in np.eye(3).ravel())
+    assert general == IDENTITY_ROWS and general is not IDENTITY_ROWS
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        x = (float(rng.uniform(5.0, 200.0)), *rng.uniform(-50.0, 50.0, 2).tolist())
+        a = rng.normal(size=(3, 3))
+        P = 100.0 * a @ a.T + np.eye(3)
+        p = (P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2])
+        fast = innovation_terms(x, p, IDENTITY_ROWS, 2.0)
+        slow = innovation_terms(x, p, general, 2.0)
+        assert fast == slow
+    xs = tuple(rng.uniform(5.0, 100.0, 64) for _ in range(3))
+    ps = tuple(np.full(64, v) for v in p)
+    fast = innovation_terms(xs, ps, IDENTITY_ROWS, 0.5)
+    slow = innovation_terms(xs, ps, general, 0.5)
+    for f, s in zip(fast, slow, strict=True):
+        np.testing.assert_array_equal(np.broadcast_to(f, (64,)), np.broadcast_to(s, (64,)))

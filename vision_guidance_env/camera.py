@@ -187,6 +187,14 @@ def innovation_terms(x: Sequence, p: Sequence, att: Sequence, s2: Any) -> tuple:
     """
     x0, x1, x2 = x
     a, b, c, d, e, f = p
+    if att is IDENTITY_ROWS:  # L_c = I (the inertial camera): the same terms, without the zeros
+        h1, h2 = x1 / x0, x2 / x0  # (eq. 5)
+        u01, u11, u21 = b - h1 * a, d - h1 * b, e - h1 * c  # U = P M^T, M = [-h, I]
+        u02, u12, u22 = c - h2 * a, e - h2 * b, f - h2 * c
+        g11 = u11 - h1 * u01 + s2  # G = M U + s2 I
+        g12 = u12 - h1 * u02
+        g22 = u22 - h2 * u02 + s2
+        return x0, h1, h2, -h1, 1.0, 0.0, -h2, 0.0, 1.0, u01, u11, u21, u02, u12, u22, g11, g12, g22
     l00, l01, l02, l10, l11, l12, l20, l21, l22 = att
     c0 = l00 * x0 + l01 * x1 + l02 * x2  # Xc (eq. 4) [ft]
     h1 = (l10 * x0 + l11 * x1 + l12 * x2) / c0  # (eq. 5)
