@@ -165,19 +165,29 @@ def test_info_has_estimation_error_and_nees_every_step(env_id: str) -> None:
 
 
 @pytest.mark.parametrize("env_id", IDS)
-@pytest.mark.parametrize("dt", [0.1, 0.15])
-def test_an_episode_draws_exactly_its_image_noise(env_id: str, dt: float) -> None:
-    """The image noise is drawn in blocks, but no more than two normals per point and step:
-    after an episode the generator is where step-by-step draws would have left it, so the
-    next, unseeded episode is the same either way."""
+@pytest.mark.parametrize(("dt", "steps"), [(0.1, None), (0.15, None), (0.1, 37), (0.05, 300)])
+def test_image_noise_stream_is_that_of_per_step_draws(
+    env_id: str, dt: float, steps: int | None
+) -> None:
+    """The image noise is drawn in blocks; after an episode (to its end, or ``steps`` steps
+    and an unseeded reset) the generator must be where step-by-step draws (two normals per
+    point and step) would have left it, so the next, unseeded episode is the same."""
     env = gym.make(env_id, scenario="random", dt=dt).unwrapped
-    run = rollout(env, seed=11, policy="osa")
     ref = gym.make(env_id, scenario="random", dt=dt).unwrapped
+    pol = make_policy("osa", env)
+    obs, _ = env.reset(seed=11)
     ref.reset(seed=11)  # the same draws at reset
-    steps, n_points = len(run["rewards"]), len(ref._pts)
-    for _ in range(steps):
+    taken, done = 0, False
+    while not done and taken != steps:
+        obs, _, done, _, _ = env.step(pol.predict(obs)[0])
+        taken += 1
+    n_points = len(ref._pts)
+    for _ in range(taken):
         ref.np_random.standard_normal(2 * n_points)
+    obs_next, _ = env.reset()
+    ref_next, _ = ref.reset()
     assert env.np_random.bit_generator.state == ref.np_random.bit_generator.state
+    np.testing.assert_array_equal(obs_next, ref_next)
 
 
 DIAGNOSTIC_KEYS = {"estimation_error", "estimation_error_norm", "nees", "measured", "detected"}

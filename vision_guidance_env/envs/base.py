@@ -27,6 +27,7 @@ from vision_guidance_env.missions import Scenario, initial_estimate
 Array = NDArray[np.float64]
 
 _TIME_EPS = 1e-9  # [s] time-to-go below which the episode has ended
+_NOISE_BLOCK = 256  # most steps of image noise drawn at once
 
 
 def _flat(attitude: Array) -> tuple[float, ...]:
@@ -184,6 +185,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self._renderer: Any = None
         self._scenario: Scenario | None = None
+        self._noise_buf: list[float] = []  # image noise of the coming steps (_draw_noise)
+        self._noise_at = 0  # next unused entry of _noise_buf
+        self._noise_state: dict[str, Any] = {}  # generator state before _noise_buf was drawn
         self._tan_fov = math.tan(math.radians(self.fov_deg)) if self.fov_deg is not None else 0.0
 
     # ----------------------------------------------------------------------------------------
@@ -230,6 +234,11 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        if seed is None and self._noise_at < len(self._noise_buf):
+            # the last episode ended early (a reset mid-episode, a time limit): give back the
+            # noise drawn for steps it never took, so the stream goes on as if drawn per step
+            self.np_random.bit_generator.state = self._noise_state
+            self.np_random.standard_normal(self._noise_at)
         super().reset(seed=seed)
         self._scenario = sc = self._make_scenario()
         # the state is kept in Python floats: one filter step is ~250 float operations, far
@@ -250,7 +259,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._terminal = 0.0
         self._miss = float("nan")
         self._acc = [0.0, 0.0, 0.0]
-        self._noise_buf: list[float] = []  # image noise of the coming steps (_draw_noise)
+        self._noise_buf = []
         self._noise_at = 0
         # estimate errors at first sight, drawn now so that the noise stream that follows
         # does not depend on when a point is first seen
@@ -443,10 +452,12 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _draw_noise(self, T: float) -> list[float]:
         """The next block of image noise: 2 standard normals per point per step, for as many
-        steps as surely remain (at least one). The numbers are those a per-step draw from
-        ``np_random`` would give, in the same order, and no more are drawn than the episode
-        uses, so the stream continues identically into the next episode."""
-        steps = max(1, int((T - _TIME_EPS) / self.dt))
+        steps as surely remain (at least one, at most ``_NOISE_BLOCK``). The numbers are those
+        a per-step draw from ``np_random`` would give, in the same order; no more are drawn
+        than a full episode uses, and ``reset`` gives back what an episode ended early did not
+        use, so the stream continues identically into the next episode."""
+        steps = min(max(1, int((T - _TIME_EPS) / self.dt)), _NOISE_BLOCK)
+        self._noise_state = self.np_random.bit_generator.state
         self._noise_buf = self.np_random.standard_normal(2 * len(self._pts) * steps).tolist()
         return self._noise_buf
 
