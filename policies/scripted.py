@@ -144,8 +144,8 @@ class ScriptedPolicy:
             accel = (
                 self._rendezvous_law(o) if self.mission == "rendezvous" else self._obstacle_law(o)
             )
-            a_max = self.a_max
-            action = [max(-1.0, min(1.0, accel[i] / a_max)) for i in self.controlled_axes]
+            clip, a_max = _FLOAT.clip, self.a_max  # (clip keeps a NaN: the env then raises)
+            action = [clip(accel[i] / a_max, -1.0, 1.0) for i in self.controlled_axes]
             return np.array(action, dtype=np.float32), state
         obs = np.asarray(observation)
         single = obs.ndim == 1

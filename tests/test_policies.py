@@ -37,16 +37,37 @@ def collect_observations(env_id: str, n: int, seed: int = 0, **kwargs) -> np.nda
 
 @pytest.mark.parametrize("env_id", [RDV, OBS])
 @pytest.mark.parametrize("name", ["eo", "osa", "eo-margin", "osa-margin"])
-def test_predict_protocol_single_and_batch(env_id: str, name: str) -> None:
-    env = gym.make(env_id)
+@pytest.mark.parametrize(
+    "config",
+    [{}, {"camera": "gimbal", "fov_deg": 30.0}, {"camera": "los0"}, {"camera": "velocity"}],
+)
+def test_predict_protocol_single_and_batch(env_id: str, name: str, config: dict) -> None:
+    """One observation runs the law on Python floats, a batch on arrays: the same actions."""
+    env = gym.make(env_id, **config)
     policy = make_policy(name, env)
-    obs = collect_observations(env_id, 64)
+    obs = collect_observations(env_id, 64, **config)
     batch, state = policy.predict(obs, state=None, episode_start=np.ones(64, bool))
     assert state is None
     assert batch.shape == (64,) + env.action_space.shape and batch.dtype == np.float32
     assert np.all(np.abs(batch) <= 1.0)
     singles = np.array([policy.predict(o)[0] for o in obs])
     np.testing.assert_allclose(batch, singles, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("env_id", [RDV, OBS])
+@pytest.mark.parametrize("name", ["eo", "osa"])
+def test_a_nan_observation_gives_a_nan_action_on_both_paths(env_id: str, name: str) -> None:
+    """A NaN must not turn into a finite (full-scale) action: the env then refuses it."""
+    env = gym.make(env_id)
+    policy = make_policy(name, env)
+    obs, _ = env.reset(seed=0)
+    obs = obs.copy()
+    obs[policy.layout["velocity"]] = np.nan
+    single = policy.predict(obs)[0]
+    batch = policy.predict(obs[None])[0][0]
+    assert np.all(np.isnan(single)) and np.all(np.isnan(batch))
+    with pytest.raises(ValueError, match="must be finite"):
+        env.step(single)
 
 
 def test_sb3_evaluate_policy_accepts_the_scripted_laws() -> None:

@@ -448,11 +448,20 @@ def osa_delta_a(
 # Elementwise operations on floats or on arrays, for the entry-by-entry kernels
 # --------------------------------------------------------------------------------------------
 class FloatOps:
-    """sqrt / min / max / clip / where / select on Python floats (one filter, no numpy call)."""
+    """sqrt / min / max / clip / where / select on Python floats (one filter, no numpy call).
+
+    Like numpy's, ``minimum``, ``maximum`` and ``clip`` keep a NaN (Python's min/max do not).
+    """
 
     sqrt = staticmethod(math.sqrt)
-    minimum = staticmethod(min)
-    maximum = staticmethod(max)
+
+    @staticmethod
+    def minimum(a: float, b: float) -> float:
+        return a if a <= b or a != a else b
+
+    @staticmethod
+    def maximum(a: float, b: float) -> float:
+        return a if a >= b or a != a else b
 
     @staticmethod
     def clip(v: float, lo: float, hi: float) -> float:

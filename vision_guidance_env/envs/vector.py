@@ -279,7 +279,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         if not math.isfinite(float(self.est.sum()) + float(self.cov.sum())):  # NaN/inf anywhere
             raise FloatingPointError("EKF produced a non-finite state in the batched env")
         # rewards and termination
-        control = 0.5 * np.einsum("ij,ij->i", accel, accel) * d  # 1/2 a^T B a d
+        ax, ay, az = accel[:, 0], accel[:, 1], accel[:, 2]
+        control = 0.5 * (ax * ax + ay * ay + az * az) * d  # 1/2 a^T B a d, as the single env
         safety = self._safety_cost(old_pos, old_vel, accel, d)
         self.control += control
         self.safety += safety
