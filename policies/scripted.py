@@ -26,28 +26,7 @@ from vision_guidance_env.layout import unpack_covariance
 Array = NDArray[np.float64]
 
 
-class _FloatOps(guidance.FloatOps):
-    """Elementwise operations and the FOV test on Python floats."""
-
-    @staticmethod
-    def expected(c0: float, c1: float, c2: float, min_depth: float, tan_fov: float | None) -> bool:
-        if c0 < min_depth:
-            return False
-        return tan_fov is None or math.hypot(c1, c2) <= c0 * tan_fov
-
-
-class _ArrayOps(guidance.ArrayOps):
-    """The same operations on numpy arrays of a batch."""
-
-    @staticmethod
-    def expected(c0: Array, c1: Array, c2: Array, min_depth: float, tan_fov: float | None) -> Array:
-        ok = c0 >= min_depth
-        if tan_fov is not None:
-            ok &= np.hypot(c1, c2) <= c0 * tan_fov
-        return ok
-
-
-_FLOAT, _ARRAY = _FloatOps(), _ArrayOps()
+_FLOAT, _ARRAY = guidance.FLOAT_OPS, guidance.ARRAY_OPS
 _OBSTACLE_FIELDS = ("detected", "estimate", "covariance")
 
 
@@ -271,7 +250,7 @@ class ScriptedPolicy:
             c0 = att[0] * pred[0] + att[1] * pred[1] + att[2] * pred[2]
             c1 = att[3] * pred[0] + att[4] * pred[1] + att[5] * pred[2]
             c2 = att[6] * pred[0] + att[7] * pred[1] + att[8] * pred[2]
-        return ops.expected(c0, c1, c2, self.min_depth, self._tan_fov)
+        return camera.visible_components(c0, c1, c2, self.min_depth, self._tan_fov)
 
     def _delta_components(self, pred, p6, att, T1, d, sx: float, sv: float) -> tuple:
         """Delta_a = (Lambda(T1) / (2 beta)) grad f on the controlled axes (eq. 32, 36)."""

@@ -19,6 +19,7 @@ from vision_guidance_env.camera import (
     noise_std,
     project,
     to_camera,
+    visible_components,
 )
 
 coords = st.floats(-100.0, 100.0, allow_nan=False, allow_infinity=False)
@@ -204,3 +205,19 @@ def test_innovation_terms_identity_shortcut_equals_the_general_formula() -> None
     slow = innovation_terms(xs, ps, general, 0.5)
     for f, s in zip(fast, slow, strict=True):
         np.testing.assert_array_equal(np.broadcast_to(f, (64,)), np.broadcast_to(s, (64,)))
+
+
+@pytest.mark.parametrize("fov_deg", [None, 10.0, 45.0])
+def test_visible_components_is_in_fov_and_deep_enough_on_floats_and_arrays(
+    fov_deg: float | None,
+) -> None:
+    rng = np.random.default_rng(5)
+    cam = rng.uniform(-60.0, 60.0, size=(2000, 3))
+    tan = None if fov_deg is None else float(np.tan(np.radians(fov_deg)))
+    on_arrays = visible_components(cam[:, 0], cam[:, 1], cam[:, 2], 2.0, tan)
+    on_floats = [visible_components(*c, 2.0, tan) for c in cam.tolist()]
+    assert all(isinstance(v, bool) for v in on_floats)
+    np.testing.assert_array_equal(on_arrays, on_floats)
+    expected = in_fov(cam, fov_deg) & (cam[:, 0] >= 2.0)
+    np.testing.assert_array_equal(on_arrays, expected)  # no sample sits on the cone's edge
+    assert 0 < on_arrays.sum() < len(cam)

@@ -117,6 +117,18 @@ def in_fov(cam_position: Array, fov_deg: float | None) -> Array:
     return (depth > 0.0) & (lateral <= depth * np.tan(np.radians(fov_deg)))
 
 
+def visible_components(c0: Any, c1: Any, c2: Any, min_depth: float, tan_fov: float | None) -> Any:
+    """Whether the camera measures a point at X_c = (c0, c1, c2) [ft]: at least ``min_depth``
+    deep (> 0) and, with a field of view of half angle atan(``tan_fov``), inside it:
+    Yc^2 + Zc^2 <= (Xc tan_fov)^2. On floats (a bool) or arrays of one shape; the single and
+    the batched envs and the policies' expected measurement all use this one test."""
+    deep = c0 >= min_depth
+    if tan_fov is None:
+        return deep
+    limit = c0 * tan_fov
+    return deep & (c1 * c1 + c2 * c2 <= limit * limit)
+
+
 def noise_std(depth: Array, sigma: float) -> Array:
     """Image noise standard deviation sigma/|Xc| (eq. 6, R = sigma^2/Xc^2 I) [image units]."""
     return sigma / np.abs(depth)

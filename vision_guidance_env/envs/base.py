@@ -188,7 +188,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._noise_buf: list[float] = []  # image noise of the coming steps (_draw_noise)
         self._noise_at = 0  # next unused entry of _noise_buf
         self._noise_state: dict[str, Any] = {}  # generator state before _noise_buf was drawn
-        self._tan_fov = math.tan(math.radians(self.fov_deg)) if self.fov_deg is not None else 0.0
+        self.tan_fov: float | None = (
+            None if self.fov_deg is None else math.tan(math.radians(self.fov_deg))
+        )  # tan of the FOV half angle, None: unlimited
 
     # ----------------------------------------------------------------------------------------
     # mission hooks
@@ -271,7 +273,8 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._los0 = _flat(camera.attitude_from_boresight(self._los0_direction()))
         self._att = self._camera_attitude(None)
         for i in range(n):
-            if not self._det[i] and self._visible(_rotate(self._att, rel[i])):
+            cam = _rotate(self._att, rel[i])
+            if not self._det[i] and camera.visible_components(*cam, self.min_depth, self.tan_fov):
                 self._init_point(i, rel[i])
         self._att = self._camera_attitude(None)
         self._trajectory = [tuple(self._pos)]
@@ -391,13 +394,6 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 return _flat(camera.attitude_from_boresight(np.array(est[idx])))
         return _flat(camera.attitude_from_boresight(np.array(self._vel)))
 
-    def _visible(self, cam: tuple[float, float, float]) -> bool:
-        """In the field of view (camera.in_fov) and deeper than ``min_depth``."""
-        depth = cam[0]
-        if depth < self.min_depth or depth <= 0.0:
-            return False
-        return self.fov_deg is None or math.hypot(cam[1], cam[2]) <= depth * self._tan_fov
-
     def _filter(self, old_vel: list[float], accel: list[float], d: float, T: float) -> None:
         """EKF predict for every known point, then measure and update where visible.
 
@@ -417,17 +413,13 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._noise_at = k + 2 * len(pts)
         pos = self._pos
         px, py, pz = pos
-        min_depth, tan_fov, sigma = self.min_depth, self._tan_fov, self.sigma
+        min_depth, tan_fov, sigma = self.min_depth, self.tan_fov, self.sigma
         meas, det, cov, img = self._meas, self._det, self._cov, self._img
         for i, pt in enumerate(pts):
             rel = [pt[0] - px, pt[1] - py, pt[2] - pz]
             cam = rel if att is _IDENTITY else _rotate(att, rel)  # true X_c (eq. 4)
             depth = cam[0]
-            # visible: deeper than min_depth and inside the field of view (camera.in_fov)
-            visible = depth >= min_depth and (
-                tan_fov == 0.0 or math.hypot(cam[1], cam[2]) <= depth * tan_fov
-            )
-            if not visible:
+            if not camera.visible_components(depth, cam[1], cam[2], min_depth, tan_fov):
                 meas[i] = False
                 self._est[i] = predicted[i]
                 continue

@@ -100,7 +100,6 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     def _reset_envs(self, idx: NDArray[np.int_]) -> None:
         """New episodes in the envs ``idx``: the draws env by env (the single env's order),
         the rest as array operations over ``idx``."""
-        p = self.proto
         n_points = self.points.shape[1]
         rng = self.np_random
         if self.config["scenario"] == "paper":  # a fixed geometry: nothing drawn but the noise
@@ -136,7 +135,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.los0[idx] = camera.attitude_from_boresight(self._los0_direction(idx))
         att = self._attitude_rows(idx, None)
         cam = camera.to_camera(att[:, None, :, :], rel)
-        visible = camera.in_fov(cam, p.fov_deg) & (cam[..., 0] >= p.min_depth)
+        visible = self._visible(cam)
         self._init_points(idx, visible & ~self.detected[idx], rel)
         self.attitude[idx] = self._attitude_rows(idx, None)
         self.min_dist[idx] = np.linalg.norm(rel, axis=-1)
@@ -155,6 +154,13 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         for c, v in enumerate((p0, 0.0, 0.0, p0, 0.0, p0)):
             self.cov[c, idx] = np.where(new, v, self.cov[c, idx])
         self.detected[idx] |= new
+
+    def _visible(self, cam: Array) -> NDArray[np.bool_]:
+        """Measured points (camera.visible_components) of true camera positions (..., 3)."""
+        p = self.proto
+        return camera.visible_components(
+            cam[..., 0], cam[..., 1], cam[..., 2], p.min_depth, p.tan_fov
+        )
 
     def _los0_direction(self, idx: NDArray[np.int_]) -> Array:
         """Direction of the los0 boresight of the envs ``idx``, shape (k, 3)."""
@@ -248,7 +254,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             depth, cam[..., 1], cam[..., 2], p.sigma,
             None if noise is None else noise[..., 0], None if noise is None else noise[..., 1],
         )  # fmt: skip
-        visible = camera.in_fov(cam, p.fov_deg) & (cam[..., 0] >= p.min_depth)
+        visible = self._visible(cam)
         if inertial:
             depth_hat = predicted[0]
             att_c: tuple = _IDENTITY
