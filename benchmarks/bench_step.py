@@ -2,10 +2,11 @@
 
 Usage: ``python benchmarks/bench_step.py [--steps 20000] [--repeats 5] [--sizes 1 64 1024]``
 
-Prints a markdown table: microseconds per env step (single env through ``gymnasium.make``,
-with pre-generated actions) and per policy decision, and the ratios against CartPole-v1.
-Each figure is the best of ``--repeats`` runs (the least disturbed by the rest of the
-machine). Never a test: timings depend on the machine.
+Prints markdown tables: microseconds per env step (single env through ``gymnasium.make``,
+with pre-generated actions) and per policy decision, with the ratios against CartPole-v1;
+the vector envs' cost per env-step; and the speed targets, met or not. Each figure is the best
+of ``--repeats`` interleaved runs (the least disturbed by the rest of the machine). The
+suite only checks that the script runs: timings depend on the machine and are never tested.
 """
 
 from __future__ import annotations

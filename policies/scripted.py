@@ -189,7 +189,8 @@ class ScriptedPolicy:
         """EO (eq. 20, 34) and OSA (eq. 23, 32) for the rendezvous, entry by entry.
 
         ``o`` is one observation as floats, or the observation's columns as arrays of a batch;
-        the same code serves both (only min/clip/where differ, see ``_Ops``).
+        the same code serves both: the elementwise operations come from ``guidance.FLOAT_OPS``
+        or ``guidance.ARRAY_OPS``, and on floats a row without OSA maneuver returns early.
         """
         ops = _FLOAT if isinstance(o[0], float) else _ARRAY
         i_est, i_cov, i_vel, i_t, i_bore = self._starts
@@ -296,8 +297,9 @@ class ScriptedPolicy:
     ) -> tuple:
         """L_c(t_{k+1}) row-major (9 entries), held fixed in the OSA gradient (at Delta_a = 0).
 
-        Evaluated at Delta_a = 0 (EQUATIONS.md: hold L_c(t_{k+1}) fixed): for the velocity and
-        gimbal cameras the env's actual attitude also moves a little with Delta_a. ``pred``
+        Evaluated at Delta_a = 0 (the gradient of eqs. 38-40 holds L_c(t_{k+1}) fixed): for
+        the velocity and gimbal cameras the env's actual attitude also moves a little with
+        Delta_a. ``pred``
         is the predicted estimate the gimbal follows (where ``gimbal_ok`` and it is non-zero,
         if ``gimbal_ok`` is given), else the camera looks along ``velocity_next``, V_v(t_{k+1}).
         """

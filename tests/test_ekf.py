@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from vision_guidance_env.camera import attitude_from_boresight, in_fov, measure, to_camera
 from vision_guidance_env.ekf import expected_depth, nees, predict, update
 
-MIN_TRUE_DEPTH = 1.0  # ft, gate of EQUATIONS.md
+MIN_TRUE_DEPTH = 1.0  # ft, the env's min_depth gate
 
 
 # --------------------------------------------------------------------------------------------

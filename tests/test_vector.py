@@ -69,6 +69,44 @@ def test_batched_env_reproduces_a_shorter_last_step(env_id: str, noise: bool) ->
 
 
 @pytest.mark.parametrize("env_id", IDS)
+def test_batched_info_diagnostics_per_step_on_request_and_at_every_episode_end(
+    env_id: str,
+) -> None:
+    """Without ``diagnostics`` the estimation error comes only with an ended episode (masked);
+    with it, every step, with the flags; both equal the single env's, noise-free."""
+    kwargs = {"noise": False, "scenario": "paper"}
+    env = gym.make(env_id, diagnostics=True, **kwargs)
+    pol = make_policy("osa", env)
+    obs1, _ = env.reset(seed=0)
+    singles = []
+    done = False
+    while not done:
+        obs1, _, done, _, info1 = env.step(pol.predict(obs1)[0])
+        singles.append(info1)
+    for diagnostics in (False, True):
+        vec = make_vec(env_id, 2, diagnostics=diagnostics, **kwargs)
+        obs, _ = vec.reset(seed=0)
+        for k, ref in enumerate(singles):
+            obs, _, terminated, _, info = vec.step(pol.predict(obs)[0])
+            last = k == len(singles) - 1
+            assert bool(np.all(terminated)) is last
+            if diagnostics or last:
+                assert np.all(info["_estimation_error_norm"])
+                np.testing.assert_allclose(
+                    info["estimation_error_norm"],
+                    np.broadcast_to(ref["estimation_error_norm"], (2, len(ref["nees"]))),
+                    atol=1e-9,
+                )
+            else:
+                assert "estimation_error_norm" not in info
+            if diagnostics:
+                np.testing.assert_array_equal(info["measured"][0], ref["measured"])
+                np.testing.assert_array_equal(info["detected"][1], ref["detected"])
+            else:
+                assert "measured" not in info and "detected" not in info
+
+
+@pytest.mark.parametrize("env_id", IDS)
 def test_next_step_autoreset_and_reward_zero_on_the_reset_step(env_id: str) -> None:
     vec = make_vec(env_id, 3, scenario="random")
     pol = make_policy("eo", vec.unwrapped.proto)

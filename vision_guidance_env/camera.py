@@ -4,8 +4,10 @@ Conventions (paper Sec. II): L_c is the rotation from the inertial frame to the 
 the optical axis is the camera X axis, X_c = L_c X = [Xc, Yc, Zc] (eq. 4), and the pinhole
 model with focal length f = 1 gives h(X_c) = [Yc/Xc, Zc/Xc] (eq. 5).
 
-Every function broadcasts over leading batch axes: a vector has shape ``(..., 3)``, an
-attitude ``(..., 3, 3)``.
+The array functions broadcast over leading batch axes: a vector has shape ``(..., 3)``, an
+attitude ``(..., 3, 3)``. The entry-by-entry functions (``innovation_terms``,
+``measure_components``, ``visible_components``) take components, as Python floats (one
+point, no numpy call) or arrays of one shape (a batch).
 """
 
 from __future__ import annotations
@@ -19,9 +21,9 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 CAMERA_MODES = ("inertial", "los0", "gimbal", "velocity")
-"""Attitude modes: ``inertial`` L_c = I; ``los0`` boresight fixed along the initial true line
-of sight; ``gimbal`` boresight on the predicted estimate of the tracked point; ``velocity``
-boresight along the vehicle velocity V_v."""
+"""Attitude modes: ``inertial`` L_c = I; ``los0`` boresight fixed along the initial estimated
+line of sight (the waypoint's in the obstacle mission); ``gimbal`` boresight on the predicted
+estimate of the tracked point; ``velocity`` boresight along the vehicle velocity V_v."""
 
 IDENTITY_ROWS = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 """L_c = I (the inertial camera) as a row-major 9-tuple, the layout of the float kernels."""
@@ -163,12 +165,13 @@ def measure_components(
     draws, or no noise when they are ``None``.
 
     Args:
-        c0, c1, c2: the components of the true X_c [ft], Xc = c0 > 0.
-        sigma: noise scale.
+        c0, c1, c2: the components of the true X_c [ft], Xc = c0 non-zero (the envs measure
+            only points at least min_depth > 0 deep).
+        sigma: noise scale [image units at unit depth].
         n1, n2: standard normal draws, or ``None``.
 
     Returns:
-        ``(z1, z2)``.
+        ``(z1, z2)`` [image units].
     """
     z1, z2 = c1 / c0, c2 / c0  # (eq. 5)
     if n1 is None:

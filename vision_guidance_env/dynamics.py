@@ -1,7 +1,9 @@
 """Point-mass kinematics of the vehicle and its relative state to a stationary point.
 
-All functions are pure and broadcast over any leading batch axes: a position has shape
-``(..., 3)`` [ft], a velocity ``(..., 3)`` [ft/s], an acceleration ``(..., 3)`` [ft/s^2].
+All functions are pure. The array functions broadcast over any leading batch axes: a position
+has shape ``(..., 3)`` [ft], a velocity ``(..., 3)`` [ft/s], an acceleration ``(..., 3)``
+[ft/s^2]; the ``*_components`` functions take the three components of each vector (floats,
+or arrays of one shape) and compute the same expressions in the same order.
 """
 
 from __future__ import annotations

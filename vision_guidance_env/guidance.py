@@ -5,7 +5,7 @@ one-step-ahead (OSA) suboptimal extra maneuver with its analytic gradient, and t
 collision cone with its aiming point. Every function broadcasts over leading batch axes; a time
 to go ``T`` [s] may be a float or an array of the batch shape.
 
-Notation follows ``EQUATIONS.md``: terminal weight S_f = diag(sx I, sv I), control weight B (I
+Notation follows the paper: terminal weight S_f = diag(sx I, sv I), control weight B (I
 for the rendezvous; diag(inf, 1, 1) in the obstacle mission, i.e. an axis mask E = diag(0,1,1)),
 step d, time to go T, T1 = T - d.
 """
@@ -520,8 +520,8 @@ def collision_cone_components(
         ops: ``FLOAT_OPS`` for floats, ``ARRAY_OPS`` for arrays of one common shape.
 
     Returns:
-        ``(critical, (ax, ay, az))`` as in ``collision_cone`` (on floats the aim point is
-        not computed when the obstacle is not critical: it is then r).
+        ``(critical, (ax, ay, az))``: as in ``collision_cone``, the aim point X_ap - X_v [ft]
+        (on floats it is not computed when the obstacle is not critical: it is then r).
     """
     rx, ry, rz = r
     vx, vy, vz = v

@@ -456,7 +456,8 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _checked_observation(self) -> NDArray[np.float32]:
         values = self._observe()
         # the common case in one pass: everything finite (a NaN fails the comparison) and
-        # within the smallest field bound (BOUND_VELOCITY)
+        # within BOUND_VELOCITY, the smallest bound of the fields that are not in bounds by
+        # construction (flags, boresight)
         if sum(map(abs, values)) <= BOUND_VELOCITY:
             return np.array(values, dtype=np.float32)
         for e, p in zip(self._est, self._cov, strict=True):

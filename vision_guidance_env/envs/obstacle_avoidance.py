@@ -130,9 +130,10 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     truncation. ``info`` at the end holds ``miss_distance`` |X_v - X_wp| [ft],
     ``terminal_cost``, ``control_cost``, ``safety_cost``, ``cost`` J,
     ``min_obstacle_distance`` (2,) [ft] (along the path, 8 samples per step) and
-    ``safety_violation``, and the diagnostics ``estimation_error`` (2, 3) [ft], ``nees`` (2,)
-    (NaN while an obstacle is undetected), ``obstacle_distance`` (2,) [ft], ``measured``,
-    ``detected`` and ``accel`` [ft/s^2]; with ``diagnostics=True`` every step holds them.
+    ``safety_violation``, and the diagnostics ``estimation_error`` (2, 3) [ft],
+    ``estimation_error_norm`` (2,) [ft], ``nees`` (2,) (NaN while an obstacle is undetected),
+    ``obstacle_distance`` (2,) [ft], ``measured``, ``detected`` and ``accel`` [ft/s^2]; with
+    ``diagnostics=True`` every step holds them.
 
     ## Arguments
 

@@ -98,8 +98,8 @@ class RendezvousEnv(VisionGuidanceEnv):
     truncation. ``info`` at the end holds ``miss_distance`` [ft], ``terminal_cost`` J_t,
     ``control_cost`` J_c, ``cost`` J and the diagnostics ``estimation_error`` (1, 3) [ft],
     ``estimation_error_norm``, ``nees``, ``measured``, ``detected`` and ``accel`` [ft/s^2];
-    with ``diagnostics=True`` every step holds the diagnostics (they cost about a third of a
-    step, so they are off by default).
+    with ``diagnostics=True`` every step holds the diagnostics (off by default: they add
+    about half to the cost of a step).
 
     ## Arguments
 

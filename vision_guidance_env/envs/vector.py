@@ -10,10 +10,10 @@ step after an episode ends resets that env (its action is ignored, reward 0, not
 etc.), ``cost``, ``terminal_cost``, ``control_cost``, ``safety_cost``, ``miss_distance``,
 ``estimation_error_norm`` (N, P) [ft] (NaN while a point is unseen) and, for obstacles,
 ``min_obstacle_distance`` (N, P) and ``safety_violation``; with ``diagnostics=True``,
-``measured``, ``detected`` and ``estimation_error_norm`` (N, P) every step. On an autoreset
-step the info describes the new episode. To keep the batched step cheap, the single env's per-step
-``nees``, ``estimation_error``, ``accel``, ``action_clipped``, ``reward_terms`` and
-``obstacle_distance`` are left out.
+``measured``, ``detected`` and ``estimation_error_norm`` (N, P, mask all true) every step.
+``reset`` returns only ``time``. On an autoreset step the info describes the new episode.
+To keep the batched step cheap, the single env's per-step ``nees``, ``estimation_error``,
+``accel``, ``action_clipped``, ``reward_terms`` and ``obstacle_distance`` are left out.
 """
 
 from __future__ import annotations
@@ -316,6 +316,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
                 info["measured"] = self.measured.copy()
                 info["detected"] = self.detected.copy()
                 info["estimation_error_norm"] = err
+                info["_estimation_error_norm"] = np.ones(self.num_envs, dtype=bool)
             else:
                 info["estimation_error_norm"] = np.where(terminated[:, None], err, np.nan)
                 info["_estimation_error_norm"] = terminated.copy()
