@@ -97,7 +97,6 @@ class ScriptedPolicy:
             self.d_min = base.d_min  # type: ignore[attr-defined]
             self.sx_ap = base.sx_ap  # type: ignore[attr-defined]
             self.sv_ap = base.sv_ap  # type: ignore[attr-defined]
-            self.final_velocity = np.array([self.u, 0.0, 0.0])  # V_f [ft/s]
 
     # ----------------------------------------------------------------------------------------
     def predict(
@@ -152,38 +151,6 @@ class ScriptedPolicy:
         return self._obstacle_law(columns)
 
     # ----------------------------------------------------------------------------------------
-    def _delta_a(
-        self,
-        pred_estimate: Array,
-        P: Array,
-        attitude: Array,
-        T1: Array,
-        d: Array,
-        sx: float,
-        sv: float,
-    ) -> Array:
-        if self.gradient == "fd":
-            return np.stack(
-                [
-                    guidance.osa_delta_a(
-                        pred_estimate[i],
-                        P[i],
-                        attitude[i],
-                        T1[i],
-                        float(d[i]),
-                        sx,
-                        sv,
-                        self.sigma,
-                        self.axis_mask,
-                        gradient="fd",
-                    )
-                    for i in range(len(d))
-                ]
-            )
-        return guidance.osa_delta_a(
-            pred_estimate, P, attitude, T1, d, sx, sv, self.sigma, self.axis_mask
-        )
-
     # ----------------------------------------------------------------------------------------
     def _rendezvous_law(self, o: list) -> tuple:
         """EO (eq. 20, 34) and OSA (eq. 23, 32) for the rendezvous, entry by entry.
@@ -264,7 +231,15 @@ class ScriptedPolicy:
             P = unpack_covariance(rows(tuple(p6[k] for k in (0, 3, 5, 1, 2, 4))))
             L, x = rows(att).reshape(n, 3, 3), rows(pred)
             T1a, da = rows((T1,))[:, 0], rows((d,))[:, 0]
-            out = self._delta_a(x, P, L, T1a, da, sx, sv)
+            out = np.stack(
+                [
+                    guidance.osa_delta_a(
+                        x[i], P[i], L[i], T1a[i], float(da[i]), sx, sv, self.sigma,
+                        self.axis_mask, gradient="fd",
+                    )
+                    for i in range(n)
+                ]
+            )  # fmt: skip
             if isinstance(pred[0], float):
                 return tuple(float(v) for v in out[0])
             return tuple(out[:, i] for i in range(3))
@@ -278,8 +253,10 @@ class ScriptedPolicy:
 
     def _time_terms(self, T1: Any, d: Any, sx: float, sv: float) -> tuple:
         """``(s / Lambda(T1), Lambda(T1) / (2 beta))`` of eqs. 36-37 and 32: terms that depend
-        on the times only, memoised for one observation (T takes the values t_f - k d)."""
-        key = (T1, d) if isinstance(T1, float) else None
+        on the times only, memoised for one rendezvous observation (T is t_f - k d)."""
+        # the rendezvous' T1 takes a few values again and again; the obstacle mission's time to
+        # the aim point is continuous, so memoising would only fill the cache there
+        key = (T1, d) if self.mission == "rendezvous" and isinstance(T1, float) else None
         if key is not None:
             terms = self._time_cache.get(key)
             if terms is not None:
