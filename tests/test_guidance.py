@@ -16,7 +16,10 @@ from hypothesis.extra.numpy import arrays
 
 from vision_guidance_env.camera import attitude_from_boresight, measurement_jacobian, to_camera
 from vision_guidance_env.guidance import (
+    ARRAY_OPS,
+    FLOAT_OPS,
     collision_cone,
+    collision_cone_components,
     gramian,
     lq_accel,
     lq_accel_matrix,
@@ -600,6 +603,32 @@ def test_inside_safety_circle_is_not_critical() -> None:
         np.testing.assert_allclose(aim, r - D_MIN * r / np.linalg.norm(r), rtol=1e-14, atol=1e-14)
     # just outside the circle, head-on: critical again
     assert bool(collision_cone(np.array([10.5, 0.0, 0.0]), np.array([10.0, 0.0, 0.0]), D_MIN)[0])
+
+
+@pytest.mark.parametrize("hint", [None, (0.0, 1.0, 0.0), (100.0, 20.0, 20.0)])
+def test_collision_cone_kernel_on_floats_equals_it_on_arrays(hint: tuple | None) -> None:
+    """The float path (one obstacle: early exit when not critical, a fallback side only when
+    V_v gives none) gives the array path's numbers, edge cases included."""
+    rng = np.random.default_rng(17)
+    r = np.column_stack([rng.uniform(-20.0, 100.0, 400), rng.normal(0.0, 10.0, (400, 2))])
+    v = np.column_stack([np.full(400, 10.0), rng.normal(0.0, 2.0, (400, 2))])
+    r[:4] = [[30.0, 6.0, 6.0], [50.0, 0.0, 0.0], [0.0, 0.0, 50.0], [50.0, 0.0, 0.0]]  # V_v along r
+    v[:4] = [[10.0, 2.0, 2.0], [10.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.0, 0.0]]
+    r[4], v[4] = [5.0, 1.0, 0.0], [10.0, 0.0, 0.0]  # inside the safety circle
+    r[5], v[5] = [-50.0, 1.0, 0.0], [10.0, 0.0, 0.0]  # behind
+    crit, aim = collision_cone_components(
+        tuple(r.T), tuple(v.T), D_MIN, None if hint is None else hint, ARRAY_OPS
+    )
+    for i in range(len(r)):
+        c, a = collision_cone_components(
+            tuple(r[i].tolist()), tuple(v[i].tolist()), D_MIN, hint, FLOAT_OPS
+        )
+        assert isinstance(c, bool) and c is bool(crit[i])
+        if c:  # the aim point is meaningful where critical
+            np.testing.assert_array_equal(a, [aim[0][i], aim[1][i], aim[2][i]])
+    assert 50 < int(np.sum(crit)) < 350
+    # V_v along r (rows 0-2: the fallback sides) is critical; no speed, inside, behind: not
+    assert all(bool(crit[i]) for i in (0, 1, 2)) and not any(bool(crit[i]) for i in (3, 4, 5))
 
 
 def test_collision_cone_batch_equals_per_item() -> None:

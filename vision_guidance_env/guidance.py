@@ -525,10 +525,10 @@ def collision_cone_components(
     """
     rx, ry, rz = r
     vx, vy, vz = v
-    dist = ops.sqrt(rx * rx + ry * ry + rz * rz)  # |r| [ft]
+    dist = _norm(r, ops)  # |r| [ft]
     n = ops.where(dist > 0.0, dist, 1.0)
     ex, ey, ez = rx / n, ry / n, rz / n  # e_r
-    speed = ops.sqrt(vx * vx + vy * vy + vz * vz)  # [ft/s]
+    speed = _norm(v, ops)  # [ft/s]
     along = vx * ex + vy * ey + vz * ez  # V_v . e_r
     outside = dist > radius
     sin_alpha = ops.where(outside, radius / n, 1.0)  # sin(alpha) = radius / |r|
@@ -549,8 +549,8 @@ def collision_cone_components(
             cand = _normal_part(vec, e)
             fallback = ops.select(_norm(cand, ops) > tol, cand, fallback)
         side = ops.select(ok, side, fallback)
-    px, py, pz = _normal_part(side, e)  # re-orthogonalise
-    pn = ops.sqrt(px * px + py * py + pz * pz)
+    px, py, pz = perp = _normal_part(side, e)  # re-orthogonalise
+    pn = _norm(perp, ops)
     pn = ops.where(pn > 0.0, pn, 1.0)
     px, py, pz = px / pn, py / pn, pz / pn  # e_perp
     s_r, s_p = radius * sin_alpha, radius * cos_alpha
