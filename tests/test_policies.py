@@ -165,6 +165,24 @@ def test_policies_depend_on_the_observation_only() -> None:
         np.testing.assert_array_equal(policy.predict(obs)[0], before)
 
 
+@pytest.mark.parametrize("env_id", [RDV, OBS])
+@pytest.mark.parametrize("name", ["eo", "osa", "osa-margin"])
+def test_a_policy_made_before_any_truth_exists_acts_the_same(env_id: str, name: str) -> None:
+    """A policy built from an env that was never reset (no true state exists yet) takes the
+    same actions on another env's episode as one built from that env after its reset: it can
+    have kept nothing of the truth."""
+    blind = make_policy(name, gym.make(env_id, scenario="random"))
+    env = gym.make(env_id, scenario="random")
+    obs, _ = env.reset(seed=4)
+    sighted = make_policy(name, env)
+    done = False
+    while not done:
+        action = sighted.predict(obs)[0]
+        np.testing.assert_array_equal(blind.predict(obs)[0], action)
+        obs, _, terminated, truncated, _ = env.step(action)
+        done = terminated or truncated
+
+
 def test_bad_policy_inputs() -> None:
     env = gym.make(RDV)
     with pytest.raises(ValueError, match="unknown policy 'lqr'"):
