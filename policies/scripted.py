@@ -212,12 +212,7 @@ class ScriptedPolicy:
     def _expected(self, ops: Any, att: tuple, pred: Any) -> Any:
         """Whether the env will measure the predicted point at t_{k+1}: X_c = L_c X*^-
         (eq. 4) in the field of view and at least ``min_depth`` deep."""
-        if att is _IDENTITY:
-            c0, c1, c2 = pred
-        else:
-            c0 = att[0] * pred[0] + att[1] * pred[1] + att[2] * pred[2]
-            c1 = att[3] * pred[0] + att[4] * pred[1] + att[5] * pred[2]
-            c2 = att[6] * pred[0] + att[7] * pred[1] + att[8] * pred[2]
+        c0, c1, c2 = camera.to_camera_components(att, pred)  # (eq. 4)
         return camera.visible_components(c0, c1, c2, self.min_depth, self._tan_fov)
 
     def _delta_components(self, pred, p6, att, T1, d, sx: float, sv: float) -> tuple:

@@ -119,6 +119,19 @@ def in_fov(cam_position: Array, fov_deg: float | None) -> Array:
     return (depth > 0.0) & (lateral <= depth * np.tan(np.radians(fov_deg)))
 
 
+def to_camera_components(att: Sequence, x: Sequence) -> tuple:
+    """X_c = L_c X (eq. 4) entry by entry: ``att`` is L_c row-major (9 entries), ``x`` the
+    components of X [ft] (floats or arrays); L_c = ``IDENTITY_ROWS`` returns ``x`` as is."""
+    if att is IDENTITY_ROWS:
+        return tuple(x)
+    x0, x1, x2 = x
+    return (
+        att[0] * x0 + att[1] * x1 + att[2] * x2,
+        att[3] * x0 + att[4] * x1 + att[5] * x2,
+        att[6] * x0 + att[7] * x1 + att[8] * x2,
+    )
+
+
 def visible_components(c0: Any, c1: Any, c2: Any, min_depth: float, tan_fov: float | None) -> Any:
     """Whether the camera measures a point at X_c = (c0, c1, c2) [ft]: at least ``min_depth``
     deep (> 0) and, with a field of view of half angle atan(``tan_fov``), inside it:

@@ -35,15 +35,6 @@ def _flat(attitude: Array) -> tuple[float, ...]:
     return tuple(np.asarray(attitude, dtype=float).ravel().tolist())
 
 
-def _rotate(att: tuple[float, ...], v: list[float]) -> tuple[float, float, float]:
-    """L_c v for a row-major 9-tuple L_c (eq. 4)."""
-    return (
-        att[0] * v[0] + att[1] * v[1] + att[2] * v[2],
-        att[3] * v[0] + att[4] * v[1] + att[5] * v[2],
-        att[6] * v[0] + att[7] * v[1] + att[8] * v[2],
-    )
-
-
 def _check_number(key: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"config {key!r} must be a number, got {value!r}")
@@ -273,7 +264,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._los0 = _flat(camera.attitude_from_boresight(self._los0_direction()))
         self._att = self._camera_attitude(None)
         for i in range(n):
-            cam = _rotate(self._att, rel[i])
+            cam = camera.to_camera_components(self._att, rel[i])
             if not self._det[i] and camera.visible_components(*cam, self.min_depth, self.tan_fov):
                 self._init_point(i, rel[i])
         self._att = self._camera_attitude(None)
@@ -417,7 +408,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         meas, det, cov, img = self._meas, self._det, self._cov, self._img
         for i, pt in enumerate(pts):
             rel = [pt[0] - px, pt[1] - py, pt[2] - pz]
-            cam = rel if att is _IDENTITY else _rotate(att, rel)  # true X_c (eq. 4)
+            cam = rel if att is _IDENTITY else camera.to_camera_components(att, rel)  # (eq. 4)
             depth = cam[0]
             if not camera.visible_components(depth, cam[1], cam[2], min_depth, tan_fov):
                 meas[i] = False
