@@ -9,8 +9,10 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from vision_guidance_env.dynamics import (
+    propagate_relative_components,
     propagate_relative_position,
     propagate_vehicle,
+    propagate_vehicle_components,
     transition_matrices,
 )
 
@@ -138,3 +140,18 @@ def test_batch_axes_broadcast() -> None:
             np.testing.assert_allclose(new_vel[j], v1, rtol=1e-15, atol=1e-15)
             r1 = propagate_relative_position(position[i, j], velocity[j], accel, dt)
             np.testing.assert_allclose(rel[i, j], r1, rtol=1e-15, atol=1e-15)
+
+
+def test_component_propagation_is_the_array_propagation_bit_for_bit() -> None:
+    """The float/array component forms compute eq. 9 in the same order as the array forms:
+    the single env (floats) and the batched env (arrays) must agree exactly."""
+    rng = np.random.default_rng(8)
+    pos, vel, acc = (rng.normal(0.0, 30.0, (500, 3)) for _ in range(3))
+    dt = 0.137
+    p_arr, v_arr = propagate_vehicle(pos, vel, acc, dt)
+    r_arr = propagate_relative_position(pos, vel, acc, dt)
+    for i in range(len(pos)):
+        p, v = propagate_vehicle_components(pos[i].tolist(), vel[i].tolist(), acc[i].tolist(), dt)
+        assert p == p_arr[i].tolist() and v == v_arr[i].tolist()
+        r = propagate_relative_components(pos[i].tolist(), vel[i].tolist(), acc[i].tolist(), dt)
+        assert r == r_arr[i].tolist()
