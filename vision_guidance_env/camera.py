@@ -161,11 +161,11 @@ def measure(cam_position: Array, sigma: float, rng: np.random.Generator | None) 
         z, shape ``(..., 2)``.
     """
     c = np.asarray(cam_position, dtype=float)
-    noise = None if rng is None else rng.standard_normal(c.shape[:-1] + (2,))
-    z1, z2 = measure_components(
-        c[..., 0], c[..., 1], c[..., 2], sigma,
-        None if noise is None else noise[..., 0], None if noise is None else noise[..., 1],
-    )  # fmt: skip
+    draws = ()
+    if rng is not None:
+        noise = rng.standard_normal(c.shape[:-1] + (2,))
+        draws = (noise[..., 0], noise[..., 1])
+    z1, z2 = measure_components(c[..., 0], c[..., 1], c[..., 2], sigma, *draws)
     return np.stack((z1, z2), axis=-1)
 
 

@@ -249,11 +249,11 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         cam = rel if inertial else np.einsum("nij,npj->npi", att, rel)  # (eq. 4)
         c0 = cam[..., 0]
         depth = np.where(c0 > 0.0, c0, 1.0)  # [ft], 1 where not in front (z discarded)
-        noise = self.np_random.standard_normal(c0.shape + (2,)) if p.noise else None
-        z = camera.measure_components(
-            depth, cam[..., 1], cam[..., 2], p.sigma,
-            None if noise is None else noise[..., 0], None if noise is None else noise[..., 1],
-        )  # fmt: skip
+        draws = ()
+        if p.noise:  # two standard normals per point, in the single env's order (eq. 6)
+            noise = self.np_random.standard_normal(c0.shape + (2,))
+            draws = (noise[..., 0], noise[..., 1])
+        z = camera.measure_components(depth, cam[..., 1], cam[..., 2], p.sigma, *draws)
         visible = self._visible(cam)
         if inertial:
             depth_hat = predicted[0]
