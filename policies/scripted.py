@@ -80,6 +80,8 @@ class ScriptedPolicy:
         self._mask3 = tuple(float(m) for m in self.axis_mask)
         self._slices = self.layout.slices
         self._time_cache: dict[tuple[float, float], tuple[float, float]] = {}
+        # the obstacle mission's time to the aim point is continuous: nothing to memoise
+        self._memo_times = self.mission == "rendezvous"
         if self.mission == "rendezvous":
             self._starts = tuple(
                 self._slices[k].start
@@ -204,7 +206,18 @@ class ScriptedPolicy:
         if ops is _ARRAY:  # rows without a measurement: any point on the boresight (discarded)
             pred = tuple(np.where(expected, pred[i], att[i]) for i in range(3))
         T1 = ops.maximum(T - d, 0.0)
-        delta = self._delta_components(pred, p6, att, T1, d, sx, sv)  # (eq. 32)
+        if self.gradient == "fd":
+            delta = self._delta_fd(pred, p6, att, T1, d, sx, sv)
+        else:  # Delta_a = (Lambda(T1) / (2 beta)) grad f on the controlled axes (eq. 32, 36)
+            key = (T1, d) if self._memo_times and ops is _FLOAT else None
+            terms = None if key is None else self._time_cache.get(key)
+            coeff, scale = self._time_terms(T1, d, sx, sv, key) if terms is None else terms
+            # S_{k+1} = coeff P E P (eq. 36) enters the kernel as (coeff, E)
+            grad = guidance.osa_gradient_components(
+                pred, p6, None, att, self.sigma, d, coeff, self._mask3
+            )
+            m0, m1, m2 = self._mask3
+            delta = (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
         if ops is _FLOAT:  # (eq. 23)
             return (a_eo[0] + delta[0], a_eo[1] + delta[1], a_eo[2] + delta[2])
         return tuple(a_eo[i] + np.where(expected, delta[i], 0.0) for i in range(3))
@@ -215,47 +228,33 @@ class ScriptedPolicy:
         c0, c1, c2 = camera.to_camera_components(att, pred)  # (eq. 4)
         return camera.visible_components(c0, c1, c2, self.min_depth, self._tan_fov)
 
-    def _delta_components(self, pred, p6, att, T1, d, sx: float, sv: float) -> tuple:
-        """Delta_a = (Lambda(T1) / (2 beta)) grad f on the controlled axes (eq. 32, 36)."""
-        if self.gradient == "fd":  # test path: central differences, one filter at a time
-            n = int(np.size(pred[0]))
+    def _delta_fd(self, pred, p6, att, T1, d, sx: float, sv: float) -> tuple:
+        """Delta_a with a central-difference gradient, one filter at a time (the test path)."""
+        n = int(np.size(pred[0]))
 
-            def rows(values: tuple) -> Array:
-                return np.stack([np.broadcast_to(np.asarray(v, float), (n,)) for v in values], -1)
+        def rows(values: tuple) -> Array:
+            return np.stack([np.broadcast_to(np.asarray(v, float), (n,)) for v in values], -1)
 
-            P = unpack_covariance(rows(tuple(p6[k] for k in (0, 3, 5, 1, 2, 4))))
-            L, x = rows(att).reshape(n, 3, 3), rows(pred)
-            T1a, da = rows((T1,))[:, 0], rows((d,))[:, 0]
-            out = np.stack(
-                [
-                    guidance.osa_delta_a(
-                        x[i], P[i], L[i], T1a[i], float(da[i]), sx, sv, self.sigma,
-                        self.axis_mask, gradient="fd",
-                    )
-                    for i in range(n)
-                ]
-            )  # fmt: skip
-            if isinstance(pred[0], float):
-                return tuple(float(v) for v in out[0])
-            return tuple(out[:, i] for i in range(3))
-        coeff, scale = self._time_terms(T1, d, sx, sv)
-        # S_{k+1} = coeff P E P (eq. 36) enters the kernel as (coeff, E)
-        grad = guidance.osa_gradient_components(
-            pred, p6, None, att, self.sigma, d, coeff=coeff, mask=self._mask3
-        )
-        m0, m1, m2 = self._mask3
-        return (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
+        P = unpack_covariance(rows(tuple(p6[k] for k in (0, 3, 5, 1, 2, 4))))
+        L, x = rows(att).reshape(n, 3, 3), rows(pred)
+        T1a, da = rows((T1,))[:, 0], rows((d,))[:, 0]
+        out = np.stack(
+            [
+                guidance.osa_delta_a(
+                    x[i], P[i], L[i], T1a[i], float(da[i]), sx, sv, self.sigma,
+                    self.axis_mask, gradient="fd",
+                )
+                for i in range(n)
+            ]
+        )  # fmt: skip
+        if isinstance(pred[0], float):
+            return tuple(float(v) for v in out[0])
+        return tuple(out[:, i] for i in range(3))
 
-    def _time_terms(self, T1: Any, d: Any, sx: float, sv: float) -> tuple:
+    def _time_terms(self, T1: Any, d: Any, sx: float, sv: float, key: Any = None) -> tuple:
         """``(s / Lambda(T1), Lambda(T1) / (2 beta))`` of eqs. 36-37 and 32: terms that depend
-        on the times only, memoised for one rendezvous observation (T is t_f - k d)."""
-        # the rendezvous' T1 takes a few values again and again; the obstacle mission's time to
-        # the aim point is continuous, so memoising would only fill the cache there
-        key = (T1, d) if self.mission == "rendezvous" and isinstance(T1, float) else None
-        if key is not None:
-            terms = self._time_cache.get(key)
-            if terms is not None:
-                return terms
+        on the times only; memoised under ``key`` (one rendezvous observation: its T1 takes
+        the values t_f - k d again and again)."""
         lam = guidance.lq_lambda(T1, sx, sv)  # Lambda(T1) (eq. 35)
         terms = (guidance.osa_s(T1, sx, sv) / lam, guidance.osa_scale(T1, d, sx, sv, lam))
         if key is not None:
@@ -271,9 +270,9 @@ class ScriptedPolicy:
 
         Evaluated at Delta_a = 0 (the gradient of eqs. 38-40 holds L_c(t_{k+1}) fixed): for
         the velocity and gimbal cameras the env's actual attitude also moves a little with
-        Delta_a. ``pred``
-        is the predicted estimate the gimbal follows (where ``gimbal_ok`` and it is non-zero,
-        if ``gimbal_ok`` is given), else the camera looks along ``velocity_next``, V_v(t_{k+1}).
+        Delta_a. ``pred`` is the predicted estimate the gimbal follows (where ``gimbal_ok``
+        and it is non-zero, if ``gimbal_ok`` is given), else the camera looks along
+        ``velocity_next``, V_v(t_{k+1}).
         """
         mode = self.camera_mode
         if mode == "inertial":
