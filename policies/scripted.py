@@ -172,11 +172,20 @@ class ScriptedPolicy:
             return a_eo
         d = ops.minimum(self.dt, T)  # the env's next step [s]
         a_max = self.a_max
-        a_next = (  # what the env applies at Delta_a = 0
-            ops.clip(a_eo[0], -a_max, a_max),
-            ops.clip(a_eo[1], -a_max, a_max),
-            ops.clip(a_eo[2], -a_max, a_max),
-        )
+        a0, a1, a2 = a_eo
+        if (
+            ops is _FLOAT
+            and -a_max <= a0 <= a_max
+            and -a_max <= a1 <= a_max
+            and -a_max <= a2 <= a_max
+        ):
+            a_next = a_eo  # what the env applies at Delta_a = 0: within the bound as it is
+        else:
+            a_next = (
+                ops.clip(a0, -a_max, a_max),
+                ops.clip(a1, -a_max, a_max),
+                ops.clip(a2, -a_max, a_max),
+            )
         pred = propagate_relative_components((ex, ey, ez), (vx, vy, vz), a_next, d)  # (eq. 31)
         if self.camera_mode == "inertial":
             att = _IDENTITY

@@ -243,21 +243,6 @@ def osa_objective(pred_estimate: Array, P: Array, S: Array, attitude: Array, sig
     return np.trace(m, axis1=-2, axis2=-1)
 
 
-def _symmetric_times(s: Sequence, y: Sequence) -> tuple:
-    """A Y for a symmetric 3 x 3 A given by its upper triangle (a11, a12, a13, a22, a23, a33)
-    and a 3 x 2 Y given column by column (y1 x, y, z, then y2 x, y, z), entry by entry."""
-    a, b, c, d, e, f = s
-    y01, y11, y21, y02, y12, y22 = y
-    return (
-        a * y01 + b * y11 + c * y21,
-        b * y01 + d * y11 + e * y21,
-        c * y01 + e * y11 + f * y21,
-        a * y02 + b * y12 + c * y22,
-        b * y02 + d * y12 + e * y22,
-        c * y02 + e * y12 + f * y22,
-    )
-
-
 def osa_gradient_components(
     x: Sequence,
     p: Sequence,
@@ -297,14 +282,29 @@ def osa_gradient_components(
     )
     det = g11 * g22 - g12 * g12
     i11, i12, i22 = g22 / det, -g12 / det, g11 / det  # Gamma^-1
-    if w is None:  # V = coeff P E U
+    # V = A Y with A symmetric: A = P, Y = coeff E U (S = coeff P E P), or A = S, Y = M^T
+    if w is None:
         assert mask is not None
         e0, e1, e2 = mask
         ce0, ce1, ce2 = coeff * e0, coeff * e1, coeff * e2
-        ey = (ce0 * u01, ce1 * u11, ce2 * u21, ce0 * u02, ce1 * u12, ce2 * u22)  # coeff E U
-        v01, v11, v21, v02, v12, v22 = _symmetric_times(p, ey)
-    else:  # V = S M^T
-        v01, v11, v21, v02, v12, v22 = _symmetric_times(w, (m10, m11, m12, m20, m21, m22))
+        y01, y11, y21, y02, y12, y22 = (
+            ce0 * u01,
+            ce1 * u11,
+            ce2 * u21,
+            ce0 * u02,
+            ce1 * u12,
+            ce2 * u22,
+        )
+        a, b, c, dd, e, f = p
+    else:
+        y01, y11, y21, y02, y12, y22 = m10, m11, m12, m20, m21, m22
+        a, b, c, dd, e, f = w
+    v01 = a * y01 + b * y11 + c * y21
+    v11 = b * y01 + dd * y11 + e * y21
+    v21 = c * y01 + e * y11 + f * y21
+    v02 = a * y02 + b * y12 + c * y22
+    v12 = b * y02 + dd * y12 + e * y22
+    v22 = c * y02 + e * y12 + f * y22
     n11 = m10 * v01 + m11 * v11 + m12 * v21  # M S M^T = M V
     n12 = m10 * v02 + m11 * v12 + m12 * v22
     n22 = m20 * v02 + m21 * v12 + m22 * v22
