@@ -9,6 +9,7 @@ or arrays of one shape) and compute the same expressions in the same order.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -110,3 +111,37 @@ def propagate_relative_components(
     ax, ay, az = accel
     h = 0.5 * dt * dt
     return [x - vx * dt - h * ax, y - vy * dt - h * ay, z - vz * dt - h * az]  # (eq. 9, 10)
+
+
+CLOSEST_APPROACH_FRACTIONS = tuple(k / 8.0 for k in range(9))
+"""Fractions of a step at which the closest approach to an obstacle is sampled (8 sub-steps)."""
+
+
+def closest_approach_components(
+    start: Sequence, velocity: Sequence, accel: Sequence, dt: Any, points: Sequence,
+    best: Sequence, ops: Any,
+) -> list:  # fmt: skip
+    """Squared closest approach to each point along one step's exact path (eq. 9), sampled at
+    ``CLOSEST_APPROACH_FRACTIONS`` of the step, folded into the running minima ``best``.
+
+    Components are floats (one env) or arrays of one shape (a batch), as in
+    ``propagate_vehicle_components``.
+
+    Args:
+        start, velocity, accel: X_v [ft], V_v [ft/s], a_v [ft/s^2] at the start of the step.
+        dt: step d [s] (a float, or an array for a batch).
+        points: per point, its (x, y, z) [ft].
+        best: per point, the squared closest approach so far [ft^2].
+        ops: elementwise operations for the components (``guidance.FLOAT_OPS`` or
+            ``guidance.ARRAY_OPS``).
+
+    Returns:
+        The updated squared minima, a list with one entry per point [ft^2].
+    """
+    best = list(best)
+    for frac in CLOSEST_APPROACH_FRACTIONS:
+        (px, py, pz), _ = propagate_vehicle_components(start, velocity, accel, frac * dt)
+        for i, (qx, qy, qz) in enumerate(points):
+            dx, dy, dz = qx - px, qy - py, qz - pz
+            best[i] = ops.minimum(best[i], dx * dx + dy * dy + dz * dz)
+    return best

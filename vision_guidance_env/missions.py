@@ -5,7 +5,9 @@ Units: ft, s. Positions are inertial; the vehicle starts at the origin in every 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -149,3 +151,29 @@ def initial_estimate(scenario: Scenario, rel_position: Array, p0_std: float, noi
     flip = depth + error[..., 0] < RANDOM_MIN_DEPTH_FRACTION * depth
     error[..., 0] = np.where(flip, np.abs(error[..., 0]), error[..., 0])
     return rel_position + error
+
+
+def safety_cost_components(
+    position: Sequence, points: Sequence, d_min: float, weight: float, dt: Any, ops: Any
+) -> Any:
+    """Safety cost of one step of the obstacle mission (not in the paper, which only reports
+    violations): 1/2 w sum_i max(0, d_min - |X_obs,i - X_v|)^2 d, on the true positions.
+
+    Args:
+        position: (x, y, z) of X_v at the end of the step [ft], floats or arrays.
+        points: per obstacle, its (x, y, z) [ft].
+        d_min: minimum separation [ft].
+        weight: w [1/(ft^2 s)].
+        dt: step d [s].
+        ops: ``guidance.FLOAT_OPS`` or ``guidance.ARRAY_OPS``.
+
+    Returns:
+        The cost of the step (a float, or an array for a batch).
+    """
+    px, py, pz = position
+    total = 0.0
+    for qx, qy, qz in points:
+        dx, dy, dz = qx - px, qy - py, qz - pz
+        depth = ops.maximum(d_min - ops.sqrt(dx * dx + dy * dy + dz * dz), 0.0)  # [ft]
+        total = total + depth * depth
+    return 0.5 * weight * total * dt

@@ -9,8 +9,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vision_guidance_env import missions
-from vision_guidance_env.dynamics import propagate_vehicle_components
+from vision_guidance_env.dynamics import closest_approach_components
 from vision_guidance_env.envs.base import VisionGuidanceEnv, _check_number
+from vision_guidance_env.guidance import FLOAT_OPS
 from vision_guidance_env.layout import (
     BORESIGHT_FIELD,
     BOUND_COVARIANCE,
@@ -23,8 +24,6 @@ from vision_guidance_env.missions import Scenario
 
 N_OBSTACLES = 2
 _UNSEEN = [0.0] * 11  # an undetected obstacle's 11 observation entries
-_SUBSTEPS = np.linspace(0.0, 1.0, 9)  # fractions of a step where the closest approach is sampled
-_SUBSTEPS_LIST = _SUBSTEPS.tolist()
 
 
 def _obstacle_fields(i: int) -> list[Field]:
@@ -192,8 +191,9 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     def _on_reset(self) -> None:
         assert self._scenario is not None and self._scenario.waypoint is not None
         self._wp = [float(v) for v in self._scenario.waypoint]
-        # squared closest approach to each obstacle so far [ft^2]
-        self._min_d2 = [float(v) ** 2 for v in self._distances()]
+        # squared closest approach to each obstacle so far [ft^2]; the first step's path
+        # starts at X_v(0), so the start is part of it
+        self._min_d2 = [math.inf] * len(self._pts)
 
     def _distances(self) -> NDArray[np.float64]:
         return np.linalg.norm(self._points - self._position, axis=-1)
@@ -220,23 +220,12 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
 
     def _safety_cost(self, d: float) -> float:
         start, vel, accel = self._step_start
-        pts, best = self._pts, self._min_d2
-        # closest approach along the step's exact path, sampled at 8 sub-steps (eq. 9)
-        for frac in _SUBSTEPS_LIST:
-            (px, py, pz), _ = propagate_vehicle_components(start, vel, accel, frac * d)
-            for i, pt in enumerate(pts):
-                dx, dy, dz = pt[0] - px, pt[1] - py, pt[2] - pz
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 < best[i]:
-                    best[i] = d2
-        px, py, pz = self._pos
-        total = 0.0
-        for pt in pts:
-            dx, dy, dz = pt[0] - px, pt[1] - py, pt[2] - pz
-            depth = self.d_min - math.sqrt(dx * dx + dy * dy + dz * dz)  # [ft]
-            if depth > 0.0:
-                total += depth * depth
-        return 0.5 * self.safety_weight * total * d
+        self._min_d2 = closest_approach_components(
+            start, vel, accel, d, self._pts, self._min_d2, FLOAT_OPS
+        )
+        return missions.safety_cost_components(
+            self._pos, self._pts, self.d_min, self.safety_weight, d, FLOAT_OPS
+        )
 
     def _observe(self) -> list[float]:
         pos, wp = self._pos, self._wp

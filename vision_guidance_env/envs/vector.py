@@ -29,10 +29,11 @@ from numpy.typing import NDArray
 
 from vision_guidance_env import camera, ekf, missions
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
-from vision_guidance_env.dynamics import propagate_vehicle
+from vision_guidance_env.dynamics import closest_approach_components, propagate_vehicle
 from vision_guidance_env.envs.base import _TIME_EPS, VisionGuidanceEnv
-from vision_guidance_env.envs.obstacle_avoidance import _SUBSTEPS, ObstacleAvoidanceEnv
+from vision_guidance_env.envs.obstacle_avoidance import ObstacleAvoidanceEnv
 from vision_guidance_env.envs.rendezvous import RendezvousEnv
+from vision_guidance_env.guidance import ARRAY_OPS
 
 Array = NDArray[np.float64]
 _DIAG = [0, 3, 5]  # P11, P22, P33 in the upper-triangle order P11 P12 P13 P22 P23 P33
@@ -93,7 +94,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.los0 = np.zeros((n, 3, 3)) + np.eye(3)
         self.attitude = np.zeros((n, 3, 3)) + np.eye(3)
         self.waypoint = np.zeros((n, 3))
-        self.min_dist = np.full((n, n_points), np.inf)
+        self.min_d2 = np.full((n, n_points), np.inf)  # squared closest approach so far [ft^2]
         self.rules: list[missions.Scenario | None] = [None] * n
         self.prev_done = np.zeros(n, dtype=bool)
 
@@ -138,7 +139,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         visible = self._visible(cam)
         self._init_points(idx, visible & ~self.detected[idx], rel)
         self.attitude[idx] = self._attitude_rows(idx, None)
-        self.min_dist[idx] = np.linalg.norm(rel, axis=-1)
+        self.min_d2[idx] = np.inf  # the first step's path starts at X_v(0)
 
     def _init_points(self, idx: NDArray[np.int_], new: NDArray[np.bool_], rel: Array) -> None:
         """First sight of the points ``new`` (k, P) of the envs ``idx`` at ``rel`` (k, P, 3)."""
@@ -431,15 +432,17 @@ class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
         return (self.waypoint[:, 0] - self.pos[:, 0]) / self.u  # (eq. 41) [s]
 
     def _safety_cost(self, pos: Array, vel: Array, accel: Array, d: Array | float) -> Array:
-        d = np.broadcast_to(d, (self.num_envs,))
-        tau = _SUBSTEPS[None, :, None] * d[:, None, None]  # (N, 9, 1) [s]
-        path = propagate_vehicle(pos[:, None, :], vel[:, None, :], accel[:, None, :], tau)[0]
-        along = np.linalg.norm(self.points[:, :, None, :] - path[:, None, :, :], axis=-1)
-        self.min_dist = np.minimum(self.min_dist, along.min(axis=2))
-        dist = np.linalg.norm(self.points - self.pos[:, None, :], axis=-1)
-        depth = np.maximum(self.d_min - dist, 0.0)  # [ft]
+        n_points = self.points.shape[1]
+        points = [tuple(self.points[:, i, c] for c in range(3)) for i in range(n_points)]
+        best = closest_approach_components(
+            tuple(pos.T), tuple(vel.T), tuple(accel.T), d, points,
+            [self.min_d2[:, i] for i in range(n_points)], ARRAY_OPS,
+        )  # fmt: skip
+        self.min_d2 = np.stack(best, axis=1)
         w = self.proto.safety_weight  # type: ignore[attr-defined]
-        return 0.5 * w * np.sum(depth**2, axis=1) * d
+        return missions.safety_cost_components(
+            tuple(self.pos.T), points, self.d_min, w, d, ARRAY_OPS
+        )
 
     def _terminal_cost(self) -> tuple[Array, Array]:
         dx = self.pos - self.waypoint
@@ -451,9 +454,10 @@ class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
 
     def _end_info(self, info: dict[str, Any], done: Array, j_t: Array, miss: Array) -> None:
         super()._end_info(info, done, j_t, miss)
-        info["min_obstacle_distance"] = np.where(done[:, None], self.min_dist, np.nan)
+        min_dist = np.sqrt(self.min_d2)  # [ft]
+        info["min_obstacle_distance"] = np.where(done[:, None], min_dist, np.nan)
         info["_min_obstacle_distance"] = done.copy()
-        info["safety_violation"] = done & np.any(self.min_dist < self.d_min, axis=1)
+        info["safety_violation"] = done & np.any(min_dist < self.d_min, axis=1)
         info["_safety_violation"] = done.copy()
 
     def _observe(self) -> NDArray[np.float32]:
