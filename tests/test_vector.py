@@ -43,8 +43,13 @@ def test_noise_free_batched_env_reproduces_the_single_env(
         obs, reward, terminated, truncated, info = vec.step(pol.predict(obs)[0])
         np.testing.assert_allclose(obs, np.broadcast_to(ref_obs[k], obs.shape), atol=1e-9)
     assert np.all(terminated)
-    for key in ("cost", "terminal_cost", "control_cost", "miss_distance"):
-        np.testing.assert_allclose(info[key], ref_info[key], rtol=1e-9)
+    keys = ["cost", "terminal_cost", "control_cost", "safety_cost", "miss_distance"]
+    if "min_obstacle_distance" in ref_info:
+        keys.append("min_obstacle_distance")
+    for key in keys:
+        np.testing.assert_allclose(
+            info[key], np.broadcast_to(ref_info[key], info[key].shape), rtol=1e-9, atol=1e-12
+        )
         assert np.all(info[f"_{key}"])
 
 
