@@ -110,7 +110,7 @@ def vector_step_us(env_id: str, n: int, mode: str, steps: int, policy: str | Non
     vec.action_space.seed(0)
     pol = None
     if policy is not None:
-        single = vec.unwrapped.proto if mode == "vector_entry_point" else gym.make(env_id)
+        single = vec.unwrapped if mode == "vector_entry_point" else gym.make(env_id)
         pol = make_policy(policy, single)
     actions = [vec.action_space.sample() for _ in range(min(steps, 50))]
     t0 = time.perf_counter()

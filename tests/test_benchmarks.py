@@ -30,9 +30,10 @@ def test_numpy_reference_step_matches_the_env_over_an_episode() -> None:
         a = rng.uniform(-0.05, 0.05, 3).astype(np.float32)
         ref.step(a)
         env.step(a)
-    np.testing.assert_allclose(ref.est, env._estimates[0], atol=1e-9)
-    np.testing.assert_allclose(ref.P, env._covs[0], atol=1e-9)
-    np.testing.assert_allclose(ref.pos, env._position, atol=1e-12)
+    truth = env.truth()
+    np.testing.assert_allclose(ref.est, truth.estimates[0], atol=1e-9)
+    np.testing.assert_allclose(ref.P, truth.covariances[0], atol=1e-9)
+    np.testing.assert_allclose(ref.pos, truth.position, atol=1e-12)
 
 
 def test_benchmark_script_runs_and_prints_its_tables(capsys) -> None:

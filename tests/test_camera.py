@@ -195,7 +195,7 @@ def test_innovation_terms_identity_shortcut_equals_the_general_formula() -> None
         x = (float(rng.uniform(5.0, 200.0)), *rng.uniform(-50.0, 50.0, 2).tolist())
         a = rng.normal(size=(3, 3))
         P = 100.0 * a @ a.T + np.eye(3)
-        p = (P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2])
+        p = (P[0, 0], P[1, 1], P[2, 2], P[0, 1], P[0, 2], P[1, 2])  # COV_INDEX order
         fast = innovation_terms(x, p, IDENTITY_ROWS, 2.0)
         slow = innovation_terms(x, p, general, 2.0)
         assert fast == slow

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 import re
 import warnings
@@ -21,6 +22,23 @@ from vision_guidance_env.envs import RendezvousEnv
 RDV = "VisionGuidance/Rendezvous-v0"
 OBS = "VisionGuidance/ObstacleAvoidance-v0"
 IDS = [RDV, OBS]
+
+
+def perfect_prior_env(env_id: str) -> gym.Env:
+    """The mission of ``env_id`` with perfect estimates at first sight and no noise (a
+    mission subclass that overrides one rule: the scenario's estimate rule)."""
+    env_cls = type(gym.make(env_id).unwrapped)
+
+    class PerfectPrior(env_cls.mission_class):  # type: ignore[name-defined, misc]
+        def draw_scenario(self, rng):  # type: ignore[no-untyped-def]
+            return dataclasses.replace(
+                super().draw_scenario(rng), estimate_rule="scale", estimate_scale=1.0
+            )
+
+    class PerfectPriorEnv(env_cls):  # type: ignore[misc, valid-type]
+        mission_class = PerfectPrior
+
+    return PerfectPriorEnv(noise=False)
 
 
 def rollout(env: gym.Env, seed: int, policy: str | None = "eo") -> dict:
@@ -64,11 +82,11 @@ def test_perfect_estimates_raise_no_floating_point_warnings(env_id: str, policy:
     # with a perfect prior and no noise the vehicle reaches an obstacle's depth exactly 0
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make(env_id, noise=False)
+        env = perfect_prior_env(env_id)
         pol = make_policy(policy, env)
         obs, _ = env.reset(seed=0)
-        base = env.unwrapped
-        base._estimates = (base._points - base._position).copy()
+        truth = env.truth()
+        np.testing.assert_array_equal(truth.estimates[truth.detected], truth.points[truth.detected])
         done = False
         while not done:
             obs, _, terminated, truncated, info = env.step(pol.predict(obs)[0])
@@ -103,7 +121,7 @@ def test_same_seed_same_episode_bit_for_bit(env_id: str, scenario: str) -> None:
 def test_return_equals_minus_cost_computed_independently(env_id: str, policy: str | None) -> None:
     env = gym.make(env_id, diagnostics=True)
     run = rollout(env, seed=3, policy=policy)
-    base = env.unwrapped
+    truth = env.unwrapped.truth()
     infos = run["infos"]
     final = infos[-1]
     times = np.array([i["time"] for i in infos])
@@ -111,12 +129,12 @@ def test_return_equals_minus_cost_computed_independently(env_id: str, policy: st
     accel = np.array([i["accel"] for i in infos[1:]])
     j_c = 0.5 * np.sum(np.sum(accel**2, axis=1) * d)  # 1/2 int a^T B a dt
     if env_id == RDV:
-        rel = base._points[0] - base._position
-        j_t = 0.5 * (100.0 * rel @ rel + 10.0 * base._velocity @ base._velocity)
+        rel = truth.points[0] - truth.position
+        j_t = 0.5 * (100.0 * rel @ rel + 10.0 * truth.velocity @ truth.velocity)
         j_s = 0.0
     else:
-        dx = (base._position - base.waypoint)[1:]
-        dv = (base._velocity - np.array([10.0, 0.0, 0.0]))[1:]
+        dx = (truth.position - truth.waypoint)[1:]
+        dv = (truth.velocity - np.array([10.0, 0.0, 0.0]))[1:]
         j_t = 0.5 * (100.0 * dx @ dx + 10.0 * dv @ dv)
         dist = np.array([i["obstacle_distance"] for i in infos[1:]])
         j_s = 0.5 * 100.0 * np.sum(np.sum(np.maximum(10.0 - dist, 0.0) ** 2, axis=1) * d)
@@ -181,7 +199,7 @@ def test_image_noise_stream_is_that_of_per_step_draws(
     while not done and taken != steps:
         obs, _, done, _, _ = env.step(pol.predict(obs)[0])
         taken += 1
-    n_points = len(ref._pts)
+    n_points = ref.mission.n_points
     for _ in range(taken):
         ref.np_random.standard_normal(2 * n_points)
     obs_next, _ = env.reset()
@@ -301,7 +319,7 @@ def test_nan_and_inf_actions_raise_and_big_actions_are_clipped(env_id: str) -> N
         env.step("up")
     _, _, _, _, info = env.step(np.full(n, 5.0))
     assert info["action_clipped"] is True
-    assert np.allclose(info["accel"][list(env.controlled_axes)], env.a_max)
+    assert np.allclose(info["accel"][list(env.controlled_axes)], env.mission.a_max)
     _, _, _, _, info = env.step(np.full(n, 0.5))
     assert info["action_clipped"] is False
 
@@ -323,8 +341,8 @@ def test_obstacle_action_controls_only_y_and_z() -> None:
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([1.0, -1.0], dtype=np.float32))
     assert info["accel"][0] == 0.0
-    assert info["accel"][1] == pytest.approx(env.a_max)
-    assert env._velocity[0] == pytest.approx(10.0)
+    assert info["accel"][1] == pytest.approx(env.mission.a_max)
+    assert env.truth().velocity[0] == pytest.approx(10.0)
 
 
 def test_limited_fov_gates_measurements() -> None:
@@ -370,7 +388,8 @@ def test_los0_camera_points_along_the_initial_estimate_not_the_truth() -> None:
     base = env.unwrapped
     lay = base.layout
     est = obs[lay["estimate"]].astype(float)
-    truth = (base._points[0] - base._position).astype(float)
+    t = base.truth()
+    truth = (t.points[0] - t.position).astype(float)
     assert np.allclose(obs[lay["boresight"]], est / np.linalg.norm(est), atol=1e-6)
     assert not np.allclose(obs[lay["boresight"]], truth / np.linalg.norm(truth), atol=1e-3)
     obs, *_ = env.step(np.zeros(3, dtype=np.float32))

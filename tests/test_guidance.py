@@ -341,13 +341,13 @@ def test_osa_kernel_weight_by_coefficient_equals_weight_matrix(
     """S = coeff P E P passed as (coeff, E) gives the gradient of S passed entry by entry."""
     T1, d = 3.0 + seed * 0.5, 0.1
     X, P, S, L, sigma = draw_case(seed, T1, mask)
-    upper = (P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2])
+    entries = (P[0, 0], P[1, 1], P[2, 2], P[0, 1], P[0, 2], P[1, 2])  # COV_INDEX order
     coeff = osa_s(T1, SX, SV) / lq_lambda(T1, SX, SV)
     att = tuple(L.ravel())
-    w = osa_weight_components(upper, coeff, mask)
-    np.testing.assert_allclose(w, [S[0, 0], S[0, 1], S[0, 2], S[1, 1], S[1, 2], S[2, 2]])
-    by_matrix = osa_gradient_components(tuple(X), upper, w, att, sigma, d)
-    by_coeff = osa_gradient_components(tuple(X), upper, None, att, sigma, d, coeff, mask)
+    w = osa_weight_components(entries, coeff, mask)
+    np.testing.assert_allclose(w, [S[0, 0], S[1, 1], S[2, 2], S[0, 1], S[0, 2], S[1, 2]])
+    by_matrix = osa_gradient_components(tuple(X), entries, w, att, sigma, d)
+    by_coeff = osa_gradient_components(tuple(X), entries, None, att, sigma, d, coeff, mask)
     scale = np.abs(by_matrix).max()
     np.testing.assert_allclose(by_coeff, by_matrix, rtol=1e-10, atol=1e-12 * scale)
     assert scale > 0.0

@@ -157,10 +157,9 @@ def test_policies_depend_on_the_observation_only() -> None:
         policy = OSASuboptimalPolicy(env)
         obs, _ = env.reset(seed=0)
         before = policy.predict(obs)[0]
-        base = env.unwrapped
-        base._pts = [[p + 37.0 for p in pt] for pt in base._pts]  # move the true points away
-        for _ in range(5):
-            env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        for _ in range(5):  # the true state moves on
+            env.step(np.ones(env.action_space.shape, dtype=np.float32))
+        env.reset(seed=1)
         env.close()
         np.testing.assert_array_equal(policy.predict(obs)[0], before)
 

@@ -37,7 +37,7 @@ def test_noise_free_batched_env_reproduces_the_single_env(
     kwargs = {"noise": False, "camera": camera, "fov_deg": 40.0}
     ref_obs, ref_info = single_run(env_id, policy, 0, **kwargs)
     vec = make_vec(env_id, 4, **kwargs)
-    pol = make_policy(policy, vec.unwrapped.proto)
+    pol = make_policy(policy, vec.unwrapped)
     obs, _ = vec.reset(seed=0)
     for k in range(1, len(ref_obs)):
         obs, reward, terminated, truncated, info = vec.step(pol.predict(obs)[0])
@@ -62,7 +62,7 @@ def test_batched_env_reproduces_a_shorter_last_step(env_id: str, noise: bool) ->
     ref_obs, ref_info = single_run(env_id, "osa", 0, **kwargs)
     n = 1 if noise else 3
     vec = make_vec(env_id, n, **kwargs)
-    pol = make_policy("osa", vec.unwrapped.proto)
+    pol = make_policy("osa", vec.unwrapped)
     obs, _ = vec.reset(seed=0)
     for k in range(1, len(ref_obs)):
         obs, reward, terminated, truncated, info = vec.step(pol.predict(obs)[0])
@@ -114,7 +114,7 @@ def test_batched_info_diagnostics_per_step_on_request_and_at_every_episode_end(
 @pytest.mark.parametrize("env_id", IDS)
 def test_next_step_autoreset_and_reward_zero_on_the_reset_step(env_id: str) -> None:
     vec = make_vec(env_id, 3, scenario="random")
-    pol = make_policy("eo", vec.unwrapped.proto)
+    pol = make_policy("eo", vec.unwrapped)
     obs, _ = vec.reset(seed=5)
     first = obs.copy()
     done_step = None
@@ -167,7 +167,7 @@ def test_noisy_batched_medians_agree_with_the_single_env() -> None:
     env_id, n = IDS[0], 60
     single = [single_run(env_id, "osa", s)[1]["cost"] for s in range(n)]
     vec = make_vec(env_id, n)
-    pol = make_policy("osa", vec.unwrapped.proto)
+    pol = make_policy("osa", vec.unwrapped)
     obs, _ = vec.reset(seed=123)
     while True:
         obs, _, terminated, _, info = vec.step(pol.predict(obs)[0])
@@ -188,7 +188,7 @@ def test_osa_acts_on_terminal_observations_across_autoreset_without_warnings(env
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         vec = make_vec(env_id, 4)
-        pol = make_policy("osa", vec.unwrapped.proto)
+        pol = make_policy("osa", vec.unwrapped)
         obs, _ = vec.reset(seed=0)
         for _ in range(210):  # through the end, the terminal observation and the autoreset
             action = pol.predict(obs)[0]
@@ -205,7 +205,7 @@ def test_one_env_batch_equals_the_single_env_with_noise_on_random_scenarios(
     for seed in (0, 1):
         ref_obs, ref_info = single_run(env_id, "osa", seed, **kwargs)
         vec = make_vec(env_id, 1, **kwargs)
-        pol = make_policy("osa", vec.unwrapped.proto)
+        pol = make_policy("osa", vec.unwrapped)
         obs, _ = vec.reset(seed=seed)
         for k in range(1, len(ref_obs)):
             obs, _, terminated, _, info = vec.step(pol.predict(obs)[0])

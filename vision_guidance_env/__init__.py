@@ -2,6 +2,8 @@
 
 Importing the package registers ``VisionGuidance/Rendezvous-v0`` (paper V.A) and
 ``VisionGuidance/ObstacleAvoidance-v0`` (paper V.B); ``register()`` is safe to call again.
+Each id is one mission object (``vision_guidance_env.missions``) with its single env and its
+native batched env.
 """
 
 from __future__ import annotations
@@ -10,20 +12,24 @@ import gymnasium as gym
 
 __version__ = "0.1.0"
 
-ENV_IDS = {
-    "VisionGuidance/Rendezvous-v0": "vision_guidance_env.envs.rendezvous:RendezvousEnv",
-    "VisionGuidance/ObstacleAvoidance-v0": (
-        "vision_guidance_env.envs.obstacle_avoidance:ObstacleAvoidanceEnv"
-    ),
+MISSION_MODULES = {
+    "VisionGuidance/Rendezvous-v0": ("rendezvous", "Rendezvous"),
+    "VisionGuidance/ObstacleAvoidance-v0": ("obstacle_avoidance", "ObstacleAvoidance"),
 }
+"""Env id -> (module of ``vision_guidance_env.missions``, mission env class prefix): the
+registration of a mission."""
 
+ENV_IDS = {
+    env_id: f"vision_guidance_env.missions.{module}:{prefix}Env"
+    for env_id, (module, prefix) in MISSION_MODULES.items()
+}
+"""Env id -> entry point of its single env."""
 
 VECTOR_ENTRY_POINTS = {
-    "VisionGuidance/Rendezvous-v0": "vision_guidance_env.envs.vector:RendezvousVectorEnv",
-    "VisionGuidance/ObstacleAvoidance-v0": (
-        "vision_guidance_env.envs.vector:ObstacleAvoidanceVectorEnv"
-    ),
+    env_id: f"vision_guidance_env.missions.{module}:{prefix}VectorEnv"
+    for env_id, (module, prefix) in MISSION_MODULES.items()
 }
+"""Env id -> entry point of its native batched env."""
 
 
 def register() -> None:
@@ -44,17 +50,49 @@ def register() -> None:
 
 register()
 
-from vision_guidance_env.envs import (  # noqa: E402
+# the missions first: their files define the mission envs on top of ``envs``
+from vision_guidance_env.missions import Mission, ObstacleAvoidance, Rendezvous  # noqa: E402, I001
+from vision_guidance_env.envs import Truth, VisionGuidanceEnv, VisionGuidanceVectorEnv  # noqa: E402
+from vision_guidance_env.missions.obstacle_avoidance import (  # noqa: E402
     ObstacleAvoidanceEnv,
-    RendezvousEnv,
-    VisionGuidanceEnv,
+    ObstacleAvoidanceVectorEnv,
 )
+from vision_guidance_env.missions.rendezvous import (  # noqa: E402
+    RendezvousEnv,
+    RendezvousVectorEnv,
+)
+
+
+def mission_of(env_id: str) -> type[Mission]:
+    """The mission class of a registered env id (``"vision_guidance_env:"`` prefix allowed)."""
+    key = env_id.split(":", 1)[-1]
+    if key not in ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}; choose from {list(ENV_IDS)}")
+    mission: type[Mission] = _load(ENV_IDS[key]).mission_class
+    return mission
+
+
+def _load(entry_point: str) -> type:
+    import importlib
+
+    module, _, name = entry_point.partition(":")
+    return getattr(importlib.import_module(module), name)
+
 
 __all__ = [
     "ENV_IDS",
+    "MISSION_MODULES",
     "VECTOR_ENTRY_POINTS",
+    "Mission",
+    "ObstacleAvoidance",
     "ObstacleAvoidanceEnv",
+    "ObstacleAvoidanceVectorEnv",
+    "Rendezvous",
     "RendezvousEnv",
+    "RendezvousVectorEnv",
+    "Truth",
     "VisionGuidanceEnv",
+    "VisionGuidanceVectorEnv",
+    "mission_of",
     "register",
 ]

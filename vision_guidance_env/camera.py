@@ -204,7 +204,7 @@ def innovation_terms(x: Sequence, p: Sequence, att: Sequence, s2: Any) -> tuple:
 
     Args:
         x: relative position (x, y, z) [ft].
-        p: P's upper triangle (P11, P12, P13, P22, P23, P33) [ft^2].
+        p: P's 6 entries in ``layout.COV_INDEX`` order (P11, P22, P33, P12, P13, P23) [ft^2].
         att: L_c row-major (9 entries).
         s2: sigma^2, added to the diagonal of G.
 
@@ -214,7 +214,7 @@ def innovation_terms(x: Sequence, p: Sequence, att: Sequence, s2: Any) -> tuple:
         and intermediate tuple costs as much as a dozen float operations).
     """
     x0, x1, x2 = x
-    a, b, c, d, e, f = p
+    a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
     if att is IDENTITY_ROWS:  # L_c = I (the inertial camera): the same terms, without the zeros
         h1, h2 = x1 / x0, x2 / x0  # (eq. 5)
         u01, u11, u21 = b - h1 * a, d - h1 * b, e - h1 * c  # U = P M^T, M = [-h, I]

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from vision_guidance_env.camera import innovation_terms, to_camera
 from vision_guidance_env.dynamics import propagate_relative_position
+from vision_guidance_env.layout import COV_INDEX
 
 Array = NDArray[np.float64]
 
@@ -57,7 +58,8 @@ def update_components(
 
     Args:
         x: predicted estimate (x, y, z) [ft].
-        p: predicted covariance upper triangle (P11, P12, P13, P22, P23, P33) [ft^2].
+        p: predicted covariance, its 6 entries in ``layout.COV_INDEX`` order
+            (P11, P22, P33, P12, P13, P23) [ft^2].
         z: image point (zy, zz).
         att: camera attitude L_c row by row (l00, l01, l02, l10, ..., l22).
         sigma: image noise scale.
@@ -66,7 +68,7 @@ def update_components(
         ``(x', p')`` in the same layouts.
     """
     x0, x1, x2 = x
-    a, b, c, d, e, f = p
+    a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
     s2 = sigma * sigma
     # Xc, h (eqs. 4-5), M = Hbar L_c (eq. 15), U = P M^T, G = M P M^T + sigma^2 I
     c0, h1, h2, m10, m11, m12, m20, m21, m22, u01, u11, u21, u02, u12, u22, g11, g12, g22 = (
@@ -107,14 +109,14 @@ def update_components(
         a20 * b + a21 * d + a22 * e,
         a20 * c + a21 * e + a22 * f,
     )
-    # P' = B A^T + sigma^2 Q Q^T (eq. 13, Joseph form), upper triangle
+    # P' = B A^T + sigma^2 Q Q^T (eq. 13, Joseph form): P11, P22, P33, P12, P13, P23
     new_p = (
         b00 * a00 + b01 * a01 + b02 * a02 + s2 * (q01 * q01 + q02 * q02),
+        b10 * a10 + b11 * a11 + b12 * a12 + s2 * (q11 * q11 + q12 * q12),
+        b20 * a20 + b21 * a21 + b22 * a22 + s2 * (q21 * q21 + q22 * q22),
         b00 * a10 + b01 * a11 + b02 * a12 + s2 * (q01 * q11 + q02 * q12),
         b00 * a20 + b01 * a21 + b02 * a22 + s2 * (q01 * q21 + q02 * q22),
-        b10 * a10 + b11 * a11 + b12 * a12 + s2 * (q11 * q11 + q12 * q12),
         b10 * a20 + b11 * a21 + b12 * a22 + s2 * (q11 * q21 + q12 * q22),
-        b20 * a20 + b21 * a21 + b22 * a22 + s2 * (q21 * q21 + q22 * q22),
     )
     return new_x, new_p
 
@@ -149,7 +151,7 @@ def update(
     """
     x = np.moveaxis(np.asarray(estimate, dtype=float), -1, 0)
     P = np.asarray(covariance, dtype=float)
-    p = (P[..., 0, 0], P[..., 0, 1], P[..., 0, 2], P[..., 1, 1], P[..., 1, 2], P[..., 2, 2])
+    p = tuple(P[..., i, j] for i, j in COV_INDEX)
     z = np.moveaxis(np.asarray(measurement, dtype=float), -1, 0)
     att = np.asarray(attitude, dtype=float)
     att = tuple(att[..., i, j] for i in range(3) for j in range(3))
@@ -157,22 +159,20 @@ def update(
     shape = np.broadcast_shapes(*(np.shape(v) for v in new_p))
     out_x = np.stack(np.broadcast_arrays(*new_x), axis=-1)
     out_p = np.empty(shape + (3, 3))
-    for (i, j), v in zip(_UPPER, new_p, strict=True):
+    for (i, j), v in zip(COV_INDEX, new_p, strict=True):
         out_p[..., i, j] = v
         out_p[..., j, i] = v
     return out_x, out_p
 
 
-_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-
-
 def nees_components(error: Sequence, p: Sequence) -> Any:
-    """NEES e^T P^-1 e from the error (ex, ey, ez) and P's upper triangle, by the adjugate.
+    """NEES e^T P^-1 e from the error (ex, ey, ez) and P's 6 entries (``COV_INDEX``), by the
+    adjugate.
 
     Works on floats and on arrays, like ``update_components``.
     """
     x, y, z = error
-    a, b, c, d, e, f = p
+    a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
     i00, i01, i02 = d * f - e * e, c * e - b * f, b * e - c * d
     i11, i12, i22 = a * f - c * c, b * c - a * e, a * d - b * b
     det = a * i00 + b * i01 + c * i02
@@ -184,7 +184,7 @@ def nees(error: Array, covariance: Array) -> Array:
     """Normalised estimation error squared e^T P^-1 e, shapes ``(..., 3)``, ``(..., 3, 3)``."""
     e = np.moveaxis(np.asarray(error, dtype=float), -1, 0)
     P = np.asarray(covariance, dtype=float)
-    p = (P[..., 0, 0], P[..., 0, 1], P[..., 0, 2], P[..., 1, 1], P[..., 1, 2], P[..., 2, 2])
+    p = tuple(P[..., i, j] for i, j in COV_INDEX)
     return np.asarray(nees_components(tuple(e), p))
 
 

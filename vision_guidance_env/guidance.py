@@ -26,6 +26,7 @@ from vision_guidance_env.camera import (
     project,
     to_camera,
 )
+from vision_guidance_env.layout import COV_INDEX
 
 Array = NDArray[np.float64]
 
@@ -265,8 +266,9 @@ def osa_gradient_components(
 
     Args:
         x: predicted estimate X_hat*^-_{k+1} (x, y, z) [ft].
-        p: P^-_{k+1} upper triangle (P11, P12, P13, P22, P23, P33) [ft^2].
-        w: S_{k+1} upper triangle, same layout; or ``None`` with ``coeff`` and ``mask``.
+        p: P^-_{k+1}, 6 entries in ``layout.COV_INDEX`` order (P11, P22, P33, P12, P13, P23)
+            [ft^2].
+        w: S_{k+1}, same order; or ``None`` with ``coeff`` and ``mask``.
         att: L_c(t_{k+1}) row-major (9 entries).
         sigma: image noise scale.
         d: step [s].
@@ -295,10 +297,10 @@ def osa_gradient_components(
             ce1 * u12,
             ce2 * u22,
         )
-        a, b, c, dd, e, f = p
+        a, dd, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
     else:
         y01, y11, y21, y02, y12, y22 = m10, m11, m12, m20, m21, m22
-        a, b, c, dd, e, f = w
+        a, dd, f, b, c, e = w
     v01 = a * y01 + b * y11 + c * y21
     v11 = b * y01 + dd * y11 + e * y21
     v21 = c * y01 + e * y11 + f * y21
@@ -321,21 +323,23 @@ def osa_gradient_components(
 
 
 def osa_weight_components(p: Sequence, coeff: Any, mask: Sequence) -> tuple:
-    """S_{k+1} = coeff P E P (eq. 36) from P's upper triangle; E = diag(mask)."""
-    a, b, c, d, e, f = p
+    """S_{k+1} = coeff P E P (eq. 36) from P's 6 entries (``layout.COV_INDEX`` order, as the
+    result); E = diag(mask)."""
+    a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
     e0, e1, e2 = mask
     return (
         coeff * (a * e0 * a + b * e1 * b + c * e2 * c),
+        coeff * (b * e0 * b + d * e1 * d + e * e2 * e),
+        coeff * (c * e0 * c + e * e1 * e + f * e2 * f),
         coeff * (a * e0 * b + b * e1 * d + c * e2 * e),
         coeff * (a * e0 * c + b * e1 * e + c * e2 * f),
-        coeff * (b * e0 * b + d * e1 * d + e * e2 * e),
         coeff * (b * e0 * c + d * e1 * e + e * e2 * f),
-        coeff * (c * e0 * c + e * e1 * e + f * e2 * f),
     )
 
 
-def _upper(M: Array) -> tuple:
-    return (M[..., 0, 0], M[..., 0, 1], M[..., 0, 2], M[..., 1, 1], M[..., 1, 2], M[..., 2, 2])
+def _entries(M: Array) -> tuple:
+    """The 6 entries of symmetric ``(..., 3, 3)`` matrices in ``COV_INDEX`` order."""
+    return tuple(M[..., i, j] for i, j in COV_INDEX)
 
 
 def osa_gradient(
@@ -359,8 +363,8 @@ def osa_gradient(
     att = tuple(L[..., i, j] for i in range(3) for j in range(3))
     grad = osa_gradient_components(
         tuple(x),
-        _upper(np.asarray(P, float)),
-        _upper(np.asarray(S, float)),
+        _entries(np.asarray(P, float)),
+        _entries(np.asarray(S, float)),
         att,
         sigma,
         np.asarray(d, dtype=float),
@@ -448,12 +452,13 @@ def osa_delta_a(
 # Elementwise operations on floats or on arrays, for the entry-by-entry kernels
 # --------------------------------------------------------------------------------------------
 class FloatOps:
-    """sqrt / min / max / clip / where / select on Python floats (one filter, no numpy call).
+    """sqrt / any / min / max / clip / where / select on Python floats (one filter, no numpy call).
 
     Like numpy's, ``minimum``, ``maximum`` and ``clip`` keep a NaN (Python's min/max do not).
     """
 
     sqrt = staticmethod(math.sqrt)
+    any = staticmethod(bool)  # whether any entry is true: a bool is its own
 
     @staticmethod
     def minimum(a: float, b: float) -> float:
@@ -481,6 +486,7 @@ class ArrayOps:
     """The same operations on numpy arrays of a batch (elementwise)."""
 
     sqrt = staticmethod(np.sqrt)
+    any = staticmethod(np.any)
     minimum = staticmethod(np.minimum)
     maximum = staticmethod(np.maximum)
     clip = staticmethod(np.clip)

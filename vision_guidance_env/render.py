@@ -54,10 +54,10 @@ def _point_color(i: int) -> str:
     return _POINT_COLORS[i % len(_POINT_COLORS)]
 
 
-def _point_name(mission: str, i: int, n: int) -> str:
-    if mission == "rendezvous" and n == 1:
-        return "target"
-    return f"obstacle {i + 1}"
+def _point_name(names: Any, i: int) -> str:
+    """The mission's label of point ``i`` (``render_data()["point_names"]``)."""
+    names = tuple(names or ())
+    return str(names[i]) if i < len(names) else f"point {i + 1}"
 
 
 def sphere_wireframe(center: Array, radius: float, n: int = 13) -> tuple[Array, Array, Array]:
@@ -133,7 +133,7 @@ def _draw_scene(ax: Any, data: dict[str, Any]) -> None:
     """Left panel: 3-D scene in the inertial frame."""
     from matplotlib.lines import Line2D
 
-    mission = str(data.get("mission", ""))
+    names = data.get("point_names", ())
     traj = np.asarray(data["trajectory"], float).reshape(-1, 3)
     points = np.asarray(data["points"], float).reshape(-1, 3)
     estimates = np.asarray(data["estimates"], float).reshape(-1, 3)
@@ -158,7 +158,7 @@ def _draw_scene(ax: Any, data: dict[str, Any]) -> None:
     radius = data.get("safety_radius")
     for i in range(n):
         color = _point_color(i)
-        name = _point_name(mission, i, n)
+        name = _point_name(names, i)
         ax.scatter(*points[i], color=color, marker="*", s=90, depthshade=False, label=name)
         if radius is not None:
             x, y, z = sphere_wireframe(points[i], float(radius))
@@ -208,7 +208,7 @@ def _draw_image_plane(ax: Any, data: dict[str, Any]) -> None:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle, Ellipse
 
-    mission = str(data.get("mission", ""))
+    names = data.get("point_names", ())
     attitude = np.asarray(data["attitude"], float)
     points = np.asarray(data["points"], float).reshape(-1, 3)
     rel_est = np.asarray(data["rel_estimates"], float).reshape(-1, 3)
@@ -246,7 +246,7 @@ def _draw_image_plane(ax: Any, data: dict[str, Any]) -> None:
     notes: list[str] = []
     for i in range(n):
         color = _point_color(i)
-        name = _point_name(mission, i, n)
+        name = _point_name(names, i)
         if np.all(np.isfinite(true_h[i])):
             ax.plot(*true_h[i], marker="*", ms=9, color=color, mfc="none", ls="none")
         elif true_cam[i, 0] <= _MIN_DEPTH:
@@ -325,7 +325,8 @@ def render_frame(data: dict[str, Any]) -> NDArray[np.uint8]:
     """Draw one frame of an env snapshot.
 
     Args:
-        data: the dict of ``VisionGuidanceEnv.render_data()``: ``mission`` (str), ``time`` [s],
+        data: the dict of ``VisionGuidanceEnv.render_data()``: ``title`` (str), ``point_names``
+            (N,) labels, ``time`` [s],
             ``trajectory`` (K, 3) [ft], ``estimate_history`` (K, N, 3) [ft], ``points``
             (N, 3) [ft], ``estimates`` (N, 3) [ft], ``rel_estimates`` (N, 3) [ft],
             ``covariances`` (N, 3, 3) [ft^2], ``detected`` (N,), ``measured`` (N,),
@@ -353,8 +354,7 @@ def render_frame(data: dict[str, Any]) -> NDArray[np.uint8]:
     _draw_image_plane(ax_img, data)
     speed = float(np.linalg.norm(np.asarray(data.get("velocity", np.zeros(3)), float)))
     fig.suptitle(
-        f"{str(data.get('mission', '')).replace('_', ' ')}    t = {float(data['time']):.2f} s"
-        f"    |V_v| = {speed:.1f} ft/s",
+        f"{data.get('title', '')}    t = {float(data['time']):.2f} s    |V_v| = {speed:.1f} ft/s",
         fontsize=10,
         y=0.985,
     )

@@ -1,80 +1,79 @@
-"""Native batched vector envs: N episodes stepped with array operations over a batch axis.
+"""Native batched vector env: N episodes stepped with array operations over a batch axis.
 
 ``gymnasium.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **config)``.
-The physics, camera, EKF and costs are the same pure functions as the single envs, called on
-arrays of shape ``(N, P, ...)`` (P points per env); the observation layout, configuration and
-validation are the single env's. Autoreset follows gymnasium 1.x ``NEXT_STEP`` semantics: the
-step after an episode ends resets that env (its action is ignored, reward 0, not terminated).
+The physics, camera, EKF and every mission rule are the same functions as the single env's
+(the kernels and the mission object, written once for floats and arrays), called on arrays of
+shape ``(N,)`` or ``(N, P)`` (P points per env); this module keeps only what is the batched
+env's own: the component-major state, the step over the batch and the autoreset. Autoreset
+follows gymnasium 1.x ``NEXT_STEP`` semantics: the step after an episode ends resets that env
+(its action is ignored, reward 0, not terminated).
 
 ``info`` holds ``time`` (N,) every step and, where an episode ended this step (mask ``_cost``
 etc.), ``cost``, ``terminal_cost``, ``control_cost``, ``safety_cost``, ``miss_distance``,
-``estimation_error_norm`` (N, P) [ft] (NaN while a point is unseen) and, for obstacles,
-``min_obstacle_distance`` (N, P) and ``safety_violation``; with ``diagnostics=True``,
-``measured``, ``detected`` and ``estimation_error_norm`` (N, P, mask all true) every step.
-``reset`` returns only ``time``. On an autoreset step the info describes the new episode.
-To keep the batched step cheap, the single env's per-step ``nees``, ``estimation_error``,
-``accel``, ``action_clipped``, ``reward_terms`` and ``obstacle_distance`` are left out.
+``estimation_error_norm`` (N, P) [ft] (NaN while a point is unseen) and the mission's end
+entries (for obstacles ``min_obstacle_distance`` (N, P) and ``safety_violation``); with
+``diagnostics=True``, ``measured``, ``detected`` and ``estimation_error_norm`` (N, P, mask all
+true) every step. ``reset`` returns only ``time``. On an autoreset step the info describes the
+new episode. To keep the batched step cheap, the single env's per-step ``nees``,
+``estimation_error``, ``accel``, ``action_clipped``, ``reward_terms`` and the mission's
+per-step diagnostics are left out. ``truth(i)`` gives env i's true state.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from vision_guidance_env import camera, ekf, missions
+from vision_guidance_env import camera, ekf
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
-from vision_guidance_env.dynamics import closest_approach_components, propagate_vehicle
-from vision_guidance_env.envs.base import _TIME_EPS, VisionGuidanceEnv
-from vision_guidance_env.envs.obstacle_avoidance import ObstacleAvoidanceEnv
-from vision_guidance_env.envs.rendezvous import RendezvousEnv
+from vision_guidance_env.dynamics import propagate_vehicle
+from vision_guidance_env.envs.single import TIME_EPS, Truth
 from vision_guidance_env.guidance import ARRAY_OPS
+from vision_guidance_env.layout import unpack_covariance
+from vision_guidance_env.missions.base import Mission, Scenario, initial_estimate
 
 Array = NDArray[np.float64]
-_DIAG = [0, 3, 5]  # P11, P22, P33 in the upper-triangle order P11 P12 P13 P22 P23 P33
-_OBS_ORDER = [0, 3, 5, 1, 2, 4]  # upper triangle -> the observation's P11 P22 P33 P12 P13 P23
+_DIAG = [0, 1, 2]  # P11, P22, P33 in COV_INDEX order
 
 
 class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
-    """Batched twin of a mission env (``single_env_class``); see the module docstring."""
+    """Batched twin of a mission env (``mission_class``); see the module docstring."""
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
-    single_env_class: type[VisionGuidanceEnv] = VisionGuidanceEnv
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+    mission_class: ClassVar[type[Mission]] = Mission
 
     def __init__(self, num_envs: int = 1, **config: Any) -> None:
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if config.pop("render_mode", None) is not None:
             raise ValueError("the batched env does not render; make a single env to render")
-        # the single env validates the configuration and holds the static parameters
-        self.proto = proto = self.single_env_class(**config)
+        self.mission: Mission = self.mission_class(**config)
+        m = self.mission
         self.num_envs = int(num_envs)
-        self.config = proto.config
-        self.layout = proto.layout
-        self.mission = proto.mission
-        self.controlled_axes = proto.controlled_axes
-        self.single_observation_space = proto.observation_space
-        self.single_action_space = proto.action_space
+        self.config = m.config
+        self.layout = m.layout
+        self.controlled_axes = m.controlled_axes
+        low, high = self.layout.bounds()
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        n_act = len(m.controlled_axes)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._axes = list(self.controlled_axes)
-        self._fields = {f.name: f for f in self.layout.fields}
+        self._low, self._high = low[:, None], high[:, None]  # (n, 1) for the transposed rows
         self._ready = False
+        self._allocate(m.n_points)
 
     # ----------------------------------------------------------------------------------------
-    # scenario set-up of a subset of envs
+    # state
     # ----------------------------------------------------------------------------------------
-    def _make_scenario(self, rng: np.random.Generator) -> missions.Scenario:
-        raise NotImplementedError
-
-    def _known_at_start(self) -> bool:
-        return False
-
     def _allocate(self, n_points: int) -> None:
         n = self.num_envs
         self.pos = np.zeros((n, 3))  # X_v [ft]
@@ -83,42 +82,59 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         # estimates and covariances component-major, each component a contiguous (N, P) array
         # for the entry-by-entry EKF kernel
         self.est = np.zeros((3, n, n_points))  # X_hat components, relative [ft]
-        self.cov = np.zeros((6, n, n_points))  # P upper triangle P11 P12 P13 P22 P23 P33 [ft^2]
+        self.cov = np.zeros((6, n, n_points))  # P, COV_INDEX order P11 P22 P33 P12 P13 P23
         self.cov[_DIAG] = 1.0
         self.detected = np.zeros((n, n_points), dtype=bool)
         self.measured = np.zeros((n, n_points), dtype=bool)
+        self.image = np.zeros((n, n_points, 2))  # last measured image point z
         self.first_noise = np.zeros((n, n_points, 3))
         self.time = np.zeros(n)  # t [s]
         self.control = np.zeros(n)  # J_c
         self.safety = np.zeros(n)  # J_s
         self.los0 = np.zeros((n, 3, 3)) + np.eye(3)
         self.attitude = np.zeros((n, 3, 3)) + np.eye(3)
-        self.waypoint = np.zeros((n, 3))
+        self.waypoint = np.zeros((n, 3))  # X_wp [ft] (missions with a waypoint)
         self.min_d2 = np.full((n, n_points), np.inf)  # squared closest approach so far [ft^2]
-        self.rules: list[missions.Scenario | None] = [None] * n
+        self.rules: list[Scenario | None] = [None] * n
         self.prev_done = np.zeros(n, dtype=bool)
+
+    # the state as the mission rules take it: per-point component tuples of (N,) arrays
+    def _points_c(self, rows: Any = slice(None)) -> list[tuple]:
+        return [
+            tuple(self.points[rows, i, c] for c in range(3)) for i in range(self.mission.n_points)
+        ]
+
+    def _est_c(self, rows: Any = slice(None), est: Array | None = None) -> list[tuple]:
+        e = self.est if est is None else est
+        return [tuple(e[c][rows, i] for c in range(3)) for i in range(self.mission.n_points)]
+
+    def _waypoint_c(self, rows: Any = slice(None)) -> tuple | None:
+        return tuple(self.waypoint[rows].T) if self.mission.has_waypoint else None
+
+    def _time_to_go(self) -> Array:
+        return self.mission.time_to_go(self.time, tuple(self.pos.T), self._waypoint_c())
 
     def _reset_envs(self, idx: NDArray[np.int_]) -> None:
         """New episodes in the envs ``idx``: the draws env by env (the single env's order),
         the rest as array operations over ``idx``."""
-        n_points = self.points.shape[1]
+        m = self.mission
+        n_points = m.n_points
         rng = self.np_random
         if self.config["scenario"] == "paper":  # a fixed geometry: nothing drawn but the noise
-            scenarios = [self._make_scenario(rng)] * len(idx)
+            scenarios = [m.draw_scenario(rng)] * len(idx)
             first_noise = rng.standard_normal((len(idx), n_points, 3))
         else:
             scenarios = []
             first_noise = np.empty((len(idx), n_points, 3))
             for j in range(len(idx)):
-                scenarios.append(self._make_scenario(rng))
+                scenarios.append(m.draw_scenario(rng))
                 first_noise[j] = rng.standard_normal((n_points, 3))
         for i, sc in zip(idx, scenarios, strict=True):
             self.rules[i] = sc
-        sc = scenarios[0]  # every env of the batch follows the same estimate rule
         self.pos[idx] = 0.0
         self.vel[idx] = [s.vehicle_velocity for s in scenarios]
         self.points[idx] = [s.points for s in scenarios]
-        if sc.waypoint is not None:
+        if m.has_waypoint:
             self.waypoint[idx] = [s.waypoint for s in scenarios]
         self.first_noise[idx] = first_noise
         self.time[idx] = 0.0
@@ -126,14 +142,18 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.safety[idx] = 0.0
         self.detected[idx] = False
         self.measured[idx] = False
+        self.image[idx] = 0.0
         self.est[:, idx] = 0.0
         self.cov[:, idx] = 0.0
         for c in _DIAG:
             self.cov[c, idx] = 1.0
         rel = self.points[idx] - self.pos[idx, None, :]  # (k, P, 3) [ft]
-        if self._known_at_start():
+        if m.known_at_start:
             self._init_points(idx, np.ones((len(idx), n_points), dtype=bool), rel)
-        self.los0[idx] = camera.attitude_from_boresight(self._los0_direction(idx))
+        direction = m.los0_direction(
+            self._est_c(idx), tuple(self.pos[idx].T), self._waypoint_c(idx)
+        )
+        self.los0[idx] = camera.attitude_from_boresight(np.stack(direction, axis=-1))
         att = self._attitude_rows(idx, None)
         cam = camera.to_camera(att[:, None, :, :], rel)
         visible = self._visible(cam)
@@ -145,48 +165,40 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         """First sight of the points ``new`` (k, P) of the envs ``idx`` at ``rel`` (k, P, 3)."""
         if not new.any():
             return
-        p = self.proto
-        sc = self.rules[int(idx[0])]
+        p0_std = self.mission.p0_std
+        sc = self.rules[int(idx[0])]  # every env of the batch follows the same estimate rule
         assert sc is not None
-        est = missions.initial_estimate(sc, rel, p.p0_std, self.first_noise[idx])  # (k, P, 3)
-        p0 = p.p0_std**2  # P0 [ft^2]
+        est = initial_estimate(sc, rel, p0_std, self.first_noise[idx])  # (k, P, 3)
+        p0 = p0_std**2  # P0 [ft^2]
         for c in range(3):
             self.est[c, idx] = np.where(new, est[..., c], self.est[c, idx])
-        for c, v in enumerate((p0, 0.0, 0.0, p0, 0.0, p0)):
+        for c, v in enumerate((p0, p0, p0, 0.0, 0.0, 0.0)):
             self.cov[c, idx] = np.where(new, v, self.cov[c, idx])
         self.detected[idx] |= new
 
     def _visible(self, cam: Array) -> NDArray[np.bool_]:
         """Measured points (camera.visible_components) of true camera positions (..., 3)."""
-        p = self.proto
+        m = self.mission
         return camera.visible_components(
-            cam[..., 0], cam[..., 1], cam[..., 2], p.min_depth, p.tan_fov
+            cam[..., 0], cam[..., 1], cam[..., 2], m.min_depth, m.tan_fov
         )
 
-    def _los0_direction(self, idx: NDArray[np.int_]) -> Array:
-        """Direction of the los0 boresight of the envs ``idx``, shape (k, 3)."""
-        return self.est[:, idx, 0].T
-
-    # ----------------------------------------------------------------------------------------
-    # camera
-    # ----------------------------------------------------------------------------------------
-    def _gimbal_rows(self, idx: NDArray[np.int_], est: Array) -> tuple[Array, Array]:
-        """``(point index, usable)`` of the point the gimbal follows in each env of idx."""
-        return np.zeros(len(idx), dtype=int), self.detected[idx, 0]
-
-    def _attitude_rows(self, idx: NDArray[np.int_], predicted: Array | None) -> Array:
-        mode = self.proto.camera_mode
-        n = len(idx)
-        if mode == "inertial":
+    def _attitude_rows(self, idx: Any, predicted: Array | None) -> Array:
+        """L_c (k, 3, 3) of the envs ``idx`` (a slice for all), from the ``predicted``
+        component-major estimates (3, N, P) or, if ``None``, the current ones."""
+        m = self.mission
+        n = len(self.time[idx])
+        if m.camera_mode == "inertial":
             return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
-        if mode == "los0":
+        if m.camera_mode == "los0":
             return self.los0[idx].copy()
         boresight = self.vel[idx]
-        if mode == "gimbal":
-            current = np.moveaxis(self.est[:, idx], 0, -1)  # (n, P, 3)
-            est = current if predicted is None else np.moveaxis(predicted[:, idx], 0, -1)
-            k, ok = self._gimbal_rows(idx, current)
-            point = est[np.arange(n), k]
+        if m.camera_mode == "gimbal":
+            current = self._est_c(idx)
+            candidates = current if predicted is None else self._est_c(idx, predicted)
+            dets = [self.detected[idx, i] for i in range(m.n_points)]
+            target, ok = m.gimbal_target(current, dets, candidates, ARRAY_OPS)
+            point = np.stack(np.broadcast_arrays(*target), axis=-1)
             ok = ok & (np.linalg.norm(point, axis=-1) > 0.0)
             boresight = np.where(ok[:, None], point, boresight)
         return camera.attitude_from_boresight(boresight)
@@ -208,7 +220,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         """Step all envs with actions of shape ``(N, n_act)``; NEXT_STEP autoreset."""
         if not self._ready:
             raise RuntimeError("call reset() before step()")
-        p = self.proto
+        m = self.mission
         try:
             a = np.asarray(actions, dtype=float)
         except (TypeError, ValueError):
@@ -222,16 +234,16 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             bad = np.argwhere(~np.isfinite(a))[0]
             raise ValueError(f"action of env {bad[0]} must be finite, got {a[bad[0]]!r}")
         if len(self._axes) == 3:
-            accel = p.a_max * np.clip(a, -1.0, 1.0)  # [ft/s^2]
+            accel = m.a_max * np.clip(a, -1.0, 1.0)  # [ft/s^2]
         else:
             accel = np.zeros((self.num_envs, 3))
-            accel[:, self._axes] = p.a_max * np.clip(a, -1.0, 1.0)
+            accel[:, self._axes] = m.a_max * np.clip(a, -1.0, 1.0)
         T = self._time_to_go()
-        if T.min() >= p.dt:  # the common case: one full step d for every env [s]
-            d: Any = p.dt
+        if T.min() >= m.dt:  # the common case: one full step d for every env [s]
+            d: Any = m.dt
             d_rows, d_cols = d, d
         else:  # some envs take a last, shorter step
-            d = np.minimum(p.dt, np.maximum(T, 0.0))
+            d = np.minimum(m.dt, np.maximum(T, 0.0))
             d_rows, d_cols = d[:, None], d[None, :, None]
         # simulate
         old_pos, old_vel = self.pos, self.vel
@@ -241,20 +253,20 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         predicted = ekf.predict(  # (eq. 10), component-major (3, N, P)
             self.est, old_vel.T[:, :, None], accel.T[:, :, None], d_cols
         )
-        inertial = p.camera_mode == "inertial"
+        inertial = m.camera_mode == "inertial"
         if inertial:  # L_c = I throughout
             att = self.attitude
         else:
-            self.attitude = att = self._attitude_rows(np.arange(self.num_envs), predicted)
+            self.attitude = att = self._attitude_rows(slice(None), predicted)
         rel = self.points - self.pos[:, None, :]
         cam = rel if inertial else np.einsum("nij,npj->npi", att, rel)  # (eq. 4)
         c0 = cam[..., 0]
         depth = np.where(c0 > 0.0, c0, 1.0)  # [ft], 1 where not in front (z discarded)
         draws = ()
-        if p.noise:  # two standard normals per point, in the single env's order (eq. 6)
+        if m.noise:  # two standard normals per point, in the single env's order (eq. 6)
             noise = self.np_random.standard_normal(c0.shape + (2,))
             draws = (noise[..., 0], noise[..., 1])
-        z = camera.measure_components(depth, cam[..., 1], cam[..., 2], p.sigma, *draws)
+        z = camera.measure_components(depth, cam[..., 1], cam[..., 2], m.sigma, *draws)
         visible = self._visible(cam)
         if inertial:
             depth_hat = predicted[0]
@@ -271,13 +283,15 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             if not update.all():
                 x_c = np.where(update, predicted, att[:, 0, :].T[:, :, None])
             new_x, new_p = ekf.update_components(
-                tuple(x_c), tuple(cov), z, att_c, p.sigma
+                tuple(x_c), tuple(cov), z, att_c, m.sigma
             )  # (eqs. 12-16)
             est, cov = np.stack(new_x), np.stack(new_p)
             if not update.all():
                 est = np.where(update, est, predicted)
                 cov = np.where(update, cov, self.cov)
         self.est, self.cov = est, cov
+        if visible.any():
+            self.image = np.where(visible[..., None], np.stack(z, axis=-1), self.image)
         new = visible & ~self.detected
         if new.any():
             rows = np.flatnonzero(np.any(new, axis=1))
@@ -288,16 +302,25 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         # rewards and termination
         ax, ay, az = accel[:, 0], accel[:, 1], accel[:, 2]
         control = 0.5 * (ax * ax + ay * ay + az * az) * d  # 1/2 a^T B a d, as the single env
-        safety = self._safety_cost(old_pos, old_vel, accel, d)
         self.control += control
-        self.safety += safety
+        safety: Any = 0.0
+        if m.avoids_points:
+            safety, best = m.safety_cost(
+                tuple(old_pos.T), tuple(old_vel.T), tuple(accel.T), d, tuple(self.pos.T),
+                self._points_c(), [self.min_d2[:, i] for i in range(m.n_points)], ARRAY_OPS,
+            )  # fmt: skip
+            self.min_d2 = np.stack(best, axis=1)
+            self.safety += safety
         # an env whose episode ended on the previous step is reset now (NEXT_STEP autoreset):
         # its step above is discarded, it neither ends nor reports an episode again
-        terminated = (self._time_to_go() <= _TIME_EPS) & ~self.prev_done
-        terminal = np.zeros(self.num_envs)
+        terminated = (self._time_to_go() <= TIME_EPS) & ~self.prev_done
+        terminal: Any = 0.0
         end_info: dict[str, Any] = {}
         if terminated.any():
-            j_t, miss = self._terminal_cost()
+            j_t, miss = m.terminal_cost(
+                tuple(self.pos.T), tuple(self.vel.T), self._points_c(), self._waypoint_c(),
+                ARRAY_OPS,
+            )  # fmt: skip
             terminal = np.where(terminated, j_t, 0.0)
             self._end_info(end_info, terminated, j_t, miss)
         reward = -(control + safety + terminal)
@@ -307,13 +330,13 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             reward[idx] = 0.0
         self.prev_done = terminated.copy()
         info: dict[str, Any] = {"time": self.time.copy(), **end_info}
-        if self.proto.diagnostics or terminated.any():
+        if m.diagnostics or terminated.any():
             # after the resets: info describes obs; without ``diagnostics``, only the envs
             # whose episode ended (the final estimation error), as in the single env
             rel = self.points - self.pos[:, None, :]
             err = np.sqrt(sum((rel[..., c] - self.est[c]) ** 2 for c in range(3)))
             err = np.where(self.detected, err, np.nan)  # NaN: unseen
-            if self.proto.diagnostics:
+            if m.diagnostics:
                 info["measured"] = self.measured.copy()
                 info["detected"] = self.detected.copy()
                 info["estimation_error_norm"] = err
@@ -332,146 +355,53 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             "cost": j_t + self.control + self.safety,
             "miss_distance": miss,
         }
+        if self.mission.avoids_points:
+            values.update(self.mission.end_info(self.min_d2))
         for key, v in values.items():
-            info[key] = np.where(done, v, np.nan)
+            v = np.asarray(v)
+            mask = done.reshape(done.shape + (1,) * (v.ndim - 1))
+            info[key] = mask & v if v.dtype == bool else np.where(mask, v, np.nan)
             info[f"_{key}"] = done.copy()
 
-    # ----------------------------------------------------------------------------------------
-    # mission hooks
-    # ----------------------------------------------------------------------------------------
-    def _time_to_go(self) -> Array:
-        raise NotImplementedError
-
-    def _safety_cost(self, pos: Array, vel: Array, accel: Array, d: Array | float) -> Array:
-        """Safety cost of the last step of duration ``d`` (per env, or one for all) [s]."""
-        return np.zeros(self.num_envs)
-
-    def _terminal_cost(self) -> tuple[Array, Array]:
-        raise NotImplementedError
-
     def _observe(self) -> NDArray[np.float32]:
-        raise NotImplementedError
-
-    def _put(self, rows: NDArray[np.float32], name: str, values: Any) -> None:
-        """Write ``values`` (component-major: (size, N) or (N,)) into the field ``name`` of
-        the transposed observation ``rows`` (n, N), clipped to the field's bounds (reached
-        only by a diverged filter). Contiguous rows, then one transpose: cheaper than
-        writing strided columns."""
-        sl = self.layout[name]
-        field = self._fields[name]
-        out = rows[sl] if field.size > 1 else rows[sl.start]
-        np.clip(values, field.low, field.high, out=out)
-
-    def _rows(self) -> NDArray[np.float32]:
-        return np.empty((self.layout.size, self.num_envs), dtype=np.float32)
-
-
-class RendezvousVectorEnv(VisionGuidanceVectorEnv):
-    """Batched ``RendezvousEnv`` (same config keys, observation and reward)."""
-
-    single_env_class = RendezvousEnv
-
-    def __init__(self, num_envs: int = 1, **config: Any) -> None:
-        super().__init__(num_envs, **config)
-        self._allocate(1)
-        self.t_f = self.proto.t_f  # type: ignore[attr-defined]
-
-    def _make_scenario(self, rng: np.random.Generator) -> missions.Scenario:
-        c = self.config
-        return missions.rendezvous_scenario(c["scenario"], rng, c["initial_velocity"])
-
-    def _known_at_start(self) -> bool:
-        return True
-
-    def _time_to_go(self) -> Array:
-        return self.t_f - self.time
-
-    def _terminal_cost(self) -> tuple[Array, Array]:
-        rel = self.points[:, 0] - self.pos  # true X(t_f) [ft]
-        p = self.proto
-        j_t = 0.5 * (p.sx * np.sum(rel**2, axis=1) + p.sv * np.sum(self.vel**2, axis=1))
-        return j_t, np.linalg.norm(rel, axis=1)  # (eq. 7, 33)
-
-    def _observe(self) -> NDArray[np.float32]:
-        lay = self.layout
-        rows = self._rows()
-        self._put(rows, "estimate", self.est[:, :, 0])
-        self._put(rows, "covariance", self.cov[_OBS_ORDER, :, 0])
-        self._put(rows, "velocity", self.vel.T)
-        self._put(rows, "time_to_go", np.maximum(self._time_to_go(), 0.0))
-        rows[lay["measured"].start] = self.measured[:, 0]  # flags, unit boresight: in bounds
-        rows[lay["boresight"]] = self.attitude[:, 0, :].T
-        return np.ascontiguousarray(rows.T)
-
-
-class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
-    """Batched ``ObstacleAvoidanceEnv`` (same config keys, observation and reward)."""
-
-    single_env_class = ObstacleAvoidanceEnv
-
-    def __init__(self, num_envs: int = 1, **config: Any) -> None:
-        super().__init__(num_envs, **config)
-        self._allocate(2)
-        p = self.proto
-        self.u, self.d_min = p.u, p.d_min  # type: ignore[attr-defined]
-        self.final_velocity = np.array([self.u, 0.0, 0.0])
-
-    def _make_scenario(self, rng: np.random.Generator) -> missions.Scenario:
-        c = self.config
-        return missions.obstacle_scenario(c["scenario"], rng, c["initial_velocity"], self.u)
-
-    def _los0_direction(self, idx: NDArray[np.int_]) -> Array:
-        return self.waypoint[idx] - self.pos[idx]
-
-    def _gimbal_rows(self, idx: NDArray[np.int_], est: Array) -> tuple[Array, Array]:
-        ahead = self.detected[idx] & (est[..., 0] > 0.0)
-        k = np.argmin(np.where(ahead, np.linalg.norm(est, axis=-1), np.inf), axis=1)
-        return k, ahead[np.arange(len(idx)), k]
-
-    def _time_to_go(self) -> Array:
-        return (self.waypoint[:, 0] - self.pos[:, 0]) / self.u  # (eq. 41) [s]
-
-    def _safety_cost(self, pos: Array, vel: Array, accel: Array, d: Array | float) -> Array:
-        n_points = self.points.shape[1]
-        points = [tuple(self.points[:, i, c] for c in range(3)) for i in range(n_points)]
-        best = closest_approach_components(
-            tuple(pos.T), tuple(vel.T), tuple(accel.T), d, points,
-            [self.min_d2[:, i] for i in range(n_points)], ARRAY_OPS,
+        """The mission's observation, written row by row into the transposed batch (n, N)
+        (contiguous rows, then one transpose: cheaper than writing strided columns) and
+        clipped to the layout's bounds (reached only by a diverged filter)."""
+        m = self.mission
+        n_points = m.n_points
+        values = m.observe(
+            self._est_c(),
+            [tuple(self.cov[c][:, i] for c in range(6)) for i in range(n_points)],
+            [self.detected[:, i] for i in range(n_points)],
+            [self.measured[:, i] for i in range(n_points)],
+            tuple(self.pos.T), tuple(self.vel.T), self._waypoint_c(), self._time_to_go(),
+            tuple(self.attitude[:, 0, :].T), ARRAY_OPS,
         )  # fmt: skip
-        self.min_d2 = np.stack(best, axis=1)
-        w = self.proto.safety_weight  # type: ignore[attr-defined]
-        return missions.safety_cost_components(
-            tuple(self.pos.T), points, self.d_min, w, d, ARRAY_OPS
-        )
-
-    def _terminal_cost(self) -> tuple[Array, Array]:
-        dx = self.pos - self.waypoint
-        dv = self.vel - self.final_velocity
-        p = self.proto
-        mask = p.axis_mask
-        j_t = 0.5 * (p.sx * (dx**2 @ mask) + p.sv * (dv**2 @ mask))  # (eq. 42)
-        return j_t, np.linalg.norm(dx, axis=1)
-
-    def _end_info(self, info: dict[str, Any], done: Array, j_t: Array, miss: Array) -> None:
-        super()._end_info(info, done, j_t, miss)
-        min_dist = np.sqrt(self.min_d2)  # [ft]
-        info["min_obstacle_distance"] = np.where(done[:, None], min_dist, np.nan)
-        info["_min_obstacle_distance"] = done.copy()
-        info["safety_violation"] = done & np.any(min_dist < self.d_min, axis=1)
-        info["_safety_violation"] = done.copy()
-
-    def _observe(self) -> NDArray[np.float32]:
-        lay = self.layout
-        rows = self._rows()
-        self._put(rows, "velocity", self.vel.T)
-        self._put(rows, "waypoint", (self.waypoint - self.pos).T)
-        self._put(rows, "time_to_go", np.maximum(self._time_to_go(), 0.0))
-        rows[lay["boresight"]] = self.attitude[:, 0, :].T  # unit: in bounds
-        det = self.detected
-        for i in range(self.points.shape[1]):
-            rows[lay[f"obstacle{i}_detected"].start] = det[:, i]
-            rows[lay[f"obstacle{i}_measured"].start] = self.measured[:, i]
-            self._put(rows, f"obstacle{i}_estimate", np.where(det[:, i], self.est[:, :, i], 0.0))
-            cov = self.cov[_OBS_ORDER, :, i]
-            self._put(rows, f"obstacle{i}_covariance", np.where(det[:, i], cov, 0.0))
+        rows = np.empty((self.layout.size, self.num_envs), dtype=np.float32)
+        for j, v in enumerate(values):
+            rows[j] = v
+        np.clip(rows, self._low, self._high, out=rows)
         return np.ascontiguousarray(rows.T)
+
+    # ----------------------------------------------------------------------------------------
+    # the true state, read-only
+    # ----------------------------------------------------------------------------------------
+    def truth(self, i: int) -> Truth:
+        """Env ``i``'s current true state and the filter's (copies; see ``Truth``)."""
+        if not self._ready:
+            raise RuntimeError("call reset() before truth()")
+        if not 0 <= int(i) < self.num_envs:
+            raise IndexError(f"env index must be in [0, {self.num_envs}), got {i!r}")
+        return Truth(
+            time=float(self.time[i]),
+            position=self.pos[i].copy(),
+            velocity=self.vel[i].copy(),
+            points=self.points[i].copy(),
+            estimates=self.est[:, i, :].T.copy(),
+            covariances=unpack_covariance(self.cov[:, i, :].T),
+            detected=self.detected[i].copy(),
+            measured=self.measured[i].copy(),
+            attitude=self.attitude[i].copy(),
+            image_points=self.image[i].copy(),
+            waypoint=self.waypoint[i].copy() if self.mission.has_waypoint else None,
+        )

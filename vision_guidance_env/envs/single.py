@@ -1,14 +1,17 @@
-"""Base environment: configuration, the fixed step order, the camera/EKF loop, reward terms.
+"""The single env: one episode's state in Python floats, the fixed step order, autoreset-free.
 
-The missions (``rendezvous.py``, ``obstacle_avoidance.py``) override only what differs: the
-scenario, the observation layout and contents, the time to go, the terminal and safety costs,
-and which point the camera follows.
+Every mission rule (configuration, scenario, time to go, observation, costs, end info, camera
+targets) comes from the env's mission object (``vision_guidance_env.missions``); this module
+keeps only what is the single env's own: storing the state, stepping it, the noise stream,
+rendering. The mission files define the concrete envs (``RendezvousEnv``,
+``ObstacleAvoidanceEnv``) as this class with their mission.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -21,13 +24,16 @@ from vision_guidance_env.dynamics import (
     propagate_relative_components,
     propagate_vehicle_components,
 )
+from vision_guidance_env.guidance import FLOAT_OPS
 from vision_guidance_env.layout import BOUND_VELOCITY, ObservationLayout, unpack_covariance
-from vision_guidance_env.missions import Scenario, initial_estimate
+from vision_guidance_env.missions.base import Mission, Scenario, initial_estimate
 
 Array = NDArray[np.float64]
 
-_TIME_EPS = 1e-9  # [s] time-to-go below which the episode has ended
+TIME_EPS = 1e-9  # [s] time-to-go below which the episode has ended
 _NOISE_BLOCK = 256  # most steps of image noise drawn at once
+_NAN_ROW = (math.nan,) * 5
+_P_UNSEEN = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)  # covariance of a point not yet seen (unused) [ft^2]
 
 
 def _flat(attitude: Array) -> tuple[float, ...]:
@@ -35,34 +41,47 @@ def _flat(attitude: Array) -> tuple[float, ...]:
     return tuple(np.asarray(attitude, dtype=float).ravel().tolist())
 
 
-def _check_number(key: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"config {key!r} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"config {key!r} must be finite, got {value!r}")
-    if positive and value <= 0.0:
-        raise ValueError(f"config {key!r} must be > 0, got {value!r}")
-    if nonneg and value < 0.0:
-        raise ValueError(f"config {key!r} must be >= 0, got {value!r}")
-    return value
+@dataclass(frozen=True)
+class Truth:
+    """The true state of one episode and the filter's, read-only (``env.unwrapped.truth()``).
 
+    For analysis, figures and tests; a policy must not read it (policies act on the
+    observation). Arrays are copies.
 
-def _check_vector(key: str, value: Any) -> Array:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        arr = None
-    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"config {key!r} must be 3 finite numbers [ft/s], got {value!r}")
-    return arr
+    Attributes:
+        time: t [s].
+        position: X_v, shape ``(3,)`` [ft]; velocity: V_v, ``(3,)`` [ft/s].
+        points: true inertial positions of the tracked points, ``(P, 3)`` [ft].
+        estimates: EKF estimates of the points relative to the vehicle, X_hat, ``(P, 3)`` [ft]
+            (meaningful where ``detected``).
+        covariances: EKF covariances, ``(P, 3, 3)`` [ft^2].
+        detected: ``(P,)`` whether each point has an estimate; measured: ``(P,)`` whether it was
+            measured on the last step.
+        attitude: camera attitude L_c (rows: optical axis, image y, image z), ``(3, 3)``.
+        image_points: last measured image point of each point, ``(P, 2)``.
+        waypoint: X_wp ``(3,)`` [ft], or ``None`` for a mission without one.
+    """
 
+    time: float
+    position: Array
+    velocity: Array
+    points: Array
+    estimates: Array
+    covariances: Array
+    detected: NDArray[np.bool_]
+    measured: NDArray[np.bool_]
+    attitude: Array
+    image_points: Array
+    waypoint: Array | None
 
-_NAN_ROW = (math.nan,) * 5
+    @property
+    def inertial_estimates(self) -> Array:
+        """X_hat + X_v, ``(P, 3)`` [ft]."""
+        return self.estimates + self.position
 
 
 class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
-    """Common machinery of the vision-guidance missions (see the mission classes' docstrings).
+    """One vision-guidance episode; the mission (``mission_class``) says what differs.
 
     Step order, fixed for every mission (``step``):
 
@@ -70,82 +89,23 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     2. simulate: exact constant-acceleration propagation of the vehicle over d (eq. 9);
     3. filter: EKF prediction of every tracked point (eq. 10-11), camera attitude at t_{k+1},
        measurement where the point is visible (eq. 6) and EKF update (eqs. 12-16);
-    4. observe; 5. reward terms; 6. terminated / truncated; 7. info.
+    4. observe (the mission's writer); 5. reward terms (control, the mission's safety and
+       terminal costs); 6. terminated / truncated; 7. info.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+    mission_class: ClassVar[type[Mission]] = Mission
 
-    mission: str = ""
-    controlled_axes: tuple[int, ...] = (0, 1, 2)
-    """Inertial axes the action controls (the obstacle mission has no X control)."""
-
-    # ----------------------------------------------------------------------------------------
-    # configuration
-    # ----------------------------------------------------------------------------------------
     @classmethod
     def default_config(cls) -> dict[str, Any]:
-        """Keys common to every mission, with their defaults and units."""
-        return {
-            "dt": 0.1,  # guidance and measurement step d [s]
-            "sigma": 1.0,  # image noise scale, R = sigma^2/Xc^2 I (eq. 6)
-            "camera": "inertial",  # attitude mode, one of camera.CAMERA_MODES
-            "fov_deg": None,  # half angle of the field of view [deg], None = unlimited
-            "noise": True,  # measurement noise on/off
-            "min_depth": 1.0,  # no measurement when the true depth is below this [ft]
-            "scenario": "paper",  # "paper" geometry or a "random" draw
-            "initial_velocity": None,  # override of V_v(0) [ft/s], None = scenario's
-            "a_max": 10.0,  # acceleration bound per axis, the action's unit [ft/s^2]
-            "sx": 100.0,  # terminal position weight s_x
-            "sv": 10.0,  # terminal velocity weight s_v
-            "p0_std": 20.0,  # initial estimate standard deviation, P0 = p0_std^2 I [ft]
-            "diagnostics": False,  # truth diagnostics in every step's info (else: last only)
-        }
+        """Configuration keys and defaults (units in the mission's ``default_config``)."""
+        return cls.mission_class.default_config()
 
-    def _validate(self, user: dict[str, Any]) -> dict[str, Any]:
-        config = self.default_config()
-        unknown = sorted(set(user) - set(config))
-        if unknown:
-            given = {k: user[k] for k in unknown}
-            raise ValueError(
-                f"unknown config key(s) {unknown} for {type(self).__name__} (given {given}); "
-                f"allowed: {sorted(config)}"
-            )
-        config.update(user)
-        for key in ("dt", "sigma", "a_max", "p0_std", "sx", "min_depth"):
-            config[key] = _check_number(key, config[key], positive=True)
-        for key in ("sv",):
-            config[key] = _check_number(key, config[key], nonneg=True)
-        if config["camera"] not in camera.CAMERA_MODES:
-            raise ValueError(
-                f"config 'camera' must be one of {list(camera.CAMERA_MODES)}, "
-                f"got {config['camera']!r}"
-            )
-        if config["fov_deg"] is not None:
-            fov = _check_number("fov_deg", config["fov_deg"], positive=True)
-            if fov >= 90.0:
-                raise ValueError(f"config 'fov_deg' (half angle) must be in (0, 90), got {fov!r}")
-            config["fov_deg"] = fov
-        for key in ("noise", "diagnostics"):
-            if not isinstance(config[key], (bool, np.bool_)):
-                raise ValueError(f"config {key!r} must be True or False, got {config[key]!r}")
-        if config["scenario"] not in ("paper", "random"):
-            raise ValueError(
-                f"config 'scenario' must be 'paper' or 'random', got {config['scenario']!r}"
-            )
-        if config["initial_velocity"] is not None:
-            config["initial_velocity"] = _check_vector(
-                "initial_velocity", config["initial_velocity"]
-            )
-            if config["camera"] == "velocity" and not np.any(config["initial_velocity"]):
-                raise ValueError(
-                    "config 'initial_velocity' must be non-zero with camera='velocity' "
-                    f"(the boresight is along V_v), got {config['initial_velocity']!r}"
-                )
-        return config
+    @classmethod
+    def observation_layout(cls) -> ObservationLayout:
+        """The mission's observation layout."""
+        return cls.mission_class.layout
 
-    # ----------------------------------------------------------------------------------------
-    # construction
-    # ----------------------------------------------------------------------------------------
     def __init__(self, render_mode: str | None = None, **config: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -153,73 +113,22 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 f"got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self.config = self._validate(config)
-        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.config["dt"]))}
-        c = self.config
-        self.dt: float = c["dt"]
-        self.sigma: float = c["sigma"]
-        self.camera_mode: str = c["camera"]
-        self.fov_deg: float | None = c["fov_deg"]
-        self.noise: bool = bool(c["noise"])
-        self.diagnostics: bool = bool(c["diagnostics"])
-        self.min_depth: float = c["min_depth"]
-        self.a_max: float = c["a_max"]
-        self.sx: float = c["sx"]
-        self.sv: float = c["sv"]
-        self.p0_std: float = c["p0_std"]
-        self.axis_mask = np.zeros(3)
-        self.axis_mask[list(self.controlled_axes)] = 1.0
-        self.layout: ObservationLayout = self.observation_layout()
+        self.mission: Mission = self.mission_class(**config)
+        m = self.mission
+        self.config = m.config
+        self.layout = m.layout
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / m.dt))}
         low, high = self.layout.bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        n = len(self.controlled_axes)
+        n = len(m.controlled_axes)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        self.controlled_axes = m.controlled_axes
+        self._avoids = m.avoids_points
         self._renderer: Any = None
         self._scenario: Scenario | None = None
         self._noise_buf: list[float] = []  # image noise of the coming steps (_draw_noise)
         self._noise_at = 0  # next unused entry of _noise_buf
         self._noise_state: dict[str, Any] = {}  # generator state before _noise_buf was drawn
-        self.tan_fov: float | None = (
-            None if self.fov_deg is None else math.tan(math.radians(self.fov_deg))
-        )  # tan of the FOV half angle, None: unlimited
-
-    # ----------------------------------------------------------------------------------------
-    # mission hooks
-    # ----------------------------------------------------------------------------------------
-    @classmethod
-    def observation_layout(cls) -> ObservationLayout:
-        raise NotImplementedError
-
-    def _make_scenario(self) -> Scenario:
-        raise NotImplementedError
-
-    def _time_to_go(self) -> float:
-        """Time to go T [s] of the mission at the current state."""
-        raise NotImplementedError
-
-    def _observe(self) -> NDArray[np.float32]:
-        raise NotImplementedError
-
-    def _terminal_cost(self) -> tuple[float, float]:
-        """``(J_t, miss_distance)`` on the TRUE state at the end of the episode."""
-        raise NotImplementedError
-
-    def _safety_cost(self, d: float) -> float:
-        """Safety cost accumulated over the last step of duration d (0 unless overridden)."""
-        return 0.0
-
-    def _gimbal_index(self) -> int | None:
-        """Index of the point the gimbal camera follows, or ``None`` (then: along V_v)."""
-        return 0
-
-    def _los0_direction(self) -> Array:
-        """Direction of the los0 camera's fixed boresight: the initial ESTIMATED line of sight
-        to the first point (the camera is pointed with what the vehicle knows)."""
-        return self._estimates[0]
-
-    def _mission_info(self, info: dict[str, Any], done: bool, diagnostics: bool) -> None:
-        """Add mission-specific entries to ``info`` (``diagnostics``: also the per-step ones
-        that ``diagnostics`` asks for)."""
 
     # ----------------------------------------------------------------------------------------
     # gymnasium API
@@ -233,17 +142,18 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self.np_random.bit_generator.state = self._noise_state
             self.np_random.standard_normal(self._noise_at)
         super().reset(seed=seed)
-        self._scenario = sc = self._make_scenario()
+        m = self.mission
+        self._scenario = sc = m.draw_scenario(self.np_random)
         # the state is kept in Python floats: one filter step is ~250 float operations, far
         # cheaper than the same math as numpy calls on 3x3 arrays (~1 us each)
         self._pos = [0.0, 0.0, 0.0]  # X_v [ft]
         self._vel = [float(v) for v in sc.vehicle_velocity]  # V_v [ft/s]
         self._pts = [[float(v) for v in pt] for pt in sc.points]  # true points [ft]
+        self._wp = None if sc.waypoint is None else tuple(float(v) for v in sc.waypoint)
         n = len(self._pts)
         self._time = 0.0  # t_k [s]
-        self._steps = 0
         self._est = [[0.0, 0.0, 0.0] for _ in range(n)]  # X_hat, relative [ft]
-        self._cov = [(1.0, 0.0, 0.0, 1.0, 0.0, 1.0)] * n  # P upper triangle [ft^2]
+        self._cov = [_P_UNSEEN] * n  # P, 6 entries in COV_INDEX order [ft^2]
         self._det = [False] * n
         self._meas = [False] * n
         self._img = [[0.0, 0.0] for _ in range(n)]  # last measured image points z
@@ -252,6 +162,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._terminal = 0.0
         self._miss = float("nan")
         self._acc = [0.0, 0.0, 0.0]
+        self._min_d2 = [math.inf] * n  # squared closest approach so far [ft^2]
         self._noise_buf = []
         self._noise_at = 0
         # estimate errors at first sight, drawn now so that the noise stream that follows
@@ -259,39 +170,32 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._first_sight_noise = self.np_random.standard_normal((n, 3))
         # a point is known from the start (a prior), or once the camera sees it (t = 0 too)
         rel = [[pt[j] - self._pos[j] for j in range(3)] for pt in self._pts]
-        for i in np.flatnonzero(self._known_at_start()):
-            self._init_point(int(i), rel[i])
-        self._los0 = _flat(camera.attitude_from_boresight(self._los0_direction()))
+        if m.known_at_start:
+            for i in range(n):
+                self._init_point(i, rel[i])
+        direction = m.los0_direction(self._est, self._pos, self._wp)
+        self._los0 = _flat(camera.attitude_from_boresight(np.array(direction)))
         self._att = self._camera_attitude(None)
         for i in range(n):
             cam = camera.to_camera_components(self._att, rel[i])
-            if not self._det[i] and camera.visible_components(*cam, self.min_depth, self.tan_fov):
+            if not self._det[i] and camera.visible_components(*cam, m.min_depth, m.tan_fov):
                 self._init_point(i, rel[i])
         self._att = self._camera_attitude(None)
         self._trajectory = [tuple(self._pos)]
         self._estimate_history = [self._inertial_estimates()]
-        self._on_reset()
-        obs = self._checked_observation()
+        obs = self._checked_observation(m.time_to_go(self._time, self._pos, self._wp))
         info = self._info(done=False)
         if self.render_mode == "human":
             self.render()
         return obs, info
 
-    def _on_reset(self) -> None:
-        """Mission-specific state after the common reset."""
-
-    def _known_at_start(self) -> NDArray[np.bool_]:
-        """Points with a prior estimate at t = 0 even if not in view (default: none)."""
-        return np.zeros(len(self._pts), dtype=bool)
-
     def _init_point(self, i: int, rel: list[float]) -> None:
         assert self._scenario is not None
-        est = initial_estimate(
-            self._scenario, np.array(rel), self.p0_std, self._first_sight_noise[i]
-        )
+        p0_std = self.mission.p0_std
+        est = initial_estimate(self._scenario, np.array(rel), p0_std, self._first_sight_noise[i])
         self._est[i] = [float(v) for v in est]
-        p0 = self.p0_std**2  # P0 = p0_std^2 I [ft^2]
-        self._cov[i] = (p0, 0.0, 0.0, p0, 0.0, p0)
+        p0 = p0_std**2  # P0 = p0_std^2 I [ft^2]
+        self._cov[i] = (p0, p0, p0, 0.0, 0.0, 0.0)
         self._det[i] = True
 
     def step(
@@ -299,35 +203,41 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self._scenario is None:
             raise RuntimeError("call reset() before step()")
-        T = self._time_to_go()
-        if T <= _TIME_EPS:
+        m = self.mission
+        T = m.time_to_go(self._time, self._pos, self._wp)
+        if T <= TIME_EPS:
             raise RuntimeError("episode has ended: call reset() before step()")
         # 1. action -> acceleration [ft/s^2]
         accel, clipped = self._action_to_accel(action)
-        d = self.dt if self.dt < T else T  # the last step may be shorter [s]
+        d = m.dt if m.dt < T else T  # the last step may be shorter [s]
         # 2. simulate (eq. 9)
         old_pos, old_vel = self._pos, self._vel
-        self._step_start = (old_pos, old_vel, accel)  # for in-step geometry
         self._pos, self._vel = propagate_vehicle_components(old_pos, old_vel, accel, d)
         self._time += d
-        self._steps += 1
         # 3. filter
         self._filter(old_vel, accel, d, T)
         if self.render_mode is not None:  # histories are only drawn
             self._trajectory.append(tuple(self._pos))
             self._estimate_history.append(self._inertial_estimates())
         # 4. observe
-        obs = self._checked_observation()
+        T = m.time_to_go(self._time, self._pos, self._wp)
+        obs = self._checked_observation(T)
         # 5-6. reward terms, terminated
-        terminated = self._time_to_go() <= _TIME_EPS
+        terminated = T <= TIME_EPS
         ax, ay, az = accel
         control = 0.5 * (ax * ax + ay * ay + az * az) * d  # 1/2 a^T B a d (B = I on axes)
-        safety = self._safety_cost(d)
+        safety = 0.0
+        if self._avoids:
+            safety, self._min_d2 = m.safety_cost(
+                old_pos, old_vel, accel, d, self._pos, self._pts, self._min_d2, FLOAT_OPS
+            )
         self._control_cost += control
         self._safety_cost_total += safety
         terminal = 0.0
         if terminated:
-            terminal, self._miss = self._terminal_cost()
+            terminal, self._miss = m.terminal_cost(
+                self._pos, self._vel, self._pts, self._wp, FLOAT_OPS
+            )
             self._terminal = terminal
         reward = -(control + safety + terminal)
         # 7. info
@@ -344,7 +254,8 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     # ----------------------------------------------------------------------------------------
     def _action_to_accel(self, action: Any) -> tuple[list[float], bool]:
         """Validated action -> a_v [ft/s^2] on the inertial axes, and whether it was clipped."""
-        n = len(self.controlled_axes)
+        axes = self.controlled_axes
+        n = len(axes)
         if isinstance(action, np.ndarray) and action.shape == (n,):
             a = action.tolist()
         else:
@@ -355,14 +266,14 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             if arr.size != n:
                 raise ValueError(f"action must have shape ({n},), got shape {np.shape(action)}")
             a = arr.reshape(-1).tolist()
-        a_max = self.a_max
+        a_max = self.mission.a_max
         if n == 3:
             a0, a1, a2 = a
             if -1.0 <= a0 <= 1.0 and -1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0:  # False for NaN
                 return [a_max * a0, a_max * a1, a_max * a2], False
         clipped = False
         accel = [0.0, 0.0, 0.0]
-        for axis, v in zip(self.controlled_axes, a, strict=True):
+        for axis, v in zip(axes, a, strict=True):
             if not math.isfinite(v):
                 raise ValueError(f"action must be finite, got {np.asarray(action)!r}")
             if v > 1.0 or v < -1.0:
@@ -373,16 +284,16 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _camera_attitude(self, predicted: list[list[float]] | None) -> tuple[float, ...]:
         """L_c (row-major 9-tuple) at the current time; ``predicted``: predicted estimates."""
-        mode = self.camera_mode
+        mode = self.mission.camera_mode
         if mode == "inertial":
             return _IDENTITY
         if mode == "los0":
             return self._los0
         if mode == "gimbal":
-            idx = self._gimbal_index()
             est = self._est if predicted is None else predicted
-            if idx is not None and self._det[idx] and any(est[idx]):
-                return _flat(camera.attitude_from_boresight(np.array(est[idx])))
+            target, ok = self.mission.gimbal_target(self._est, self._det, est, FLOAT_OPS)
+            if ok and any(target):
+                return _flat(camera.attitude_from_boresight(np.array(target)))
         return _flat(camera.attitude_from_boresight(np.array(self._vel)))
 
     def _filter(self, old_vel: list[float], accel: list[float], d: float, T: float) -> None:
@@ -390,21 +301,22 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
         ``T`` is the time to go at the start of the step [s] (sizes the noise blocks).
         """
+        m = self.mission
         pts = self._pts
         if len(pts) == 1:  # (eq. 10); the common case without a comprehension's frame
             predicted = [propagate_relative_components(self._est[0], old_vel, accel, d)]
         else:
             predicted = [propagate_relative_components(e, old_vel, accel, d) for e in self._est]
-        att = _IDENTITY if self.camera_mode == "inertial" else self._camera_attitude(predicted)
+        att = _IDENTITY if m.camera_mode == "inertial" else self._camera_attitude(predicted)
         self._att = att
-        if self.noise:
+        if m.noise:
             noise, k = self._noise_buf, self._noise_at
             if k == len(noise):  # draw the next block
                 noise, k = self._draw_noise(T), 0
             self._noise_at = k + 2 * len(pts)
         pos = self._pos
         px, py, pz = pos
-        min_depth, tan_fov, sigma = self.min_depth, self.tan_fov, self.sigma
+        min_depth, tan_fov, sigma = m.min_depth, m.tan_fov, m.sigma
         meas, det, cov, img = self._meas, self._det, self._cov, self._img
         for i, pt in enumerate(pts):
             rel = [pt[0] - px, pt[1] - py, pt[2] - pz]
@@ -414,13 +326,13 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 meas[i] = False
                 self._est[i] = predicted[i]
                 continue
-            if self.noise:  # nu ~ N(0, sigma^2/Xc^2 I), true depth (eqs. 5-6)
+            if m.noise:  # nu ~ N(0, sigma^2/Xc^2 I), true depth (eqs. 5-6)
                 z = camera.measure_components(
                     depth, cam[1], cam[2], sigma, noise[k + 2 * i], noise[k + 2 * i + 1]
                 )
             else:
                 z = camera.measure_components(depth, cam[1], cam[2], sigma)
-            img[i] = z
+            img[i] = list(z)
             est = predicted[i]
             meas[i] = False
             if det[i]:
@@ -439,13 +351,16 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         a per-step draw from ``np_random`` would give, in the same order; no more are drawn
         than a full episode uses, and ``reset`` gives back what an episode ended early did not
         use, so the stream continues identically into the next episode."""
-        steps = min(max(1, int((T - _TIME_EPS) / self.dt)), _NOISE_BLOCK)
+        steps = min(max(1, int((T - TIME_EPS) / self.mission.dt)), _NOISE_BLOCK)
         self._noise_state = self.np_random.bit_generator.state
         self._noise_buf = self.np_random.standard_normal(2 * len(self._pts) * steps).tolist()
         return self._noise_buf
 
-    def _checked_observation(self) -> NDArray[np.float32]:
-        values = self._observe()
+    def _checked_observation(self, T: float) -> NDArray[np.float32]:
+        values = self.mission.observe(
+            self._est, self._cov, self._det, self._meas, self._pos, self._vel, self._wp, T,
+            self._att[:3], FLOAT_OPS,
+        )  # fmt: skip
         # the common case in one pass: everything finite (a NaN fails the comparison) and
         # within BOUND_VELOCITY, the smallest bound of the fields that are not in bounds by
         # construction (flags, boresight)
@@ -468,15 +383,19 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _info(self, done: bool) -> dict[str, Any]:
         info: dict[str, Any] = {"time": self._time, "control_cost": self._control_cost}
-        diagnostics = done or self.diagnostics
+        m = self.mission
+        diagnostics = done or m.diagnostics
         if diagnostics:
             self._diagnostics(info)
-        self._mission_info(info, done, diagnostics)
+            info.update(m.step_info(np.array(self._pos), np.array(self._pts)))
         if done:
             info["terminal_cost"] = self._terminal
             info["miss_distance"] = self._miss
             info["safety_cost"] = self._safety_cost_total
             info["cost"] = self._terminal + self._control_cost + self._safety_cost_total
+            if self._avoids:
+                for key, value in m.end_info(np.array(self._min_d2)).items():
+                    info[key] = value.item() if np.ndim(value) == 0 else value
         return info
 
     def _diagnostics(self, info: dict[str, Any]) -> None:
@@ -502,73 +421,58 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         info["accel"] = np.array(self._acc)  # [ft/s^2]
 
     # ----------------------------------------------------------------------------------------
-    # the state as arrays (for missions' once-per-episode code, rendering and analysis)
+    # the true state, read-only
     # ----------------------------------------------------------------------------------------
-    @property
-    def _position(self) -> Array:
-        return np.array(self._pos)
+    def truth(self) -> Truth:
+        """The current true state and the filter's (copies; see ``Truth``).
 
-    @property
-    def _velocity(self) -> Array:
-        return np.array(self._vel)
-
-    @property
-    def _points(self) -> Array:
-        return np.array(self._pts)
-
-    @property
-    def _estimates(self) -> Array:
-        return np.array(self._est)
-
-    @_estimates.setter
-    def _estimates(self, value: Array) -> None:
-        self._est = [[float(v) for v in row] for row in np.asarray(value)]
-
-    @property
-    def _covs(self) -> Array:
-        return unpack_covariance(np.array(self._cov)[:, [0, 3, 5, 1, 2, 4]])
-
-    @property
-    def _detected(self) -> NDArray[np.bool_]:
-        return np.array(self._det)
-
-    @property
-    def _measured(self) -> NDArray[np.bool_]:
-        return np.array(self._meas)
-
-    @property
-    def _attitude(self) -> Array:
-        return np.array(self._att).reshape(3, 3)
-
-    @property
-    def _image(self) -> Array:
-        return np.array(self._img)
+        Raises:
+            RuntimeError: before the first ``reset``.
+        """
+        if self._scenario is None:
+            raise RuntimeError("call reset() before truth()")
+        return Truth(
+            time=self._time,
+            position=np.array(self._pos),
+            velocity=np.array(self._vel),
+            points=np.array(self._pts),
+            estimates=np.array(self._est),
+            covariances=unpack_covariance(np.array(self._cov)),
+            detected=np.array(self._det),
+            measured=np.array(self._meas),
+            attitude=np.array(self._att).reshape(3, 3),
+            image_points=np.array(self._img),
+            waypoint=None if self._wp is None else np.array(self._wp),
+        )
 
     # ----------------------------------------------------------------------------------------
     # rendering
     # ----------------------------------------------------------------------------------------
     def render_data(self) -> dict[str, Any]:
         """Snapshot of what a frame shows (inertial frame unless noted)."""
+        t = self.truth()
+        m = self.mission
         return {
-            "mission": self.mission,
-            "time": self._time,
+            "title": m.name.replace("_", " "),
+            "point_names": m.point_names,
+            "time": t.time,
             "trajectory": np.array(self._trajectory),  # (K, 3) [ft]
             "estimate_history": np.array(self._estimate_history),  # (K, N, 3) [ft]
-            "points": self._points.copy(),  # (N, 3) true [ft]
-            "estimates": np.array(self._inertial_estimates()),  # (N, 3) [ft]
-            "rel_estimates": self._estimates.copy(),  # (N, 3) [ft]
-            "covariances": self._covs.copy(),  # (N, 3, 3) [ft^2]
-            "detected": self._detected.copy(),
-            "measured": self._measured.copy(),
-            "image_points": self._image.copy(),  # (N, 2) last measured z
-            "attitude": self._attitude.copy(),  # L_c (3, 3)
-            "fov_deg": self.fov_deg,
-            "velocity": self._velocity.copy(),
-            "waypoint": None if self._scenario is None else self._scenario.waypoint,
-            "safety_radius": getattr(self, "d_min", None),
+            "points": t.points,  # (N, 3) true [ft]
+            "estimates": t.inertial_estimates,  # (N, 3) [ft]
+            "rel_estimates": t.estimates,  # (N, 3) [ft]
+            "covariances": t.covariances,  # (N, 3, 3) [ft^2]
+            "detected": t.detected,
+            "measured": t.measured,
+            "image_points": t.image_points,  # (N, 2) last measured z
+            "attitude": t.attitude,  # L_c (3, 3)
+            "fov_deg": m.fov_deg,
+            "velocity": t.velocity,
+            "waypoint": t.waypoint,
+            "safety_radius": m.safety_radius,
         }
 
-    def render(self) -> NDArray[np.uint8] | None:
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode=...")
             return None

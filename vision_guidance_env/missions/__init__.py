@@ -1,0 +1,22 @@
+"""The missions: one object per mission, read by the single env, the batched env and the
+policies (see ``base.Mission``). Each mission file also defines its single and batched envs."""
+
+from vision_guidance_env.missions.base import (
+    COMMON_CONFIG,
+    Mission,
+    Scenario,
+    TerminalProblem,
+    initial_estimate,
+)
+from vision_guidance_env.missions.obstacle_avoidance import ObstacleAvoidance
+from vision_guidance_env.missions.rendezvous import Rendezvous
+
+__all__ = [
+    "COMMON_CONFIG",
+    "Mission",
+    "ObstacleAvoidance",
+    "Rendezvous",
+    "Scenario",
+    "TerminalProblem",
+    "initial_estimate",
+]

@@ -1,0 +1,380 @@
+"""The mission interface: everything that differs between missions, written once.
+
+A mission object (``Rendezvous``, ``ObstacleAvoidance``) owns its configuration keys (defaults
+and units), the scenario draws, the time to go, the observation layout and writer, the
+terminal and safety costs, the end-of-episode info, the camera rules (the ``los0`` direction,
+the point the gimbal follows) and which points are known at the start, and, for the policies,
+the LQ terminal problem an observation poses. The single env (Python floats), the batched env
+(arrays over a batch axis) and the scripted policies all read it; none of them restates a
+mission rule.
+
+The rules are written once for floats and for arrays, like the kernels: every component
+argument is a Python float (one env) or a numpy array of one common shape (a batch), and
+``ops`` is ``guidance.FLOAT_OPS`` or ``guidance.ARRAY_OPS``. Per-point arguments are sequences
+with one entry per point; a point's vector is its ``(x, y, z)`` components and its covariance
+its 6 entries in ``layout.COV_INDEX`` order (P11, P22, P33, P12, P13, P23), the one order used
+end to end (observation, filter kernels, policies).
+
+Units: ft, s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vision_guidance_env import camera
+from vision_guidance_env.layout import ObservationLayout
+
+Array = NDArray[np.float64]
+
+RANDOM_MIN_DEPTH_FRACTION = 0.25  # initial estimate depth >= 25 % of the true depth
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Initial truth of one episode.
+
+    Attributes:
+        vehicle_velocity: V_v(0), shape ``(3,)`` [ft/s]; the vehicle starts at the origin.
+        points: true inertial positions of the tracked points (the target, or the obstacles),
+            shape ``(P, 3)`` [ft].
+        waypoint: X_wp for the obstacle mission, shape ``(3,)`` [ft], else ``None``.
+        estimate_rule: how an estimate is initialised when a point is first seen:
+            ``"offset"`` X_hat = X + ``estimate_offset``; ``"scale"`` X_hat = scale X (a pure
+            range error); ``"gaussian"`` X_hat = X + N(0, P0).
+        estimate_offset: the ``"offset"`` rule's error, shape ``(3,)`` [ft].
+        estimate_scale: the ``"scale"`` rule's factor.
+    """
+
+    vehicle_velocity: Array
+    points: Array
+    waypoint: Array | None = None
+    estimate_rule: str = "gaussian"
+    estimate_offset: Array | None = None
+    estimate_scale: float = 1.0
+
+
+def initial_estimate(scenario: Scenario, rel_position: Array, p0_std: float, noise: Array) -> Array:
+    """Initial estimate of relative positions X when their points are first seen.
+
+    Follows ``scenario.estimate_rule``. The Gaussian rule uses X + p0_std * ``noise`` (a
+    standard normal draw made at reset); where that estimate's X depth would be below 25 % of
+    the true one (an estimate behind the camera is never updated), the sign of the X error is
+    flipped, which keeps the error's size and distribution of directions.
+
+    Args:
+        scenario: gives the rule (the same for a batch of envs of one config).
+        rel_position: X, shape ``(..., 3)`` [ft].
+        p0_std: initial standard deviation [ft].
+        noise: standard normal draws, shape ``(..., 3)``.
+
+    Returns:
+        X_hat, shape ``(..., 3)`` [ft].
+    """
+    rel_position = np.asarray(rel_position, dtype=float)
+    if scenario.estimate_rule == "offset":
+        assert scenario.estimate_offset is not None
+        return rel_position + scenario.estimate_offset
+    if scenario.estimate_rule == "scale":
+        return scenario.estimate_scale * rel_position
+    error = p0_std * np.array(noise, dtype=float)
+    depth = rel_position[..., 0]
+    flip = depth + error[..., 0] < RANDOM_MIN_DEPTH_FRACTION * depth
+    error[..., 0] = np.where(flip, np.abs(error[..., 0]), error[..., 0])
+    return rel_position + error
+
+
+# --------------------------------------------------------------------------------------------
+# configuration checks
+# --------------------------------------------------------------------------------------------
+def check_number(key: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
+    """``value`` as a finite float; ``positive``: > 0, ``nonneg``: >= 0.
+
+    Raises:
+        ValueError: naming ``key``, the value and the valid range.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"config {key!r} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"config {key!r} must be finite, got {value!r}")
+    if positive and value <= 0.0:
+        raise ValueError(f"config {key!r} must be > 0, got {value!r}")
+    if nonneg and value < 0.0:
+        raise ValueError(f"config {key!r} must be >= 0, got {value!r}")
+    return value
+
+
+def check_vector(key: str, value: Any) -> Array:
+    """``value`` as 3 finite floats [ft/s]; raises ``ValueError`` naming ``key`` otherwise."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"config {key!r} must be 3 finite numbers [ft/s], got {value!r}")
+    return arr
+
+
+COMMON_CONFIG: dict[str, Any] = {
+    "dt": 0.1,  # guidance and measurement step d [s]
+    "sigma": 1.0,  # image noise scale, R = sigma^2/Xc^2 I (eq. 6)
+    "camera": "inertial",  # attitude mode, one of camera.CAMERA_MODES
+    "fov_deg": None,  # half angle of the field of view [deg], None = unlimited
+    "noise": True,  # measurement noise on/off
+    "min_depth": 1.0,  # no measurement when the true depth is below this [ft]
+    "scenario": "paper",  # "paper" geometry or a "random" draw
+    "initial_velocity": None,  # override of V_v(0) [ft/s], None = scenario's
+    "a_max": 10.0,  # acceleration bound per axis, the action's unit [ft/s^2]
+    "sx": 100.0,  # terminal position weight s_x
+    "sv": 10.0,  # terminal velocity weight s_v
+    "p0_std": 20.0,  # initial estimate standard deviation, P0 = p0_std^2 I [ft]
+    "diagnostics": False,  # truth diagnostics in every step's info (else: last only)
+}
+"""Configuration keys of every mission, with their defaults (units in the comments)."""
+
+
+class TerminalProblem(NamedTuple):
+    """The LQ terminal problem an observation poses, and the point whose next measurement the
+    one-step-ahead law reasons about; the laws of ``policies`` act on it alone.
+
+    Components are floats (one observation) or arrays (a batch). Vectors are inertial
+    ``(x, y, z)`` triples; an axis the action does not control has 0 in ``rel`` and ``dvel``.
+
+    Attributes:
+        rel: X_aim - X_v, the estimated aim point relative to the vehicle [ft].
+        dvel: V_v - V_f, the vehicle velocity minus the desired final velocity [ft/s].
+        T: time to go to the aim point [s]; sx, sv: its terminal weights.
+        T_episode: time to go of the episode [s] (the next step is min(d, T_episode)).
+        velocity: V_v [ft/s].
+        estimate, covariance: the EKF estimate X_hat - X_v [ft] and covariance (6 entries,
+            ``COV_INDEX`` order) [ft^2] of the point the next measurement informs.
+        active: where the one-step-ahead maneuver applies (a bool or a bool array).
+        gimbal, gimbal_ok: the current estimate of the point the gimbal camera follows [ft],
+            and where there is one.
+        boresight: the camera's optical axis at t (unit).
+    """
+
+    rel: tuple
+    dvel: tuple
+    T: Any
+    sx: Any
+    sv: Any
+    T_episode: Any
+    velocity: tuple
+    estimate: tuple
+    covariance: tuple
+    active: Any
+    gimbal: tuple
+    gimbal_ok: Any
+    boresight: tuple
+
+
+class Mission:
+    """One mission: its configuration and every rule that differs between missions.
+
+    Construct with the env's configuration keywords (``default_config()`` lists them);
+    construction validates them, and the attributes hold the static parameters a policy may
+    read (``dt``, ``sigma``, ``camera_mode``, ``tan_fov``, ``min_depth``, ``a_max``, ``sx``,
+    ``sv``, ``p0_std`` and the mission's own).
+
+    Subclasses set the class attributes and override the rules; see ``Rendezvous`` and
+    ``ObstacleAvoidance``.
+    """
+
+    name: ClassVar[str] = ""
+    """Short name, e.g. ``"rendezvous"`` (labels, file names)."""
+    n_points: ClassVar[int] = 1
+    """Number of tracked points (each with its own EKF)."""
+    point_names: ClassVar[tuple[str, ...]] = ("point",)
+    """Label of each point (figures, rendering)."""
+    controlled_axes: ClassVar[tuple[int, ...]] = (0, 1, 2)
+    """Inertial axes the action controls."""
+    layout: ClassVar[ObservationLayout]
+    """The observation layout."""
+    known_at_start: ClassVar[bool] = False
+    """Whether every point has a prior estimate at t = 0 (else: from its first sight)."""
+    has_waypoint: ClassVar[bool] = False
+    """Whether the scenario has a waypoint (the env then keeps X_wp)."""
+    avoids_points: ClassVar[bool] = False
+    """Whether the env tracks the closest approach to each point (safety cost, violations)."""
+    repeating_times: ClassVar[bool] = False
+    """Whether the laws' times to go repeat from step to step (t_f - k d): a policy may then
+    memoise terms of the times."""
+    safety_radius: float | None = None
+    """Separation to keep from each point [ft] (drawn around the points), or ``None``."""
+
+    def __init__(self, **config: Any) -> None:
+        self.config = self._validate(config)
+        c = self.config
+        self.dt: float = c["dt"]
+        self.sigma: float = c["sigma"]
+        self.camera_mode: str = c["camera"]
+        self.fov_deg: float | None = c["fov_deg"]
+        self.tan_fov: float | None = (
+            None if self.fov_deg is None else math.tan(math.radians(self.fov_deg))
+        )  # tan of the FOV half angle, None: unlimited
+        self.noise: bool = bool(c["noise"])
+        self.diagnostics: bool = bool(c["diagnostics"])
+        self.min_depth: float = c["min_depth"]  # [ft]
+        self.a_max: float = c["a_max"]  # [ft/s^2]
+        self.sx: float = c["sx"]
+        self.sv: float = c["sv"]
+        self.p0_std: float = c["p0_std"]  # [ft]
+        self.axis_mask = np.zeros(3)
+        self.axis_mask[list(self.controlled_axes)] = 1.0
+        self.mask3 = tuple(float(m) for m in self.axis_mask)
+
+    # ----------------------------------------------------------------------------------------
+    # configuration
+    # ----------------------------------------------------------------------------------------
+    @classmethod
+    def default_config(cls) -> dict[str, Any]:
+        """Every configuration key with its default (units in ``COMMON_CONFIG``'s comments and
+        the mission's ``mission_config``)."""
+        return {**COMMON_CONFIG, **cls.mission_config()}
+
+    @classmethod
+    def mission_config(cls) -> dict[str, Any]:
+        """The mission's own keys and its overrides of ``COMMON_CONFIG``."""
+        return {}
+
+    def _validate(self, user: dict[str, Any]) -> dict[str, Any]:
+        config = self.default_config()
+        unknown = sorted(set(user) - set(config))
+        if unknown:
+            given = {k: user[k] for k in unknown}
+            raise ValueError(
+                f"unknown config key(s) {unknown} for the {self.name} mission (given {given}); "
+                f"allowed: {sorted(config)}"
+            )
+        config.update(user)
+        for key in ("dt", "sigma", "a_max", "p0_std", "sx", "min_depth"):
+            config[key] = check_number(key, config[key], positive=True)
+        for key in ("sv",):
+            config[key] = check_number(key, config[key], nonneg=True)
+        if not isinstance(config["camera"], str) or config["camera"] not in camera.CAMERA_MODES:
+            raise ValueError(
+                f"config 'camera' must be one of {list(camera.CAMERA_MODES)}, "
+                f"got {config['camera']!r}"
+            )
+        if config["fov_deg"] is not None:
+            fov = check_number("fov_deg", config["fov_deg"], positive=True)
+            if fov >= 90.0:
+                raise ValueError(f"config 'fov_deg' (half angle) must be in (0, 90), got {fov!r}")
+            config["fov_deg"] = fov
+        for key in ("noise", "diagnostics"):
+            if not isinstance(config[key], (bool, np.bool_)):
+                raise ValueError(f"config {key!r} must be True or False, got {config[key]!r}")
+        if config["scenario"] not in ("paper", "random"):
+            raise ValueError(
+                f"config 'scenario' must be 'paper' or 'random', got {config['scenario']!r}"
+            )
+        if config["initial_velocity"] is not None:
+            config["initial_velocity"] = check_vector(
+                "initial_velocity", config["initial_velocity"]
+            )
+            if config["camera"] == "velocity" and not np.any(config["initial_velocity"]):
+                raise ValueError(
+                    "config 'initial_velocity' must be non-zero with camera='velocity' "
+                    f"(the boresight is along V_v), got {config['initial_velocity']!r}"
+                )
+        self.validate_mission(config)
+        return config
+
+    def validate_mission(self, config: dict[str, Any]) -> None:
+        """Check (and normalise in place) the mission's own keys of ``config``."""
+
+    # ----------------------------------------------------------------------------------------
+    # scenario (one env at a time: the batched env draws env by env, in the single env's order)
+    # ----------------------------------------------------------------------------------------
+    def draw_scenario(self, rng: np.random.Generator) -> Scenario:
+        """The initial truth of one episode, drawn from ``rng`` (paper or random scenario)."""
+        raise NotImplementedError
+
+    # ----------------------------------------------------------------------------------------
+    # rules on floats or arrays
+    # ----------------------------------------------------------------------------------------
+    def time_to_go(self, t: Any, position: Sequence, waypoint: Sequence | None) -> Any:
+        """Time to go T [s] at time ``t`` [s], vehicle position X_v [ft], waypoint [ft]."""
+        raise NotImplementedError
+
+    def los0_direction(
+        self, estimates: Sequence, position: Sequence, waypoint: Sequence | None
+    ) -> tuple:
+        """Boresight of the ``los0`` camera, fixed at t = 0: (x, y, z) of a direction [ft]."""
+        raise NotImplementedError
+
+    def gimbal_target(
+        self, estimates: Sequence, detected: Sequence, candidates: Sequence, ops: Any
+    ) -> tuple[tuple, Any]:
+        """The point the gimbal camera follows, chosen by the current ``estimates`` and
+        ``detected`` flags: ``(candidates[chosen], ok)``; ``ok`` False where there is none
+        (the camera then looks along V_v). ``candidates`` are per-point vectors (e.g. the
+        predicted estimates)."""
+        return tuple(candidates[0]), detected[0]
+
+    def observe(
+        self,
+        estimates: Sequence,
+        covariances: Sequence,
+        detected: Sequence,
+        measured: Sequence,
+        position: Sequence,
+        velocity: Sequence,
+        waypoint: Sequence | None,
+        T: Any,
+        boresight: Sequence,
+        ops: Any,
+    ) -> list:
+        """The observation's entries in layout order (floats or arrays; bools for flags),
+        before the clip to the layout's bounds."""
+        raise NotImplementedError
+
+    def terminal_cost(
+        self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
+        ops: Any,
+    ) -> tuple[Any, Any]:  # fmt: skip
+        """``(J_t, miss_distance [ft])`` on the TRUE state at the end of the episode."""
+        raise NotImplementedError
+
+    def safety_cost(
+        self, start: Sequence, velocity: Sequence, accel: Sequence, d: Any, position: Sequence,
+        points: Sequence, min_d2: Sequence, ops: Any,
+    ) -> tuple[Any, list]:  # fmt: skip
+        """``(cost of the step, updated squared closest approaches [ft^2])`` of a step of
+        ``d`` [s] from ``start`` with ``velocity`` and ``accel`` to ``position``; the base
+        mission has none."""
+        return 0.0, list(min_d2)
+
+    def end_info(self, min_d2: NDArray[np.float64]) -> dict[str, Any]:
+        """End-of-episode entries from the squared closest approaches ``(..., P)`` [ft^2]
+        (numpy; for one env or a batch)."""
+        return {}
+
+    def step_info(self, position: Array, points: Array) -> dict[str, Any]:
+        """Per-step truth diagnostics of the mission from X_v ``(3,)`` and the points
+        ``(P, 3)`` [ft] (single env, ``diagnostics``)."""
+        return {}
+
+    # ----------------------------------------------------------------------------------------
+    # what the policies read
+    # ----------------------------------------------------------------------------------------
+    def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
+        """The LQ terminal problem of observation ``o`` (its entries as floats, or the columns
+        of a batch as arrays). ``margin`` [ft]: extra radius for an avoidance geometry (0 is
+        the paper)."""
+        raise NotImplementedError
+
+    def cost_to_go(self, obs: NDArray[np.floating]) -> NDArray[np.float64]:
+        """The LQ cost to go J* of the estimate (eq. 19) of observations ``(..., n)``."""
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(camera={self.camera_mode!r}, dt={self.dt})"
