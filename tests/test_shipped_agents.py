@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import vision_guidance_env  # noqa: F401
-from train.ppo import TrainedAgent
+from policies.trained import TrainedAgent
 
 AGENTS = Path(__file__).resolve().parents[1] / "agents"
 SHIPPED = sorted(p for p in AGENTS.glob("*/ppo-*") if (p / "best_model.zip").exists())

@@ -16,7 +16,8 @@ import vision_guidance_env  # noqa: F401
 from policies import EstimatedOptimalPolicy
 from policies.residual import ResidualEOWrapper
 from tests.cli_runner import run_cli
-from train.ppo import TrainedAgent, load_hyperparams
+from policies.trained import TrainedAgent
+from train.ppo import load_hyperparams
 
 RDV = "VisionGuidance/Rendezvous-v0"
 OBS = "VisionGuidance/ObstacleAvoidance-v0"
@@ -189,8 +190,9 @@ def test_cost_to_go_shaping_changes_the_return_by_a_policy_free_constant(env_id:
 def test_trained_residual_agent_takes_eo_from_the_env_it_acts_in(smoke_run: Path) -> None:
     env = gym.make(RDV, a_max=5.0)
     agent = TrainedAgent(smoke_run, env=env)
-    assert agent._eo is not None and agent._eo.a_max == 5.0
-    assert TrainedAgent(smoke_run)._eo.a_max == 10.0  # the default config, as in training
+    assert agent.eo is not None and agent.eo.mission.a_max == 5.0
+    default = TrainedAgent(smoke_run).eo
+    assert default is not None and default.mission.a_max == 10.0  # the default config
 
 
 def test_shaping_requires_no_discount(tmp_path: Path) -> None:

@@ -20,7 +20,7 @@ DEMO_ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v
 
 def _env_kwargs(pairs: list[str]) -> dict[str, Any]:
     """``--env-kwargs key=value`` pairs (values parsed safely); exits naming a bad entry."""
-    from train.evaluate import parse_assignments
+    from train.parsing import parse_assignments
 
     try:
         return parse_assignments(pairs, "--env-kwargs entry")
@@ -202,8 +202,8 @@ def cmd_final_eval(args: argparse.Namespace) -> int:
 
 
 REPORT_COLUMNS = {
-    "rendezvous": ["miss_distance", "terminal_cost", "control_cost", "cost"],
-    "obstacle": [
+    "tracking": ["miss_distance", "terminal_cost", "control_cost", "cost"],
+    "avoidance": [
         "cost_paper",
         "safety_cost",
         "cost",
@@ -223,8 +223,8 @@ def cmd_report(args: argparse.Namespace) -> int:
         return 2
     for path in paths:
         meta = json.loads(path.read_text())
-        kind = "rendezvous" if "Rendezvous" in meta["env_id"] else "obstacle"
-        cols = REPORT_COLUMNS[kind]
+        mission = vision_guidance_env.mission_of(meta["env_id"])
+        cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
         names = ["violation rate" if c == "violation_rate" else METRICS[c] for c in cols]
         print(
             f"\n`{path.name}`: {meta['env_id']}, {meta['episodes']} episodes, "

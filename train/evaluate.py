@@ -7,7 +7,6 @@ Anything with SB3's ``predict(obs, state, episode_start, deterministic)`` can be
 
 from __future__ import annotations
 
-import ast
 import csv
 import json
 import time
@@ -21,6 +20,7 @@ import numpy as np
 
 import vision_guidance_env  # noqa: F401  (registers the ids)
 from policies import POLICY_NAMES, make_policy
+from train import rollout
 
 METRICS: dict[str, str] = {
     "miss_distance": "miss [ft]",
@@ -67,25 +67,6 @@ class PolicyResult:
         return out
 
 
-def parse_assignments(pairs: Sequence[str], what: str) -> dict[str, Any]:
-    """``key=value`` strings to a dict; values are Python literals parsed with
-    ``ast.literal_eval`` (never eval), else kept as plain strings.
-
-    Raises:
-        ValueError: an entry is not ``key=value`` (``what`` names the option in the message).
-    """
-    out: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, raw = pair.partition("=")
-        if not sep or not key:
-            raise ValueError(f"{what} {pair!r} is not key=value")
-        try:
-            out[key] = ast.literal_eval(raw)
-        except (ValueError, SyntaxError):
-            out[key] = raw
-    return out
-
-
 def bootstrap_median_ci(
     values: np.ndarray, n_boot: int = 2000, level: float = 0.95, seed: int = 0
 ) -> tuple[float, float]:
@@ -105,7 +86,7 @@ def load_policy(spec: str, env: gym.Env) -> Any:
     if spec in POLICY_NAMES:
         return make_policy(spec, env)
     if spec.startswith("ppo:"):
-        from train.ppo import TrainedAgent
+        from policies.trained import TrainedAgent
 
         try:
             return TrainedAgent(Path(spec[4:]), env=env)
@@ -140,27 +121,10 @@ def episode_metrics(
 
 
 def run_episode(env: gym.Env, policy: Any, seed: int) -> dict[str, float]:
-    """Run one episode with ``policy.predict`` and return its metrics."""
-    obs, info = env.reset(seed=seed)
-    episode_start = np.ones((1,), dtype=bool)
-    state = None
-    decision = 0.0
-    steps = 0
-    total_reward = 0.0
-    while True:
-        t0 = time.perf_counter()
-        action, state = policy.predict(
-            obs, state=state, episode_start=episode_start, deterministic=True
-        )
-        decision += time.perf_counter() - t0
-        episode_start = np.zeros((1,), dtype=bool)
-        obs, reward, terminated, truncated, info = env.step(action)
-        total_reward += float(reward)
-        steps += 1
-        if terminated or truncated:
-            break
-    metrics = episode_metrics(info, seed, total_reward, steps)
-    metrics["decision_us"] = 1e6 * decision / steps
+    """Run one episode with ``policy.predict`` (``rollout.run``) and return its metrics."""
+    ep = rollout.run(env, policy, seed)
+    metrics = episode_metrics(ep.info, seed, ep.total_reward, ep.steps)
+    metrics["decision_us"] = 1e6 * ep.decision_s / ep.steps
     return metrics
 
 

@@ -23,14 +23,15 @@ from numpy.typing import NDArray
 
 import vision_guidance_env  # noqa: F401  (registers the env ids)
 from policies import make_policy
-from vision_guidance_env import ObstacleAvoidanceEnv, RendezvousEnv
+from train import rollout
+from vision_guidance_env import ObstacleAvoidance, Rendezvous, Truth, mission_of
 from vision_guidance_env.render import sphere_wireframe
 
-MISSIONS: dict[str, tuple[str, type]] = {
-    "rendezvous": ("VisionGuidance/Rendezvous-v0", RendezvousEnv),
-    "obstacle": ("VisionGuidance/ObstacleAvoidance-v0", ObstacleAvoidanceEnv),
+MISSIONS: dict[str, str] = {
+    "rendezvous": "VisionGuidance/Rendezvous-v0",
+    "obstacle": "VisionGuidance/ObstacleAvoidance-v0",
 }
-"""File prefix -> (env id, env class) of the two missions."""
+"""File prefix -> env id of the missions with paper figures."""
 
 POLICIES = ("osa", "eo")
 """Laws compared in every figure, in drawing order."""
@@ -73,17 +74,17 @@ Run = dict[str, NDArray[Any]]
 # --------------------------------------------------------------------------------------------
 # recording
 # --------------------------------------------------------------------------------------------
-def _sample(base: Any, info: dict[str, Any]) -> dict[str, NDArray[Any]]:
-    """One row of the recording: the env's state and ``info`` at the current time."""
+def _sample(truth: Truth, info: dict[str, Any]) -> dict[str, NDArray[Any]]:
+    """One row of the recording: the env's true state and ``info`` at the current time."""
     detected = np.asarray(info["detected"], dtype=bool)
-    sigma = np.sqrt(np.diagonal(base._covs, axis1=-2, axis2=-1)).copy()  # (N, 3) [ft]
+    sigma = np.sqrt(np.diagonal(truth.covariances, axis1=-2, axis2=-1)).copy()  # (N, 3) [ft]
     sigma[~detected] = np.nan
-    estimate = base._estimates + base._position  # inertial estimates (N, 3) [ft]
+    estimate = truth.inertial_estimates  # inertial estimates (N, 3) [ft]
     estimate[~detected] = np.nan
     row = {
         "time": np.asarray(float(info["time"])),
-        "position": np.array(base._position, dtype=float),
-        "velocity": np.array(base._velocity, dtype=float),
+        "position": truth.position,
+        "velocity": truth.velocity,
         "accel": np.array(info["accel"], dtype=float),
         "estimation_error": np.array(info["estimation_error"], dtype=float),
         "sigma": sigma,
@@ -117,8 +118,8 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> Run:
     """Run one episode and record it.
 
     The policy sees only the observation: the action is ``policy.predict(obs)[0]`` (the SB3
-    protocol, so a trained model works too). The true state is read from ``env.unwrapped``
-    for the record only.
+    protocol, so a trained model works too; the loop is ``rollout.run``). The true state is
+    read from ``env.unwrapped.truth()`` for the record only.
 
     Args:
         env: a vision-guidance env from ``gymnasium.make`` (wrappers allowed) made with
@@ -146,21 +147,14 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> Run:
         only), as numpy arrays (0-d for scalars).
     """
     base = env.unwrapped
-    if not getattr(base, "diagnostics", False):
+    if not base.mission.diagnostics:
         raise ValueError(
             f"run_episode records per-step diagnostics: make the env with diagnostics=True "
             f"(got {base.spec.id if base.spec else type(base).__name__} without them)"
         )
-    obs, info = env.reset(seed=seed)
-    rows = [_sample(base, info)]
-    total_reward = 0.0
-    done = False
-    while not done:
-        action = policy.predict(obs, deterministic=True)[0]
-        obs, reward, terminated, truncated, info = env.step(action)
-        total_reward += float(reward)
-        rows.append(_sample(base, info))
-        done = bool(terminated or truncated)
+    rows: list[dict[str, NDArray[Any]]] = []
+    ep = rollout.run(env, policy, seed, lambda info: rows.append(_sample(base.truth(), info)))
+    info, total_reward = ep.info, ep.total_reward
     run: Run = {key: np.stack([row[key] for row in rows]) for key in rows[0]}
     nan = float("nan")
     run["terminal_cost"] = np.asarray(float(info.get("terminal_cost", nan)))
@@ -168,11 +162,12 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> Run:
     run["cost"] = np.asarray(float(info.get("cost", nan)))
     run["miss_distance"] = np.asarray(float(info.get("miss_distance", nan)))
     run["return"] = np.asarray(total_reward)
-    run["points"] = np.array(base._points, dtype=float)
-    run["safety_radius"] = np.asarray(float(getattr(base, "d_min", nan)))
-    scenario = base._scenario
-    waypoint = None if scenario is None else scenario.waypoint
-    run["waypoint"] = np.full(3, nan) if waypoint is None else np.array(waypoint, dtype=float)
+    truth = base.truth()
+    run["points"] = truth.points
+    radius = base.mission.safety_radius
+    run["safety_radius"] = np.asarray(nan if radius is None else float(radius))
+    waypoint = truth.waypoint
+    run["waypoint"] = np.full(3, nan) if waypoint is None else waypoint
     if "min_obstacle_distance" in info:
         run["min_obstacle_distance"] = np.array(info["min_obstacle_distance"], dtype=float)
     return run
@@ -442,7 +437,7 @@ def _rendezvous_figures(runs: dict[str, Run], out: Path) -> list[Path]:
 
 def _obstacle_figures(runs: dict[str, Run], out: Path) -> list[Path]:
     p = "obstacle_"
-    axes = list(ObstacleAvoidanceEnv.controlled_axes)
+    axes = list(ObstacleAvoidance.controlled_axes)
     return [
         _trajectory(
             runs, out / f"{p}fig09_trajectory.png", "Vehicle Trajectory and Obstacles", True
@@ -483,9 +478,16 @@ def _obstacle_figures(runs: dict[str, Run], out: Path) -> list[Path]:
     ]
 
 
+FIGURE_SETS: dict[type, Callable[[dict[str, Run], Path], list[Path]]] = {
+    Rendezvous: _rendezvous_figures,
+    ObstacleAvoidance: _obstacle_figures,
+}
+"""Mission class -> the function drawing its paper figures."""
+
+
 def _split_kwargs(env_kwargs: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """The env config keys each mission accepts; a key neither accepts raises ValueError."""
-    known = {m: set(cls.default_config()) for m, (_, cls) in MISSIONS.items()}
+    known = {m: set(mission_of(env_id).default_config()) for m, env_id in MISSIONS.items()}
     unknown = sorted(set(env_kwargs) - set().union(*known.values()))
     if unknown:
         raise ValueError(
@@ -519,8 +521,8 @@ def make_figures(out_dir: str | Path, seed: int = 0, **env_kwargs: Any) -> list[
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    for mission, (env_id, _) in MISSIONS.items():
-        config = {"scenario": "paper", **kwargs[mission], "diagnostics": True}
+    for prefix, env_id in MISSIONS.items():
+        config = {"scenario": "paper", **kwargs[prefix], "diagnostics": True}
         runs: dict[str, Run] = {}
         for name in POLICIES:
             env = gym.make(env_id, **config)
@@ -528,8 +530,7 @@ def make_figures(out_dir: str | Path, seed: int = 0, **env_kwargs: Any) -> list[
                 runs[name] = run_episode(env, make_policy(name, env), seed)
             finally:
                 env.close()
-        draw = _rendezvous_figures if mission == "rendezvous" else _obstacle_figures
-        written += draw(runs, out)
+        written += FIGURE_SETS[mission_of(env_id)](runs, out)
     return written
 
 

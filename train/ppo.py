@@ -1,5 +1,7 @@
 """PPO agents (plain and residual-on-EO) trained with Stable-Baselines3 on the random scenario.
 
+The trained agent as a policy is ``policies.trained.TrainedAgent`` (re-exported here).
+
 A run folder holds everything needed to reproduce and reuse it: ``config.yml`` (the resolved
 hyperparameters), ``command.txt``, ``meta.json`` (package version, git commit, machine, wall
 time), ``best_model.zip`` + ``best_vecnormalize.pkl`` (the checkpoint with the best evaluation
@@ -24,9 +26,11 @@ import gymnasium as gym
 import numpy as np
 
 import vision_guidance_env
-from policies import EstimatedOptimalPolicy, make_policy
-from policies.residual import ResidualEOWrapper, residual_action
-from train.evaluate import parse_assignments
+from policies import make_policy
+from policies.residual import ResidualEOWrapper
+from policies.trained import TrainedAgent
+from train.evaluate import run_episode
+from train.parsing import parse_assignments
 
 AGENTS = ("plain", "residual")
 EVAL_SEED = 10_000  # first seed of the checkpoint-selection episodes (disjoint from training)
@@ -115,74 +119,6 @@ def make_env(
     return env
 
 
-class TrainedAgent:
-    """A trained PPO agent with SB3's ``predict()`` on RAW env observations.
-
-    Applies the saved observation normalisation and, for the residual agent, adds the
-    residual to the EO action, so it plugs into the same evaluation harness as the scripted
-    laws.
-
-    Args:
-        run_dir: a run folder written by ``train``.
-        checkpoint: ``"best"`` (the best evaluation) or ``"final"``.
-        env: the env the agent acts in; the residual agent's EO takes its static parameters
-            from it (default: the env id's default config, the training config).
-    """
-
-    def __init__(
-        self, run_dir: str | Path, checkpoint: str = "best", env: gym.Env | None = None
-    ) -> None:
-        from stable_baselines3 import PPO
-
-        run_dir = Path(run_dir)
-        model_path = run_dir / f"{checkpoint}_model.zip"
-        for required in (model_path, run_dir / "config.json"):
-            if not required.exists():
-                raise FileNotFoundError(f"no trained run in {str(run_dir)!r}: {required} missing")
-        self.config = json.loads((run_dir / "config.json").read_text())
-        self.model = PPO.load(model_path, device="cpu")
-        stats = run_dir / f"{checkpoint}_vecnormalize.pkl"
-        self.obs_rms = None
-        self.clip_obs = 10.0
-        self.epsilon = 1e-8
-        if stats.exists():
-            import pickle
-
-            with stats.open("rb") as fh:
-                vn = pickle.load(fh)
-            self.obs_rms, self.clip_obs, self.epsilon = vn.obs_rms, vn.clip_obs, vn.epsilon
-        self.agent = self.config["agent"]
-        self.residual_scale = float(self.config["hyperparams"].get("residual_scale", 0.25))
-        self.name = f"ppo-{self.agent}"
-        self._eo: EstimatedOptimalPolicy | None = None
-        if self.agent == "residual":
-            # EO from the env it is evaluated in (its static parameters: a_max, sx, ...)
-            self._eo = EstimatedOptimalPolicy(env or gym.make(self.config["env_id"]))
-
-    def normalize(self, obs: np.ndarray) -> np.ndarray:
-        """The saved VecNormalize observation normalisation: clip((obs - mean) / std)."""
-        if self.obs_rms is None:
-            return obs
-        z = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
-        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
-
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        """SB3 ``predict`` on raw observations ``(n,)`` or ``(B, n)``; returns actions in
-        [-1, 1] and ``state`` unchanged."""
-        obs = np.asarray(observation, dtype=np.float32)
-        action, _ = self.model.predict(self.normalize(obs), deterministic=deterministic)
-        action = np.clip(action, -1.0, 1.0)
-        if self._eo is not None:
-            action = residual_action(self._eo.predict(obs)[0], action, self.residual_scale)
-        return action.astype(np.float32), state
-
-
 def _git_commit() -> str:
     try:
         out = subprocess.run(
@@ -198,8 +134,6 @@ def _git_commit() -> str:
 
 
 def _median_cost(policy: Any, env: gym.Env, seeds: list[int]) -> float:
-    from train.evaluate import run_episode
-
     return float(np.median([run_episode(env, policy, s)["cost"] for s in seeds]))
 
 

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from vision_guidance_env import guidance
+from policies.scripted import mission_of
 
 
 class CostToGoShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -25,27 +25,12 @@ class CostToGoShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env) -> None:
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.Wrapper.__init__(self, env)
-        base = env.unwrapped
-        self._layout = base.layout
-        self._mission = base.mission
-        self._sx, self._sv = base.sx, base.sv
-        self._mask = base.axis_mask.copy()
-        self._vf = np.array([getattr(base, "u", 0.0), 0.0, 0.0])
+        self._mission = mission_of(env)
         self._phi = 0.0
 
     def potential(self, obs: np.ndarray) -> float:
-        """Phi(s) = -J*(estimate, velocity, time to go) of one observation (eq. 19)."""
-        lay = self._layout
-        o = np.asarray(obs, dtype=np.float64)
-        vel = o[lay["velocity"]]
-        T = o[lay["time_to_go"].start]
-        if self._mission == "rendezvous":
-            cost = guidance.lq_cost_to_go(o[lay["estimate"]], -vel, T, self._sx, self._sv)
-        else:
-            cost = guidance.lq_cost_to_go(
-                o[lay["waypoint"]], self._vf - vel, T, self._sx, self._sv, self._mask
-            )
-        return -float(cost)
+        """Phi(s) = -J* of one observation (eq. 19): the mission's ``cost_to_go``."""
+        return -float(self._mission.cost_to_go(np.asarray(obs, dtype=np.float64)))
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the env and remember Phi(s_0)."""

@@ -1,0 +1,95 @@
+"""A trained Stable-Baselines3 agent as a policy on RAW env observations.
+
+``TrainedAgent(run_dir)`` loads a run folder written by ``train.ppo.train``: the PPO model and
+its ``VecNormalize`` statistics (loaded with SB3's own ``VecNormalize.load``; the observations
+are normalised by ``VecNormalize.normalize_obs``), and, for the residual agent, the EO law it
+adds its residual to. It then has the same ``predict()`` as the scripted laws, so one
+evaluation harness scores both. Needs the ``train`` extra (stable-baselines3, torch).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from policies.residual import residual_action
+from policies.scripted import EstimatedOptimalPolicy
+
+CHECKPOINTS = ("best", "final")
+
+
+class TrainedAgent:
+    """A trained PPO agent with SB3's ``predict()`` on RAW env observations.
+
+    Applies the saved observation normalisation and, for the residual agent, adds the
+    residual to the EO action.
+
+    Args:
+        run_dir: a run folder written by ``train.ppo.train``.
+        checkpoint: ``"best"`` (the best evaluation) or ``"final"``.
+        env: the env the agent acts in; the residual agent's EO takes its static parameters
+            from it (default: the env id's default config, the training config).
+
+    Raises:
+        FileNotFoundError: the folder has no model of that checkpoint or no ``config.json``.
+    """
+
+    def __init__(
+        self, run_dir: str | Path, checkpoint: str = "best", env: gym.Env | Any = None
+    ) -> None:
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+        if checkpoint not in CHECKPOINTS:
+            raise ValueError(f"checkpoint must be one of {list(CHECKPOINTS)}, got {checkpoint!r}")
+        run_dir = Path(run_dir)
+        model_path = run_dir / f"{checkpoint}_model.zip"
+        for required in (model_path, run_dir / "config.json"):
+            if not required.exists():
+                raise FileNotFoundError(f"no trained run in {str(run_dir)!r}: {required} missing")
+        self.config: dict[str, Any] = json.loads((run_dir / "config.json").read_text())
+        env_id = self.config["env_id"]
+        self.model = PPO.load(model_path, device="cpu")
+        stats = run_dir / f"{checkpoint}_vecnormalize.pkl"
+        self.normalizer: VecNormalize | None = None
+        if stats.exists():
+            # SB3 attaches the statistics to a VecEnv of the same spaces; only its
+            # observation normalisation is used (no statistics update, no reward scaling)
+            venv = DummyVecEnv([lambda: gym.make(env_id)])
+            self.normalizer = VecNormalize.load(str(stats), venv)
+            self.normalizer.training = False
+            self.normalizer.norm_reward = False
+        self.agent: str = self.config["agent"]
+        self.residual_scale = float(self.config["hyperparams"].get("residual_scale", 0.25))
+        self.name = f"ppo-{self.agent}"
+        self.eo: EstimatedOptimalPolicy | None = None
+        if self.agent == "residual":
+            # EO from the env it is evaluated in (its static parameters: a_max, sx, ...)
+            self.eo = EstimatedOptimalPolicy(env if env is not None else gym.make(env_id))
+
+    def normalize(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
+        """The saved VecNormalize observation normalisation (``VecNormalize.normalize_obs``)."""
+        if self.normalizer is None:
+            return np.asarray(obs, dtype=np.float32)
+        return np.asarray(self.normalizer.normalize_obs(obs), dtype=np.float32)
+
+    def predict(
+        self,
+        observation: NDArray[np.floating],
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], Any]:
+        """SB3 ``predict`` on raw observations ``(n,)`` or ``(B, n)``; returns actions in
+        [-1, 1] and ``state`` unchanged."""
+        obs = np.asarray(observation, dtype=np.float32)
+        action, _ = self.model.predict(self.normalize(obs), deterministic=deterministic)
+        action = np.clip(action, -1.0, 1.0)
+        if self.eo is not None:
+            action = residual_action(self.eo.predict(obs)[0], action, self.residual_scale)
+        return np.asarray(action, dtype=np.float32), state
