@@ -79,6 +79,9 @@ class ScriptedPolicy:
         n_act = len(m.controlled_axes)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self.controlled_axes = list(m.controlled_axes)
+        self._axes = tuple(m.controlled_axes)
+        self._a_max = m.a_max  # [ft/s^2] (static: read once)
+        self._problem = m.terminal_problem
         self._time_cache: dict[tuple, tuple[float, float]] = {}
 
     # ----------------------------------------------------------------------------------------
@@ -99,12 +102,14 @@ class ScriptedPolicy:
         Returns:
             ``(action, state)``: action ``(n_act,)`` or ``(B, n_act)`` float32 in [-1, 1].
         """
-        a_max = self.mission.a_max
+        a_max = self._a_max
         if isinstance(observation, np.ndarray) and observation.shape == (self.layout.size,):
             # one observation: the law in Python floats, no numpy call on tiny arrays
             accel = self.law(observation.tolist(), _FLOAT)
-            clip = _FLOAT.clip  # (keeps a NaN: the env then raises)
-            action = [clip(accel[i] / a_max, -1.0, 1.0) for i in self.controlled_axes]
+            action = []
+            for i in self._axes:  # clip to [-1, 1], keeping a NaN (the env then raises)
+                c = accel[i] / a_max
+                action.append(-1.0 if c < -1.0 else 1.0 if c > 1.0 else c)
             return np.array(action, dtype=np.float32), state
         obs = np.asarray(observation)
         single = obs.ndim == 1
@@ -134,7 +139,7 @@ class ScriptedPolicy:
     def law(self, o: Any, ops: Any) -> tuple:
         """The commanded acceleration (x, y, z) [ft/s^2] of one observation's entries (floats,
         ``ops = FLOAT_OPS``) or of a batch's columns (arrays, ``ARRAY_OPS``)."""
-        p = self.mission.terminal_problem(o, ops, self.margin)
+        p = self._problem(o, ops, self.margin)
         a_eo = estimated_optimal(p)
         if not self.osa:
             return a_eo
@@ -142,10 +147,14 @@ class ScriptedPolicy:
 
     def _with_delta(self, p: TerminalProblem, a_eo: tuple, ops: Any) -> tuple:
         """EO plus the OSA maneuver where a measurement is expected (eq. 23, 32)."""
+        if not ops.any(p.active):  # e.g. the obstacle mission's waypoint leg
+            return a_eo
         m = self.mission
         d = ops.minimum(m.dt, p.T_episode)  # the env's next step [s]
         a_max = m.a_max
-        a_next = tuple(ops.clip(a, -a_max, a_max) for a in a_eo)  # what the env applies
+        clip = ops.clip
+        a0, a1, a2 = a_eo
+        a_next = (clip(a0, -a_max, a_max), clip(a1, -a_max, a_max), clip(a2, -a_max, a_max))
         vel = p.velocity
         pred = propagate_relative_components(p.estimate, vel, a_next, d)  # (eq. 31) X*^-
         if m.camera_mode == "inertial":
@@ -174,7 +183,12 @@ class ScriptedPolicy:
             )
             m0, m1, m2 = m.mask3
             delta = (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
-        return tuple(a_eo[i] + ops.where(expected, delta[i], 0.0) for i in range(3))  # (eq. 23)
+        where = ops.where
+        return (  # (eq. 23)
+            a0 + where(expected, delta[0], 0.0),
+            a1 + where(expected, delta[1], 0.0),
+            a2 + where(expected, delta[2], 0.0),
+        )
 
     def _time_terms(self, T1: Any, d: Any, sx: Any, sv: Any) -> tuple:
         """``(s / Lambda(T1), Lambda(T1) / (2 beta))`` of eqs. 36-37 and 32: terms of the times

@@ -15,8 +15,8 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import vision_guidance_env  # noqa: F401
 from policies import EstimatedOptimalPolicy
 from policies.residual import ResidualEOWrapper
-from tests.cli_runner import run_cli
 from policies.trained import TrainedAgent
+from tests.cli_runner import run_cli
 from train.ppo import load_hyperparams
 
 RDV = "VisionGuidance/Rendezvous-v0"

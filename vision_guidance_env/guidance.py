@@ -452,13 +452,14 @@ def osa_delta_a(
 # Elementwise operations on floats or on arrays, for the entry-by-entry kernels
 # --------------------------------------------------------------------------------------------
 class FloatOps:
-    """sqrt / any / min / max / clip / where / select on Python floats (one filter, no numpy call).
+    """sqrt / any / all / min / max / clip / where / select on Python floats (no numpy call).
 
     Like numpy's, ``minimum``, ``maximum`` and ``clip`` keep a NaN (Python's min/max do not).
     """
 
     sqrt = staticmethod(math.sqrt)
     any = staticmethod(bool)  # whether any entry is true: a bool is its own
+    all = staticmethod(bool)
 
     @staticmethod
     def minimum(a: float, b: float) -> float:
@@ -487,6 +488,7 @@ class ArrayOps:
 
     sqrt = staticmethod(np.sqrt)
     any = staticmethod(np.any)
+    all = staticmethod(np.all)
     minimum = staticmethod(np.minimum)
     maximum = staticmethod(np.maximum)
     clip = staticmethod(np.clip)

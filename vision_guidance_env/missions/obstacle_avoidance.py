@@ -23,6 +23,7 @@ from vision_guidance_env.layout import (
 from vision_guidance_env.missions.base import Mission, Scenario, TerminalProblem, check_number
 
 N_OBSTACLES = 2
+_UNSEEN = (0.0,) * 9  # an unseen obstacle's estimate and covariance entries
 
 # Paper V.B: waypoint tracking with vision-based obstacle avoidance.
 PAPER_WAYPOINT = np.array([100.0, 20.0, 20.0])  # X_wp [ft]
@@ -177,6 +178,14 @@ class ObstacleAvoidance(Mission):
         self.sx_ap: float = c["sx_ap"]
         self.sv_ap: float = c["sv_ap"]
         self.final_velocity = (self.u, 0.0, 0.0)  # V_f [ft/s]
+        lay = self.layout.slices
+        self._starts = tuple(
+            lay[k].start for k in ("velocity", "waypoint", "time_to_go", "boresight")
+        )
+        self._obstacle_starts = tuple(
+            tuple(lay[f"obstacle{i}_{k}"].start for k in ("detected", "estimate", "covariance"))
+            for i in range(self.n_points)
+        )  # observation indices the laws read (looked up once: a lookup costs ~0.1 us)
 
     def draw_scenario(self, rng: np.random.Generator) -> Scenario:
         c = self.config
@@ -217,8 +226,14 @@ class ObstacleAvoidance(Mission):
         out = [*velocity, waypoint[0] - px, waypoint[1] - py, waypoint[2] - pz,
                ops.maximum(T, 0.0), *boresight]  # fmt: skip
         for est, cov, det, meas in zip(estimates, covariances, detected, measured, strict=True):
-            # an obstacle's entries are 0 until it is first seen
-            out += [det, meas, *(ops.where(det, v, 0.0) for v in (*est, *cov))]
+            # an obstacle's entries are 0 until it is first seen (the masks only where some
+            # but not all envs have seen it: they cost ~1.5 us of a 22 us step)
+            if ops.all(det):
+                out += [det, meas, *est, *cov]
+            elif not ops.any(det):
+                out += [det, meas, *_UNSEEN]
+            else:
+                out += [det, meas, *[ops.where(det, v, 0.0) for v in (*est, *cov)]]
         return out
 
     def terminal_cost(
@@ -253,22 +268,20 @@ class ObstacleAvoidance(Mission):
         """The waypoint law's problem (eq. 43) or, when a detected obstacle's estimate is
         critical by the collision cone, the aiming point's (eq. 44) for the closest critical
         one, whose EKF the one-step-ahead maneuver then uses."""
-        lay = self.layout.slices
-        v, w, b = lay["velocity"].start, lay["waypoint"].start, lay["boresight"].start
+        v, w, t, b = self._starts
         vel = (o[v], o[v + 1], o[v + 2])  # V_v [ft/s]
         wp = (o[w], o[w + 1], o[w + 2])  # X_wp - X_v [ft]
-        T_wp = o[lay["time_to_go"].start]  # [s]
+        T_wp = o[t]  # [s]
         radius = self.d_min + margin  # [ft]
         avoid = False
         best = np.inf
         aim = (0.0, 0.0, 0.0)
         avoided_est = (0.0, 0.0, 0.0)  # X_hat_obs - X_v [ft]
         avoided_cov = (0.0,) * 6
-        for i in range(self.n_points):
-            det = o[lay[f"obstacle{i}_detected"].start] > 0.5
+        for i_det, e, c in self._obstacle_starts:
+            det = o[i_det] > 0.5
             if not ops.any(det):
                 continue
-            e, c = lay[f"obstacle{i}_estimate"].start, lay[f"obstacle{i}_covariance"].start
             est = (o[e], o[e + 1], o[e + 2])
             dist = ops.sqrt(est[0] * est[0] + est[1] * est[1] + est[2] * est[2])
             critical, aim_i = guidance.collision_cone_components(est, vel, radius, wp, ops)
@@ -283,18 +296,18 @@ class ObstacleAvoidance(Mission):
         gimbal_ok: Any = False
         if self.camera_mode == "gimbal":  # the point the gimbal follows (the env's rule)
             estimates, detected = [], []
-            for i in range(self.n_points):
-                e = lay[f"obstacle{i}_estimate"].start
+            for i_det, e, _ in self._obstacle_starts:
                 estimates.append((o[e], o[e + 1], o[e + 2]))
-                detected.append(o[lay[f"obstacle{i}_detected"].start] > 0.5)
+                detected.append(o[i_det] > 0.5)
             gimbal, gimbal_ok = self.gimbal_target(estimates, detected, estimates, ops)
         # aim point reached when X_v,x = X_ap,x (eq. 44): T_ap = t_ap - t_k [s]
         T_ap = ops.where(avoid, aim[0], 0.0) / self.u
+        where = ops.where
         return TerminalProblem(
-            rel=(0.0, ops.where(avoid, aim[1], wp[1]), ops.where(avoid, aim[2], wp[2])),
+            rel=(0.0, where(avoid, aim[1], wp[1]), where(avoid, aim[2], wp[2])),
             dvel=(0.0, vel[1], vel[2]),  # V_v - V_f on Y and Z, V_f = [u, 0, 0] (eq. 43)
-            T=ops.where(avoid, T_ap, T_wp), sx=ops.where(avoid, self.sx_ap, self.sx),
-            sv=ops.where(avoid, self.sv_ap, self.sv), T_episode=T_wp, velocity=vel,
+            T=where(avoid, T_ap, T_wp), sx=where(avoid, self.sx_ap, self.sx),
+            sv=where(avoid, self.sv_ap, self.sv), T_episode=T_wp, velocity=vel,
             estimate=avoided_est, covariance=avoided_cov, active=avoid, gimbal=gimbal,
             gimbal_ok=gimbal_ok, boresight=(o[b], o[b + 1], o[b + 2]),
         )  # fmt: skip

@@ -104,6 +104,10 @@ class Rendezvous(Mission):
     def __init__(self, **config: Any) -> None:
         super().__init__(**config)
         self.t_f: float = self.config["t_f"]  # [s]
+        lay = self.layout.slices
+        self._starts = tuple(
+            lay[k].start for k in ("estimate", "covariance", "velocity", "time_to_go", "boresight")
+        )  # observation indices the laws read (looked up once: a lookup costs ~0.1 us)
 
     def draw_scenario(self, rng: np.random.Generator) -> Scenario:
         c = self.config
@@ -137,16 +141,16 @@ class Rendezvous(Mission):
         return j_t, ops.sqrt(r2)
 
     def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
-        lay = self.layout.slices
-        i, c, v = lay["estimate"].start, lay["covariance"].start, lay["velocity"].start
-        b = lay["boresight"].start
+        i, c, v, t, b = self._starts
         est = (o[i], o[i + 1], o[i + 2])  # X_hat [ft]
         vel = (o[v], o[v + 1], o[v + 2])  # V_v [ft/s]
-        T = o[lay["time_to_go"].start]  # [s]
+        T = o[t]  # [s]
+        cov = (o[c], o[c + 1], o[c + 2], o[c + 3], o[c + 4], o[c + 5])  # [ft^2]
+        # positional: rel, dvel, T, sx, sv, T_episode, velocity, estimate, covariance, active,
+        # gimbal, gimbal_ok, boresight (keywords cost ~0.5 us more)
         return TerminalProblem(
-            rel=est, dvel=vel, T=T, sx=self.sx, sv=self.sv, T_episode=T, velocity=vel,
-            estimate=est, covariance=tuple(o[c : c + 6]), active=True, gimbal=est,
-            gimbal_ok=True, boresight=(o[b], o[b + 1], o[b + 2]),
+            est, vel, T, self.sx, self.sv, T, vel, est, cov, True, est, True,
+            (o[b], o[b + 1], o[b + 2]),
         )  # fmt: skip
 
     def cost_to_go(self, obs: NDArray[np.floating]) -> NDArray[np.float64]:
