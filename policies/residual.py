@@ -68,4 +68,4 @@ class ResidualEOWrapper(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         info["eo_action"] = self._eo_action
         info["residual"] = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)  # applied
         self._last_obs = obs
-        return obs, reward, terminated, truncated, info
+        return obs, float(reward), terminated, truncated, info

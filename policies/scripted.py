@@ -82,7 +82,7 @@ class ScriptedPolicy:
         self._axes = tuple(m.controlled_axes)
         self._a_max = m.a_max  # [ft/s^2] (static: read once)
         self._problem = m.terminal_problem
-        self._time_cache: dict[tuple, tuple[float, float]] = {}
+        self._time_cache: dict[tuple, tuple] = {}
 
     # ----------------------------------------------------------------------------------------
     def predict(
@@ -106,7 +106,7 @@ class ScriptedPolicy:
         if isinstance(observation, np.ndarray) and observation.shape == (self.layout.size,):
             # one observation: the law in Python floats, no numpy call on tiny arrays
             accel = self.law(observation.tolist(), _FLOAT)
-            action = []
+            action: list[float] = []
             for i in self._axes:  # clip to [-1, 1], keeping a NaN (the env then raises)
                 c = accel[i] / a_max
                 action.append(-1.0 if c < -1.0 else 1.0 if c > 1.0 else c)
@@ -121,8 +121,8 @@ class ScriptedPolicy:
             )
         accel = self._law_columns(batch)
         command = np.stack(np.broadcast_arrays(*(accel[i] for i in self.controlled_axes)), axis=1)
-        action = np.clip(command / a_max, -1.0, 1.0).astype(np.float32)
-        return (action[0] if single else action), state
+        actions = np.clip(command / a_max, -1.0, 1.0).astype(np.float32)
+        return (actions[0] if single else actions), state
 
     def acceleration(self, obs: Array) -> Array:
         """Commanded acceleration [ft/s^2], shape ``(B, 3)``, before clipping to ``a_max``."""
@@ -196,7 +196,7 @@ class ScriptedPolicy:
         rendezvous' T1 takes the values t_f - k d again and again): this saves about 0.5 us
         of a 5-6 us decision."""
         key = (T1, d, sx, sv) if self.mission.repeating_times and isinstance(T1, float) else None
-        terms = None if key is None else self._time_cache.get(key)
+        terms: tuple | None = None if key is None else self._time_cache.get(key)
         if terms is None:
             lam = guidance.lq_lambda(T1, sx, sv)  # Lambda(T1) (eq. 35)
             terms = (guidance.osa_s(T1, sx, sv) / lam, guidance.osa_scale(T1, d, sx, sv, lam))
@@ -206,7 +206,9 @@ class ScriptedPolicy:
                 self._time_cache[key] = terms
         return terms
 
-    def _delta_fd(self, pred, p6, att, T1, d, sx, sv) -> tuple:  # type: ignore[no-untyped-def]
+    def _delta_fd(
+        self, pred: tuple, p6: tuple, att: tuple, T1: Any, d: Any, sx: Any, sv: Any
+    ) -> tuple:
         """Delta_a with a central-difference gradient, one filter at a time (the test path)."""
         n = int(np.size(pred[0]))
 

@@ -34,7 +34,7 @@ def _machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def _progress(total: int, desc: str):
+def _progress(total: int, desc: str) -> tuple[Any, Any]:
     try:
         from tqdm.auto import tqdm
     except ImportError:  # pragma: no cover - tqdm is a dependency

@@ -163,10 +163,12 @@ def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[st
             out[i] = m
         done |= ended
     per_step = 1e6 * decision / (n_steps * n)
-    for m in out:
-        assert m is not None
-        m["decision_us"] = per_step
-    return out  # type: ignore[return-value]
+    done_metrics: list[dict[str, float]] = []
+    for metrics in out:
+        assert metrics is not None
+        metrics["decision_us"] = per_step
+        done_metrics.append(metrics)
+    return done_metrics
 
 
 def evaluate(

@@ -24,7 +24,13 @@ from numpy.typing import NDArray
 import vision_guidance_env  # noqa: F401  (registers the env ids)
 from policies import make_policy
 from train import rollout
-from vision_guidance_env import ObstacleAvoidance, Rendezvous, Truth, mission_of
+from vision_guidance_env import (
+    ObstacleAvoidance,
+    Rendezvous,
+    Truth,
+    VisionGuidanceEnv,
+    mission_of,
+)
 from vision_guidance_env.render import sphere_wireframe
 
 MISSIONS: dict[str, str] = {
@@ -147,6 +153,8 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> Run:
         only), as numpy arrays (0-d for scalars).
     """
     base = env.unwrapped
+    if not isinstance(base, VisionGuidanceEnv):
+        raise TypeError(f"expected a vision-guidance env, got {type(base).__name__}")
     if not base.mission.diagnostics:
         raise ValueError(
             f"run_episode records per-step diagnostics: make the env with diagnostics=True "

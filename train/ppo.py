@@ -17,6 +17,7 @@ import platform
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from functools import partial
 from importlib import resources
 from pathlib import Path
@@ -109,7 +110,7 @@ def make_env(
     wrapped for the residual agent."""
     from stable_baselines3.common.monitor import Monitor
 
-    env = Monitor(gym.make(env_id, scenario=scenario))  # episode stats of the true -J
+    env: gym.Env = Monitor(gym.make(env_id, scenario=scenario))  # episode stats of the true -J
     if shaping:
         from train.wrappers import CostToGoShaping
 
@@ -177,7 +178,12 @@ def train(
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import (
+        DummyVecEnv,
+        SubprocVecEnv,
+        VecEnv,
+        VecNormalize,
+    )
 
     torch.set_num_threads(1)  # the default of 2 threads ran 10x slower on a busy 2-core box
     hp = dict(hyperparams or load_hyperparams(env_id, agent))
@@ -207,7 +213,10 @@ def train(
     vec_kind = hp.get("vec_env", "dummy")
     if vec_kind not in ("dummy", "subproc"):
         raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_kind!r}")
-    fns = [partial(make_env, env_id, agent, scenario, scale, shaping)] * int(hp["n_envs"])
+    fns: list[Callable[[], gym.Env]] = [
+        partial(make_env, env_id, agent, scenario, scale, shaping)
+    ] * int(hp["n_envs"])
+    venv: VecEnv
     if vec_kind == "subproc":  # spawned workers import the package through make_env
         venv = SubprocVecEnv(fns, start_method="spawn")
     else:

@@ -68,8 +68,8 @@ def mission_of(env_id: str) -> type[Mission]:
     key = env_id.split(":", 1)[-1]
     if key not in ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}; choose from {list(ENV_IDS)}")
-    mission: type[Mission] = _load(ENV_IDS[key]).mission_class
-    return mission
+    env_class: type[VisionGuidanceEnv] = _load(ENV_IDS[key])
+    return env_class.mission_class
 
 
 def _load(entry_point: str) -> type:

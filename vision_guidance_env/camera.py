@@ -101,7 +101,7 @@ def inv2(m: Array) -> Array:
     return out / det[..., None, None]
 
 
-def in_fov(cam_position: Array, fov_deg: float | None) -> Array:
+def in_fov(cam_position: Array, fov_deg: float | None) -> NDArray[np.bool_]:
     """Whether a point is in front of the camera and inside its circular field of view.
 
     Args:
@@ -161,7 +161,7 @@ def measure(cam_position: Array, sigma: float, rng: np.random.Generator | None) 
         z, shape ``(..., 2)``.
     """
     c = np.asarray(cam_position, dtype=float)
-    draws = ()
+    draws: tuple[Array, ...] = ()
     if rng is not None:
         noise = rng.standard_normal(c.shape[:-1] + (2,))
         draws = (noise[..., 0], noise[..., 1])

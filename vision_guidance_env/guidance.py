@@ -29,18 +29,20 @@ from vision_guidance_env.camera import (
 from vision_guidance_env.layout import COV_INDEX
 
 Array = NDArray[np.float64]
+Real = float | NDArray[np.float64]
+"""A float (one filter) or an array of a batch: the type of the float-or-array kernels."""
 
 
 # --------------------------------------------------------------------------------------------
 # Estimated optimal (LQ terminal) law
 # --------------------------------------------------------------------------------------------
-def lq_lambda(T: ArrayLike, sx: float, sv: float) -> Array:
+def lq_lambda(T: Real, sx: Real, sv: Real) -> Real:
     """Lambda(T) = 1 + sv T + sx T^3/3 + sx sv T^4/12 (eq. 35). T [s], a float or an array."""
     # (eq. 35) in Horner form: products only (a power costs ~10 array operations)
     return 1.0 + T * (sv + T * T * (sx / 3.0 + (sx * sv / 12.0) * T))
 
 
-def lq_gains(T: ArrayLike, sx: float, sv: float) -> tuple[Array, Array]:
+def lq_gains(T: Real, sx: Real, sv: Real) -> tuple[Real, Real]:
     """Per-axis gains of the closed-form LQ terminal law (eq. 34, 43).
 
     a = k1 (X_aim - X_v) - k2 (V_v - V_f) with
@@ -85,11 +87,12 @@ def lq_accel(
     Returns:
         a_v, shape ``(..., 3)`` [ft/s^2], on every axis (mask uncontrolled axes yourself).
     """
-    k1, k2 = lq_gains(np.asarray(T, dtype=float), sx, sv)
-    return k1[..., None] * rel_aim - k2[..., None] * (vehicle_velocity - final_velocity)
+    k1, k2 = (np.asarray(k) for k in lq_gains(np.asarray(T, dtype=float), sx, sv))
+    dv = vehicle_velocity - np.asarray(final_velocity, dtype=float)
+    return np.asarray(k1[..., None] * rel_aim - k2[..., None] * dv)
 
 
-def state_transition(T: ArrayLike) -> Array:
+def state_transition(T: float) -> Array:
     """e^{F T} = [[I, T I], [0, I]] for F = [[0, I], [0, 0]], shape ``(6, 6)`` (eq. 8)."""
     eye = np.eye(3)
     return np.block([[eye, float(T) * eye], [np.zeros((3, 3)), eye]])
@@ -135,7 +138,7 @@ def lq_accel_matrix(x: Array, x_f: Array, T: float, s_f: Array, b_inv: Array) ->
 # --------------------------------------------------------------------------------------------
 # One-step-ahead suboptimal law
 # --------------------------------------------------------------------------------------------
-def osa_beta(T1: ArrayLike, d: float, sx: float, sv: float, lam: Any = None) -> Array:
+def osa_beta(T1: Real, d: Real, sx: Real, sv: Real, lam: Any = None) -> Real:
     """beta_{k+1} of the scalar form B_{k+1} = (beta / Lambda(T1)) I (eq. 36-37).
 
     beta = Lambda(T1) d + sx d^2 (T1 + d/2)^2 + sx sv d^2 T1 (T1^2/3 + T1 d/2 + d^2/4)
@@ -155,12 +158,12 @@ def osa_beta(T1: ArrayLike, d: float, sx: float, sv: float, lam: Any = None) -> 
     )  # (eq. 37, corrected)
 
 
-def osa_s(T1: ArrayLike, sx: float, sv: float) -> Array:
+def osa_s(T1: Real, sx: Real, sv: Real) -> Real:
     """s_{k+1} = sx^2 T1^3/3 (1 + sv T1/4) of S_{k+1} = (s / Lambda(T1)) P E P (eq. 36-37)."""
     return sx**2 * T1**3 / 3.0 * (1.0 + sv * T1 / 4.0)  # (eq. 37)
 
 
-def osa_scale(T1: Any, d: Any, sx: float, sv: float, lam: Any = None) -> Any:
+def osa_scale(T1: Real, d: Real, sx: Real, sv: Real, lam: Any = None) -> Real:
     """Lambda(T1) / (2 beta): Delta_a per unit of grad f on a controlled axis (eq. 32, 36).
 
     0 where the step d is 0 (beta = 0: an episode that has ended has no next measurement).
@@ -205,13 +208,15 @@ def osa_weight(P: Array, T1: ArrayLike, sx: float, sv: float, axis_mask: ArrayLi
         T1: time to go after the step, shape ``(...)`` or scalar [s].
         axis_mask: diagonal of E, shape ``(3,)`` (1 on controlled axes).
     """
-    T1 = np.asarray(T1, dtype=float)
-    coeff = osa_s(T1, sx, sv) / lq_lambda(T1, sx, sv)
+    T1a = np.asarray(T1, dtype=float)
+    coeff = np.asarray(osa_s(T1a, sx, sv) / lq_lambda(T1a, sx, sv))
     pe = P * np.asarray(axis_mask, dtype=float)  # P E
-    return coeff[..., None, None] * (pe @ P)
+    return np.asarray(coeff[..., None, None] * (pe @ P))
 
 
-def _osa_terms(pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float):
+def _osa_terms(
+    pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float
+) -> tuple[Array, Array, Array, Array, Array]:
     xc = to_camera(attitude, pred_estimate)
     hb = hbar(project(xc))  # (..., 2, 3)
     pc = attitude @ P @ np.swapaxes(attitude, -1, -2)  # Pc = L_c P L_c^T
@@ -436,15 +441,15 @@ def osa_delta_a(
         Delta_a, shape ``(..., 3)`` [ft/s^2].
     """
     mask = np.asarray(axis_mask, dtype=float)
-    T1 = np.maximum(np.asarray(T1, dtype=float), 0.0)
-    S = osa_weight(P, T1, sx, sv, mask)  # (eq. 36)
+    T1a = np.maximum(np.asarray(T1, dtype=float), 0.0)
+    S = osa_weight(P, T1a, sx, sv, mask)  # (eq. 36)
     if gradient == "analytic":
         grad = osa_gradient(pred_estimate, P, S, attitude, sigma, d)
     elif gradient == "fd":
         grad = osa_gradient_fd(pred_estimate, P, S, attitude, sigma, d)
     else:
         raise ValueError(f"gradient must be 'analytic' or 'fd', got {gradient!r}")
-    scale = np.asarray(osa_scale(T1, d, sx, sv))  # (eq. 32, 36)
+    scale = np.asarray(osa_scale(T1a, d, sx, sv))  # (eq. 32, 36)
     return scale[..., None] * grad * mask
 
 

@@ -10,6 +10,7 @@ rendering. The mission files define the concrete envs (``RendezvousEnv``,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -118,7 +119,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.config = m.config
         self.layout = m.layout
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / m.dt))}
-        low, high = self.layout.bounds()
+        low, high = self._low, self._high = self.layout.bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         n = len(m.controlled_axes)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
@@ -152,7 +153,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._wp = None if sc.waypoint is None else tuple(float(v) for v in sc.waypoint)
         n = len(self._pts)
         self._time = 0.0  # t_k [s]
-        self._est = [[0.0, 0.0, 0.0] for _ in range(n)]  # X_hat, relative [ft]
+        self._est: list[Sequence[float]] = [[0.0, 0.0, 0.0] for _ in range(n)]  # X_hat [ft]
         self._cov = [_P_UNSEEN] * n  # P, 6 entries in COV_INDEX order [ft^2]
         self._det = [False] * n
         self._meas = [False] * n
@@ -177,8 +178,8 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._los0 = _flat(camera.attitude_from_boresight(np.array(direction)))
         self._att = self._camera_attitude(None)
         for i in range(n):
-            cam = camera.to_camera_components(self._att, rel[i])
-            if not self._det[i] and camera.visible_components(*cam, m.min_depth, m.tan_fov):
+            c0, c1, c2 = camera.to_camera_components(self._att, rel[i])
+            if not self._det[i] and camera.visible_components(c0, c1, c2, m.min_depth, m.tan_fov):
                 self._init_point(i, rel[i])
         self._att = self._camera_attitude(None)
         self._trajectory = [tuple(self._pos)]
@@ -333,7 +334,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             else:
                 z = camera.measure_components(depth, cam[1], cam[2], sigma)
             img[i] = list(z)
-            est = predicted[i]
+            est: Sequence[float] = predicted[i]
             meas[i] = False
             if det[i]:
                 depth_hat = att[0] * est[0] + att[1] * est[1] + att[2] * est[2]
@@ -352,7 +353,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         than a full episode uses, and ``reset`` gives back what an episode ended early did not
         use, so the stream continues identically into the next episode."""
         steps = min(max(1, int((T - TIME_EPS) / self.mission.dt)), _NOISE_BLOCK)
-        self._noise_state = self.np_random.bit_generator.state
+        self._noise_state = dict(self.np_random.bit_generator.state)
         self._noise_buf = self.np_random.standard_normal(2 * len(self._pts) * steps).tolist()
         return self._noise_buf
 
@@ -374,7 +375,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 )
         obs = np.array(values, dtype=np.float32)
         # flags, boresight and time to go are in bounds by construction; clip the rest
-        np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
+        np.clip(obs, self._low, self._high, out=obs)
         return obs
 
     def _inertial_estimates(self) -> list[tuple[float, float, float]]:
@@ -472,7 +473,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "safety_radius": m.safety_radius,
         }
 
-    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+    def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode=...")
             return None

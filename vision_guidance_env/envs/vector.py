@@ -262,7 +262,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         cam = rel if inertial else np.einsum("nij,npj->npi", att, rel)  # (eq. 4)
         c0 = cam[..., 0]
         depth = np.where(c0 > 0.0, c0, 1.0)  # [ft], 1 where not in front (z discarded)
-        draws = ()
+        draws: tuple[Array, ...] = ()
         if m.noise:  # two standard normals per point, in the single env's order (eq. 6)
             noise = self.np_random.standard_normal(c0.shape + (2,))
             draws = (noise[..., 0], noise[..., 1])
@@ -347,7 +347,9 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         truncated = np.zeros(self.num_envs, dtype=bool)
         return self._observe(), reward, terminated, truncated, info
 
-    def _end_info(self, info: dict[str, Any], done: Array, j_t: Array, miss: Array) -> None:
+    def _end_info(
+        self, info: dict[str, Any], done: NDArray[np.bool_], j_t: Array, miss: Array
+    ) -> None:
         values = {
             "terminal_cost": j_t,
             "control_cost": self.control,
@@ -357,10 +359,10 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         }
         if self.mission.avoids_points:
             values.update(self.mission.end_info(self.min_d2))
-        for key, v in values.items():
-            v = np.asarray(v)
+        for key, value in values.items():
+            v = np.asarray(value)
             mask = done.reshape(done.shape + (1,) * (v.ndim - 1))
-            info[key] = mask & v if v.dtype == bool else np.where(mask, v, np.nan)
+            info[key] = (mask & v) if v.dtype == bool else np.where(mask, v, np.nan)
             info[f"_{key}"] = done.copy()
 
     def _observe(self) -> NDArray[np.float32]:
