@@ -193,8 +193,8 @@ class ScriptedPolicy:
     def _time_terms(self, T1: Any, d: Any, sx: Any, sv: Any) -> tuple:
         """``(s / Lambda(T1), Lambda(T1) / (2 beta))`` of eqs. 36-37 and 32: terms of the times
         and weights only. Memoised for one observation of a mission whose times repeat (the
-        rendezvous' T1 takes the values t_f - k d again and again): this saves about 0.5 us
-        of a 5-6 us decision."""
+        rendezvous' T1 takes the values t_f - k d again and again): this saves 0.66 us of a
+        6 us decision (benchmarks/bench_tricks.py)."""
         key = (T1, d, sx, sv) if self.mission.repeating_times and isinstance(T1, float) else None
         terms: tuple | None = None if key is None else self._time_cache.get(key)
         if terms is None:

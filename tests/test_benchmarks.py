@@ -46,3 +46,25 @@ def test_benchmark_script_runs_and_prints_its_tables(capsys) -> None:
     assert "VisionGuidance/Rendezvous-v0 vector N=4, eo batched" in out
     assert "| N=4 rendezvous + EO, us per env-step <= 0.5 |" in out
     assert out.count("| yes |") + out.count("| no |") == 7
+
+
+def test_each_speed_trick_computes_what_its_plain_form_computes() -> None:
+    """The tricks of bench_tricks.py beside their plain forms: the same results (the noise
+    cases draw different numbers by design and are compared by shape only)."""
+    from bench_tricks import cases
+
+    rows = cases()
+    assert len(rows) == 8
+    for name, fast, plain in rows:
+        a, b = fast(), plain()
+        if "noise" in name:
+            assert np.isfinite(a) and np.isfinite(b)
+            continue
+        np.testing.assert_allclose(_flat(a), _flat(b), rtol=1e-12, err_msg=name)
+
+
+def _flat(value: object) -> np.ndarray:
+    """Every number of nested tuples, lists and arrays, in order, as one float array."""
+    if isinstance(value, (tuple, list)):
+        return np.concatenate([_flat(v) for v in value]) if value else np.zeros(0)
+    return np.ravel(np.asarray(value, dtype=float))

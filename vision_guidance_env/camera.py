@@ -215,7 +215,9 @@ def innovation_terms(x: Sequence, p: Sequence, att: Sequence, s2: Any) -> tuple:
     """
     x0, x1, x2 = x
     a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
-    if att is IDENTITY_ROWS:  # L_c = I (the inertial camera): the same terms, without the zeros
+    # L_c = I (the inertial camera): the same terms without the products by 0 and 1; saves
+    # 0.35 us of a 2.5 us EKF update (benchmarks/bench_tricks.py)
+    if att is IDENTITY_ROWS:
         h1, h2 = x1 / x0, x2 / x0  # (eq. 5)
         u01, u11, u21 = b - h1 * a, d - h1 * b, e - h1 * c  # U = P M^T, M = [-h, I]
         u02, u12, u22 = c - h2 * a, e - h2 * b, f - h2 * c

@@ -268,7 +268,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 raise ValueError(f"action must have shape ({n},), got shape {np.shape(action)}")
             a = arr.reshape(-1).tolist()
         a_max = self.mission.a_max
-        if n == 3:
+        if n == 3:  # all axes in range without the loop: saves 0.4 us (bench_tricks.py)
             a0, a1, a2 = a
             if -1.0 <= a0 <= 1.0 and -1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0:  # False for NaN
                 return [a_max * a0, a_max * a1, a_max * a2], False
@@ -304,7 +304,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """
         m = self.mission
         pts = self._pts
-        if len(pts) == 1:  # (eq. 10); the common case without a comprehension's frame
+        if len(pts) == 1:  # (eq. 10); one point without a comprehension: saves 0.13 us
             predicted = [propagate_relative_components(self._est[0], old_vel, accel, d)]
         else:
             predicted = [propagate_relative_components(e, old_vel, accel, d) for e in self._est]
@@ -312,7 +312,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._att = att
         if m.noise:
             noise, k = self._noise_buf, self._noise_at
-            if k == len(noise):  # draw the next block
+            if k == len(noise):  # draw the next block (vs a draw per step: saves 0.54 us)
                 noise, k = self._draw_noise(T), 0
             self._noise_at = k + 2 * len(pts)
         pos = self._pos
@@ -364,7 +364,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         )  # fmt: skip
         # the common case in one pass: everything finite (a NaN fails the comparison) and
         # within BOUND_VELOCITY, the smallest bound of the fields that are not in bounds by
-        # construction (flags, boresight)
+        # construction (flags, boresight); vs a clip every step: saves 1.1 us (bench_tricks.py)
         if sum(map(abs, values)) <= BOUND_VELOCITY:
             return np.array(values, dtype=np.float32)
         for e, p in zip(self._est, self._cov, strict=True):

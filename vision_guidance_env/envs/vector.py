@@ -239,7 +239,9 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             accel = np.zeros((self.num_envs, 3))
             accel[:, self._axes] = m.a_max * np.clip(a, -1.0, 1.0)
         T = self._time_to_go()
-        if T.min() >= m.dt:  # the common case: one full step d for every env [s]
+        # the common case: one full step d for every env [s]; a scalar d saves 12 us of the
+        # vehicle propagation at N = 1024 (bench_tricks.py)
+        if T.min() >= m.dt:
             d: Any = m.dt
             d_rows, d_cols = d, d
         else:  # some envs take a last, shorter step
@@ -367,7 +369,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
 
     def _observe(self) -> NDArray[np.float32]:
         """The mission's observation, written row by row into the transposed batch (n, N)
-        (contiguous rows, then one transpose: cheaper than writing strided columns) and
+        (contiguous rows, then one transpose: 12 us less than writing strided columns at
+        N = 1024, bench_tricks.py) and
         clipped to the layout's bounds (reached only by a diverged filter)."""
         m = self.mission
         n_points = m.n_points

@@ -28,7 +28,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env import camera
+from vision_guidance_env import camera, guidance
 from vision_guidance_env.layout import ObservationLayout
 
 Array = NDArray[np.float64]
@@ -372,9 +372,16 @@ class Mission:
         the paper)."""
         raise NotImplementedError
 
-    def cost_to_go(self, obs: NDArray[np.floating]) -> NDArray[np.float64]:
-        """The LQ cost to go J* of the estimate (eq. 19) of observations ``(..., n)``."""
+    def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+        """The mission's nominal terminal condition read from observations ``(..., n)``:
+        ``(X_goal - X_v (..., 3) [ft], V_f - V_v (..., 3) [ft/s], T (...) [s])``."""
         raise NotImplementedError
+
+    def cost_to_go(self, obs: NDArray[np.floating]) -> NDArray[np.float64]:
+        """The LQ cost to go J* (eq. 19) of the mission's goal as the observations ``(..., n)``
+        estimate it, on the controlled axes (the potential of ``train.wrappers``' shaping)."""
+        rel, vel_error, T = self.goal(np.asarray(obs, dtype=np.float64))
+        return guidance.lq_cost_to_go(rel, vel_error, T, self.sx, self.sv, self.axis_mask)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(camera={self.camera_mode!r}, dt={self.dt})"

@@ -312,15 +312,10 @@ class ObstacleAvoidance(Mission):
             gimbal_ok=gimbal_ok, boresight=(o[b], o[b + 1], o[b + 2]),
         )  # fmt: skip
 
-    def cost_to_go(self, obs: NDArray[np.floating]) -> NDArray[np.float64]:
+    def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
         lay = self.layout
-        o = np.asarray(obs, dtype=np.float64)
-        vel = o[..., lay["velocity"]]
-        T = o[..., lay["time_to_go"].start]
-        vf = np.asarray(self.final_velocity)
-        return guidance.lq_cost_to_go(
-            o[..., lay["waypoint"]], vf - vel, T, self.sx, self.sv, self.axis_mask
-        )
+        vel_error = np.asarray(self.final_velocity) - o[..., lay["velocity"]]  # V_f - V_v
+        return o[..., lay["waypoint"]], vel_error, o[..., lay["time_to_go"].start]
 
 
 class ObstacleAvoidanceEnv(VisionGuidanceEnv):

@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env import guidance
 from vision_guidance_env.envs.single import VisionGuidanceEnv
 from vision_guidance_env.envs.vector import VisionGuidanceVectorEnv
 from vision_guidance_env.layout import (
@@ -153,12 +152,10 @@ class Rendezvous(Mission):
             (o[b], o[b + 1], o[b + 2]),
         )  # fmt: skip
 
-    def cost_to_go(self, obs: NDArray[np.floating]) -> NDArray[np.float64]:
+    def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
         lay = self.layout
-        o = np.asarray(obs, dtype=np.float64)
         vel = o[..., lay["velocity"]]
-        T = o[..., lay["time_to_go"].start]
-        return guidance.lq_cost_to_go(o[..., lay["estimate"]], -vel, T, self.sx, self.sv)
+        return o[..., lay["estimate"]], -vel, o[..., lay["time_to_go"].start]  # V = -V_v
 
 
 class RendezvousEnv(VisionGuidanceEnv):
