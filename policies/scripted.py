@@ -125,8 +125,10 @@ class ScriptedPolicy:
         return (actions[0] if single else actions), state
 
     def acceleration(self, obs: Array) -> Array:
-        """Commanded acceleration [ft/s^2], shape ``(B, 3)``, before clipping to ``a_max``."""
-        return np.stack(np.broadcast_arrays(*self._law_columns(obs)), axis=-1)
+        """Commanded acceleration [ft/s^2], shape ``(B, 3)``, before clipping to ``a_max``;
+        0 on the axes the action does not control."""
+        accel = np.stack(np.broadcast_arrays(*self._law_columns(obs)), axis=-1)
+        return np.where(self.mission.axis_mask > 0.0, accel, 0.0)
 
     def _law_columns(self, obs: Array) -> tuple:
         """The law on the columns of a batch ``(B, n)``: the acceleration's 3 components."""
@@ -264,7 +266,8 @@ class ScriptedPolicy:
 
 def estimated_optimal(p: TerminalProblem) -> tuple:
     """The closed-form LQ terminal law on the estimate (eq. 20, 34, 43):
-    a = k1 (X_aim - X_v) - k2 (V_v - V_f) per axis [ft/s^2] (0 on uncontrolled axes)."""
+    a = k1 (X_aim - X_v) - k2 (V_v - V_f) per axis [ft/s^2] (0 on uncontrolled axes, where
+    the problem has 0 in ``rel`` and ``dvel``, for a finite time to go)."""
     k1, k2 = guidance.lq_gains(p.T, p.sx, p.sv)  # (eq. 34)
     r, v = p.rel, p.dvel
     return (k1 * r[0] - k2 * v[0], k1 * r[1] - k2 * v[1], k1 * r[2] - k2 * v[2])  # (eq. 20)

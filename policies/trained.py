@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+import vision_guidance_env
 from policies.residual import residual_action
 from policies.scripted import EstimatedOptimalPolicy
 
@@ -64,13 +65,16 @@ class TrainedAgent:
             self.normalizer = VecNormalize.load(str(stats), venv)
             self.normalizer.training = False
             self.normalizer.norm_reward = False
+            venv.close()  # only the statistics are used
         self.agent: str = self.config["agent"]
         self.residual_scale = float(self.config["hyperparams"].get("residual_scale", 0.25))
         self.name = f"ppo-{self.agent}"
         self.eo: EstimatedOptimalPolicy | None = None
         if self.agent == "residual":
-            # EO from the env it is evaluated in (its static parameters: a_max, sx, ...)
-            self.eo = EstimatedOptimalPolicy(env if env is not None else gym.make(env_id))
+            # EO from the env it is evaluated in (its static parameters: a_max, sx, ...), by
+            # default the mission's default config (the training config)
+            mission = env if env is not None else vision_guidance_env.mission_class(env_id)()
+            self.eo = EstimatedOptimalPolicy(mission)
 
     def normalize(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
         """The saved VecNormalize observation normalisation (``VecNormalize.normalize_obs``)."""

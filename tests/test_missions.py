@@ -375,3 +375,35 @@ def test_a_mission_subclass_changes_one_rule_in_the_single_and_the_batched_env()
         np.testing.assert_allclose(vobs, np.broadcast_to(obs, vobs.shape), atol=1e-9)
     assert np.all(vdone)
     np.testing.assert_allclose(vinfo["cost"], info["cost"], rtol=1e-9)
+
+
+class _Lower(ObstacleAvoidance):
+    """A variant mission for the registration test: the obstacles 10 ft lower."""
+
+    def draw_scenario(self, rng: np.random.Generator):  # type: ignore[no-untyped-def]
+        sc = super().draw_scenario(rng)
+        return dataclasses.replace(sc, points=sc.points - np.array([0.0, 0.0, 10.0]))
+
+
+class _LowerEnv(ObstacleAvoidanceEnv):
+    mission_class = _Lower
+
+
+class _LowerVectorEnv(ObstacleAvoidanceVectorEnv):
+    mission_class = _Lower
+
+
+def test_a_registered_variant_runs_through_the_evaluation_harness() -> None:
+    """Registering a mission's two envs is all the harness needs: the same episodes in the
+    batched and the single env (noise-free), the laws from the mission object."""
+    from train.evaluate import evaluate
+
+    env_id = "VisionGuidanceTest/LowerObstacles-v0"
+    if env_id not in gym.registry:
+        gym.register(id=env_id, entry_point=_LowerEnv, vector_entry_point=_LowerVectorEnv)
+    kwargs = {"noise": False}
+    batched = evaluate(env_id, ["eo", "osa"], 3, seed=0, env_kwargs=kwargs)
+    single = evaluate(env_id, ["eo", "osa"], 3, seed=0, env_kwargs=kwargs, vectorized=False)
+    for b, s in zip(batched, single, strict=True):
+        np.testing.assert_allclose(b.column("cost"), s.column("cost"), rtol=1e-9)
+        assert np.all(np.isfinite(b.column("min_obstacle_distance")))

@@ -138,10 +138,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
         have_sb3 = True
     except ImportError:
         have_sb3 = False
-    for env_id, laws in (
-        (DEMO_ENVS[0], ["eo", "osa"]),
-        (DEMO_ENVS[1], ["eo", "osa", "eo-margin", "osa-margin"]),
-    ):
+    for env_id in DEMO_ENVS:
+        laws = ["eo", "osa"]
+        if vision_guidance_env.mission_class(env_id).avoids_points:
+            laws += ["eo-margin", "osa-margin"]  # the margin widens an avoidance geometry
         agents = shipped_agents(env_id) if have_sb3 else []
         if not agents:
             print(
@@ -223,7 +223,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         return 2
     for path in paths:
         meta = json.loads(path.read_text())
-        mission = vision_guidance_env.mission_of(meta["env_id"])
+        mission = vision_guidance_env.mission_class(meta["env_id"])
         cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
         names = ["violation rate" if c == "violation_rate" else METRICS[c] for c in cols]
         print(

@@ -20,7 +20,9 @@ import numpy as np
 
 import vision_guidance_env  # noqa: F401  (registers the ids)
 from policies import POLICY_NAMES, make_policy
+from policies.scripted import mission_of
 from train import rollout
+from vision_guidance_env.missions.base import Mission
 
 METRICS: dict[str, str] = {
     "miss_distance": "miss [ft]",
@@ -96,10 +98,10 @@ def load_policy(spec: str, env: gym.Env) -> Any:
 
 
 def episode_metrics(
-    final: dict[str, Any], seed: int, total_reward: float, steps: int
+    final: dict[str, Any], seed: int, total_reward: float, steps: int, mission: Mission
 ) -> dict[str, float]:
     """Metrics of one finished episode from its last ``info`` (single env, or one env's slice
-    of a batched env's info)."""
+    of a batched env's info); the mission adds its own (``Mission.metrics``)."""
     err = np.asarray(final["estimation_error_norm"], dtype=float)
     err = err[np.isfinite(err)]  # NaN while a point is undetected
     metrics = {
@@ -112,18 +114,14 @@ def episode_metrics(
         "final_estimation_error": float(np.mean(err)) if err.size else float("nan"),
         "steps": float(steps),
     }
-    if "min_obstacle_distance" in final:
-        metrics["safety_cost"] = float(final["safety_cost"])
-        metrics["cost_paper"] = metrics["terminal_cost"] + metrics["control_cost"]  # eq. 42
-        metrics["min_obstacle_distance"] = float(np.min(final["min_obstacle_distance"]))
-        metrics["violation"] = float(final["safety_violation"])
+    metrics.update(mission.metrics(final))
     return metrics
 
 
 def run_episode(env: gym.Env, policy: Any, seed: int) -> dict[str, float]:
     """Run one episode with ``policy.predict`` (``rollout.run``) and return its metrics."""
     ep = rollout.run(env, policy, seed)
-    metrics = episode_metrics(ep.info, seed, ep.total_reward, ep.steps)
+    metrics = episode_metrics(ep.info, seed, ep.total_reward, ep.steps, mission_of(env))
     metrics["decision_us"] = 1e6 * ep.decision_s / ep.steps
     return metrics
 
@@ -138,6 +136,7 @@ def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[st
     Every env is reset with the batch seed ``seed``; the batch is stepped until each env has
     ended its first episode (later, autoreset episodes are not scored).
     """
+    mission = mission_of(vec)
     n = vec.num_envs
     obs, _ = vec.reset(seed=seed)
     done = np.zeros(n, dtype=bool)
@@ -158,7 +157,7 @@ def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[st
         ended = live & (terminated | truncated)
         for i in np.flatnonzero(ended):
             final = {k: v[i] for k, v in info.items() if not k.startswith("_")}
-            m = episode_metrics(final, seed, float(returns[i]), int(steps[i]))
+            m = episode_metrics(final, seed, float(returns[i]), int(steps[i]), mission)
             m["index"] = float(i)
             out[i] = m
         done |= ended

@@ -29,7 +29,7 @@ from vision_guidance_env import (
     Rendezvous,
     Truth,
     VisionGuidanceEnv,
-    mission_of,
+    mission_class,
 )
 from vision_guidance_env.render import sphere_wireframe
 
@@ -495,7 +495,7 @@ FIGURE_SETS: dict[type, Callable[[dict[str, Run], Path], list[Path]]] = {
 
 def _split_kwargs(env_kwargs: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """The env config keys each mission accepts; a key neither accepts raises ValueError."""
-    known = {m: set(mission_of(env_id).default_config()) for m, env_id in MISSIONS.items()}
+    known = {m: set(mission_class(env_id).default_config()) for m, env_id in MISSIONS.items()}
     unknown = sorted(set(env_kwargs) - set().union(*known.values()))
     if unknown:
         raise ValueError(
@@ -538,7 +538,7 @@ def make_figures(out_dir: str | Path, seed: int = 0, **env_kwargs: Any) -> list[
                 runs[name] = run_episode(env, make_policy(name, env), seed)
             finally:
                 env.close()
-        written += FIGURE_SETS[mission_of(env_id)](runs, out)
+        written += FIGURE_SETS[mission_class(env_id)](runs, out)
     return written
 
 

@@ -63,16 +63,25 @@ from vision_guidance_env.missions.rendezvous import (  # noqa: E402
 )
 
 
-def mission_of(env_id: str) -> type[Mission]:
-    """The mission class of a registered env id (``"vision_guidance_env:"`` prefix allowed)."""
+def mission_class(env_id: str) -> type[Mission]:
+    """The mission class of a registered vision-guidance env id (ours or one registered with
+    ``gymnasium.register``; the ``"module:"`` prefix is allowed).
+
+    Raises:
+        ValueError: the id is not registered, or not a vision-guidance env.
+    """
     key = env_id.split(":", 1)[-1]
-    if key not in ENV_IDS:
-        raise ValueError(f"unknown env id {env_id!r}; choose from {list(ENV_IDS)}")
-    env_class: type[VisionGuidanceEnv] = _load(ENV_IDS[key])
+    try:
+        entry_point = gym.spec(key).entry_point
+    except gym.error.Error:
+        raise ValueError(f"unknown env id {env_id!r}; ours are {list(ENV_IDS)}") from None
+    env_class = _load(entry_point) if isinstance(entry_point, str) else entry_point
+    if not (isinstance(env_class, type) and issubclass(env_class, VisionGuidanceEnv)):
+        raise ValueError(f"env id {env_id!r} is not a vision-guidance env ({entry_point!r})")
     return env_class.mission_class
 
 
-def _load(entry_point: str) -> type:
+def _load(entry_point: str) -> object:
     import importlib
 
     module, _, name = entry_point.partition(":")
@@ -93,6 +102,6 @@ __all__ = [
     "Truth",
     "VisionGuidanceEnv",
     "VisionGuidanceVectorEnv",
-    "mission_of",
+    "mission_class",
     "register",
 ]

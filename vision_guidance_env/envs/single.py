@@ -55,7 +55,7 @@ class Truth:
         points: true inertial positions of the tracked points, ``(P, 3)`` [ft].
         estimates: EKF estimates of the points relative to the vehicle, X_hat, ``(P, 3)`` [ft]
             (meaningful where ``detected``).
-        covariances: EKF covariances, ``(P, 3, 3)`` [ft^2].
+        covariances: EKF covariances, ``(P, 3, 3)`` [ft^2] (meaningful where ``detected``).
         detected: ``(P,)`` whether each point has an estimate; measured: ``(P,)`` whether it was
             measured on the last step.
         attitude: camera attitude L_c (rows: optical axis, image y, image z), ``(3, 3)``.
@@ -394,9 +394,8 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             info["miss_distance"] = self._miss
             info["safety_cost"] = self._safety_cost_total
             info["cost"] = self._terminal + self._control_cost + self._safety_cost_total
-            if self._avoids:
-                for key, value in m.end_info(np.array(self._min_d2)).items():
-                    info[key] = value.item() if np.ndim(value) == 0 else value
+            for key, value in m.end_info(np.array(self._min_d2)).items():
+                info[key] = value.item() if np.ndim(value) == 0 else value
         return info
 
     def _diagnostics(self, info: dict[str, Any]) -> None:

@@ -120,7 +120,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         m = self.mission
         n_points = m.n_points
         rng = self.np_random
-        if self.config["scenario"] == "paper":  # a fixed geometry: nothing drawn but the noise
+        if m.fixed_scenario:  # a fixed geometry: nothing drawn but the noise
             scenarios = [m.draw_scenario(rng)] * len(idx)
             first_noise = rng.standard_normal((len(idx), n_points, 3))
         else:
@@ -359,8 +359,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             "cost": j_t + self.control + self.safety,
             "miss_distance": miss,
         }
-        if self.mission.avoids_points:
-            values.update(self.mission.end_info(self.min_d2))
+        values.update(self.mission.end_info(self.min_d2))
         for key, value in values.items():
             v = np.asarray(value)
             mask = done.reshape(done.shape + (1,) * (v.ndim - 1))
@@ -392,7 +391,11 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     # the true state, read-only
     # ----------------------------------------------------------------------------------------
     def truth(self, i: int) -> Truth:
-        """Env ``i``'s current true state and the filter's (copies; see ``Truth``)."""
+        """Env ``i``'s current true state and the filter's (copies; see ``Truth``).
+
+        Raises:
+            RuntimeError: before the first ``reset``; IndexError: ``i`` not in [0, num_envs).
+        """
         if not self._ready:
             raise RuntimeError("call reset() before truth()")
         if not 0 <= int(i) < self.num_envs:

@@ -149,7 +149,8 @@ class TerminalProblem(NamedTuple):
 
     Attributes:
         rel: X_aim - X_v, the estimated aim point relative to the vehicle [ft].
-        dvel: V_v - V_f, the vehicle velocity minus the desired final velocity [ft/s].
+        dvel: V_v - V_f, the vehicle velocity minus the desired final velocity [ft/s] (the
+            sign of the law a = k1 rel - k2 dvel, eq. 34).
         T: time to go to the aim point [s]; sx, sv: its terminal weights.
         T_episode: time to go of the episode [s] (the next step is min(d, T_episode)).
         velocity: V_v [ft/s].
@@ -298,6 +299,12 @@ class Mission:
         """The initial truth of one episode, drawn from ``rng`` (paper or random scenario)."""
         raise NotImplementedError
 
+    @property
+    def fixed_scenario(self) -> bool:
+        """Whether ``draw_scenario`` draws nothing from ``rng`` (the paper's fixed geometry):
+        a batch then shares one draw."""
+        return bool(self.config["scenario"] == "paper")
+
     # ----------------------------------------------------------------------------------------
     # rules on floats or arrays
     # ----------------------------------------------------------------------------------------
@@ -354,8 +361,13 @@ class Mission:
         return 0.0, list(min_d2)
 
     def end_info(self, min_d2: NDArray[np.float64]) -> dict[str, Any]:
-        """End-of-episode entries from the squared closest approaches ``(..., P)`` [ft^2]
-        (numpy; for one env or a batch)."""
+        """End-of-episode info entries of the mission from the squared closest approaches
+        ``(..., P)`` [ft^2] (numpy; for one env or a batch; all inf unless ``avoids_points``)."""
+        return {}
+
+    def metrics(self, final: dict[str, Any]) -> dict[str, float]:
+        """The mission's own per-episode metrics (evaluation tables) from one episode's last
+        ``info`` (``train.evaluate.METRICS`` names them)."""
         return {}
 
     def step_info(self, position: Array, points: Array) -> dict[str, Any]:
@@ -374,7 +386,9 @@ class Mission:
 
     def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
         """The mission's nominal terminal condition read from observations ``(..., n)``:
-        ``(X_goal - X_v (..., 3) [ft], V_f - V_v (..., 3) [ft/s], T (...) [s])``."""
+        ``(X_goal - X_v (..., 3) [ft], V_f - V_v (..., 3) [ft/s], T (...) [s])`` (relative
+        velocity, as ``guidance.lq_cost_to_go`` takes it: the opposite sign of
+        ``TerminalProblem.dvel``)."""
         raise NotImplementedError
 
     def cost_to_go(self, obs: NDArray[np.floating]) -> NDArray[np.float64]:

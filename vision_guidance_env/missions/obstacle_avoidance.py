@@ -52,7 +52,7 @@ def _obstacle_fields(i: int) -> list[Field]:
             f"obstacle{i}_covariance",
             6,
             "ft^2",
-            f"obstacle {i} EKF covariance P11 ... P23 (0 until seen)",
+            "P11, P22, P33, P12, P13, P23 (0 until seen)",
             -BOUND_COVARIANCE,
             BOUND_COVARIANCE,
         ),
@@ -254,6 +254,14 @@ class ObstacleAvoidance(Mission):
         cost = safety_cost_components(position, points, self.d_min, self.safety_weight, d, ops)
         return cost, min_d2
 
+    def metrics(self, final: dict[str, Any]) -> dict[str, float]:
+        return {
+            "safety_cost": float(final["safety_cost"]),
+            "cost_paper": float(final["terminal_cost"]) + float(final["control_cost"]),  # eq. 42
+            "min_obstacle_distance": float(np.min(final["min_obstacle_distance"])),
+            "violation": float(final["safety_violation"]),
+        }
+
     def end_info(self, min_d2: NDArray[np.float64]) -> dict[str, Any]:
         min_distance = np.sqrt(min_d2)  # [ft], along the path (8 samples per step)
         return {
@@ -360,11 +368,11 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     | 10 | `obstacle0_detected` | - | 1 once obstacle 0 has been seen |
     | 11 | `obstacle0_measured` | - | 1 if obstacle 0 was measured this step |
     | 12-14 | `obstacle0_estimate` | ft | EKF estimate of obstacle 0 minus X_v (0 until seen) |
-    | 15-20 | `obstacle0_covariance` | ft^2 | obstacle 0 EKF covariance P11 ... P23 (0 until seen) |
+    | 15-20 | `obstacle0_covariance` | ft^2 | P11, P22, P33, P12, P13, P23 (0 until seen) |
     | 21 | `obstacle1_detected` | - | 1 once obstacle 1 has been seen |
     | 22 | `obstacle1_measured` | - | 1 if obstacle 1 was measured this step |
     | 23-25 | `obstacle1_estimate` | ft | EKF estimate of obstacle 1 minus X_v (0 until seen) |
-    | 26-31 | `obstacle1_covariance` | ft^2 | obstacle 1 EKF covariance P11 ... P23 (0 until seen) |
+    | 26-31 | `obstacle1_covariance` | ft^2 | P11, P22, P33, P12, P13, P23 (0 until seen) |
 
     ## Rewards
 
