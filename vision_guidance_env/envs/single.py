@@ -388,7 +388,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         diagnostics = done or m.diagnostics
         if diagnostics:
             self._diagnostics(info)
-            info.update(m.step_info(np.array(self._pos), np.array(self._pts)))
+            info.update(m.step_info(self._pos, self._pts))
         if done:
             info["terminal_cost"] = self._terminal
             info["miss_distance"] = self._miss

@@ -370,9 +370,9 @@ class Mission:
         ``info`` (``train.evaluate.METRICS`` names them)."""
         return {}
 
-    def step_info(self, position: Array, points: Array) -> dict[str, Any]:
-        """Per-step truth diagnostics of the mission from X_v ``(3,)`` and the points
-        ``(P, 3)`` [ft] (single env, ``diagnostics``)."""
+    def step_info(self, position: Sequence, points: Sequence) -> dict[str, Any]:
+        """Per-step truth diagnostics of the mission from X_v (3 floats) and the points (P
+        triples) [ft] (single env, with ``diagnostics``)."""
         return {}
 
     # ----------------------------------------------------------------------------------------

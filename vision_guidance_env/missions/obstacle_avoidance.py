@@ -269,8 +269,9 @@ class ObstacleAvoidance(Mission):
             "safety_violation": np.any(min_distance < self.d_min, axis=-1),
         }
 
-    def step_info(self, position: NDArray[np.float64], points: NDArray[np.float64]) -> dict:
-        return {"obstacle_distance": np.linalg.norm(points - position, axis=-1)}  # [ft]
+    def step_info(self, position: Sequence, points: Sequence) -> dict[str, Any]:
+        rel = np.asarray(points, dtype=float) - np.asarray(position, dtype=float)
+        return {"obstacle_distance": np.linalg.norm(rel, axis=-1)}  # [ft]
 
     def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
         """The waypoint law's problem (eq. 43) or, when a detected obstacle's estimate is
