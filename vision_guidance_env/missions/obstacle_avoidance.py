@@ -312,13 +312,15 @@ class ObstacleAvoidance(Mission):
         # aim point reached when X_v,x = X_ap,x (eq. 44): T_ap = t_ap - t_k [s]
         T_ap = ops.where(avoid, aim[0], 0.0) / self.u
         where = ops.where
+        # positional (keywords cost ~0.5 us more): rel, dvel (V_v - V_f on Y and Z, V_f =
+        # [u, 0, 0], eq. 43), T, sx, sv, T_episode, velocity, estimate, covariance, active,
+        # gimbal, gimbal_ok, boresight
         return TerminalProblem(
-            rel=(0.0, where(avoid, aim[1], wp[1]), where(avoid, aim[2], wp[2])),
-            dvel=(0.0, vel[1], vel[2]),  # V_v - V_f on Y and Z, V_f = [u, 0, 0] (eq. 43)
-            T=where(avoid, T_ap, T_wp), sx=where(avoid, self.sx_ap, self.sx),
-            sv=where(avoid, self.sv_ap, self.sv), T_episode=T_wp, velocity=vel,
-            estimate=avoided_est, covariance=avoided_cov, active=avoid, gimbal=gimbal,
-            gimbal_ok=gimbal_ok, boresight=(o[b], o[b + 1], o[b + 2]),
+            (0.0, where(avoid, aim[1], wp[1]), where(avoid, aim[2], wp[2])),
+            (0.0, vel[1], vel[2]),
+            where(avoid, T_ap, T_wp), where(avoid, self.sx_ap, self.sx),
+            where(avoid, self.sv_ap, self.sv), T_wp, vel, avoided_est, avoided_cov, avoid,
+            gimbal, gimbal_ok, (o[b], o[b + 1], o[b + 2]),
         )  # fmt: skip
 
     def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
