@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vision_guidance_env.camera import innovation_terms, to_camera
-from vision_guidance_env.dynamics import propagate_relative_position
-from vision_guidance_env.layout import COV_INDEX
+from vision_guidance_env.dynamics import propagate_relative_components, propagate_relative_position
+from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
 
 Array = NDArray[np.float64]
 
@@ -191,3 +191,155 @@ def nees(error: Array, covariance: Array) -> Array:
 def expected_depth(attitude: Array, estimate: Array) -> Array:
     """Predicted depth Xc_hat = (L_c X_hat)_x [ft], shape ``(...)``."""
     return to_camera(attitude, estimate)[..., 0]
+
+
+# --------------------------------------------------------------------------------------------
+# Filter models: what the envs run for each tracked point (the mission chooses)
+# --------------------------------------------------------------------------------------------
+class PositionFilter:
+    """The paper's 3-state EKF of a stationary point's relative position X (eqs. 10-16).
+
+    State X [ft] (3 entries), covariance 6 entries in ``COV_INDEX`` order [ft^2]; components
+    are floats (one filter) or arrays of one shape (a batch), as in ``update_components``.
+    """
+
+    size = 3
+    """Entries of the state."""
+    unseen_cov: tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
+    """Placeholder covariance of a point not yet seen (never used, keeps the kernels finite)."""
+
+    def initial(self, position: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
+        """``(x, p)`` at first sight: X_hat = ``position`` [ft], P0 = p0_std^2 I [ft^2]."""
+        p0 = p0_std * p0_std
+        return tuple(position), (p0, p0, p0, 0.0, 0.0, 0.0)
+
+    def predict(
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+    ) -> tuple:
+        """``(x^-, p^-)`` after a step d [s] with V_v(t_k) [ft/s] and a_v [ft/s^2] (eq. 10-11:
+        X^- = X - V_v d - a d^2/2, P^- = P)."""
+        return propagate_relative_components(x, vehicle_velocity, accel, d), p
+
+    def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        """``(x, p)`` after the image point ``z`` (eqs. 12-16, ``update_components``)."""
+        return update_components(x, p, z, att, sigma)
+
+
+_K6 = [[0] * 6 for _ in range(6)]  # entry (i, j) of a 6 x 6 covariance -> its COV6_INDEX slot
+for _k, (_i, _j) in enumerate(COV6_INDEX):
+    _K6[_i][_j] = _K6[_j][_i] = _k
+
+
+def predict6_components(
+    x: Sequence, p: Sequence, accel: Sequence, d: Any, q: float = 0.0
+) -> tuple[tuple, tuple]:
+    """Prediction of the relative state x = [X; V] of a point moving at constant velocity (eq.
+    3, 8-11 with V = V_t - V_v unknown): X^- = X + V d - a d^2/2, V^- = V - a d, P^- = Phi P
+    Phi^T + Q with Phi = [[I, d I], [0, I]] and, for a white target acceleration of spectral
+    density ``q`` [ft^2/s^3], Q = q [[d^3/3 I, d^2/2 I], [d^2/2 I, d I]].
+
+    Args:
+        x: (X, Y, Z, Vx, Vy, Vz) [ft, ft/s], floats or arrays; p: 21 entries (COV6_INDEX).
+        accel: a_v held over the step [ft/s^2]; d: step [s].
+
+    Returns:
+        ``(x^-, p^-)`` in the same layouts.
+    """
+    x0, x1, x2, v0, v1, v2 = x
+    a0, a1, a2 = accel
+    h = 0.5 * d * d
+    new_x = (
+        x0 + v0 * d - h * a0, x1 + v1 * d - h * a1, x2 + v2 * d - h * a2,
+        v0 - a0 * d, v1 - a1 * d, v2 - a2 * d,
+    )  # fmt: skip
+    K = _K6
+    d2 = d * d
+    out = list(p)
+    for k, (i, j) in enumerate(COV6_INDEX):
+        if i < 3 and j < 3:  # A' = A + d (B + B^T) + d^2 C
+            out[k] = p[k] + d * (p[K[i][3 + j]] + p[K[j][3 + i]]) + d2 * p[K[3 + i][3 + j]]
+        elif i < 3:  # B' = B + d C
+            out[k] = p[k] + d * p[K[3 + i][j]]
+    if q:
+        for i in range(3):
+            out[K[i][i]] = out[K[i][i]] + q * d2 * d / 3.0
+            out[K[i][3 + i]] = out[K[i][3 + i]] + q * h
+            out[K[3 + i][3 + i]] = out[K[3 + i][3 + i]] + q * d
+    return new_x, tuple(out)
+
+
+def update6_components(
+    x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float
+) -> tuple[tuple, tuple]:
+    """EKF update of the 6-state [X; V] with the pinhole image of X (eqs. 12-16, H = [H_X, 0]).
+
+    With M = [-h, I] L_c (H_X = M / Xc), U = P [M, 0]^T (6 x 2), G = M P_XX M^T + sigma^2 I
+    and Q = U G^-1 (= K / Xc): x' = x + Xc Q (z - h); the Joseph form
+    (I - Q [M, 0]) P (I - Q [M, 0])^T + sigma^2 Q Q^T, evaluated through its rank-2 structure
+    as P - Q U^T - U Q^T + Q G Q^T (the same matrix; only the upper triangle is computed).
+    Floats or arrays, as ``update_components``.
+    """
+    K = _K6
+    pxx = (p[0], p[1], p[2], p[K[0][1]], p[K[0][2]], p[K[1][2]])
+    c0, h1, h2, m10, m11, m12, m20, m21, m22, u01, u11, u21, u02, u12, u22, g11, g12, g22 = (
+        innovation_terms(x[:3], pxx, att, sigma * sigma)
+    )
+    # the velocity rows of U = P [M, 0]^T
+    u1 = [u01, u11, u21]
+    u2 = [u02, u12, u22]
+    for i in range(3, 6):
+        pi0, pi1, pi2 = p[K[i][0]], p[K[i][1]], p[K[i][2]]
+        u1.append(pi0 * m10 + pi1 * m11 + pi2 * m12)
+        u2.append(pi0 * m20 + pi1 * m21 + pi2 * m22)
+    det = g11 * g22 - g12 * g12
+    i11, i12, i22 = g22 / det, -g12 / det, g11 / det  # G^-1
+    q1 = [a * i11 + b * i12 for a, b in zip(u1, u2, strict=True)]  # Q = U G^-1
+    q2 = [a * i12 + b * i22 for a, b in zip(u1, u2, strict=True)]
+    n1, n2 = (z[0] - h1) * c0, (z[1] - h2) * c0  # Xc (z - h)
+    new_x = tuple(x[i] + q1[i] * n1 + q2[i] * n2 for i in range(6))  # (eq. 12)
+    # Q G (row i): G symmetric
+    r1 = [a * g11 + b * g12 for a, b in zip(q1, q2, strict=True)]
+    r2 = [a * g12 + b * g22 for a, b in zip(q1, q2, strict=True)]
+    new_p = tuple(
+        p[k]
+        - (q1[i] * u1[j] + q2[i] * u2[j])
+        - (u1[i] * q1[j] + u2[i] * q2[j])
+        + (r1[i] * q1[j] + r2[i] * q2[j])
+        for k, (i, j) in enumerate(COV6_INDEX)
+    )  # (eq. 13, Joseph form)
+    return new_x, new_p
+
+
+class PositionVelocityFilter:
+    """6-state EKF of a point moving at an unknown constant velocity: x = [X; V], X = X_t - X_v
+    [ft], V = V_t - V_v [ft/s] (the paper's general relative state, eqs. 3, 8-16).
+
+    Covariance: 21 entries in ``COV6_INDEX`` order. At first sight V_hat = -V_v (the prior
+    mean of the target velocity is 0) with std ``v0_std`` [ft/s]; ``q`` is the spectral
+    density of a white target acceleration [ft^2/s^3] in the prediction (0: none).
+    """
+
+    size = 6
+    unseen_cov: tuple[float, ...] = (1.0,) * 6 + (0.0,) * 15
+
+    def __init__(self, v0_std: float, q: float = 0.0) -> None:
+        self.v0_std = float(v0_std)
+        self.q = float(q)
+
+    def initial(self, position: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
+        """``(x, p)`` at first sight: X_hat = ``position`` [ft], V_hat = -V_v [ft/s],
+        P0 = diag(p0_std^2 I, v0_std^2 I)."""
+        p0, v0 = p0_std * p0_std, self.v0_std * self.v0_std
+        x = (*position, *(-v for v in vehicle_velocity))
+        return x, (p0, p0, p0, v0, v0, v0) + (0.0,) * 15
+
+    def predict(
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+    ) -> tuple:
+        """``(x^-, p^-)`` after a step (``predict6_components``; V_v is not needed: the
+        relative velocity is part of the state)."""
+        return predict6_components(x, p, accel, d, self.q)
+
+    def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        """``(x, p)`` after the image point ``z`` (``update6_components``)."""
+        return update6_components(x, p, z, att, sigma)

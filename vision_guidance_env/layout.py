@@ -7,10 +7,20 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-COV_INDEX = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
-"""Order of the 6 covariance entries in an observation: P11, P22, P33, P12, P13, P23."""
-_COV_ROWS = np.array([i for i, _ in COV_INDEX])
-_COV_COLS = np.array([j for _, j in COV_INDEX])
+def cov_index(n: int) -> tuple[tuple[int, int], ...]:
+    """Order of the n (n + 1) / 2 entries of a symmetric n x n covariance, everywhere in the
+    package (observation, filter kernels, laws): the diagonal, then the upper triangle row by
+    row. For n = 3: P11, P22, P33, P12, P13, P23."""
+    return tuple((i, i) for i in range(n)) + tuple(
+        (i, j) for i in range(n) for j in range(i + 1, n)
+    )
+
+
+COV_INDEX = cov_index(3)
+"""Order of the 6 entries of a 3 x 3 covariance: P11, P22, P33, P12, P13, P23."""
+COV6_INDEX = cov_index(6)
+"""Order of the 21 entries of a 6 x 6 covariance (position then velocity states): the
+diagonal P11 ... P66, then P12, P13, ..., P16, P23, ..., P56."""
 
 
 BOUND_POSITION = 1.0e5  # [ft]
@@ -79,14 +89,21 @@ class ObservationLayout:
 
 
 def pack_covariance(P: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Symmetric ``(..., 3, 3)`` covariance to its 6 entries ``(..., 6)`` in ``COV_INDEX`` order."""
-    return P[..., _COV_ROWS, _COV_COLS]
+    """Symmetric ``(..., n, n)`` covariance to its entries ``(..., n (n + 1) / 2)`` in
+    ``cov_index(n)`` order (6 entries for n = 3)."""
+    rows, cols = zip(*cov_index(P.shape[-1]), strict=True)
+    return P[..., list(rows), list(cols)]
 
 
 def unpack_covariance(entries: NDArray) -> NDArray[np.float64]:
-    """6 covariance entries ``(..., 6)`` back to a symmetric ``(..., 3, 3)`` float64 matrix."""
+    """Covariance entries ``(..., n (n + 1) / 2)`` in ``cov_index(n)`` order back to a
+    symmetric ``(..., n, n)`` float64 matrix (n = 3 for 6 entries, 6 for 21)."""
     e = np.asarray(entries, dtype=np.float64)
-    P = np.empty(e.shape[:-1] + (3, 3))
-    P[..., _COV_ROWS, _COV_COLS] = e
-    P[..., _COV_COLS, _COV_ROWS] = e
+    n = int(round((np.sqrt(8 * e.shape[-1] + 1) - 1) / 2))
+    if n * (n + 1) // 2 != e.shape[-1]:
+        raise ValueError(f"{e.shape[-1]} entries are no symmetric matrix's n (n + 1) / 2")
+    rows, cols = (list(v) for v in zip(*cov_index(n), strict=True))
+    P = np.empty(e.shape[:-1] + (n, n))
+    P[..., rows, cols] = e
+    P[..., cols, rows] = e
     return P
