@@ -224,6 +224,10 @@ class PositionFilter:
         """``(x, p)`` after the image point ``z`` (eqs. 12-16, ``update_components``)."""
         return update_components(x, p, z, att, sigma)
 
+    def position_cov(self, p: Sequence) -> Sequence:
+        """The 6 entries (``COV_INDEX``) of the position block of ``p``: ``p`` itself."""
+        return p
+
 
 _K6 = [[0] * 6 for _ in range(6)]  # entry (i, j) of a 6 x 6 covariance -> its COV6_INDEX slot
 for _k, (_i, _j) in enumerate(COV6_INDEX):
@@ -280,7 +284,7 @@ def update6_components(
     Floats or arrays, as ``update_components``.
     """
     K = _K6
-    pxx = (p[0], p[1], p[2], p[K[0][1]], p[K[0][2]], p[K[1][2]])
+    pxx = (p[0], p[1], p[2], p[K[0][1]], p[K[0][2]], p[K[1][2]])  # P_XX
     c0, h1, h2, m10, m11, m12, m20, m21, m22, u01, u11, u21, u02, u12, u22, g11, g12, g22 = (
         innovation_terms(x[:3], pxx, att, sigma * sigma)
     )
@@ -343,3 +347,12 @@ class PositionVelocityFilter:
     def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
         """``(x, p)`` after the image point ``z`` (``update6_components``)."""
         return update6_components(x, p, z, att, sigma)
+
+    def position_cov(self, p: Sequence) -> Sequence:
+        """The 6 entries (``COV_INDEX``) of the position block P_XX of ``p``."""
+        K = _K6
+        return (p[0], p[1], p[2], p[K[0][1]], p[K[0][2]], p[K[1][2]])
+
+
+Filter = PositionFilter | PositionVelocityFilter
+"""The filter models a mission may run for its points."""

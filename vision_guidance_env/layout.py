@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+
 def cov_index(n: int) -> tuple[tuple[int, int], ...]:
     """Order of the n (n + 1) / 2 entries of a symmetric n x n covariance, everywhere in the
     package (observation, filter kernels, laws): the diagonal, then the upper triangle row by

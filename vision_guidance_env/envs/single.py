@@ -22,7 +22,6 @@ from numpy.typing import NDArray
 from vision_guidance_env import camera, ekf
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import (
-    propagate_relative_components,
     propagate_vehicle_components,
 )
 from vision_guidance_env.guidance import FLOAT_OPS
@@ -150,11 +149,18 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._pos = [0.0, 0.0, 0.0]  # X_v [ft]
         self._vel = [float(v) for v in sc.vehicle_velocity]  # V_v [ft/s]
         self._pts = [[float(v) for v in pt] for pt in sc.points]  # true points [ft]
+        self._ptv = (  # true point velocities [ft/s], None: stationary
+            None
+            if sc.point_velocities is None
+            else [[float(v) for v in pv] for pv in sc.point_velocities]
+        )
         self._wp = None if sc.waypoint is None else tuple(float(v) for v in sc.waypoint)
         n = len(self._pts)
         self._time = 0.0  # t_k [s]
-        self._est: list[Sequence[float]] = [[0.0, 0.0, 0.0] for _ in range(n)]  # X_hat [ft]
-        self._cov = [_P_UNSEEN] * n  # P, 6 entries in COV_INDEX order [ft^2]
+        filt = m.filter
+        # per point: the filter state (X_hat [ft] first) and covariance (cov_index order)
+        self._est: list[Sequence[float]] = [[0.0] * filt.size for _ in range(n)]
+        self._cov: list[Sequence[float]] = [filt.unseen_cov] * n
         self._det = [False] * n
         self._meas = [False] * n
         self._img = [[0.0, 0.0] for _ in range(n)]  # last measured image points z
@@ -192,11 +198,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _init_point(self, i: int, rel: list[float]) -> None:
         assert self._scenario is not None
-        p0_std = self.mission.p0_std
-        est = initial_estimate(self._scenario, np.array(rel), p0_std, self._first_sight_noise[i])
-        self._est[i] = [float(v) for v in est]
-        p0 = p0_std**2  # P0 = p0_std^2 I [ft^2]
-        self._cov[i] = (p0, p0, p0, 0.0, 0.0, 0.0)
+        m = self.mission
+        est = initial_estimate(self._scenario, np.array(rel), m.p0_std, self._first_sight_noise[i])
+        self._est[i], self._cov[i] = m.filter.initial(est.tolist(), self._vel, m.p0_std)
         self._det[i] = True
 
     def step(
@@ -215,6 +219,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         old_pos, old_vel = self._pos, self._vel
         self._pos, self._vel = propagate_vehicle_components(old_pos, old_vel, accel, d)
         self._time += d
+        if self._ptv is not None:  # points moving at constant velocity
+            self._pts = [[q + v * d for q, v in zip(pt, pv, strict=True)]
+                         for pt, pv in zip(self._pts, self._ptv, strict=True)]  # fmt: skip
         # 3. filter
         self._filter(old_vel, accel, d, T)
         if self.render_mode is not None:  # histories are only drawn
@@ -237,7 +244,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         terminal = 0.0
         if terminated:
             terminal, self._miss = m.terminal_cost(
-                self._pos, self._vel, self._pts, self._wp, FLOAT_OPS
+                self._pos, self._vel, self._pts, self._wp, FLOAT_OPS, self._ptv
             )
             self._terminal = terminal
         reward = -(control + safety + terminal)
@@ -294,7 +301,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             est = self._est if predicted is None else predicted
             target, ok = self.mission.gimbal_target(self._est, self._det, est, FLOAT_OPS)
             if ok and any(target):
-                return _flat(camera.attitude_from_boresight(np.array(target)))
+                return _flat(camera.attitude_from_boresight(np.array(target[:3])))
         return _flat(camera.attitude_from_boresight(np.array(self._vel)))
 
     def _filter(self, old_vel: list[float], accel: list[float], d: float, T: float) -> None:
@@ -304,10 +311,15 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """
         m = self.mission
         pts = self._pts
-        if len(pts) == 1:  # (eq. 10); one point without a comprehension: saves 0.13 us
-            predicted = [propagate_relative_components(self._est[0], old_vel, accel, d)]
+        predict = m.filter.predict
+        if len(pts) == 1:  # (eq. 10-11); one point without a comprehension: saves 0.13 us
+            x, p = predict(self._est[0], self._cov[0], old_vel, accel, d)
+            predicted, pred_cov = [x], [p]
         else:
-            predicted = [propagate_relative_components(e, old_vel, accel, d) for e in self._est]
+            pairs = [
+                predict(e, c, old_vel, accel, d) for e, c in zip(self._est, self._cov, strict=True)
+            ]
+            predicted, pred_cov = [x for x, _ in pairs], [p for _, p in pairs]
         att = _IDENTITY if m.camera_mode == "inertial" else self._camera_attitude(predicted)
         self._att = att
         if m.noise:
@@ -319,7 +331,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         px, py, pz = pos
         min_depth, tan_fov, sigma = m.min_depth, m.tan_fov, m.sigma
         meas, det, cov, img = self._meas, self._det, self._cov, self._img
+        update = m.filter.update
         for i, pt in enumerate(pts):
+            cov[i] = pred_cov[i]  # P^-
             rel = [pt[0] - px, pt[1] - py, pt[2] - pz]
             cam = rel if att is _IDENTITY else camera.to_camera_components(att, rel)  # (eq. 4)
             depth = cam[0]
@@ -339,7 +353,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             if det[i]:
                 depth_hat = att[0] * est[0] + att[1] * est[1] + att[2] * est[2]
                 if depth_hat > 0.0:  # gated update (eqs. 12-16)
-                    est, cov[i] = ekf.update_components(est, cov[i], z, att, sigma)
+                    est, cov[i] = update(est, cov[i], z, att, sigma)
                     meas[i] = True
                 self._est[i] = est
             else:
@@ -407,7 +421,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 ex, ey, ez = pt[0] - px - e[0], pt[1] - py - e[1], pt[2] - pz - e[2]
                 rows.append(
                     (ex, ey, ez, math.sqrt(ex * ex + ey * ey + ez * ez),
-                     ekf.nees_components((ex, ey, ez), p))
+                     ekf.nees_components((ex, ey, ez), self.mission.filter.position_cov(p)))
                 )  # fmt: skip
             else:
                 rows.append(_NAN_ROW)

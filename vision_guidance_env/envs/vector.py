@@ -31,7 +31,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from vision_guidance_env import camera, ekf
+from vision_guidance_env import camera
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_vehicle
 from vision_guidance_env.envs.single import TIME_EPS, Truth
@@ -40,7 +40,6 @@ from vision_guidance_env.layout import BOUND_VELOCITY, unpack_covariance
 from vision_guidance_env.missions.base import Mission, Scenario, initial_estimate
 
 Array = NDArray[np.float64]
-_DIAG = [0, 1, 2]  # P11, P22, P33 in COV_INDEX order
 
 
 class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
@@ -79,11 +78,13 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.pos = np.zeros((n, 3))  # X_v [ft]
         self.vel = np.zeros((n, 3))  # V_v [ft/s]
         self.points = np.zeros((n, n_points, 3))  # true point positions [ft]
-        # estimates and covariances component-major, each component a contiguous (N, P) array
-        # for the entry-by-entry EKF kernel
-        self.est = np.zeros((3, n, n_points))  # X_hat components, relative [ft]
-        self.cov = np.zeros((6, n, n_points))  # P, COV_INDEX order P11 P22 P33 P12 P13 P23
-        self.cov[_DIAG] = 1.0
+        self.point_vel = np.zeros((n, n_points, 3))  # their velocities [ft/s] (moving points)
+        # filter states and covariances component-major, each component a contiguous (N, P)
+        # array for the entry-by-entry EKF kernels (state: X_hat [ft] first; cov_index order)
+        filt = self.mission.filter
+        self.est = np.zeros((filt.size, n, n_points))
+        self.cov = np.zeros((len(filt.unseen_cov), n, n_points))
+        self.cov[:] = np.array(filt.unseen_cov)[:, None, None]
         self.detected = np.zeros((n, n_points), dtype=bool)
         self.measured = np.zeros((n, n_points), dtype=bool)
         self.image = np.zeros((n, n_points, 2))  # last measured image point z
@@ -106,7 +107,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
 
     def _est_c(self, rows: Any = slice(None), est: Array | None = None) -> list[tuple]:
         e = self.est if est is None else est
-        return [tuple(e[c][rows, i] for c in range(3)) for i in range(self.mission.n_points)]
+        return [tuple(v[rows, i] for v in e) for i in range(self.mission.n_points)]
 
     def _waypoint_c(self, rows: Any = slice(None)) -> tuple | None:
         return tuple(self.waypoint[rows].T) if self.mission.has_waypoint else None
@@ -134,6 +135,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.pos[idx] = 0.0
         self.vel[idx] = [s.vehicle_velocity for s in scenarios]
         self.points[idx] = [s.points for s in scenarios]
+        if m.moving_points:
+            self.point_vel[idx] = [s.point_velocities for s in scenarios]
         if m.has_waypoint:
             self.waypoint[idx] = [s.waypoint for s in scenarios]
         self.first_noise[idx] = first_noise
@@ -144,9 +147,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.measured[idx] = False
         self.image[idx] = 0.0
         self.est[:, idx] = 0.0
-        self.cov[:, idx] = 0.0
-        for c in _DIAG:
-            self.cov[c, idx] = 1.0
+        self.cov[:, idx] = np.array(m.filter.unseen_cov)[:, None, None]
         rel = self.points[idx] - self.pos[idx, None, :]  # (k, P, 3) [ft]
         if m.known_at_start:
             self._init_points(idx, np.ones((len(idx), n_points), dtype=bool), rel)
@@ -165,14 +166,17 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         """First sight of the points ``new`` (k, P) of the envs ``idx`` at ``rel`` (k, P, 3)."""
         if not new.any():
             return
-        p0_std = self.mission.p0_std
+        m = self.mission
         sc = self.rules[int(idx[0])]  # every env of the batch follows the same estimate rule
         assert sc is not None
-        est = initial_estimate(sc, rel, p0_std, self.first_noise[idx])  # (k, P, 3)
-        p0 = p0_std**2  # P0 [ft^2]
-        for c in range(3):
-            self.est[c, idx] = np.where(new, est[..., c], self.est[c, idx])
-        for c, v in enumerate((p0, p0, p0, 0.0, 0.0, 0.0)):
+        est = initial_estimate(sc, rel, m.p0_std, self.first_noise[idx])  # (k, P, 3)
+        x0, p0 = m.filter.initial(
+            tuple(est[..., c] for c in range(3)), tuple(self.vel[idx, None, c] for c in range(3)),
+            m.p0_std,
+        )  # fmt: skip
+        for c, v in enumerate(x0):
+            self.est[c, idx] = np.where(new, v, self.est[c, idx])
+        for c, v in enumerate(p0):
             self.cov[c, idx] = np.where(new, v, self.cov[c, idx])
         self.detected[idx] |= new
 
@@ -243,18 +247,27 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         # vehicle propagation at N = 1024 (bench_tricks.py)
         if T.min() >= m.dt:
             d: Any = m.dt
-            d_rows, d_cols = d, d
+            d_rows = d
         else:  # some envs take a last, shorter step
             d = np.minimum(m.dt, np.maximum(T, 0.0))
-            d_rows, d_cols = d[:, None], d[None, :, None]
+            d_rows = d[:, None]
         # simulate
         old_pos, old_vel = self.pos, self.vel
         self.pos, self.vel = propagate_vehicle(old_pos, old_vel, accel, d_rows)
         self.time = self.time + d
-        # filter
-        predicted = ekf.predict(  # (eq. 10), component-major (3, N, P)
-            self.est, old_vel.T[:, :, None], accel.T[:, :, None], d_cols
-        )
+        if m.moving_points:  # points moving at constant velocity
+            self.points = self.points + self.point_vel * (
+                d if np.ndim(d) == 0 else d[:, None, None]
+            )
+        # filter: prediction (eq. 10-11), component-major (S, N, P)
+        filt = m.filter
+        cov_in = tuple(self.cov)
+        x_pred, p_pred = filt.predict(
+            tuple(self.est), cov_in, tuple(old_vel.T[:, :, None]), tuple(accel.T[:, :, None]),
+            d_rows,
+        )  # fmt: skip
+        predicted = np.stack(x_pred)
+        cov_pred = self.cov if p_pred is cov_in else np.stack(p_pred)  # P^- = P: no copy
         inertial = m.camera_mode == "inertial"
         if inertial:  # L_c = I throughout
             att = self.attitude
@@ -274,23 +287,24 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             depth_hat = predicted[0]
             att_c: tuple = _IDENTITY
         else:
-            depth_hat = np.einsum("nj,jnp->np", att[:, 0, :], predicted)
+            depth_hat = np.einsum("nj,jnp->np", att[:, 0, :], predicted[:3])
             att_c = tuple(att[:, None, i, j] for i in range(3) for j in range(3))
         update = visible & self.detected & (depth_hat > 0.0)
-        est, cov = predicted, self.cov
+        est, cov = predicted, cov_pred
         if update.any():
             # every row through the component kernel (cheaper than gathering the gated rows);
             # rows not updated get a harmless point on the boresight and are discarded
             x_c = predicted
             if not update.all():
-                x_c = np.where(update, predicted, att[:, 0, :].T[:, :, None])
-            new_x, new_p = ekf.update_components(
-                tuple(x_c), tuple(cov), z, att_c, m.sigma
+                x_c = predicted.copy()
+                x_c[:3] = np.where(update, predicted[:3], att[:, 0, :].T[:, :, None])
+            new_x, new_p = filt.update(
+                tuple(x_c), tuple(cov_pred), z, att_c, m.sigma
             )  # (eqs. 12-16)
             est, cov = np.stack(new_x), np.stack(new_p)
             if not update.all():
                 est = np.where(update, est, predicted)
-                cov = np.where(update, cov, self.cov)
+                cov = np.where(update, cov, cov_pred)
         self.est, self.cov = est, cov
         # the last measured image points, in place (7 us less than a stack and a where)
         np.copyto(self.image[..., 0], z[0], where=visible)
@@ -320,9 +334,12 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         terminal: Any = 0.0
         end_info: dict[str, Any] = {}
         if terminated.any():
+            point_vel = None
+            if m.moving_points:
+                point_vel = [tuple(self.point_vel[:, i].T) for i in range(m.n_points)]
             j_t, miss = m.terminal_cost(
                 tuple(self.pos.T), tuple(self.vel.T), self._points_c(), self._waypoint_c(),
-                ARRAY_OPS,
+                ARRAY_OPS, point_vel,
             )  # fmt: skip
             terminal = np.where(terminated, j_t, 0.0)
             self._end_info(end_info, terminated, j_t, miss)

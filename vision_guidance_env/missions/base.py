@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vision_guidance_env import camera, guidance
+from vision_guidance_env.ekf import Filter, PositionFilter
 from vision_guidance_env.layout import ObservationLayout
 
 Array = NDArray[np.float64]
@@ -45,6 +46,8 @@ class Scenario:
         points: true inertial positions of the tracked points (the target, or the obstacles),
             shape ``(P, 3)`` [ft].
         waypoint: X_wp for the obstacle mission, shape ``(3,)`` [ft], else ``None``.
+        point_velocities: the points' constant inertial velocities, shape ``(P, 3)``
+            [ft/s], or ``None`` for stationary points.
         estimate_rule: how an estimate is initialised when a point is first seen:
             ``"offset"`` X_hat = X + ``estimate_offset``; ``"scale"`` X_hat = scale X (a pure
             range error); ``"gaussian"`` X_hat = X + N(0, P0).
@@ -55,6 +58,7 @@ class Scenario:
     vehicle_velocity: Array
     points: Array
     waypoint: Array | None = None
+    point_velocities: Array | None = None
     estimate_rule: str = "gaussian"
     estimate_offset: Array | None = None
     estimate_scale: float = 1.0
@@ -205,6 +209,9 @@ class Mission:
     """Whether the scenario has a waypoint (the env then keeps X_wp)."""
     avoids_points: ClassVar[bool] = False
     """Whether the env tracks the closest approach to each point (safety cost, violations)."""
+    moving_points: ClassVar[bool] = False
+    """Whether the points move (the scenario's ``point_velocities``; the batched env then
+    moves them every step)."""
     repeating_times: ClassVar[bool] = False
     """Whether the laws' times to go repeat from step to step (t_f - k d): a policy may then
     memoise terms of the times."""
@@ -231,6 +238,12 @@ class Mission:
         self.axis_mask = np.zeros(3)
         self.axis_mask[list(self.controlled_axes)] = 1.0
         self.mask3 = tuple(float(m) for m in self.axis_mask)
+        self.filter: Filter = self.make_filter()
+        """The EKF model run for every point (its state size and kernels)."""
+
+    def make_filter(self) -> Filter:
+        """The filter model of the points: the paper's 3-state position EKF."""
+        return PositionFilter()
 
     # ----------------------------------------------------------------------------------------
     # configuration
@@ -322,10 +335,10 @@ class Mission:
         self, estimates: Sequence, detected: Sequence, candidates: Sequence, ops: Any
     ) -> tuple[tuple, Any]:
         """The point the gimbal camera follows, chosen by the current ``estimates`` and
-        ``detected`` flags: ``(candidates[chosen], ok)``; ``ok`` False where there is none
-        (the camera then looks along V_v). ``candidates`` are per-point vectors (e.g. the
-        predicted estimates)."""
-        return tuple(candidates[0]), detected[0]
+        ``detected`` flags: ``(candidates[chosen][:3], ok)``; ``ok`` False where there is
+        none (the camera then looks along V_v). ``candidates`` are per-point states (e.g. the
+        predicted estimates; their first 3 entries are the relative position)."""
+        return tuple(candidates[0][:3]), detected[0]
 
     def observe(
         self,
@@ -346,9 +359,10 @@ class Mission:
 
     def terminal_cost(
         self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
-        ops: Any,
+        ops: Any, point_velocities: Sequence | None = None,
     ) -> tuple[Any, Any]:  # fmt: skip
-        """``(J_t, miss_distance [ft])`` on the TRUE state at the end of the episode."""
+        """``(J_t, miss_distance [ft])`` on the TRUE state at the end of the episode
+        (``point_velocities``: the points' [ft/s], ``None`` when they are stationary)."""
         raise NotImplementedError
 
     def safety_cost(

@@ -238,7 +238,7 @@ class ObstacleAvoidance(Mission):
 
     def terminal_cost(
         self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
-        ops: Any,
+        ops: Any, point_velocities: Sequence | None = None,
     ) -> tuple[Any, Any]:  # fmt: skip
         assert waypoint is not None
         dx, dy, dz = (p - w for p, w in zip(position, waypoint, strict=True))  # [ft]

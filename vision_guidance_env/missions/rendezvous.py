@@ -118,7 +118,7 @@ class Rendezvous(Mission):
     def los0_direction(
         self, estimates: Sequence, position: Sequence, waypoint: Sequence | None
     ) -> tuple:
-        return tuple(estimates[0])  # the initial ESTIMATED line of sight to the target
+        return tuple(estimates[0][:3])  # the initial ESTIMATED line of sight to the target
 
     def observe(
         self, estimates: Sequence, covariances: Sequence, detected: Sequence, measured: Sequence,
@@ -130,7 +130,7 @@ class Rendezvous(Mission):
 
     def terminal_cost(
         self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
-        ops: Any,
+        ops: Any, point_velocities: Sequence | None = None,
     ) -> tuple[Any, Any]:  # fmt: skip
         (qx, qy, qz), (px, py, pz) = points[0], position
         x, y, z = qx - px, qy - py, qz - pz  # true X(t_f) [ft]
