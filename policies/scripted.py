@@ -158,14 +158,15 @@ class ScriptedPolicy:
         a0, a1, a2 = a_eo
         a_next = (clip(a0, -a_max, a_max), clip(a1, -a_max, a_max), clip(a2, -a_max, a_max))
         vel = p.velocity
-        pred = propagate_relative_components(p.estimate, vel, a_next, d)  # (eq. 31) X*^-
+        closing = vel if p.closing_velocity is None else p.closing_velocity  # V_v - V_point
+        pred = propagate_relative_components(p.estimate, closing, a_next, d)  # (eq. 31) X*^-
         if m.camera_mode == "inertial":
             att: tuple = _IDENTITY
         else:
             vel_next = (vel[0] + a_next[0] * d, vel[1] + a_next[1] * d, vel[2] + a_next[2] * d)
             gimbal = None
             if m.camera_mode == "gimbal":
-                gimbal = propagate_relative_components(p.gimbal, vel, a_next, d)
+                gimbal = propagate_relative_components(p.gimbal, closing, a_next, d)
             att = self._next_attitude(ops, p.boresight, gimbal, p.gimbal_ok, vel_next)
         c0, c1, c2 = camera.to_camera_components(att, pred)  # (eq. 4)
         # where the env will measure the predicted point at t_{k+1}
@@ -175,7 +176,16 @@ class ScriptedPolicy:
         # rows without a measurement: any point on the boresight (their Delta_a is discarded)
         pred = ops.select(expected, tuple(pred), (att[0], att[1], att[2]))
         T1 = ops.maximum(p.T - d, 0.0)
-        if self.gradient == "fd":
+        if p.cross is not None:  # a point with an estimated velocity: the general forms
+            # P^-_XX and S_XX = [P^- W P^-]_XX (eqs. 11, 29); B_{k+1} as before (eq. 28, 36)
+            p_pred, s_xx = guidance.osa_moving_weights(
+                p.covariance, p.cross[0], p.cross[1], d, T1, p.sx, p.sv, m.filter_q
+            )
+            _, scale = self._time_terms(T1, d, p.sx, p.sv)
+            grad = guidance.osa_gradient_components(pred, p_pred, s_xx, att, m.sigma, d)
+            m0, m1, m2 = m.mask3
+            delta = (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
+        elif self.gradient == "fd":
             delta = self._delta_fd(pred, p.covariance, att, T1, d, p.sx, p.sv)
         else:  # Delta_a = (Lambda(T1) / (2 beta)) grad f on the controlled axes (eq. 32, 36)
             coeff, scale = self._time_terms(T1, d, p.sx, p.sv)

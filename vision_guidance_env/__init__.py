@@ -15,6 +15,7 @@ __version__ = "0.1.0"
 MISSION_MODULES = {
     "VisionGuidance/Rendezvous-v0": ("rendezvous", "Rendezvous"),
     "VisionGuidance/ObstacleAvoidance-v0": ("obstacle_avoidance", "ObstacleAvoidance"),
+    "VisionGuidance/MovingTarget-v0": ("moving_target", "MovingTarget"),
 }
 """Env id -> (module of ``vision_guidance_env.missions``, mission env class prefix): the
 registration of a mission."""

@@ -661,3 +661,68 @@ def lq_cost_to_go(
     y2 = (-a21 * p + a11 * v) / det
     per_axis = 0.5 * (sx * p * y1 + sv * v * y2)
     return np.sum(per_axis * np.asarray(axis_mask, dtype=float), axis=-1)  # (eq. 19)
+
+
+# --------------------------------------------------------------------------------------------
+# One-step-ahead law for a point with an estimated velocity (6-state [X; V])
+# --------------------------------------------------------------------------------------------
+def osa_w_components(T1: Real, sx: Real, sv: Real) -> tuple[Real, Real, Real]:
+    """Per-axis 2 x 2 blocks of W (eq. 29) for B = I: W = Phi^T S_f Gram S_f (I + Gram S_f)^-1
+    Phi with Phi = [[1, T1], [0, 1]], Gram = [[T1^3/3, T1^2/2], [T1^2/2, T1]], S_f = diag(sx,
+    sv), written out: ``(w_pp, w_pv, w_vv)`` (W is symmetric; w_pp = s/Lambda of eq. 36).
+    Floats or arrays."""
+    T = T1
+    T2 = T * T
+    lam = lq_lambda(T, sx, sv)  # det(I + Gram S_f) = Lambda(T1) (eq. 35)
+    m11, m12, m22 = sx * sx * T2 * T / 3.0, sx * sv * T2 / 2.0, sv * sv * T  # S_f Gram S_f
+    n11, n12 = (1.0 + sv * T) / lam, -sv * T2 / 2.0 / lam  # (I + Gram S_f)^-1
+    n21, n22 = -sx * T2 / 2.0 / lam, (1.0 + sx * T2 * T / 3.0) / lam
+    y11, y12 = m11 * n11 + m12 * n21, m11 * n12 + m12 * n22
+    y22 = m12 * n12 + m22 * n22
+    return y11, T * y11 + y12, T * (T * y11 + y12) + T * y12 + y22  # Phi^T Y Phi
+
+
+def _sym3(e: Sequence) -> list[list[Any]]:
+    """3 x 3 symmetric matrix (nested lists) from its 6 entries in ``COV_INDEX`` order."""
+    a, d, f, b, c, g = e
+    return [[a, b, c], [b, d, g], [c, g, f]]
+
+
+def _mul3(a: Sequence, b: Sequence) -> list[list[Any]]:
+    return [[a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for j in range(3)]
+            for i in range(3)]  # fmt: skip
+
+
+def osa_moving_weights(
+    pxx: Sequence, pxv: Sequence, pvv: Sequence, d: Any, T1: Real, sx: Real, sv: Real,
+    q: float = 0.0,
+) -> tuple[tuple, tuple]:  # fmt: skip
+    """P^-_XX and S_XX of the one-step-ahead law for the 6-state [X; V] (eqs. 11, 29).
+
+    P^- = Phi P Phi^T + Q over the step d (``ekf.predict6_components``), and the position block
+    of S_{k+1} = P^- W P^- (eq. 29): with P^- = [[A, B], [B^T, C]] and W's per-axis blocks
+    (``osa_w_components``), S_XX = w_pp A A + w_pv (B A + A B^T) + w_vv B B^T. With B = C = 0
+    this is the stationary (s/Lambda) P E P of eq. 36.
+
+    Args:
+        pxx: P_XX at t_k, 6 entries (``COV_INDEX``) [ft^2]; pxv: P_XV row-major, 9 entries
+            [ft^2/s]; pvv: P_VV, 6 entries [ft^2/s^2]; d: step [s]; T1: t_f - t_{k+1} [s];
+            sx, sv: terminal weights; q: the filter's white acceleration density [ft^2/s^3].
+
+    Returns:
+        ``(P^-_XX, S_XX)``, 6 entries each in ``COV_INDEX`` order.
+    """
+    A, C = _sym3(pxx), _sym3(pvv)
+    B = [list(pxv[0:3]), list(pxv[3:6]), list(pxv[6:9])]
+    d2 = d * d
+    qxx, qxv = q * d2 * d / 3.0, q * d2 / 2.0
+    Ap = [[A[i][j] + d * (B[i][j] + B[j][i]) + d2 * C[i][j] + (qxx if i == j else 0.0)
+           for j in range(3)] for i in range(3)]  # fmt: skip
+    Bp = [[B[i][j] + d * C[i][j] + (qxv if i == j else 0.0) for j in range(3)] for i in range(3)]
+    wpp, wpv, wvv = osa_w_components(T1, sx, sv)
+    AA, BA = _mul3(Ap, Ap), _mul3(Bp, Ap)
+    BBt = _mul3(Bp, [[Bp[j][i] for j in range(3)] for i in range(3)])
+    S = [[wpp * AA[i][j] + wpv * (BA[i][j] + BA[j][i]) + wvv * BBt[i][j] for j in range(3)]
+         for i in range(3)]  # fmt: skip
+    entries = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+    return tuple(Ap[i][j] for i, j in entries), tuple(S[i][j] for i, j in entries)

@@ -164,6 +164,12 @@ class TerminalProblem(NamedTuple):
         gimbal, gimbal_ok: the current estimate of the point the gimbal camera follows [ft],
             and where there is one.
         boresight: the camera's optical axis at t (unit).
+        closing_velocity: V_v - V_point, the vehicle's velocity relative to the informed
+            point [ft/s] (its estimate for a moving point); ``None``: ``velocity`` (the point
+            is stationary).
+        cross: for a point with an estimated velocity (6-state filter), its covariance
+            blocks ``(P_XV row-major (9) [ft^2/s], P_VV (6, COV_INDEX) [ft^2/s^2])``;
+            ``None`` for the 3-state filter.
     """
 
     rel: tuple
@@ -179,6 +185,8 @@ class TerminalProblem(NamedTuple):
     gimbal: tuple
     gimbal_ok: Any
     boresight: tuple
+    closing_velocity: tuple | None = None
+    cross: tuple | None = None
 
 
 class Mission:
@@ -240,6 +248,11 @@ class Mission:
         self.mask3 = tuple(float(m) for m in self.axis_mask)
         self.filter: Filter = self.make_filter()
         """The EKF model run for every point (its state size and kernels)."""
+
+    @property
+    def filter_q(self) -> float:
+        """The filter's white acceleration density of the points [ft^2/s^3] (0: none)."""
+        return float(getattr(self.filter, "q", 0.0))
 
     def make_filter(self) -> Filter:
         """The filter model of the points: the paper's 3-state position EKF."""

@@ -1,0 +1,278 @@
+"""Rendezvous with a target moving at an unknown constant velocity: the mission and its envs.
+
+The paper's general relative state x = [X; V], X = X_t - X_v, V = V_t - V_v (eqs. 3, 8-15),
+before its specialisation to a stationary target: a 6-state EKF estimates both from the same
+image points, so range and target velocity must both be learned by maneuvering.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vision_guidance_env.ekf import PositionVelocityFilter
+from vision_guidance_env.envs.single import VisionGuidanceEnv
+from vision_guidance_env.envs.vector import VisionGuidanceVectorEnv
+from vision_guidance_env.layout import (
+    BORESIGHT_FIELD,
+    BOUND_COVARIANCE,
+    BOUND_TIME,
+    BOUND_VELOCITY,
+    COV6_INDEX,
+    VELOCITY_FIELD,
+    Field,
+    ObservationLayout,
+)
+from vision_guidance_env.missions.base import (
+    Mission,
+    Scenario,
+    TerminalProblem,
+    check_number,
+    check_vector,
+)
+from vision_guidance_env.missions.rendezvous import (
+    PAPER_RENDEZVOUS_TF,
+    rendezvous_scenario,
+)
+
+PAPER_TARGET_VELOCITY = (2.0, -1.0, 0.5)  # V_t of the paper-geometry scenario [ft/s]
+TARGET_VELOCITY_STD = 2.0  # prior std of each V_t component [ft/s]
+
+MOVING_TARGET_LAYOUT = ObservationLayout(
+    [
+        Field(
+            "estimate", 3, "ft", "EKF estimate of the relative target position X_hat = X_t - X_v"
+        ),
+        Field(
+            "velocity_estimate",
+            3,
+            "ft/s",
+            "EKF estimate of V_hat = V_t - V_v (relative)",
+            -BOUND_VELOCITY,
+            BOUND_VELOCITY,
+        ),
+        Field(
+            "covariance",
+            21,
+            "ft^2, ft^2/s^2",
+            "P of [X; V]: P11 ... P66, P12 ... P16, P23 ... P56",
+            -BOUND_COVARIANCE,
+            BOUND_COVARIANCE,
+        ),
+        VELOCITY_FIELD,
+        Field("time_to_go", 1, "s", "T = t_f - t", 0.0, BOUND_TIME),
+        Field("measured", 1, "-", "1 if a measurement updated the EKF this step, else 0", 0, 1),
+        BORESIGHT_FIELD,
+    ]
+)
+
+_XV = [COV6_INDEX.index((i, 3 + j)) for i in range(3) for j in range(3)]  # P_XV row-major
+_VV = [COV6_INDEX.index(ij) for ij in ((3, 3), (4, 4), (5, 5), (3, 4), (3, 5), (4, 5))]
+
+
+class MovingTarget(Mission):
+    """Rendezvous (docking) with a target moving at an unknown constant velocity V_t.
+
+    One point, known from t = 0 with a prior on its position (as the rendezvous) and on its
+    velocity (mean 0, std ``v0_std``); a 6-state EKF (``ekf.PositionVelocityFilter``) per
+    episode. Terminal cost (eq. 7): 1/2 (sx |X(t_f)|^2 + sv |V(t_f)|^2) on the true relative
+    state, so the vehicle must match the target's velocity at t_f; ``sv = 0`` asks for an
+    interception (position only).
+    """
+
+    name = "moving_target"
+    n_points = 1
+    point_names = ("target",)
+    controlled_axes = (0, 1, 2)
+    layout = MOVING_TARGET_LAYOUT
+    known_at_start = True
+    moving_points = True
+    repeating_times = True
+
+    @classmethod
+    def mission_config(cls) -> dict[str, Any]:
+        return {
+            "t_f": PAPER_RENDEZVOUS_TF,  # terminal time t_f [s]
+            "target_velocity": PAPER_TARGET_VELOCITY,  # V_t of the paper scenario [ft/s]
+            "v0_std": TARGET_VELOCITY_STD,  # prior std of V_t (and the random draw's) [ft/s]
+            "process_noise": 0.0,  # the filter's white acceleration density q [ft^2/s^3]
+        }
+
+    def validate_mission(self, config: dict[str, Any]) -> None:
+        config["t_f"] = check_number("t_f", config["t_f"], positive=True)
+        config["target_velocity"] = check_vector("target_velocity", config["target_velocity"])
+        for key in ("v0_std", "process_noise"):
+            config[key] = check_number(key, config[key], nonneg=True)
+
+    def __init__(self, **config: Any) -> None:
+        super().__init__(**config)
+        self.t_f: float = self.config["t_f"]  # [s]
+        self.v0_std: float = self.config["v0_std"]  # [ft/s]
+        lay = self.layout.slices
+        self._starts = tuple(
+            lay[k].start
+            for k in ("estimate", "velocity_estimate", "covariance", "velocity", "time_to_go")
+        ) + (lay["boresight"].start,)
+
+    def make_filter(self) -> PositionVelocityFilter:
+        return PositionVelocityFilter(self.config["v0_std"], self.config["process_noise"])
+
+    def draw_scenario(self, rng: np.random.Generator) -> Scenario:
+        """The rendezvous draw (paper geometry or random, ``rendezvous_scenario``) plus V_t:
+        ``target_velocity`` in the paper scenario; in the random one V_t ~ N(0, v0_std^2 I),
+        the filter's prior (drawn after the rest, and not at all when v0_std = 0)."""
+        c = self.config
+        sc = rendezvous_scenario(c["scenario"], rng, c["initial_velocity"])
+        if c["scenario"] == "paper":
+            v_t = np.asarray(c["target_velocity"], dtype=float)
+        elif self.v0_std > 0.0:
+            v_t = self.v0_std * rng.standard_normal(3)
+        else:
+            v_t = np.zeros(3)
+        return Scenario(
+            vehicle_velocity=sc.vehicle_velocity, points=sc.points,
+            point_velocities=v_t[None, :], estimate_rule=sc.estimate_rule,
+            estimate_offset=sc.estimate_offset,
+        )  # fmt: skip
+
+    def time_to_go(self, t: Any, position: Sequence, waypoint: Sequence | None) -> Any:
+        return self.t_f - t  # [s]
+
+    def los0_direction(
+        self, estimates: Sequence, position: Sequence, waypoint: Sequence | None
+    ) -> tuple:
+        return tuple(estimates[0][:3])  # the initial ESTIMATED line of sight to the target
+
+    def observe(
+        self, estimates: Sequence, covariances: Sequence, detected: Sequence, measured: Sequence,
+        position: Sequence, velocity: Sequence, waypoint: Sequence | None, T: Any,
+        boresight: Sequence, ops: Any,
+    ) -> list:  # fmt: skip
+        return [*estimates[0], *covariances[0], *velocity, ops.maximum(T, 0.0), measured[0],
+                *boresight]  # fmt: skip
+
+    def terminal_cost(
+        self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
+        ops: Any, point_velocities: Sequence | None = None,
+    ) -> tuple[Any, Any]:  # fmt: skip
+        assert point_velocities is not None
+        (qx, qy, qz), (px, py, pz) = points[0], position
+        x, y, z = qx - px, qy - py, qz - pz  # true X(t_f) [ft]
+        (ux, uy, uz), (vx, vy, vz) = point_velocities[0], velocity
+        wx, wy, wz = ux - vx, uy - vy, uz - vz  # true V(t_f) = V_t - V_v [ft/s]
+        r2 = x * x + y * y + z * z
+        j_t = 0.5 * (self.sx * r2 + self.sv * (wx * wx + wy * wy + wz * wz))  # (eq. 7)
+        return j_t, ops.sqrt(r2)
+
+    def step_info(self, position: Sequence, points: Sequence) -> dict[str, Any]:
+        return {}
+
+    def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
+        i, w, c, v, t, b = self._starts
+        est = (o[i], o[i + 1], o[i + 2])  # X_hat [ft]
+        closing = (-o[w], -o[w + 1], -o[w + 2])  # V_v - V_t estimated: -V_hat [ft/s]
+        vel = (o[v], o[v + 1], o[v + 2])  # V_v [ft/s]
+        T = o[t]  # [s]
+        pxx = (o[c], o[c + 1], o[c + 2], o[c + 6], o[c + 7], o[c + 11])  # P_XX (COV_INDEX)
+        cross = (tuple(o[c + k] for k in _XV), tuple(o[c + k] for k in _VV))
+        # positional: rel, dvel (V_v - V_t), T, sx, sv, T_episode, velocity, estimate,
+        # covariance, active, gimbal, gimbal_ok, boresight, closing_velocity, cross
+        return TerminalProblem(
+            est, closing, T, self.sx, self.sv, T, vel, est, pxx, True, est, True,
+            (o[b], o[b + 1], o[b + 2]), closing, cross,
+        )  # fmt: skip
+
+    def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+        lay = self.layout
+        return (
+            o[..., lay["estimate"]], o[..., lay["velocity_estimate"]],
+            o[..., lay["time_to_go"].start],
+        )  # fmt: skip
+
+
+class MovingTargetEnv(VisionGuidanceEnv):
+    """Rendezvous (docking) with a target moving at an unknown constant velocity.
+
+    ## Description
+
+    The paper's relative state x = [X; V] (Watanabe, Johnson and Calise, AIAA 2007-6865,
+    eqs. 3, 8-15) before its specialisation to a stationary target. A point-mass vehicle starts
+    at the origin and must meet a target that moves at a constant velocity V_t it does not
+    know, at the terminal time t_f, with the target's velocity. The camera sees the target as
+    a 2-D image point (R = sigma^2/Xc^2 I); a 6-state EKF estimates the relative position and
+    velocity. The agent sees the EKF output, never the true target.
+
+    ## Mission
+
+    Minimise J = 1/2 (sx |X(t_f)|^2 + sv |V(t_f)|^2) + 1/2 int |a|^2 dt (eq. 7, B = I,
+    x_f = 0), with the terminal term on the TRUE relative state (docking: match the target's
+    velocity); ``sv = 0`` gives interception. Paper-geometry scenario: the rendezvous' target
+    [100, 20, 20] ft, V_v(0) = [10, 2, 0] ft/s, t_f = 20 s, position estimate error -20 ft on
+    each axis, P0 = 20^2 I ft^2, and V_t = ``target_velocity`` (default [2, -1, 0.5] ft/s),
+    its prior mean 0 and std ``v0_std`` (2 ft/s), so the initial velocity estimate is
+    V_hat = -V_v.
+
+    ## Action Space
+
+    ``Box(-1, 1, (3,), float32)``: the vehicle acceleration a_v on the inertial X, Y, Z axes in
+    units of ``a_max`` (a_v = a_max * action [ft/s^2]). Out-of-range actions are clipped
+    (``info["action_clipped"]``); NaN or inf raises ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(35,)`` float32, physical units, no scaling (normalise with ``VecNormalize`` for RL):
+
+    | Index | Name | Unit | Description |
+    |---|---|---|---|
+    | 0-2 | `estimate` | ft | EKF estimate of the relative target position X_hat = X_t - X_v |
+    | 3-5 | `velocity_estimate` | ft/s | EKF estimate of V_hat = V_t - V_v (relative) |
+    | 6-26 | `covariance` | ft^2, ft^2/s^2 | P of [X; V]: P11 ... P66, P12 ... P16, P23 ... P56 |
+    | 27-29 | `velocity` | ft/s | vehicle velocity V_v (inertial) |
+    | 30 | `time_to_go` | s | T = t_f - t |
+    | 31 | `measured` | - | 1 if a measurement updated the EKF this step, else 0 |
+    | 32-34 | `boresight` | - | unit camera optical axis at t (first row of L_c) |
+
+    ## Rewards
+
+    Each step: -1/2 |a|^2 d (control cost); on the last step also
+    -1/2 (sx |X(t_f)|^2 + sv |V(t_f)|^2) on the true relative state. The return is exactly -J.
+
+    ## Starting State
+
+    ``scenario="paper"``: the geometry above. ``scenario="random"``: the rendezvous' random
+    draw (target position, V_v(0), initial position estimate X + N(0, P0)) and
+    V_t ~ N(0, v0_std^2 I), the filter's prior (not drawn when ``v0_std`` is 0, which with
+    ``target_velocity=[0, 0, 0]`` is ``Rendezvous-v0`` exactly). No measurement at t = 0.
+
+    ## Episode End
+
+    Terminated at t = t_f. No truncation. ``info`` at the end holds ``miss_distance`` [ft],
+    ``terminal_cost``, ``control_cost``, ``cost`` and the position diagnostics of the
+    rendezvous (``estimation_error``, ``nees`` of the position block, ...).
+    ``env.unwrapped.truth()`` returns the true state, with the 6-state estimate and its
+    6 x 6 covariance.
+
+    ## Arguments
+
+    ``gymnasium.make("VisionGuidance/MovingTarget-v0", **config)``: the rendezvous' keys
+    (``dt``, ``sigma``, ``camera``, ``fov_deg``, ``noise``, ``min_depth``, ``scenario``,
+    ``initial_velocity``, ``a_max``, ``sx``, ``sv``, ``p0_std``, ``t_f``, ``diagnostics``,
+    ``render_mode``) and ``target_velocity`` [ft/s] (2, -1, 0.5), ``v0_std`` [ft/s] 2.0,
+    ``process_noise`` [ft^2/s^3] 0 (the filter's white target acceleration density; the true
+    target moves at constant velocity).
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    mission_class = MovingTarget
+
+
+class MovingTargetVectorEnv(VisionGuidanceVectorEnv):
+    """Batched ``MovingTargetEnv`` (same config keys, observation and reward)."""
+
+    mission_class = MovingTarget
