@@ -21,7 +21,8 @@ from vision_guidance_env.envs import RendezvousEnv
 
 RDV = "VisionGuidance/Rendezvous-v0"
 OBS = "VisionGuidance/ObstacleAvoidance-v0"
-IDS = [RDV, OBS]
+MT = "VisionGuidance/MovingTarget-v0"
+IDS = [RDV, OBS, MT]
 
 
 def perfect_prior_env(env_id: str) -> gym.Env:
@@ -86,7 +87,8 @@ def test_perfect_estimates_raise_no_floating_point_warnings(env_id: str, policy:
         pol = make_policy(policy, env)
         obs, _ = env.reset(seed=0)
         truth = env.truth()
-        np.testing.assert_array_equal(truth.estimates[truth.detected], truth.points[truth.detected])
+        seen = truth.detected
+        np.testing.assert_array_equal(truth.estimates[seen, :3], truth.points[seen])
         done = False
         while not done:
             obs, _, terminated, truncated, info = env.step(pol.predict(obs)[0])
@@ -128,9 +130,12 @@ def test_return_equals_minus_cost_computed_independently(env_id: str, policy: st
     d = np.diff(times)
     accel = np.array([i["accel"] for i in infos[1:]])
     j_c = 0.5 * np.sum(np.sum(accel**2, axis=1) * d)  # 1/2 int a^T B a dt
-    if env_id == RDV:
+    if env_id != OBS:
         rel = truth.points[0] - truth.position
-        j_t = 0.5 * (100.0 * rel @ rel + 10.0 * truth.velocity @ truth.velocity)
+        rel_v = -truth.velocity  # V = V_t - V_v
+        if truth.point_velocities is not None:
+            rel_v = truth.point_velocities[0] - truth.velocity
+        j_t = 0.5 * (100.0 * rel @ rel + 10.0 * rel_v @ rel_v)
         j_s = 0.0
     else:
         dx = (truth.position - truth.waypoint)[1:]
@@ -165,7 +170,7 @@ def test_episode_lengths_and_final_step() -> None:
 @pytest.mark.parametrize("env_id", IDS)
 def test_info_has_estimation_error_and_nees_every_step(env_id: str) -> None:
     run = rollout(gym.make(env_id, diagnostics=True), seed=1)
-    n = 1 if env_id == RDV else 2
+    n = 2 if env_id == OBS else 1
     for info in run["infos"]:
         assert info["estimation_error"].shape == (n, 3)
         assert info["nees"].shape == (n,)
@@ -176,7 +181,7 @@ def test_info_has_estimation_error_and_nees_every_step(env_id: str) -> None:
         assert np.isfinite(final[key])
     # the paper's initial error: -20 ft on each axis (rendezvous), +50 % of X (obstacles)
     first = run["infos"][0]["estimation_error"]
-    if env_id == RDV:
+    if env_id != OBS:
         assert np.allclose(first[0], [20.0, 20.0, 20.0])
     else:
         assert np.allclose(first[0], -0.5 * np.array([30.0, 6.0, 6.0]))

@@ -87,6 +87,24 @@ def array_args(s: dict) -> dict:
     }
 
 
+def _row(value: object, n: int) -> object:
+    """Row ``n`` of a batch's nested components (scalars stand for every row)."""
+    if value is None:
+        return None
+    if isinstance(value, tuple):
+        return tuple(_row(v, n) for v in value)
+    return np.broadcast_to(np.asarray(value, dtype=float), (N,))[n]
+
+
+def _flat(value: object) -> np.ndarray:
+    """Every number of nested tuples, in order (``None``: none)."""
+    if value is None:
+        return np.zeros(0)
+    if isinstance(value, tuple):
+        return np.concatenate([_flat(v) for v in value]) if value else np.zeros(0)
+    return np.ravel(np.asarray(value, dtype=float))
+
+
 def wp(m: object, args: dict) -> object:
     return args["waypoint"] if m.has_waypoint else None  # type: ignore[attr-defined]
 
@@ -243,15 +261,18 @@ def test_terminal_problem_floats_equal_arrays_and_eo_equals_the_matrix_law(
     for n in range(N):
         one = m.terminal_problem(obs[n].tolist(), F)
         for name, value in one._asdict().items():
-            ref = getattr(batch, name)
-            if isinstance(value, tuple):
-                want = [np.broadcast_to(np.asarray(r, float), (N,))[n] for r in ref]
-            else:
-                want = np.broadcast_to(np.asarray(ref, float), (N,))[n]
-            np.testing.assert_array_equal(np.asarray(value, float), want, err_msg=name)
+            np.testing.assert_array_equal(
+                _flat(value), _flat(_row(getattr(batch, name), n)), err_msg=name
+            )
         a_one = estimated_optimal(one)
         np.testing.assert_array_equal(a_one, [np.broadcast_to(a, (N,))[n] for a in eo_batch])
-        vf = np.zeros(3) if isinstance(m, Rendezvous) else np.array([m.u, 0.0, 0.0])
+        if isinstance(m, ObstacleAvoidance):
+            vf = np.array([m.u, 0.0, 0.0])  # V_f (eq. 43)
+        elif "velocity_estimate" in m.layout.slices:  # the target's estimated velocity
+            lay = m.layout
+            vf = obs[n, lay["velocity_estimate"]].astype(float) + obs[n, lay["velocity"]]
+        else:
+            vf = np.zeros(3)  # a stationary target
         ref = guidance.lq_accel(
             np.array(one.rel), np.array(one.velocity) * m.axis_mask, vf * m.axis_mask, one.T,
             one.sx, one.sv,

@@ -83,7 +83,7 @@ Run = dict[str, NDArray[Any]]
 def _sample(truth: Truth, info: dict[str, Any]) -> dict[str, NDArray[Any]]:
     """One row of the recording: the env's true state and ``info`` at the current time."""
     detected = np.asarray(info["detected"], dtype=bool)
-    sigma = np.sqrt(np.diagonal(truth.covariances, axis1=-2, axis2=-1)).copy()  # (N, 3) [ft]
+    sigma = np.sqrt(np.diagonal(truth.covariances, axis1=-2, axis2=-1))[:, :3].copy()  # [ft]
     sigma[~detected] = np.nan
     estimate = truth.inertial_estimates  # inertial estimates (N, 3) [ft]
     estimate[~detected] = np.nan

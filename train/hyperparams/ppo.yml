@@ -80,3 +80,42 @@ VisionGuidance/ObstacleAvoidance-v0:
     eval_freq: 512
     eval_episodes: 2
     final_episodes: 3
+
+VisionGuidance/MovingTarget-v0:
+  n_timesteps: 600000
+  n_envs: 8
+  policy: MlpPolicy
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 10
+  gamma: 1.0              # finite-horizon episodic cost: no discount
+  gae_lambda: 0.99
+  learning_rate: 0.0001
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
+  normalize: true
+  clip_reward: 100000.0   # VecNormalize's default (10) made PPO diverge on this cost scale
+  shaping: true           # cost-to-go potential (training only, see train/wrappers.py)
+  scenario: random
+  residual_scale: 0.25
+  eval_freq: 25000        # environment steps between evaluations
+  eval_episodes: 20
+  final_episodes: 100     # final evaluation on seeds 20000.. (disjoint from selection)
+  residual:
+    n_timesteps: 100000
+    n_steps: 256
+    gamma: 0.999
+    gae_lambda: 0.95
+    shaping: false
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
+    eval_freq: 10000
+  smoke:
+    n_timesteps: 1024
+    n_envs: 2
+    n_steps: 128
+    batch_size: 128
+    n_epochs: 2
+    eval_freq: 512
+    eval_episodes: 2
+    final_episodes: 3

@@ -52,14 +52,16 @@ class Truth:
         time: t [s].
         position: X_v, shape ``(3,)`` [ft]; velocity: V_v, ``(3,)`` [ft/s].
         points: true inertial positions of the tracked points, ``(P, 3)`` [ft].
-        estimates: EKF estimates of the points relative to the vehicle, X_hat, ``(P, 3)`` [ft]
-            (meaningful where ``detected``).
-        covariances: EKF covariances, ``(P, 3, 3)`` [ft^2] (meaningful where ``detected``).
+        estimates: EKF states of the points, ``(P, S)``: X_hat relative to the vehicle [ft]
+            first (S = 3), then V_hat [ft/s] for a 6-state filter (meaningful where
+            ``detected``).
+        covariances: EKF covariances, ``(P, S, S)`` (meaningful where ``detected``).
         detected: ``(P,)`` whether each point has an estimate; measured: ``(P,)`` whether it was
             measured on the last step.
         attitude: camera attitude L_c (rows: optical axis, image y, image z), ``(3, 3)``.
         image_points: last measured image point of each point, ``(P, 2)``.
         waypoint: X_wp ``(3,)`` [ft], or ``None`` for a mission without one.
+        point_velocities: the points' velocities ``(P, 3)`` [ft/s], or ``None`` (stationary).
     """
 
     time: float
@@ -73,11 +75,12 @@ class Truth:
     attitude: Array
     image_points: Array
     waypoint: Array | None
+    point_velocities: Array | None = None
 
     @property
     def inertial_estimates(self) -> Array:
         """X_hat + X_v, ``(P, 3)`` [ft]."""
-        return self.estimates + self.position
+        return self.estimates[:, :3] + self.position
 
 
 class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -457,6 +460,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             attitude=np.array(self._att).reshape(3, 3),
             image_points=np.array(self._img),
             waypoint=None if self._wp is None else np.array(self._wp),
+            point_velocities=None if self._ptv is None else np.array(self._ptv),
         )
 
     # ----------------------------------------------------------------------------------------
@@ -474,8 +478,8 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "estimate_history": np.array(self._estimate_history),  # (K, N, 3) [ft]
             "points": t.points,  # (N, 3) true [ft]
             "estimates": t.inertial_estimates,  # (N, 3) [ft]
-            "rel_estimates": t.estimates,  # (N, 3) [ft]
-            "covariances": t.covariances,  # (N, 3, 3) [ft^2]
+            "rel_estimates": t.estimates[:, :3],  # (N, 3) [ft]
+            "covariances": t.covariances[:, :3, :3],  # (N, 3, 3) position blocks [ft^2]
             "detected": t.detected,
             "measured": t.measured,
             "image_points": t.image_points,  # (N, 2) last measured z

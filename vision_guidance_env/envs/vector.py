@@ -393,7 +393,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         n_points = m.n_points
         values = m.observe(
             self._est_c(),
-            [tuple(self.cov[c][:, i] for c in range(6)) for i in range(n_points)],
+            [tuple(v[:, i] for v in self.cov) for i in range(n_points)],
             [self.detected[:, i] for i in range(n_points)],
             [self.measured[:, i] for i in range(n_points)],
             tuple(self.pos.T), tuple(self.vel.T), self._waypoint_c(), self._time_to_go(),
@@ -433,4 +433,5 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             attitude=self.attitude[i].copy(),
             image_points=self.image[i].copy(),
             waypoint=self.waypoint[i].copy() if self.mission.has_waypoint else None,
+            point_velocities=self.point_vel[i].copy() if self.mission.moving_points else None,
         )

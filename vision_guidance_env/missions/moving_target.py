@@ -103,7 +103,9 @@ class MovingTarget(Mission):
 
     def validate_mission(self, config: dict[str, Any]) -> None:
         config["t_f"] = check_number("t_f", config["t_f"], positive=True)
-        config["target_velocity"] = check_vector("target_velocity", config["target_velocity"])
+        config["target_velocity"] = tuple(
+            check_vector("target_velocity", config["target_velocity"]).tolist()
+        )
         for key in ("v0_std", "process_noise"):
             config[key] = check_number(key, config[key], nonneg=True)
 
