@@ -15,7 +15,11 @@ import gymnasium as gym
 import vision_guidance_env
 from policies import POLICY_NAMES
 
-DEMO_ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
+DEMO_ENVS = (
+    "VisionGuidance/Rendezvous-v0",
+    "VisionGuidance/ObstacleAvoidance-v0",
+    "VisionGuidance/MovingTarget-v0",
+)
 
 
 def _env_kwargs(pairs: list[str]) -> dict[str, Any]:
