@@ -112,12 +112,13 @@ def test_vectorized_evaluation_matches_its_own_episodes(tmp_path: Path) -> None:
 def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -> None:
     proc = run_cli("demo", "--episodes", "3", "--out", str(tmp_path), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    for stem in ("rendezvous-v0", "obstacleavoidance-v0"):
+    agents = {"rendezvous-v0": 2, "obstacleavoidance-v0": 2, "movingtarget-v0": 1}
+    for stem, n_agents in agents.items():  # plain and residual; residual only (moving target)
         for suffix in ("", "_scenario-random"):
             meta = json.loads((tmp_path / f"{stem}{suffix}.json").read_text())
             names = [s["policy"] for s in meta["summary"]]
             assert names[:2] == ["eo", "osa"]
-            assert sum(n.startswith("ppo:") for n in names) == 2  # plain and residual
+            assert sum(n.startswith("ppo:") for n in names) == n_agents
     figures = tmp_path / "figures"
     assert (figures / "rendezvous_learning_curve.png").stat().st_size > 0
-    assert len(list(figures.glob("*.png"))) == 15
+    assert len(list(figures.glob("*.png"))) == 13 + len(agents)  # paper figures + curves

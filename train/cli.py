@@ -217,6 +217,10 @@ REPORT_COLUMNS = {
 }
 
 
+REPORT_EXTRA = ["final_velocity_error"]
+"""Columns a mission reports on top of its kind's (the moving target's velocity estimate)."""
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     """Compact markdown tables (median [95 % CI]) from the JSON files ``evaluate`` wrote."""
     from train.evaluate import METRICS, _fmt
@@ -229,6 +233,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         meta = json.loads(path.read_text())
         mission = vision_guidance_env.mission_class(meta["env_id"])
         cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
+        cols = cols + [c for c in REPORT_EXTRA if c in meta["summary"][0]]
         names = ["violation rate" if c == "violation_rate" else METRICS[c] for c in cols]
         print(
             f"\n`{path.name}`: {meta['env_id']}, {meta['episodes']} episodes, "

@@ -33,6 +33,7 @@ METRICS: dict[str, str] = {
     "cost_paper": "J_t+J_c",
     "min_obstacle_distance": "min obstacle dist [ft]",
     "final_estimation_error": "final est. error [ft]",
+    "final_velocity_error": "final vel. error [ft/s]",
     "decision_us": "decision [us/step]",
 }
 """Per-episode metrics and their table headers."""

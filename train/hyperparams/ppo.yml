@@ -103,7 +103,7 @@ VisionGuidance/MovingTarget-v0:
   eval_episodes: 20
   final_episodes: 100     # final evaluation on seeds 20000.. (disjoint from selection)
   residual:
-    n_timesteps: 100000
+    n_timesteps: 400000   # still improving at 100k here; the shipped agent's run
     n_steps: 256
     gamma: 0.999
     gae_lambda: 0.95

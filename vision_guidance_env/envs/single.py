@@ -411,7 +411,11 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             info["miss_distance"] = self._miss
             info["safety_cost"] = self._safety_cost_total
             info["cost"] = self._terminal + self._control_cost + self._safety_cost_total
-            for key, value in m.end_info(np.array(self._min_d2)).items():
+            point_vel = None if self._ptv is None else np.array(self._ptv)
+            end = m.end_info(
+                np.array(self._min_d2), np.array(self._est), np.array(self._vel), point_vel
+            )
+            for key, value in end.items():
                 info[key] = value.item() if np.ndim(value) == 0 else value
         return info
 

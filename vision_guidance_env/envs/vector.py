@@ -377,7 +377,9 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             "cost": j_t + self.control + self.safety,
             "miss_distance": miss,
         }
-        values.update(self.mission.end_info(self.min_d2))
+        m = self.mission
+        point_vel = self.point_vel if m.moving_points else None
+        values.update(m.end_info(self.min_d2, np.moveaxis(self.est, 0, -1), self.vel, point_vel))
         for key, value in values.items():
             v = np.asarray(value)
             mask = done.reshape(done.shape + (1,) * (v.ndim - 1))

@@ -387,9 +387,14 @@ class Mission:
         mission has none."""
         return 0.0, list(min_d2)
 
-    def end_info(self, min_d2: NDArray[np.float64]) -> dict[str, Any]:
-        """End-of-episode info entries of the mission from the squared closest approaches
-        ``(..., P)`` [ft^2] (numpy; for one env or a batch; all inf unless ``avoids_points``)."""
+    def end_info(
+        self, min_d2: NDArray[np.float64], estimates: Array | None = None,
+        velocity: Array | None = None, point_velocities: Array | None = None,
+    ) -> dict[str, Any]:  # fmt: skip
+        """End-of-episode info entries of the mission (numpy; one env or a batch) from the
+        squared closest approaches ``(..., P)`` [ft^2] (all inf unless ``avoids_points``),
+        the filter states ``(..., P, S)``, V_v ``(..., 3)`` [ft/s] and the points' velocities
+        ``(..., P, 3)`` [ft/s] (``None`` for stationary points)."""
         return {}
 
     def metrics(self, final: dict[str, Any]) -> dict[str, float]:

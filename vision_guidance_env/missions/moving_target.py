@@ -169,8 +169,19 @@ class MovingTarget(Mission):
         j_t = 0.5 * (self.sx * r2 + self.sv * (wx * wx + wy * wy + wz * wz))  # (eq. 7)
         return j_t, ops.sqrt(r2)
 
-    def step_info(self, position: Sequence, points: Sequence) -> dict[str, Any]:
-        return {}
+    def end_info(
+        self, min_d2: NDArray[np.float64], estimates: NDArray[np.float64] | None = None,
+        velocity: NDArray[np.float64] | None = None,
+        point_velocities: NDArray[np.float64] | None = None,
+    ) -> dict[str, Any]:  # fmt: skip
+        assert estimates is not None and velocity is not None and point_velocities is not None
+        true_rel = point_velocities - velocity[..., None, :]  # V = V_t - V_v (..., P, 3)
+        error = np.linalg.norm(estimates[..., 3:] - true_rel, axis=-1)  # [ft/s]
+        return {"velocity_estimation_error_norm": error}
+
+    def metrics(self, final: dict[str, Any]) -> dict[str, float]:
+        error = np.asarray(final["velocity_estimation_error_norm"], dtype=float)
+        return {"final_velocity_error": float(np.mean(error))}
 
     def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
         i, w, c, v, t, b = self._starts

@@ -262,7 +262,11 @@ class ObstacleAvoidance(Mission):
             "violation": float(final["safety_violation"]),
         }
 
-    def end_info(self, min_d2: NDArray[np.float64]) -> dict[str, Any]:
+    def end_info(
+        self, min_d2: NDArray[np.float64], estimates: NDArray[np.float64] | None = None,
+        velocity: NDArray[np.float64] | None = None,
+        point_velocities: NDArray[np.float64] | None = None,
+    ) -> dict[str, Any]:  # fmt: skip
         min_distance = np.sqrt(min_d2)  # [ft], along the path (8 samples per step)
         return {
             "min_obstacle_distance": min_distance,

@@ -3,7 +3,7 @@ algo: ppo
 agent: residual
 seed: 0
 hyperparams:
-  n_timesteps: 100000
+  n_timesteps: 400000
   n_envs: 8
   policy: MlpPolicy
   n_steps: 256
