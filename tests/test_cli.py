@@ -121,4 +121,4 @@ def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -
             assert sum(n.startswith("ppo:") for n in names) == n_agents
     figures = tmp_path / "figures"
     assert (figures / "rendezvous_learning_curve.png").stat().st_size > 0
-    assert len(list(figures.glob("*.png"))) == 13 + len(agents)  # paper figures + curves
+    assert len(list(figures.glob("*.png"))) == 13 + 4 + len(agents)  # figures + curves

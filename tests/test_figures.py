@@ -1,4 +1,4 @@
-"""Tests of train.figures: the paper's 13 figures and the per-episode recording."""
+"""Tests of train.figures: the paper's 13 figures, the moving target's 4, and the recording."""
 
 from __future__ import annotations
 
@@ -25,9 +25,11 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path]]
     return out, make_figures(out, seed=0)
 
 
-def test_make_figures_writes_all_13_pngs(written: tuple[Path, list[Path]]) -> None:
+def test_make_figures_writes_the_13_paper_pngs_and_the_moving_targets_4(
+    written: tuple[Path, list[Path]],
+) -> None:
     out, paths = written
-    assert len(EXPECTED) == 13
+    assert len(EXPECTED) == 13 + 4
     assert sorted(p.name for p in paths) == EXPECTED
     assert sorted(p.name for p in out.glob("*.png")) == EXPECTED
     for path in paths:
@@ -45,6 +47,7 @@ def test_make_figures_names_follow_the_paper(written: tuple[Path, list[Path]]) -
         "obstacle_fig09_trajectory.png",
         "obstacle_fig12_obstacle_distance.png",
         "obstacle_fig15_error_std.png",
+        "movingtarget_velocity_estimation_error.png",
     ):
         assert name in names
 

@@ -25,6 +25,7 @@ import vision_guidance_env  # noqa: F401  (registers the env ids)
 from policies import make_policy
 from train import rollout
 from vision_guidance_env import (
+    MovingTarget,
     ObstacleAvoidance,
     Rendezvous,
     Truth,
@@ -36,6 +37,7 @@ from vision_guidance_env.render import sphere_wireframe
 MISSIONS: dict[str, str] = {
     "rendezvous": "VisionGuidance/Rendezvous-v0",
     "obstacle": "VisionGuidance/ObstacleAvoidance-v0",
+    "movingtarget": "VisionGuidance/MovingTarget-v0",
 }
 """File prefix -> env id of the missions with paper figures."""
 
@@ -71,6 +73,12 @@ FIGURES = {
         "fig14_estimation_error",
         "fig15_error_std",
     ),
+    "movingtarget": (  # not in the paper: the same quantities for the 6-state filter
+        "trajectory",
+        "velocity_estimation_error",
+        "velocity_error_std",
+        "costs",
+    ),
 }
 """Figure names (without the mission prefix and ``.png``) written for each mission."""
 
@@ -101,6 +109,13 @@ def _sample(truth: Truth, info: dict[str, Any]) -> dict[str, NDArray[Any]]:
     }
     if "obstacle_distance" in info:
         row["obstacle_distance"] = np.array(info["obstacle_distance"], dtype=float)
+    if truth.point_velocities is not None:  # a 6-state filter: the velocity estimate too
+        true_v = truth.point_velocities - truth.velocity  # V = V_t - V_v (N, 3) [ft/s]
+        v_error = true_v - truth.estimates[:, 3:6]
+        v_sigma = np.sqrt(np.diagonal(truth.covariances, axis1=-2, axis2=-1))[:, 3:6].copy()
+        v_error[~detected] = np.nan
+        v_sigma[~detected] = np.nan
+        row["velocity_error"], row["velocity_sigma"] = v_error, v_sigma
     return row
 
 
@@ -486,9 +501,37 @@ def _obstacle_figures(runs: dict[str, Run], out: Path) -> list[Path]:
     ]
 
 
+def _moving_target_figures(runs: dict[str, Run], out: Path) -> list[Path]:
+    p = "movingtarget_"
+    return [
+        _trajectory(runs, out / f"{p}trajectory.png", "Vehicle Trajectory and Target", False),
+        _stacked(
+            runs,
+            out / f"{p}velocity_estimation_error.png",
+            "Relative Velocity Estimation Error",
+            [f"$e_{{V{a}}}$ [ft/s]" for a in _AXES],
+            lambda r: (r["time"], r["velocity_error"][:, 0]),
+        ),
+        _stacked(
+            runs,
+            out / f"{p}velocity_error_std.png",
+            "Velocity Error Standard Deviation",
+            [f"$\\sigma_{{V{a}}}$ [ft/s]" for a in _AXES],
+            lambda r: (r["time"], r["velocity_sigma"][:, 0]),
+        ),
+        _control_cost(
+            runs,
+            out / f"{p}costs.png",
+            "Control Cost, Terminal Tracking Error and Total Cost",
+            False,
+        ),
+    ]
+
+
 FIGURE_SETS: dict[type, Callable[[dict[str, Run], Path], list[Path]]] = {
     Rendezvous: _rendezvous_figures,
     ObstacleAvoidance: _obstacle_figures,
+    MovingTarget: _moving_target_figures,
 }
 """Mission class -> the function drawing its paper figures."""
 

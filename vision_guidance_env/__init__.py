@@ -52,7 +52,12 @@ def register() -> None:
 register()
 
 # the missions first: their files define the mission envs on top of ``envs``
-from vision_guidance_env.missions import Mission, ObstacleAvoidance, Rendezvous  # noqa: E402, I001
+from vision_guidance_env.missions import (  # noqa: E402, I001
+    Mission,
+    MovingTarget,
+    ObstacleAvoidance,
+    Rendezvous,
+)
 from vision_guidance_env.envs import Truth, VisionGuidanceEnv, VisionGuidanceVectorEnv  # noqa: E402
 from vision_guidance_env.missions.obstacle_avoidance import (  # noqa: E402
     ObstacleAvoidanceEnv,
@@ -94,6 +99,7 @@ __all__ = [
     "MISSION_MODULES",
     "VECTOR_ENTRY_POINTS",
     "Mission",
+    "MovingTarget",
     "ObstacleAvoidance",
     "ObstacleAvoidanceEnv",
     "ObstacleAvoidanceVectorEnv",

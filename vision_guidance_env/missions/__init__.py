@@ -8,12 +8,14 @@ from vision_guidance_env.missions.base import (
     TerminalProblem,
     initial_estimate,
 )
+from vision_guidance_env.missions.moving_target import MovingTarget
 from vision_guidance_env.missions.obstacle_avoidance import ObstacleAvoidance
 from vision_guidance_env.missions.rendezvous import Rendezvous
 
 __all__ = [
     "COMMON_CONFIG",
     "Mission",
+    "MovingTarget",
     "ObstacleAvoidance",
     "Rendezvous",
     "Scenario",
