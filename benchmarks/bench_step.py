@@ -27,7 +27,11 @@ from policies import make_policy
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # numpy_reference.py
 
-ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
+ENVS = (
+    "VisionGuidance/Rendezvous-v0",
+    "VisionGuidance/ObstacleAvoidance-v0",
+    "VisionGuidance/MovingTarget-v0",
+)
 VEC = "vector_entry_point"
 REFERENCE = "straightforward numpy rendezvous step (benchmarks/numpy_reference.py)"
 EPISODE_STEPS = 200  # a rendezvous episode (t_f / dt)
@@ -134,7 +138,7 @@ def main(argv: list[str] | None = None) -> None:
     sizes = sorted(args.sizes)
     big = sizes[-1]  # the size of the batched-vs-sync comparison and of the 0.5 us target
 
-    rdv, obs_id = ENVS
+    rdv, obs_id, mt = ENVS
     cases: dict[str, Callable[[], float]] = {
         "CartPole-v1 step": lambda: env_step_us("CartPole-v1", n)
     }
@@ -199,6 +203,11 @@ def main(argv: list[str] | None = None) -> None:
             obs_osa / obs_step,
             0.5,
         ),
+        (
+            "MovingTarget-v0 step (6-state EKF) <= 3x Rendezvous-v0 step",
+            single[f"{mt} step"] / env_us,
+            3.0,
+        ),  # fmt: skip
         (f"N={big} rendezvous + EO, us per env-step <= 0.5", native, 0.5),
         (f"native vs sync throughput at N={big} >= 20x", sync / native, 20.0),
     ]

@@ -45,7 +45,7 @@ def test_benchmark_script_runs_and_prints_its_tables(capsys) -> None:
     assert "| CartPole-v1 step |" in out
     assert "VisionGuidance/Rendezvous-v0 vector N=4, eo batched" in out
     assert "| N=4 rendezvous + EO, us per env-step <= 0.5 |" in out
-    assert out.count("| yes |") + out.count("| no |") == 7
+    assert out.count("| yes |") + out.count("| no |") == 8
 
 
 def test_each_speed_trick_computes_what_its_plain_form_computes() -> None:
