@@ -160,7 +160,7 @@ def test_osa_gradient_with_the_six_state_weight_equals_finite_differences(seed: 
 
 def test_osa_beats_eo_on_the_paper_moving_target_over_30_seeds() -> None:
     """Dual control pays when the target velocity must be learned: OSA's median J well below
-    EO's (measured over 200 seeds: 0.01x; asserted with a wide margin)."""
+    EO's (in `make demo`'s 1000 episodes: 544 vs 5.4e4, 0.01x; asserted with a wide margin)."""
     env = gym.make(MT)
     eo, osa = make_policy("eo", env), make_policy("osa", env)
     costs: dict[str, list[float]] = {"eo": [], "osa": []}
