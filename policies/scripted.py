@@ -64,6 +64,11 @@ class ScriptedPolicy:
         self.mission = m = mission_of(env)
         if gradient not in ("analytic", "fd"):
             raise ValueError(f"gradient must be 'analytic' or 'fd', got {gradient!r}")
+        if gradient == "fd" and m.filter.size != 3:
+            raise ValueError(
+                f"gradient='fd' (the test path) is written for the 3-state filter; the "
+                f"{m.name} mission's has {m.filter.size} states: use 'analytic'"
+            )
         self.gradient = gradient
         if (
             isinstance(margin, bool)

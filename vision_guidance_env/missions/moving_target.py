@@ -57,8 +57,8 @@ MOVING_TARGET_LAYOUT = ObservationLayout(
         Field(
             "covariance",
             21,
-            "ft^2, ft^2/s^2",
-            "P of [X; V]: P11 ... P66, P12 ... P16, P23 ... P56",
+            "ft^2, ft^2/s, ft^2/s^2",
+            "P of [X; V]: P11..P66, P12..P16, P23..P56",
             -BOUND_COVARIANCE,
             BOUND_COVARIANCE,
         ),
@@ -242,7 +242,7 @@ class MovingTargetEnv(VisionGuidanceEnv):
     |---|---|---|---|
     | 0-2 | `estimate` | ft | EKF estimate of the relative target position X_hat = X_t - X_v |
     | 3-5 | `velocity_estimate` | ft/s | EKF estimate of V_hat = V_t - V_v (relative) |
-    | 6-26 | `covariance` | ft^2, ft^2/s^2 | P of [X; V]: P11 ... P66, P12 ... P16, P23 ... P56 |
+    | 6-26 | `covariance` | ft^2, ft^2/s, ft^2/s^2 | P of [X; V]: P11..P66, P12..P16, P23..P56 |
     | 27-29 | `velocity` | ft/s | vehicle velocity V_v (inertial) |
     | 30 | `time_to_go` | s | T = t_f - t |
     | 31 | `measured` | - | 1 if a measurement updated the EKF this step, else 0 |
