@@ -1,7 +1,9 @@
 """Gymnasium environments of monocular-vision UAV guidance (Watanabe, Johnson and Calise 2007).
 
-Importing the package registers ``VisionGuidance/Rendezvous-v0`` (paper V.A) and
-``VisionGuidance/ObstacleAvoidance-v0`` (paper V.B); ``register()`` is safe to call again.
+Importing the package registers ``VisionGuidance/Rendezvous-v0`` (paper V.A),
+``VisionGuidance/ObstacleAvoidance-v0`` (paper V.B) and ``VisionGuidance/MovingTarget-v0`` (a
+target at an unknown constant velocity, the paper's general relative state);
+``register()`` is safe to call again.
 Each id is one mission object (``vision_guidance_env.missions``) with its single env and its
 native batched env.
 """
