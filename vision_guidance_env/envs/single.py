@@ -33,7 +33,6 @@ Array = NDArray[np.float64]
 TIME_EPS = 1e-9  # [s] time-to-go below which the episode has ended
 _NOISE_BLOCK = 256  # most steps of image noise drawn at once
 _NAN_ROW = (math.nan,) * 5
-_P_UNSEEN = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)  # covariance of a point not yet seen (unused) [ft^2]
 
 
 def _flat(attitude: Array) -> tuple[float, ...]:
