@@ -27,16 +27,12 @@ from vision_guidance_env.layout import (
     ObservationLayout,
 )
 from vision_guidance_env.missions.base import (
-    Mission,
     Scenario,
     TerminalProblem,
     check_number,
     check_vector,
 )
-from vision_guidance_env.missions.rendezvous import (
-    PAPER_RENDEZVOUS_TF,
-    rendezvous_scenario,
-)
+from vision_guidance_env.missions.rendezvous import Rendezvous, rendezvous_scenario
 
 PAPER_TARGET_VELOCITY = (2.0, -1.0, 0.5)  # V_t of the paper-geometry scenario [ft/s]
 TARGET_VELOCITY_STD = 2.0  # prior std of each V_t component [ft/s]
@@ -73,36 +69,32 @@ _XV = [COV6_INDEX.index((i, 3 + j)) for i in range(3) for j in range(3)]  # P_XV
 _VV = [COV6_INDEX.index(ij) for ij in ((3, 3), (4, 4), (5, 5), (3, 4), (3, 5), (4, 5))]
 
 
-class MovingTarget(Mission):
+class MovingTarget(Rendezvous):
     """Rendezvous (docking) with a target moving at an unknown constant velocity V_t.
 
-    One point, known from t = 0 with a prior on its position (as the rendezvous) and on its
-    velocity (mean 0, std ``v0_std``); a 6-state EKF (``ekf.PositionVelocityFilter``) per
-    episode. Terminal cost (eq. 7): 1/2 (sx |X(t_f)|^2 + sv |V(t_f)|^2) on the true relative
-    state, so the vehicle must match the target's velocity at t_f; ``sv = 0`` asks for an
-    interception (position only).
+    The rendezvous (its time to go, camera rules, observation writer and terminal cost are
+    inherited) with a moving target: one point, known from t = 0 with a prior on its position
+    (as the rendezvous) and on its velocity (mean 0, std ``v0_std``), a 6-state EKF
+    (``ekf.PositionVelocityFilter``). Terminal cost (eq. 7): 1/2 (sx |X(t_f)|^2 +
+    sv |V(t_f)|^2) on the true relative state, so the vehicle must match the target's velocity
+    at t_f; ``sv = 0`` asks for an interception (position only).
     """
 
     name = "moving_target"
-    n_points = 1
-    point_names = ("target",)
-    controlled_axes = (0, 1, 2)
     layout = MOVING_TARGET_LAYOUT
-    known_at_start = True
     moving_points = True
-    repeating_times = True
 
     @classmethod
     def mission_config(cls) -> dict[str, Any]:
         return {
-            "t_f": PAPER_RENDEZVOUS_TF,  # terminal time t_f [s]
+            **super().mission_config(),
             "target_velocity": PAPER_TARGET_VELOCITY,  # V_t of the paper scenario [ft/s]
             "v0_std": TARGET_VELOCITY_STD,  # prior std of V_t (and the random draw's) [ft/s]
             "process_noise": 0.0,  # the filter's white acceleration density q [ft^2/s^3]
         }
 
     def validate_mission(self, config: dict[str, Any]) -> None:
-        config["t_f"] = check_number("t_f", config["t_f"], positive=True)
+        super().validate_mission(config)
         config["target_velocity"] = tuple(
             check_vector("target_velocity", config["target_velocity"]).tolist()
         )
@@ -111,7 +103,6 @@ class MovingTarget(Mission):
 
     def __init__(self, **config: Any) -> None:
         super().__init__(**config)
-        self.t_f: float = self.config["t_f"]  # [s]
         self.v0_std: float = self.config["v0_std"]  # [ft/s]
         lay = self.layout.slices
         self._starts = tuple(
@@ -139,35 +130,6 @@ class MovingTarget(Mission):
             point_velocities=v_t[None, :], estimate_rule=sc.estimate_rule,
             estimate_offset=sc.estimate_offset,
         )  # fmt: skip
-
-    def time_to_go(self, t: Any, position: Sequence, waypoint: Sequence | None) -> Any:
-        return self.t_f - t  # [s]
-
-    def los0_direction(
-        self, estimates: Sequence, position: Sequence, waypoint: Sequence | None
-    ) -> tuple:
-        return tuple(estimates[0][:3])  # the initial ESTIMATED line of sight to the target
-
-    def observe(
-        self, estimates: Sequence, covariances: Sequence, detected: Sequence, measured: Sequence,
-        position: Sequence, velocity: Sequence, waypoint: Sequence | None, T: Any,
-        boresight: Sequence, ops: Any,
-    ) -> list:  # fmt: skip
-        return [*estimates[0], *covariances[0], *velocity, ops.maximum(T, 0.0), measured[0],
-                *boresight]  # fmt: skip
-
-    def terminal_cost(
-        self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
-        ops: Any, point_velocities: Sequence | None = None,
-    ) -> tuple[Any, Any]:  # fmt: skip
-        assert point_velocities is not None
-        (qx, qy, qz), (px, py, pz) = points[0], position
-        x, y, z = qx - px, qy - py, qz - pz  # true X(t_f) [ft]
-        (ux, uy, uz), (vx, vy, vz) = point_velocities[0], velocity
-        wx, wy, wz = ux - vx, uy - vy, uz - vz  # true V(t_f) = V_t - V_v [ft/s]
-        r2 = x * x + y * y + z * z
-        j_t = 0.5 * (self.sx * r2 + self.sv * (wx * wx + wy * wy + wz * wz))  # (eq. 7)
-        return j_t, ops.sqrt(r2)
 
     def end_info(
         self, min_d2: NDArray[np.float64], estimates: NDArray[np.float64] | None = None,

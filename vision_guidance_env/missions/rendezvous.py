@@ -134,7 +134,10 @@ class Rendezvous(Mission):
     ) -> tuple[Any, Any]:  # fmt: skip
         (qx, qy, qz), (px, py, pz) = points[0], position
         x, y, z = qx - px, qy - py, qz - pz  # true X(t_f) [ft]
-        vx, vy, vz = velocity  # true V(t_f) = -V_v [ft/s]
+        vx, vy, vz = velocity  # true V(t_f) = -V_v [ft/s] (its sign does not matter here)
+        if point_velocities is not None:  # a moving target: V(t_f) = V_t - V_v
+            (ux, uy, uz) = point_velocities[0]
+            vx, vy, vz = ux - vx, uy - vy, uz - vz
         r2 = x * x + y * y + z * z
         j_t = 0.5 * (self.sx * r2 + self.sv * (vx * vx + vy * vy + vz * vz))  # (eq. 7, 33)
         return j_t, ops.sqrt(r2)
