@@ -225,10 +225,11 @@ class MovingTargetEnv(VisionGuidanceEnv):
     ## Episode End
 
     Terminated at t = t_f. No truncation. ``info`` at the end holds ``miss_distance`` [ft],
-    ``terminal_cost``, ``control_cost``, ``cost`` and the position diagnostics of the
-    rendezvous (``estimation_error``, ``nees`` of the position block, ...).
-    ``env.unwrapped.truth()`` returns the true state, with the 6-state estimate and its
-    6 x 6 covariance.
+    ``terminal_cost``, ``control_cost``, ``cost``, ``velocity_estimation_error_norm`` (1,)
+    [ft/s] (|V_hat - V| at t_f; also in the batched env's end info) and the position
+    diagnostics of the rendezvous (``estimation_error``, ``nees`` of the position block, ...).
+    ``env.unwrapped.truth()`` returns the true state, with the 6-state estimate, its 6 x 6
+    covariance and the target's velocity (``point_velocities``).
 
     ## Arguments
 
