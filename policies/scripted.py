@@ -15,7 +15,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from numpy.typing import NDArray
 
 from vision_guidance_env import camera, guidance
@@ -79,10 +78,7 @@ class ScriptedPolicy:
             raise ValueError(f"margin must be a finite number >= 0 [ft], got {margin!r}")
         self.margin = float(margin)
         self.layout = m.layout
-        low, high = m.layout.bounds()
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        n_act = len(m.controlled_axes)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+        self.observation_space, self.action_space = m.spaces()
         self.controlled_axes = list(m.controlled_axes)
         self._axes = tuple(m.controlled_axes)
         self._a_max = m.a_max  # [ft/s^2] (static: read once)

@@ -16,7 +16,6 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from numpy.typing import NDArray
 
 from vision_guidance_env import camera, ekf
@@ -120,10 +119,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.config = m.config
         self.layout = m.layout
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / m.dt))}
-        low, high = self._low, self._high = self.layout.bounds()
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        n = len(m.controlled_axes)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        obs_space, self.action_space = m.spaces()
+        self.observation_space = obs_space
+        self._low, self._high = obs_space.low, obs_space.high  # (the clip of a diverged filter)
         self.controlled_axes = m.controlled_axes
         self._avoids = m.avoids_points
         self._renderer: Any = None

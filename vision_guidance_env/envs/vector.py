@@ -26,7 +26,6 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
@@ -59,10 +58,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.config = m.config
         self.layout = m.layout
         self.controlled_axes = m.controlled_axes
-        low, high = self.layout.bounds()
-        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
-        n_act = len(m.controlled_axes)
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+        self.single_observation_space, self.single_action_space = m.spaces()
+        low, high = self.single_observation_space.low, self.single_observation_space.high
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._axes = list(self.controlled_axes)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from gymnasium import spaces as gym_spaces
 from numpy.typing import NDArray
 
 from vision_guidance_env import camera, guidance
@@ -257,6 +258,16 @@ class Mission:
     def make_filter(self) -> Filter:
         """The filter model of the points: the paper's 3-state position EKF."""
         return PositionFilter()
+
+    def spaces(self) -> tuple[gym_spaces.Box[np.float32], gym_spaces.Box[np.float32]]:
+        """``(observation space, action space)`` of one env: the layout's bounds (float32)
+        and ``Box(-1, 1)`` on the controlled axes (units of ``a_max``)."""
+        low, high = self.layout.bounds()
+        n = len(self.controlled_axes)
+        return (
+            gym_spaces.Box(low, high, dtype=np.float32),
+            gym_spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32),
+        )
 
     # ----------------------------------------------------------------------------------------
     # configuration
