@@ -261,8 +261,7 @@ class ScriptedPolicy:
         if mode == "los0":
             axis = boresight
         elif mode == "gimbal":
-            ok = gimbal_ok & ((gimbal[0] != 0.0) | (gimbal[1] != 0.0) | (gimbal[2] != 0.0))
-            axis = ops.select(ok, tuple(gimbal), velocity_next)
+            axis = camera.gimbal_axis(gimbal, gimbal_ok, velocity_next, ops)
         else:
             axis = velocity_next
         L = camera.attitude_from_boresight(np.stack(np.broadcast_arrays(*axis), axis=-1))

@@ -221,3 +221,21 @@ def test_visible_components_is_in_fov_and_deep_enough_on_floats_and_arrays(
     expected = in_fov(cam, fov_deg) & (cam[:, 0] >= 2.0)
     np.testing.assert_array_equal(on_arrays, expected)  # no sample sits on the cone's edge
     assert 0 < on_arrays.sum() < len(cam)
+
+
+def test_gimbal_axis_floats_equal_arrays_and_the_plain_rule() -> None:
+    """The target where usable and not at the origin, else V_v; the same on floats and arrays."""
+    from vision_guidance_env.camera import gimbal_axis
+    from vision_guidance_env.guidance import ARRAY_OPS, FLOAT_OPS
+
+    rng = np.random.default_rng(5)
+    target = rng.normal(size=(40, 3))
+    target[::7] = 0.0  # at the origin: not followed
+    ok = rng.random(40) < 0.6
+    vel = rng.normal(size=(40, 3))
+    ref = np.where((ok & np.any(target != 0.0, axis=1))[:, None], target, vel)
+    batch = np.stack(gimbal_axis(tuple(target.T), ok, tuple(vel.T), ARRAY_OPS), axis=-1)
+    np.testing.assert_array_equal(batch, ref)
+    for n in range(40):
+        one = gimbal_axis(tuple(target[n].tolist()), bool(ok[n]), tuple(vel[n].tolist()), FLOAT_OPS)
+        assert one == tuple(ref[n].tolist())

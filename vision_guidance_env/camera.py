@@ -132,6 +132,16 @@ def to_camera_components(att: Sequence, x: Sequence) -> tuple:
     )
 
 
+def gimbal_axis(target: Sequence, ok: Any, velocity: Sequence, ops: Any) -> tuple:
+    """The gimbal camera's boresight, (x, y, z): the ``target`` it follows where ``ok`` and the
+    target is not at the origin, else along ``velocity`` (V_v). Floats (``ops`` =
+    ``guidance.FLOAT_OPS``) or arrays of one shape (``ARRAY_OPS``); the single env, the batched
+    env and the OSA law's prediction of L_c(t_{k+1}) all use this one rule."""
+    t0, t1, t2 = target[0], target[1], target[2]
+    ok = ok & ((t0 != 0.0) | (t1 != 0.0) | (t2 != 0.0))
+    return tuple(ops.select(ok, (t0, t1, t2), tuple(velocity)))
+
+
 def visible_components(c0: Any, c1: Any, c2: Any, min_depth: float, tan_fov: float | None) -> Any:
     """Whether the camera measures a point at X_c = (c0, c1, c2) [ft]: at least ``min_depth``
     deep (> 0) and, with a field of view of half angle atan(``tan_fov``), inside it:

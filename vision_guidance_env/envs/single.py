@@ -300,8 +300,8 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if mode == "gimbal":
             est = self._est if predicted is None else predicted
             target, ok = self.mission.gimbal_target(self._est, self._det, est, FLOAT_OPS)
-            if ok and any(target):
-                return _flat(camera.attitude_from_boresight(np.array(target[:3])))
+            axis = camera.gimbal_axis(target, ok, self._vel, FLOAT_OPS)
+            return _flat(camera.attitude_from_boresight(np.array(axis)))
         return _flat(camera.attitude_from_boresight(np.array(self._vel)))
 
     def _filter(self, old_vel: list[float], accel: list[float], d: float, T: float) -> None:

@@ -199,9 +199,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             candidates = current if predicted is None else self._est_c(idx, predicted)
             dets = [self.detected[idx, i] for i in range(m.n_points)]
             target, ok = m.gimbal_target(current, dets, candidates, ARRAY_OPS)
-            point = np.stack(np.broadcast_arrays(*target), axis=-1)
-            ok = ok & (np.linalg.norm(point, axis=-1) > 0.0)
-            boresight = np.where(ok[:, None], point, boresight)
+            axis = camera.gimbal_axis(target, ok, tuple(boresight.T), ARRAY_OPS)
+            boresight = np.stack(np.broadcast_arrays(*axis), axis=-1)
         return camera.attitude_from_boresight(boresight)
 
     # ----------------------------------------------------------------------------------------
