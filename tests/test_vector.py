@@ -163,22 +163,119 @@ def test_bad_vector_input() -> None:
         vec.step(bad)
 
 
-def test_noisy_batched_medians_agree_with_the_single_env() -> None:
-    env_id, n = IDS[0], 60
-    single = [single_run(env_id, "osa", s)[1]["cost"] for s in range(n)]
-    vec = make_vec(env_id, n)
-    pol = make_policy("osa", vec.unwrapped)
-    obs, _ = vec.reset(seed=123)
-    while True:
-        obs, _, terminated, _, info = vec.step(pol.predict(obs)[0])
-        if np.all(terminated):
-            break
-    batched = info["cost"]
-    from train.evaluate import bootstrap_median_ci
+def single_episodes(env_id: str, policy: str, seed: int, episodes: int, **kwargs) -> list:
+    """Observations and end infos of ``episodes`` consecutive episodes of one single env
+    reset with ``seed`` and then with no seed (the stream continues), as a vector env runs."""
+    env = gym.make(env_id, **kwargs)
+    pol = make_policy(policy, env)
+    out = []
+    for e in range(episodes):
+        obs, _ = env.reset(seed=seed if e == 0 else None)
+        traj = [obs]
+        while True:
+            obs, reward, terminated, truncated, info = env.step(pol.predict(obs)[0])
+            traj.append(obs)
+            if terminated or truncated:
+                out.append((traj, info))
+                break
+    return out
 
-    lo_s, hi_s = bootstrap_median_ci(np.array(single))
-    lo_b, hi_b = bootstrap_median_ci(batched)
-    assert lo_s <= hi_b and lo_b <= hi_s  # the 95 % intervals of the medians overlap
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("camera", ["inertial", "gimbal"])
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_noisy_batch_is_the_single_envs_seeded_seed_plus_i_across_autoreset(
+    env_id: str, camera: str, mode: str
+) -> None:
+    """Env i of a batch reset with seed s runs the single env's episodes of seed s + i, noise
+    included, through two episodes (the autoreset continues each env's own stream)."""
+    n, seed = 3, 40
+    kwargs = {"scenario": "random", "camera": camera, "fov_deg": 30.0}
+    refs = [single_episodes(env_id, "osa", seed + i, 2, **kwargs) for i in range(n)]
+    vec = make_vec(env_id, n, autoreset_mode=mode, **kwargs)
+    assert vec.metadata["autoreset_mode"].value == mode
+    pol = make_policy("osa", vec.unwrapped)
+    obs, _ = vec.reset(seed=seed)
+    episode, k = np.zeros(n, dtype=int), np.zeros(n, dtype=int)
+    for i in range(n):
+        np.testing.assert_allclose(obs[i], refs[i][0][0][0], atol=1e-9)
+    while np.all(episode < 2):
+        obs, reward, terminated, _, info = vec.step(pol.predict(obs)[0])
+        for i in range(n):
+            if mode == "NextStep" and k[i] == len(refs[i][episode[i]][0]) - 1:
+                # the reset step of NEXT_STEP: reward 0, the next episode's first observation
+                assert reward[i] == 0.0 and not terminated[i]
+                episode[i], k[i] = episode[i] + 1, 0
+                if episode[i] < 2:
+                    np.testing.assert_allclose(obs[i], refs[i][episode[i]][0][0], atol=1e-9)
+                continue
+            k[i] += 1
+            traj, end = refs[i][episode[i]]
+            last = obs[i] if mode == "NextStep" or not terminated[i] else info["final_obs"][i]
+            np.testing.assert_allclose(last, traj[k[i]], atol=1e-9)
+            assert terminated[i] == (k[i] == len(traj) - 1)
+            if terminated[i]:
+                ends = info if mode == "NextStep" else info["final_info"]
+                assert ends["cost"][i] == pytest.approx(end["cost"], rel=1e-9)
+                if mode == "SameStep":  # the new episode's first observation, this step
+                    episode[i], k[i] = episode[i] + 1, 0
+                    if episode[i] < 2:
+                        np.testing.assert_allclose(obs[i], refs[i][episode[i]][0][0], atol=1e-9)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_noisy_batch_equals_gymnasium_sync_vectorisation(env_id: str) -> None:
+    """Same seed, same episodes as gymnasium's sync vector env of single envs, noise included."""
+    n, seed = 4, 7
+    native = make_vec(env_id, n, scenario="random", autoreset_mode="SameStep")
+    sync = gym.make_vec(
+        env_id, num_envs=n, vectorization_mode="sync", scenario="random",
+        vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP},
+    )  # fmt: skip
+    pol = make_policy("eo", native.unwrapped)
+    a, _ = native.reset(seed=seed)
+    b, _ = sync.reset(seed=seed)
+    for _ in range(230):  # through an autoreset
+        np.testing.assert_allclose(a, b, atol=1e-9)
+        action = pol.predict(a)[0]
+        a, ra, ta, _, ia = native.step(action)
+        b, rb, tb, _, ib = sync.step(action)
+        np.testing.assert_allclose(ra, rb, rtol=1e-9, atol=1e-12)
+        assert np.array_equal(ta, tb)
+        if ta.any():
+            for i in np.flatnonzero(ta):
+                np.testing.assert_allclose(ia["final_obs"][i], ib["final_obs"][i], atol=1e-9)
+                assert ia["final_info"]["cost"][i] == pytest.approx(
+                    ib["final_info"]["cost"][i], rel=1e-9
+                )
+
+
+def test_seed_lists_and_a_reset_mid_episode_continue_each_stream() -> None:
+    """reset(seed=[...]) seeds each env; reset() mid-episode gives back the unused noise, as
+    the single env does, so the next episode is the single env's next one."""
+    env_id = IDS[0]
+    vec = make_vec(env_id, 2, scenario="random")
+    obs, _ = vec.reset(seed=[11, 3])
+    single = gym.make(env_id, scenario="random")
+    ref = []
+    for s in (11, 3):
+        o, _ = single.reset(seed=s)
+        ref.append(o)
+    np.testing.assert_allclose(obs, np.stack(ref), atol=1e-9)
+    zero = np.zeros(vec.action_space.shape, dtype=np.float32)
+    for _ in range(7):  # an episode cut short
+        vec.step(zero)
+    obs, _ = vec.reset()
+    for i, s in enumerate((11, 3)):
+        single.reset(seed=s)
+        for _ in range(7):
+            single.step(zero[i])
+        o, _ = single.reset()
+        np.testing.assert_allclose(obs[i], o, atol=1e-9)
+    with pytest.raises(ValueError, match="2 seeds"):
+        vec.reset(seed=[1, 2, 3])
+    with pytest.raises(ValueError, match="autoreset_mode must be one of"):
+        make_vec(env_id, 2, autoreset_mode="sometimes")
 
 
 @pytest.mark.parametrize("env_id", IDS)

@@ -134,8 +134,9 @@ BATCH = 1000
 def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[str, float]]:
     """Run one episode in each env of a batched vector env; metrics of each, in env order.
 
-    Every env is reset with the batch seed ``seed``; the batch is stepped until each env has
-    ended its first episode (later, autoreset episodes are not scored).
+    Env ``i`` is reset with ``seed + i`` (the single env's episode of that seed, noise
+    included); the batch is stepped until each env has ended its first episode (later,
+    autoreset episodes are not scored).
     """
     mission = mission_of(vec)
     n = vec.num_envs
@@ -158,7 +159,7 @@ def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[st
         ended = live & (terminated | truncated)
         for i in np.flatnonzero(ended):
             final = {k: v[i] for k, v in info.items() if not k.startswith("_")}
-            m = episode_metrics(final, seed, float(returns[i]), int(steps[i]), mission)
+            m = episode_metrics(final, seed + i, float(returns[i]), int(steps[i]), mission)
             m["index"] = float(i)
             out[i] = m
         done |= ended
@@ -182,10 +183,11 @@ def evaluate(
 ) -> list[PolicyResult]:
     """Score each policy on the same episodes (common random numbers).
 
-    ``vectorized=True`` (the default) runs the episodes in the native batched env, in batches
-    of at most ``BATCH`` seeded ``seed, seed + 1, ...``; every policy sees the same scenario
-    draws and measurement-noise stream. ``vectorized=False`` runs the single env on the seeds
-    ``seed .. seed + episodes - 1`` (decision time then is that of one observation).
+    Episode ``i`` is the single env's episode of seed ``seed + i`` (scenario draw and
+    measurement noise), for every policy. ``vectorized=True`` (the default) runs them in the
+    native batched env, in batches of at most ``BATCH`` (env ``j`` of the batch starting at
+    episode ``s`` is reset with ``seed + s + j``); ``vectorized=False`` runs the single env
+    episode by episode (the same episodes; decision time then is that of one observation).
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -196,12 +198,12 @@ def evaluate(
         policy = load_policy(spec, env)
         result = PolicyResult(spec)
         if vectorized:
-            for b, start in enumerate(range(0, episodes, BATCH)):
+            for start in range(0, episodes, BATCH):
                 n = min(BATCH, episodes - start)
                 vec = gym.make_vec(
                     env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs
                 )
-                result.episodes += run_batch(vec, policy, seed + b)
+                result.episodes += run_batch(vec, policy, seed + start)
                 vec.close()
                 if progress is not None:
                     progress(n)

@@ -5,8 +5,18 @@ The physics, camera, EKF and every mission rule are the same functions as the si
 (the kernels and the mission object, written once for floats and arrays), called on arrays of
 shape ``(N,)`` or ``(N, P)`` (P points per env); this module keeps only what is the batched
 env's own: the component-major state, the step over the batch and the autoreset. Autoreset
-follows gymnasium 1.x ``NEXT_STEP`` semantics: the step after an episode ends resets that env
-(its action is ignored, reward 0, not terminated).
+follows gymnasium 1.x ``NEXT_STEP`` semantics by default: the step after an episode ends resets
+that env (its action is ignored, reward 0, not terminated); ``autoreset_mode=SAME_STEP`` resets
+it on the step it ends instead (the observation is the new episode's, the last one is in
+``info["final_obs"]`` and the end-of-episode entries in ``info["final_info"]``, as gymnasium's
+sync vector env).
+
+Randomness: env ``i`` has its own generator, seeded as gymnasium's sync vector env (and SB3's
+``DummyVecEnv``) seed their envs: ``reset(seed=s)`` seeds env ``i`` with ``s + i``, a list seeds
+each env with its entry, ``None`` continues each stream. Env ``i`` then draws exactly what a
+single env reset with that seed draws, in the same order (the scenario, the first-sight
+errors, two image-noise normals per point per step, episode after episode), so with the same
+seeds the batch reproduces the single envs' episodes, noise included.
 
 ``info`` holds ``time`` (N,) every step and, where an episode ended this step (mask ``_cost``
 etc.), ``cost``, ``terminal_cost``, ``control_cost``, ``safety_cost``, ``miss_distance``,
@@ -26,6 +36,7 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.utils.seeding import np_random as _np_random
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
@@ -33,7 +44,7 @@ from numpy.typing import NDArray
 from vision_guidance_env import camera
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_vehicle
-from vision_guidance_env.envs.single import TIME_EPS, Truth
+from vision_guidance_env.envs.single import _NOISE_BLOCK, TIME_EPS, Truth
 from vision_guidance_env.guidance import ARRAY_OPS
 from vision_guidance_env.layout import BOUND_VELOCITY, unpack_covariance
 from vision_guidance_env.missions.base import Mission, Scenario, initial_estimate
@@ -47,9 +58,25 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP}
     mission_class: ClassVar[type[Mission]] = Mission
 
-    def __init__(self, num_envs: int = 1, **config: Any) -> None:
+    def __init__(
+        self,
+        num_envs: int = 1,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **config: Any,
+    ) -> None:
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            mode = None
+        if mode not in modes:
+            raise ValueError(
+                f"autoreset_mode must be one of {[m.value for m in modes]}, got {autoreset_mode!r}"
+            )
+        self.autoreset_mode = mode
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
         if config.pop("render_mode", None) is not None:
             raise ValueError("the batched env does not render; make a single env to render")
         self.mission: Mission = self.mission_class(**config)
@@ -95,6 +122,17 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.min_d2 = np.full((n, n_points), np.inf)  # squared closest approach so far [ft^2]
         self.rules: list[Scenario | None] = [None] * n
         self.prev_done = np.zeros(n, dtype=bool)
+        # one generator per env (see the module docstring) and its image noise drawn in blocks
+        # as the single env does (_draw_noise): noise[k, i] is env i's draw for the k-th step
+        # of its block (step-major: envs in step read one contiguous row), noise_len[i] the
+        # block's steps, noise_state[i] the generator's state before the block was drawn (to
+        # give back the unused draws of an episode cut short)
+        self.rngs: list[np.random.Generator] = [_np_random()[0] for _ in range(n)]
+        self.noise = np.zeros((_NOISE_BLOCK, n, n_points, 2))
+        self.noise_at = np.zeros(n, dtype=np.intp)
+        self.noise_len = np.zeros(n, dtype=np.intp)
+        self.noise_state: list[dict[str, Any]] = [{} for _ in range(n)]
+        self.rows = np.arange(n)
 
     # the state as the mission rules take it: per-point component tuples of (N,) arrays
     def _points_c(self, rows: Any = slice(None)) -> list[tuple]:
@@ -117,16 +155,19 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         the rest as array operations over ``idx``."""
         m = self.mission
         n_points = m.n_points
-        rng = self.np_random
-        if m.fixed_scenario:  # a fixed geometry: nothing drawn but the noise
-            scenarios = [m.draw_scenario(rng)] * len(idx)
-            first_noise = rng.standard_normal((len(idx), n_points, 3))
-        else:
-            scenarios = []
-            first_noise = np.empty((len(idx), n_points, 3))
-            for j in range(len(idx)):
-                scenarios.append(m.draw_scenario(rng))
-                first_noise[j] = rng.standard_normal((n_points, 3))
+        scenarios = []
+        first_noise = np.empty((len(idx), n_points, 3))
+        for j, i in enumerate(idx):  # env i's own stream, in the single env's order
+            rng = self.rngs[i]
+            if self.noise_at[i] < self.noise_len[i]:
+                # the episode ended before its noise block: give back the draws of the steps
+                # it never took, so the stream goes on as if drawn per step (as the single env)
+                rng.bit_generator.state = self.noise_state[i]
+                rng.standard_normal(2 * n_points * int(self.noise_at[i]))
+            scenarios.append(m.draw_scenario(rng))
+            first_noise[j] = rng.standard_normal((n_points, 3))
+        self.noise_at[idx] = 0
+        self.noise_len[idx] = 0
         for i, sc in zip(idx, scenarios, strict=True):
             self.rules[i] = sc
         self.pos[idx] = 0.0
@@ -209,9 +250,22 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Reset every env; ``seed`` seeds the one generator of the whole batch."""
-        super().reset(seed=seed)
-        self._reset_envs(np.arange(self.num_envs))
+        """Reset every env. ``seed``: an int ``s`` seeds env ``i`` with ``s + i``, a list of
+        ``num_envs`` ints (or ``None``) seeds each env, ``None`` continues each env's stream."""
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be an int, None or {n} seeds, got {len(seeds)}")
+        for i, s in enumerate(seeds):
+            if s is not None:  # a new stream: nothing to give back to the old one
+                self.rngs[i] = _np_random(int(s))[0]
+                self.noise_at[i] = self.noise_len[i] = 0
+        self._reset_envs(np.arange(n))
         self.prev_done[:] = False
         self._ready = True
         return self._observe(), {"time": self.time.copy()}
@@ -275,7 +329,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         depth = np.where(c0 > 0.0, c0, 1.0)  # [ft], 1 where not in front (z discarded)
         draws: tuple[Array, ...] = ()
         if m.noise:  # two standard normals per point, in the single env's order (eq. 6)
-            noise = self.np_random.standard_normal(c0.shape + (2,))
+            noise = self._step_noise(T)
             draws = (noise[..., 0], noise[..., 1])
         z = camera.measure_components(depth, cam[..., 1], cam[..., 2], m.sigma, *draws)
         visible = self._visible(cam)
@@ -340,28 +394,81 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             terminal = np.where(terminated, j_t, 0.0)
             self._end_info(end_info, terminated, j_t, miss)
         reward = -(control + safety + terminal)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            info: dict[str, Any] = {}
+            if terminated.any():  # the last observation and the end entries, then reset
+                final_info = dict(end_info)
+                self._error_info(final_info, terminated, every_env=False)
+                final = self._observe()
+                idx = np.flatnonzero(terminated)
+                final_obs = np.full(self.num_envs, None, dtype=object)
+                for i in idx:
+                    final_obs[i] = final[i]
+                info.update(
+                    final_obs=final_obs, _final_obs=terminated.copy(),
+                    final_info=final_info, _final_info=terminated.copy(),
+                )  # fmt: skip
+                self._reset_envs(idx)
+            info["time"] = self.time.copy()
+            if m.diagnostics:
+                self._error_info(info, terminated, every_env=True)
+            return self._observe(), reward, terminated, truncated, info
         if self.prev_done.any():
             idx = np.flatnonzero(self.prev_done)
             self._reset_envs(idx)
             reward[idx] = 0.0
         self.prev_done = terminated.copy()
-        info: dict[str, Any] = {"time": self.time.copy(), **end_info}
+        info = {"time": self.time.copy(), **end_info}
         if m.diagnostics or terminated.any():
             # after the resets: info describes obs; without ``diagnostics``, only the envs
             # whose episode ended (the final estimation error), as in the single env
-            rel = self.points - self.pos[:, None, :]
-            err = np.sqrt(sum((rel[..., c] - self.est[c]) ** 2 for c in range(3)))
-            err = np.where(self.detected, err, np.nan)  # NaN: unseen
-            if m.diagnostics:
-                info["measured"] = self.measured.copy()
-                info["detected"] = self.detected.copy()
-                info["estimation_error_norm"] = err
-                info["_estimation_error_norm"] = np.ones(self.num_envs, dtype=bool)
-            else:
-                info["estimation_error_norm"] = np.where(terminated[:, None], err, np.nan)
-                info["_estimation_error_norm"] = terminated.copy()
-        truncated = np.zeros(self.num_envs, dtype=bool)
+            self._error_info(info, terminated, every_env=m.diagnostics)
         return self._observe(), reward, terminated, truncated, info
+
+    def _error_info(
+        self, info: dict[str, Any], terminated: NDArray[np.bool_], every_env: bool
+    ) -> None:
+        """``estimation_error_norm`` (N, P) [ft] (NaN: unseen) of every env, with ``measured``
+        and ``detected`` (``every_env``, the per-step diagnostics), or of the ``terminated``
+        envs only (NaN elsewhere)."""
+        rel = self.points - self.pos[:, None, :]
+        err = np.sqrt(sum((rel[..., c] - self.est[c]) ** 2 for c in range(3)))
+        err = np.where(self.detected, err, np.nan)  # NaN: unseen
+        if every_env:
+            info["measured"] = self.measured.copy()
+            info["detected"] = self.detected.copy()
+            info["estimation_error_norm"] = err
+            info["_estimation_error_norm"] = np.ones(self.num_envs, dtype=bool)
+        else:
+            info["estimation_error_norm"] = np.where(terminated[:, None], err, np.nan)
+            info["_estimation_error_norm"] = terminated.copy()
+
+    def _step_noise(self, T: Array) -> Array:
+        """Each env's image noise of this step (N, P, 2), from its own block (drawn as the
+        single env's ``_draw_noise``: as many steps as surely remain, at most
+        ``_NOISE_BLOCK``). An env reset this step (NEXT_STEP) draws nothing: its step is
+        discarded and the stream is the new episode's."""
+        empty = self.noise_at >= self.noise_len
+        if empty.any():
+            dt, n_points = self.mission.dt, self.mission.n_points
+            for i in np.flatnonzero(empty & ~self.prev_done):
+                steps = min(max(1, int((float(T[i]) - TIME_EPS) / dt)), _NOISE_BLOCK)
+                rng = self.rngs[i]
+                self.noise_state[i] = dict(rng.bit_generator.state)
+                self.noise[:steps, i] = rng.standard_normal((steps, n_points, 2))
+                self.noise_at[i] = 0
+                self.noise_len[i] = steps
+        at = self.noise_at
+        k = int(at[0])
+        if k < _NOISE_BLOCK and (at == k).all():  # envs in step: one row (90 us less at 1024)
+            noise = self.noise[k]
+        else:
+            noise = self.noise[np.minimum(at, _NOISE_BLOCK - 1), self.rows]
+        self.noise_at += 1
+        if self.prev_done.any():  # a discarded step uses no noise
+            self.noise_at[self.prev_done] -= 1
+        return noise
 
     def _end_info(
         self, info: dict[str, Any], done: NDArray[np.bool_], j_t: Array, miss: Array
