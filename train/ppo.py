@@ -30,10 +30,13 @@ import vision_guidance_env
 from policies import make_policy
 from policies.residual import ResidualEOWrapper
 from policies.trained import TrainedAgent
-from train.evaluate import run_episode
+from train.evaluate import run_batch
 from train.parsing import parse_assignments
 
 AGENTS = ("plain", "residual")
+VEC_KINDS = ("batched", "dummy", "subproc")
+"""Training VecEnvs: the native batched env (``train.vec_env.BatchedVecEnv``, the default),
+or single envs in SB3's ``DummyVecEnv`` / ``SubprocVecEnv``; the same episodes for a seed."""
 EVAL_SEED = 10_000  # first seed of the checkpoint-selection episodes (disjoint from training)
 FINAL_SEED = 20_000  # first seed of the final evaluation (disjoint from the selection seeds)
 FINAL_EPISODES = 100
@@ -120,6 +123,52 @@ def make_env(
     return env
 
 
+def make_vec_env(
+    env_id: str,
+    agent: str = "plain",
+    n_envs: int = 8,
+    seed: int | None = 0,
+    scenario: str = "random",
+    residual_scale: float = 0.25,
+    shaping: bool = False,
+    vec_env: str = "batched",
+) -> Any:
+    """The training VecEnv, seeded (env ``i`` with ``seed + i``): ``VecMonitor`` episode
+    statistics of the true -J, then the cost-to-go shaping if asked, then the residual-on-EO
+    action for the residual agent. ``vec_env="batched"`` (default) steps the ``n_envs`` envs
+    as one array (``BatchedVecEnv`` with ``VecCostToGoShaping`` / ``VecResidualEO``);
+    ``"dummy"`` / ``"subproc"`` run ``make_env`` single envs in SB3's ``DummyVecEnv`` /
+    ``SubprocVecEnv``. All three give the same episodes for the same seed (tested)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
+
+    if vec_env not in VEC_KINDS:
+        raise ValueError(f"vec_env must be one of {list(VEC_KINDS)}, got {vec_env!r}")
+    if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+        raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+    if agent not in AGENTS:
+        raise ValueError(f"unknown agent {agent!r}; choose from {list(AGENTS)}")
+    venv: VecEnv
+    if vec_env == "batched":
+        from train.vec_env import BatchedVecEnv
+        from train.wrappers import VecCostToGoShaping, VecResidualEO
+
+        venv = VecMonitor(BatchedVecEnv(env_id, int(n_envs), scenario=scenario))
+        if shaping:
+            venv = VecCostToGoShaping(venv)
+        if agent == "residual":
+            venv = VecResidualEO(venv, scale=residual_scale)
+    else:
+        fns: list[Callable[[], gym.Env]] = [
+            partial(make_env, env_id, agent, scenario, residual_scale, shaping)
+        ] * int(n_envs)
+        if vec_env == "subproc":  # spawned workers import the package through make_env
+            venv = SubprocVecEnv(fns, start_method="spawn")
+        else:
+            venv = DummyVecEnv(fns)
+    venv.seed(seed)
+    return venv
+
+
 def _git_commit() -> str:
     try:
         out = subprocess.run(
@@ -134,14 +183,23 @@ def _git_commit() -> str:
         return "unknown"
 
 
-def _median_cost(policy: Any, env: gym.Env, seeds: list[int]) -> float:
-    return float(np.median([run_episode(env, policy, s)["cost"] for s in seeds]))
+def _median_cost(policy: Any, vec: gym.vector.VectorEnv, seed: int) -> float:
+    """Median J of one episode per env of the batch ``vec``, env i seeded ``seed + i`` (the
+    single env's episodes of those seeds)."""
+    return float(np.median([m["cost"] for m in run_batch(vec, policy, seed)]))
+
+
+def _batch(env_id: str, n: int, scenario: str) -> gym.vector.VectorEnv:
+    return gym.make_vec(
+        env_id, num_envs=n, vectorization_mode="vector_entry_point", scenario=scenario
+    )
 
 
 def final_evaluation(run_dir: str | Path, episodes: int = FINAL_EPISODES) -> dict[str, Any]:
     """Score a run's best checkpoint, EO and OSA on fixed seeds of both scenarios.
 
-    Single envs on seeds ``FINAL_SEED .. FINAL_SEED + episodes - 1``, disjoint from the seeds
+    The episodes of seeds ``FINAL_SEED .. FINAL_SEED + episodes - 1`` (run as one batch of
+    the native batched env: the single env's episodes of those seeds), disjoint from the seeds
     that selected the checkpoint (so the number is not a selection maximum); writes and returns
     ``final_eval.json`` (the numbers the tests reproduce for a shipped agent), with the
     package version and git commit that produced them.
@@ -149,17 +207,17 @@ def final_evaluation(run_dir: str | Path, episodes: int = FINAL_EPISODES) -> dic
     run_dir = Path(run_dir)
     config = json.loads((run_dir / "config.json").read_text())
     env_id = config["env_id"]
-    seeds = list(range(FINAL_SEED, FINAL_SEED + episodes))
     final: dict[str, Any] = {}
     for scen in ("paper", "random"):
-        env = gym.make(env_id, scenario=scen)
-        agent_policy = TrainedAgent(run_dir, "best", env)
+        vec = _batch(env_id, episodes, scen)
+        agent_policy = TrainedAgent(run_dir, "best", vec.unwrapped)
         final[scen] = {
-            "seeds": [seeds[0], seeds[-1]],
-            "median_cost": _median_cost(agent_policy, env, seeds),
-            "eo_median_cost": _median_cost(make_policy("eo", env), env, seeds),
-            "osa_median_cost": _median_cost(make_policy("osa", env), env, seeds),
+            "seeds": [FINAL_SEED, FINAL_SEED + episodes - 1],
+            "median_cost": _median_cost(agent_policy, vec, FINAL_SEED),
+            "eo_median_cost": _median_cost(make_policy("eo", vec), vec, FINAL_SEED),
+            "osa_median_cost": _median_cost(make_policy("osa", vec), vec, FINAL_SEED),
         }
+        vec.close()
     final["version"] = vision_guidance_env.__version__
     final["git_commit"] = _git_commit()
     (run_dir / "final_eval.json").write_text(json.dumps(final, indent=2))
@@ -178,12 +236,7 @@ def train(
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import (
-        DummyVecEnv,
-        SubprocVecEnv,
-        VecEnv,
-        VecNormalize,
-    )
+    from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
     torch.set_num_threads(1)  # the default of 2 threads ran 10x slower on a busy 2-core box
     hp = dict(hyperparams or load_hyperparams(env_id, agent))
@@ -210,18 +263,10 @@ def train(
             "shaping=True needs gamma=1 (the shaping term is undiscounted), "
             f"got gamma={hp['gamma']}"
         )
-    vec_kind = hp.get("vec_env", "dummy")
-    if vec_kind not in ("dummy", "subproc"):
-        raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_kind!r}")
-    fns: list[Callable[[], gym.Env]] = [
-        partial(make_env, env_id, agent, scenario, scale, shaping)
-    ] * int(hp["n_envs"])
-    venv: VecEnv
-    if vec_kind == "subproc":  # spawned workers import the package through make_env
-        venv = SubprocVecEnv(fns, start_method="spawn")
-    else:
-        venv = DummyVecEnv(fns)
-    venv.seed(seed)  # env i is reset with seed + i
+    venv: VecEnv = make_vec_env(
+        env_id, agent, int(hp["n_envs"]), seed, scenario, scale, shaping,
+        hp.get("vec_env", "batched"),
+    )  # fmt: skip
     if hp.get("normalize", True):
         venv = VecNormalize(
             venv,
@@ -241,10 +286,10 @@ def train(
         **ppo_kwargs,
     )
 
-    eval_env = gym.make(env_id, scenario=scenario)
-    seeds = list(range(EVAL_SEED, EVAL_SEED + int(hp["eval_episodes"])))
+    eval_vec = _batch(env_id, int(hp["eval_episodes"]), scenario)  # seeds EVAL_SEED + i
     baselines = {
-        name: _median_cost(make_policy(name, eval_env), eval_env, seeds) for name in ("eo", "osa")
+        name: _median_cost(make_policy(name, eval_vec), eval_vec, EVAL_SEED)
+        for name in ("eo", "osa")
     }
     curve_path = run_dir / "evaluations.csv"
     with curve_path.open("w", newline="") as fh:
@@ -268,7 +313,8 @@ def train(
             model.save(run_dir / "final_model.zip")
             if isinstance(venv, VecNormalize):
                 venv.save(str(run_dir / "final_vecnormalize.pkl"))
-            cost = _median_cost(TrainedAgent(run_dir, "final"), eval_env, seeds)
+            agent_now = TrainedAgent(run_dir, "final", eval_vec.unwrapped)
+            cost = _median_cost(agent_now, eval_vec, EVAL_SEED)
             self.logger.record("eval/median_cost", cost)
             with curve_path.open("a", newline="") as fh:
                 csv.writer(fh).writerow(
@@ -298,4 +344,5 @@ def train(
     }
     (run_dir / "meta.json").write_text(json.dumps(meta, indent=2))
     venv.close()
+    eval_vec.close()
     return run_dir

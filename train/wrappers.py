@@ -1,4 +1,6 @@
-"""Training-only wrappers (the evaluation always scores the env's own reward, -J)."""
+"""Training-only wrappers (the evaluation always scores the env's own reward, -J): the
+cost-to-go shaping for a single env and for a whole SB3 VecEnv, and the VecEnv form of the
+residual-on-EO action (the single-env form is ``policies.residual.ResidualEOWrapper``)."""
 
 from __future__ import annotations
 
@@ -6,8 +8,16 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvObs,
+    VecEnvStepReturn,
+    VecEnvWrapper,
+)
 
-from policies.scripted import mission_of
+from policies.residual import residual_action
+from policies.scripted import EstimatedOptimalPolicy, mission_of
 
 
 class CostToGoShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -46,3 +56,95 @@ class CostToGoShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
         shaped = float(reward) + phi - self._phi
         self._phi = phi
         return obs, shaped, terminated, truncated, info
+
+
+def vec_mission(venv: VecEnv) -> Any:
+    """The mission of a VecEnv of vision-guidance envs: the batch's own (``BatchedVecEnv``)
+    or that of its first env (``DummyVecEnv``, ``SubprocVecEnv``)."""
+    try:
+        return mission_of(venv.unwrapped)
+    except TypeError:
+        return mission_of(venv.get_attr("unwrapped", indices=0)[0])
+
+
+class VecCostToGoShaping(VecEnvWrapper):
+    """``CostToGoShaping`` for a whole SB3 ``VecEnv`` (e.g. ``train.vec_env.BatchedVecEnv``):
+    r' = r + Phi(s') - Phi(s) per env, Phi = -J* of the observation batch (one array call of
+    the mission's ``cost_to_go``), Phi = 0 when an episode ends by termination (by truncation:
+    Phi of ``terminal_observation``); after an episode, Phi(s) is that of the new episode's
+    first observation. The same rewards as ``CostToGoShaping`` on each single env (tested);
+    the env's reward is not copied into the infos (put a ``VecMonitor`` below this wrapper
+    for the true returns).
+    """
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self._mission = vec_mission(venv)
+        self._phi = np.zeros(self.num_envs)
+
+    def potential(self, obs: np.ndarray) -> np.ndarray:
+        """Phi = -J* (eq. 19) of observations ``(N, n)``: shape ``(N,)``."""
+        return -np.asarray(self._mission.cost_to_go(np.asarray(obs, dtype=np.float64)))
+
+    def reset(self) -> VecEnvObs:
+        """Reset and remember Phi of the first observations."""
+        obs = self.venv.reset()
+        self._phi = self.potential(np.asarray(obs))
+        return obs
+
+    def step_wait(self) -> VecEnvStepReturn:
+        """Step; rewards r + Phi(s') - Phi(s) (float64)."""
+        obs, reward, dones, infos = self.venv.step_wait()
+        phi = self.potential(np.asarray(obs))  # a new episode's first obs where done
+        after = phi.copy()
+        for i in np.flatnonzero(dones):
+            info = infos[i]
+            truncated = info.get("TimeLimit.truncated", False)
+            after[i] = self.potential(info["terminal_observation"][None])[0] if truncated else 0.0
+        shaped = np.asarray(reward, dtype=np.float64) + after - self._phi
+        self._phi = phi
+        return obs, shaped, dones, infos
+
+
+class VecResidualEO(VecEnvWrapper):
+    """``policies.residual.ResidualEOWrapper`` for a whole SB3 ``VecEnv``: the action of env
+    ``i`` is clip(EO(obs_i) + ``scale`` * clip(residual_i, -1, 1), -1, 1), EO computed for
+    the batch of the latest observations in one array call (the observation the agent sees;
+    after an episode, the new episode's first). The same actions as the single-env wrapper
+    (tested); ``eo_action``/``residual`` are not copied into the infos.
+
+    Args:
+        venv: a VecEnv of a vision-guidance env.
+        scale: size of the largest residual in units of ``a_max`` (default 0.25).
+    """
+
+    def __init__(self, venv: VecEnv, scale: float = 0.25) -> None:
+        if not np.isfinite(scale) or scale <= 0.0:
+            raise ValueError(f"residual scale must be a finite number > 0, got {scale!r}")
+        shape = venv.action_space.shape
+        super().__init__(venv, action_space=spaces.Box(-1.0, 1.0, shape=shape, dtype=np.float32))
+        self.scale = float(scale)
+        self.eo = EstimatedOptimalPolicy(vec_mission(venv))
+        self._last_obs: np.ndarray | None = None
+
+    def reset(self) -> VecEnvObs:
+        """Reset and remember the observations EO acts on."""
+        obs = self.venv.reset()
+        self._last_obs = np.asarray(obs)
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """EO of the latest observations plus the scaled residuals ``(N, n_act)``."""
+        if self._last_obs is None:
+            raise RuntimeError("call reset() before step()")
+        residual = np.asarray(actions, dtype=np.float64)
+        if not np.all(np.isfinite(residual)):
+            raise ValueError(f"residual actions must be finite, got {residual!r}")
+        eo = self.eo.predict(self._last_obs)[0]
+        self.venv.step_async(residual_action(eo, residual, self.scale))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        """Step; remember the new observations."""
+        obs, reward, dones, infos = self.venv.step_wait()
+        self._last_obs = np.asarray(obs)
+        return obs, reward, dones, infos

@@ -32,6 +32,7 @@ per-step diagnostics are left out. ``truth(i)`` gives env i's true state.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -248,7 +249,10 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     # gymnasium vector API
     # ----------------------------------------------------------------------------------------
     def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Reset every env. ``seed``: an int ``s`` seeds env ``i`` with ``s + i``, a list of
         ``num_envs`` ints (or ``None``) seeds each env, ``None`` continues each env's stream."""
