@@ -10,6 +10,7 @@ evaluation harness scores both. Needs the ``train`` extra (stable-baselines3, to
 from __future__ import annotations
 
 import json
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +19,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 import vision_guidance_env
+from policies.features import ObservationFeatures, observation_features
 from policies.residual import residual_action
-from policies.scripted import EstimatedOptimalPolicy
+from policies.scripted import EstimatedOptimalPolicy, mission_of
 
 CHECKPOINTS = ("best", "final")
+
+
+def _stats_env(env_id: str, features: bool) -> gym.Env:
+    """An env of the spaces the saved statistics were taken on (features or raw)."""
+    env = gym.make(env_id)
+    return ObservationFeatures(env) if features else env
 
 
 class TrainedAgent:
@@ -58,10 +66,12 @@ class TrainedAgent:
         self.model = PPO.load(model_path, device="cpu")
         stats = run_dir / f"{checkpoint}_vecnormalize.pkl"
         self.normalizer: VecNormalize | None = None
+        # the observation features the agent was trained on (policies.features), if any
+        self.features = bool(self.config["hyperparams"].get("features", False))
         if stats.exists():
             # SB3 attaches the statistics to a VecEnv of the same spaces; only its
             # observation normalisation is used (no statistics update, no reward scaling)
-            venv = DummyVecEnv([lambda: gym.make(env_id)])
+            venv = DummyVecEnv([partial(_stats_env, env_id, self.features)])
             self.normalizer = VecNormalize.load(str(stats), venv)
             self.normalizer.training = False
             self.normalizer.norm_reward = False
@@ -70,14 +80,21 @@ class TrainedAgent:
         self.residual_scale = float(self.config["hyperparams"].get("residual_scale", 0.25))
         self.name = f"ppo-{self.agent}"
         self.eo: EstimatedOptimalPolicy | None = None
+        # the static parameters of the env it is evaluated in (a_max, sx, the layout, ...),
+        # by default the mission's default config (the training config)
+        mission = (
+            mission_of(env) if env is not None else vision_guidance_env.mission_class(env_id)()
+        )
+        self.layout = mission.layout
         if self.agent == "residual":
-            # EO from the env it is evaluated in (its static parameters: a_max, sx, ...), by
-            # default the mission's default config (the training config)
-            mission = env if env is not None else vision_guidance_env.mission_class(env_id)()
             self.eo = EstimatedOptimalPolicy(mission)
 
     def normalize(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
-        """The saved VecNormalize observation normalisation (``VecNormalize.normalize_obs``)."""
+        """The network's input: the features if the agent was trained on them
+        (``policies.features``), then the saved VecNormalize observation normalisation
+        (``VecNormalize.normalize_obs``)."""
+        if self.features:
+            obs = observation_features(obs, self.layout)
         if self.normalizer is None:
             return np.asarray(obs, dtype=np.float32)
         return np.asarray(self.normalizer.normalize_obs(obs), dtype=np.float32)

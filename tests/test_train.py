@@ -212,3 +212,22 @@ def test_subprocess_workers_train_too(tmp_path: Path) -> None:
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "ObstacleAvoidance-v0" / "ppo-residual_seed0" / "best_model.zip").exists()
+
+
+def test_an_agent_trained_on_features_reloads_and_acts_on_raw_observations(
+    tmp_path: Path,
+) -> None:
+    proc = run_cli(
+        "train", "--env", RDV, "--agent", "plain", "--smoke", "--no-progress",
+        "--hyperparams", "features=True", "--out", str(tmp_path), cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    run = tmp_path / "Rendezvous-v0" / "ppo-plain_seed0"
+    agent = TrainedAgent(run)
+    assert agent.features
+    env = gym.make(RDV)
+    obs, _ = env.reset(seed=0)
+    action, _ = agent.predict(obs)
+    assert action.shape == env.action_space.shape and np.all(np.abs(action) <= 1.0)
+    batch, _ = agent.predict(np.stack([obs, obs]))
+    np.testing.assert_allclose(batch[0], action, atol=1e-6)

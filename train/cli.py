@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 import vision_guidance_env
 from policies import POLICY_NAMES
@@ -241,20 +242,53 @@ def cmd_report(args: argparse.Namespace) -> int:
         )
         print("| policy | " + " | ".join(names) + " |")
         print("|---" * (len(cols) + 1) + "|")
+        groups: dict[str, list[dict[str, Any]]] = {}
         for summary in meta["summary"]:
             name = summary["policy"]
-            if name.startswith("ppo:"):
-                name = "PPO " + Path(name[4:]).name.split("_")[0].removeprefix("ppo-")
-            cells = []
-            for c in cols:
-                v = summary.get(c)
-                if c == "violation_rate":
-                    cells.append("-" if v is None else f"{v:.2f}")
-                else:
-                    lo, hi = v["ci95"]
-                    cells.append(f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}]")
-            print(f"| {name} | " + " | ".join(cells) + " |")
+            if name.startswith("ppo:"):  # the seeds of one agent make one row
+                name = "PPO " + Path(name[4:]).name.split("_seed")[0].removeprefix("ppo-")
+            groups.setdefault(name, []).append(summary)
+        per_seed = []
+        for name, members in groups.items():
+            if len(members) == 1:
+                print(f"| {name} | " + " | ".join(_report_cell(members[0], c) for c in cols) + " |")
+                continue
+            cells = [_seeds_cell([m.get(c) for m in members], c) for c in cols]
+            print(f"| {name}, {len(members)} seeds | " + " | ".join(cells) + " |")
+            seeds = [Path(m["policy"][4:]).name.split("_seed")[-1] for m in members]
+            costs = [_fmt(m["cost"]["median"]) for m in members]
+            per_seed.append(f"{name} seeds {'/'.join(seeds)}: median J {' / '.join(costs)}")
+        if per_seed:
+            print(
+                "\nRows over seeds: the median over the training seeds of each seed's median, "
+                "(min-max across seeds). " + "; ".join(per_seed) + "."
+            )
     return 0
+
+
+def _report_cell(summary: dict[str, Any], column: str) -> str:
+    """One policy's cell: median [95 % CI] (the violation rate as a fraction)."""
+    from train.evaluate import _fmt
+
+    v = summary.get(column)
+    if column == "violation_rate":
+        return "-" if v is None else f"{v:.2f}"
+    assert v is not None, f"no {column!r} in the summary of {summary['policy']}"
+    lo, hi = v["ci95"]
+    return f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}]"
+
+
+def _seeds_cell(values: list[Any], column: str) -> str:
+    """Several training seeds' cell: the median over seeds of their medians (min-max)."""
+    from train.evaluate import _fmt
+
+    if column == "violation_rate":
+        if any(v is None for v in values):
+            return "-"
+        rates = [float(v) for v in values]
+        return f"{np.median(rates):.2f} ({min(rates):.2f}-{max(rates):.2f})"
+    medians = [float(v["median"]) for v in values]
+    return f"{_fmt(float(np.median(medians)))} ({_fmt(min(medians))}-{_fmt(max(medians))})"
 
 
 def build_parser() -> argparse.ArgumentParser:

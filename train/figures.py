@@ -588,11 +588,14 @@ def make_figures(out_dir: str | Path, seed: int = 0, **env_kwargs: Any) -> list[
 def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str) -> Path:
     """Evaluation median J against environment steps for training runs of one mission.
 
-    Reads each run's ``evaluations.csv`` (written by ``train.ppo.train``); EO and OSA, scored
-    on the same evaluation seeds, are horizontal lines.
+    Reads each run's ``evaluations.csv`` (written by ``train.ppo.train``). Runs of the same
+    agent and different seeds (``ppo-<agent>_seed<S>``) are drawn as one line, the median
+    over seeds at each evaluation, in a band from the lowest to the highest seed; EO and OSA,
+    scored on the same evaluation seeds, are horizontal lines.
 
     Args:
-        run_dirs: run folders of one mission (e.g. the plain and the residual agent).
+        run_dirs: run folders of one mission (e.g. the plain and the residual agent, each
+            with one or more seeds).
         path: PNG to write.
         title: figure title.
     """
@@ -604,15 +607,25 @@ def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str)
     fig = _new_figure((6.4, 4.2))
     ax = fig.add_subplot(1, 1, 1)
     baselines: dict[str, float] = {}
+    curves: dict[str, list[tuple[list[int], list[float]]]] = {}
     for run in map(Path, run_dirs):
         rows = list(csv.DictReader((run / "evaluations.csv").open()))
         steps = [int(float(r["timesteps"])) for r in rows]
         cost = [float(r["median_cost"]) for r in rows]
-        ax.plot(steps, cost, marker="o", ms=3, label=run.name.split("_")[0].upper())
+        curves.setdefault(run.name.split("_seed")[0], []).append((steps, cost))
         baselines = {
             "Estimated Optimal": float(rows[0]["eo_median_cost"]),
             "OSA Suboptimal": float(rows[0]["osa_median_cost"]),
         }
+    for agent, runs in curves.items():
+        n = min(len(steps) for steps, _ in runs)  # evaluations every seed reached
+        steps = runs[0][0][:n]
+        costs = np.array([cost[:n] for _, cost in runs])  # (seeds, evaluations)
+        label = agent.upper()
+        if len(runs) > 1:
+            label += f" (median of {len(runs)} seeds, band: min-max)"
+            ax.fill_between(steps, costs.min(axis=0), costs.max(axis=0), alpha=0.25)
+        ax.plot(steps, np.median(costs, axis=0), marker="o", ms=3, label=label)
     for (label, value), style in zip(baselines.items(), ("--", ":"), strict=False):
         ax.axhline(value, ls=style, color="k", lw=1.2, label=f"{label} ({value:.3g})")
     ax.set_yscale("log")

@@ -69,6 +69,7 @@ TRAIN_KEYS = PPO_KEYS | {
     "shaping",
     "vec_env",
     "final_episodes",
+    "features",
 }
 """Every key a hyperparameter block may set."""
 
@@ -107,10 +108,15 @@ def load_hyperparams(
 
 
 def make_env(
-    env_id: str, agent: str, scenario: str, residual_scale: float, shaping: bool = False
+    env_id: str,
+    agent: str,
+    scenario: str,
+    residual_scale: float,
+    shaping: bool = False,
+    features: bool = False,
 ) -> gym.Env:
-    """Training env: the mission env, with cost-to-go shaping if asked (training only), and
-    wrapped for the residual agent."""
+    """Training env: the mission env, with cost-to-go shaping if asked (training only),
+    wrapped for the residual agent, and with the observation features if asked."""
     from stable_baselines3.common.monitor import Monitor
 
     env: gym.Env = Monitor(gym.make(env_id, scenario=scenario))  # episode stats of the true -J
@@ -120,6 +126,10 @@ def make_env(
         env = CostToGoShaping(env)
     if agent == "residual":
         env = ResidualEOWrapper(env, scale=residual_scale)
+    if features:
+        from policies.features import ObservationFeatures
+
+        env = ObservationFeatures(env)
     return env
 
 
@@ -132,10 +142,12 @@ def make_vec_env(
     residual_scale: float = 0.25,
     shaping: bool = False,
     vec_env: str = "batched",
+    features: bool = False,
 ) -> Any:
     """The training VecEnv, seeded (env ``i`` with ``seed + i``): ``VecMonitor`` episode
     statistics of the true -J, then the cost-to-go shaping if asked, then the residual-on-EO
-    action for the residual agent. ``vec_env="batched"`` (default) steps the ``n_envs`` envs
+    action for the residual agent, then the observation features if asked
+    (``policies.features``). ``vec_env="batched"`` (default) steps the ``n_envs`` envs
     as one array (``BatchedVecEnv`` with ``VecCostToGoShaping`` / ``VecResidualEO``);
     ``"dummy"`` / ``"subproc"`` run ``make_env`` single envs in SB3's ``DummyVecEnv`` /
     ``SubprocVecEnv``. All three give the same episodes for the same seed (tested)."""
@@ -157,9 +169,13 @@ def make_vec_env(
             venv = VecCostToGoShaping(venv)
         if agent == "residual":
             venv = VecResidualEO(venv, scale=residual_scale)
+        if features:
+            from train.wrappers import VecObservationFeatures
+
+            venv = VecObservationFeatures(venv)
     else:
         fns: list[Callable[[], gym.Env]] = [
-            partial(make_env, env_id, agent, scenario, residual_scale, shaping)
+            partial(make_env, env_id, agent, scenario, residual_scale, shaping, features)
         ] * int(n_envs)
         if vec_env == "subproc":  # spawned workers import the package through make_env
             venv = SubprocVecEnv(fns, start_method="spawn")
@@ -265,7 +281,7 @@ def train(
         )
     venv: VecEnv = make_vec_env(
         env_id, agent, int(hp["n_envs"]), seed, scenario, scale, shaping,
-        hp.get("vec_env", "batched"),
+        hp.get("vec_env", "batched"), bool(hp.get("features", False)),
     )  # fmt: skip
     if hp.get("normalize", True):
         venv = VecNormalize(

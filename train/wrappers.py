@@ -16,6 +16,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvWrapper,
 )
 
+from policies.features import feature_space, observation_features
 from policies.residual import residual_action
 from policies.scripted import EstimatedOptimalPolicy, mission_of
 
@@ -148,3 +149,25 @@ class VecResidualEO(VecEnvWrapper):
         obs, reward, dones, infos = self.venv.step_wait()
         self._last_obs = np.asarray(obs)
         return obs, reward, dones, infos
+
+
+class VecObservationFeatures(VecEnvWrapper):
+    """``policies.features.ObservationFeatures`` for a whole SB3 ``VecEnv``: observations
+    ``(N, n)`` -> features ``(N, m)``, the ``terminal_observation`` of the infos too."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        self.layout = vec_mission(venv).layout
+        super().__init__(venv, observation_space=feature_space(self.layout))
+
+    def reset(self) -> VecEnvObs:
+        """Reset; the features of the first observations."""
+        return observation_features(np.asarray(self.venv.reset()), self.layout)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        """Step; the features of the observations (and of the terminal observations)."""
+        obs, reward, dones, infos = self.venv.step_wait()
+        for i in np.flatnonzero(dones):
+            final = infos[i].get("terminal_observation")
+            if final is not None:
+                infos[i]["terminal_observation"] = observation_features(final, self.layout)
+        return observation_features(np.asarray(obs), self.layout), reward, dones, infos

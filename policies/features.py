@@ -1,0 +1,104 @@
+"""Observation features for learned policies: the same information, on scales a network likes.
+
+The raw observation spans orders of magnitude (a range of 10-1000 ft, variances of 1e-4 to
+1e4 ft^2), which ``VecNormalize``'s mean and variance cannot flatten. ``observation_features``
+rewrites each point's blocks, leaving every other field as it is:
+
+- a position estimate X_hat (fields ``estimate``, ``obstacle<i>_estimate``) [ft] becomes its
+  unit direction X_hat / |X_hat| (3) and log10 |X_hat| (1, |X_hat| in ft, floored at 1e-3);
+- a covariance (fields ``*covariance``, the layout's ``cov_index`` order: variances first) [ft^2,
+  ft^2/s, ...] becomes log10 of each variance (floored at 1e-12) and the correlation
+  coefficients P_ij / sqrt(P_ii P_jj) in [-1, 1] of the off-diagonal entries.
+
+It is a pure function of one observation ``(n,)`` or a batch ``(B, n)`` (no state, no truth), so
+a policy that uses it still acts on the observation only. ``ObservationFeatures`` is the
+gymnasium wrapper (training with ``features: true`` in ``ppo.yml``); ``train.wrappers``'
+``VecObservationFeatures`` the SB3 VecEnv form; a trained agent applies the same function
+before its normalisation (``policies.trained.TrainedAgent``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from vision_guidance_env.layout import ObservationLayout, cov_index
+
+RANGE_FLOOR = 1e-3  # [ft] smallest range whose log is taken
+VARIANCE_FLOOR = 1e-12  # smallest variance whose log is taken
+FEATURE_BOUND = 1e6  # bound of the feature Box (features of a working filter are far inside)
+
+
+def _is_position(name: str) -> bool:
+    return name == "estimate" or (name.startswith("obstacle") and name.endswith("_estimate"))
+
+
+def feature_size(layout: ObservationLayout) -> int:
+    """Length of the feature vector of an observation of ``layout``: one more per position."""
+    return layout.size + sum(1 for f in layout.fields if _is_position(f.name))
+
+
+def observation_features(obs: NDArray[np.floating], layout: ObservationLayout) -> NDArray:
+    """The features of observations ``(n,)`` or ``(B, n)`` of ``layout``: ``(m,)`` or
+    ``(B, m)`` float32, ``m = feature_size(layout)``; see the module docstring."""
+    x = np.asarray(obs, dtype=np.float64)
+    single = x.ndim == 1
+    batch = x[None, :] if single else x
+    if batch.ndim != 2 or batch.shape[1] != layout.size:
+        raise ValueError(
+            f"observation must have shape ({layout.size},) or (B, {layout.size}), got {x.shape}"
+        )
+    parts: list[NDArray[np.float64]] = []
+    for f in layout.fields:
+        block = batch[:, layout[f.name]]
+        if _is_position(f.name):
+            r = np.sqrt(np.sum(block * block, axis=1, keepdims=True))  # |X_hat| [ft]
+            r_floor = np.maximum(r, RANGE_FLOOR)
+            parts += [block / r_floor, np.log10(r_floor)]
+        elif f.name.endswith("covariance"):
+            k = int(round((math.sqrt(8 * f.size + 1) - 1) / 2))  # f.size = k (k + 1) / 2
+            pairs = cov_index(k)
+            var = np.maximum(block[:, :k], VARIANCE_FLOOR)
+            std = np.sqrt(var)
+            corr = [
+                block[:, m] / (std[:, i] * std[:, j]) for m, (i, j) in enumerate(pairs) if m >= k
+            ]
+            parts.append(np.log10(var))
+            if corr:
+                parts.append(np.clip(np.stack(corr, axis=1), -1.0, 1.0))
+        else:
+            parts.append(block)
+    out = np.clip(np.concatenate(parts, axis=1), -FEATURE_BOUND, FEATURE_BOUND)
+    feats = out.astype(np.float32)
+    return feats[0] if single else feats
+
+
+def feature_space(layout: ObservationLayout) -> spaces.Box:
+    """The Box of the features of ``layout``'s observations."""
+    m = feature_size(layout)
+    return spaces.Box(-FEATURE_BOUND, FEATURE_BOUND, shape=(m,), dtype=np.float32)
+
+
+class ObservationFeatures(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Observations -> ``observation_features`` (see the module docstring).
+
+    Args:
+        env: a vision-guidance env (wrappers allowed).
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        from policies.scripted import mission_of
+
+        self.layout = mission_of(env).layout
+        self.observation_space = feature_space(self.layout)
+
+    def observation(self, observation: Any) -> NDArray[np.float32]:
+        """The features of one observation."""
+        return observation_features(observation, self.layout)
