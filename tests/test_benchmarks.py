@@ -68,3 +68,14 @@ def _flat(value: object) -> np.ndarray:
     if isinstance(value, (tuple, list)):
         return np.concatenate([_flat(v) for v in value]) if value else np.zeros(0)
     return np.ravel(np.asarray(value, dtype=float))
+
+
+def test_training_benchmark_runs_and_prints_its_table(capsys) -> None:
+    """A tiny run of the training-throughput benchmark (no timing is asserted)."""
+    from bench_training import CASES, main
+
+    main(["--timesteps", "64", "--repeats", "1", "--agent", "residual"])
+    out = capsys.readouterr().out
+    assert out.count("x |") >= len(CASES)  # one row per case, with its ratio
+    assert "| dummy x 8, n_steps 1024, batch 256, 10 epochs |" in out
+    assert "1.00x" in out

@@ -1,8 +1,10 @@
 # PPO hyperparameters keyed by env id (rl-baselines3-zoo style). `residual:` overrides the block
 # for the residual agent (action = an extra acceleration on top of EO); `smoke:` is the tiny
 # configuration the tests train with. Override anything with --hyperparams key=value.
-# Plain agents: 600k steps; residual agents: 100k steps (the residual agent is best early and
-# then drifts: the run keeps the checkpoint with the best evaluation median J).
+# Training runs on the native batched env (vec_env: batched, train.vec_env.BatchedVecEnv) unless
+# vec_env says dummy or subproc. The residual agent is best early and then drifts: the run keeps
+# the checkpoint with the best evaluation median J. train/hyperparams/ablation.yml holds the
+# variants the README's ablation tables compare (python -m train.ablation).
 VisionGuidance/Rendezvous-v0:
   n_timesteps: 600000
   n_envs: 8
@@ -24,14 +26,19 @@ VisionGuidance/Rendezvous-v0:
   eval_freq: 25000        # environment steps between evaluations
   eval_episodes: 20
   final_episodes: 100     # final evaluation on seeds 20000.. (disjoint from selection)
-  residual:
-    n_timesteps: 100000
+  residual:               # 64 batched envs, large minibatches (train.ablation: b64-4096x5)
+    n_timesteps: 2000000
+    n_envs: 64
     n_steps: 256
+    batch_size: 4096
+    n_epochs: 5
+    learning_rate: 0.0003
     gamma: 0.999
     gae_lambda: 0.95
     shaping: false
     policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
-    eval_freq: 10000
+    eval_freq: 100000
+    eval_episodes: 100
   smoke:
     n_timesteps: 1024
     n_envs: 2
@@ -63,14 +70,19 @@ VisionGuidance/ObstacleAvoidance-v0:
   eval_freq: 25000        # environment steps between evaluations
   eval_episodes: 20
   final_episodes: 100     # final evaluation on seeds 20000.. (disjoint from selection)
-  residual:
-    n_timesteps: 100000
+  residual:               # 64 batched envs, large minibatches (train.ablation: b64-4096x5)
+    n_timesteps: 2000000
+    n_envs: 64
     n_steps: 256
+    batch_size: 4096
+    n_epochs: 5
+    learning_rate: 0.0003
     gamma: 0.999
     gae_lambda: 0.95
     shaping: false
     policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
-    eval_freq: 10000
+    eval_freq: 100000
+    eval_episodes: 100
   smoke:
     n_timesteps: 1024
     n_envs: 2
@@ -102,14 +114,19 @@ VisionGuidance/MovingTarget-v0:
   eval_freq: 25000        # environment steps between evaluations
   eval_episodes: 20
   final_episodes: 100     # final evaluation on seeds 20000.. (disjoint from selection)
-  residual:
-    n_timesteps: 400000   # still improving at 100k here; the shipped agent's run
+  residual:               # 64 batched envs, large minibatches (train.ablation: b64-4096x5)
+    n_timesteps: 2000000
+    n_envs: 64
     n_steps: 256
+    batch_size: 4096
+    n_epochs: 5
+    learning_rate: 0.0003
     gamma: 0.999
     gae_lambda: 0.95
     shaping: false
     policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
-    eval_freq: 10000
+    eval_freq: 100000
+    eval_episodes: 100
   smoke:
     n_timesteps: 1024
     n_envs: 2
