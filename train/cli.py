@@ -88,14 +88,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "command": " ".join(sys.argv),
             "version": vision_guidance_env.__version__,
         }
-        if args.vectorized:
-            from train.evaluate import BATCH
-
-            n_batches = -(-args.episodes // BATCH)
-            meta["seeds"] = list(range(args.seed, args.seed + n_batches))
-            seeds = f"batched env, batch seed(s) {args.seed}-{args.seed + n_batches - 1}"
-        else:
-            seeds = f"single env, seeds {args.seed}-{args.seed + args.episodes - 1}"
+        where = "batched env" if args.vectorized else "single env"
+        seeds = f"{where}, seeds {args.seed}-{args.seed + args.episodes - 1}"
         paths = write_results(results, out_dir, stem, meta)
         print(
             f"\n### {env_id}  ({args.episodes} episodes, {seeds}, "
