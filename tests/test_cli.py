@@ -6,7 +6,6 @@ import csv
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from tests.cli_runner import run_cli
@@ -84,29 +83,25 @@ def test_bad_cli_input_exits_nonzero_naming_it(
     assert message in proc.stderr
 
 
-def test_vectorized_evaluation_matches_its_own_episodes(tmp_path: Path) -> None:
-    proc = run_cli(
-        "evaluate",
-        "--policy",
-        "eo",
-        "osa",
-        "--episodes",
-        "40",
-        "--seed",
-        "2",
-        "--out",
-        str(tmp_path),
-        cwd=tmp_path,
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert "batched env, batch seed(s) 2-2" in proc.stdout
-    rows = list(csv.DictReader((tmp_path / "rendezvous-v0.csv").open()))
-    assert len(rows) == 80
-    meta = json.loads((tmp_path / "rendezvous-v0.json").read_text())
-    eo_cost = sorted(float(r["cost"]) for r in rows if r["policy"] == "eo")
-    osa_cost = sorted(float(r["cost"]) for r in rows if r["policy"] == "osa")
-    assert meta["summary"][0]["cost"]["median"] == pytest.approx(np.median(eo_cost))
-    assert np.median(osa_cost) < 0.2 * np.median(eo_cost)
+def test_vectorized_evaluation_runs_the_single_env_episodes_of_its_seeds(tmp_path: Path) -> None:
+    """The batched evaluation's episode i is the single env's episode of seed + i: the same
+    per-episode costs as ``--no-vectorized``, noise included."""
+    costs = {}
+    for flag in ("--vectorized", "--no-vectorized"):
+        out = tmp_path / flag.strip("-")
+        proc = run_cli(
+            "evaluate", "--policy", "eo", "osa", "--episodes", "40", "--seed", "2",
+            "--env-kwargs", "scenario=random", "--out", str(out), flag, cwd=tmp_path,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        rows = list(csv.DictReader((out / "rendezvous-v0_scenario-random.csv").open()))
+        assert len(rows) == 80
+        costs[flag] = {(r["policy"], float(r["seed"])): float(r["cost"]) for r in rows}
+    assert "single env, seeds 2-41" in proc.stdout
+    expected = {(p, float(s)) for p in ("eo", "osa") for s in range(2, 42)}
+    assert set(costs["--vectorized"]) == expected
+    for key, cost in costs["--no-vectorized"].items():
+        assert costs["--vectorized"][key] == pytest.approx(cost, rel=1e-9)
 
 
 def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -> None:

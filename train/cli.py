@@ -309,10 +309,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--out", default="results", help="output folder for CSV/JSON")
     ev.add_argument(
-        "--no-vectorized",
-        dest="vectorized",
-        action="store_false",
-        help="run single envs on seeds seed..seed+N-1 instead of the batched env",
+        "--vectorized",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="run the episodes in the batched env (default) or in single envs (the same "
+        "episodes: seeds seed..seed+N-1)",
     )
     ev.set_defaults(func=cmd_evaluate)
 
