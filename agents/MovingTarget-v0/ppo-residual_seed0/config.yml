@@ -3,15 +3,15 @@ algo: ppo
 agent: residual
 seed: 0
 hyperparams:
-  n_timesteps: 400000
-  n_envs: 8
+  n_timesteps: 2000000
+  n_envs: 64
   policy: MlpPolicy
   n_steps: 256
-  batch_size: 256
-  n_epochs: 10
+  batch_size: 4096
+  n_epochs: 5
   gamma: 0.999
   gae_lambda: 0.95
-  learning_rate: 0.0001
+  learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs:
@@ -24,6 +24,6 @@ hyperparams:
   shaping: false
   scenario: random
   residual_scale: 0.25
-  eval_freq: 10000
-  eval_episodes: 20
+  eval_freq: 100000
+  eval_episodes: 100
   final_episodes: 100
