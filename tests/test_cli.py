@@ -107,8 +107,9 @@ def test_vectorized_evaluation_runs_the_single_env_episodes_of_its_seeds(tmp_pat
 def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -> None:
     proc = run_cli("demo", "--episodes", "3", "--out", str(tmp_path), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    agents = {"rendezvous-v0": 2, "obstacleavoidance-v0": 2, "movingtarget-v0": 1}
-    for stem, n_agents in agents.items():  # plain and residual; residual only (moving target)
+    # plain and residual, three seeds each; residual only (moving target)
+    agents = {"rendezvous-v0": 6, "obstacleavoidance-v0": 6, "movingtarget-v0": 3}
+    for stem, n_agents in agents.items():
         for suffix in ("", "_scenario-random"):
             meta = json.loads((tmp_path / f"{stem}{suffix}.json").read_text())
             names = [s["policy"] for s in meta["summary"]]

@@ -9,17 +9,19 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import vision_guidance_env  # noqa: F401
+import vision_guidance_env
 from policies.trained import TrainedAgent
 
 AGENTS = Path(__file__).resolve().parents[1] / "agents"
 SHIPPED = sorted(p for p in AGENTS.glob("*/ppo-*") if (p / "best_model.zip").exists())
 
 
-def test_every_mission_ships_a_plain_and_a_residual_agent() -> None:
-    names = {(p.parent.name, p.name.split("_")[0]) for p in SHIPPED}
-    for env in ("Rendezvous-v0", "ObstacleAvoidance-v0"):
-        assert {(env, "ppo-plain"), (env, "ppo-residual")} <= names
+def test_every_agent_ships_with_three_training_seeds() -> None:
+    names = {(p.parent.name, p.name) for p in SHIPPED}
+    expected = [(env, "plain") for env in ("Rendezvous-v0", "ObstacleAvoidance-v0")]
+    expected += [(i.split("/")[-1], "residual") for i in vision_guidance_env.ENV_IDS]
+    for env, agent in expected:
+        assert {(env, f"ppo-{agent}_seed{s}") for s in (0, 1, 2)} <= names
 
 
 @pytest.mark.parametrize("run_dir", SHIPPED, ids=lambda p: f"{p.parent.name}/{p.name}")
