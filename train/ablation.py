@@ -6,7 +6,8 @@ overrides on top of ``ppo.yml``, a note) with each seed, one run after the other
 ``DIR/<variant>/<Env>/ppo-<agent>_seed<S>``; ``python -m train.ablation report DIR`` prints
 the markdown table of every variant found there: per scenario the median over seeds of the
 per-seed final median J (``final_eval.json``: seeds 20000-20099) with its min-max across
-seeds, the steps and the training wall time (median over seeds).
+seeds, the steps, each seed's step of the best evaluation (the checkpoint kept) and the
+training wall time (median over seeds).
 """
 
 from __future__ import annotations
@@ -108,10 +109,20 @@ def summarise(root: Path) -> list[dict[str, Any]]:
                         finals[0]["random"]["osa_median_cost"],
                     ),
                     "steps": float(np.median([m["timesteps"] for m in metas])),
+                    "best_at": [_best_step(r) for r in runs],
                     "wall": float(np.median([m["wall_time_s"] for m in metas])),
                 }
             )
     return rows
+
+
+def _best_step(run: Path) -> int:
+    """Env steps of a run's best evaluation (the checkpoint kept), from evaluations.csv."""
+    import csv
+
+    rows = list(csv.DictReader((run / "evaluations.csv").open()))
+    best = min(rows, key=lambda r: float(r["median_cost"]))
+    return int(float(best["timesteps"]))
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -125,13 +136,14 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(f"error: no finished runs under {str(root)!r}", file=sys.stderr)
         return 2
     notes = load_variants()
-    print("| variant | env, agent | seeds | paper J | random J | steps | wall [s] |")
-    print("|---|---|---|---|---|---|---|")
+    print("| variant | env, agent | seeds | paper J | random J | steps | best at | wall [s] |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         seeds = ",".join(map(str, r["seeds"]))
         print(
             f"| {r['variant']} | {r['env']}, {r['agent']} | {seeds} | {_cell(r['paper'])} | "
-            f"{_cell(r['random'])} | {r['steps']:,.0f} | {r['wall']:.0f} |"
+            f"{_cell(r['random'])} | {r['steps']:,.0f} | "
+            f"{'/'.join(f'{b / 1e6:.2g}M' for b in r['best_at'])} | {r['wall']:.0f} |"
         )
     print("\nEO / OSA on the same seeds: " + "; ".join(
         sorted({f"{r['env']}: paper {r['eo'][0]:.3g} / {r['osa'][0]:.3g}, random "
@@ -139,7 +151,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     ))  # fmt: skip
     for name in sorted({r["variant"] for r in rows}):
         if name in notes:
-            print(f"- {name}: {notes[name].get('note', '')} {_overrides(notes[name])}")
+            print(f"- {name}: {notes[name].get('note', '')}")
     return 0
 
 
