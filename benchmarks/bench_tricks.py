@@ -134,6 +134,18 @@ def cases() -> list[tuple[str, Callable[[], object], Callable[[], object]]]:
             rows[j] = v
         return np.ascontiguousarray(rows.T)
 
+    draws = np.random.default_rng(3).normal(size=(256, n, 1, 2))  # (steps, N, P, 2)
+    draws_at, env_rows = np.full(n, 17, dtype=np.intp), np.arange(n)
+
+    def draws_one_row() -> object:  # envs in step: their draws are one row (vector.py)
+        k = int(draws_at[0])
+        if k < 256 and (draws_at == k).all():
+            return draws[k]
+        return draws[np.minimum(draws_at, 255), env_rows]
+
+    def draws_gathered() -> object:
+        return draws[np.minimum(draws_at, 255), env_rows]
+
     def strided_columns() -> object:
         out = np.empty((n, 17), dtype=np.float32)
         for j, v in enumerate(cols):
@@ -168,6 +180,11 @@ def cases() -> list[tuple[str, Callable[[], object], Callable[[], object]]]:
             "batched, N=1024: observation as rows, one transpose (envs/vector.py)",
             rows_then_transpose,
             strided_columns,
+        ),
+        (
+            "batched, N=1024: envs in step read their draws as one row (envs/vector.py)",
+            draws_one_row,
+            draws_gathered,
         ),
     ]
 

@@ -54,7 +54,7 @@ def test_each_speed_trick_computes_what_its_plain_form_computes() -> None:
     from bench_tricks import cases
 
     rows = cases()
-    assert len(rows) == 8
+    assert len(rows) == 9
     for name, fast, plain in rows:
         a, b = fast(), plain()
         if "noise" in name:

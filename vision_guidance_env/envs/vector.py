@@ -465,7 +465,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
                 self.noise_len[i] = steps
         at = self.noise_at
         k = int(at[0])
-        if k < _NOISE_BLOCK and (at == k).all():  # envs in step: one row (90 us less at 1024)
+        if k < _NOISE_BLOCK and (at == k).all():  # envs in step: one row (bench_tricks.py)
             noise = self.noise[k]
         else:
             noise = self.noise[np.minimum(at, _NOISE_BLOCK - 1), self.rows]
