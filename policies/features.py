@@ -10,6 +10,11 @@ rewrites each point's blocks, leaving every other field as it is:
   ft^2/s, ...] becomes log10 of each variance (floored at 1e-12) and the correlation
   coefficients P_ij / sqrt(P_ii P_jj) in [-1, 1] of the off-diagonal entries.
 
+A point not yet seen (its ``<point>_detected`` flag 0; the obstacles) has no estimate (the
+observation holds zeros), which these scales would read as the nearest, most certain point:
+its features are fixed placeholders instead, direction 0, log10 range ``UNSEEN_LOG`` (100
+ft), log10 variances ``UNSEEN_LOG`` (100 ft^2) and correlations 0; the flag tells them apart.
+
 It is a pure function of one observation ``(n,)`` or a batch ``(B, n)`` (no state, no truth), so
 a policy that uses it still acts on the observation only. ``ObservationFeatures`` is the
 gymnasium wrapper (training with ``features: true`` in ``ppo.yml``); ``train.wrappers``'
@@ -32,10 +37,16 @@ from vision_guidance_env.layout import ObservationLayout, cov_index
 RANGE_FLOOR = 1e-3  # [ft] smallest range whose log is taken
 VARIANCE_FLOOR = 1e-12  # smallest variance whose log is taken
 FEATURE_BOUND = 1e6  # bound of the feature Box (features of a working filter are far inside)
+UNSEEN_LOG = 2.0  # log10 range [ft] and log10 variances [ft^2] written for an unseen point
 
 
 def _is_position(name: str) -> bool:
     return name == "estimate" or (name.startswith("obstacle") and name.endswith("_estimate"))
+
+
+def _point(name: str) -> str:
+    """The point a field belongs to: ``obstacle0_estimate`` -> ``obstacle0`` (else "")."""
+    return name.split("_")[0] if name.startswith("obstacle") else ""
 
 
 def feature_size(layout: ObservationLayout) -> int:
@@ -53,24 +64,35 @@ def observation_features(obs: NDArray[np.floating], layout: ObservationLayout) -
         raise ValueError(
             f"observation must have shape ({layout.size},) or (B, {layout.size}), got {x.shape}"
         )
+    if not np.all(np.isfinite(batch)):
+        raise ValueError("observation must be finite to compute its features")
     parts: list[NDArray[np.float64]] = []
     for f in layout.fields:
         block = batch[:, layout[f.name]]
+        flag = f"{_point(f.name)}_detected"
+        seen = batch[:, layout[flag]] > 0.5 if flag in layout.slices else None  # (B, 1)
         if _is_position(f.name):
             r = np.sqrt(np.sum(block * block, axis=1, keepdims=True))  # |X_hat| [ft]
             r_floor = np.maximum(r, RANGE_FLOOR)
-            parts += [block / r_floor, np.log10(r_floor)]
+            unit, log_r = block / r_floor, np.log10(r_floor)
+            if seen is not None:
+                unit, log_r = np.where(seen, unit, 0.0), np.where(seen, log_r, UNSEEN_LOG)
+            parts += [unit, log_r]
         elif f.name.endswith("covariance"):
             k = int(round((math.sqrt(8 * f.size + 1) - 1) / 2))  # f.size = k (k + 1) / 2
             pairs = cov_index(k)
             var = np.maximum(block[:, :k], VARIANCE_FLOOR)
             std = np.sqrt(var)
+            log_var = np.log10(var)
             corr = [
                 block[:, m] / (std[:, i] * std[:, j]) for m, (i, j) in enumerate(pairs) if m >= k
             ]
-            parts.append(np.log10(var))
+            if seen is not None:
+                log_var = np.where(seen, log_var, UNSEEN_LOG)
+            parts.append(log_var)
             if corr:
-                parts.append(np.clip(np.stack(corr, axis=1), -1.0, 1.0))
+                c = np.clip(np.stack(corr, axis=1), -1.0, 1.0)
+                parts.append(c if seen is None else np.where(seen, c, 0.0))
         else:
             parts.append(block)
     out = np.clip(np.concatenate(parts, axis=1), -FEATURE_BOUND, FEATURE_BOUND)

@@ -20,17 +20,19 @@ def plain_features(obs: np.ndarray, layout) -> np.ndarray:
     out: list[float] = []
     for f in layout.fields:
         block = obs[layout[f.name]].astype(np.float64)
+        point = f.name.split("_")[0]
+        unseen = f.name.startswith("obstacle") and obs[layout[f"{point}_detected"]][0] == 0
         if f.name == "estimate" or (f.name.startswith("obstacle") and f.name.endswith("estimate")):
             r = max(np.linalg.norm(block), 1e-3)
-            out += list(block / r) + [np.log10(r)]
+            out += [0.0, 0.0, 0.0, 2.0] if unseen else list(block / r) + [np.log10(r)]
         elif f.name.endswith("covariance"):
             P = unpack_covariance(block)
             k = P.shape[0]
             d = np.maximum(np.diag(P), 1e-12)
-            out += list(np.log10(d))
+            out += [2.0] * k if unseen else list(np.log10(d))
             for i in range(k):
                 for j in range(i + 1, k):
-                    out.append(np.clip(P[i, j] / np.sqrt(d[i] * d[j]), -1, 1))
+                    out.append(0.0 if unseen else np.clip(P[i, j] / np.sqrt(d[i] * d[j]), -1, 1))
         else:
             out += list(block)
     return np.array(out)
@@ -56,6 +58,33 @@ def test_features_equal_the_plain_numpy_form_along_episodes(env_id: str) -> None
         np.testing.assert_array_equal(observation_features(obs, layout), row)  # one = batch
     with pytest.raises(ValueError, match="observation must have shape"):
         observation_features(np.zeros(3), layout)
+    bad = batch[0].copy()
+    bad[0] = np.nan
+    with pytest.raises(ValueError, match="must be finite"):
+        observation_features(bad, layout)
+
+
+def test_an_unseen_obstacle_has_placeholder_features_not_the_nearest_point() -> None:
+    env = gym.make("VisionGuidance/ObstacleAvoidance-v0", scenario="random", fov_deg=20.0)
+    layout = env.unwrapped.layout
+    for seed in range(20):  # a start with one obstacle outside the field of view
+        obs, _ = env.reset(seed=seed)
+        flags = [obs[layout[f"obstacle{i}_detected"]][0] for i in range(2)]
+        if 0.0 in flags:
+            break
+    else:
+        pytest.fail("no start with an unseen obstacle")
+    i = flags.index(0.0)
+    feats = observation_features(obs, layout)
+    np.testing.assert_allclose(feats, plain_features(obs, layout), rtol=1e-5, atol=1e-6)
+    # the unseen obstacle's block: direction 0, log range 2, log variances 2, correlations 0
+    start = sum(
+        f.size + (1 if f.name.endswith("_estimate") and f.name.startswith("obstacle") else 0)
+        for f in layout.fields[: layout.fields.index(
+            next(f for f in layout.fields if f.name == f"obstacle{i}_estimate"))]
+    )  # fmt: skip
+    np.testing.assert_array_equal(feats[start : start + 4], [0.0, 0.0, 0.0, 2.0])
+    np.testing.assert_array_equal(feats[start + 4 : start + 10], [2.0, 2.0, 2.0, 0.0, 0.0, 0.0])
 
 
 @pytest.mark.parametrize("env_id", IDS)
