@@ -35,17 +35,20 @@ def _stats_env(env_id: str, features: bool) -> gym.Env:
 class TrainedAgent:
     """A trained PPO agent with SB3's ``predict()`` on RAW env observations.
 
-    Applies the saved observation normalisation and, for the residual agent, adds the
-    residual to the EO action.
+    Applies the observation features if the agent was trained on them (``features`` in its
+    hyperparameters, ``policies.features``), then the saved observation normalisation, and,
+    for the residual agent, adds the residual to the EO action.
 
     Args:
         run_dir: a run folder written by ``train.ppo.train``.
         checkpoint: ``"best"`` (the best evaluation) or ``"final"``.
-        env: the env the agent acts in; the residual agent's EO takes its static parameters
-            from it (default: the env id's default config, the training config).
+        env: the env the agent acts in (a vision-guidance env, batched env or mission); the
+            observation layout and the residual agent's EO take their static parameters from
+            it (default: the env id's default config, the training config).
 
     Raises:
         FileNotFoundError: the folder has no model of that checkpoint or no ``config.json``.
+        TypeError: ``env`` is not a vision-guidance env, batched env or mission.
     """
 
     def __init__(

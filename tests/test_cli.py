@@ -10,6 +10,8 @@ import pytest
 
 from tests.cli_runner import run_cli
 
+RDV = "VisionGuidance/Rendezvous-v0"
+
 
 def test_evaluate_writes_table_csv_and_json(tmp_path: Path) -> None:
     out = tmp_path / "res"
@@ -118,3 +120,30 @@ def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -
     figures = tmp_path / "figures"
     assert (figures / "rendezvous_learning_curve.png").stat().st_size > 0
     assert len(list(figures.glob("*.png"))) == 13 + 4 + len(agents)  # figures + curves
+
+
+def _summary(policy: str, median: float) -> dict:
+    cols = ["miss_distance", "terminal_cost", "control_cost", "cost"]
+    return {"policy": policy, **{c: {"median": median, "ci95": [median, median]} for c in cols}}
+
+
+def test_report_rows_over_seeds_keep_folders_apart_and_refuse_a_seed_twice(
+    tmp_path: Path,
+) -> None:
+    a, b = "ppo:agents/Rendezvous-v0/ppo-plain_seed", "ppo:elsewhere/Rendezvous-v0/ppo-plain_seed"
+    summary = [_summary("eo", 300.0)] + [
+        _summary(f"{a}{s}", m) for s, m in ((0, 1.0), (1, 3.0), (2, 9.0))
+    ]
+    summary.append(_summary(f"{b}0", 50.0))
+    meta = {"env_id": RDV, "episodes": 10, "env_kwargs": {}, "summary": summary}
+    (tmp_path / "x.json").write_text(json.dumps(meta))
+    proc = run_cli("report", str(tmp_path), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "| PPO plain (agents/Rendezvous-v0), 3 seeds | " in proc.stdout
+    assert "| 3.00 (1.00-9.00) |" in proc.stdout  # median over seeds (min-max)
+    assert "| PPO plain (elsewhere/Rendezvous-v0) | 50.00 [50.00, 50.00]" in proc.stdout
+    meta["summary"].append(_summary(f"{a}1", 4.0))
+    (tmp_path / "x.json").write_text(json.dumps(meta))
+    proc = run_cli("report", str(tmp_path), cwd=tmp_path)
+    assert proc.returncode == 2 and "seed listed twice" in proc.stderr
+    assert "| policy |" not in proc.stdout  # nothing printed before the refusal

@@ -172,3 +172,34 @@ def test_ppo_learns_on_the_batched_vecenv_without_warnings() -> None:
         model.learn(1024)
     assert model.num_timesteps == 1024
     assert len(model.ep_info_buffer) == 0  # no episode ended yet (200 steps each)
+
+
+def test_vec_shaping_at_a_truncation_uses_the_terminal_observation() -> None:
+    """With a time limit the episode ends by truncation: Phi of the terminal observation,
+    not 0, as ``CostToGoShaping`` on each single env."""
+    from functools import partial
+
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from train.wrappers import CostToGoShaping
+
+    def make(shaped: bool) -> gym.Env:
+        env: gym.Env = Monitor(gym.make(RDV, scenario="random", max_episode_steps=30))
+        return CostToGoShaping(env) if shaped else env
+
+    single = DummyVecEnv([partial(make, True)] * 2)
+    vec = VecCostToGoShaping(DummyVecEnv([partial(make, False)] * 2))
+    single.seed(3)
+    vec.seed(3)
+    actions = np.random.default_rng(1).uniform(-1, 1, (70, 2, 3)).astype(np.float32)
+    np.testing.assert_allclose(vec.reset(), single.reset(), atol=1e-9)
+    truncations = 0
+    for a in actions:
+        o_v, r_v, d_v, i_v = vec.step(a)
+        o_s, r_s, d_s, i_s = single.step(a)
+        np.testing.assert_allclose(o_v, o_s, atol=1e-9)
+        np.testing.assert_allclose(r_v, r_s, rtol=1e-6, atol=1e-5)
+        assert np.array_equal(d_v, d_s)
+        truncations += sum(info["TimeLimit.truncated"] for info in i_v if "episode" in info)
+    assert truncations == 4  # two envs, two time limits each

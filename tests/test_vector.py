@@ -329,3 +329,20 @@ def test_episode_reports_match_gymnasium_sync_vectorisation_across_autoreset(env
                 assert set(reported) == set(np.flatnonzero(terminated))
         counts[mode] = ends
     assert counts["vector_entry_point"] == counts["sync"]
+
+
+def test_envs_out_of_step_read_their_own_noise_rows_and_seeds_must_be_integers() -> None:
+    """The batch's envs end together, so their noise blocks stay in step; the per-env read
+    (the defensive branch) gives each env its own row."""
+    vec = make_vec(IDS[0], 3, scenario="random").unwrapped
+    vec.reset(seed=0)
+    zero = np.zeros((3, 3), dtype=np.float32)
+    for _ in range(4):
+        vec.step(zero)
+    vec.noise_at[:] = [3, 5, 3]
+    rows = vec._step_noise(vec._time_to_go())
+    for i, k in enumerate((3, 5, 3)):
+        np.testing.assert_array_equal(rows[i], vec.noise[k, i])
+    assert list(vec.noise_at) == [4, 6, 4]
+    with pytest.raises(ValueError, match="seed of env 1 must be an integer or None, got 2.5"):
+        vec.reset(seed=[1, 2.5, None])

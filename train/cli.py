@@ -230,26 +230,38 @@ def cmd_report(args: argparse.Namespace) -> int:
         cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
         cols = cols + [c for c in REPORT_EXTRA if c in meta["summary"][0]]
         names = ["violation rate" if c == "violation_rate" else METRICS[c] for c in cols]
+        groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+        for j, summary in enumerate(meta["summary"]):  # a law: a row of its own
+            key = (
+                _agent_key(summary["policy"])
+                if summary["policy"].startswith("ppo:")
+                else ("", f"{summary['policy']}#{j}")
+            )
+            groups.setdefault(key, []).append(summary)
+        labels = [f"PPO {agent}" if folder else agent.split("#")[0] for folder, agent in groups]
+        for (folder, agent), members in groups.items():
+            seeds = [_seed_of(m["policy"]) for m in members]
+            if folder and len(set(seeds)) < len(seeds):
+                print(f"error: {folder}: seed listed twice for {agent}: {seeds}", file=sys.stderr)
+                return 2
+        row_names: dict[tuple[str, str], str] = {}
+        for key, label in zip(groups, labels, strict=True):
+            row_names[key] = label if labels.count(label) == 1 else f"{label} ({key[0]})"
         print(
             f"\n`{path.name}`: {meta['env_id']}, {meta['episodes']} episodes, "
             f"{meta['env_kwargs'] or 'default config'}\n"
         )
         print("| policy | " + " | ".join(names) + " |")
         print("|---" * (len(cols) + 1) + "|")
-        groups: dict[str, list[dict[str, Any]]] = {}
-        for summary in meta["summary"]:
-            name = summary["policy"]
-            if name.startswith("ppo:"):  # the seeds of one agent make one row
-                name = "PPO " + Path(name[4:]).name.split("_seed")[0].removeprefix("ppo-")
-            groups.setdefault(name, []).append(summary)
         per_seed = []
-        for name, members in groups.items():
+        for key, members in groups.items():
+            name = row_names[key]
             if len(members) == 1:
                 print(f"| {name} | " + " | ".join(_report_cell(members[0], c) for c in cols) + " |")
                 continue
             cells = [_seeds_cell([m.get(c) for m in members], c) for c in cols]
             print(f"| {name}, {len(members)} seeds | " + " | ".join(cells) + " |")
-            seeds = [Path(m["policy"][4:]).name.split("_seed")[-1] for m in members]
+            seeds = [_seed_of(m["policy"]) for m in members]
             costs = [_fmt(m["cost"]["median"]) for m in members]
             per_seed.append(f"{name} seeds {'/'.join(seeds)}: median J {' / '.join(costs)}")
         if per_seed:
@@ -258,6 +270,19 @@ def cmd_report(args: argparse.Namespace) -> int:
                 "(min-max across seeds). " + "; ".join(per_seed) + "."
             )
     return 0
+
+
+def _agent_key(policy: str) -> tuple[str, str]:
+    """(run folder's parent, agent) of a ``ppo:DIR/ppo-<agent>_seed<S>`` policy: the seeds of
+    one agent share it (the same agent name in two folders does not)."""
+    run = Path(policy[4:])
+    return str(run.parent), run.name.split("_seed")[0].removeprefix("ppo-")
+
+
+def _seed_of(policy: str) -> str:
+    """The training seed of a ``ppo:`` policy's run folder (its name's ``_seed<S>``)."""
+    name = Path(policy[4:]).name
+    return name.split("_seed")[-1] if "_seed" in name else name
 
 
 def _report_cell(summary: dict[str, Any], column: str) -> str:

@@ -608,11 +608,16 @@ def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str)
     ax = fig.add_subplot(1, 1, 1)
     baselines: dict[str, float] = {}
     curves: dict[str, list[tuple[list[int], list[float]]]] = {}
+    seen: list[Path] = []
     for run in map(Path, run_dirs):
         rows = list(csv.DictReader((run / "evaluations.csv").open()))
         steps = [int(float(r["timesteps"])) for r in rows]
         cost = [float(r["median_cost"]) for r in rows]
-        curves.setdefault(run.name.split("_seed")[0], []).append((steps, cost))
+        key = run.name.split("_seed")[0]  # the seeds of one agent of one folder: one curve
+        if any(r.parent != run.parent and r.name.split("_seed")[0] == key for r in seen):
+            key = f"{key} ({run.parent.name})"
+        seen.append(run)
+        curves.setdefault(key, []).append((steps, cost))
         baselines = {
             "Estimated Optimal": float(rows[0]["eo_median_cost"]),
             "OSA Suboptimal": float(rows[0]["osa_median_cost"]),

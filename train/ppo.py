@@ -150,7 +150,8 @@ def make_vec_env(
     (``policies.features``). ``vec_env="batched"`` (default) steps the ``n_envs`` envs
     as one array (``BatchedVecEnv`` with ``VecCostToGoShaping`` / ``VecResidualEO``);
     ``"dummy"`` / ``"subproc"`` run ``make_env`` single envs in SB3's ``DummyVecEnv`` /
-    ``SubprocVecEnv``. All three give the same episodes for the same seed (tested)."""
+    ``SubprocVecEnv``. The batched and the dummy VecEnv give the same episodes for the same
+    seed (tested); ``subproc`` runs the dummy's single envs in worker processes."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
 
     if vec_env not in VEC_KINDS:

@@ -5,14 +5,18 @@ env as one array step (``gymnasium.make_vec(..., vectorization_mode="vector_entr
 and speaks SB3's VecEnv protocol, so PPO, ``VecNormalize``, ``VecMonitor`` and the other
 ``VecEnvWrapper`` s use it as they use a ``DummyVecEnv`` of single envs:
 
-- ``reset()`` returns the observations ``(N, n)`` only (``reset_infos`` are empty dicts);
-  ``step_wait()`` returns ``(obs, rewards, dones, infos)`` with ``infos`` a list of ``N``
-  dicts; an env whose episode ended is reset in the same step, its last observation in
-  ``infos[i]["terminal_observation"]``, ``infos[i]["TimeLimit.truncated"]`` and the single
-  env's end-of-episode entries (``cost``, ``terminal_cost``, ``control_cost``,
-  ``safety_cost``, ``miss_distance``, ``estimation_error_norm``, the mission's entries)
-  beside them. The infos of the other steps are empty (the single env's per-step
-  diagnostics are not computed in the batch). Rewards are float64.
+- ``reset()`` returns the observations ``(N, n)`` only (``reset_infos`` are empty dicts, also
+  after an autoreset); ``step_wait()`` returns ``(obs, rewards, dones, infos)`` with
+  ``infos`` a list of ``N`` dicts; an env whose episode ended is reset in the same step, its
+  last observation in ``infos[i]["terminal_observation"]``, with
+  ``infos[i]["TimeLimit.truncated"]`` and the episode's totals as the single env reports
+  them at its end: ``cost``, ``terminal_cost``, ``control_cost``, ``safety_cost``,
+  ``miss_distance``, ``estimation_error_norm`` and the mission's end entries (the obstacles'
+  ``min_obstacle_distance`` and ``safety_violation``, the moving target's velocity error).
+  The single env's per-step entries (``time``, ``nees``, ``estimation_error``, ``measured``,
+  ``detected``, ``accel``, ``action_clipped``, ``reward_terms``, the mission's per-step
+  diagnostics) are not computed in the batch, and the infos of the other steps are empty.
+  Rewards are float64.
 - Seeding is SB3's and gymnasium's rule: ``seed(s)`` then ``reset()`` seeds env ``i`` with
   ``s + i``; a reset without a seed continues each env's stream; after its first episode
   env ``i`` goes on with its own stream, as a single env that is reset without a seed.

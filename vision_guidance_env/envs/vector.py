@@ -255,7 +255,9 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         options: dict[str, Any] | None = None,
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Reset every env. ``seed``: an int ``s`` seeds env ``i`` with ``s + i``, a list of
-        ``num_envs`` ints (or ``None``) seeds each env, ``None`` continues each env's stream."""
+        ``num_envs`` ints (or ``None``) seeds each env, ``None`` continues each env's stream.
+        (The per-env generators are ``rngs``; the ``VectorEnv`` attributes ``np_random`` and
+        ``np_random_seed`` are not used.)"""
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
@@ -266,6 +268,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             if len(seeds) != n:
                 raise ValueError(f"seed must be an int, None or {n} seeds, got {len(seeds)}")
         for i, s in enumerate(seeds):
+            if s is not None and not isinstance(s, (int, np.integer)):
+                raise ValueError(f"seed of env {i} must be an integer or None, got {s!r}")
             if s is not None:  # a new stream: nothing to give back to the old one
                 self.rngs[i] = _np_random(int(s))[0]
                 self.noise_at[i] = self.noise_len[i] = 0
@@ -275,7 +279,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         return self._observe(), {"time": self.time.copy()}
 
     def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
-        """Step all envs with actions of shape ``(N, n_act)``; NEXT_STEP autoreset."""
+        """Step all envs with actions of shape ``(N, n_act)``; autoreset as ``autoreset_mode``
+        says (see the module docstring)."""
         if not self._ready:
             raise RuntimeError("call reset() before step()")
         m = self.mission
@@ -467,7 +472,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         k = int(at[0])
         if k < _NOISE_BLOCK and (at == k).all():  # envs in step: one row (bench_tricks.py)
             noise = self.noise[k]
-        else:
+        else:  # defensive: the missions' envs of a batch end together, so stay in step
             noise = self.noise[np.minimum(at, _NOISE_BLOCK - 1), self.rows]
         self.noise_at += 1
         if self.prev_done.any():  # a discarded step uses no noise

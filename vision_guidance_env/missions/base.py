@@ -336,12 +336,6 @@ class Mission:
         """The initial truth of one episode, drawn from ``rng`` (paper or random scenario)."""
         raise NotImplementedError
 
-    @property
-    def fixed_scenario(self) -> bool:
-        """Whether ``draw_scenario`` draws nothing from ``rng`` (the paper's fixed geometry):
-        a batch then shares one draw."""
-        return bool(self.config["scenario"] == "paper")
-
     # ----------------------------------------------------------------------------------------
     # rules on floats or arrays
     # ----------------------------------------------------------------------------------------
