@@ -3,12 +3,13 @@
 Usage: ``python benchmarks/bench_training.py [--timesteps 65536] [--repeats 2]
 [--env VisionGuidance/Rendezvous-v0] [--agent plain]``
 
-Each case trains PPO from scratch (MlpPolicy [64, 64], VecNormalize, the agent's wrappers as
-``train.ppo.make_vec_env`` builds them, one torch thread, no evaluation callback) for the same
-number of env steps and reports env-steps per second of ``model.learn`` (best of
-``--repeats``, interleaved), and the share of the time spent stepping the env (the same env
-stack stepped alone with random actions). Prints a markdown table. Timings depend on the
-machine and are never tested; the suite only runs the script on a tiny budget.
+Each case trains PPO from scratch (MlpPolicy, VecNormalize, the agent's wrappers as
+``train.ppo.make_vec_env`` builds them: the plain agent's shaping, the residual agent's EO; one
+torch thread, no evaluation callback) for the same number of env steps and reports env-steps
+per second of ``model.learn`` (best of ``--repeats``, interleaved), and the share of the
+time spent stepping the env (the same env stack stepped alone with random actions). Prints
+a markdown table. Timings depend on the machine and are never tested; the suite only runs
+the script on a tiny budget.
 """
 
 from __future__ import annotations
@@ -30,12 +31,15 @@ class Case:
     n_steps: int
     batch_size: int
     n_epochs: int
+    width: int = 64  # hidden units of each of the 2 layers
+    features: bool = False  # the observation features (policies.features)
 
     @property
     def label(self) -> str:
+        extra = f", [{self.width}, {self.width}]" + (", features" if self.features else "")
         return (
             f"{self.vec_env} x {self.n_envs}, n_steps {self.n_steps}, batch {self.batch_size}, "
-            f"{self.n_epochs} epochs"
+            f"{self.n_epochs} epochs{extra}"
         )
 
 
@@ -45,6 +49,7 @@ CASES = (
     Case("batched", 64, 256, 4096, 5),
     Case("batched", 128, 128, 4096, 5),
     Case("batched", 256, 64, 4096, 5),
+    Case("batched", 64, 256, 4096, 5, 256, True),  # the plain agent's training default
 )
 
 
@@ -54,7 +59,9 @@ def _venv(env_id: str, agent: str, case: Case, seed: int):  # type: ignore[no-un
     from train.ppo import make_vec_env
 
     shaping = agent == "plain"
-    venv = make_vec_env(env_id, agent, case.n_envs, seed, "random", 0.25, shaping, case.vec_env)
+    venv = make_vec_env(
+        env_id, agent, case.n_envs, seed, "random", 0.25, shaping, case.vec_env, case.features
+    )
     return VecNormalize(venv, clip_reward=1e5, gamma=1.0 if shaping else 0.999)
 
 
@@ -66,7 +73,7 @@ def train_rate(env_id: str, agent: str, case: Case, timesteps: int) -> float:
     model = PPO(
         "MlpPolicy", venv, n_steps=case.n_steps, batch_size=case.batch_size,
         n_epochs=case.n_epochs, learning_rate=3e-4, gamma=1.0 if agent == "plain" else 0.999,
-        policy_kwargs={"net_arch": [64, 64]}, seed=0, device="cpu", verbose=0,
+        policy_kwargs={"net_arch": [case.width, case.width]}, seed=0, device="cpu", verbose=0,
     )  # fmt: skip
     t0 = time.perf_counter()
     model.learn(total_timesteps=timesteps)

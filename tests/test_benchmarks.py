@@ -77,5 +77,5 @@ def test_training_benchmark_runs_and_prints_its_table(capsys) -> None:
     main(["--timesteps", "64", "--repeats", "1", "--agent", "residual"])
     out = capsys.readouterr().out
     assert out.count("x |") >= len(CASES)  # one row per case, with its ratio
-    assert "| dummy x 8, n_steps 1024, batch 256, 10 epochs |" in out
+    assert "| dummy x 8, n_steps 1024, batch 256, 10 epochs, [64, 64] |" in out
     assert "1.00x" in out
