@@ -111,7 +111,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
         runs = [Path(spec[4:]) for spec in shipped_agents(env_id)]
         if runs:
             name = env_id.split("/")[-1].split("-")[0].lower()
-            title = f"{env_id}: PPO learning curves (evaluation on fixed seeds)"
+            title = f"{env_id.split('/')[-1]}: PPO learning curves (evaluation seeds)"
             paths.append(learning_curve(runs, Path(args.out) / f"{name}_learning_curve.png", title))
     for p in paths:
         print(p)
