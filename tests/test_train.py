@@ -231,3 +231,21 @@ def test_an_agent_trained_on_features_reloads_and_acts_on_raw_observations(
     assert action.shape == env.action_space.shape and np.all(np.abs(action) <= 1.0)
     batch, _ = agent.predict(np.stack([obs, obs]))
     np.testing.assert_allclose(batch[0], action, atol=1e-6)
+
+
+def test_train_without_the_train_extra_names_it_and_writes_nothing(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import importlib.util
+
+    from train.cli import main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "yaml" else real(name, *a)
+    )
+    rc = main(["train", "--env", RDV, "--smoke", "--no-progress", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "training needs pyyaml, not installed" in err and "vision-guidance[train]" in err
+    assert not any(tmp_path.iterdir())

@@ -174,11 +174,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         known = list(vision_guidance_env.ENV_IDS)
         print(f"error: unknown env id {args.env!r}; choose from {known}", file=sys.stderr)
         return 2
-    from train.ppo import load_hyperparams, train
+    from train.ppo import load_hyperparams, require_train_extra, train
 
     try:
+        require_train_extra()
         hp = load_hyperparams(args.env, args.agent, args.smoke, args.hyperparams)
-    except ValueError as exc:
+    except (ImportError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     run_dir = train(args.env, args.agent, args.seed, hp, args.out, progress_bar=args.progress)

@@ -74,6 +74,22 @@ TRAIN_KEYS = PPO_KEYS | {
 """Every key a hyperparameter block may set."""
 
 
+TRAIN_MODULES = {"yaml": "pyyaml", "stable_baselines3": "stable-baselines3", "torch": "torch"}
+"""What training imports (module: distribution), all in the ``train`` extra."""
+
+
+def require_train_extra() -> None:
+    """Raise ``ImportError`` naming the missing distributions and the extra to install."""
+    from importlib.util import find_spec
+
+    missing = [dist for mod, dist in TRAIN_MODULES.items() if find_spec(mod) is None]
+    if missing:
+        raise ImportError(
+            f"training needs {', '.join(missing)}, not installed: "
+            'pip install "torch==2.13.0" "vision-guidance[train]"'
+        )
+
+
 def load_hyperparams(
     env_id: str, agent: str = "plain", smoke: bool = False, overrides: list[str] | None = None
 ) -> dict[str, Any]:
@@ -81,7 +97,11 @@ def load_hyperparams(
 
     The env's block, then its ``residual:`` block for the residual agent, then ``smoke:`` if
     asked, then ``key=value`` overrides (values parsed with ``ast.literal_eval``, never eval).
+
+    Raises:
+        ImportError: the ``train`` extra is not installed (``require_train_extra``).
     """
+    require_train_extra()
     import yaml
 
     if agent not in AGENTS:
