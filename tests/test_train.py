@@ -249,3 +249,15 @@ def test_train_without_the_train_extra_names_it_and_writes_nothing(
     assert rc == 2
     assert "training needs pyyaml, not installed" in err and "vision-guidance[train]" in err
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("override", ["n_envs=0", "learning_rate='abc'", "eval_episodes=0"])
+def test_a_bad_hyperparameter_fails_before_the_run_folder_exists(
+    tmp_path: Path, override: str
+) -> None:
+    from train.ppo import train
+
+    hp = load_hyperparams(RDV, "residual", smoke=True, overrides=[override])
+    with pytest.raises((ValueError, TypeError)):
+        train(RDV, "residual", 0, hp, tmp_path, progress_bar=False)
+    assert not any(tmp_path.iterdir())

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import platform
 import subprocess
 import sys
@@ -281,17 +282,25 @@ def train(
         raise ValueError(
             f"unknown env id {env_id!r}; choose from {list(vision_guidance_env.ENV_IDS)}"
         )
+    for key in ("n_timesteps", "n_envs", "eval_freq", "eval_episodes", "final_episodes"):
+        value = hp.get(key, 1)
+        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+            raise ValueError(f"hyperparameter {key} must be an integer >= 1, got {value!r}")
+    for key, low, high, low_open in (
+        ("learning_rate", 0.0, math.inf, True),
+        ("gamma", 0.0, 1.0, True),
+        ("gae_lambda", 0.0, 1.0, False),
+        ("clip_range", 0.0, math.inf, True),
+    ):
+        value = hp.get(key, high if math.isfinite(high) else 1.0)
+        ok = isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
+        ok = ok and (low < value if low_open else low <= value) and value <= high
+        if not ok:
+            bound = "(" if low_open else "["
+            raise ValueError(
+                f"hyperparameter {key} must be a number in {bound}{low}, {high}], got {value!r}"
+            )
     run_dir = Path(out_dir) / env_id.split("/")[-1] / f"ppo-{agent}_seed{seed}"
-    run_dir.mkdir(parents=True, exist_ok=True)
-    config = {"env_id": env_id, "algo": "ppo", "agent": agent, "seed": seed, "hyperparams": hp}
-    (run_dir / "config.json").write_text(json.dumps(config, indent=2))
-    try:
-        import yaml
-
-        (run_dir / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
-    except ImportError:  # pragma: no cover
-        pass
-    (run_dir / "command.txt").write_text(" ".join(sys.argv) + "\n")
 
     scenario, scale = hp.get("scenario", "random"), float(hp.get("residual_scale", 0.25))
     shaping = bool(hp.get("shaping", False))
@@ -324,6 +333,14 @@ def train(
     )
 
     eval_vec = _batch(env_id, int(hp["eval_episodes"]), scenario)  # seeds EVAL_SEED + i
+    # everything is built: only now the run folder (a bad setting leaves no half folder)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config = {"env_id": env_id, "algo": "ppo", "agent": agent, "seed": seed, "hyperparams": hp}
+    (run_dir / "config.json").write_text(json.dumps(config, indent=2))
+    import yaml
+
+    (run_dir / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+    (run_dir / "command.txt").write_text(" ".join(sys.argv) + "\n")
     baselines = {
         name: _median_cost(make_policy(name, eval_vec), eval_vec, EVAL_SEED)
         for name in ("eo", "osa")
