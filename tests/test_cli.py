@@ -147,3 +147,32 @@ def test_report_rows_over_seeds_keep_folders_apart_and_refuse_a_seed_twice(
     proc = run_cli("report", str(tmp_path), cwd=tmp_path)
     assert proc.returncode == 2 and "seed listed twice" in proc.stderr
     assert "| policy |" not in proc.stdout  # nothing printed before the refusal
+
+
+def test_evaluate_checks_everything_before_any_episode(tmp_path: Path) -> None:
+    """A bad second env id, an agent of another env, an --out at a file, a bare --env-kwargs
+    entry: exit 2 naming the fault, and nothing written."""
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    agent = "ppo:" + str(
+        Path(__file__).resolve().parents[1] / "agents/Rendezvous-v0/ppo-plain_seed0"
+    )
+    cases = [
+        (["--env", RDV, "Nope-v0", "--out", str(tmp_path / "o1")], "unknown env id 'Nope-v0'"),
+        (
+            ["--env", "VisionGuidance/ObstacleAvoidance-v0", "--policy", "eo", agent,
+             "--out", str(tmp_path / "o2")],
+            "was trained on VisionGuidance/Rendezvous-v0, not VisionGuidance/ObstacleAvoidance-v0",
+        ),
+        (["--out", str(a_file)], "is not a writable folder"),
+        (["--out", str(a_file / "under")], "is not a writable folder"),
+        (["--env-kwargs", "dt", "--out", str(tmp_path / "o3")], "'dt' is not key=value"),
+    ]  # fmt: skip
+    for extra, message in cases:
+        proc = run_cli("evaluate", "--episodes", "2", *extra, cwd=tmp_path)
+        assert proc.returncode == 2, (extra, proc.stderr)
+        assert message in proc.stderr, (extra, proc.stderr)
+        assert "Traceback" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]  # no output anywhere
+    proc = run_cli("figures", "--out", str(a_file), cwd=tmp_path)
+    assert proc.returncode == 2 and "is not a writable folder" in proc.stderr

@@ -30,7 +30,50 @@ def _env_kwargs(pairs: list[str]) -> dict[str, Any]:
     try:
         return parse_assignments(pairs, "--env-kwargs entry")
     except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from None
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def check_policy_spec(spec: str, env_id: str) -> None:
+    """Check a ``--policy`` spec for ``env_id`` without loading a model: a law's name, or a
+    ``ppo:RUN_DIR`` folder with its model and a readable ``config.json`` of the same env id.
+
+    Raises:
+        ValueError: naming the spec and what is wrong.
+    """
+    from train.evaluate import POLICY_NAMES
+
+    if spec in POLICY_NAMES:
+        return
+    if not spec.startswith("ppo:"):
+        raise ValueError(
+            f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)} or ppo:RUN_DIR"
+        )
+    run = Path(spec[4:])
+    config_path = run / "config.json"
+    for required in (run / "best_model.zip", config_path):
+        if not required.is_file():
+            raise ValueError(f"no trained run in {str(run)!r}: {required} missing")
+    try:
+        trained_on = json.loads(config_path.read_text())["env_id"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{config_path}: not a run's config ({exc})") from None
+    if trained_on != env_id:
+        raise ValueError(f"{spec} was trained on {trained_on}, not {env_id}")
+
+
+def _writable_dir(path: Path, option: str) -> str | None:
+    """Make the output folder ``path`` and check that a file can be written in it, before any
+    work; the error message if not (``None`` when it is fine)."""
+    import tempfile
+
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".write-check-"):
+            pass
+    except OSError as exc:
+        return f"{option} {str(path)!r} is not a writable folder ({exc.strerror or exc})"
+    return None
 
 
 def _machine() -> str:
@@ -54,11 +97,28 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     env_kwargs = _env_kwargs(args.env_kwargs)
     out_dir = Path(args.out)
+    # every check before any episode: env ids, their config, the policies, the output folder
     for env_id in args.env:
         if env_id not in vision_guidance_env.ENV_IDS:
             known = list(vision_guidance_env.ENV_IDS)
             print(f"error: unknown env id {env_id!r}; choose from {known}", file=sys.stderr)
             return 2
+        try:
+            env = gym.make(env_id, **env_kwargs)
+            for spec in args.policy:
+                check_policy_spec(spec, env_id)
+            env.close()
+        except (ValueError, TypeError, gym.error.Error) as exc:
+            print(f"error: {env_id}: {exc}", file=sys.stderr)
+            return 2
+    if args.episodes < 1:
+        print(f"error: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    problem = _writable_dir(out_dir, "--out")
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    for env_id in args.env:
         bar, update = _progress(args.episodes * len(args.policy), env_id)
         t0 = time.perf_counter()
         try:
@@ -104,7 +164,12 @@ def cmd_figures(args: argparse.Namespace) -> int:
     """``vision-guidance figures``: the paper's figures and the shipped agents' learning curves."""
     from train.figures import make_figures
 
-    paths = make_figures(Path(args.out), seed=args.seed, **_env_kwargs(args.env_kwargs))
+    env_kwargs = _env_kwargs(args.env_kwargs)
+    problem = _writable_dir(Path(args.out), "--out")
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    paths = make_figures(Path(args.out), seed=args.seed, **env_kwargs)
     from train.figures import learning_curve
 
     for env_id in DEMO_ENVS:
