@@ -176,3 +176,11 @@ def test_evaluate_checks_everything_before_any_episode(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]  # no output anywhere
     proc = run_cli("figures", "--out", str(a_file), cwd=tmp_path)
     assert proc.returncode == 2 and "is not a writable folder" in proc.stderr
+
+
+def test_report_on_a_corrupt_json_names_the_file_and_prints_no_table(tmp_path: Path) -> None:
+    (tmp_path / "a.json").write_text('{"env_id": "VisionGuidance/Rendezvous-v0", "summ')
+    proc = run_cli("report", str(tmp_path), cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "a.json is not a summary written by evaluate" in proc.stderr
+    assert "Traceback" not in proc.stderr and "| policy |" not in proc.stdout

@@ -290,9 +290,17 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not paths:
         print(f"error: no result JSON files in {args.results!r}", file=sys.stderr)
         return 2
-    for path in paths:
-        meta = json.loads(path.read_text())
-        mission = vision_guidance_env.mission_class(meta["env_id"])
+    metas = []
+    for path in paths:  # every file read and checked before any table is printed
+        try:
+            meta = json.loads(path.read_text())
+            mission = vision_guidance_env.mission_class(meta["env_id"])
+            meta["summary"][0]["policy"]
+        except (OSError, ValueError, KeyError, IndexError, TypeError) as exc:
+            print(f"error: {path} is not a summary written by evaluate ({exc})", file=sys.stderr)
+            return 2
+        metas.append((path, meta, mission))
+    for path, meta, mission in metas:
         cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
         cols = cols + [c for c in REPORT_EXTRA if c in meta["summary"][0]]
         names = ["violation rate" if c == "violation_rate" else METRICS[c] for c in cols]
