@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from train.parsing import run_folder, run_folder_parts
+
 
 def load_variants() -> dict[str, dict[str, Any]]:
     """The variants of ``train/hyperparams/ablation.yml``: name -> {overrides, note}."""
@@ -57,7 +59,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for name, hp in plans:
         for seed in args.seeds:
             out = Path(args.out) / name
-            run = out / args.env.split("/")[-1] / f"ppo-{args.agent}_seed{seed}"
+            run = run_folder(out, args.env, args.agent, seed)
             if (run / "final_eval.json").exists() and (run / "meta.json").exists():
                 print(f"{run}: done already", flush=True)
                 continue
@@ -87,7 +89,7 @@ def summarise(root: Path) -> list[dict[str, Any]]:
         groups: dict[tuple[str, str], list[Path]] = {}
         for run in sorted(variant.glob("*/ppo-*_seed*")):
             if (run / "final_eval.json").exists() and (run / "meta.json").exists():
-                agent = run.name.split("_seed")[0]
+                agent = "ppo-" + run_folder_parts(run.name)[0]
                 groups.setdefault((run.parent.name, agent), []).append(run)
         for (env, agent), runs in groups.items():
             finals = [json.loads((r / "final_eval.json").read_text()) for r in runs]
@@ -97,7 +99,7 @@ def summarise(root: Path) -> list[dict[str, Any]]:
                     "variant": variant.name,
                     "env": env,
                     "agent": agent,
-                    "seeds": [int(r.name.split("_seed")[1]) for r in runs],
+                    "seeds": [int(run_folder_parts(r.name)[1]) for r in runs],
                     "paper": [f["paper"]["median_cost"] for f in finals],
                     "random": [f["random"]["median_cost"] for f in finals],
                     "eo": (

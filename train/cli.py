@@ -15,6 +15,7 @@ import numpy as np
 
 import vision_guidance_env
 from policies import POLICY_NAMES
+from train.parsing import run_folder_parts
 
 DEMO_ENVS = (
     "VisionGuidance/Rendezvous-v0",
@@ -32,34 +33,6 @@ def _env_kwargs(pairs: list[str]) -> dict[str, Any]:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
-
-
-def check_policy_spec(spec: str, env_id: str) -> None:
-    """Check a ``--policy`` spec for ``env_id`` without loading a model: a law's name, or a
-    ``ppo:RUN_DIR`` folder with its model and a readable ``config.json`` of the same env id.
-
-    Raises:
-        ValueError: naming the spec and what is wrong.
-    """
-    from train.evaluate import POLICY_NAMES
-
-    if spec in POLICY_NAMES:
-        return
-    if not spec.startswith("ppo:"):
-        raise ValueError(
-            f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)} or ppo:RUN_DIR"
-        )
-    run = Path(spec[4:])
-    config_path = run / "config.json"
-    for required in (run / "best_model.zip", config_path):
-        if not required.is_file():
-            raise ValueError(f"no trained run in {str(run)!r}: {required} missing")
-    try:
-        trained_on = json.loads(config_path.read_text())["env_id"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{config_path}: not a run's config ({exc})") from None
-    if trained_on != env_id:
-        raise ValueError(f"{spec} was trained on {trained_on}, not {env_id}")
 
 
 def _writable_dir(path: Path, option: str) -> str | None:
@@ -93,7 +66,7 @@ def _progress(total: int, desc: str) -> tuple[Any, Any]:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """``vision-guidance evaluate``: table on stdout, CSV/JSON under ``--out``; 2 on bad input."""
-    from train.evaluate import evaluate, markdown_table, write_results
+    from train.evaluate import check_policy_spec, evaluate, markdown_table, write_results
 
     env_kwargs = _env_kwargs(args.env_kwargs)
     out_dir = Path(args.out)
@@ -350,13 +323,12 @@ def _agent_key(policy: str) -> tuple[str, str]:
     """(run folder's parent, agent) of a ``ppo:DIR/ppo-<agent>_seed<S>`` policy: the seeds of
     one agent share it (the same agent name in two folders does not)."""
     run = Path(policy[4:])
-    return str(run.parent), run.name.split("_seed")[0].removeprefix("ppo-")
+    return str(run.parent), run_folder_parts(run.name)[0]
 
 
 def _seed_of(policy: str) -> str:
     """The training seed of a ``ppo:`` policy's run folder (its name's ``_seed<S>``)."""
-    name = Path(policy[4:]).name
-    return name.split("_seed")[-1] if "_seed" in name else name
+    return run_folder_parts(Path(policy[4:]).name)[1]
 
 
 def _report_cell(summary: dict[str, Any], column: str) -> str:

@@ -95,7 +95,35 @@ def load_policy(spec: str, env: gym.Env) -> Any:
             return TrainedAgent(Path(spec[4:]), env=env)
         except FileNotFoundError as exc:
             raise ValueError(str(exc)) from None
-    raise ValueError(f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)} or ppo:RUN_DIR")
+    raise ValueError(_unknown_policy(spec))
+
+
+def _unknown_policy(spec: str) -> str:
+    return f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)} or ppo:RUN_DIR"
+
+
+def check_policy_spec(spec: str, env_id: str) -> None:
+    """Check a ``--policy`` spec for ``env_id`` without loading a model: a law's name, or a
+    ``ppo:RUN_DIR`` folder with its model and a readable ``config.json`` of the same env id.
+
+    Raises:
+        ValueError: naming the spec and what is wrong.
+    """
+    if spec in POLICY_NAMES:
+        return
+    if not spec.startswith("ppo:"):
+        raise ValueError(_unknown_policy(spec))
+    run = Path(spec[4:])
+    config_path = run / "config.json"
+    for required in (run / "best_model.zip", config_path):
+        if not required.is_file():
+            raise ValueError(f"no trained run in {str(run)!r}: {required} missing")
+    try:
+        trained_on = json.loads(config_path.read_text())["env_id"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{config_path}: not a run's config ({exc})") from None
+    if trained_on != env_id:
+        raise ValueError(f"{spec} was trained on {trained_on}, not {env_id}")
 
 
 def episode_metrics(

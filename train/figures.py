@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 import vision_guidance_env  # noqa: F401  (registers the env ids)
 from policies import make_policy
 from train import rollout
+from train.parsing import run_folder_parts
 from vision_guidance_env import (
     MovingTarget,
     ObstacleAvoidance,
@@ -613,8 +614,10 @@ def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str)
         rows = list(csv.DictReader((run / "evaluations.csv").open()))
         steps = [int(float(r["timesteps"])) for r in rows]
         cost = [float(r["median_cost"]) for r in rows]
-        key = run.name.split("_seed")[0]  # the seeds of one agent of one folder: one curve
-        if any(r.parent != run.parent and r.name.split("_seed")[0] == key for r in seen):
+        key = "ppo-" + run_folder_parts(run.name)[0]  # one agent of one folder: one curve
+        if any(
+            r.parent != run.parent and "ppo-" + run_folder_parts(r.name)[0] == key for r in seen
+        ):
             key = f"{key} ({run.parent.name})"
         seen.append(run)
         curves.setdefault(key, []).append((steps, cost))

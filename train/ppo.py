@@ -32,7 +32,7 @@ from policies import make_policy
 from policies.residual import ResidualEOWrapper
 from policies.trained import TrainedAgent
 from train.evaluate import run_batch
-from train.parsing import parse_assignments
+from train.parsing import parse_assignments, run_folder
 
 AGENTS = ("plain", "residual")
 VEC_KINDS = ("batched", "dummy", "subproc")
@@ -300,7 +300,7 @@ def train(
             raise ValueError(
                 f"hyperparameter {key} must be a number in {bound}{low}, {high}], got {value!r}"
             )
-    run_dir = Path(out_dir) / env_id.split("/")[-1] / f"ppo-{agent}_seed{seed}"
+    run_dir = run_folder(out_dir, env_id, agent, seed)
 
     scenario, scale = hp.get("scenario", "random"), float(hp.get("residual_scale", 0.25))
     shaping = bool(hp.get("shaping", False))
