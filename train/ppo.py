@@ -141,17 +141,35 @@ def make_env(
     from stable_baselines3.common.monitor import Monitor
 
     env: gym.Env = Monitor(gym.make(env_id, scenario=scenario))  # episode stats of the true -J
-    if shaping:
-        from train.wrappers import CostToGoShaping
-
-        env = CostToGoShaping(env)
-    if agent == "residual":
-        env = ResidualEOWrapper(env, scale=residual_scale)
-    if features:
-        from policies.features import ObservationFeatures
-
-        env = ObservationFeatures(env)
+    for single, _ in _wrapper_stack(agent, residual_scale, shaping, features):
+        env = single(env)
     return env
+
+
+def _wrapper_stack(
+    agent: str, residual_scale: float, shaping: bool, features: bool
+) -> list[tuple[Callable[[Any], Any], Callable[[Any], Any]]]:
+    """The training wrappers in their one order (over the monitored env): the cost-to-go
+    shaping, the residual-on-EO action, the observation features; each as its (single env,
+    VecEnv) pair, only those asked for."""
+    from policies.features import ObservationFeatures
+    from train.wrappers import (
+        CostToGoShaping,
+        VecCostToGoShaping,
+        VecObservationFeatures,
+        VecResidualEO,
+    )
+
+    steps: list[tuple[bool, Callable[[Any], Any], Callable[[Any], Any]]] = [
+        (shaping, CostToGoShaping, VecCostToGoShaping),
+        (
+            agent == "residual",
+            partial(ResidualEOWrapper, scale=residual_scale),
+            partial(VecResidualEO, scale=residual_scale),
+        ),
+        (features, ObservationFeatures, VecObservationFeatures),
+    ]
+    return [(single, vec) for on, single, vec in steps if on]
 
 
 def make_vec_env(
@@ -184,17 +202,10 @@ def make_vec_env(
     venv: VecEnv
     if vec_env == "batched":
         from train.vec_env import BatchedVecEnv
-        from train.wrappers import VecCostToGoShaping, VecResidualEO
 
         venv = VecMonitor(BatchedVecEnv(env_id, int(n_envs), scenario=scenario))
-        if shaping:
-            venv = VecCostToGoShaping(venv)
-        if agent == "residual":
-            venv = VecResidualEO(venv, scale=residual_scale)
-        if features:
-            from train.wrappers import VecObservationFeatures
-
-            venv = VecObservationFeatures(venv)
+        for _, vec in _wrapper_stack(agent, residual_scale, shaping, features):
+            venv = vec(venv)
     else:
         fns: list[Callable[[], gym.Env]] = [
             partial(make_env, env_id, agent, scenario, residual_scale, shaping, features)
