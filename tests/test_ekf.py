@@ -366,3 +366,117 @@ def test_expected_depth() -> None:
     np.testing.assert_allclose(
         expected_depth(L, np.array([3.0, 1.0, 5.0])), 4.0 / np.sqrt(2.0), rtol=1e-14
     )
+
+
+# --------------------------------------------------------------------------------------------
+# definiteness at extreme condition numbers (U D U^T update, published covariance)
+# --------------------------------------------------------------------------------------------
+def _sym(p: tuple) -> np.ndarray:
+    from vision_guidance_env.layout import COV_INDEX
+
+    P = np.zeros((3, 3))
+    for v, (i, j) in zip(p, COV_INDEX, strict=True):
+        P[i, j] = P[j, i] = float(v)
+    return P
+
+
+def _exact_update(x: np.ndarray, P: np.ndarray, att: np.ndarray, sigma: float) -> list:
+    """Eigenvalues of the exact updated covariance (information form in 50-digit arithmetic:
+    Y' = P^-1 + M^T M / sigma^2, R = sigma^2/Xc^2 I, H = M / Xc)."""
+    import mpmath as mp
+
+    mp.mp.dps = 50
+    Pm, L = mp.matrix(P.tolist()), mp.matrix(att.tolist())
+    Xc = L * mp.matrix(x.tolist())
+    h1, h2 = Xc[1] / Xc[0], Xc[2] / Xc[0]
+    M = mp.matrix([[-h1, 1, 0], [-h2, 0, 1]]) * L
+    Y = Pm**-1 + M.T * M / mp.mpf(sigma) ** 2
+    return sorted(float(v) for v in mp.eig(Y**-1)[0])
+
+
+def test_update_of_a_flat_covariance_matches_the_exact_update() -> None:
+    """The update where the covariance form of the Joseph update lost definiteness
+    (eigenvalues -7.9e-8, 2.3e-8, 205): ``ObstacleAvoidance-v0``, sigma = 3e-4, reset(seed=3),
+    the second update of obstacle 1 (its inputs copied from that run), a covariance already
+    flattened across the first line of sight (eigenvalues 370, ~sigma^2). The U D U^T update
+    matches the exact update's eigenvalues to 1e-6."""
+    from vision_guidance_env.ekf import update_components
+
+    x = (43.000189816885594, 8.599118521415086, 8.599932394156964)
+    p = (370.3703703765432, 14.814814898395065, 14.814814898395062,
+         74.07407405864198, 74.07407405864197, 14.814814808395063)  # fmt: skip
+    z = (0.20000241914228456, 0.19999622181291776)
+    sigma = 3e-4
+    _, new_p = update_components(x, p, z, tuple(np.eye(3).ravel()), sigma)
+    got = np.linalg.eigvalsh(_sym(new_p))
+    exact = _exact_update(np.array(x), _sym(p), np.eye(3), sigma)
+    assert got.min() > 0.0
+    np.testing.assert_allclose(got, exact, rtol=1e-6)
+
+
+@pytest.mark.parametrize("sigma", [1e-3, 3e-4, 1e-4])
+def test_env_covariance_stays_positive_definite_at_small_sigma(sigma: float) -> None:
+    """The obstacle mission's filters over a whole episode at small image noise."""
+    import gymnasium as gym
+
+    import vision_guidance_env  # noqa: F401
+
+    env = gym.make("VisionGuidance/ObstacleAvoidance-v0", sigma=sigma)
+    env.reset(seed=3)
+    base = env.unwrapped
+    worst = np.inf
+    for _ in range(200):
+        _, _, terminated, truncated, _ = env.step(np.zeros(2, dtype=np.float32))
+        for p, seen in zip(base._cov, base._det, strict=True):
+            if seen:
+                ev = np.linalg.eigvalsh(_sym(p))
+                worst = min(worst, ev[0] / ev[-1])
+        if terminated or truncated:
+            break
+    assert 0.0 < worst < 1e-6  # positive, at a condition number past 1e6
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    log_cond=st.floats(0.0, 14.0),
+    log_scale=st.floats(-6.0, 8.0),
+    size=st.sampled_from([3, 6]),
+)
+def test_observed_covariance_is_positive_definite_after_the_float32_cast(
+    seed: int, log_cond: float, log_scale: float, size: int
+) -> None:
+    """Any positive definite P (condition number up to 1e14, entries 1e-6..1e8), published by
+    ``observed_covariance`` and cast to float32, has a Cholesky factor; the plain cast of the
+    same P often has not (checked on the worst conditions)."""
+    from vision_guidance_env.ekf import observed_covariance
+    from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
+
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.normal(size=(size, size)))
+    ev = 10.0 ** (log_scale - np.linspace(0.0, log_cond, size))
+    P = (Q * ev) @ Q.T
+    P = 0.5 * (P + P.T)
+    index = COV_INDEX if size == 3 else COV6_INDEX
+    p = tuple(P[i, j] for i, j in index)
+    pub = np.array(observed_covariance(p, size), dtype=np.float32).astype(np.float64)
+    M = np.zeros((size, size))
+    for v, (i, j) in zip(pub, index, strict=True):
+        M[i, j] = M[j, i] = v
+    np.linalg.cholesky(M)  # raises if not positive definite
+
+
+def test_plain_float32_cast_of_a_flat_covariance_is_not_positive_definite() -> None:
+    """Why the published covariance is inflated: the float32 cast of an observed covariance
+    of condition 4e8 (the obstacle mission at sigma = 1e-3) is indefinite."""
+    from vision_guidance_env.ekf import observed_covariance, update_components
+
+    L = attitude_from_boresight(np.array([1.0, 0.3, 0.2]))
+    x = np.array([45.0, 13.5, 9.0])
+    _, p = update_components(
+        tuple(x), (400.0, 400.0, 400.0, 0.0, 0.0, 0.0), tuple(ref_h(L, x)), tuple(L.ravel()), 1e-3
+    )
+    plain = _sym(tuple(np.float32(v) for v in p))
+    published = _sym(tuple(np.float32(v) for v in observed_covariance(p, 3)))
+    assert np.linalg.eigvalsh(plain).min() < 0.0
+    assert np.linalg.eigvalsh(published).min() > 0.0

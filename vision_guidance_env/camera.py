@@ -206,6 +206,31 @@ def measure_components(
 # --------------------------------------------------------------------------------------------
 # entry-by-entry pieces shared by the EKF and OSA kernels (floats or arrays alike)
 # --------------------------------------------------------------------------------------------
+def measurement_rows(x: Sequence, att: Sequence) -> tuple:
+    """The pinhole measurement at the estimate ``x``: Xc = (L_c x)_1 (eq. 4) [ft],
+    h = [Yc/Xc, Zc/Xc] (eq. 5) and the rows of M = [-h, I] L_c (H = M / Xc, eq. 15).
+
+    Floats or arrays of one shape, like ``innovation_terms``.
+
+    Returns:
+        The flat 9-tuple ``(Xc, h1, h2, m10, m11, m12, m20, m21, m22)``.
+    """
+    x0, x1, x2 = x
+    if att is IDENTITY_ROWS:  # L_c = I: without the products by 0 and 1
+        h1, h2 = x1 / x0, x2 / x0  # (eq. 5)
+        return x0, h1, h2, -h1, 1.0, 0.0, -h2, 0.0, 1.0
+    l00, l01, l02, l10, l11, l12, l20, l21, l22 = att
+    c0 = l00 * x0 + l01 * x1 + l02 * x2  # Xc (eq. 4) [ft]
+    h1 = (l10 * x0 + l11 * x1 + l12 * x2) / c0  # (eq. 5)
+    h2 = (l20 * x0 + l21 * x1 + l22 * x2) / c0
+    # M = [-h, I] L_c
+    return (
+        c0, h1, h2,
+        l10 - h1 * l00, l11 - h1 * l01, l12 - h1 * l02,
+        l20 - h2 * l00, l21 - h2 * l01, l22 - h2 * l02,
+    )  # fmt: skip
+
+
 def innovation_terms(x: Sequence, p: Sequence, att: Sequence, s2: Any) -> tuple:
     """The pinhole measurement terms shared by the EKF update and the OSA gradient.
 
@@ -235,12 +260,7 @@ def innovation_terms(x: Sequence, p: Sequence, att: Sequence, s2: Any) -> tuple:
         g12 = u12 - h1 * u02
         g22 = u22 - h2 * u02 + s2
         return x0, h1, h2, -h1, 1.0, 0.0, -h2, 0.0, 1.0, u01, u11, u21, u02, u12, u22, g11, g12, g22
-    l00, l01, l02, l10, l11, l12, l20, l21, l22 = att
-    c0 = l00 * x0 + l01 * x1 + l02 * x2  # Xc (eq. 4) [ft]
-    h1 = (l10 * x0 + l11 * x1 + l12 * x2) / c0  # (eq. 5)
-    h2 = (l20 * x0 + l21 * x1 + l22 * x2) / c0
-    m10, m11, m12 = l10 - h1 * l00, l11 - h1 * l01, l12 - h1 * l02  # M = [-h, I] L_c
-    m20, m21, m22 = l20 - h2 * l00, l21 - h2 * l01, l22 - h2 * l02
+    c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(x, att)  # (eqs. 4-5, 15)
     u01 = a * m10 + b * m11 + c * m12  # U = P M^T
     u11 = b * m10 + d * m11 + e * m12
     u21 = c * m10 + e * m11 + f * m12

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env.camera import innovation_terms, to_camera
+from vision_guidance_env.camera import innovation_terms, measurement_rows, to_camera
 from vision_guidance_env.dynamics import propagate_relative_components, propagate_relative_position
 from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
 
@@ -41,25 +41,76 @@ def predict(estimate: Array, vehicle_velocity: Array, accel: Array, dt: float) -
     return propagate_relative_position(estimate, vehicle_velocity, accel, dt)
 
 
+PIVOT_FLOOR = 2.0**-40
+"""Floor of the pivots of P's U D U^T factorisation, relative to P's diagonal entry: a pivot
+is a conditional variance, so the floor bounds each state's correlation with the later ones
+by 1 - 2^-40. It acts only where the stored P has lost definiteness to rounding (never in the
+valid configuration range: ``benchmarks/fuzz.py`` counts it)."""
+
+
+def _floor(value: Any, floor: Any) -> Any:
+    """max(value, floor) for floats and arrays alike (no branch, no numpy call)."""
+    return 0.5 * (value + floor + abs(value - floor))
+
+
+def _bierman3(
+    u01: Any, u02: Any, u12: Any, d0: Any, d1: Any, d2: Any,
+    h0: Any, h1: Any, h2: Any, r: Any,
+) -> tuple:  # fmt: skip
+    """Bierman's U D U^T update of a 3-state covariance by one scalar measurement with
+    Jacobian row ``(h0, h1, h2)`` and noise variance ``r`` > 0 (unrolled).
+
+    Each new pivot is the old one times a ratio of positive sums, so U D U^T stays
+    positive definite by construction.
+
+    Returns:
+        ``(u01, u02, u12, d0, d1, d2, k0, k1, k2)``: the updated factors and the gain K.
+    """
+    f0 = h0  # f = U^T h
+    f1 = h1 + u01 * h0
+    f2 = h2 + u02 * h0 + u12 * h1
+    v0, v1, v2 = d0 * f0, d1 * f1, d2 * f2  # v = D f
+    a0 = r + f0 * v0
+    d0 = d0 * (r / a0)
+    b0 = v0
+    a1 = a0 + f1 * v1
+    d1 = d1 * (a0 / a1)
+    lam = -f1 / a0
+    u01, b0 = u01 + b0 * lam, b0 + u01 * v1
+    b1 = v1
+    a2 = a1 + f2 * v2  # h P h^T + r
+    d2 = d2 * (a1 / a2)
+    lam = -f2 / a1
+    u02, b0 = u02 + b0 * lam, b0 + u02 * v2
+    u12, b1 = u12 + b1 * lam, b1 + u12 * v2
+    return u01, u02, u12, d0, d1, d2, b0 / a2, b1 / a2, v2 / a2
+
+
 def update_components(
     x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float
 ) -> tuple[tuple, tuple]:
-    """EKF update (eqs. 12-16, Joseph form) written entry by entry: the fast kernel.
+    """EKF update (eqs. 12-16) written entry by entry, in U D U^T form: the fast kernel.
 
-    Works unchanged on Python floats (one filter: about 250 float operations, no numpy call)
+    Works unchanged on Python floats (one filter: about 150 float operations, no numpy call)
     and on numpy arrays of any common shape (a batch: one vectorised operation per entry), so
     the single and the batched envs share this one implementation.
 
     With Xc = L_c X_hat, h = [Yc/Xc, Zc/Xc] and M = Hbar L_c (so H = M / Xc, eq. 15) and
-    R = sigma^2/Xc^2 I (eq. 16), the depth cancels: G = M P M^T + sigma^2 I = Xc^2 (H P H^T + R),
-    K = Xc P M^T G^-1 (eq. 14), K H = Q M with Q = P M^T G^-1, K R K^T = sigma^2 Q Q^T, so
-    X_hat' = X_hat + Xc Q (z - h) (eq. 12) and P' = (I - Q M) P (I - Q M)^T + sigma^2 Q Q^T
-    (eq. 13, Joseph form), symmetric by construction (only the upper triangle is computed).
+    R = sigma^2/Xc^2 I (eq. 16), the depth cancels: the update is that of the measurement
+    Xc (z - h) = M (X - X_hat) + noise of covariance sigma^2 I, whose two rows are independent
+    and are applied one after the other (exactly the joint update of eqs. 12-14 for this
+    linearisation): X_hat' = X_hat + K (z - h) (eq. 12), P' = (I - K H) P (eq. 13).
+    P is factored as U D U^T (U unit upper triangular, D diagonal, pivots floored at
+    ``PIVOT_FLOOR`` times P's diagonal), each row applied by Bierman's update
+    (``_bierman3``), which keeps every pivot positive, and P' rebuilt from the factors:
+    symmetric and positive definite by construction, where the covariance form
+    (I - K H) P (I - K H)^T + K R K^T loses definiteness to rounding once P's condition number
+    passes about 1e9 (sigma below about 4e-4 with the default prior).
 
     Args:
         x: predicted estimate (x, y, z) [ft].
         p: predicted covariance, its 6 entries in ``layout.COV_INDEX`` order
-            (P11, P22, P33, P12, P13, P23) [ft^2].
+            (P11, P22, P33, P12, P13, P23) [ft^2], positive definite.
         z: image point (zy, zz).
         att: camera attitude L_c row by row (l00, l01, l02, l10, ..., l22).
         sigma: image noise scale.
@@ -69,54 +120,31 @@ def update_components(
     """
     x0, x1, x2 = x
     a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
-    s2 = sigma * sigma
-    # Xc, h (eqs. 4-5), M = Hbar L_c (eq. 15), U = P M^T, G = M P M^T + sigma^2 I
-    c0, h1, h2, m10, m11, m12, m20, m21, m22, u01, u11, u21, u02, u12, u22, g11, g12, g22 = (
-        innovation_terms(x, p, att, s2)
-    )
-    det = g11 * g22 - g12 * g12
-    i11, i12, i22 = g22 / det, -g12 / det, g11 / det  # G^-1
-    # Q = U G^-1 = K / Xc (eq. 14)
-    q01, q02 = u01 * i11 + u02 * i12, u01 * i12 + u02 * i22
-    q11, q12 = u11 * i11 + u12 * i12, u11 * i12 + u12 * i22
-    q21, q22 = u21 * i11 + u22 * i12, u21 * i12 + u22 * i22
-    n1 = (z[0] - h1) * c0  # Xc (z - h)
-    n2 = (z[1] - h2) * c0
-    new_x = (x0 + q01 * n1 + q02 * n2, x1 + q11 * n1 + q12 * n2, x2 + q21 * n1 + q22 * n2)
-    # A = I - Q M (= I - K H)
-    a00 = 1.0 - (q01 * m10 + q02 * m20)
-    a01 = -(q01 * m11 + q02 * m21)
-    a02 = -(q01 * m12 + q02 * m22)
-    a10 = -(q11 * m10 + q12 * m20)
-    a11 = 1.0 - (q11 * m11 + q12 * m21)
-    a12 = -(q11 * m12 + q12 * m22)
-    a20 = -(q21 * m10 + q22 * m20)
-    a21 = -(q21 * m11 + q22 * m21)
-    a22 = 1.0 - (q21 * m12 + q22 * m22)
-    # B = A P
-    b00, b01, b02 = (
-        a00 * a + a01 * b + a02 * c,
-        a00 * b + a01 * d + a02 * e,
-        a00 * c + a01 * e + a02 * f,
-    )
-    b10, b11, b12 = (
-        a10 * a + a11 * b + a12 * c,
-        a10 * b + a11 * d + a12 * e,
-        a10 * c + a11 * e + a12 * f,
-    )
-    b20, b21, b22 = (
-        a20 * a + a21 * b + a22 * c,
-        a20 * b + a21 * d + a22 * e,
-        a20 * c + a21 * e + a22 * f,
-    )
-    # P' = B A^T + sigma^2 Q Q^T (eq. 13, Joseph form): P11, P22, P33, P12, P13, P23
+    r = sigma * sigma
+    # Xc, h (eqs. 4-5), M = Hbar L_c (eq. 15)
+    c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(x, att)
+    # P = U D U^T
+    d2 = _floor(f, PIVOT_FLOOR * f)
+    u12, u02 = e / d2, c / d2
+    d1 = _floor(d - u12 * e, PIVOT_FLOOR * d)
+    u01 = (b - u02 * e) / d1
+    d0 = _floor(a - u01 * u01 * d1 - u02 * c, PIVOT_FLOOR * a)
+    # first row of M, innovation n1 = Xc (z1 - h1)
+    u01, u02, u12, d0, d1, d2, k0, k1, k2 = _bierman3(u01, u02, u12, d0, d1, d2, m10, m11, m12, r)
+    n1 = (z[0] - h1) * c0
+    # second row, its innovation against the estimate after the first
+    u01, u02, u12, d0, d1, d2, j0, j1, j2 = _bierman3(u01, u02, u12, d0, d1, d2, m20, m21, m22, r)
+    n2 = (z[1] - h2) * c0 - (m20 * k0 + m21 * k1 + m22 * k2) * n1
+    new_x = (x0 + k0 * n1 + j0 * n2, x1 + k1 * n1 + j1 * n2, x2 + k2 * n1 + j2 * n2)
+    # P' = U D U^T: P11, P22, P33, P12, P13, P23
+    p12, p02 = u12 * d2, u02 * d2
     new_p = (
-        b00 * a00 + b01 * a01 + b02 * a02 + s2 * (q01 * q01 + q02 * q02),
-        b10 * a10 + b11 * a11 + b12 * a12 + s2 * (q11 * q11 + q12 * q12),
-        b20 * a20 + b21 * a21 + b22 * a22 + s2 * (q21 * q21 + q22 * q22),
-        b00 * a10 + b01 * a11 + b02 * a12 + s2 * (q01 * q11 + q02 * q12),
-        b00 * a20 + b01 * a21 + b02 * a22 + s2 * (q01 * q21 + q02 * q22),
-        b10 * a20 + b11 * a21 + b12 * a22 + s2 * (q11 * q21 + q12 * q22),
+        d0 + u01 * u01 * d1 + u02 * p02,
+        d1 + u12 * p12,
+        d2,
+        u01 * d1 + u02 * p12,
+        p02,
+        p12,
     )
     return new_x, new_p
 
@@ -163,6 +191,34 @@ def update(
         out_p[..., i, j] = v
         out_p[..., j, i] = v
     return out_x, out_p
+
+
+OBSERVED_INFLATION = 1.0 + 2.0**-20
+"""Factor on the diagonal of the covariance the observation publishes (``observed_covariance``)."""
+
+
+def observed_covariance(p: Sequence, size: int) -> tuple:
+    """The covariance as the observation publishes it: P with its diagonal times
+    ``OBSERVED_INFLATION`` = 1 + 2^-20 (a relative 9.5e-7), so that it stays positive
+    definite after the cast to float32.
+
+    The cast changes each entry by at most u = 2^-24 of itself, and |P_ij| <= sqrt(P_ii P_jj),
+    so in the correlation scaling D P D (D = diag(P)^-1/2) the rounding is a matrix of entries
+    at most u (1 + 2^-20), of norm at most n u (1 + 2^-20), while the inflation adds 2^-20 I:
+    PD survives for n <= 15 states (here 3 or 6), whatever P's condition number.
+
+    Args:
+        p: the covariance's entries, its ``size`` diagonal entries first (``COV_INDEX`` or
+            ``COV6_INDEX`` order), floats or arrays.
+        size: the number of states.
+
+    Returns:
+        The entries in the same order.
+    """
+    g = OBSERVED_INFLATION
+    if size == 3:
+        return (p[0] * g, p[1] * g, p[2] * g, p[3], p[4], p[5])
+    return tuple(v * g for v in p[:size]) + tuple(p[size:])
 
 
 def nees_components(error: Sequence, p: Sequence) -> Any:
@@ -227,6 +283,10 @@ class PositionFilter:
     def position_cov(self, p: Sequence) -> Sequence:
         """The 6 entries (``COV_INDEX``) of the position block of ``p``: ``p`` itself."""
         return p
+
+    def observed_cov(self, p: Sequence) -> tuple:
+        """``p`` as the observation publishes it (``observed_covariance``)."""
+        return observed_covariance(p, 3)
 
 
 _K6 = [[0] * 6 for _ in range(6)]  # entry (i, j) of a 6 x 6 covariance -> its COV6_INDEX slot
@@ -352,6 +412,10 @@ class PositionVelocityFilter:
         """The 6 entries (``COV_INDEX``) of the position block P_XX of ``p``."""
         K = _K6
         return (p[0], p[1], p[2], p[K[0][1]], p[K[0][2]], p[K[1][2]])
+
+    def observed_cov(self, p: Sequence) -> tuple:
+        """``p`` as the observation publishes it (``observed_covariance``)."""
+        return observed_covariance(p, 6)
 
 
 Filter = PositionFilter | PositionVelocityFilter

@@ -372,9 +372,10 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return self._noise_buf
 
     def _checked_observation(self, T: float) -> NDArray[np.float32]:
+        observed_cov = self.mission.filter.observed_cov
         values = self.mission.observe(
-            self._est, self._cov, self._det, self._meas, self._pos, self._vel, self._wp, T,
-            self._att[:3], FLOAT_OPS,
+            self._est, [observed_cov(p) for p in self._cov], self._det, self._meas, self._pos,
+            self._vel, self._wp, T, self._att[:3], FLOAT_OPS,
         )  # fmt: skip
         # the common case in one pass: everything finite (a NaN fails the comparison) and
         # within BOUND_VELOCITY, the smallest bound of the fields that are not in bounds by

@@ -507,7 +507,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         n_points = m.n_points
         values = m.observe(
             self._est_c(),
-            [tuple(v[:, i] for v in self.cov) for i in range(n_points)],
+            [m.filter.observed_cov(tuple(v[:, i] for v in self.cov)) for i in range(n_points)],
             [self.detected[:, i] for i in range(n_points)],
             [self.measured[:, i] for i in range(n_points)],
             tuple(self.pos.T), tuple(self.vel.T), self._waypoint_c(), self._time_to_go(),
