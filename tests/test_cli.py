@@ -72,7 +72,10 @@ def test_evaluate_obstacle_mission_reports_violations(tmp_path: Path) -> None:
         (["evaluate", "--env", "VisionGuidance/Nope-v0", "--episodes", "1"], "Nope-v0"),
         (["evaluate", "--policy", "lqr", "--episodes", "1"], "unknown policy 'lqr'"),
         (["evaluate", "--episodes", "0"], "episodes must be >= 1"),
-        (["evaluate", "--env-kwargs", "dt=-1", "--episodes", "1"], "'dt' must be > 0"),
+        (
+            ["evaluate", "--env-kwargs", "dt=-1", "--episodes", "1"],
+            "'dt' must be in [0.001, 1] [s]",
+        ),
         (["evaluate", "--env-kwargs", "nokey", "--episodes", "1"], "'nokey' is not key=value"),
         (["evaluate", "--seed", "-1", "--episodes", "1"], "error: "),
     ],

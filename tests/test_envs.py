@@ -275,21 +275,39 @@ def test_observation_layout_matches_docstring_tables() -> None:
     ("kwargs", "pattern"),
     [
         ({"dtt": 0.1}, r"unknown config key\(s\) \['dtt'\]"),
-        ({"dt": -0.1}, r"'dt' must be > 0, got -0.1"),
-        ({"dt": float("nan")}, r"'dt' must be finite, got nan"),
-        ({"sigma": "big"}, r"'sigma' must be a number, got 'big'"),
+        ({"dt": -0.1}, r"'dt' must be in \[0.001, 1\] \[s\] \(its valid range\), got -0.1"),
+        ({"dt": float("nan")}, r"'dt' must be in \[0.001, 1\] .*got nan"),
+        ({"sigma": "big"}, r"'sigma' must be a number in \[0.0001, 100\], got 'big'"),
+        ({"sigma": 1e-9}, r"'sigma' must be in \[0.0001, 100\] \(its valid range\), got 1e-09"),
+        ({"sigma": 1e-300}, r"'sigma' must be in \[0.0001, 100\]"),
+        ({"sx": 1e300}, r"'sx' must be in \[1e-06, 1e\+06\]"),
+        ({"p0_std": 1e300}, r"'p0_std' must be in \[0.001, 1000\] \[ft\]"),
+        ({"p0_std": 1e-300}, r"'p0_std' must be in \[0.001, 1000\] \[ft\]"),
+        ({"a_max": 1e300}, r"'a_max' must be in \[0.001, 1e\+06\] \[ft/s\^2\]"),
         ({"camera": "fisheye"}, r"'camera' must be one of .*got 'fisheye'"),
-        ({"fov_deg": 120.0}, r"'fov_deg' .* must be in \(0, 90\), got 120.0"),
+        ({"camera": np.array(["gimbal"])}, r"'camera' must be one of .*got array\(\['gimbal'\]"),
+        ({"fov_deg": 120.0}, r"'fov_deg' must be in \[0.1, 89.9\] \[deg\].*got 120.0"),
         ({"noise": "yes"}, r"'noise' must be True or False, got 'yes'"),
         ({"scenario": "hard"}, r"'scenario' must be 'paper' or 'random', got 'hard'"),
-        ({"initial_velocity": [10, 2]}, r"'initial_velocity' must be 3 finite numbers"),
-        ({"a_max": 0}, r"'a_max' must be > 0, got 0"),
-        ({"sigma": 0.0}, r"'sigma' must be > 0, got 0.0"),
-        ({"initial_velocity": "abc"}, r"'initial_velocity' must be 3 finite numbers .*'abc'"),
+        ({"initial_velocity": [10, 2]}, r"'initial_velocity' must be 3 numbers, each in"),
+        (
+            {"initial_velocity": [1e300, 0, 0]},
+            r"'initial_velocity' must be 3 numbers, each in "
+            r"\[-1000, 1000\] \[ft/s\]",
+        ),  # fmt: skip
+        ({"a_max": 0}, r"'a_max' must be in \[0.001, 1e\+06\] .*got 0"),
+        ({"sigma": 0.0}, r"'sigma' must be in .*got 0.0"),
+        ({"initial_velocity": "abc"}, r"'initial_velocity' must be 3 numbers.*'abc'"),
         (
             {"camera": "velocity", "initial_velocity": [0, 0, 0]},
-            r"'initial_velocity' must be non-zero with camera='velocity'",
+            r"'initial_velocity' must have a norm >= 0.001 ft/s with camera='velocity'",
         ),
+        (
+            {"camera": "velocity", "initial_velocity": [1e-320, 0, 0]},
+            r"'initial_velocity' must have a norm >= 0.001 ft/s with camera='velocity'",
+        ),
+        ({"t_f": 1e-10}, r"'t_f' must be in \[0.01, 1000\] \[s\]"),
+        ({"t_f": 0.05, "dt": 0.1}, r"'t_f' must be at least one step dt = 0.1 s, got 0.05"),
         ({"dtt": 0.5}, r"\(given \{'dtt': 0.5\}\)"),
     ],
 )
@@ -299,9 +317,11 @@ def test_bad_config_raises_naming_key_and_value(kwargs: dict, pattern: str) -> N
 
 
 def test_bad_obstacle_config_and_t_f() -> None:
-    with pytest.raises(ValueError, match=r"'d_min' must be > 0, got -1"):
+    with pytest.raises(ValueError, match=r"'d_min' must be in \[0.01, 1000\] \[ft\].*got -1"):
         gym.make(OBS, d_min=-1)
-    with pytest.raises(ValueError, match=r"'t_f' must be > 0, got 0"):
+    with pytest.raises(ValueError, match=r"'d_min' must be in .*got 1e\+300"):
+        gym.make(OBS, d_min=1e300)
+    with pytest.raises(ValueError, match=r"'t_f' must be in \[0.01, 1000\] \[s\].*got 0"):
         gym.make(RDV, t_f=0)
     with pytest.raises(ValueError, match=r"render_mode must be one of .*got 'ascii'"):
         RendezvousEnv(render_mode="ascii")

@@ -151,7 +151,7 @@ def test_same_seed_same_batch_and_spaces(env_id: str) -> None:
 
 
 def test_bad_vector_input() -> None:
-    with pytest.raises(ValueError, match="'dt' must be > 0"):
+    with pytest.raises(ValueError, match=r"'dt' must be in \[0.001, 1\]"):
         make_vec(IDS[0], 2, dt=-1.0)
     vec = make_vec(IDS[0], 2)
     with pytest.raises(RuntimeError, match="reset"):

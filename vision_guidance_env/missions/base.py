@@ -35,6 +35,9 @@ from vision_guidance_env.layout import ObservationLayout
 
 Array = NDArray[np.float64]
 
+VECTOR_KEYS = frozenset({"initial_velocity", "target_velocity"})
+"""Configuration keys whose value is 3 numbers (each component in the key's range)."""
+
 RANDOM_MIN_DEPTH_FRACTION = 0.25  # initial estimate depth >= 25 % of the true depth
 
 
@@ -98,33 +101,70 @@ def initial_estimate(scenario: Scenario, rel_position: Array, p0_std: float, noi
 # --------------------------------------------------------------------------------------------
 # configuration checks
 # --------------------------------------------------------------------------------------------
-def check_number(key: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
-    """``value`` as a finite float; ``positive``: > 0, ``nonneg``: >= 0.
+@dataclass(frozen=True)
+class Range:
+    """The valid range ``[low, high]`` of a numeric configuration key (of each component,
+    for a vector key), in the key's unit.
 
-    Raises:
-        ValueError: naming ``key``, the value and the valid range.
+    The bounds are where the numerics hold: inside them the filter's covariance stays
+    positive definite, every cost stays finite and the observation stays within its space
+    (``benchmarks/fuzz.py`` draws configurations from these ranges and checks exactly that).
     """
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"config {key!r} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"config {key!r} must be finite, got {value!r}")
-    if positive and value <= 0.0:
-        raise ValueError(f"config {key!r} must be > 0, got {value!r}")
-    if nonneg and value < 0.0:
-        raise ValueError(f"config {key!r} must be >= 0, got {value!r}")
-    return value
+
+    low: float
+    high: float
+    unit: str = "-"
+
+    def __str__(self) -> str:
+        return f"[{self.low:g}, {self.high:g}]"
+
+    def check(self, key: str, value: Any) -> float:
+        """``value`` as a float in the range.
+
+        Raises:
+            ValueError: naming ``key``, the value and the range.
+        """
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise ValueError(f"config {key!r} must be a number in {self}, got {value!r}")
+        number = float(value)
+        if not (self.low <= number <= self.high):  # also refuses NaN
+            unit = "" if self.unit == "-" else f" [{self.unit}]"
+            raise ValueError(
+                f"config {key!r} must be in {self}{unit} (its valid range), got {value!r}"
+            )
+        return number
 
 
-def check_vector(key: str, value: Any) -> Array:
-    """``value`` as 3 finite floats [ft/s]; raises ``ValueError`` naming ``key`` otherwise."""
+def check_vector(key: str, value: Any, valid: Range) -> Array:
+    """``value`` as 3 floats, each in ``valid``; raises ``ValueError`` naming ``key``, the
+    value and the range otherwise."""
+    arr: Array | None
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         arr = None
-    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"config {key!r} must be 3 finite numbers [ft/s], got {value!r}")
+    if arr is None or arr.shape != (3,) or not np.all((arr >= valid.low) & (arr <= valid.high)):
+        raise ValueError(
+            f"config {key!r} must be 3 numbers, each in {valid} [{valid.unit}], got {value!r}"
+        )
     return arr
+
+
+COMMON_RANGES: dict[str, Range] = {
+    "dt": Range(1e-3, 1.0, "s"),
+    "sigma": Range(1e-4, 100.0),
+    "fov_deg": Range(0.1, 89.9, "deg"),
+    "min_depth": Range(1e-3, 1e3, "ft"),
+    "initial_velocity": Range(-1e3, 1e3, "ft/s"),
+    "a_max": Range(1e-3, 1e6, "ft/s^2"),
+    "sx": Range(1e-6, 1e6),
+    "sv": Range(0.0, 1e6),
+    "p0_std": Range(1e-3, 1e3, "ft"),
+}
+"""Valid ranges of the numeric keys of every mission (``Mission.config_ranges``)."""
+
+MIN_CAMERA_SPEED = 1e-3
+"""Smallest |V_v(0)| [ft/s] with ``camera="velocity"`` (the boresight is along V_v)."""
 
 
 COMMON_CONFIG: dict[str, Any] = {
@@ -283,6 +323,16 @@ class Mission:
         """The mission's own keys and its overrides of ``COMMON_CONFIG``."""
         return {}
 
+    @classmethod
+    def config_ranges(cls) -> dict[str, Range]:
+        """The valid range of every numeric key (of each component of a vector key)."""
+        return {**COMMON_RANGES, **cls.mission_ranges()}
+
+    @classmethod
+    def mission_ranges(cls) -> dict[str, Range]:
+        """The valid ranges of the mission's own numeric keys."""
+        return {}
+
     def _validate(self, user: dict[str, Any]) -> dict[str, Any]:
         config = self.default_config()
         unknown = sorted(set(user) - set(config))
@@ -293,35 +343,36 @@ class Mission:
                 f"allowed: {sorted(config)}"
             )
         config.update(user)
-        for key in ("dt", "sigma", "a_max", "p0_std", "sx", "min_depth"):
-            config[key] = check_number(key, config[key], positive=True)
-        for key in ("sv",):
-            config[key] = check_number(key, config[key], nonneg=True)
+        ranges = self.config_ranges()
+        for key, valid in ranges.items():
+            if key in VECTOR_KEYS or (key == "fov_deg" and config[key] is None):
+                continue
+            config[key] = valid.check(key, config[key])
         if not isinstance(config["camera"], str) or config["camera"] not in camera.CAMERA_MODES:
             raise ValueError(
                 f"config 'camera' must be one of {list(camera.CAMERA_MODES)}, "
                 f"got {config['camera']!r}"
             )
-        if config["fov_deg"] is not None:
-            fov = check_number("fov_deg", config["fov_deg"], positive=True)
-            if fov >= 90.0:
-                raise ValueError(f"config 'fov_deg' (half angle) must be in (0, 90), got {fov!r}")
-            config["fov_deg"] = fov
         for key in ("noise", "diagnostics"):
             if not isinstance(config[key], (bool, np.bool_)):
                 raise ValueError(f"config {key!r} must be True or False, got {config[key]!r}")
-        if config["scenario"] not in ("paper", "random"):
+        if not isinstance(config["scenario"], str) or config["scenario"] not in (
+            "paper",
+            "random",
+        ):
             raise ValueError(
                 f"config 'scenario' must be 'paper' or 'random', got {config['scenario']!r}"
             )
         if config["initial_velocity"] is not None:
             config["initial_velocity"] = check_vector(
-                "initial_velocity", config["initial_velocity"]
+                "initial_velocity", config["initial_velocity"], ranges["initial_velocity"]
             )
-            if config["camera"] == "velocity" and not np.any(config["initial_velocity"]):
+            speed = float(np.linalg.norm(config["initial_velocity"]))
+            if config["camera"] == "velocity" and not speed >= MIN_CAMERA_SPEED:
                 raise ValueError(
-                    "config 'initial_velocity' must be non-zero with camera='velocity' "
-                    f"(the boresight is along V_v), got {config['initial_velocity']!r}"
+                    f"config 'initial_velocity' must have a norm >= {MIN_CAMERA_SPEED:g} ft/s "
+                    f"with camera='velocity' (the boresight is along V_v), got "
+                    f"{config['initial_velocity'].tolist()!r}"
                 )
         self.validate_mission(config)
         return config

@@ -26,12 +26,7 @@ from vision_guidance_env.layout import (
     Field,
     ObservationLayout,
 )
-from vision_guidance_env.missions.base import (
-    Scenario,
-    TerminalProblem,
-    check_number,
-    check_vector,
-)
+from vision_guidance_env.missions.base import Range, Scenario, TerminalProblem, check_vector
 from vision_guidance_env.missions.rendezvous import Rendezvous, rendezvous_scenario
 
 PAPER_TARGET_VELOCITY = (2.0, -1.0, 0.5)  # V_t of the paper-geometry scenario [ft/s]
@@ -93,13 +88,26 @@ class MovingTarget(Rendezvous):
             "process_noise": 0.0,  # the filter's white acceleration density q [ft^2/s^3]
         }
 
+    @classmethod
+    def mission_ranges(cls) -> dict[str, Range]:
+        # the position covariance grows to at most p0_std^2 + (v0_std t_f)^2 + q t_f^3 / 3
+        # = 1e6 + 9e8 + 3.3e7 ft^2, within the observation's bound (layout.BOUND_COVARIANCE)
+        return {
+            **super().mission_ranges(),
+            "target_velocity": Range(-100.0, 100.0, "ft/s"),
+            "v0_std": Range(0.0, 30.0, "ft/s"),  # 0: V_t known (P singular in V)
+            "process_noise": Range(0.0, 0.1, "ft^2/s^3"),
+        }
+
     def validate_mission(self, config: dict[str, Any]) -> None:
         super().validate_mission(config)
         config["target_velocity"] = tuple(
-            check_vector("target_velocity", config["target_velocity"]).tolist()
+            check_vector(
+                "target_velocity",
+                config["target_velocity"],
+                self.config_ranges()["target_velocity"],
+            ).tolist()
         )
-        for key in ("v0_std", "process_noise"):
-            config[key] = check_number(key, config[key], nonneg=True)
 
     def __init__(self, **config: Any) -> None:
         super().__init__(**config)

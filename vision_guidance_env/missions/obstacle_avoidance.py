@@ -20,7 +20,7 @@ from vision_guidance_env.layout import (
     Field,
     ObservationLayout,
 )
-from vision_guidance_env.missions.base import Mission, Scenario, TerminalProblem, check_number
+from vision_guidance_env.missions.base import Mission, Range, Scenario, TerminalProblem
 
 N_OBSTACLES = 2
 _UNSEEN = (0.0,) * 9  # an unseen obstacle's estimate and covariance entries
@@ -162,11 +162,15 @@ class ObstacleAvoidance(Mission):
             "sv_ap": 10.0,  # aiming-point terminal velocity weight (eq. 44)
         }
 
-    def validate_mission(self, config: dict[str, Any]) -> None:
-        for key in ("u", "d_min", "sx_ap"):
-            config[key] = check_number(key, config[key], positive=True)
-        for key in ("safety_weight", "sv_ap"):
-            config[key] = check_number(key, config[key], nonneg=True)
+    @classmethod
+    def mission_ranges(cls) -> dict[str, Range]:
+        return {
+            "u": Range(0.1, 1e3, "ft/s"),
+            "d_min": Range(1e-2, 1e3, "ft"),
+            "safety_weight": Range(0.0, 1e6, "1/(ft^2 s)"),
+            "sx_ap": Range(1e-6, 1e6),
+            "sv_ap": Range(0.0, 1e6),
+        }
 
     def __init__(self, **config: Any) -> None:
         super().__init__(**config)

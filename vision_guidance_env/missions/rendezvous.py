@@ -18,7 +18,7 @@ from vision_guidance_env.layout import (
     Field,
     ObservationLayout,
 )
-from vision_guidance_env.missions.base import Mission, Scenario, TerminalProblem, check_number
+from vision_guidance_env.missions.base import Mission, Range, Scenario, TerminalProblem
 
 # Paper V.A: rendezvous with a stationary target.
 PAPER_RENDEZVOUS_TARGET = np.array([100.0, 20.0, 20.0])  # [ft]
@@ -97,8 +97,16 @@ class Rendezvous(Mission):
     def mission_config(cls) -> dict[str, Any]:
         return {"t_f": PAPER_RENDEZVOUS_TF}  # terminal time t_f [s]
 
+    @classmethod
+    def mission_ranges(cls) -> dict[str, Range]:
+        return {"t_f": Range(1e-2, 1e3, "s")}
+
     def validate_mission(self, config: dict[str, Any]) -> None:
-        config["t_f"] = check_number("t_f", config["t_f"], positive=True)
+        if config["t_f"] < config["dt"]:
+            raise ValueError(
+                f"config 't_f' must be at least one step dt = {config['dt']!r} s, "
+                f"got {config['t_f']!r}"
+            )
 
     def __init__(self, **config: Any) -> None:
         super().__init__(**config)
