@@ -21,7 +21,7 @@ from vision_guidance_env import camera, guidance
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_relative_components
 from vision_guidance_env.layout import unpack_covariance
-from vision_guidance_env.missions.base import Mission, TerminalProblem
+from vision_guidance_env.missions.base import Mission, Range, TerminalProblem
 
 Array = NDArray[np.float64]
 
@@ -69,14 +69,7 @@ class ScriptedPolicy:
                 f"{m.name} mission's has {m.filter.size} states: use 'analytic'"
             )
         self.gradient = gradient
-        if (
-            isinstance(margin, bool)
-            or not isinstance(margin, (int, float, np.integer, np.floating))
-            or not np.isfinite(margin)
-            or margin < 0.0
-        ):
-            raise ValueError(f"margin must be a finite number >= 0 [ft], got {margin!r}")
-        self.margin = float(margin)
+        self.margin = MARGIN_RANGE.check("margin", margin, what="")
         self.layout = m.layout
         self.observation_space, self.action_space = m.spaces()
         self.controlled_axes = list(m.controlled_axes)
@@ -315,6 +308,9 @@ POLICIES: dict[str, type[ScriptedPolicy]] = {
 MARGIN_VARIANT = 3.0
 """Safety-circle margin [ft] of the labelled ``eo-margin`` / ``osa-margin`` variants."""
 
+MARGIN_RANGE = Range(0.0, 1e3, "ft")
+"""Valid margins [ft] (the valid range of the obstacle mission's ``d_min``)."""
+
 POLICY_NAMES = ("eo", "osa", "eo-margin", "osa-margin")
 
 
@@ -328,6 +324,11 @@ def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
     base, _, variant = name.partition("-")
     if base not in POLICIES or variant not in ("", "margin"):
         raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")
+    unknown = sorted(set(kwargs) - {"gradient", "margin"})
+    if unknown:
+        raise ValueError(
+            f"unknown option(s) {unknown} of policy {name!r}; allowed: gradient, margin"
+        )
     if variant == "margin":
         kwargs.setdefault("margin", MARGIN_VARIANT)
     policy = POLICIES[base](env, **kwargs)

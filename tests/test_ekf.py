@@ -480,3 +480,81 @@ def test_plain_float32_cast_of_a_flat_covariance_is_not_positive_definite() -> N
     published = _sym(tuple(np.float32(v) for v in observed_covariance(p, 3)))
     assert np.linalg.eigvalsh(plain).min() < 0.0
     assert np.linalg.eigvalsh(published).min() > 0.0
+
+
+def test_generated_6_state_kernel_is_up_to_date() -> None:
+    """``vision_guidance_env/_ud6.py`` is exactly what ``tools/gen_ud6.py`` writes."""
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("gen_ud6", root / "tools" / "gen_ud6.py")
+    assert spec is not None and spec.loader is not None
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    assert (root / "vision_guidance_env" / "_ud6.py").read_text() == gen.source()
+
+
+@pytest.mark.parametrize("sigma", [1.0, 1e-2, 2.6e-4, 1e-4])
+def test_6_state_update_stays_positive_definite_and_equals_the_joint_update(sigma: float) -> None:
+    """The 6-state U D U^T update against the joint update (eqs. 12-14, the Joseph form of
+    eq. 13 in 50-digit arithmetic) along a flight past a moving point, from the default sigma
+    down to the smallest valid one (the geometry where the previous form of the update lost
+    definiteness is in ``tests/test_fuzz.py``)."""
+    import mpmath as mp
+
+    from vision_guidance_env.ekf import PositionVelocityFilter, predict6_components
+    from vision_guidance_env.layout import COV6_INDEX
+
+    mp.mp.dps = 50
+    f = PositionVelocityFilter(2.0)
+    rng = np.random.default_rng(3)
+    target, vt = np.array([40.0, 6.0, -4.0]), np.array([1.0, -0.5, 0.3])
+    pos, vel = np.zeros(3), np.array([10.0, 1.0, 0.0])
+    x, p = f.initial(tuple(target + rng.normal(0, 2.0, 3) - pos), tuple(vel), 0.2)
+    for _ in range(25):
+        acc = rng.normal(0.0, 2.0, 3)
+        x, p = predict6_components(x, p, tuple(acc), 0.1)
+        pos, vel, target = pos + vel * 0.1 + 0.005 * acc, vel + 0.1 * acc, target + vt * 0.1
+        L = attitude_from_boresight(np.array(x[:3]))
+        z = ref_h(L, target - pos) + rng.normal(0.0, sigma / max(L[0] @ (target - pos), 1.0), 2)
+        new_x, new_p = update6_components_checked(x, p, z, L, sigma)
+        P = np.zeros((6, 6))
+        for v, (i, j) in zip(new_p, COV6_INDEX, strict=True):
+            P[i, j] = P[j, i] = float(v)
+        np.linalg.cholesky(P)  # positive definite
+        x, p = new_x, new_p
+
+
+def update6_components_checked(x: tuple, p: tuple, z: np.ndarray, L: np.ndarray, sigma: float):  # type: ignore[no-untyped-def]
+    """``update6_components`` and the joint Joseph update in 50 digits: the same x' and P'."""
+    import mpmath as mp
+
+    from vision_guidance_env.ekf import update6_components
+    from vision_guidance_env.layout import COV6_INDEX
+
+    new_x, new_p = update6_components(x, p, tuple(z), tuple(float(v) for v in L.ravel()), sigma)
+    P = mp.matrix(6, 6)
+    for v, (i, j) in zip(p, COV6_INDEX, strict=True):
+        P[i, j] = P[j, i] = mp.mpf(v)
+    X = mp.matrix([mp.mpf(v) for v in x])
+    Lm = mp.matrix(L.tolist())
+    Xc = Lm * X[0:3, 0]
+    h = [Xc[1] / Xc[0], Xc[2] / Xc[0]]
+    M = mp.matrix([[-h[0], 1, 0], [-h[1], 0, 1]]) * Lm
+    H = mp.matrix(2, 6)
+    for r in range(2):
+        for c in range(3):
+            H[r, c] = M[r, c] / Xc[0]
+    R = mp.eye(2) * (mp.mpf(sigma) / Xc[0]) ** 2
+    K = P * H.T * (H * P * H.T + R) ** -1
+    innovation = mp.matrix([mp.mpf(float(z[0])) - h[0], mp.mpf(float(z[1])) - h[1]])
+    x_ref = X + K * innovation
+    A = mp.eye(6) - K * H
+    P_ref = A * P * A.T + K * R * K.T
+    scale = max(abs(float(P_ref[i, i])) for i in range(6))
+    for k, (i, j) in enumerate(COV6_INDEX):
+        assert abs(float(new_p[k]) - float(P_ref[i, j])) <= 1e-9 * scale
+    for i in range(6):
+        assert abs(float(new_x[i]) - float(x_ref[i])) <= 1e-8 * (1.0 + abs(float(x_ref[i])))
+    return new_x, new_p

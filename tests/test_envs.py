@@ -6,6 +6,7 @@ import dataclasses
 import pickle
 import re
 import warnings
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -306,6 +307,7 @@ def test_observation_layout_matches_docstring_tables() -> None:
             {"camera": "velocity", "initial_velocity": [1e-320, 0, 0]},
             r"'initial_velocity' must have a norm >= 0.001 ft/s with camera='velocity'",
         ),
+        ({"sigma": 1e-4, "p0_std": 200.0}, r"'p0_std' must be at most 1e\+06 sigma \(= 100 ft"),
         ({"t_f": 1e-10}, r"'t_f' must be in \[0.01, 1000\] \[s\]"),
         ({"t_f": 0.05, "dt": 0.1}, r"'t_f' must be at least one step dt = 0.1 s, got 0.05"),
         ({"dtt": 0.5}, r"\(given \{'dtt': 0.5\}\)"),
@@ -341,7 +343,8 @@ def test_nan_and_inf_actions_raise_and_big_actions_are_clipped(env_id: str) -> N
         env.step(bad)
     with pytest.raises(ValueError, match=r"action must have shape"):
         env.step(np.zeros(n + 1))
-    with pytest.raises(ValueError, match=r"action must be numbers, got 'up'"):
+    pattern = r"action must be real numbers of shape \(\d,\) \(in \[-1, 1\]\), got str 'up'"
+    with pytest.raises(ValueError, match=pattern):
         env.step("up")
     _, _, _, _, info = env.step(np.full(n, 5.0))
     assert info["action_clipped"] is True
@@ -425,3 +428,32 @@ def test_los0_camera_points_along_the_initial_estimate_not_the_truth() -> None:
 def test_render_fps_follows_dt() -> None:
     assert gym.make(RDV, dt=0.05).unwrapped.metadata["render_fps"] == 20
     assert gym.make(RDV).unwrapped.metadata["render_fps"] == 10
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize(
+    ("action", "pattern"),
+    [
+        (lambda n: np.full(n, "a"), r"real numbers of shape .*got dtype <U1"),
+        (lambda n: np.array([object()] * n), r"real numbers of shape .*got dtype object"),
+        (lambda n: np.zeros(n, dtype=complex), r"real numbers of shape .*got dtype complex128"),
+        (lambda n: np.zeros(n, dtype=bool), r"real numbers of shape .*got dtype bool"),
+        (lambda n: [None] * n, r"real numbers of shape .*got dtype object"),
+        (lambda n: "up", r"real numbers of shape .*got str"),
+    ],
+)
+def test_non_numeric_actions_get_one_clear_error_in_single_and_batched_envs(
+    env_id: str, action: Any, pattern: str
+) -> None:
+    """The same ValueError, naming what is wrong, in the single and the batched env."""
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    n = env.action_space.shape[0]
+    with pytest.raises(ValueError, match="action must be " + pattern):
+        env.step(action(n))
+    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    one = action(n)
+    batch = one if isinstance(one, str) else np.stack([np.asarray(one)] * 2)
+    with pytest.raises(ValueError, match="actions must be " + pattern):
+        vec.step(batch)

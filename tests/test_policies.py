@@ -238,3 +238,20 @@ def test_obstacle_mission_noise_free_eo_cuts_slightly_inside_the_circle() -> Non
     info_m = run_episode(env, make_policy("eo-margin", env), 0)
     assert info_m["min_obstacle_distance"].min() > 10.0
     assert info["miss_distance"] < 0.1 and info_m["miss_distance"] < 0.1
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "pattern"),
+    [
+        ({"margin": "3"}, r"margin must be a number in \[0, 1000\], got '3'"),
+        ({"margin": -1.0}, r"margin must be in \[0, 1000\] \[ft\] \(its valid range\), got -1.0"),
+        ({"margin": float("nan")}, r"margin must be in \[0, 1000\]"),
+        ({"margin": 1e300}, r"margin must be in \[0, 1000\]"),
+        ({"gradient": "x"}, r"gradient must be 'analytic' or 'fd', got 'x'"),
+        ({"foo": 1}, r"unknown option\(s\) \['foo'\] of policy 'eo'; allowed: gradient, margin"),
+    ],
+)
+def test_bad_policy_options_are_refused_naming_them(kwargs: dict, pattern: str) -> None:
+    env = gym.make(OBS)
+    with pytest.raises(ValueError, match=pattern):
+        make_policy("eo", env, **kwargs)

@@ -34,6 +34,28 @@ _NOISE_BLOCK = 256  # most steps of image noise drawn at once
 _NAN_ROW = (math.nan,) * 5
 
 
+def action_array(action: Any, shape: tuple[int, ...], what: str = "action") -> Array:
+    """``action`` as a float64 array of ``shape``, or a ``ValueError`` saying what is wrong:
+    not real numbers (strings, objects, complex, bool), the wrong shape, or not finite (the
+    first non-finite entry). The one check of the single and the batched envs."""
+    arr = np.asarray(action) if not isinstance(action, (str, bytes)) else None
+    if arr is None or arr.dtype.kind not in "fiu":
+        got = f"{type(action).__name__} {action!r}" if arr is None else f"dtype {arr.dtype}"
+        raise ValueError(f"{what} must be real numbers of shape {shape} (in [-1, 1]), got {got}")
+    if arr.shape != shape:
+        if len(shape) == 1 and arr.size == shape[0]:  # e.g. (1, n): one env's action
+            arr = arr.reshape(shape)
+        else:
+            raise ValueError(f"{what} must have shape {shape}, got shape {arr.shape}")
+    arr = arr.astype(np.float64, copy=False)
+    if not math.isfinite(float(arr.sum())) and not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        if len(shape) == 1:
+            raise ValueError(f"{what} must be finite, got {arr!r}")
+        raise ValueError(f"action of env {bad[0]} must be finite, got {arr[bad[0]]!r}")
+    return arr
+
+
 def _flat(attitude: Array) -> tuple[float, ...]:
     """A (3, 3) attitude as a row-major 9-tuple of floats."""
     return tuple(np.asarray(attitude, dtype=float).ravel().tolist())
@@ -264,16 +286,10 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Validated action -> a_v [ft/s^2] on the inertial axes, and whether it was clipped."""
         axes = self.controlled_axes
         n = len(axes)
-        if isinstance(action, np.ndarray) and action.shape == (n,):
+        if isinstance(action, np.ndarray) and action.shape == (n,) and action.dtype.kind == "f":
             a = action.tolist()
         else:
-            try:
-                arr = np.asarray(action, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(f"action must be numbers, got {action!r}") from None
-            if arr.size != n:
-                raise ValueError(f"action must have shape ({n},), got shape {np.shape(action)}")
-            a = arr.reshape(-1).tolist()
+            a = action_array(action, (n,)).tolist()
         a_max = self.mission.a_max
         if n == 3:  # all axes in range without the loop: saves 0.4 us (bench_tricks.py)
             a0, a1, a2 = a

@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 from vision_guidance_env import camera
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_vehicle
-from vision_guidance_env.envs.single import _NOISE_BLOCK, TIME_EPS, Truth
+from vision_guidance_env.envs.single import _NOISE_BLOCK, TIME_EPS, Truth, action_array
 from vision_guidance_env.guidance import ARRAY_OPS
 from vision_guidance_env.layout import BOUND_VELOCITY, unpack_covariance
 from vision_guidance_env.missions.base import Mission, Scenario, initial_estimate
@@ -91,6 +91,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._axes = list(self.controlled_axes)
+        self._action_shape = (self.num_envs, len(self._axes))
         self._low, self._high = low[:, None], high[:, None]  # (n, 1) for the transposed rows
         self._ready = False
         self._allocate(m.n_points)
@@ -284,18 +285,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         if not self._ready:
             raise RuntimeError("call reset() before step()")
         m = self.mission
-        try:
-            a = np.asarray(actions, dtype=float)
-        except (TypeError, ValueError):
-            a = None
-        if a is None or a.shape != self.action_space.shape:
-            raise ValueError(
-                f"actions must be numbers of shape {self.action_space.shape}, "
-                f"got {np.shape(actions)}"
-            )
-        if not math.isfinite(float(a.sum())) and not np.all(np.isfinite(a)):
-            bad = np.argwhere(~np.isfinite(a))[0]
-            raise ValueError(f"action of env {bad[0]} must be finite, got {a[bad[0]]!r}")
+        a = action_array(actions, self._action_shape, "actions")
         if len(self._axes) == 3:
             accel = m.a_max * np.clip(a, -1.0, 1.0)  # [ft/s^2]
         else:

@@ -118,20 +118,19 @@ class Range:
     def __str__(self) -> str:
         return f"[{self.low:g}, {self.high:g}]"
 
-    def check(self, key: str, value: Any) -> float:
+    def check(self, key: str, value: Any, what: str = "config ") -> float:
         """``value`` as a float in the range.
 
         Raises:
-            ValueError: naming ``key``, the value and the range.
+            ValueError: naming ``key`` (after ``what``), the value and the range.
         """
+        name = f"{what}{key!r}" if what else key
         if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise ValueError(f"config {key!r} must be a number in {self}, got {value!r}")
+            raise ValueError(f"{name} must be a number in {self}, got {value!r}")
         number = float(value)
         if not (self.low <= number <= self.high):  # also refuses NaN
             unit = "" if self.unit == "-" else f" [{self.unit}]"
-            raise ValueError(
-                f"config {key!r} must be in {self}{unit} (its valid range), got {value!r}"
-            )
+            raise ValueError(f"{name} must be in {self}{unit} (its valid range), got {value!r}")
         return number
 
 
@@ -162,6 +161,10 @@ COMMON_RANGES: dict[str, Range] = {
     "p0_std": Range(1e-3, 1e3, "ft"),
 }
 """Valid ranges of the numeric keys of every mission (``Mission.config_ranges``)."""
+
+MAX_PRIOR_TO_NOISE = 1e6
+"""Largest p0_std / sigma [ft]: beyond it the filter's covariance reaches condition numbers
+past 1e12, where its smallest variances are at the rounding level of its largest."""
 
 MIN_CAMERA_SPEED = 1e-3
 """Smallest |V_v(0)| [ft/s] with ``camera="velocity"`` (the boresight is along V_v)."""
@@ -348,6 +351,12 @@ class Mission:
             if key in VECTOR_KEYS or (key == "fov_deg" and config[key] is None):
                 continue
             config[key] = valid.check(key, config[key])
+        if config["p0_std"] > MAX_PRIOR_TO_NOISE * config["sigma"]:
+            raise ValueError(
+                f"config 'p0_std' must be at most {MAX_PRIOR_TO_NOISE:g} sigma "
+                f"(= {MAX_PRIOR_TO_NOISE * config['sigma']:g} ft at sigma = {config['sigma']!r}),"
+                f" got {config['p0_std']!r}"
+            )
         if not isinstance(config["camera"], str) or config["camera"] not in camera.CAMERA_MODES:
             raise ValueError(
                 f"config 'camera' must be one of {list(camera.CAMERA_MODES)}, "

@@ -1,0 +1,373 @@
+"""Fuzz the envs over random valid configurations: ``python benchmarks/fuzz.py --steps N``.
+
+Draws configurations of every registered mission from the documented valid ranges
+(``Mission.config_ranges``: each numeric key log-uniform over its range, often at an end of
+it; every camera mode, a field of view or none, noise on and off, both scenarios, an initial
+velocity or the scenario's), runs them in the single env and in the native batched env with
+random, saturated, out-of-range and scripted (EO, OSA) actions, and checks at every step:
+
+- no exception;
+- the observation is finite and in the observation space;
+- every seen point's covariance is symmetric positive definite in the filter's state (a
+  Cholesky factor exists) and in the observation (float32, after ``observed_covariance``);
+- the pivots of the stored position covariance's U D U^T factorisation stay above the
+  update's floor (``ekf.PIVOT_FLOOR``), i.e. the floor never acts;
+- at each episode's end, the return (sum of rewards) equals -J (``info["cost"]``) to 1e-9
+  relative.
+
+Prints one summary line (and the first failures, each with its env id, config and seed, to
+reproduce it); exits 1 if anything failed. ``--refused`` prints instead the table of hostile
+inputs and the error each gets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import vision_guidance_env
+from policies import make_policy
+from vision_guidance_env import camera, ekf
+from vision_guidance_env.layout import unpack_covariance
+from vision_guidance_env.missions.base import MAX_PRIOR_TO_NOISE
+
+MAX_EPISODE_STEPS = 500
+"""Episodes are drawn no longer than this (t_f, u and dt together), so that most end."""
+
+STEPS_PER_CONFIG = 600
+"""Steps run in one configuration before the next is drawn."""
+
+CHECKS = (
+    "exception",
+    "non-finite observation",
+    "observation outside its space",
+    "non-PD state covariance",
+    "non-PD observed covariance",
+    "pivot floor",
+    "return != -J",
+)
+
+
+@dataclass
+class Tally:
+    """Counts of the checks that failed, and the first failures in detail."""
+
+    steps: int = 0
+    configs: int = 0
+    episodes: int = 0
+    counts: Counter[str] = field(default_factory=Counter)
+    first: list[str] = field(default_factory=list)
+
+    def fail(self, check: str, where: str) -> None:
+        self.counts[check] += 1
+        if len(self.first) < 10:
+            self.first.append(f"{check}: {where}")
+
+    def summary(self) -> str:
+        parts = ", ".join(f"{self.counts[c]} {c}" for c in CHECKS)
+        return (
+            f"fuzz: {self.steps} steps in {self.configs} configs, {self.episodes} episodes "
+            f"ended: {parts}"
+        )
+
+
+def _draw_number(rng: np.random.Generator, low: float, high: float) -> float:
+    """Log-uniform over [low, high] (over [high * 1e-6, high] and 0 for a range from 0), with
+    a fifth of the draws at an end."""
+    u = rng.random()
+    if u < 0.1:
+        return low
+    if u < 0.2:
+        return high
+    lo = low if low > 0.0 else high * 1e-6
+    value = float(math.exp(rng.uniform(math.log(lo), math.log(high))))
+    return min(max(value, low), high)
+
+
+def random_config(env_id: str, rng: np.random.Generator) -> dict[str, Any]:
+    """A random valid configuration of ``env_id`` (see the module docstring)."""
+    mission = vision_guidance_env.mission_class(env_id)
+    defaults = mission.default_config()
+    ranges = mission.config_ranges()
+    config: dict[str, Any] = {}
+    for key, valid in ranges.items():
+        if key in ("initial_velocity", "target_velocity", "fov_deg"):
+            continue
+        config[key] = _draw_number(rng, valid.low, valid.high)
+    config["p0_std"] = min(config["p0_std"], MAX_PRIOR_TO_NOISE * config["sigma"])
+    # episodes of at most MAX_EPISODE_STEPS steps
+    dt = config["dt"]
+    if "t_f" in config:
+        config["t_f"] = min(max(config["t_f"], dt), dt * MAX_EPISODE_STEPS, ranges["t_f"].high)
+    if "u" in config:  # the episode lasts X_wp,x / u = 100 / u [s]
+        config["u"] = max(config["u"], 100.0 / (dt * MAX_EPISODE_STEPS))
+    config["camera"] = str(rng.choice(camera.CAMERA_MODES))
+    config["fov_deg"] = None if rng.random() < 0.4 else _draw_number(rng, 0.1, 89.9)
+    config["noise"] = bool(rng.random() < 0.8)
+    config["scenario"] = "paper" if rng.random() < 0.3 else "random"
+    if rng.random() < 0.3:
+        valid = ranges["initial_velocity"]
+        v = rng.normal(0.0, 1.0, 3) * _draw_number(rng, 1e-3, valid.high)
+        config["initial_velocity"] = np.clip(v, valid.low, valid.high).tolist()
+        if config["camera"] == "velocity" and np.linalg.norm(v) < 1e-2:
+            config["initial_velocity"] = [10.0, 0.0, 0.0]
+    if "target_velocity" in defaults and rng.random() < 0.5:
+        valid = ranges["target_velocity"]
+        config["target_velocity"] = rng.uniform(valid.low, valid.high, 3).tolist()
+    config["diagnostics"] = bool(rng.random() < 0.2)
+    return config
+
+
+def _pd(matrix: np.ndarray) -> bool:
+    if not np.array_equal(matrix, matrix.T):
+        return False
+    try:
+        np.linalg.cholesky(matrix)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def _pivots_ok(P: np.ndarray) -> bool:
+    """The pivots of P's U D U^T factorisation (the update's order) above the floor."""
+    n = P.shape[0]
+    d = np.zeros(n)
+    U = np.eye(n)
+    for j in range(n - 1, -1, -1):
+        d[j] = P[j, j] - np.sum(d[j + 1 :] * U[j, j + 1 :] ** 2)
+        if not d[j] > 2.0 * ekf.PIVOT_FLOOR * P[j, j]:
+            return False
+        for i in range(j):
+            U[i, j] = (P[i, j] - np.sum(d[j + 1 :] * U[i, j + 1 :] * U[j, j + 1 :])) / d[j]
+    return True
+
+
+class Checker:
+    """The per-step checks of one env (single, or env ``i`` of a batch)."""
+
+    def __init__(self, env_id: str, config: dict[str, Any], layout: Any, space: Any) -> None:
+        self.env_id, self.config, self.layout, self.space = env_id, config, layout, space
+        self.cov_fields = [k for k in layout.slices if k.endswith("covariance")]
+        self.velocity_known = config.get("v0_std", 1.0) == 0.0
+
+    def observation(self, tally: Tally, obs: np.ndarray, where: str) -> None:
+        if not np.all(np.isfinite(obs)):
+            tally.fail("non-finite observation", where)
+            return
+        if not self.space.contains(obs.astype(np.float32)):
+            tally.fail("observation outside its space", where)
+        for key in self.cov_fields:
+            entries = obs[self.layout.slices[key]]
+            if not entries.any():  # a point not seen yet
+                continue
+            P = unpack_covariance(entries.astype(np.float64))
+            if self.velocity_known:
+                P = P[:3, :3]
+            if not _pd(P):
+                tally.fail("non-PD observed covariance", f"{where} {key}")
+
+    def state(self, tally: Tally, truth: Any, where: str) -> None:
+        for P, seen in zip(truth.covariances, truth.detected, strict=True):
+            if not seen:
+                continue
+            block = P[:3, :3] if self.velocity_known else P
+            if not _pd(block):
+                tally.fail("non-PD state covariance", where)
+            elif P.shape[0] == 3 and not _pivots_ok(P):
+                tally.fail("pivot floor", where)
+
+
+def _actions(
+    kind: str, rng: np.random.Generator, obs: np.ndarray, shape: tuple, policy: Any
+) -> np.ndarray:
+    if kind == "random":
+        return rng.uniform(-1.0, 1.0, shape).astype(np.float32)
+    if kind == "saturated":
+        return rng.choice([-1.0, 1.0], shape).astype(np.float32)
+    if kind == "out of range":  # clipped by the env
+        return rng.uniform(-5.0, 5.0, shape).astype(np.float32)
+    return np.asarray(policy.predict(obs)[0])
+
+
+ACTION_KINDS = ("random", "saturated", "out of range", "eo", "osa")
+
+
+def run_single(env_id: str, config: dict, seed: int, steps: int, tally: Tally) -> None:
+    where = f"{env_id} single seed={seed} config={config}"
+    rng = np.random.default_rng(seed)
+    kind = str(rng.choice(ACTION_KINDS))
+    try:
+        env = gym.make(env_id, **config)
+        base = env.unwrapped
+        policy = make_policy(kind, env) if kind in ("eo", "osa") else None
+        check = Checker(env_id, config, base.layout, env.observation_space)
+        obs, _ = env.reset(seed=seed)
+        ret = 0.0
+        for _ in range(steps):
+            action = _actions(kind, rng, obs, env.action_space.shape, policy)
+            obs, reward, terminated, truncated, info = env.step(action)
+            tally.steps += 1
+            ret += float(reward)
+            check.observation(tally, obs, where)
+            check.state(tally, base.truth(), where)
+            if terminated or truncated:
+                tally.episodes += 1
+                if not math.isclose(ret, -info["cost"], rel_tol=1e-9, abs_tol=1e-12):
+                    tally.fail("return != -J", f"{where}: {ret!r} vs J={info['cost']!r}")
+                ret = 0.0
+                obs, _ = env.reset()
+    except Exception as exc:  # noqa: BLE001 - counting every exception is the point
+        tally.fail("exception", f"{where}: {type(exc).__name__}: {exc}")
+
+
+def run_batched(env_id: str, config: dict, seed: int, steps: int, tally: Tally) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 9))
+    where = f"{env_id} batched N={n} seed={seed} config={config}"
+    kind = str(rng.choice(ACTION_KINDS))
+    try:
+        vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **config)
+        base = vec.unwrapped
+        policy = make_policy(kind, vec) if kind in ("eo", "osa") else None
+        check = Checker(env_id, config, base.layout, base.single_observation_space)
+        obs, _ = vec.reset(seed=seed)
+        ret = np.zeros(n)
+        starting = np.zeros(n, dtype=bool)  # NextStep autoreset: the step after a done resets
+        for _ in range(max(1, steps // n)):
+            action = _actions(kind, rng, obs, vec.action_space.shape, policy)
+            obs, reward, terminated, truncated, info = vec.step(action)
+            tally.steps += n
+            ret = np.where(starting, 0.0, ret + reward)
+            for i in range(n):
+                check.observation(tally, obs[i], f"{where} env {i}")
+                check.state(tally, base.truth(i), f"{where} env {i}")
+            done = terminated | truncated
+            for i in np.flatnonzero(done):
+                tally.episodes += 1
+                cost = float(info["cost"][i])
+                if not math.isclose(ret[i], -cost, rel_tol=1e-9, abs_tol=1e-12):
+                    tally.fail("return != -J", f"{where} env {i}: {ret[i]!r} vs J={cost!r}")
+            starting = done
+    except Exception as exc:  # noqa: BLE001
+        tally.fail("exception", f"{where}: {type(exc).__name__}: {exc}")
+
+
+def fuzz(steps: int, seed: int = 0, env_ids: list[str] | None = None) -> Tally:
+    """Run about ``steps`` env-steps over random valid configs; returns the tally."""
+    ids = list(env_ids or vision_guidance_env.ENV_IDS)
+    rng = np.random.default_rng(seed)
+    tally = Tally()
+    while tally.steps < steps:
+        env_id = ids[tally.configs % len(ids)]
+        config = random_config(env_id, rng)
+        run_seed = int(rng.integers(2**31))
+        budget = min(STEPS_PER_CONFIG, steps - tally.steps)
+        tally.configs += 1
+        if tally.configs % 2:
+            run_single(env_id, config, run_seed, budget, tally)
+        else:
+            run_batched(env_id, config, run_seed, budget, tally)
+    return tally
+
+
+# --------------------------------------------------------------------------------------------
+# refused inputs
+# --------------------------------------------------------------------------------------------
+HOSTILE: list[tuple[str, dict[str, Any]]] = [
+    ("VisionGuidance/Rendezvous-v0", {"sigma": 1e-9}),
+    ("VisionGuidance/Rendezvous-v0", {"sigma": 1e-300}),
+    ("VisionGuidance/Rendezvous-v0", {"sx": 1e300}),
+    ("VisionGuidance/Rendezvous-v0", {"p0_std": 1e300}),
+    ("VisionGuidance/Rendezvous-v0", {"p0_std": 1e-300}),
+    ("VisionGuidance/ObstacleAvoidance-v0", {"sx_ap": 1e300}),
+    ("VisionGuidance/Rendezvous-v0", {"a_max": 1e300}),
+    ("VisionGuidance/Rendezvous-v0", {"initial_velocity": [1e300, 0, 0]}),
+    ("VisionGuidance/ObstacleAvoidance-v0", {"d_min": 1e300}),
+    ("VisionGuidance/Rendezvous-v0", {"t_f": 1e-10}),
+    ("VisionGuidance/Rendezvous-v0", {"camera": "velocity", "initial_velocity": [1e-320, 0, 0]}),
+    ("VisionGuidance/Rendezvous-v0", {"camera": np.array(["gimbal"])}),
+    ("VisionGuidance/Rendezvous-v0", {"dt": float("nan")}),
+    ("VisionGuidance/MovingTarget-v0", {"v0_std": 1e3}),
+    ("VisionGuidance/Rendezvous-v0", {"sigma": 1e-4, "p0_std": 1e3}),
+]
+
+
+def make_batched(env_id: str, **kwargs: Any) -> gym.vector.VectorEnv:
+    """The native batched env of 2 envs."""
+    return gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+
+
+HOSTILE_ACTIONS: list[tuple[str, Any]] = [
+    ("'up'", "up"),
+    ("3 strings", np.full(3, "a")),
+    ("3 objects", np.array([object()] * 3)),
+    ("complex", np.zeros(3, dtype=complex)),
+    ("bool", np.zeros(3, dtype=bool)),
+    ("NaN", np.array([0.0, np.nan, 0.0])),
+    ("shape (4,)", np.zeros(4)),
+]
+
+
+def _error(call: Any) -> str:
+    try:
+        call()
+    except Exception as exc:  # noqa: BLE001
+        return f"{type(exc).__name__}: {exc}"
+    return "accepted"
+
+
+def refused_table() -> str:
+    """Markdown table: each hostile input and the error it gets now, in the single env and
+    (the same, or shown) in the batched env."""
+    rows = ["| env | input | error | batched env |", "|---|---|---|---|"]
+
+    def row(env: str, shown: str, single: str, batched: str) -> None:
+        same = "the same" if batched == single else f"`{batched}`"
+        rows.append(f"| {env} | `{shown}` | `{single}` | {same} |")
+
+    for env_id, kwargs in HOSTILE:
+        shown = ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
+        single = _error(lambda: gym.make(env_id, **kwargs))  # noqa: B023 - called at once
+        batched = _error(lambda: make_batched(env_id, **kwargs))  # noqa: B023
+        row(env_id.split("/")[1], shown, single, batched)
+    env_id = "VisionGuidance/Rendezvous-v0"
+    env, vec = gym.make(env_id), make_batched(env_id)
+    for shown, action in HOSTILE_ACTIONS:
+        env.reset(seed=0)
+        vec.reset(seed=0)
+        batch = action if isinstance(action, str) else np.stack([action, action])
+        single = _error(lambda: env.step(action))  # noqa: B023
+        batched = _error(lambda: vec.step(batch))  # noqa: B023
+        row("Rendezvous-v0", f"step({shown})", single, batched.replace("actions", "action"))
+    return "\n".join(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20_000, help="env-steps to run")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the configuration draws")
+    parser.add_argument("--refused", action="store_true", help="print the refused-input table")
+    args = parser.parse_args(argv)
+    if args.refused:
+        print(refused_table())
+        return 0
+    if args.steps < 1:
+        parser.error(f"--steps must be >= 1, got {args.steps}")
+    start = time.perf_counter()
+    tally = fuzz(args.steps, args.seed)
+    print(tally.summary() + f" ({time.perf_counter() - start:.0f} s, seed {args.seed})")
+    for line in tally.first:
+        print("  " + line)
+    return 1 if sum(tally.counts.values()) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""The fuzz script (``benchmarks/fuzz.py``): a short run finds nothing, and its checks fail
+where they should."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vision_guidance_env  # noqa: F401
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import fuzz  # noqa: E402
+
+
+def test_twenty_thousand_random_steps_find_nothing() -> None:
+    """About 20,000 env-steps over random valid configs of every mission, single and batched:
+    no exception, finite observations in their space, PD covariances in state and observation,
+    the pivot floor never acting, return = -J."""
+    tally = fuzz.fuzz(20_000, seed=12)
+    assert tally.steps >= 20_000
+    assert tally.configs >= 30 and tally.episodes >= 100
+    assert sum(tally.counts.values()) == 0, tally.summary() + "\n" + "\n".join(tally.first)
+
+
+def test_the_moving_target_case_the_fuzz_found() -> None:
+    """The configuration where the 6-state filter's covariance form P - K H P became
+    indefinite (small sigma and prior, a huge a_max): now positive definite throughout."""
+    config = {
+        "dt": 0.10726647612296723, "sigma": 0.00026363527295796446,
+        "min_depth": 0.007398113644309176, "a_max": 262779.03475377714,
+        "sx": 0.31030140262557887, "sv": 60.82127839608157, "p0_std": 0.19390392470105228,
+        "t_f": 1.432032424199211, "v0_std": 2.0402527197391254, "process_noise": 0.0,
+        "camera": "velocity", "fov_deg": None, "noise": True, "scenario": "random",
+        "target_velocity": [-19.354123072398693, -27.898030829219394, 40.77027758860507],
+        "diagnostics": False,
+    }  # fmt: skip
+    tally = fuzz.Tally()
+    fuzz.run_single("VisionGuidance/MovingTarget-v0", config, 1308188170, 600, tally)
+    assert tally.steps == 600
+    assert sum(tally.counts.values()) == 0, tally.first
+
+
+def test_the_checks_catch_what_they_check() -> None:
+    env = gym.make("VisionGuidance/Rendezvous-v0")
+    base = env.unwrapped
+    check = fuzz.Checker("VisionGuidance/Rendezvous-v0", {}, base.layout, env.observation_space)
+    obs, _ = env.reset(seed=0)
+    tally = fuzz.Tally()
+    check.observation(tally, obs, "ok")
+    check.state(tally, base.truth(), "ok")
+    assert sum(tally.counts.values()) == 0
+    cov = base.layout.slices["covariance"]
+    bad = obs.copy()
+    bad[cov] = [1.0, 1.0, 1.0, 2.0, 0.0, 0.0]  # |P12| > sqrt(P11 P22): indefinite
+    check.observation(tally, bad, "indefinite")
+    bad[0] = np.nan
+    check.observation(tally, bad, "nan")
+    bad[0] = 2e5  # beyond the position bound
+    check.observation(tally, bad, "outside")
+    assert tally.counts["non-PD observed covariance"] == 2
+    assert tally.counts["non-finite observation"] == 1
+    assert tally.counts["observation outside its space"] == 1
+    assert not fuzz._pivots_ok(np.diag([1.0, 1.0, 0.0]))
+    assert fuzz._pivots_ok(np.diag([1.0, 1e-12, 1.0]))
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), fuzz.HOSTILE)
+def test_hostile_inputs_are_refused_alike_by_the_single_and_the_batched_env(
+    env_id: str, kwargs: dict
+) -> None:
+    messages = []
+    for make in (gym.make, fuzz.make_batched):
+        with pytest.raises(ValueError, match=r"config '\w+' must") as err:
+            make(env_id, **kwargs)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
