@@ -10,7 +10,6 @@ evaluation harness scores both. Needs the ``train`` extra (stable-baselines3, to
 from __future__ import annotations
 
 import json
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +23,53 @@ from policies.residual import residual_action
 from policies.scripted import EstimatedOptimalPolicy, mission_of
 
 CHECKPOINTS = ("best", "final")
+
+RUN_CONFIG_KEYS = ("env_id", "agent", "hyperparams")
+"""The keys a run's ``config.json`` must have."""
+
+
+class AgentFolderError(ValueError):
+    """A run folder that cannot be loaded as an agent: the message is one line naming the file
+    and what is wrong with it."""
+
+
+def read_run_config(run_dir: str | Path) -> dict[str, Any]:
+    """A run folder's ``config.json``, checked for the keys an agent needs.
+
+    Raises:
+        AgentFolderError: the file is missing, not JSON, or lacks a key.
+    """
+    failed = Path(run_dir) / "failed.txt"  # train.ppo.FAILED_MARK
+    if failed.is_file():
+        first = failed.read_text().splitlines()[:1] or ["?"]
+        raise AgentFolderError(f"{run_dir}: its training did not finish ({failed}: {first[0]})")
+    path = Path(run_dir) / "config.json"
+    try:
+        config = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise AgentFolderError(f"no trained run in {str(run_dir)!r}: {path} missing") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise AgentFolderError(f"{path}: not a readable JSON file ({exc})") from None
+    missing = (
+        list(RUN_CONFIG_KEYS)
+        if not isinstance(config, dict)
+        else [k for k in RUN_CONFIG_KEYS if k not in config]
+    )
+    if missing or not isinstance(config.get("hyperparams"), dict):
+        raise AgentFolderError(
+            f"{path}: not a run's config (missing {missing or ['hyperparams as a mapping']}; "
+            f"a run's config has {list(RUN_CONFIG_KEYS)})"
+        )
+    if config["agent"] not in ("plain", "residual"):
+        raise AgentFolderError(
+            f"{path}: agent must be 'plain' or 'residual', got {config['agent']!r}"
+        )
+    return config
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return f"{type(exc).__name__}: {text[:200]}"
 
 
 def _stats_env(env_id: str, features: bool) -> gym.Env:
@@ -47,7 +93,10 @@ class TrainedAgent:
             it (default: the env id's default config, the training config).
 
     Raises:
-        FileNotFoundError: the folder has no model of that checkpoint or no ``config.json``.
+        FileNotFoundError: the folder has no model of that checkpoint.
+        AgentFolderError: ``config.json``, the model or the normalisation statistics cannot
+            be read, or the model's observation space is not its env's (one line naming the
+            file).
         TypeError: ``env`` is not a vision-guidance env, batched env or mission.
     """
 
@@ -61,24 +110,45 @@ class TrainedAgent:
             raise ValueError(f"checkpoint must be one of {list(CHECKPOINTS)}, got {checkpoint!r}")
         run_dir = Path(run_dir)
         model_path = run_dir / f"{checkpoint}_model.zip"
-        for required in (model_path, run_dir / "config.json"):
-            if not required.exists():
-                raise FileNotFoundError(f"no trained run in {str(run_dir)!r}: {required} missing")
-        self.config: dict[str, Any] = json.loads((run_dir / "config.json").read_text())
+        self.config: dict[str, Any] = read_run_config(run_dir)
+        if not model_path.is_file():
+            raise FileNotFoundError(f"no trained run in {str(run_dir)!r}: {model_path} missing")
         env_id = self.config["env_id"]
-        self.model = PPO.load(model_path, device="cpu")
-        stats = run_dir / f"{checkpoint}_vecnormalize.pkl"
-        self.normalizer: VecNormalize | None = None
+        try:
+            vision_guidance_env.mission_class(env_id)
+        except ValueError as exc:
+            raise AgentFolderError(f"{run_dir / 'config.json'}: {exc}") from None
+        try:
+            self.model = PPO.load(model_path, device="cpu")
+        except Exception as exc:  # noqa: BLE001 - any failure to load is a corrupt file
+            raise AgentFolderError(
+                f"{model_path}: not a loadable SB3 PPO model ({_one_line(exc)})"
+            ) from None
         # the observation features the agent was trained on (policies.features), if any
         self.features = bool(self.config["hyperparams"].get("features", False))
+        expected = _stats_env(env_id, self.features)
+        if self.model.observation_space != expected.observation_space:
+            raise AgentFolderError(
+                f"{model_path}: the model's observation space {self.model.observation_space} "
+                f"is not its env's {expected.observation_space} ({env_id}, features="
+                f"{self.features})"
+            )
+        stats = run_dir / f"{checkpoint}_vecnormalize.pkl"
+        self.normalizer: VecNormalize | None = None
         if stats.exists():
             # SB3 attaches the statistics to a VecEnv of the same spaces; only its
             # observation normalisation is used (no statistics update, no reward scaling)
-            venv = DummyVecEnv([partial(_stats_env, env_id, self.features)])
-            self.normalizer = VecNormalize.load(str(stats), venv)
+            venv = DummyVecEnv([lambda: expected])
+            try:
+                self.normalizer = VecNormalize.load(str(stats), venv)
+            except Exception as exc:  # noqa: BLE001 - any failure to load is a corrupt file
+                raise AgentFolderError(
+                    f"{stats}: not a VecNormalize file of this agent ({_one_line(exc)})"
+                ) from None
+            finally:
+                venv.close()  # only the statistics are used
             self.normalizer.training = False
             self.normalizer.norm_reward = False
-            venv.close()  # only the statistics are used
         self.agent: str = self.config["agent"]
         self.residual_scale = float(self.config["hyperparams"].get("residual_scale", 0.25))
         self.name = f"ppo-{self.agent}"
@@ -88,6 +158,11 @@ class TrainedAgent:
         mission = (
             mission_of(env) if env is not None else vision_guidance_env.mission_class(env_id)()
         )
+        if mission.spaces()[0] != gym.make(env_id).observation_space:
+            raise AgentFolderError(
+                f"{run_dir}: trained on {env_id}, whose observation space is not that of the "
+                f"{mission.name} env it is asked to act in"
+            )
         self.layout = mission.layout
         if self.agent == "residual":
             self.eo = EstimatedOptimalPolicy(mission)

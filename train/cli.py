@@ -66,7 +66,13 @@ def _progress(total: int, desc: str) -> tuple[Any, Any]:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """``vision-guidance evaluate``: table on stdout, CSV/JSON under ``--out``; 2 on bad input."""
-    from train.evaluate import check_policy_spec, evaluate, markdown_table, write_results
+    from train.evaluate import (
+        check_policy_spec,
+        evaluate,
+        load_policy,
+        markdown_table,
+        write_results,
+    )
 
     env_kwargs = _env_kwargs(args.env_kwargs)
     out_dir = Path(args.out)
@@ -80,6 +86,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             env = gym.make(env_id, **env_kwargs)
             for spec in args.policy:
                 check_policy_spec(spec, env_id)
+                load_policy(spec, env)  # a corrupt agent folder fails here, before any episode
             env.close()
         except (ValueError, TypeError, gym.error.Error) as exc:
             print(f"error: {env_id}: {exc}", file=sys.stderr)
@@ -212,15 +219,24 @@ def cmd_train(args: argparse.Namespace) -> int:
         known = list(vision_guidance_env.ENV_IDS)
         print(f"error: unknown env id {args.env!r}; choose from {known}", file=sys.stderr)
         return 2
-    from train.ppo import load_hyperparams, require_train_extra, train
+    from train.ppo import check_hyperparams, load_hyperparams, require_train_extra, train
 
     try:
         require_train_extra()
         hp = load_hyperparams(args.env, args.agent, args.smoke, args.hyperparams)
+        check_hyperparams(hp)
     except (ImportError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    run_dir = train(args.env, args.agent, args.seed, hp, args.out, progress_bar=args.progress)
+    problem = _writable_dir(Path(args.out), "--out")
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    try:
+        run_dir = train(args.env, args.agent, args.seed, hp, args.out, progress_bar=args.progress)
+    except (ValueError, TypeError) as exc:  # a bad setting, refused before any folder exists
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
     print((run_dir / "final_eval.json").read_text())
     print(f"run folder: {run_dir}")
     return 0
@@ -228,13 +244,24 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_final_eval(args: argparse.Namespace) -> int:
     """``vision-guidance final-eval RUN...``: re-score runs, rewrite their final_eval.json."""
+    from policies.trained import TrainedAgent
     from train.ppo import final_evaluation
 
+    # every run loads (config, model, normalisation) and its folder is writable before any
+    # episode runs
     for run in args.run:
         path = Path(run)
-        if not (path / "best_model.zip").exists():
-            print(f"error: no trained model in {str(path)!r}", file=sys.stderr)
+        try:
+            TrainedAgent(path)
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
             return 2
+        problem = _writable_dir(path, "run folder")
+        if problem:
+            print(f"error: {problem}", file=sys.stderr)
+            return 2
+    for run in args.run:
+        path = Path(run)
         print(path, json.dumps(final_evaluation(path), indent=2))
     return 0
 

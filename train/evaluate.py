@@ -22,6 +22,7 @@ import vision_guidance_env  # noqa: F401  (registers the ids)
 from policies import POLICY_NAMES, make_policy
 from policies.scripted import mission_of
 from train import rollout
+from train.files import atomic_open, atomic_write_text
 from vision_guidance_env.missions.base import Mission
 
 METRICS: dict[str, str] = {
@@ -114,14 +115,11 @@ def check_policy_spec(spec: str, env_id: str) -> None:
     if not spec.startswith("ppo:"):
         raise ValueError(_unknown_policy(spec))
     run = Path(spec[4:])
-    config_path = run / "config.json"
-    for required in (run / "best_model.zip", config_path):
-        if not required.is_file():
-            raise ValueError(f"no trained run in {str(run)!r}: {required} missing")
-    try:
-        trained_on = json.loads(config_path.read_text())["env_id"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{config_path}: not a run's config ({exc})") from None
+    from policies.trained import read_run_config
+
+    trained_on = read_run_config(run)["env_id"]
+    if not (run / "best_model.zip").is_file():
+        raise ValueError(f"no trained run in {str(run)!r}: {run / 'best_model.zip'} missing")
     if trained_on != env_id:
         raise ValueError(f"{spec} was trained on {trained_on}, not {env_id}")
 
@@ -287,7 +285,7 @@ def write_results(
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / f"{stem}.csv"
     keys = sorted({k for r in results for ep in r.episodes for k in ep})
-    with csv_path.open("w", newline="") as fh:
+    with atomic_open(csv_path, "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["policy", *keys])
         for r in results:
@@ -295,5 +293,5 @@ def write_results(
                 writer.writerow([r.name, *[ep.get(k, "") for k in keys]])
     json_path = out_dir / f"{stem}.json"
     payload = {**meta, "summary": [r.summary() for r in results]}
-    json_path.write_text(json.dumps(payload, indent=2))
+    atomic_write_text(json_path, json.dumps(payload, indent=2))
     return [csv_path, json_path]

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 import vision_guidance_env  # noqa: F401  (registers the env ids)
 from policies import make_policy
 from train import rollout
+from train.files import atomic_save
 from train.parsing import run_folder_parts
 from vision_guidance_env import (
     MovingTarget,
@@ -210,7 +211,7 @@ def _new_figure(figsize: tuple[float, float]) -> Any:
 
 
 def _save(fig: Any, path: Path) -> Path:
-    fig.savefig(path, dpi=_DPI)
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=_DPI))
     return path
 
 

@@ -32,6 +32,7 @@ from policies import make_policy
 from policies.residual import ResidualEOWrapper
 from policies.trained import TrainedAgent
 from train.evaluate import run_batch
+from train.files import atomic_save, atomic_write_text
 from train.parsing import parse_assignments, run_folder
 
 AGENTS = ("plain", "residual")
@@ -269,30 +270,16 @@ def final_evaluation(run_dir: str | Path, episodes: int = FINAL_EPISODES) -> dic
         vec.close()
     final["version"] = vision_guidance_env.__version__
     final["git_commit"] = _git_commit()
-    (run_dir / "final_eval.json").write_text(json.dumps(final, indent=2))
+    atomic_write_text(run_dir / "final_eval.json", json.dumps(final, indent=2))
     return final
 
 
-def train(
-    env_id: str,
-    agent: str = "plain",
-    seed: int = 0,
-    hyperparams: dict[str, Any] | None = None,
-    out_dir: str | Path = "runs",
-    progress_bar: bool = True,
-) -> Path:
-    """Train one PPO agent; returns its run folder. See the module docstring for its contents."""
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+def check_hyperparams(hp: dict[str, Any]) -> None:
+    """The numeric hyperparameters' ranges (``train`` checks them before it builds anything).
 
-    torch.set_num_threads(1)  # the default of 2 threads ran 10x slower on a busy 2-core box
-    hp = dict(hyperparams or load_hyperparams(env_id, agent))
-    if env_id not in vision_guidance_env.ENV_IDS:
-        raise ValueError(
-            f"unknown env id {env_id!r}; choose from {list(vision_guidance_env.ENV_IDS)}"
-        )
+    Raises:
+        ValueError: naming the hyperparameter, its value and its range.
+    """
     for key in ("n_timesteps", "n_envs", "eval_freq", "eval_episodes", "final_episodes"):
         value = hp.get(key, 1)
         if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
@@ -311,6 +298,32 @@ def train(
             raise ValueError(
                 f"hyperparameter {key} must be a number in {bound}{low}, {high}], got {value!r}"
             )
+
+
+FAILED_MARK = "failed.txt"
+"""File a run folder gets when its training did not finish (the error's one line)."""
+
+
+def train(
+    env_id: str,
+    agent: str = "plain",
+    seed: int = 0,
+    hyperparams: dict[str, Any] | None = None,
+    out_dir: str | Path = "runs",
+    progress_bar: bool = True,
+) -> Path:
+    """Train one PPO agent; returns its run folder. See the module docstring for its contents."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+    torch.set_num_threads(1)  # the default of 2 threads ran 10x slower on a busy 2-core box
+    hp = dict(hyperparams or load_hyperparams(env_id, agent))
+    if env_id not in vision_guidance_env.ENV_IDS:
+        raise ValueError(
+            f"unknown env id {env_id!r}; choose from {list(vision_guidance_env.ENV_IDS)}"
+        )
+    check_hyperparams(hp)
     run_dir = run_folder(out_dir, env_id, agent, seed)
 
     scenario, scale = hp.get("scenario", "random"), float(hp.get("residual_scale", 0.25))
@@ -346,12 +359,31 @@ def train(
     eval_vec = _batch(env_id, int(hp["eval_episodes"]), scenario)  # seeds EVAL_SEED + i
     # everything is built: only now the run folder (a bad setting leaves no half folder)
     run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        return _train_in(run_dir, env_id, agent, seed, hp, venv, model, eval_vec, progress_bar)
+    except BaseException as exc:  # mark the folder of a run that did not finish, then re-raise
+        atomic_write_text(
+            run_dir / FAILED_MARK,
+            f"{type(exc).__name__}: {' '.join(str(exc).split())}\n"
+            "(this run did not finish: its checkpoints are not a trained agent)\n",
+        )
+        raise
+
+
+def _train_in(
+    run_dir: Path, env_id: str, agent: str, seed: int, hp: dict[str, Any], venv: Any,
+    model: Any, eval_vec: Any, progress_bar: bool,
+) -> Path:  # fmt: skip
+    """The part of ``train`` that writes into the run folder."""
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
     config = {"env_id": env_id, "algo": "ppo", "agent": agent, "seed": seed, "hyperparams": hp}
-    (run_dir / "config.json").write_text(json.dumps(config, indent=2))
+    atomic_write_text(run_dir / "config.json", json.dumps(config, indent=2))
     import yaml
 
-    (run_dir / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
-    (run_dir / "command.txt").write_text(" ".join(sys.argv) + "\n")
+    atomic_write_text(run_dir / "config.yml", yaml.safe_dump(config, sort_keys=False))
+    atomic_write_text(run_dir / "command.txt", " ".join(sys.argv) + "\n")
     baselines = {
         name: _median_cost(make_policy(name, eval_vec), eval_vec, EVAL_SEED)
         for name in ("eo", "osa")
@@ -375,9 +407,9 @@ def train(
             return True
 
         def evaluate(self) -> None:
-            model.save(run_dir / "final_model.zip")
+            atomic_save(run_dir / "final_model.zip", model.save)
             if isinstance(venv, VecNormalize):
-                venv.save(str(run_dir / "final_vecnormalize.pkl"))
+                atomic_save(run_dir / "final_vecnormalize.pkl", lambda tmp: venv.save(str(tmp)))
             agent_now = TrainedAgent(run_dir, "final", eval_vec.unwrapped)
             cost = _median_cost(agent_now, eval_vec, EVAL_SEED)
             self.logger.record("eval/median_cost", cost)
@@ -387,9 +419,9 @@ def train(
                 )
             if cost < self.best:
                 self.best = cost
-                model.save(run_dir / "best_model.zip")
+                atomic_save(run_dir / "best_model.zip", model.save)
                 if isinstance(venv, VecNormalize):
-                    venv.save(str(run_dir / "best_vecnormalize.pkl"))
+                    atomic_save(run_dir / "best_vecnormalize.pkl", lambda tmp: venv.save(str(tmp)))
 
     callback = EvalAgainstLaws()
     t0 = time.perf_counter()
@@ -407,7 +439,7 @@ def train(
         "timesteps": int(model.num_timesteps),
         "best_eval_median_cost": callback.best,
     }
-    (run_dir / "meta.json").write_text(json.dumps(meta, indent=2))
+    atomic_write_text(run_dir / "meta.json", json.dumps(meta, indent=2))
     venv.close()
     eval_vec.close()
     return run_dir

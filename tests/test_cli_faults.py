@@ -1,0 +1,146 @@
+"""Corrupt agent folders, unwritable outputs and failed runs: one-line errors naming the file,
+exit 2, before any episode runs, and nothing half-written."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from tests.cli_runner import run_cli
+
+ROOT = Path(__file__).resolve().parents[1]
+AGENT = ROOT / "agents" / "Rendezvous-v0" / "ppo-residual_seed0"
+RDV = "VisionGuidance/Rendezvous-v0"
+
+
+def _corrupt(tmp: Path, name: str) -> tuple[Path, str]:
+    """A copy of a shipped agent folder with one fault, and the file the error must name."""
+    run = tmp / name
+    shutil.copytree(AGENT, run)
+    if name == "truncated-model":
+        data = (run / "best_model.zip").read_bytes()
+        (run / "best_model.zip").write_bytes(data[: len(data) // 3])
+        return run, "best_model.zip: not a loadable SB3 PPO model"
+    if name == "garbage-vecnormalize":
+        (run / "best_vecnormalize.pkl").write_text("garbage")
+        return run, "best_vecnormalize.pkl: not a VecNormalize file of this agent"
+    if name == "empty-vecnormalize":
+        (run / "best_vecnormalize.pkl").write_bytes(b"")
+        return run, "best_vecnormalize.pkl: not a VecNormalize file of this agent"
+    if name == "wrong-vecnormalize":  # another mission's statistics (other spaces)
+        other = ROOT / "agents" / "ObstacleAvoidance-v0" / "ppo-residual_seed0"
+        shutil.copy(other / "best_vecnormalize.pkl", run / "best_vecnormalize.pkl")
+        return run, "best_vecnormalize.pkl: not a VecNormalize file of this agent"
+    if name == "config-without-keys":
+        (run / "config.json").write_text("{}")
+        return run, "config.json: not a run's config (missing ['env_id', 'agent', 'hyperparams']"
+    if name == "config-bad-json":
+        (run / "config.json").write_text("{bad")
+        return run, "config.json: not a readable JSON file"
+    if name == "failed-run":
+        (run / "failed.txt").write_text("RuntimeError: out of memory\n")
+        return run, "its training did not finish"
+    if name == "no-model":
+        (run / "best_model.zip").unlink()
+        return run, "best_model.zip missing"
+    raise AssertionError(name)
+
+
+FAULTS = [
+    "truncated-model",
+    "garbage-vecnormalize",
+    "empty-vecnormalize",
+    "wrong-vecnormalize",
+    "config-without-keys",
+    "config-bad-json",
+    "failed-run",
+    "no-model",
+]
+
+
+def _one_line_error(proc, *names: str) -> None:  # type: ignore[no-untyped-def]
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    for name in names:
+        assert name in lines[0], (name, lines[0])
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+def test_evaluate_on_a_corrupt_agent_folder(tmp_path: Path, fault: str) -> None:
+    run, message = _corrupt(tmp_path, fault)
+    out = tmp_path / "out"
+    proc = run_cli(
+        "evaluate", "--env", RDV, "--policy", "eo", f"ppo:{run}", "--episodes", "2",
+        "--out", str(out), cwd=tmp_path,
+    )  # fmt: skip
+    _one_line_error(proc, message, str(run))
+    assert not out.exists()  # checked before the output folder is made
+
+
+@pytest.mark.parametrize("fault", ["truncated-model", "empty-vecnormalize", "config-bad-json"])
+def test_final_eval_on_a_corrupt_agent_folder(tmp_path: Path, fault: str) -> None:
+    run, message = _corrupt(tmp_path, fault)
+    before = (run / "final_eval.json").read_text()
+    proc = run_cli("final-eval", str(run), cwd=tmp_path)
+    _one_line_error(proc, message)
+    assert (run / "final_eval.json").read_text() == before
+
+
+def test_train_refuses_an_unwritable_out_before_building_anything(tmp_path: Path) -> None:
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    for out in (a_file, a_file / "under"):
+        proc = run_cli("train", "--smoke", "--no-progress", "--out", str(out), cwd=tmp_path)
+        _one_line_error(proc, "is not a writable folder")
+    proc = run_cli(
+        "train", "--smoke", "--no-progress", "--hyperparams", "n_envs=0",
+        "--out", str(tmp_path / "runs"), cwd=tmp_path,
+    )  # fmt: skip
+    _one_line_error(proc, "hyperparameter n_envs must be an integer >= 1, got 0")
+    assert not (tmp_path / "runs").exists()
+
+
+def test_a_training_that_fails_marks_its_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An exception during learning leaves the run folder marked (failed.txt, the error's
+    line), and the folder is then refused as an agent."""
+    from stable_baselines3 import PPO
+
+    from policies.trained import AgentFolderError, TrainedAgent
+    from train.ppo import load_hyperparams, train
+
+    def boom(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        raise RuntimeError("simulated crash")
+
+    monkeypatch.setattr(PPO, "learn", boom)
+    hp = load_hyperparams(RDV, "residual", smoke=True)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train(RDV, "residual", 0, hp, tmp_path, progress_bar=False)
+    (run,) = [p for p in tmp_path.rglob("failed.txt")]
+    assert run.read_text().startswith("RuntimeError: simulated crash")
+    with pytest.raises(AgentFolderError, match="its training did not finish"):
+        TrainedAgent(run.parent)
+
+
+def test_outputs_are_written_whole_or_not_at_all(tmp_path: Path) -> None:
+    from train.files import atomic_open, atomic_save, atomic_write_text
+
+    target = tmp_path / "table.json"
+    atomic_write_text(target, json.dumps({"a": 1}))
+    with pytest.raises(RuntimeError), atomic_open(target) as fh:
+        fh.write('{"a": 2, "half')
+        raise RuntimeError("interrupted")
+    assert json.loads(target.read_text()) == {"a": 1}  # the old content, whole
+
+    def failing_save(path: Path) -> None:
+        path.write_bytes(b"half a model")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError):
+        atomic_save(tmp_path / "model.zip", failing_save)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["table.json"]  # no temporary left
