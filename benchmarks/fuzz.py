@@ -37,7 +37,7 @@ import vision_guidance_env
 from policies import make_policy
 from vision_guidance_env import camera, ekf
 from vision_guidance_env.layout import unpack_covariance
-from vision_guidance_env.missions.base import MAX_PRIOR_TO_NOISE
+from vision_guidance_env.missions.base import MAX_CONDITION
 
 MAX_EPISODE_STEPS = 500
 """Episodes are drawn no longer than this (t_f, u and dt together), so that most end."""
@@ -102,13 +102,16 @@ def random_config(env_id: str, rng: np.random.Generator) -> dict[str, Any]:
         if key in ("initial_velocity", "target_velocity", "fov_deg"):
             continue
         config[key] = _draw_number(rng, valid.low, valid.high)
-    config["p0_std"] = min(config["p0_std"], MAX_PRIOR_TO_NOISE * config["sigma"])
     # episodes of at most MAX_EPISODE_STEPS steps
     dt = config["dt"]
     if "t_f" in config:
         config["t_f"] = min(max(config["t_f"], dt), dt * MAX_EPISODE_STEPS, ranges["t_f"].high)
     if "u" in config:  # the episode lasts X_wp,x / u = 100 / u [s]
         config["u"] = max(config["u"], 100.0 / (dt * MAX_EPISODE_STEPS))
+    # the prior within the filter's condition bound (often at it)
+    steps = math.ceil(mission.episode_duration(config) / dt - 1e-9)
+    largest = config["sigma"] * math.sqrt(MAX_CONDITION / steps)
+    config["p0_std"] = min(config["p0_std"], largest * (1.0 - 1e-12))
     config["camera"] = str(rng.choice(camera.CAMERA_MODES))
     config["fov_deg"] = None if rng.random() < 0.4 else _draw_number(rng, 0.1, 89.9)
     config["noise"] = bool(rng.random() < 0.8)
@@ -296,7 +299,7 @@ HOSTILE: list[tuple[str, dict[str, Any]]] = [
     ("VisionGuidance/Rendezvous-v0", {"camera": np.array(["gimbal"])}),
     ("VisionGuidance/Rendezvous-v0", {"dt": float("nan")}),
     ("VisionGuidance/MovingTarget-v0", {"v0_std": 1e3}),
-    ("VisionGuidance/Rendezvous-v0", {"sigma": 1e-4, "p0_std": 1e3}),
+    ("VisionGuidance/Rendezvous-v0", {"sigma": 1e-3, "p0_std": 100.0}),
 ]
 
 

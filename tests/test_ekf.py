@@ -416,12 +416,15 @@ def test_update_of_a_flat_covariance_matches_the_exact_update() -> None:
 
 @pytest.mark.parametrize("sigma", [1e-3, 3e-4, 1e-4])
 def test_env_covariance_stays_positive_definite_at_small_sigma(sigma: float) -> None:
-    """The obstacle mission's filters over a whole episode at small image noise."""
+    """The obstacle mission's filters over a whole episode at small image noise, with the
+    largest prior the valid range allows (``MAX_CONDITION``: 100 steps)."""
     import gymnasium as gym
 
     import vision_guidance_env  # noqa: F401
+    from vision_guidance_env.missions.base import MAX_CONDITION
 
-    env = gym.make("VisionGuidance/ObstacleAvoidance-v0", sigma=sigma)
+    p0_std = min(20.0, 0.999 * sigma * (MAX_CONDITION / 100) ** 0.5)
+    env = gym.make("VisionGuidance/ObstacleAvoidance-v0", sigma=sigma, p0_std=p0_std)
     env.reset(seed=3)
     base = env.unwrapped
     worst = np.inf

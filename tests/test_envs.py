@@ -307,7 +307,11 @@ def test_observation_layout_matches_docstring_tables() -> None:
             {"camera": "velocity", "initial_velocity": [1e-320, 0, 0]},
             r"'initial_velocity' must have a norm >= 0.001 ft/s with camera='velocity'",
         ),
-        ({"sigma": 1e-4, "p0_std": 200.0}, r"'p0_std' must be at most 1e\+06 sigma \(= 100 ft"),
+        (
+            {"sigma": 1e-3, "p0_std": 100.0},
+            r"'p0_std' = 100.0 ft is too large for sigma = 0.001 over 200 steps: "
+            r"\(p0_std / sigma\)\^2 x steps must be <= 1e\+11 .*got 2e\+12; p0_std <= 22.4 ft here",
+        ),
         ({"t_f": 1e-10}, r"'t_f' must be in \[0.01, 1000\] \[s\]"),
         ({"t_f": 0.05, "dt": 0.1}, r"'t_f' must be at least one step dt = 0.1 s, got 0.05"),
         ({"dtt": 0.5}, r"\(given \{'dtt': 0.5\}\)"),

@@ -74,7 +74,7 @@ def test_hostile_inputs_are_refused_alike_by_the_single_and_the_batched_env(
 ) -> None:
     messages = []
     for make in (gym.make, fuzz.make_batched):
-        with pytest.raises(ValueError, match=r"config '\w+' must") as err:
+        with pytest.raises(ValueError, match=r"config '\w+' (must|= .* is too large)") as err:
             make(env_id, **kwargs)
         messages.append(str(err.value))
     assert messages[0] == messages[1]

@@ -162,9 +162,12 @@ COMMON_RANGES: dict[str, Range] = {
 }
 """Valid ranges of the numeric keys of every mission (``Mission.config_ranges``)."""
 
-MAX_PRIOR_TO_NOISE = 1e6
-"""Largest p0_std / sigma [ft]: beyond it the filter's covariance reaches condition numbers
-past 1e12, where its smallest variances are at the rounding level of its largest."""
+MAX_CONDITION = 1e11
+"""Largest (p0_std / sigma)^2 x steps of an episode, the order of the condition number the
+filter's covariance reaches (the prior's variance p0_std^2 along an unobserved depth against
+sigma^2 / steps across the line of sight): past about 1e12 the smallest variances are at the
+rounding level of the largest and the float64 covariance can lose definiteness (found by
+``benchmarks/fuzz.py``); 1e11 keeps a factor of 10 below that."""
 
 MIN_CAMERA_SPEED = 1e-3
 """Smallest |V_v(0)| [ft/s] with ``camera="velocity"`` (the boresight is along V_v)."""
@@ -351,12 +354,6 @@ class Mission:
             if key in VECTOR_KEYS or (key == "fov_deg" and config[key] is None):
                 continue
             config[key] = valid.check(key, config[key])
-        if config["p0_std"] > MAX_PRIOR_TO_NOISE * config["sigma"]:
-            raise ValueError(
-                f"config 'p0_std' must be at most {MAX_PRIOR_TO_NOISE:g} sigma "
-                f"(= {MAX_PRIOR_TO_NOISE * config['sigma']:g} ft at sigma = {config['sigma']!r}),"
-                f" got {config['p0_std']!r}"
-            )
         if not isinstance(config["camera"], str) or config["camera"] not in camera.CAMERA_MODES:
             raise ValueError(
                 f"config 'camera' must be one of {list(camera.CAMERA_MODES)}, "
@@ -384,10 +381,25 @@ class Mission:
                     f"{config['initial_velocity'].tolist()!r}"
                 )
         self.validate_mission(config)
+        steps = math.ceil(self.episode_duration(config) / config["dt"] - 1e-9)
+        condition = (config["p0_std"] / config["sigma"]) ** 2 * steps
+        if not condition <= MAX_CONDITION:
+            largest = config["sigma"] * math.sqrt(MAX_CONDITION / steps)
+            raise ValueError(
+                f"config 'p0_std' = {config['p0_std']!r} ft is too large for sigma = "
+                f"{config['sigma']!r} over {steps} steps: (p0_std / sigma)^2 x steps must be "
+                f"<= {MAX_CONDITION:g} (the filter's covariance would reach that condition "
+                f"number), got {condition:.3g}; p0_std <= {largest:.3g} ft here"
+            )
         return config
 
     def validate_mission(self, config: dict[str, Any]) -> None:
         """Check (and normalise in place) the mission's own keys of ``config``."""
+
+    @classmethod
+    def episode_duration(cls, config: dict[str, Any]) -> float:
+        """The longest episode of ``config`` [s]."""
+        raise NotImplementedError
 
     # ----------------------------------------------------------------------------------------
     # scenario (one env at a time: the batched env draws env by env, in the single env's order)

@@ -172,6 +172,10 @@ class ObstacleAvoidance(Mission):
             "sv_ap": Range(0.0, 1e6),
         }
 
+    @classmethod
+    def episode_duration(cls, config: dict[str, Any]) -> float:
+        return float(PAPER_WAYPOINT[0]) / config["u"]  # X_wp,x - X_v,x(0) = 100 ft at u [s]
+
     def __init__(self, **config: Any) -> None:
         super().__init__(**config)
         c = self.config

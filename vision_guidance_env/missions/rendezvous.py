@@ -101,6 +101,10 @@ class Rendezvous(Mission):
     def mission_ranges(cls) -> dict[str, Range]:
         return {"t_f": Range(1e-2, 1e3, "s")}
 
+    @classmethod
+    def episode_duration(cls, config: dict[str, Any]) -> float:
+        return float(config["t_f"])  # [s]
+
     def validate_mission(self, config: dict[str, Any]) -> None:
         if config["t_f"] < config["dt"]:
             raise ValueError(
