@@ -3,6 +3,9 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 EPISODES ?= 1000
+# the torch build the project is tested with: the same pin as pyproject.toml's train extra
+# (tests/test_packaging.py checks it), installed first so that pip keeps that (CPU) build
+TORCH := torch==2.13.0
 
 .PHONY: demo test lint venv install-demo install-dev clean
 
@@ -14,13 +17,11 @@ venv: $(BIN)/python
 
 # the demo scores the shipped PPO agents too, so it needs the train extra (torch pinned first)
 install-demo: venv
-	$(BIN)/pip install -q "torch==2.13.0"
+	$(BIN)/pip install -q "$(TORCH)"
 	$(BIN)/pip install -q -e ".[plot,train]"
 
-# torch is pinned first to 2.13.0, the CPU build the project is tested with, so that the
-# train extra's unpinned torch does not resolve to another (CUDA) build
 install-dev: venv
-	$(BIN)/pip install -q "torch==2.13.0"
+	$(BIN)/pip install -q "$(TORCH)"
 	$(BIN)/pip install -q -e ".[dev]"
 
 demo: install-demo

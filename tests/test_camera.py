@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from tests.profiles import examples
 from vision_guidance_env.camera import (
     IDENTITY_ROWS,
     attitude_from_boresight,
@@ -38,7 +39,7 @@ def _check_rotation(L: np.ndarray, boresight: np.ndarray) -> None:
     np.testing.assert_allclose(L[0], boresight / np.linalg.norm(boresight), rtol=0, atol=1e-12)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200))
 @given(boresight=st.one_of(directions, vertical))
 def test_attitude_is_right_handed_rotation_with_boresight_first(boresight: np.ndarray) -> None:
     L = attitude_from_boresight(boresight)
@@ -95,7 +96,7 @@ def test_project_and_hbar_values() -> None:
     assert np.linalg.norm(to_camera(L, X)) == pytest.approx(np.linalg.norm(X), rel=1e-14)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=examples(150))
 @given(
     boresight=st.one_of(directions, vertical),
     cam=arrays(

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from tests.profiles import examples
 from vision_guidance_env.dynamics import (
     propagate_relative_components,
     propagate_relative_position,
@@ -42,7 +43,7 @@ def test_transition_is_a_semigroup() -> None:
     np.testing.assert_allclose(phi2 @ g1 + g2, g12, rtol=1e-14, atol=1e-15)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100))
 @given(target=vec3, position=vec3, velocity=vec3, accel=vec3, dt=steps)
 def test_propagation_equals_six_state_transition(
     target: np.ndarray, position: np.ndarray, velocity: np.ndarray, accel: np.ndarray, dt: float

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+from tests.profiles import examples
 from vision_guidance_env.camera import attitude_from_boresight, in_fov, measure, to_camera
 from vision_guidance_env.ekf import expected_depth, nees, predict, update
 
@@ -289,7 +290,7 @@ def test_noise_free_update_at_truth_keeps_estimate_and_shrinks_covariance() -> N
 # --------------------------------------------------------------------------------------------
 # Properties over long gated sequences: exact symmetry and positive definiteness
 # --------------------------------------------------------------------------------------------
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60))
 @given(
     seed=st.integers(0, 2**31 - 1),
     camera=st.sampled_from(["inertial", "velocity", "gimbal", "random"]),
@@ -439,7 +440,7 @@ def test_env_covariance_stays_positive_definite_at_small_sigma(sigma: float) -> 
     assert 0.0 < worst < 1e-6  # positive, at a condition number past 1e6
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200))
 @given(
     seed=st.integers(0, 2**31 - 1),
     log_cond=st.floats(0.0, 14.0),

@@ -14,6 +14,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from tests.profiles import examples
 from vision_guidance_env.camera import attitude_from_boresight, measurement_jacobian, to_camera
 from vision_guidance_env.guidance import (
     ARRAY_OPS,
@@ -91,7 +92,7 @@ def test_lambda_values() -> None:
 # --------------------------------------------------------------------------------------------
 # Estimated optimal law: closed form (eq. 34) against matrix form (eq. 18)
 # --------------------------------------------------------------------------------------------
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=examples(150))
 @given(X=vec3, Vv=vec3, T=times, sx=weights, sv=weights)
 def test_lq_accel_equals_matrix_form_rendezvous(
     X: np.ndarray, Vv: np.ndarray, T: float, sx: float, sv: float
@@ -103,7 +104,7 @@ def test_lq_accel_equals_matrix_form_rendezvous(
     np.testing.assert_allclose(a, a_mat, rtol=0, atol=scale)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=examples(150))
 @given(
     vehicle=vec3,
     Vv=vec3,
@@ -229,7 +230,7 @@ def b_matrix_masked(T1: float, d: float, sx: float, sv: float, mask: np.ndarray)
     return full[np.ix_(idx, idx)] + d * np.eye(len(idx))
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100))
 @given(
     T1=st.one_of(st.just(0.0), st.floats(1e-3, 30.0)),
     d=st.floats(0.01, 1.0),
@@ -317,7 +318,7 @@ def draw_case(
     return X, P, S, L, sigma
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100))
 @given(
     seed=st.integers(0, 2**31 - 1),
     T1=st.one_of(st.just(0.0), st.floats(1e-3, 20.0)),
@@ -361,7 +362,7 @@ def test_osa_objective_value_by_hand() -> None:
     assert f == pytest.approx(2.0 / (p + sigma**2), rel=1e-14)
 
 
-@settings(max_examples=120, deadline=None)
+@settings(max_examples=examples(120))
 @given(
     seed=st.integers(0, 2**31 - 1),
     T1=st.floats(0.1, 20.0),
@@ -515,7 +516,7 @@ def test_cone_half_angle_boundary(dist: float) -> None:
         assert bool(collision_cone(r, v, D_MIN)[0]) is expected, (dist, angle)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200))
 @given(
     r=vec3,
     v=arrays(np.float64, 3, elements=st.floats(-20.0, 20.0, allow_nan=False)),

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 import vision_guidance_env  # noqa: F401
 from policies import make_policy
+from tests.profiles import examples
 from vision_guidance_env import guidance
 from vision_guidance_env.camera import attitude_from_boresight
 from vision_guidance_env.ekf import predict6_components, update6_components
@@ -88,7 +89,7 @@ def test_six_state_ekf_equals_an_independent_numpy_filter_over_a_sequence(seed: 
         np.testing.assert_allclose(unpack_covariance(np.array(p)), P, rtol=1e-7, atol=1e-9)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60))
 @given(
     st.floats(0.3, 30.0), st.floats(0.01, 10.0), st.integers(0, 2**31 - 1),
     st.floats(20.0, 200.0),
