@@ -15,3 +15,20 @@ def test_torch_is_pinned_the_same_in_pyproject_and_the_makefile() -> None:
     make = re.search(r"^TORCH := (\S+)$", (ROOT / "Makefile").read_text(), re.M)
     assert make is not None
     assert pin == make.group(1) == "torch==2.13.0"
+
+
+def test_readme_config_table_states_every_key_and_its_valid_range() -> None:
+    """One row per configuration key of every mission, its valid range as the code has it."""
+    import vision_guidance_env as vg
+
+    rows = {}
+    for line in (ROOT / "README.md").read_text().splitlines():
+        m = re.match(r"^\| `(\w+)` \| [^|]* \| ([^|]*) \|", line)
+        if m:
+            rows[m.group(1)] = m.group(2)
+    for mission in (vg.Rendezvous, vg.ObstacleAvoidance, vg.MovingTarget):
+        for key in mission.default_config():
+            assert key in rows, key
+        for key, valid in mission.config_ranges().items():
+            stated = rows[key].removeprefix("3 numbers in ")
+            assert stated.startswith(str(valid)), (key, rows[key])

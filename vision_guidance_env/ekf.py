@@ -292,8 +292,10 @@ class PositionFilter:
         return p
 
     def observed_cov(self, p: Sequence) -> tuple:
-        """``p`` as the observation publishes it (``observed_covariance``)."""
-        return observed_covariance(p, 3)
+        """``p`` as the observation publishes it (``observed_covariance``, inlined: this runs
+        every step)."""
+        g = OBSERVED_INFLATION
+        return (p[0] * g, p[1] * g, p[2] * g, p[3], p[4], p[5])
 
 
 _K6 = [[0] * 6 for _ in range(6)]  # entry (i, j) of a 6 x 6 covariance -> its COV6_INDEX slot

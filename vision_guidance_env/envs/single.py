@@ -389,8 +389,11 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _checked_observation(self, T: float) -> NDArray[np.float32]:
         observed_cov = self.mission.filter.observed_cov
+        cov = self._cov
+        # one point without a comprehension: saves 0.1 us
+        published = [observed_cov(cov[0])] if len(cov) == 1 else [observed_cov(p) for p in cov]
         values = self.mission.observe(
-            self._est, [observed_cov(p) for p in self._cov], self._det, self._meas, self._pos,
+            self._est, published, self._det, self._meas, self._pos,
             self._vel, self._wp, T, self._att[:3], FLOAT_OPS,
         )  # fmt: skip
         # the common case in one pass: everything finite (a NaN fails the comparison) and
