@@ -312,7 +312,10 @@ def cmd_report(args: argparse.Namespace) -> int:
                 else ("", f"{summary['policy']}#{j}")
             )
             groups.setdefault(key, []).append(summary)
-        labels = [f"PPO {agent}" if folder else agent.split("#")[0] for folder, agent in groups]
+        labels = [
+            f"PPO {agent}" if folder else _law_label(agent.split("#")[0])
+            for folder, agent in groups
+        ]
         for (folder, agent), members in groups.items():
             seeds = [_seed_of(m["policy"]) for m in members]
             if folder and len(set(seeds)) < len(seeds):
@@ -344,6 +347,13 @@ def cmd_report(args: argparse.Namespace) -> int:
                 "(min-max across seeds). " + "; ".join(per_seed) + "."
             )
     return 0
+
+
+def _law_label(name: str) -> str:
+    """A law's row name; the oracle's says it is a bound."""
+    from policies.oracle import ORACLE_LABEL, ORACLE_NAME
+
+    return ORACLE_LABEL if name == ORACLE_NAME else name
 
 
 def _agent_key(policy: str) -> tuple[str, str]:

@@ -20,6 +20,7 @@ import numpy as np
 
 import vision_guidance_env  # noqa: F401  (registers the ids)
 from policies import POLICY_NAMES, make_policy
+from policies.oracle import ORACLE_LABEL, ORACLE_NAME, OracleBound
 from policies.scripted import mission_of
 from train import rollout
 from train.files import atomic_open, atomic_write_text
@@ -86,9 +87,12 @@ def bootstrap_median_ci(
 
 
 def load_policy(spec: str, env: gym.Env) -> Any:
-    """A policy from its command-line spec: one of ``POLICY_NAMES`` or ``ppo:RUN_DIR``."""
+    """A policy from its command-line spec: one of ``POLICY_NAMES``, ``ppo:RUN_DIR``, or
+    ``oracle`` (the perfect-information bound: it reads the truth of the env it runs in)."""
     if spec in POLICY_NAMES:
         return make_policy(spec, env)
+    if spec == ORACLE_NAME:
+        return OracleBound(env)
     if spec.startswith("ppo:"):
         from policies.trained import TrainedAgent
 
@@ -100,7 +104,10 @@ def load_policy(spec: str, env: gym.Env) -> Any:
 
 
 def _unknown_policy(spec: str) -> str:
-    return f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)} or ppo:RUN_DIR"
+    return (
+        f"unknown policy {spec!r}; choose from {list(POLICY_NAMES)}, ppo:RUN_DIR or "
+        f"{ORACLE_NAME} (a bound)"
+    )
 
 
 def check_policy_spec(spec: str, env_id: str) -> None:
@@ -111,6 +118,9 @@ def check_policy_spec(spec: str, env_id: str) -> None:
         ValueError: naming the spec and what is wrong.
     """
     if spec in POLICY_NAMES:
+        return
+    if spec == ORACLE_NAME:
+        OracleBound(gym.make(env_id))  # refuses a mission without a bound
         return
     if not spec.startswith("ppo:"):
         raise ValueError(_unknown_policy(spec))
@@ -166,6 +176,8 @@ def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[st
     """
     mission = mission_of(vec)
     n = vec.num_envs
+    if getattr(policy, "reads_truth", False):  # a bound (policies.oracle): this env's truth
+        policy.attach(vec)
     obs, _ = vec.reset(seed=seed)
     done = np.zeros(n, dtype=bool)
     out: list[dict[str, float] | None] = [None] * n
@@ -262,7 +274,7 @@ def markdown_table(results: Sequence[PolicyResult]) -> str:
     header = ["policy"] + [METRICS[k] for k in keys] + (["violation rate"] if has_violation else [])
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for s in summaries:
-        cells = [s["policy"]]
+        cells = [ORACLE_LABEL if s["policy"] == ORACLE_NAME else s["policy"]]
         for k in keys:
             v = s.get(k)
             if v is None:

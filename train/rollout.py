@@ -36,7 +36,10 @@ def run(
 ) -> Episode:
     """Run one episode of ``env`` from ``reset(seed=seed)`` with ``policy.predict`` (SB3's
     protocol: scripted laws and trained agents alike), calling ``on_step(info)`` after the
-    reset and after every step (the figures record the state there)."""
+    reset and after every step (the figures record the state there). A bound that reads the
+    truth (``policies.oracle``) is attached to ``env`` first."""
+    if getattr(policy, "reads_truth", False):
+        policy.attach(env)
     obs, info = env.reset(seed=seed)
     if on_step is not None:
         on_step(info)

@@ -663,6 +663,65 @@ def lq_cost_to_go(
     return np.sum(per_axis * np.asarray(axis_mask, dtype=float), axis=-1)  # (eq. 19)
 
 
+def zoh_lq_riccati(durations: Sequence[float], sx: float, sv: float) -> Array:
+    """The cost-to-go matrix S_0 (2 x 2, per axis) of the sampled LQ terminal problem.
+
+    The problem the envs pose on the true state: piecewise-constant (zero-order hold)
+    accelerations a_k over steps of ``durations`` d_k, the position and velocity errors of one
+    axis s = [e; w] moving as s' = A s + B a with A = [[1, d], [0, 1]], B = [d^2/2; d] (eq. 9),
+    the cost sum_k 1/2 a_k^2 d_k + 1/2 s_N^T diag(sx, sv) s_N (eq. 7 with the control cost
+    integrated exactly over each step). Backward Riccati recursion: S_N = diag(sx, sv),
+    S <- A^T S A - A^T S B (d + B^T S B)^-1 B^T S A. The minimum over every action sequence
+    (unbounded) from s_0 is 1/2 s_0^T S_0 s_0: no policy, whatever it knows, does better.
+
+    Args:
+        durations: the steps d_k [s] of the episode from now to its end.
+        sx, sv: terminal weights.
+
+    Returns:
+        S_0, shape ``(2, 2)``.
+    """
+    s11, s12, s22 = float(sx), 0.0, float(sv)
+    for d in reversed(list(durations)):
+        h = 0.5 * d * d
+        # A^T S A
+        t11 = s11
+        t12 = s11 * d + s12
+        t22 = s11 * d * d + 2.0 * s12 * d + s22
+        # A^T S B and d + B^T S B
+        g1 = s11 * h + s12 * d
+        g2 = (s11 * d + s12) * h + (s12 * d + s22) * d
+        m = d + h * (s11 * h + s12 * d) + d * (s12 * h + s22 * d)
+        s11, s12, s22 = t11 - g1 * g1 / m, t12 - g1 * g2 / m, t22 - g2 * g2 / m
+    return np.array([[s11, s12], [s12, s22]])
+
+
+def zoh_lq_bound(
+    position_error: ArrayLike,
+    velocity_error: ArrayLike,
+    durations: Sequence[float],
+    sx: float,
+    sv: float,
+    axis_mask: ArrayLike = (1.0, 1.0, 1.0),
+) -> Array:
+    """The smallest cost any policy can reach from a true state: 1/2 s_0^T S_0 s_0 summed over
+    the controlled axes (``zoh_lq_riccati``).
+
+    Args:
+        position_error: X_v - X_goal, shape ``(..., 3)`` [ft].
+        velocity_error: V_v - V_goal, shape ``(..., 3)`` [ft/s].
+        durations: the episode's steps d_k [s]; sx, sv: terminal weights.
+
+    Returns:
+        J*, shape ``(...)``.
+    """
+    S = zoh_lq_riccati(durations, sx, sv)
+    e = np.asarray(position_error, dtype=float)
+    w = np.asarray(velocity_error, dtype=float)
+    per_axis = 0.5 * (S[0, 0] * e * e + 2.0 * S[0, 1] * e * w + S[1, 1] * w * w)
+    return np.sum(per_axis * np.asarray(axis_mask, dtype=float), axis=-1)
+
+
 # --------------------------------------------------------------------------------------------
 # One-step-ahead law for a point with an estimated velocity (6-state [X; V])
 # --------------------------------------------------------------------------------------------

@@ -25,11 +25,10 @@ from vision_guidance_env.dynamics import (
 )
 from vision_guidance_env.guidance import FLOAT_OPS
 from vision_guidance_env.layout import BOUND_VELOCITY, ObservationLayout, unpack_covariance
-from vision_guidance_env.missions.base import Mission, Scenario, initial_estimate
+from vision_guidance_env.missions.base import TIME_EPS, Mission, Scenario, initial_estimate
 
 Array = NDArray[np.float64]
 
-TIME_EPS = 1e-9  # [s] time-to-go below which the episode has ended
 _NOISE_BLOCK = 256  # most steps of image noise drawn at once
 _NAN_ROW = (math.nan,) * 5
 

@@ -515,6 +515,19 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     # ----------------------------------------------------------------------------------------
     # the true state, read-only
     # ----------------------------------------------------------------------------------------
+    def vehicle_and_points(self) -> tuple[Array, Array, Array, Array, Array | None]:
+        """The true state of every env at once, for analysis and bounds (never a policy's
+        input): ``(time (N,) [s], X_v (N, 3) [ft], V_v (N, 3) [ft/s], points (N, P, 3) [ft],
+        point velocities (N, P, 3) [ft/s] or None)``, copies.
+
+        Raises:
+            RuntimeError: before the first ``reset``.
+        """
+        if not self._ready:
+            raise RuntimeError("call reset() before vehicle_and_points()")
+        moving = self.point_vel.copy() if self.mission.moving_points else None
+        return self.time.copy(), self.pos.copy(), self.vel.copy(), self.points.copy(), moving
+
     def truth(self, i: int) -> Truth:
         """Env ``i``'s current true state and the filter's (copies; see ``Truth``).
 

@@ -35,6 +35,9 @@ from vision_guidance_env.layout import ObservationLayout
 
 Array = NDArray[np.float64]
 
+TIME_EPS = 1e-9
+"""Time to go [s] at or below which an episode has ended."""
+
 VECTOR_KEYS = frozenset({"initial_velocity", "target_velocity"})
 """Configuration keys whose value is 3 numbers (each component in the key's range)."""
 
@@ -499,6 +502,46 @@ class Mission:
         velocity, as ``guidance.lq_cost_to_go`` takes it: the opposite sign of
         ``TerminalProblem.dvel``)."""
         raise NotImplementedError
+
+    def step_durations(self, T: float) -> list[float]:
+        """The steps d_k [s] the env takes from a time to go ``T`` [s] to the episode's end:
+        d = min(dt, T) while T > ``TIME_EPS`` (the env's rule and arithmetic, for a time to go
+        that falls by d each step)."""
+        durations = []
+        t = 0.0
+        while T - t > TIME_EPS:
+            d = self.dt if self.dt < T - t else T - t
+            durations.append(d)
+            t += d
+        return durations
+
+    # ----------------------------------------------------------------------------------------
+    # perfect information: the oracle bound (reads the truth; never a policy's input)
+    # ----------------------------------------------------------------------------------------
+    def truth_observation(
+        self, obs: NDArray[np.floating], position: Array, velocity: Array, points: Array,
+        point_velocities: Array | None,
+    ) -> NDArray[np.float64]:  # fmt: skip
+        """Observations ``(B, n)`` with the estimates replaced by the true relative states (the
+        oracle's input: the paper's law on perfect information), from X_v, V_v ``(B, 3)`` and
+        the points' positions and velocities ``(B, P, 3)`` [ft, ft/s].
+
+        Raises:
+            NotImplementedError: the mission has no LQ bound (the base mission).
+        """
+        raise NotImplementedError(f"the {self.name} mission has no perfect-information bound")
+
+    def lq_bound(
+        self, time: float, position: Array, velocity: Array, points: Array,
+        point_velocities: Array | None,
+    ) -> NDArray[np.float64]:  # fmt: skip
+        """The smallest cost to go any policy can reach from the true state at ``time`` [s]
+        (``guidance.zoh_lq_bound``), shape ``(B,)``; arguments as ``truth_observation``.
+
+        Raises:
+            NotImplementedError: the mission has no LQ bound.
+        """
+        raise NotImplementedError(f"the {self.name} mission has no perfect-information bound")
 
     def cost_to_go(self, obs: NDArray[np.floating]) -> NDArray[np.float64]:
         """The LQ cost to go J* (eq. 19) of the mission's goal as the observations ``(..., n)``

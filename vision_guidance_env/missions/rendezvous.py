@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vision_guidance_env import guidance
 from vision_guidance_env.envs.single import VisionGuidanceEnv
 from vision_guidance_env.envs.vector import VisionGuidanceVectorEnv
 from vision_guidance_env.layout import (
@@ -18,7 +19,7 @@ from vision_guidance_env.layout import (
     Field,
     ObservationLayout,
 )
-from vision_guidance_env.missions.base import Mission, Range, Scenario, TerminalProblem
+from vision_guidance_env.missions.base import Array, Mission, Range, Scenario, TerminalProblem
 
 # Paper V.A: rendezvous with a stationary target.
 PAPER_RENDEZVOUS_TARGET = np.array([100.0, 20.0, 20.0])  # [ft]
@@ -153,6 +154,27 @@ class Rendezvous(Mission):
         r2 = x * x + y * y + z * z
         j_t = 0.5 * (self.sx * r2 + self.sv * (vx * vx + vy * vy + vz * vz))  # (eq. 7, 33)
         return j_t, ops.sqrt(r2)
+
+    def truth_observation(
+        self, obs: NDArray[np.floating], position: Array, velocity: Array, points: Array,
+        point_velocities: Array | None,
+    ) -> NDArray[np.float64]:  # fmt: skip
+        out = np.array(obs, dtype=np.float64)
+        out[:, self.layout.slices["estimate"]] = points[:, 0, :] - position  # X = X_t - X_v
+        if "velocity_estimate" in self.layout.slices:  # the moving target: V = V_t - V_v
+            assert point_velocities is not None
+            out[:, self.layout.slices["velocity_estimate"]] = point_velocities[:, 0, :] - velocity
+        return out
+
+    def lq_bound(
+        self, time: float, position: Array, velocity: Array, points: Array,
+        point_velocities: Array | None,
+    ) -> NDArray[np.float64]:  # fmt: skip
+        target_velocity = 0.0 if point_velocities is None else point_velocities[:, 0, :]
+        return guidance.zoh_lq_bound(
+            position - points[:, 0, :], velocity - target_velocity,
+            self.step_durations(self.t_f - time), self.sx, self.sv, self.axis_mask,
+        )  # fmt: skip
 
     def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
         i, c, v, t, b = self._starts

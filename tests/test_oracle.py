@@ -1,0 +1,117 @@
+"""The oracle bound: the LQ law on the true state, and the exact sampled-LQ minimum below which
+no policy can go."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vision_guidance_env  # noqa: F401
+from policies import POLICY_NAMES, make_policy
+from policies.oracle import ORACLE_LABEL, OracleBound
+from policies.trained import TrainedAgent
+from tests.cli_runner import run_cli
+from train.evaluate import run_batch
+from vision_guidance_env.guidance import zoh_lq_riccati
+
+ROOT = Path(__file__).resolve().parents[1]
+BOUNDED = ["VisionGuidance/Rendezvous-v0", "VisionGuidance/MovingTarget-v0"]
+
+
+def test_riccati_minimum_equals_the_least_squares_optimum_over_every_action_sequence() -> None:
+    """1/2 s0^T S0 s0 against the explicit quadratic program over all N actions (uneven steps)."""
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        n = int(rng.integers(1, 40))
+        durations = rng.uniform(0.01, 0.4, n)
+        sx, sv = rng.uniform(1e-3, 1e3), rng.uniform(0.0, 1e2)
+        s0 = rng.normal(0.0, 20.0, 2)
+        phi, G = np.eye(2), np.zeros((2, 0))
+        for d in durations:
+            A, B = np.array([[1.0, d], [0.0, 1.0]]), np.array([[0.5 * d * d], [d]])
+            phi, G = A @ phi, np.hstack([A @ G, B])
+        W, R = np.diag([sx, sv]), np.diag(durations)
+        a = -np.linalg.solve(R + G.T @ W @ G, G.T @ W @ phi @ s0)
+        end = phi @ s0 + G @ a
+        best = 0.5 * a @ R @ a + 0.5 * end @ W @ end
+        S = zoh_lq_riccati(durations, sx, sv)
+        assert 0.5 * s0 @ S @ s0 == pytest.approx(best, rel=1e-9)
+        # any other action sequence costs more
+        for _ in range(3):
+            b = a + rng.normal(0.0, 0.1, n)
+            e = phi @ s0 + G @ b
+            assert 0.5 * b @ R @ b + 0.5 * e @ W @ e > best
+
+
+@pytest.mark.parametrize("env_id", BOUNDED)
+def test_oracle_is_eo_on_an_observation_whose_estimate_is_the_truth(env_id: str) -> None:
+    env = gym.make(env_id, scenario="random")
+    oracle, eo = OracleBound(env), make_policy("eo", env)
+    obs, _ = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        t = env.unwrapped.truth()
+        mission = env.unwrapped.mission
+        true_obs = mission.truth_observation(
+            obs[None], t.position[None], t.velocity[None], t.points[None],
+            None if t.point_velocities is None else t.point_velocities[None],
+        )[0]  # fmt: skip
+        np.testing.assert_array_equal(oracle.predict(obs)[0], eo.predict(true_obs)[0])
+        assert not np.array_equal(true_obs, obs)  # the estimate is not the truth
+        obs, *_ = env.step(rng.uniform(-0.2, 0.2, 3).astype(np.float32))
+
+
+@pytest.mark.parametrize("env_id", BOUNDED)
+@pytest.mark.parametrize("scenario", ["paper", "random"])
+def test_no_policy_goes_below_the_bound_on_any_seed(env_id: str, scenario: str) -> None:
+    """Per episode (100 seeds), every law, a shipped agent and the oracle cost at least the
+    exact minimum from the episode's true initial state; the oracle within 1e-4 of it (its
+    continuous-time gains applied at the sampled steps). Below the bound would mean the bound
+    or the cost is wrong."""
+    vec = gym.make_vec(
+        env_id, num_envs=100, vectorization_mode="vector_entry_point", scenario=scenario
+    )
+    base = vec.unwrapped
+    base.reset(seed=0)
+    _, pos, vel, pts, pv = base.vehicle_and_points()
+    bound = base.mission.lq_bound(0.0, pos, vel, pts, pv)
+    assert np.all(bound > 0.0)
+    agent = ROOT / "agents" / env_id.split("/")[1] / "ppo-residual_seed0"
+    policies = {name: make_policy(name, vec) for name in ("eo", "osa")}
+    policies["agent"] = TrainedAgent(agent, env=vec)
+    policies["oracle"] = OracleBound(vec)
+    for name, policy in policies.items():
+        cost = np.array([ep["cost"] for ep in run_batch(vec, policy, 0)])
+        assert np.all(cost >= bound * (1.0 - 1e-12)), (name, np.min(cost / bound))
+        if name == "oracle":
+            np.testing.assert_allclose(cost, bound, rtol=1e-4)
+        else:
+            assert np.median(cost / bound) > 1.01  # the bound is not trivially attained
+
+
+def test_the_oracle_is_kept_apart_from_the_policies() -> None:
+    assert "oracle" not in POLICY_NAMES
+    with pytest.raises(ValueError, match="unknown policy 'oracle'"):
+        make_policy("oracle", gym.make(BOUNDED[0]))
+    with pytest.raises(ValueError, match="no bound to read"):
+        OracleBound(gym.make("VisionGuidance/ObstacleAvoidance-v0"))
+
+
+def test_evaluate_labels_the_oracle_as_a_bound(tmp_path: Path) -> None:
+    proc = run_cli(
+        "evaluate", "--policy", "oracle", "eo", "--episodes", "3", "--out", str(tmp_path),
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert f"| {ORACLE_LABEL} |" in proc.stdout
+    report = run_cli("report", str(tmp_path), cwd=tmp_path)
+    assert f"| {ORACLE_LABEL} |" in report.stdout
+    bad = run_cli(
+        "evaluate", "--env", "VisionGuidance/ObstacleAvoidance-v0", "--policy", "oracle",
+        "--episodes", "1", "--out", str(tmp_path / "o"), cwd=tmp_path,
+    )  # fmt: skip
+    assert bad.returncode == 2 and "no bound to read" in bad.stderr
+    assert not (tmp_path / "o").exists()
