@@ -1,5 +1,7 @@
-"""The paper's guidance laws as policies with SB3's ``predict()`` protocol."""
+"""The paper's guidance laws as policies with SB3's ``predict()`` protocol (and ours: the
+information laws of ``policies.information``)."""
 
+from policies import information  # noqa: F401  (registers the information laws)
 from policies.scripted import (
     MARGIN_VARIANT,
     POLICIES,

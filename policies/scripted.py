@@ -183,10 +183,13 @@ class ScriptedPolicy:
             delta = self._delta_fd(pred, p.covariance, att, T1, d, p.sx, p.sv)
         else:  # Delta_a = (Lambda(T1) / (2 beta)) grad f on the controlled axes (eq. 32, 36)
             coeff, scale = self._time_terms(T1, d, p.sx, p.sv)
-            # S_{k+1} = coeff P E P (eq. 36) enters the kernel as (coeff, E)
-            grad = guidance.osa_gradient_components(
-                pred, p.covariance, None, att, m.sigma, d, coeff, m.mask3
-            )
+            weight = self.information_weight(pred, p.covariance, att, coeff, ops)
+            if weight is None:  # S_{k+1} = coeff P E P (eq. 36) enters the kernel as (coeff, E)
+                grad = guidance.osa_gradient_components(
+                    pred, p.covariance, None, att, m.sigma, d, coeff, m.mask3
+                )
+            else:
+                grad = guidance.osa_gradient_components(pred, p.covariance, weight, att, m.sigma, d)
             m0, m1, m2 = m.mask3
             delta = (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
         where = ops.where
@@ -195,6 +198,15 @@ class ScriptedPolicy:
             a1 + where(expected, delta[1], 0.0),
             a2 + where(expected, delta[2], 0.0),
         )
+
+    def information_weight(
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any
+    ) -> tuple | None:
+        """The weight S of the information term tr[S (P^- - P^+)] the maneuver climbs, as 6
+        entries (``COV_INDEX``), from the predicted estimate, P^-, L_c(t_{k+1}) and OSA's
+        coefficient s / Lambda (eq. 36); ``None``: OSA's S_{k+1} = coeff P E P (eq. 36), the
+        paper's. The information laws (``policies.information``) override it."""
+        return None
 
     def _time_terms(self, T1: Any, d: Any, sx: Any, sv: Any) -> tuple:
         """``(s / Lambda(T1), Lambda(T1) / (2 beta))`` of eqs. 36-37 and 32: terms of the times
@@ -311,7 +323,19 @@ MARGIN_VARIANT = 3.0
 MARGIN_RANGE = Range(0.0, 1e3, "ft")
 """Valid margins [ft] (the valid range of the obstacle mission's ``d_min``)."""
 
-POLICY_NAMES = ("eo", "osa", "eo-margin", "osa-margin")
+POLICY_NAMES: tuple[str, ...] = ("eo", "osa", "eo-margin", "osa-margin")
+"""Every law's name (with its ``-margin`` variant), in registration order."""
+
+
+def register_policy(name: str, policy: type[ScriptedPolicy]) -> None:
+    """Make ``make_policy(name)`` (and ``name-margin``) build ``policy``: the one line a new
+    law's file adds."""
+    global POLICY_NAMES
+    if "-" in name or name in POLICIES:
+        raise ValueError(f"policy name {name!r} is taken or has a '-'")
+    POLICIES[name] = policy
+    bases = list(POLICIES)
+    POLICY_NAMES = (*bases, *(f"{b}-margin" for b in bases))
 
 
 def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
@@ -319,7 +343,8 @@ def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
 
     ``"eo"`` and ``"osa"`` are the paper's laws; ``"eo-margin"`` and ``"osa-margin"`` add a
     3 ft margin to the collision cone's safety circle (an improved-geometry variant, not the
-    paper; identical to the plain laws in the rendezvous).
+    paper; identical to the plain laws in the rendezvous). ``"aopt"``, ``"dopt"`` and
+    ``"perp"`` are the information laws of ``policies.information`` (ours, not the paper's).
     """
     base, _, variant = name.partition("-")
     if base not in POLICIES or variant not in ("", "margin"):

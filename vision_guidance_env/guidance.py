@@ -457,12 +457,14 @@ def osa_delta_a(
 # Elementwise operations on floats or on arrays, for the entry-by-entry kernels
 # --------------------------------------------------------------------------------------------
 class FloatOps:
-    """sqrt / any / all / min / max / clip / where / select on Python floats (no numpy call).
+    """sqrt / log / any / all / min / max / clip / where / select on Python floats (no numpy
+    call).
 
     Like numpy's, ``minimum``, ``maximum`` and ``clip`` keep a NaN (Python's min/max do not).
     """
 
     sqrt = staticmethod(math.sqrt)
+    log = staticmethod(math.log)
     any = staticmethod(bool)  # whether any entry is true: a bool is its own
     all = staticmethod(bool)
 
@@ -492,6 +494,7 @@ class ArrayOps:
     """The same operations on numpy arrays of a batch (elementwise)."""
 
     sqrt = staticmethod(np.sqrt)
+    log = staticmethod(np.log)
     any = staticmethod(np.any)
     all = staticmethod(np.all)
     minimum = staticmethod(np.minimum)

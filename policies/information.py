@@ -1,0 +1,149 @@
+"""Information laws: one-step maneuvers that climb an information measure other than OSA's.
+
+Ours, not the paper's: they show why the paper weights information by cost. Each is EO plus a
+maneuver at OSA's control-weight step (eq. 32: Delta_a = (Lambda(T1) / (2 beta)) grad f, with
+the same measurement prediction, gating and camera rules as OSA), where f is the information
+of the next measurement in another measure:
+
+- ``aopt`` (A-optimal): f = lam_A tr(P^- - P^+), the drop in the trace of the covariance;
+- ``dopt`` (D-optimal): f = lam_D log(det P^- / det P^+), the information gain in nats (its
+  gradient is that of tr[S (P^- - P^+)] with S = (P^+)^-1 frozen at Delta = 0);
+- ``perp``: no objective, the observer heuristic "accelerate perpendicular to the line of
+  sight": Delta_a = ``PERP_GAIN`` a_max along the part of V_v perpendicular to the estimated
+  line of sight (the direction that adds parallax), while a measurement is expected.
+
+OSA's f = tr[S_{k+1} (P^- - P^+)] with S_{k+1} = (s / Lambda) P E P (eq. 36) is the expected
+drop of the terminal cost. So that only the measure's shape differs, lam_A and lam_D scale
+each measure to OSA's value at Delta = 0 (lam = f_OSA(0) / f(0)): the same expected value of
+the next measurement, spread over the directions differently. Written for the 3-state filter
+(rendezvous, obstacle mission); the moving target's 6-state filter is refused.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from policies.scripted import OSASuboptimalPolicy, ScriptedPolicy, register_policy
+from vision_guidance_env import ekf
+from vision_guidance_env.camera import measurement_rows
+from vision_guidance_env.missions.base import TerminalProblem
+
+PERP_GAIN = 0.1
+"""The ``perp`` heuristic's maneuver, a fraction of a_max."""
+
+_TINY = 1e-300
+
+
+def _sym(e: tuple) -> list:
+    a, d, f, b, c, g = e
+    return [[a, b, c], [b, d, g], [c, g, f]]
+
+
+def _sandwich(p: tuple, w: tuple) -> tuple:
+    """P W P of symmetric 3 x 3 matrices (6 entries, ``COV_INDEX``): the kernel's weight S
+    for a cost drop tr[W (P^- - P^+)] (f = tr[S H^T Gamma^-1 H], eq. 30; S = P W P)."""
+    P, W = _sym(p), _sym(w)
+    PW = [[sum(P[i][k] * W[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+    out = [[sum(PW[i][k] * P[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+    return (out[0][0], out[1][1], out[2][2], out[0][1], out[0][2], out[1][2])
+
+
+def _inverse(p: tuple, ops: Any) -> tuple:
+    """P^-1 of a symmetric positive definite 3 x 3 matrix (6 entries, ``COV_INDEX``) by the
+    adjugate, and its determinant; where the determinant is not positive (the zero
+    covariance of an obstacle not seen yet, a row whose maneuver is discarded) the adjugate
+    itself and 1."""
+    a, d, f, b, c, e = p
+    i00, i01, i02 = d * f - e * e, c * e - b * f, b * e - c * d
+    i11, i12, i22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * i00 + b * i01 + c * i02
+    det = ops.where(det > 0.0, det, 1.0)
+    return (i00 / det, i11 / det, i22 / det, i01 / det, i02 / det, i12 / det), det
+
+
+class _InformationPolicy(OSASuboptimalPolicy):
+    """OSA's maneuver on another information measure (``information_weight``)."""
+
+    def __init__(self, env: Any, **kwargs: Any) -> None:
+        super().__init__(env, **kwargs)
+        if self.mission.filter.size != 3:
+            raise ValueError(
+                f"policy {self.name!r} is written for the 3-state filter; the "
+                f"{self.mission.name} mission's has {self.mission.filter.size} states"
+            )
+
+    def _values(self, pred: tuple, cov: tuple, att: tuple, coeff: Any) -> tuple:
+        """``(P^+, P^- - P^+, f_OSA)`` at Delta = 0: the update of P^- by a measurement at the
+        predicted estimate (no innovation: only the covariance is used) and OSA's value
+        f_OSA = tr[W (P^- - P^+)], W = (s / Lambda) E (eq. 36)."""
+        _, h1, h2, *_ = measurement_rows(pred, att)
+        _, updated = ekf.update_components(pred, cov, (h1, h2), att, self.mission.sigma)
+        drop = tuple(c - u for c, u in zip(cov, updated, strict=True))
+        m0, m1, m2 = self.mission.mask3
+        return updated, drop, coeff * (m0 * drop[0] + m1 * drop[1] + m2 * drop[2])
+
+
+class AOptimalPolicy(_InformationPolicy):
+    """A-optimal: the maneuver climbing lam_A tr(P^- - P^+) (see the module docstring)."""
+
+    name = "aopt"
+
+    def information_weight(
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any
+    ) -> tuple | None:
+        _, drop, f_osa = self._values(pred, cov, att, coeff)
+        f_a = drop[0] + drop[1] + drop[2]
+        lam = f_osa / ops.maximum(f_a, _TINY)
+        zero = 0.0 * lam
+        return _sandwich(cov, (lam, lam, lam, zero, zero, zero))  # W = lam I
+
+
+class DOptimalPolicy(_InformationPolicy):
+    """D-optimal: the maneuver climbing lam_D log(det P^- / det P^+) (module docstring)."""
+
+    name = "dopt"
+
+    def information_weight(
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any
+    ) -> tuple | None:
+        updated, _, f_osa = self._values(pred, cov, att, coeff)
+        inv_updated, det_updated = _inverse(updated, ops)
+        _, det_prior = _inverse(cov, ops)
+        f_d = ops.log(ops.maximum(det_prior / det_updated, 1.0 + 1e-15))  # [nats] > 0
+        lam = f_osa / f_d
+        return _sandwich(cov, tuple(lam * v for v in inv_updated))  # W = lam (P^+)^-1
+
+
+class PerpendicularPolicy(ScriptedPolicy):
+    """The observer heuristic: EO plus ``PERP_GAIN`` a_max along the part of V_v perpendicular
+    to the estimated line of sight, where a measurement is expected (module docstring)."""
+
+    name = "perp"
+    osa = True
+
+    def _with_delta(self, p: TerminalProblem, a_eo: tuple, ops: Any) -> tuple:
+        if not ops.any(p.active):
+            return a_eo
+        x, y, z = p.estimate
+        vx, vy, vz = p.velocity
+        r2 = x * x + y * y + z * z
+        along = (vx * x + vy * y + vz * z) / ops.maximum(r2, _TINY)
+        px, py, pz = vx - along * x, vy - along * y, vz - along * z  # V_v across the LOS
+        m0, m1, m2 = self.mission.mask3
+        px, py, pz = px * m0, py * m1, pz * m2  # on the controlled axes
+        norm = ops.sqrt(px * px + py * py + pz * pz)
+        gain = PERP_GAIN * self.mission.a_max / ops.maximum(norm, _TINY)
+        on = p.active & (norm > 1e-9)
+        where = ops.where
+        return (
+            a_eo[0] + where(on, gain * px, 0.0),
+            a_eo[1] + where(on, gain * py, 0.0),
+            a_eo[2] + where(on, gain * pz, 0.0),
+        )
+
+
+register_policy("aopt", AOptimalPolicy)
+register_policy("dopt", DOptimalPolicy)
+register_policy("perp", PerpendicularPolicy)
+
+__all__ = ["PERP_GAIN", "AOptimalPolicy", "DOptimalPolicy", "PerpendicularPolicy"]

@@ -1,0 +1,116 @@
+"""The information laws (ours): their maneuvers climb their objectives, and how they relate to
+the paper's OSA."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vision_guidance_env  # noqa: F401
+from policies import POLICY_NAMES, make_policy
+from policies.information import PERP_GAIN, _inverse, _sandwich
+from vision_guidance_env import ekf, guidance
+from vision_guidance_env.camera import IDENTITY_ROWS, attitude_from_boresight, measurement_rows
+from vision_guidance_env.guidance import FLOAT_OPS
+
+RDV, OBS, MT = (
+    "VisionGuidance/Rendezvous-v0",
+    "VisionGuidance/ObstacleAvoidance-v0",
+    "VisionGuidance/MovingTarget-v0",
+)
+
+
+def _updated(x: np.ndarray, p: tuple, att: tuple, sigma: float) -> tuple:
+    _, h1, h2, *_ = measurement_rows(tuple(x), att)
+    return ekf.update_components(tuple(x), p, (h1, h2), att, sigma)[1]
+
+
+@pytest.mark.parametrize("camera", ["inertial", "general"])
+def test_information_gradients_equal_finite_differences_of_their_objectives(camera: str) -> None:
+    """The kernel's gradient with S = P W P is that of tr[W (P^- - P^+)] (A: W = I) and of
+    log(det P^- / det P^+) (D: W = (P^+)^-1 frozen), w.r.t. the maneuver (X^- = X - Delta d^2/2)."""
+    rng = np.random.default_rng(7)
+    sigma, d = 0.7, 0.1
+    for _ in range(10):
+        L = np.eye(3) if camera == "inertial" else attitude_from_boresight(rng.normal(size=3))
+        att = IDENTITY_ROWS if camera == "inertial" else tuple(float(v) for v in L.ravel())
+        x = L.T @ np.array([rng.uniform(15, 80), *rng.uniform(-10, 10, 2)])
+        A = rng.normal(size=(3, 3))
+        P = A @ A.T * rng.uniform(1, 50) + np.eye(3)
+        p = (P[0, 0], P[1, 1], P[2, 2], P[0, 1], P[0, 2], P[1, 2])
+        up = _updated(x, p, att, sigma)
+
+        def trace_drop(y: np.ndarray, p: tuple = p, att: tuple = att) -> float:
+            return sum(p[:3]) - sum(_updated(y, p, att, sigma)[:3])
+
+        def log_det_ratio(y: np.ndarray, p: tuple = p, att: tuple = att) -> float:
+            det_prior = _inverse(p, FLOAT_OPS)[1]
+            return float(np.log(det_prior / _inverse(_updated(y, p, att, sigma), FLOAT_OPS)[1]))
+
+        objectives = {
+            "A": ((1.0, 1.0, 1.0, 0.0, 0.0, 0.0), trace_drop),
+            "D": (_inverse(up, FLOAT_OPS)[0], log_det_ratio),
+        }
+        for w, f in objectives.values():
+            grad = guidance.osa_gradient_components(tuple(x), p, _sandwich(p, w), att, sigma, d)
+            fd = np.empty(3)
+            for i in range(3):
+                e = np.zeros(3)
+                e[i] = 1e-3
+                fd[i] = (f(x - 0.5 * d * d * e) - f(x + 0.5 * d * d * e)) / 2e-3
+            np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9 * np.abs(fd).max())
+
+
+def test_a_optimal_is_osa_where_the_terminal_weight_covers_every_axis() -> None:
+    """In the rendezvous E = I, so OSA's cost weight (s / Lambda) P E P is A-optimal's with
+    lam = s / Lambda: the same actions. In the obstacle mission (E = diag(0, 1, 1)) they differ."""
+    for env_id, same in ((RDV, True), (OBS, False)):
+        env = gym.make(env_id, scenario="random")
+        osa, aopt = make_policy("osa", env), make_policy("aopt", env)
+        diffs = []
+        for seed in range(3):
+            obs, _ = env.reset(seed=seed)
+            for _ in range(150):
+                a, b = osa.predict(obs)[0], aopt.predict(obs)[0]
+                diffs.append(float(np.abs(a - b).max()))
+                obs, _, done, _, _ = env.step(a)
+                if done:
+                    break
+        assert (max(diffs) < 1e-5) if same else (max(diffs) > 1e-3), (env_id, max(diffs))
+
+
+@pytest.mark.parametrize("name", ["aopt", "dopt", "perp"])
+@pytest.mark.parametrize("env_id", [RDV, OBS])
+def test_information_laws_batched_equal_single(name: str, env_id: str) -> None:
+    env = gym.make(env_id, scenario="random")
+    policy = make_policy(name, env)
+    rows = []
+    obs, _ = env.reset(seed=1)
+    for _ in range(60):
+        rows.append(obs)
+        obs, _, done, _, _ = env.step(policy.predict(obs)[0])
+        if done:
+            break
+    batch = np.stack(rows)
+    single = np.stack([policy.predict(o)[0] for o in rows])
+    np.testing.assert_allclose(policy.predict(batch)[0], single, rtol=1e-5, atol=1e-6)
+
+
+def test_perp_adds_its_gain_across_the_line_of_sight() -> None:
+    env = gym.make(RDV)
+    eo, perp = make_policy("eo", env), make_policy("perp", env)
+    obs, _ = env.reset(seed=0)
+    lay = env.unwrapped.layout.slices
+    a_max = env.unwrapped.mission.a_max
+    delta = (perp.predict(obs)[0] - eo.predict(obs)[0]) * a_max
+    los = obs[lay["estimate"]] / np.linalg.norm(obs[lay["estimate"]])
+    assert abs(delta @ los) < 1e-4 * a_max
+    assert np.linalg.norm(delta) == pytest.approx(PERP_GAIN * a_max, rel=1e-4)
+
+
+def test_information_laws_are_registered_and_the_6_state_filter_is_refused() -> None:
+    for name in ("aopt", "dopt", "perp", "aopt-margin"):
+        assert name in POLICY_NAMES
+    with pytest.raises(ValueError, match="written for the 3-state filter"):
+        make_policy("dopt", gym.make(MT))
