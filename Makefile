@@ -3,8 +3,9 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 EPISODES ?= 1000
-# the torch build the project is tested with: the same pin as pyproject.toml's train extra
-# (tests/test_packaging.py checks it), installed first so that pip keeps that (CPU) build
+# the torch version the project is tested with: the same pin as pyproject.toml's train extra
+# (tests/test_packaging.py checks it), installed first on its own; where the configured package
+# index offers a CPU build of it (as on the test machine) that is the build installed
 TORCH := torch==2.13.0
 
 .PHONY: demo test lint venv install-demo install-dev clean

@@ -8,10 +8,13 @@ random, saturated, out-of-range and scripted (EO, OSA) actions, and checks at ev
 
 - no exception;
 - the observation is finite and in the observation space;
-- every seen point's covariance is symmetric positive definite in the filter's state (a
-  Cholesky factor exists) and in the observation (float32, after ``observed_covariance``);
-- the pivots of the stored position covariance's U D U^T factorisation stay above the
-  update's floor (``ekf.PIVOT_FLOOR``), i.e. the floor never acts;
+- every seen point's covariance (symmetric by construction: its distinct entries are stored)
+  is positive definite, a Cholesky factor exists, in the filter's state and in the
+  observation (float32, after ``observed_covariance``), and in the reset observations too;
+  with ``v0_std = 0`` (a known target velocity) the position block only;
+- the pivots of the stored covariance's U D U^T factorisation (in the update's state order)
+  stay above twice the update's floor (``ekf.PIVOT_FLOOR``): the floor never acts (except,
+  by design, on the velocity states with ``v0_std = 0``, which are not checked);
 - at each episode's end, the return (sum of rewards) equals -J (``info["cost"]``) to 1e-9
   relative.
 
@@ -38,6 +41,7 @@ from policies import make_policy
 from vision_guidance_env import camera, ekf
 from vision_guidance_env.layout import unpack_covariance
 from vision_guidance_env.missions.base import MAX_CONDITION
+from vision_guidance_env.missions.moving_target import MIN_V0_STD
 
 MAX_EPISODE_STEPS = 500
 """Episodes are drawn no longer than this (t_f, u and dt together), so that most end."""
@@ -92,8 +96,11 @@ def _draw_number(rng: np.random.Generator, low: float, high: float) -> float:
     return min(max(value, low), high)
 
 
-def random_config(env_id: str, rng: np.random.Generator) -> dict[str, Any]:
-    """A random valid configuration of ``env_id`` (see the module docstring)."""
+def random_config(
+    env_id: str, rng: np.random.Generator, max_episode_steps: int = MAX_EPISODE_STEPS
+) -> dict[str, Any]:
+    """A random valid configuration of ``env_id`` (see the module docstring), its episodes
+    at most ``max_episode_steps`` long."""
     mission = vision_guidance_env.mission_class(env_id)
     defaults = mission.default_config()
     ranges = mission.config_ranges()
@@ -105,9 +112,9 @@ def random_config(env_id: str, rng: np.random.Generator) -> dict[str, Any]:
     # episodes of at most MAX_EPISODE_STEPS steps
     dt = config["dt"]
     if "t_f" in config:
-        config["t_f"] = min(max(config["t_f"], dt), dt * MAX_EPISODE_STEPS, ranges["t_f"].high)
+        config["t_f"] = min(max(config["t_f"], dt), dt * max_episode_steps, ranges["t_f"].high)
     if "u" in config:  # the episode lasts X_wp,x / u = 100 / u [s]
-        config["u"] = max(config["u"], 100.0 / (dt * MAX_EPISODE_STEPS))
+        config["u"] = max(config["u"], 100.0 / (dt * max_episode_steps))
     # the prior within the filter's condition bound (often at it)
     steps = math.ceil(mission.episode_duration(config) / dt - 1e-9)
     largest = config["sigma"] * math.sqrt(MAX_CONDITION / steps)
@@ -126,6 +133,8 @@ def random_config(env_id: str, rng: np.random.Generator) -> dict[str, Any]:
         valid = ranges["target_velocity"]
         config["target_velocity"] = rng.uniform(valid.low, valid.high, 3).tolist()
     config["diagnostics"] = bool(rng.random() < 0.2)
+    if 0.0 < config.get("v0_std", 0.0) < MIN_V0_STD:  # v0_std is 0 or at least MIN_V0_STD
+        config["v0_std"] = MIN_V0_STD
     return config
 
 
@@ -139,8 +148,14 @@ def _pd(matrix: np.ndarray) -> bool:
     return True
 
 
+FACTOR_ORDER = {3: [0, 1, 2], 6: [3, 4, 5, 0, 1, 2]}
+"""The state order of the update's factorisation (the 6-state filter: velocity first)."""
+
+
 def _pivots_ok(P: np.ndarray) -> bool:
-    """The pivots of P's U D U^T factorisation (the update's order) above the floor."""
+    """The pivots of P's U D U^T factorisation (in the update's state order) above the floor."""
+    order = FACTOR_ORDER[P.shape[0]]
+    P = P[np.ix_(order, order)]
     n = P.shape[0]
     d = np.zeros(n)
     U = np.eye(n)
@@ -184,7 +199,7 @@ class Checker:
             block = P[:3, :3] if self.velocity_known else P
             if not _pd(block):
                 tally.fail("non-PD state covariance", where)
-            elif P.shape[0] == 3 and not _pivots_ok(P):
+            elif not self.velocity_known and not _pivots_ok(P):  # (v0_std = 0: by design)
                 tally.fail("pivot floor", where)
 
 
@@ -213,6 +228,7 @@ def run_single(env_id: str, config: dict, seed: int, steps: int, tally: Tally) -
         policy = make_policy(kind, env) if kind in ("eo", "osa") else None
         check = Checker(env_id, config, base.layout, env.observation_space)
         obs, _ = env.reset(seed=seed)
+        check.observation(tally, obs, where + " at reset")
         ret = 0.0
         for _ in range(steps):
             action = _actions(kind, rng, obs, env.action_space.shape, policy)
@@ -227,6 +243,7 @@ def run_single(env_id: str, config: dict, seed: int, steps: int, tally: Tally) -
                     tally.fail("return != -J", f"{where}: {ret!r} vs J={info['cost']!r}")
                 ret = 0.0
                 obs, _ = env.reset()
+                check.observation(tally, obs, where + " at reset")
     except Exception as exc:  # noqa: BLE001 - counting every exception is the point
         tally.fail("exception", f"{where}: {type(exc).__name__}: {exc}")
 
@@ -242,6 +259,8 @@ def run_batched(env_id: str, config: dict, seed: int, steps: int, tally: Tally) 
         policy = make_policy(kind, vec) if kind in ("eo", "osa") else None
         check = Checker(env_id, config, base.layout, base.single_observation_space)
         obs, _ = vec.reset(seed=seed)
+        for i in range(n):
+            check.observation(tally, obs[i], f"{where} env {i} at reset")
         ret = np.zeros(n)
         starting = np.zeros(n, dtype=bool)  # NextStep autoreset: the step after a done resets
         for _ in range(max(1, steps // n)):
@@ -263,16 +282,22 @@ def run_batched(env_id: str, config: dict, seed: int, steps: int, tally: Tally) 
         tally.fail("exception", f"{where}: {type(exc).__name__}: {exc}")
 
 
-def fuzz(steps: int, seed: int = 0, env_ids: list[str] | None = None) -> Tally:
+def fuzz(
+    steps: int,
+    seed: int = 0,
+    env_ids: list[str] | None = None,
+    max_episode_steps: int = MAX_EPISODE_STEPS,
+    steps_per_config: int = STEPS_PER_CONFIG,
+) -> Tally:
     """Run about ``steps`` env-steps over random valid configs; returns the tally."""
     ids = list(env_ids or vision_guidance_env.ENV_IDS)
     rng = np.random.default_rng(seed)
     tally = Tally()
     while tally.steps < steps:
         env_id = ids[tally.configs % len(ids)]
-        config = random_config(env_id, rng)
+        config = random_config(env_id, rng, max_episode_steps)
         run_seed = int(rng.integers(2**31))
-        budget = min(STEPS_PER_CONFIG, steps - tally.steps)
+        budget = min(steps_per_config, steps - tally.steps)
         tally.configs += 1
         if tally.configs % 2:
             run_single(env_id, config, run_seed, budget, tally)
@@ -349,7 +374,7 @@ def refused_table() -> str:
         batch = action if isinstance(action, str) else np.stack([action, action])
         single = _error(lambda: env.step(action))  # noqa: B023
         batched = _error(lambda: vec.step(batch))  # noqa: B023
-        row("Rendezvous-v0", f"step({shown})", single, batched.replace("actions", "action"))
+        row("Rendezvous-v0", f"step({shown})", single, batched)
     return "\n".join(rows)
 
 
@@ -357,16 +382,28 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000, help="env-steps to run")
     parser.add_argument("--seed", type=int, default=0, help="seed of the configuration draws")
+    parser.add_argument(
+        "--max-episode-steps", type=int, default=MAX_EPISODE_STEPS,
+        help="longest episode drawn (t_f, u and dt together)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--steps-per-config", type=int, default=STEPS_PER_CONFIG,
+        help="steps run in one configuration",
+    )  # fmt: skip
     parser.add_argument("--refused", action="store_true", help="print the refused-input table")
     args = parser.parse_args(argv)
     if args.refused:
         print(refused_table())
         return 0
-    if args.steps < 1:
-        parser.error(f"--steps must be >= 1, got {args.steps}")
+    for name in ("steps", "max_episode_steps", "steps_per_config"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     start = time.perf_counter()
-    tally = fuzz(args.steps, args.seed)
-    print(tally.summary() + f" ({time.perf_counter() - start:.0f} s, seed {args.seed})")
+    tally = fuzz(args.steps, args.seed, None, args.max_episode_steps, args.steps_per_config)
+    print(
+        tally.summary() + f" ({time.perf_counter() - start:.0f} s, seed {args.seed}, episodes "
+        f"of at most {args.max_episode_steps} steps, {args.steps_per_config} steps a config)"
+    )
     for line in tally.first:
         print("  " + line)
     return 1 if sum(tally.counts.values()) else 0

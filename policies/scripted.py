@@ -269,6 +269,7 @@ class ScriptedPolicy:
             axis = camera.gimbal_axis(gimbal, gimbal_ok, velocity_next, ops)
         else:
             axis = velocity_next
+        axis = camera.held_axis(axis, boresight, ops)  # a vehicle at rest: the current axis
         L = camera.attitude_from_boresight(np.stack(np.broadcast_arrays(*axis), axis=-1))
         if L.ndim == 2:
             return tuple(L.ravel().tolist())

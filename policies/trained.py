@@ -33,16 +33,23 @@ class AgentFolderError(ValueError):
     and what is wrong with it."""
 
 
-def read_run_config(run_dir: str | Path) -> dict[str, Any]:
-    """A run folder's ``config.json``, checked for the keys an agent needs.
+def read_run_config(run_dir: str | Path, finished: bool = True) -> dict[str, Any]:
+    """A run folder's ``config.json``, checked for the keys an agent needs; ``finished``: and
+    that its training finished (``meta.json``, written last, and no ``failed.txt``).
 
     Raises:
-        AgentFolderError: the file is missing, not JSON, or lacks a key.
+        AgentFolderError: the file is missing, not JSON, or lacks a key; the run did not
+            finish.
     """
     failed = Path(run_dir) / "failed.txt"  # train.ppo.FAILED_MARK
     if failed.is_file():
         first = failed.read_text().splitlines()[:1] or ["?"]
         raise AgentFolderError(f"{run_dir}: its training did not finish ({failed}: {first[0]})")
+    if finished and (Path(run_dir) / "config.json").is_file():
+        if not (Path(run_dir) / "meta.json").is_file():
+            raise AgentFolderError(
+                f"{run_dir}: its training did not finish (no meta.json, which a run writes last)"
+            )
     path = Path(run_dir) / "config.json"
     try:
         config = json.loads(path.read_text())
@@ -55,6 +62,8 @@ def read_run_config(run_dir: str | Path) -> dict[str, Any]:
         if not isinstance(config, dict)
         else [k for k in RUN_CONFIG_KEYS if k not in config]
     )
+    if not missing and not (isinstance(config["env_id"], str) and isinstance(config["agent"], str)):
+        raise AgentFolderError(f"{path}: env_id and agent must be strings")
     if missing or not isinstance(config.get("hyperparams"), dict):
         raise AgentFolderError(
             f"{path}: not a run's config (missing {missing or ['hyperparams as a mapping']}; "
@@ -88,6 +97,8 @@ class TrainedAgent:
     Args:
         run_dir: a run folder written by ``train.ppo.train``.
         checkpoint: ``"best"`` (the best evaluation) or ``"final"``.
+        finished: refuse a run whose training did not finish (``read_run_config``); the
+            training's own evaluations load its checkpoints with ``False``.
         env: the env the agent acts in (a vision-guidance env, batched env or mission); the
             observation layout and the residual agent's EO take their static parameters from
             it (default: the env id's default config, the training config).
@@ -101,7 +112,11 @@ class TrainedAgent:
     """
 
     def __init__(
-        self, run_dir: str | Path, checkpoint: str = "best", env: gym.Env | Any = None
+        self,
+        run_dir: str | Path,
+        checkpoint: str = "best",
+        env: gym.Env | Any = None,
+        finished: bool = True,
     ) -> None:
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -110,7 +125,7 @@ class TrainedAgent:
             raise ValueError(f"checkpoint must be one of {list(CHECKPOINTS)}, got {checkpoint!r}")
         run_dir = Path(run_dir)
         model_path = run_dir / f"{checkpoint}_model.zip"
-        self.config: dict[str, Any] = read_run_config(run_dir)
+        self.config: dict[str, Any] = read_run_config(run_dir, finished)
         if not model_path.is_file():
             raise FileNotFoundError(f"no trained run in {str(run_dir)!r}: {model_path} missing")
         env_id = self.config["env_id"]
@@ -135,6 +150,11 @@ class TrainedAgent:
             )
         stats = run_dir / f"{checkpoint}_vecnormalize.pkl"
         self.normalizer: VecNormalize | None = None
+        if self.config["hyperparams"].get("normalize", True) and not stats.is_file():
+            raise AgentFolderError(
+                f"{stats} missing: the agent was trained with normalize=True (its network "
+                "expects normalised observations)"
+            )
         if stats.exists():
             # SB3 attaches the statistics to a VecEnv of the same spaces; only its
             # observation normalisation is used (no statistics update, no reward scaling)
@@ -150,7 +170,12 @@ class TrainedAgent:
             self.normalizer.training = False
             self.normalizer.norm_reward = False
         self.agent: str = self.config["agent"]
-        self.residual_scale = float(self.config["hyperparams"].get("residual_scale", 0.25))
+        scale = self.config["hyperparams"].get("residual_scale", 0.25)
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
+            raise AgentFolderError(
+                f"{run_dir / 'config.json'}: residual_scale must be a number > 0, got {scale!r}"
+            )
+        self.residual_scale = float(scale)
         self.name = f"ppo-{self.agent}"
         self.eo: EstimatedOptimalPolicy | None = None
         # the static parameters of the env it is evaluated in (a_max, sx, the layout, ...),

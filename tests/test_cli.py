@@ -84,8 +84,8 @@ def test_bad_cli_input_exits_nonzero_naming_it(
     tmp_path: Path, args: list[str], message: str
 ) -> None:
     proc = run_cli(*args, "--out", str(tmp_path), cwd=tmp_path)
-    assert proc.returncode != 0
-    assert message in proc.stderr
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_vectorized_evaluation_runs_the_single_env_episodes_of_its_seeds(tmp_path: Path) -> None:

@@ -46,6 +46,22 @@ def _corrupt(tmp: Path, name: str) -> tuple[Path, str]:
     if name == "no-model":
         (run / "best_model.zip").unlink()
         return run, "best_model.zip missing"
+    if name == "no-vecnormalize":
+        (run / "best_vecnormalize.pkl").unlink()
+        return run, "best_vecnormalize.pkl missing: the agent was trained with normalize=True"
+    if name == "unfinished":  # killed: no failed.txt, no meta.json
+        (run / "meta.json").unlink()
+        return run, "its training did not finish (no meta.json"
+    if name == "env-id-not-a-string":
+        config = json.loads((run / "config.json").read_text())
+        config["env_id"] = 123
+        (run / "config.json").write_text(json.dumps(config))
+        return run, "config.json: env_id and agent must be strings"
+    if name == "bad-residual-scale":
+        config = json.loads((run / "config.json").read_text())
+        config["hyperparams"]["residual_scale"] = "abc"
+        (run / "config.json").write_text(json.dumps(config))
+        return run, "config.json: residual_scale must be a number > 0, got 'abc'"
     raise AssertionError(name)
 
 
@@ -58,6 +74,10 @@ FAULTS = [
     "config-bad-json",
     "failed-run",
     "no-model",
+    "no-vecnormalize",
+    "unfinished",
+    "env-id-not-a-string",
+    "bad-residual-scale",
 ]
 
 
@@ -81,7 +101,9 @@ def test_evaluate_on_a_corrupt_agent_folder(tmp_path: Path, fault: str) -> None:
     assert not out.exists()  # checked before the output folder is made
 
 
-@pytest.mark.parametrize("fault", ["truncated-model", "empty-vecnormalize", "config-bad-json"])
+@pytest.mark.parametrize(
+    "fault", ["truncated-model", "empty-vecnormalize", "config-bad-json", "env-id-not-a-string"]
+)
 def test_final_eval_on_a_corrupt_agent_folder(tmp_path: Path, fault: str) -> None:
     run, message = _corrupt(tmp_path, fault)
     before = (run / "final_eval.json").read_text()
@@ -101,7 +123,46 @@ def test_train_refuses_an_unwritable_out_before_building_anything(tmp_path: Path
         "--out", str(tmp_path / "runs"), cwd=tmp_path,
     )  # fmt: skip
     _one_line_error(proc, "hyperparameter n_envs must be an integer >= 1, got 0")
+    for setting, message in (
+        ("learning_rate=abc", "hyperparameter learning_rate must be a number in (0.0, inf]"),
+        ("batch_size=1", "hyperparameter batch_size must be an integer >= 2, got 1"),
+        ("n_steps=0", "hyperparameter n_steps must be an integer >= 1, got 0"),
+        ("ent_coef=abc", "hyperparameter ent_coef must be a number in [0.0, inf]"),
+        ("scenario=bogus", "hyperparameter scenario must be one of ['paper', 'random']"),
+    ):
+        proc = run_cli(
+            "train", "--smoke", "--no-progress", "--hyperparams", setting,
+            "--out", str(tmp_path / "runs"), cwd=tmp_path,
+        )  # fmt: skip
+        _one_line_error(proc, message)
     assert not (tmp_path / "runs").exists()
+
+
+def test_figures_and_report_refuse_bad_input_before_writing(tmp_path: Path) -> None:
+    out = tmp_path / "figs"
+    for setting in ("sigma=1e-9", "foo=1"):
+        proc = run_cli("figures", "--env-kwargs", setting, "--out", str(out), cwd=tmp_path)
+        _one_line_error(proc, "error: VisionGuidance/")
+    assert not out.exists()
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / "a.json").write_text(json.dumps({"env_id": RDV, "summary": [{"policy": "eo"}]}))
+    proc = run_cli("report", str(results), cwd=tmp_path)
+    _one_line_error(proc, "a.json is not a summary written by evaluate")
+    assert proc.stdout == ""
+
+
+def test_a_retrain_into_the_folder_of_a_failed_run_clears_its_mark(tmp_path: Path) -> None:
+    from policies.trained import TrainedAgent
+    from train.ppo import load_hyperparams, train
+
+    hp = load_hyperparams(RDV, "residual", smoke=True)
+    run = tmp_path / "Rendezvous-v0" / "ppo-residual_seed0"
+    run.mkdir(parents=True)
+    (run / "failed.txt").write_text("RuntimeError: an earlier crash\n")
+    assert train(RDV, "residual", 0, hp, tmp_path, progress_bar=False) == run
+    assert not (run / "failed.txt").exists()
+    TrainedAgent(run)  # a finished agent
 
 
 def test_a_training_that_fails_marks_its_folder(

@@ -312,14 +312,26 @@ def test_observation_layout_matches_docstring_tables() -> None:
             r"'p0_std' = 100.0 ft is too large for sigma = 0.001 over 200 steps: "
             r"\(p0_std / sigma\)\^2 x steps must be <= 1e\+11 .*got 2e\+12; p0_std <= 22.4 ft here",
         ),
+        ({"dt": 10**400}, r"'dt' must be in \[0.001, 1\] \[s\] .*got 1000"),
+        ({"initial_velocity": ["10", "2", "0"]}, r"'initial_velocity' must be 3 numbers"),
+        ({"initial_velocity": [True, False, True]}, r"'initial_velocity' must be 3 numbers"),
+        ({"initial_velocity": [10**400, 0, 0]}, r"'initial_velocity' must be 3 numbers"),
         ({"t_f": 1e-10}, r"'t_f' must be in \[0.01, 1000\] \[s\]"),
         ({"t_f": 0.05, "dt": 0.1}, r"'t_f' must be at least one step dt = 0.1 s, got 0.05"),
         ({"dtt": 0.5}, r"\(given \{'dtt': 0.5\}\)"),
     ],
 )
 def test_bad_config_raises_naming_key_and_value(kwargs: dict, pattern: str) -> None:
-    with pytest.raises(ValueError, match=pattern):
-        gym.make(RDV, **kwargs)
+    """The same ValueError and message in the single and the batched env."""
+    messages = []
+    for make in (
+        lambda: gym.make(RDV, **kwargs),
+        lambda: gym.make_vec(RDV, num_envs=2, vectorization_mode="vector_entry_point", **kwargs),
+    ):
+        with pytest.raises(ValueError, match=pattern) as err:
+            make()
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
 
 
 def test_bad_obstacle_config_and_t_f() -> None:
@@ -461,3 +473,32 @@ def test_non_numeric_actions_get_one_clear_error_in_single_and_batched_envs(
     batch = one if isinstance(one, str) else np.stack([np.asarray(one)] * 2)
     with pytest.raises(ValueError, match="actions must be " + pattern):
         vec.step(batch)
+
+
+@pytest.mark.parametrize("env_id", [RDV, "VisionGuidance/MovingTarget-v0"])
+@pytest.mark.parametrize("mode", ["velocity", "gimbal"])
+def test_a_camera_along_v_v_holds_its_axis_when_the_vehicle_stops(env_id: str, mode: str) -> None:
+    """V_v = 0 after one full-braking step: the camera keeps the axis it had (no error), the
+    same in the single and the batched env, and OSA predicts through it."""
+    kwargs = {"camera": mode, "initial_velocity": [10.0, 0.0, 0.0], "a_max": 10.0, "dt": 1.0}
+    env = gym.make(env_id, **kwargs)
+    vec = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point", **kwargs)
+    env.reset(seed=0)
+    vec.reset(seed=0)
+    brake = np.array([-1.0, 0.0, 0.0], dtype=np.float32)
+    for action in (brake, np.zeros(3, dtype=np.float32)):
+        o1, *_ = env.step(action)
+        o2, *_ = vec.step(action[None])
+        np.testing.assert_array_equal(o1, o2[0])
+    assert not np.any(env.unwrapped.truth().velocity)
+    if mode == "velocity":  # the gimbal follows the target; the velocity camera held V_v(0)
+        np.testing.assert_allclose(env.unwrapped.truth().attitude[0], [1.0, 0, 0], atol=1e-12)
+    make_policy("osa", env).predict(o1)
+
+
+def test_a_positive_v0_std_below_its_floor_is_refused() -> None:
+    mt = "VisionGuidance/MovingTarget-v0"
+    with pytest.raises(ValueError, match=r"'v0_std' must be 0 \(V_t known\) or in \[0.001, 30\]"):
+        gym.make(mt, v0_std=1e-25)
+    gym.make(mt, v0_std=0.0)
+    gym.make(mt, v0_std=1e-3)

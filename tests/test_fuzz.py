@@ -66,6 +66,37 @@ def test_the_checks_catch_what_they_check() -> None:
     assert tally.counts["observation outside its space"] == 1
     assert not fuzz._pivots_ok(np.diag([1.0, 1.0, 0.0]))
     assert fuzz._pivots_ok(np.diag([1.0, 1e-12, 1.0]))
+    assert not fuzz._pivots_ok(np.diag([1.0, 1.0, 1.0, 0.0, 1.0, 1.0]))  # 6-state order
+    # a non-PD state covariance
+    from types import SimpleNamespace
+
+    bad_state = SimpleNamespace(
+        covariances=[np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]])],
+        detected=[True],
+    )
+    check.state(tally, bad_state, "indefinite state")
+    assert tally.counts["non-PD state covariance"] == 1
+    # an exception (a config outside the valid range)
+    fuzz.run_single("VisionGuidance/Rendezvous-v0", {"dt": -1.0}, 0, 10, tally)
+    fuzz.run_batched("VisionGuidance/Rendezvous-v0", {"dt": -1.0}, 0, 10, tally)
+    assert tally.counts["exception"] == 2
+
+
+def test_the_return_check_catches_a_reward_that_is_not_minus_the_cost(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from vision_guidance_env.envs.single import VisionGuidanceEnv
+
+    step = VisionGuidanceEnv.step
+
+    def off_by_one(self, action):  # type: ignore[no-untyped-def]
+        obs, reward, terminated, truncated, info = step(self, action)
+        return obs, reward + 1.0, terminated, truncated, info
+
+    monkeypatch.setattr(VisionGuidanceEnv, "step", off_by_one)
+    tally = fuzz.Tally()
+    fuzz.run_single("VisionGuidance/Rendezvous-v0", {"t_f": 1.0}, 0, 30, tally)
+    assert tally.counts["return != -J"] >= 1
 
 
 @pytest.mark.parametrize(("env_id", "kwargs"), fuzz.HOSTILE)

@@ -75,7 +75,7 @@ def test_save_load_round_trip_gives_identical_deterministic_actions(
     copy = tmp_path / "copy"
     copy.mkdir()
     original.model.save(copy / "best_model.zip")  # save the loaded model again
-    for name in ("best_vecnormalize.pkl", "config.json"):
+    for name in ("best_vecnormalize.pkl", "config.json", "meta.json"):
         shutil.copy(smoke_run / name, copy / name)
     reloaded = TrainedAgent(copy)
     env = gym.make(RDV, scenario="random")

@@ -142,9 +142,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_figures(args: argparse.Namespace) -> int:
     """``vision-guidance figures``: the paper's figures and the shipped agents' learning curves."""
-    from train.figures import make_figures
+    from train.figures import MISSIONS, make_figures
 
     env_kwargs = _env_kwargs(args.env_kwargs)
+    for env_id in MISSIONS.values():  # the config of every mission drawn, before any work
+        try:
+            gym.make(env_id, **env_kwargs).close()
+        except (ValueError, TypeError, gym.error.Error) as exc:
+            print(f"error: {env_id}: {exc}", file=sys.stderr)
+            return 2
     problem = _writable_dir(Path(args.out), "--out")
     if problem:
         print(f"error: {problem}", file=sys.stderr)
@@ -300,52 +306,74 @@ def cmd_report(args: argparse.Namespace) -> int:
             print(f"error: {path} is not a summary written by evaluate ({exc})", file=sys.stderr)
             return 2
         metas.append((path, meta, mission))
+    lines: list[str] = []
+
+    def out(text: str = "", file: Any = None) -> None:
+        if file is not None:  # an error: straight to stderr
+            print(text, file=file)
+        else:
+            lines.append(text)
+
     for path, meta, mission in metas:
-        cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
-        cols = cols + [c for c in REPORT_EXTRA if c in meta["summary"][0]]
-        names = ["violation rate" if c == "violation_rate" else METRICS[c] for c in cols]
-        groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
-        for j, summary in enumerate(meta["summary"]):  # a law: a row of its own
-            key = (
-                _agent_key(summary["policy"])
-                if summary["policy"].startswith("ppo:")
-                else ("", f"{summary['policy']}#{j}")
-            )
-            groups.setdefault(key, []).append(summary)
-        labels = [
-            f"PPO {agent}" if folder else _law_label(agent.split("#")[0])
-            for folder, agent in groups
-        ]
-        for (folder, agent), members in groups.items():
-            seeds = [_seed_of(m["policy"]) for m in members]
-            if folder and len(set(seeds)) < len(seeds):
-                print(f"error: {folder}: seed listed twice for {agent}: {seeds}", file=sys.stderr)
-                return 2
-        row_names: dict[tuple[str, str], str] = {}
-        for key, label in zip(groups, labels, strict=True):
-            row_names[key] = label if labels.count(label) == 1 else f"{label} ({key[0]})"
-        print(
-            f"\n`{path.name}`: {meta['env_id']}, {meta['episodes']} episodes, "
-            f"{meta['env_kwargs'] or 'default config'}\n"
+        try:
+            rc = _report_file(path, meta, mission, out, METRICS, _fmt)
+        except (KeyError, IndexError, TypeError, ValueError, AssertionError) as exc:
+            print(f"error: {path} is not a summary written by evaluate ({exc!r})", file=sys.stderr)
+            return 2
+        if rc:
+            return rc
+    print("\n".join(lines))
+    return 0
+
+
+def _report_file(
+    path: Path, meta: dict[str, Any], mission: Any, out: Any, METRICS: Any, _fmt: Any
+) -> int:
+    """One results file's table, written with ``out``; 2 after an error line."""
+    cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
+    cols = cols + [c for c in REPORT_EXTRA if c in meta["summary"][0]]
+    names = ["violation rate" if c == "violation_rate" else METRICS[c] for c in cols]
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for j, summary in enumerate(meta["summary"]):  # a law: a row of its own
+        key = (
+            _agent_key(summary["policy"])
+            if summary["policy"].startswith("ppo:")
+            else ("", f"{summary['policy']}#{j}")
         )
-        print("| policy | " + " | ".join(names) + " |")
-        print("|---" * (len(cols) + 1) + "|")
-        per_seed = []
-        for key, members in groups.items():
-            name = row_names[key]
-            if len(members) == 1:
-                print(f"| {name} | " + " | ".join(_report_cell(members[0], c) for c in cols) + " |")
-                continue
-            cells = [_seeds_cell([m.get(c) for m in members], c) for c in cols]
-            print(f"| {name}, {len(members)} seeds | " + " | ".join(cells) + " |")
-            seeds = [_seed_of(m["policy"]) for m in members]
-            costs = [_fmt(m["cost"]["median"]) for m in members]
-            per_seed.append(f"{name} seeds {'/'.join(seeds)}: median J {' / '.join(costs)}")
-        if per_seed:
-            print(
-                "\nRows over seeds: the median over the training seeds of each seed's median, "
-                "(min-max across seeds). " + "; ".join(per_seed) + "."
-            )
+        groups.setdefault(key, []).append(summary)
+    labels = [
+        f"PPO {agent}" if folder else _law_label(agent.split("#")[0]) for folder, agent in groups
+    ]
+    for (folder, agent), members in groups.items():
+        seeds = [_seed_of(m["policy"]) for m in members]
+        if folder and len(set(seeds)) < len(seeds):
+            out(f"error: {folder}: seed listed twice for {agent}: {seeds}", file=sys.stderr)
+            return 2
+    row_names: dict[tuple[str, str], str] = {}
+    for key, label in zip(groups, labels, strict=True):
+        row_names[key] = label if labels.count(label) == 1 else f"{label} ({key[0]})"
+    out(
+        f"\n`{path.name}`: {meta['env_id']}, {meta['episodes']} episodes, "
+        f"{meta['env_kwargs'] or 'default config'}\n"
+    )
+    out("| policy | " + " | ".join(names) + " |")
+    out("|---" * (len(cols) + 1) + "|")
+    per_seed = []
+    for key, members in groups.items():
+        name = row_names[key]
+        if len(members) == 1:
+            out(f"| {name} | " + " | ".join(_report_cell(members[0], c) for c in cols) + " |")
+            continue
+        cells = [_seeds_cell([m.get(c) for m in members], c) for c in cols]
+        out(f"| {name}, {len(members)} seeds | " + " | ".join(cells) + " |")
+        seeds = [_seed_of(m["policy"]) for m in members]
+        costs = [_fmt(m["cost"]["median"]) for m in members]
+        per_seed.append(f"{name} seeds {'/'.join(seeds)}: median J {' / '.join(costs)}")
+    if per_seed:
+        out(
+            "\nRows over seeds: the median over the training seeds of each seed's median, "
+            "(min-max across seeds). " + "; ".join(per_seed) + "."
+        )
     return 0
 
 

@@ -32,7 +32,7 @@ from policies import make_policy
 from policies.residual import ResidualEOWrapper
 from policies.trained import TrainedAgent
 from train.evaluate import run_batch
-from train.files import atomic_save, atomic_write_text
+from train.files import atomic_open, atomic_save, atomic_write_text
 from train.parsing import parse_assignments, run_folder
 
 AGENTS = ("plain", "residual")
@@ -245,7 +245,9 @@ def _batch(env_id: str, n: int, scenario: str) -> gym.vector.VectorEnv:
     )
 
 
-def final_evaluation(run_dir: str | Path, episodes: int = FINAL_EPISODES) -> dict[str, Any]:
+def final_evaluation(
+    run_dir: str | Path, episodes: int = FINAL_EPISODES, finished: bool = True
+) -> dict[str, Any]:
     """Score a run's best checkpoint, EO and OSA on fixed seeds of both scenarios.
 
     The episodes of seeds ``FINAL_SEED .. FINAL_SEED + episodes - 1`` (run as one batch of
@@ -260,7 +262,7 @@ def final_evaluation(run_dir: str | Path, episodes: int = FINAL_EPISODES) -> dic
     final: dict[str, Any] = {}
     for scen in ("paper", "random"):
         vec = _batch(env_id, episodes, scen)
-        agent_policy = TrainedAgent(run_dir, "best", vec.unwrapped)
+        agent_policy = TrainedAgent(run_dir, "best", vec.unwrapped, finished=finished)
         final[scen] = {
             "seeds": [FINAL_SEED, FINAL_SEED + episodes - 1],
             "median_cost": _median_cost(agent_policy, vec, FINAL_SEED),
@@ -280,16 +282,29 @@ def check_hyperparams(hp: dict[str, Any]) -> None:
     Raises:
         ValueError: naming the hyperparameter, its value and its range.
     """
-    for key in ("n_timesteps", "n_envs", "eval_freq", "eval_episodes", "final_episodes"):
+    for key, least in (
+        ("n_timesteps", 1), ("n_envs", 1), ("eval_freq", 1), ("eval_episodes", 1),
+        ("final_episodes", 1), ("n_steps", 1), ("batch_size", 2), ("n_epochs", 1),
+        ("sde_sample_freq", -1),
+    ):  # fmt: skip
+        if key not in hp and key not in ("n_timesteps", "n_envs", "eval_freq", "eval_episodes"):
+            continue
         value = hp.get(key, 1)
-        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-            raise ValueError(f"hyperparameter {key} must be an integer >= 1, got {value!r}")
+        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < least:
+            raise ValueError(f"hyperparameter {key} must be an integer >= {least}, got {value!r}")
     for key, low, high, low_open in (
         ("learning_rate", 0.0, math.inf, True),
         ("gamma", 0.0, 1.0, True),
         ("gae_lambda", 0.0, 1.0, False),
         ("clip_range", 0.0, math.inf, True),
+        ("ent_coef", 0.0, math.inf, False),
+        ("vf_coef", 0.0, math.inf, False),
+        ("max_grad_norm", 0.0, math.inf, True),
+        ("clip_reward", 0.0, math.inf, True),
+        ("residual_scale", 0.0, math.inf, True),
     ):
+        if key not in hp and key not in ("learning_rate", "gamma", "gae_lambda", "clip_range"):
+            continue
         value = hp.get(key, high if math.isfinite(high) else 1.0)
         ok = isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
         ok = ok and (low < value if low_open else low <= value) and value <= high
@@ -298,6 +313,21 @@ def check_hyperparams(hp: dict[str, Any]) -> None:
             raise ValueError(
                 f"hyperparameter {key} must be a number in {bound}{low}, {high}], got {value!r}"
             )
+    for key, allowed in (
+        ("scenario", ("paper", "random")), ("vec_env", VEC_KINDS),
+        ("policy", ("MlpPolicy",)),
+    ):  # fmt: skip
+        if key in hp and hp[key] not in allowed:
+            raise ValueError(
+                f"hyperparameter {key} must be one of {list(allowed)}, got {hp[key]!r}"
+            )
+    for key in ("normalize", "shaping", "features", "use_sde"):
+        if key in hp and not isinstance(hp[key], bool):
+            raise ValueError(f"hyperparameter {key} must be true or false, got {hp[key]!r}")
+    if "policy_kwargs" in hp and not isinstance(hp["policy_kwargs"], dict):
+        raise ValueError(
+            f"hyperparameter policy_kwargs must be a mapping, got {hp['policy_kwargs']!r}"
+        )
 
 
 FAILED_MARK = "failed.txt"
@@ -359,6 +389,9 @@ def train(
     eval_vec = _batch(env_id, int(hp["eval_episodes"]), scenario)  # seeds EVAL_SEED + i
     # everything is built: only now the run folder (a bad setting leaves no half folder)
     run_dir.mkdir(parents=True, exist_ok=True)
+    # a run into the folder of an earlier one: its marks go (the new run writes its own)
+    for stale in (FAILED_MARK, "meta.json"):
+        (run_dir / stale).unlink(missing_ok=True)
     try:
         return _train_in(run_dir, env_id, agent, seed, hp, venv, model, eval_vec, progress_bar)
     except BaseException as exc:  # mark the folder of a run that did not finish, then re-raise
@@ -389,8 +422,13 @@ def _train_in(
         for name in ("eo", "osa")
     }
     curve_path = run_dir / "evaluations.csv"
-    with curve_path.open("w", newline="") as fh:
-        csv.writer(fh).writerow(["timesteps", "median_cost", "eo_median_cost", "osa_median_cost"])
+    curve: list[list[Any]] = [["timesteps", "median_cost", "eo_median_cost", "osa_median_cost"]]
+
+    def write_curve() -> None:  # the whole file each time, whole or not at all
+        with atomic_open(curve_path, "w", newline="") as fh:
+            csv.writer(fh).writerows(curve)
+
+    write_curve()
 
     class EvalAgainstLaws(BaseCallback):
         """Every ``eval_freq`` env steps: median J on fixed seeds; keep the best checkpoint."""
@@ -410,13 +448,11 @@ def _train_in(
             atomic_save(run_dir / "final_model.zip", model.save)
             if isinstance(venv, VecNormalize):
                 atomic_save(run_dir / "final_vecnormalize.pkl", lambda tmp: venv.save(str(tmp)))
-            agent_now = TrainedAgent(run_dir, "final", eval_vec.unwrapped)
+            agent_now = TrainedAgent(run_dir, "final", eval_vec.unwrapped, finished=False)
             cost = _median_cost(agent_now, eval_vec, EVAL_SEED)
             self.logger.record("eval/median_cost", cost)
-            with curve_path.open("a", newline="") as fh:
-                csv.writer(fh).writerow(
-                    [self.num_timesteps, cost, baselines["eo"], baselines["osa"]]
-                )
+            curve.append([self.num_timesteps, cost, baselines["eo"], baselines["osa"]])
+            write_curve()
             if cost < self.best:
                 self.best = cost
                 atomic_save(run_dir / "best_model.zip", model.save)
@@ -430,7 +466,7 @@ def _train_in(
     )
     callback.evaluate()
     wall = time.perf_counter() - t0
-    final_evaluation(run_dir, int(hp.get("final_episodes", FINAL_EPISODES)))
+    final_evaluation(run_dir, int(hp.get("final_episodes", FINAL_EPISODES)), finished=False)
     meta = {
         "version": vision_guidance_env.__version__,
         "git_commit": _git_commit(),

@@ -142,6 +142,21 @@ def gimbal_axis(target: Sequence, ok: Any, velocity: Sequence, ops: Any) -> tupl
     return tuple(ops.select(ok, (t0, t1, t2), tuple(velocity)))
 
 
+MIN_AXIS = 1e-12
+"""Smallest length of a boresight direction [ft or ft/s]: below it (a vehicle at rest with
+the velocity camera) the camera holds its previous axis."""
+
+
+def held_axis(axis: Sequence, previous: Sequence, ops: Any) -> tuple:
+    """``axis`` where it has a length of at least ``MIN_AXIS``, else ``previous`` (the
+    boresight the camera had): the velocity camera of a vehicle that comes to rest, or the
+    gimbal's fallback along such a V_v, keeps looking where it looked. Floats or arrays, as
+    ``gimbal_axis``; the single env, the batched env and the OSA law's prediction use it."""
+    a0, a1, a2 = axis[0], axis[1], axis[2]
+    ok = a0 * a0 + a1 * a1 + a2 * a2 >= MIN_AXIS * MIN_AXIS
+    return tuple(ops.select(ok, (a0, a1, a2), tuple(previous)))
+
+
 def visible_components(c0: Any, c1: Any, c2: Any, min_depth: float, tan_fov: float | None) -> Any:
     """Whether the camera measures a point at X_c = (c0, c1, c2) [ft]: at least ``min_depth``
     deep (> 0) and, with a field of view of half angle atan(``tan_fov``), inside it:

@@ -43,14 +43,15 @@ def predict(estimate: Array, vehicle_velocity: Array, accel: Array, dt: float) -
 
 
 PIVOT_FLOOR = 2.0**-52
-"""Floor of the pivots of P's U D U^T factorisation, relative to P's diagonal entry (and at
-least ``PIVOT_TINY``): a pivot is a conditional variance, computed with a rounding error of
-about 2^-53 of the diagonal entry, so the floor acts only where rounding has taken a pivot
-to 0 or below (never in the valid configuration range: ``benchmarks/fuzz.py`` counts it)."""
+"""Floor of the pivots of P's U D U^T factorisation, relative to P's diagonal entry (plus
+``PIVOT_TINY``): a pivot is a conditional variance, computed with a rounding error of about
+2^-53 of the diagonal entry, so the floor acts only where rounding has taken a pivot to 0 or
+below, and on a state known exactly (``PIVOT_TINY``); ``benchmarks/fuzz.py`` checks that it
+does not act otherwise in the valid configuration range."""
 
 PIVOT_TINY = 1e-300
 """Absolute part of the pivot floor: a state known exactly (zero variance, as the target
-velocity with ``v0_std = 0``) keeps a variance of 1e-300 instead of dividing 0 by 0."""
+velocity with ``v0_std = 0``) gets a variance of 1e-300 instead of dividing 0 by 0."""
 
 
 def _pivot(value: Any, diagonal: Any) -> Any:
@@ -163,13 +164,13 @@ def update(
     attitude: Array,
     sigma: float,
 ) -> tuple[Array, Array]:
-    """EKF measurement update with the pinhole model (eqs. 12-16), Joseph form, on arrays.
+    """EKF measurement update with the pinhole model (eqs. 12-16) on arrays.
 
     H = (1/Xc_hat) [-h, I] L_c (eq. 15) and R = sigma^2/Xc_hat^2 I (eq. 16) use the predicted
     depth Xc_hat. K = P H^T (H P H^T + R)^-1 (eq. 14), X_hat = X_hat^- + K (z - h(X_c_hat))
-    (eq. 12), P = (I - K H) P (I - K H)^T + K R K^T (eq. 13 in Joseph form, which keeps P
-    symmetric positive definite); the result is exactly symmetric. Computed by
-    ``update_components`` on the entries of the arrays.
+    (eq. 12), P = (I - K H) P (eq. 13), computed in U D U^T form, which keeps P symmetric
+    positive definite; the result is exactly symmetric. Computed by ``update_components`` on
+    the entries of the arrays.
 
     The caller gates the update: it must only be applied where the predicted depth is positive
     (and the point was seen); elsewhere keep the prediction.
@@ -212,7 +213,9 @@ def observed_covariance(p: Sequence, size: int) -> tuple:
     The cast changes each entry by at most u = 2^-24 of itself, and |P_ij| <= sqrt(P_ii P_jj),
     so in the correlation scaling D P D (D = diag(P)^-1/2) the rounding is a matrix of entries
     at most u (1 + 2^-20), of norm at most n u (1 + 2^-20), while the inflation adds 2^-20 I:
-    PD survives for n <= 15 states (here 3 or 6), whatever P's condition number.
+    PD survives for n <= 15 states (here 3 or 6), whatever P's condition number, as long as
+    the entries are float32 normal numbers (variances above 1.2e-38; below, the relative
+    rounding bound fails: ``v0_std`` is 0 or at least 1e-3 for that reason).
 
     Args:
         p: the covariance's entries, its ``size`` diagonal entries first (``COV_INDEX`` or

@@ -203,6 +203,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 self._init_point(i, rel[i])
         direction = m.los0_direction(self._est, self._pos, self._wp)
         self._los0 = _flat(camera.attitude_from_boresight(np.array(direction)))
+        self._att: tuple[float, ...] = _IDENTITY  # the axis held if there is none (V_v = 0)
         self._att = self._camera_attitude(None)
         for i in range(n):
             c0, c1, c2 = camera.to_camera_components(self._att, rel[i])
@@ -312,12 +313,13 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             return _IDENTITY
         if mode == "los0":
             return self._los0
+        axis: Sequence[float] = self._vel
         if mode == "gimbal":
             est = self._est if predicted is None else predicted
             target, ok = self.mission.gimbal_target(self._est, self._det, est, FLOAT_OPS)
             axis = camera.gimbal_axis(target, ok, self._vel, FLOAT_OPS)
-            return _flat(camera.attitude_from_boresight(np.array(axis)))
-        return _flat(camera.attitude_from_boresight(np.array(self._vel)))
+        axis = camera.held_axis(axis, self._att[:3], FLOAT_OPS)  # a vehicle at rest
+        return _flat(camera.attitude_from_boresight(np.array(axis)))
 
     def _filter(self, old_vel: list[float], accel: list[float], d: float, T: float) -> None:
         """EKF predict for every known point, then measure and update where visible.

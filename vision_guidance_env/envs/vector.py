@@ -195,6 +195,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             self._est_c(idx), tuple(self.pos[idx].T), self._waypoint_c(idx)
         )
         self.los0[idx] = camera.attitude_from_boresight(np.stack(direction, axis=-1))
+        self.attitude[idx] = np.eye(3)  # the axis a camera holds if it has none, as the single env
         att = self._attitude_rows(idx, None)
         cam = camera.to_camera(att[:, None, :, :], rel)
         visible = self._visible(cam)
@@ -244,7 +245,9 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             target, ok = m.gimbal_target(current, dets, candidates, ARRAY_OPS)
             axis = camera.gimbal_axis(target, ok, tuple(boresight.T), ARRAY_OPS)
             boresight = np.stack(np.broadcast_arrays(*axis), axis=-1)
-        return camera.attitude_from_boresight(boresight)
+        # a vehicle at rest: the axis the camera had
+        held = camera.held_axis(tuple(boresight.T), tuple(self.attitude[idx, 0, :].T), ARRAY_OPS)
+        return camera.attitude_from_boresight(np.stack(np.broadcast_arrays(*held), axis=-1))
 
     # ----------------------------------------------------------------------------------------
     # gymnasium vector API

@@ -130,7 +130,10 @@ class Range:
         name = f"{what}{key!r}" if what else key
         if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
             raise ValueError(f"{name} must be a number in {self}, got {value!r}")
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # an int beyond the float range
+            number = math.inf if value > 0 else -math.inf
         if not (self.low <= number <= self.high):  # also refuses NaN
             unit = "" if self.unit == "-" else f" [{self.unit}]"
             raise ValueError(f"{name} must be in {self}{unit} (its valid range), got {value!r}")
@@ -142,8 +145,9 @@ def check_vector(key: str, value: Any, valid: Range) -> Array:
     value and the range otherwise."""
     arr: Array | None
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+        raw = np.asarray(value)
+        arr = np.asarray(value, dtype=float) if raw.dtype.kind in "iuf" else None
+    except (TypeError, ValueError, OverflowError):
         arr = None
     if arr is None or arr.shape != (3,) or not np.all((arr >= valid.low) & (arr <= valid.high)):
         raise ValueError(

@@ -31,6 +31,7 @@ from vision_guidance_env.missions.rendezvous import Rendezvous, rendezvous_scena
 
 PAPER_TARGET_VELOCITY = (2.0, -1.0, 0.5)  # V_t of the paper-geometry scenario [ft/s]
 TARGET_VELOCITY_STD = 2.0  # prior std of each V_t component [ft/s]
+MIN_V0_STD = 1e-3  # smallest positive v0_std [ft/s]
 
 MOVING_TARGET_LAYOUT = ObservationLayout(
     [
@@ -95,12 +96,17 @@ class MovingTarget(Rendezvous):
         return {
             **super().mission_ranges(),
             "target_velocity": Range(-100.0, 100.0, "ft/s"),
-            "v0_std": Range(0.0, 30.0, "ft/s"),  # 0: V_t known (P singular in V)
+            "v0_std": Range(0.0, 30.0, "ft/s"),  # 0 or >= MIN_V0_STD (validate_mission)
             "process_noise": Range(0.0, 0.1, "ft^2/s^3"),
         }
 
     def validate_mission(self, config: dict[str, Any]) -> None:
         super().validate_mission(config)
+        if 0.0 < config["v0_std"] < MIN_V0_STD:
+            raise ValueError(
+                f"config 'v0_std' must be 0 (V_t known) or in [{MIN_V0_STD:g}, 30] [ft/s], got "
+                f"{config['v0_std']!r} (a smaller variance is lost in the float32 observation)"
+            )
         config["target_velocity"] = tuple(
             check_vector(
                 "target_velocity",
