@@ -118,8 +118,14 @@ class TrainedAgent:
         env: gym.Env | Any = None,
         finished: bool = True,
     ) -> None:
-        from stable_baselines3 import PPO
-        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+        try:
+            from stable_baselines3 import PPO
+            from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+        except ImportError as exc:
+            raise ImportError(
+                f"a trained agent needs the train extra ({exc.name} is not installed): "
+                'pip install "torch==2.13.0" "vision-guidance[train]"'
+            ) from None
 
         if checkpoint not in CHECKPOINTS:
             raise ValueError(f"checkpoint must be one of {list(CHECKPOINTS)}, got {checkpoint!r}")

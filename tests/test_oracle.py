@@ -109,6 +109,9 @@ def test_evaluate_labels_the_oracle_as_a_bound(tmp_path: Path) -> None:
     assert f"| {ORACLE_LABEL} |" in proc.stdout
     report = run_cli("report", str(tmp_path), cwd=tmp_path)
     assert f"| {ORACLE_LABEL} |" in report.stdout
+    assert "| gap to oracle |" in report.stdout  # (J - J_oracle) / (J_EO - J_oracle)
+    rows = [r for r in report.stdout.splitlines() if r.startswith(("| oracle", "| eo"))]
+    assert rows[0].endswith("| 0.000 |") and rows[1].endswith("| 1.000 |")
     bad = run_cli(
         "evaluate", "--env", "VisionGuidance/ObstacleAvoidance-v0", "--policy", "oracle",
         "--episodes", "1", "--out", str(tmp_path / "o"), cwd=tmp_path,

@@ -261,3 +261,20 @@ def test_a_bad_hyperparameter_fails_before_the_run_folder_exists(
     with pytest.raises((ValueError, TypeError)):
         train(RDV, "residual", 0, hp, tmp_path, progress_bar=False)
     assert not any(tmp_path.iterdir())
+
+
+def test_an_agent_without_the_train_extra_names_it(monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``evaluate --policy ppo:RUN`` on an install without stable-baselines3: one line naming
+    the extra, exit 2."""
+    import sys
+
+    from train.cli import main
+
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import fails
+    agent = Path(__file__).resolve().parents[1] / "agents/Rendezvous-v0/ppo-residual_seed0"
+    rc = main(
+        ["evaluate", "--policy", f"ppo:{agent}", "--episodes", "1", "--out", "/nonexistent/x"]
+    )
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "a trained agent needs the train extra" in err and "vision-guidance[train]" in err

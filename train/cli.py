@@ -88,7 +88,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 check_policy_spec(spec, env_id)
                 load_policy(spec, env)  # a corrupt agent folder fails here, before any episode
             env.close()
-        except (ValueError, TypeError, gym.error.Error) as exc:
+        except (ValueError, TypeError, ImportError, gym.error.Error) as exc:
             print(f"error: {env_id}: {exc}", file=sys.stderr)
             return 2
     if args.episodes < 1:
@@ -259,7 +259,7 @@ def cmd_final_eval(args: argparse.Namespace) -> int:
         path = Path(run)
         try:
             TrainedAgent(path)
-        except (FileNotFoundError, ValueError) as exc:
+        except (FileNotFoundError, ValueError, ImportError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         problem = _writable_dir(path, "run folder")
@@ -356,16 +356,28 @@ def _report_file(
         f"\n`{path.name}`: {meta['env_id']}, {meta['episodes']} episodes, "
         f"{meta['env_kwargs'] or 'default config'}\n"
     )
-    out("| policy | " + " | ".join(names) + " |")
-    out("|---" * (len(cols) + 1) + "|")
+    # with the oracle and EO: the normalised gap (J - J_oracle) / (J_EO - J_oracle) of medians
+    medians = {
+        s["policy"]: s["cost"]["median"] for s in meta["summary"] if "cost" in s
+    }  # fmt: skip
+    bounds: tuple[float, float] | None = None
+    if "oracle" in medians and "eo" in medians and medians["eo"] > medians["oracle"]:
+        bounds = (medians["oracle"], medians["eo"])
+    out("| policy | " + " | ".join(names) + " |" + (" gap to oracle |" if bounds else ""))
+    out("|---" * (len(cols) + 1 + (1 if bounds else 0)) + "|")
     per_seed = []
     for key, members in groups.items():
         name = row_names[key]
+        gap = ""
+        if bounds:
+            j_med = float(np.median([m["cost"]["median"] for m in members]))
+            gap = f" {(j_med - bounds[0]) / (bounds[1] - bounds[0]):.3f} |"
         if len(members) == 1:
-            out(f"| {name} | " + " | ".join(_report_cell(members[0], c) for c in cols) + " |")
+            row = " | ".join(_report_cell(members[0], c) for c in cols)
+            out(f"| {name} | {row} |{gap}")
             continue
         cells = [_seeds_cell([m.get(c) for m in members], c) for c in cols]
-        out(f"| {name}, {len(members)} seeds | " + " | ".join(cells) + " |")
+        out(f"| {name}, {len(members)} seeds | " + " | ".join(cells) + f" |{gap}")
         seeds = [_seed_of(m["policy"]) for m in members]
         costs = [_fmt(m["cost"]["median"]) for m in members]
         per_seed.append(f"{name} seeds {'/'.join(seeds)}: median J {' / '.join(costs)}")
