@@ -502,3 +502,13 @@ def test_a_positive_v0_std_below_its_floor_is_refused() -> None:
         gym.make(mt, v0_std=1e-25)
     gym.make(mt, v0_std=0.0)
     gym.make(mt, v0_std=1e-3)
+
+
+def test_the_velocity_camera_check_uses_the_start_velocity_the_mission_gives() -> None:
+    """The obstacle mission replaces V_v(0)'s X by u > 0: [0, 0, 0] is a valid override there
+    with the velocity camera; in the rendezvous it is refused."""
+    env = gym.make(OBS, camera="velocity", initial_velocity=[0.0, 0.0, 0.0])
+    env.reset(seed=0)
+    np.testing.assert_allclose(env.unwrapped.truth().velocity, [10.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="must have a norm >= 0.001"):
+        gym.make(RDV, camera="velocity", initial_velocity=[0.0, 0.0, 0.0])

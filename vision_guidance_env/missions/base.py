@@ -380,7 +380,7 @@ class Mission:
             config["initial_velocity"] = check_vector(
                 "initial_velocity", config["initial_velocity"], ranges["initial_velocity"]
             )
-            speed = float(np.linalg.norm(config["initial_velocity"]))
+            speed = float(np.linalg.norm(self.start_velocity(config)))
             if config["camera"] == "velocity" and not speed >= MIN_CAMERA_SPEED:
                 raise ValueError(
                     f"config 'initial_velocity' must have a norm >= {MIN_CAMERA_SPEED:g} ft/s "
@@ -402,6 +402,12 @@ class Mission:
 
     def validate_mission(self, config: dict[str, Any]) -> None:
         """Check (and normalise in place) the mission's own keys of ``config``."""
+
+    @classmethod
+    def start_velocity(cls, config: dict[str, Any]) -> Array:
+        """V_v(0) [ft/s] that ``config``'s ``initial_velocity`` gives (the mission may
+        override components of it)."""
+        return np.asarray(config["initial_velocity"], dtype=float)
 
     @classmethod
     def episode_duration(cls, config: dict[str, Any]) -> float:

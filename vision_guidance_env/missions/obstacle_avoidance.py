@@ -173,6 +173,12 @@ class ObstacleAvoidance(Mission):
         }
 
     @classmethod
+    def start_velocity(cls, config: dict[str, Any]) -> NDArray[np.float64]:
+        velocity = np.array(config["initial_velocity"], dtype=float)
+        velocity[0] = float(config["u"])  # the X component is the constant speed u
+        return velocity
+
+    @classmethod
     def episode_duration(cls, config: dict[str, Any]) -> float:
         return float(PAPER_WAYPOINT[0]) / config["u"]  # X_wp,x - X_v,x(0) = 100 ft at u [s]
 
