@@ -61,15 +61,24 @@ def _inverse(p: tuple, ops: Any) -> tuple:
     return (i00 / det, i11 / det, i22 / det, i01 / det, i02 / det, i12 / det), det
 
 
+def _check_filter(policy: ScriptedPolicy) -> None:
+    if policy.mission.filter.size != 3:
+        raise ValueError(
+            f"policy {policy.name!r} is written for the 3-state filter; the "
+            f"{policy.mission.name} mission's has {policy.mission.filter.size} states"
+        )
+
+
 class _InformationPolicy(OSASuboptimalPolicy):
-    """OSA's maneuver on another information measure (``information_weight``)."""
+    """OSA's maneuver on another information measure (``information_weight``); the analytic
+    gradient only (the finite-difference test path is OSA's objective)."""
 
     def __init__(self, env: Any, **kwargs: Any) -> None:
         super().__init__(env, **kwargs)
-        if self.mission.filter.size != 3:
+        _check_filter(self)
+        if self.gradient != "analytic":
             raise ValueError(
-                f"policy {self.name!r} is written for the 3-state filter; the "
-                f"{self.mission.name} mission's has {self.mission.filter.size} states"
+                f"policy {self.name!r} has the analytic gradient only, got {self.gradient!r}"
             )
 
     def _values(self, pred: tuple, cov: tuple, att: tuple, coeff: Any) -> tuple:
@@ -116,14 +125,20 @@ class DOptimalPolicy(_InformationPolicy):
 
 class PerpendicularPolicy(ScriptedPolicy):
     """The observer heuristic: EO plus ``PERP_GAIN`` a_max along the part of V_v perpendicular
-    to the estimated line of sight, where a measurement is expected (module docstring)."""
+    to the estimated line of sight, where OSA's maneuver applies (the same gating: a point to
+    inform and a measurement expected at t_{k+1}; module docstring)."""
 
     name = "perp"
     osa = True
 
+    def __init__(self, env: Any, **kwargs: Any) -> None:
+        super().__init__(env, **kwargs)
+        _check_filter(self)
+
     def _with_delta(self, p: TerminalProblem, a_eo: tuple, ops: Any) -> tuple:
         if not ops.any(p.active):
             return a_eo
+        expected = self._next_measurement(p, a_eo, ops)[3]  # OSA's gating
         x, y, z = p.estimate
         vx, vy, vz = p.velocity
         r2 = x * x + y * y + z * z
@@ -133,7 +148,7 @@ class PerpendicularPolicy(ScriptedPolicy):
         px, py, pz = px * m0, py * m1, pz * m2  # on the controlled axes
         norm = ops.sqrt(px * px + py * py + pz * pz)
         gain = PERP_GAIN * self.mission.a_max / ops.maximum(norm, _TINY)
-        on = p.active & (norm > 1e-9)
+        on = expected & (norm > 1e-9)
         where = ops.where
         return (
             a_eo[0] + where(on, gain * px, 0.0),

@@ -1,17 +1,22 @@
-"""The oracle bound: the paper's LQ terminal law on the TRUE state (perfect information).
+"""The oracle bound: the optimal law of the sampled LQ problem on the TRUE state.
 
 It reads the env's truth, so it is a bound, not a benchmark policy: no agent or wrapper can use
-it (it is not among ``POLICY_NAMES`` and has no observation-only ``predict``), and tables label
-it as a bound. ``OracleBound(env)`` takes the env whose truth it reads (a single env, a native
-batched env, or wrappers of them); ``attach(env)`` re-targets it (the evaluation harness does so
-for each env it runs). Its ``predict(obs)`` replaces the observation's estimates by the true
-relative states (``Mission.truth_observation``) and applies the estimated-optimal law to that:
-the same action EO takes when its estimate is the truth.
+it (it is not among ``POLICY_NAMES``), and tables label it as a bound. ``OracleBound(env)``
+takes the env whose truth it reads (a vision-guidance single env or its native batched env,
+gymnasium wrappers allowed; SB3 VecEnvs, whose observations may be normalised, are refused);
+``attach(env)`` re-targets it (the evaluation harness does so for each env it runs).
+
+Its ``predict(obs)`` ignores the observation's estimates and applies, to the true relative
+state, the optimal feedback of the problem the env poses (``Mission.lq_oracle_accel``:
+piecewise-constant accelerations over the env's steps, the control cost integrated over each
+step, the terminal cost of eq. 7; ``guidance.zoh_lq_gain``). Where a_max does not bind it
+attains ``Mission.lq_bound``, the smallest cost any policy can reach from the episode's true
+initial state. The paper's LQ law (EO) fed the truth is its continuous-time counterpart: at
+the default step it costs within 1e-4 of the bound, more at coarse steps (1.18x at d = 0.3 s,
+t_f = 1 s), which is why the bound is the sampled law.
 
 The missions with an LQ terminal goal have it (the rendezvous, the moving target); the obstacle
 mission's collision cone is no LQ problem, so there is no bound to read there.
-``Mission.lq_bound`` gives the smallest cost any policy can reach from a true state (the
-sampled LQ problem solved exactly); the oracle's own cost is within about 1e-3 of it.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from policies.scripted import EstimatedOptimalPolicy, mission_of
+from policies.scripted import mission_of
 
 ORACLE_NAME = "oracle"
 ORACLE_LABEL = "oracle (bound: reads the truth)"
@@ -29,10 +34,12 @@ ORACLE_LABEL = "oracle (bound: reads the truth)"
 
 
 class OracleBound:
-    """The LQ law on the true state of the env it is attached to (see the module docstring).
+    """The sampled LQ optimum on the true state of the env it is attached to (see the module
+    docstring).
 
     Raises:
         ValueError: the env's mission has no perfect-information bound (the obstacle mission).
+        TypeError: the env is not a vision-guidance env or its native batched env.
     """
 
     name = ORACLE_NAME
@@ -40,23 +47,36 @@ class OracleBound:
 
     def __init__(self, env: Any) -> None:
         self.mission = mission_of(env)
+        n = self.mission.n_points
         try:
             self.mission.lq_bound(
-                0.0, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, self.mission.n_points, 3)),
-                np.zeros((1, self.mission.n_points, 3)) if self.mission.moving_points else None,
+                0.0, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, n, 3)),
+                np.zeros((1, n, 3)) if self.mission.moving_points else None,
             )  # fmt: skip
         except NotImplementedError:
             raise ValueError(
                 f"policy 'oracle' needs an LQ terminal goal; the {self.mission.name} mission has "
                 "none (its collision cone is no LQ problem): no bound to read"
             ) from None
-        self.eo = EstimatedOptimalPolicy(self.mission)
+        self._axes = list(self.mission.controlled_axes)
         self.env: Any = None
         self.attach(env)
 
     def attach(self, env: Any) -> None:
-        """Read the truth of ``env`` from now on (single or batched, wrappers allowed)."""
-        self.env = getattr(env, "unwrapped", env)
+        """Read the truth of ``env`` from now on (a single env or the native batched env,
+        gymnasium wrappers allowed).
+
+        Raises:
+            TypeError: another kind of env (an SB3 VecEnv: its observations may be
+                normalised, and its truth is not this env's).
+        """
+        base = getattr(env, "unwrapped", env)
+        if not (hasattr(base, "vehicle_and_points") or hasattr(base, "truth")):
+            raise TypeError(
+                "the oracle reads the truth of a vision-guidance env or of its native batched "
+                f"env, got {type(env).__name__}"
+            )
+        self.env = base
 
     def _truth(self) -> tuple:
         env = self.env
@@ -75,13 +95,10 @@ class OracleBound:
         episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[NDArray[np.float32], Any]:
-        """EO's action on the observation with its estimates replaced by the truth of the
-        attached env (``(n,)`` or ``(B, n)``, B = the env's batch)."""
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        _, position, velocity, points, point_velocities = self._truth()
-        true_obs = self.mission.truth_observation(
-            obs[None] if single else obs, position, velocity, points, point_velocities
-        )
-        action, _ = self.eo.predict(true_obs)
+        """The optimal action on the truth of the attached env, in [-1, 1]: ``(n_act,)`` for
+        one observation ``(n,)``, ``(B, n_act)`` for a batch (B = the env's batch); the
+        observation itself is not read."""
+        single = np.ndim(observation) == 1
+        accel = self.mission.lq_oracle_accel(*self._truth())
+        action = np.clip(accel[:, self._axes] / self.mission.a_max, -1.0, 1.0).astype(np.float32)
         return (action[0] if single else action), state

@@ -141,10 +141,10 @@ class ScriptedPolicy:
             return a_eo
         return self._with_delta(p, a_eo, ops)
 
-    def _with_delta(self, p: TerminalProblem, a_eo: tuple, ops: Any) -> tuple:
-        """EO plus the OSA maneuver where a measurement is expected (eq. 23, 32)."""
-        if not ops.any(p.active):  # e.g. the obstacle mission's waypoint leg
-            return a_eo
+    def _next_measurement(self, p: TerminalProblem, a_eo: tuple, ops: Any) -> tuple:
+        """``(d, X*^-_{k+1}, L_c(t_{k+1}), expected)``: the env's next step [s], the predicted
+        estimate after it under EO's (clipped) action (eq. 31), the camera attitude then and
+        where the env will measure the predicted point."""
         m = self.mission
         d = ops.minimum(m.dt, p.T_episode)  # the env's next step [s]
         a_max = m.a_max
@@ -163,8 +163,16 @@ class ScriptedPolicy:
                 gimbal = propagate_relative_components(p.gimbal, closing, a_next, d)
             att = self._next_attitude(ops, p.boresight, gimbal, p.gimbal_ok, vel_next)
         c0, c1, c2 = camera.to_camera_components(att, pred)  # (eq. 4)
-        # where the env will measure the predicted point at t_{k+1}
         expected = camera.visible_components(c0, c1, c2, m.min_depth, m.tan_fov) & p.active
+        return d, pred, att, expected
+
+    def _with_delta(self, p: TerminalProblem, a_eo: tuple, ops: Any) -> tuple:
+        """EO plus the OSA maneuver where a measurement is expected (eq. 23, 32)."""
+        if not ops.any(p.active):  # e.g. the obstacle mission's waypoint leg
+            return a_eo
+        m = self.mission
+        a0, a1, a2 = a_eo
+        d, pred, att, expected = self._next_measurement(p, a_eo, ops)
         if not ops.any(expected):
             return a_eo
         # rows without a measurement: any point on the boresight (their Delta_a is discarded)

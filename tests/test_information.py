@@ -114,3 +114,56 @@ def test_information_laws_are_registered_and_the_6_state_filter_is_refused() -> 
         assert name in POLICY_NAMES
     with pytest.raises(ValueError, match="written for the 3-state filter"):
         make_policy("dopt", gym.make(MT))
+
+
+@pytest.mark.parametrize("name", ["aopt", "dopt"])
+def test_the_laws_maneuver_is_osas_step_on_its_scaled_objective(name: str) -> None:
+    """The policy's maneuver (its action minus EO's) equals (Lambda / 2 beta) times the
+    finite-difference gradient of lam f, with lam = f_OSA(0) / f(0) and f the measure,
+    computed here from the EKF update alone (rendezvous: every axis controlled)."""
+    from policies.scripted import estimated_optimal
+
+    env = gym.make(RDV, scenario="random", a_max=1e4)
+    policy = make_policy(name, env)
+    sigma = env.unwrapped.mission.sigma
+    obs, _ = env.reset(seed=5)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        o = obs.tolist()
+        p = policy._problem(o, FLOAT_OPS, 0.0)
+        a_eo = estimated_optimal(p)
+        d, pred, att, expected = policy._next_measurement(p, a_eo, FLOAT_OPS)
+        assert expected
+        coeff, scale = policy._time_terms(max(p.T - d, 0.0), d, p.sx, p.sv)
+        cov = p.covariance
+        x0 = np.array(pred)
+
+        def measure(y: np.ndarray, cov: tuple = cov, att: tuple = att) -> float:
+            up = _updated(y, cov, att, sigma)
+            if name == "aopt":
+                return sum(cov[:3]) - sum(up[:3])
+            return float(np.log(np.linalg.det(_full(cov)) / np.linalg.det(_full(up))))
+
+        drop0 = sum(cov[:3]) - sum(_updated(x0, cov, att, sigma)[:3])
+        lam = coeff * drop0 / measure(x0)
+        grad = np.empty(3)
+        for i in range(3):
+            e = np.zeros(3)
+            e[i] = 1e-3
+            grad[i] = (measure(x0 - 0.5 * d * d * e) - measure(x0 + 0.5 * d * d * e)) / 2e-3
+        expected_delta = scale * lam * grad
+        delta = np.array(policy.law(o, FLOAT_OPS)) - np.array(a_eo)
+        np.testing.assert_allclose(delta, expected_delta, rtol=1e-4, atol=1e-9)
+        obs, *_ = env.step(rng.uniform(-1e-4, 1e-4, 3).astype(np.float32))
+
+
+def _full(p: tuple) -> np.ndarray:
+    a, d, f, b, c, e = p
+    return np.array([[a, b, c], [b, d, e], [c, e, f]])
+
+
+def test_information_laws_have_the_analytic_gradient_only() -> None:
+    with pytest.raises(ValueError, match="analytic gradient only"):
+        make_policy("dopt", gym.make(RDV), gradient="fd")
+    with pytest.raises(ValueError, match="written for the 3-state filter"):
+        make_policy("perp", gym.make(MT))

@@ -4,6 +4,7 @@ no policy can go."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -46,31 +47,66 @@ def test_riccati_minimum_equals_the_least_squares_optimum_over_every_action_sequ
             assert 0.5 * b @ R @ b + 0.5 * e @ W @ e > best
 
 
+def _bound_and_costs(env_id: str, n: int, policy_of: Any, **kwargs: Any) -> tuple:
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    base = vec.unwrapped
+    base.reset(seed=0)
+    _, pos, vel, pts, pv = base.vehicle_and_points()
+    bound = base.mission.lq_bound(0.0, pos, vel, pts, pv)
+    cost = np.array([ep["cost"] for ep in run_batch(vec, policy_of(vec), 0)])
+    return bound, cost
+
+
 @pytest.mark.parametrize("env_id", BOUNDED)
-def test_oracle_is_eo_on_an_observation_whose_estimate_is_the_truth(env_id: str) -> None:
-    env = gym.make(env_id, scenario="random")
-    oracle, eo = OracleBound(env), make_policy("eo", env)
-    obs, _ = env.reset(seed=3)
-    rng = np.random.default_rng(0)
-    for _ in range(30):
-        t = env.unwrapped.truth()
-        mission = env.unwrapped.mission
-        true_obs = mission.truth_observation(
-            obs[None], t.position[None], t.velocity[None], t.points[None],
-            None if t.point_velocities is None else t.point_velocities[None],
-        )[0]  # fmt: skip
-        np.testing.assert_array_equal(oracle.predict(obs)[0], eo.predict(true_obs)[0])
-        assert not np.array_equal(true_obs, obs)  # the estimate is not the truth
-        obs, *_ = env.step(rng.uniform(-0.2, 0.2, 3).astype(np.float32))
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"scenario": "paper"},
+        {"scenario": "random"},
+        {"scenario": "random", "dt": 0.3, "t_f": 1.0, "a_max": 1e3},  # a shorter last step
+        {"scenario": "random", "sv": 0.0, "dt": 0.07},
+    ],
+)
+def test_the_oracle_attains_the_bound_where_a_max_does_not_bind(env_id: str, kwargs: dict) -> None:
+    bound, cost = _bound_and_costs(env_id, 30, OracleBound, **kwargs)
+    np.testing.assert_allclose(cost, bound, rtol=1e-9)
+
+
+@pytest.mark.parametrize("env_id", BOUNDED)
+def test_eo_fed_the_truth_is_the_bound_to_1e_4_at_the_default_step(env_id: str) -> None:
+    """The paper's law (continuous-time gains) on a true estimate, the bound's counterpart:
+    within 1e-4 at d = 0.1 s; at a coarse step it is not the bound (1.1x and more)."""
+
+    class EOOnTheTruth(OracleBound):
+        def __init__(self, env: Any) -> None:
+            super().__init__(env)
+            self.eo = make_policy("eo", env)
+
+        def predict(self, observation: Any, state: Any = None, **_: Any) -> tuple:
+            _, pos, vel, pts, pv = self._truth()
+            true = self.mission.truth_observation(observation, pos, vel, pts, pv)
+            assert not np.array_equal(true, observation)  # the estimate is not the truth
+            return self.eo.predict(true)[0], state
+
+    bound, cost = _bound_and_costs(env_id, 30, EOOnTheTruth, scenario="random")
+    assert np.all(cost >= bound) and np.max(cost / bound - 1.0) < 1e-4
+    bound, cost = _bound_and_costs(env_id, 30, EOOnTheTruth, scenario="random", dt=0.3, t_f=1.0)
+    assert np.median(cost / bound) > 1.05
+
+
+def test_the_oracle_refuses_an_env_whose_truth_it_cannot_read() -> None:
+    from train.vec_env import BatchedVecEnv
+
+    with pytest.raises(TypeError, match="reads the truth of a vision-guidance env"):
+        OracleBound(BatchedVecEnv(BOUNDED[0], 2))
 
 
 @pytest.mark.parametrize("env_id", BOUNDED)
 @pytest.mark.parametrize("scenario", ["paper", "random"])
 def test_no_policy_goes_below_the_bound_on_any_seed(env_id: str, scenario: str) -> None:
     """Per episode (100 seeds), every law, a shipped agent and the oracle cost at least the
-    exact minimum from the episode's true initial state; the oracle within 1e-4 of it (its
-    continuous-time gains applied at the sampled steps). Below the bound would mean the bound
-    or the cost is wrong."""
+    exact minimum from the episode's true initial state; the oracle attains it. Below the bound
+    would mean the bound or the cost is wrong."""
     vec = gym.make_vec(
         env_id, num_envs=100, vectorization_mode="vector_entry_point", scenario=scenario
     )
@@ -87,7 +123,7 @@ def test_no_policy_goes_below_the_bound_on_any_seed(env_id: str, scenario: str) 
         cost = np.array([ep["cost"] for ep in run_batch(vec, policy, 0)])
         assert np.all(cost >= bound * (1.0 - 1e-12)), (name, np.min(cost / bound))
         if name == "oracle":
-            np.testing.assert_allclose(cost, bound, rtol=1e-4)
+            np.testing.assert_allclose(cost, bound, rtol=1e-9)
         else:
             assert np.median(cost / bound) > 1.01  # the bound is not trivially attained
 

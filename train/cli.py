@@ -448,7 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--policy",
         nargs="+",
         default=["eo", "osa"],
-        help=f"policies: {', '.join(POLICY_NAMES)}, ppo:RUN_DIR",
+        help=f"policies: {', '.join(POLICY_NAMES)}, ppo:RUN_DIR, oracle (a bound)",
     )
     ev.add_argument("--episodes", type=int, default=100, help="episodes per policy")
     ev.add_argument("--seed", type=int, default=0, help="first seed")

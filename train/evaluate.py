@@ -120,7 +120,9 @@ def check_policy_spec(spec: str, env_id: str) -> None:
     if spec in POLICY_NAMES:
         return
     if spec == ORACLE_NAME:
-        OracleBound(gym.make(env_id))  # refuses a mission without a bound
+        env = gym.make(env_id)
+        OracleBound(env)  # refuses a mission without a bound
+        env.close()
         return
     if not spec.startswith("ppo:"):
         raise ValueError(_unknown_policy(spec))

@@ -699,6 +699,29 @@ def zoh_lq_riccati(durations: Sequence[float], sx: float, sv: float) -> Array:
     return np.array([[s11, s12], [s12, s22]])
 
 
+def zoh_lq_gain(durations: Sequence[float], sx: float, sv: float) -> tuple[float, float]:
+    """The first step's optimal feedback of the sampled LQ terminal problem
+    (``zoh_lq_riccati``): a_0 = -(k_e e + k_w w) per axis, K = (d + B^T S_1 B)^-1 B^T S_1 A
+    with S_1 the cost-to-go matrix of the steps after the first.
+
+    Args:
+        durations: the steps d_k [s] from now to the episode's end (at least one).
+        sx, sv: terminal weights.
+
+    Returns:
+        ``(k_e [1/s^2], k_w [1/s])``.
+    """
+    d = float(durations[0])
+    S = zoh_lq_riccati(durations[1:], sx, sv)
+    s11, s12, s22 = S[0, 0], S[0, 1], S[1, 1]
+    h = 0.5 * d * d
+    b1, b2 = h, d  # B
+    sb1, sb2 = s11 * b1 + s12 * b2, s12 * b1 + s22 * b2  # S B
+    m = d + b1 * sb1 + b2 * sb2  # d + B^T S B
+    # B^T S A with A = [[1, d], [0, 1]]: [sb1, sb1 d + sb2]
+    return sb1 / m, (sb1 * d + sb2) / m
+
+
 def zoh_lq_bound(
     position_error: ArrayLike,
     velocity_error: ArrayLike,

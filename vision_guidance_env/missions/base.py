@@ -553,6 +553,19 @@ class Mission:
         """
         raise NotImplementedError(f"the {self.name} mission has no perfect-information bound")
 
+    def lq_oracle_accel(
+        self, time: Any, position: Array, velocity: Array, points: Array,
+        point_velocities: Array | None,
+    ) -> NDArray[np.float64]:  # fmt: skip
+        """The optimal acceleration [ft/s^2] ``(B, 3)`` of the sampled LQ problem from the true
+        state (``guidance.zoh_lq_gain``): the control that attains ``lq_bound`` when a_max
+        does not bind; ``time`` [s] ``(B,)``, the rest as ``truth_observation``.
+
+        Raises:
+            NotImplementedError: the mission has no LQ bound.
+        """
+        raise NotImplementedError(f"the {self.name} mission has no perfect-information bound")
+
     def cost_to_go(self, obs: NDArray[np.floating]) -> NDArray[np.float64]:
         """The LQ cost to go J* (eq. 19) of the mission's goal as the observations ``(..., n)``
         estimate it, on the controlled axes (the potential of ``train.wrappers``' shaping)."""

@@ -116,6 +116,7 @@ class Rendezvous(Mission):
     def __init__(self, **config: Any) -> None:
         super().__init__(**config)
         self.t_f: float = self.config["t_f"]  # [s]
+        self._oracle_gains: dict[float, tuple[float, float]] = {}  # time [s] -> (k_e, k_w)
         lay = self.layout.slices
         self._starts = tuple(
             lay[k].start for k in ("estimate", "covariance", "velocity", "time_to_go", "boresight")
@@ -166,15 +167,38 @@ class Rendezvous(Mission):
             out[:, self.layout.slices["velocity_estimate"]] = point_velocities[:, 0, :] - velocity
         return out
 
+    def _true_errors(
+        self, position: Array, velocity: Array, points: Array, point_velocities: Array | None
+    ) -> tuple[Array, Array]:
+        """X_v - X_t and V_v - V_t ``(B, 3)`` [ft, ft/s] (V_t = 0 for a stationary target)."""
+        target_velocity = 0.0 if point_velocities is None else point_velocities[:, 0, :]
+        return position - points[:, 0, :], velocity - target_velocity
+
     def lq_bound(
         self, time: float, position: Array, velocity: Array, points: Array,
         point_velocities: Array | None,
     ) -> NDArray[np.float64]:  # fmt: skip
-        target_velocity = 0.0 if point_velocities is None else point_velocities[:, 0, :]
+        e, w = self._true_errors(position, velocity, points, point_velocities)
         return guidance.zoh_lq_bound(
-            position - points[:, 0, :], velocity - target_velocity,
-            self.step_durations(self.t_f - time), self.sx, self.sv, self.axis_mask,
-        )  # fmt: skip
+            e, w, self.step_durations(self.t_f - time), self.sx, self.sv, self.axis_mask
+        )
+
+    def lq_oracle_accel(
+        self, time: Any, position: Array, velocity: Array, points: Array,
+        point_velocities: Array | None,
+    ) -> NDArray[np.float64]:  # fmt: skip
+        e, w = self._true_errors(position, velocity, points, point_velocities)
+        times = np.asarray(time, dtype=float).reshape(-1)
+        gains = np.empty((len(times), 2))
+        for t in np.unique(times):  # the envs of a batch share their times (one gain each)
+            key = float(t)
+            if key not in self._oracle_gains:  # the times repeat from episode to episode
+                durations = self.step_durations(self.t_f - key)
+                self._oracle_gains[key] = (
+                    guidance.zoh_lq_gain(durations, self.sx, self.sv) if durations else (0.0, 0.0)
+                )
+            gains[times == t] = self._oracle_gains[key]
+        return -(gains[:, :1] * e + gains[:, 1:] * w) * self.axis_mask
 
     def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
         i, c, v, t, b = self._starts
