@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.cli_runner import run_cli
@@ -187,3 +188,34 @@ def test_report_on_a_corrupt_json_names_the_file_and_prints_no_table(tmp_path: P
     assert proc.returncode == 2
     assert "a.json is not a summary written by evaluate" in proc.stderr
     assert "Traceback" not in proc.stderr and "| policy |" not in proc.stdout
+
+
+def test_wilson_interval_of_a_violation_rate() -> None:
+    """3 violations in 1000 runs: [0.10 %, 0.88 %] (the normal interval would go below 0)."""
+    from train.evaluate import wilson_interval
+
+    lo, hi = wilson_interval(3, 1000)
+    assert (round(100 * lo, 2), round(100 * hi, 2)) == (0.10, 0.88)
+    assert wilson_interval(0, 100) == (0.0, pytest.approx(0.0370, abs=1e-4))
+    assert wilson_interval(100, 100) == (pytest.approx(0.9630, abs=1e-4), 1.0)
+    with pytest.raises(ValueError, match="n must be >= 1"):
+        wilson_interval(0, 0)
+
+
+def test_obstacle_summary_has_the_violation_interval_and_each_obstacles_rate(
+    tmp_path: Path,
+) -> None:
+    proc = run_cli(
+        "evaluate", "--env", "VisionGuidance/ObstacleAvoidance-v0", "--policy", "osa-margin",
+        "--episodes", "20", "--out", str(tmp_path), cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "obstacleavoidance-v0.json").read_text())["summary"][0]
+    rows = list(csv.DictReader((tmp_path / "obstacleavoidance-v0.csv").open()))
+    any_obstacle = [float(r["violation"]) for r in rows]
+    per_obstacle = [[float(r[f"violation_point{i}"]) for r in rows] for i in range(2)]
+    assert summary["violation_rate"] == pytest.approx(np.mean(any_obstacle))
+    assert summary["violation_rate_per_point"] == pytest.approx([np.mean(v) for v in per_obstacle])
+    lo, hi = summary["violation_ci95"]
+    assert lo <= summary["violation_rate"] <= hi
+    assert "violation rate [Wilson 95 %] (per obstacle)" in proc.stdout

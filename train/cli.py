@@ -330,9 +330,11 @@ def _report_file(
     path: Path, meta: dict[str, Any], mission: Any, out: Any, METRICS: Any, _fmt: Any
 ) -> int:
     """One results file's table, written with ``out``; 2 after an error line."""
+    from train.evaluate import VIOLATION_HEADER
+
     cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
     cols = cols + [c for c in REPORT_EXTRA if c in meta["summary"][0]]
-    names = ["violation rate" if c == "violation_rate" else METRICS[c] for c in cols]
+    names = [VIOLATION_HEADER if c == "violation_rate" else METRICS[c] for c in cols]
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for j, summary in enumerate(meta["summary"]):  # a law: a row of its own
         key = (
@@ -414,7 +416,9 @@ def _report_cell(summary: dict[str, Any], column: str) -> str:
 
     v = summary.get(column)
     if column == "violation_rate":
-        return "-" if v is None else f"{v:.2f}"
+        from train.evaluate import _violation_cell
+
+        return _violation_cell(summary)
     assert v is not None, f"no {column!r} in the summary of {summary['policy']}"
     lo, hi = v["ci95"]
     return f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}]"

@@ -40,6 +40,8 @@ METRICS: dict[str, str] = {
 }
 """Per-episode metrics and their table headers."""
 
+VIOLATION_HEADER = "violation rate [Wilson 95 %] (per obstacle)"
+
 
 @dataclass
 class PolicyResult:
@@ -69,7 +71,24 @@ class PolicyResult:
         violations = self.column("violation")
         if violations.size:
             out["violation_rate"] = float(violations.mean())
+            out["violation_ci95"] = list(wilson_interval(int(violations.sum()), violations.size))
+            per_point = sorted(k for k in self.episodes[0] if k.startswith("violation_point"))
+            out["violation_rate_per_point"] = [float(self.column(k).mean()) for k in per_point]
         return out
+
+
+def wilson_interval(k: int, n: int, level_z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a rate of ``k`` events in ``n`` trials (95 % by default): the
+    interval that stays inside [0, 1] and keeps its coverage near 0 and 1, where the normal
+    interval fails (a violation rate of 3 in 1000)."""
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
+    p, z2 = k / n, level_z * level_z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = level_z * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    lo = 0.0 if k == 0 else max(0.0, centre - half)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return float(lo), float(hi)
 
 
 def bootstrap_median_ci(
@@ -273,7 +292,7 @@ def markdown_table(results: Sequence[PolicyResult]) -> str:
     summaries = [r.summary() for r in results]
     keys = [k for k in METRICS if any(k in s for s in summaries)]
     has_violation = any("violation_rate" in s for s in summaries)
-    header = ["policy"] + [METRICS[k] for k in keys] + (["violation rate"] if has_violation else [])
+    header = ["policy"] + [METRICS[k] for k in keys] + ([VIOLATION_HEADER] if has_violation else [])
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for s in summaries:
         cells = [ORACLE_LABEL if s["policy"] == ORACLE_NAME else s["policy"]]
@@ -287,9 +306,22 @@ def markdown_table(results: Sequence[PolicyResult]) -> str:
                 f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}] ({_fmt(v['p05'])}-{_fmt(v['p95'])})"
             )
         if has_violation:
-            cells.append(f"{s.get('violation_rate', float('nan')):.2f}")
+            cells.append(_violation_cell(s))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _violation_cell(summary: dict[str, Any]) -> str:
+    """The violation rate [Wilson 95 %] and, for several points, the rate of each."""
+    rate = summary.get("violation_rate")
+    if rate is None:
+        return "-"
+    lo, hi = summary.get("violation_ci95", (float("nan"), float("nan")))
+    cell = f"{rate:.3f} [{lo:.3f}, {hi:.3f}]"
+    per_point = summary.get("violation_rate_per_point") or []
+    if len(per_point) > 1:
+        cell += " (" + " / ".join(f"{r:.3f}" for r in per_point) + ")"
+    return cell
 
 
 def write_results(

@@ -274,6 +274,10 @@ class ObstacleAvoidance(Mission):
             "cost_paper": float(final["terminal_cost"]) + float(final["control_cost"]),  # eq. 42
             "min_obstacle_distance": float(np.min(final["min_obstacle_distance"])),
             "violation": float(final["safety_violation"]),
+            **{
+                f"violation_point{i}": float(d < self.d_min)  # each obstacle's own violation
+                for i, d in enumerate(np.asarray(final["min_obstacle_distance"]).reshape(-1))
+            },
         }
 
     def end_info(
