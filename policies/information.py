@@ -7,13 +7,15 @@ of the next measurement in another measure:
 
 - ``aopt`` (A-optimal): f = lam_A tr(P^- - P^+), the drop in the trace of the covariance;
 - ``dopt`` (D-optimal): f = lam_D log(det P^- / det P^+), the information gain in nats (its
-  gradient is that of tr[S (P^- - P^+)] with S = (P^+)^-1 frozen at Delta = 0);
+  gradient is that of tr[W (P^- - P^+)] with W = (P^+)^-1 frozen at Delta = 0);
 - ``perp``: no objective, the observer heuristic "accelerate perpendicular to the line of
   sight": Delta_a = ``PERP_GAIN`` a_max along the part of V_v perpendicular to the estimated
-  line of sight (the direction that adds parallax), while a measurement is expected.
+  line of sight (the direction that adds parallax), where OSA's maneuver applies.
 
-OSA's f = tr[S_{k+1} (P^- - P^+)] with S_{k+1} = (s / Lambda) P E P (eq. 36) is the expected
-drop of the terminal cost. So that only the measure's shape differs, lam_A and lam_D scale
+OSA's f = tr[S_{k+1} H^T Gamma^-1 H] (eq. 30) with S_{k+1} = (s / Lambda) P E P (eq. 36),
+that is f = (s / Lambda) tr[E (P^- - P^+)] (tr[S H^T Gamma^-1 H] = tr[W (P^- - P^+)] for
+S = P W P), is the expected drop of the terminal cost; each law here hands the same gradient
+kernel its own S = P W P. So that only the measure's shape differs, lam_A and lam_D scale
 each measure to OSA's value at Delta = 0 (lam = f_OSA(0) / f(0)): the same expected value of
 the next measurement, spread over the directions differently. Written for the 3-state filter
 (rendezvous, obstacle mission); the moving target's 6-state filter is refused.
