@@ -24,6 +24,7 @@ import numpy as np
 
 import vision_guidance_env  # noqa: F401
 from policies import make_policy
+from policies.oracle import OracleBound
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # numpy_reference.py
 
@@ -86,9 +87,10 @@ def numpy_reference_us(steps: int) -> float:
 
 
 def decision_us(env_id: str, policy: str, steps: int) -> float:
-    """Mean wall time of ``policy.predict`` on single observations [us]."""
+    """Mean wall time of ``policy.predict`` on single observations [us] (the oracle bound
+    reads the env's truth: at the last recorded step)."""
     env = gym.make(env_id)
-    pol = make_policy(policy, env)
+    pol = OracleBound(env) if policy == "oracle" else make_policy(policy, env)
     observations = []
     obs, _ = env.reset(seed=0)
     while len(observations) < min(steps, 2000):
@@ -149,6 +151,8 @@ def main(argv: list[str] | None = None) -> None:
     for env_id in ENVS:
         for policy in ("eo", "osa"):
             cases[f"{env_id} {policy} predict"] = lambda e=env_id, p=policy: decision_us(e, p, n)
+    for policy in ("aopt", "dopt", "perp", "oracle"):  # the information laws and the bound
+        cases[f"{rdv} {policy} predict"] = lambda p=policy: decision_us(rdv, p, n)
     single = interleaved_best(cases, r)
     cart = single["CartPole-v1 step"]
     rows = [(name, us, us / cart) for name, us in single.items()]
