@@ -81,9 +81,8 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[:200]}"
 
 
-def _stats_env(env_id: str, features: bool) -> gym.Env:
-    """An env of the spaces the saved statistics were taken on (features or raw)."""
-    env = gym.make(env_id)
+def _stats_env(env: gym.Env, features: bool) -> gym.Env:
+    """The env of the spaces the saved statistics were taken on (features or raw)."""
     return ObservationFeatures(env) if features else env
 
 
@@ -147,7 +146,8 @@ class TrainedAgent:
             ) from None
         # the observation features the agent was trained on (policies.features), if any
         self.features = bool(self.config["hyperparams"].get("features", False))
-        expected = _stats_env(env_id, self.features)
+        raw = gym.make(env_id)
+        expected = _stats_env(raw, self.features)
         if self.model.observation_space != expected.observation_space:
             raise AgentFolderError(
                 f"{model_path}: the model's observation space {self.model.observation_space} "
@@ -189,7 +189,7 @@ class TrainedAgent:
         mission = (
             mission_of(env) if env is not None else vision_guidance_env.mission_class(env_id)()
         )
-        if mission.spaces()[0] != gym.make(env_id).observation_space:
+        if mission.spaces()[0] != raw.observation_space:
             raise AgentFolderError(
                 f"{run_dir}: trained on {env_id}, whose observation space is not that of the "
                 f"{mission.name} env it is asked to act in"

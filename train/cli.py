@@ -290,7 +290,6 @@ REPORT_EXTRA = ["final_velocity_error"]
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Compact markdown tables (median [95 % CI]) from the JSON files ``evaluate`` wrote."""
-    from train.evaluate import METRICS, _fmt
 
     paths = sorted(Path(args.results).glob("*.json"))
     if not paths:
@@ -316,7 +315,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     for path, meta, mission in metas:
         try:
-            rc = _report_file(path, meta, mission, out, METRICS, _fmt)
+            rc = _report_file(path, meta, mission, out)
         except (KeyError, IndexError, TypeError, ValueError, AssertionError) as exc:
             print(f"error: {path} is not a summary written by evaluate ({exc!r})", file=sys.stderr)
             return 2
@@ -326,11 +325,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _report_file(
-    path: Path, meta: dict[str, Any], mission: Any, out: Any, METRICS: Any, _fmt: Any
-) -> int:
+def _report_file(path: Path, meta: dict[str, Any], mission: Any, out: Any) -> int:
     """One results file's table, written with ``out``; 2 after an error line."""
-    from train.evaluate import VIOLATION_HEADER
+    from train.evaluate import METRICS, VIOLATION_HEADER, _fmt
 
     cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
     cols = cols + [c for c in REPORT_EXTRA if c in meta["summary"][0]]

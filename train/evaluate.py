@@ -138,10 +138,7 @@ def check_policy_spec(spec: str, env_id: str) -> None:
     """
     if spec in POLICY_NAMES:
         return
-    if spec == ORACLE_NAME:
-        env = gym.make(env_id)
-        OracleBound(env)  # refuses a mission without a bound
-        env.close()
+    if spec == ORACLE_NAME:  # its mission check is OracleBound's own (load_policy)
         return
     if not spec.startswith("ppo:"):
         raise ValueError(_unknown_policy(spec))

@@ -226,8 +226,6 @@ def observed_covariance(p: Sequence, size: int) -> tuple:
         The entries in the same order.
     """
     g = OBSERVED_INFLATION
-    if size == 3:
-        return (p[0] * g, p[1] * g, p[2] * g, p[3], p[4], p[5])
     return tuple(v * g for v in p[:size]) + tuple(p[size:])
 
 
