@@ -2,6 +2,7 @@
 information laws of ``policies.information``)."""
 
 from policies import information  # noqa: F401  (registers the information laws)
+from policies import multistep  # noqa: F401  (registers the multi-step laws)
 from policies.scripted import (
     MARGIN_VARIANT,
     POLICIES,
