@@ -138,7 +138,8 @@ def make_plan(durations: list[float], T: float, sx: float, sv: float, horizon: i
     blocks = block_index(K, horizon)
     nb = int(blocks.max()) + 1 if K else 0
     times = T - np.concatenate(([0.0], np.cumsum(d)))  # T_n at the nodes 0..K [s]
-    k1, k2 = guidance.lq_gains(times[:K], sx, sv)  # (eq. 34)
+    gains = guidance.lq_gains(times[:K], sx, sv)  # (eq. 34)
+    k1, k2 = np.asarray(gains[0]), np.asarray(gains[1])
     cr = np.zeros(2 + nb)
     cv = np.zeros(2 + nb)
     cr[0], cv[1] = 1.0, 1.0
@@ -155,7 +156,8 @@ def make_plan(durations: list[float], T: float, sx: float, sv: float, horizon: i
         cr = cr - dj * cv - 0.5 * dj * dj * a  # (eq. 9)
         cv = cv + dj * a
         position[j + 1], velocity[j + 1] = cr, cv
-    w = guidance.osa_s(times[1:], sx, sv) / guidance.lq_lambda(times[1:], sx, sv)  # (eq. 36)
+    w = np.asarray(guidance.osa_s(times[1:], sx, sv) / guidance.lq_lambda(times[1:], sx, sv))
+    # w = s / Lambda at the nodes 1..K (eq. 36)
     beta = 0.5 * (w - np.concatenate((w[1:], [0.0])))
     ag, rg, vg = accel[:, 2:], position[K, 2:], velocity[K, 2:]
     hessian = ag.T @ (d[:, None] * ag) + sx * np.outer(rg, rg) + sv * np.outer(vg, vg)
@@ -268,7 +270,7 @@ class Objective:
         P = _full(p)
         PE = [[P[i][k] * self.mask[k] for k in range(3)] for i in range(3)]
         beta = plan.beta
-        G = [[None] * 3 for _ in range(3)]
+        G: list[list[Any]] = [[None] * 3 for _ in range(3)]
         for i in range(3):
             for j in range(i, 3):
                 pep = PE[i][0] * P[0][j] + PE[i][1] * P[1][j] + PE[i][2] * P[2][j]
@@ -304,9 +306,8 @@ class Objective:
         grad = dx @ rg[1:]  # (B, 3, nb)
         da = d * (a + BOUND_PENALTY * excess * np.sign(a))
         grad = grad + da @ ag
-        grad = grad + self.sx * r_end[:, :, None] * rg[-1] + self.sv * v_end[:, :, None] * (
-            plan.velocity[-1, 2:]
-        )
+        grad = grad + self.sx * r_end[:, :, None] * rg[-1]
+        grad = grad + self.sv * v_end[:, :, None] * plan.velocity[-1, 2:]
         return cost, grad * self.mask[None, :, None]
 
 
@@ -370,10 +371,10 @@ def minimise(objective: Objective, n_batch: int) -> tuple[Array, Array, int]:
             rho = 1.0 / np.where(update, sy, 1.0)
             hy = np.einsum("bij,bj->bi", h_inv, y)
             yhy = np.einsum("bi,bi->b", y, hy)
-            upd = (
-                (1.0 + rho * yhy)[:, None, None] * rho[:, None, None] * s[:, :, None] * s[:, None]
-                - rho[:, None, None] * (hy[:, :, None] * s[:, None] + s[:, :, None] * hy[:, None])
-            )
+            ss = s[:, :, None] * s[:, None]  # s s^T
+            hys = hy[:, :, None] * s[:, None]  # (H y) s^T
+            r3 = rho[:, None, None]
+            upd = (1.0 + rho * yhy)[:, None, None] * r3 * ss - r3 * (hys + hys.transpose(0, 2, 1))
             h_inv = h_inv + np.where(update[:, None, None], upd, 0.0)
         cost, g = np.where(moved, new_cost, cost), np.where(moved[:, None], g_new, g)
     return theta, cost, evaluations
