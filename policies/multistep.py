@@ -75,6 +75,9 @@ MAX_HALVINGS = 8
 ARMIJO = 1e-4
 """The Armijo condition's fraction of the predicted decrease."""
 
+DECREASE_TOL = 1e-7
+"""An env's BFGS stops when the predicted decrease -g^T H g is below this x (1 + |J|)."""
+
 _TINY = 1e-300
 
 
@@ -210,15 +213,29 @@ class Objective:
         self.depth_lo, self.depth_span = lo * mission.min_depth, (hi - lo) * mission.min_depth
         self.tan_fov = mission.tan_fov
 
-    def __call__(self, theta: Array, gradient: bool = True) -> tuple[Array, Array | None]:
+    def __call__(
+        self, theta: Array, gradient: bool = True, rows: NDArray[np.intp] | None = None
+    ) -> tuple[Array, Array | None]:
         """J and dJ/dDelta of maneuvers ``theta`` ``(B, 3, nb)`` [ft/s^2]: ``(B,)`` and
-        ``(B, 3, nb)`` (``None`` without ``gradient``)."""
+        ``(B, 3, nb)`` (``None`` without ``gradient``); with ``rows``, of those rows of the
+        batch only (``theta`` then has ``len(rows)`` rows)."""
         plan = self.plan
         d = plan.durations
         rg, ag = plan.position[:, 2:], plan.accel[:, 2:]
-        r = self.r_free + theta @ rg.T  # (B, 3, K+1) [ft]
-        a = self.a_free + theta @ ag.T  # (B, 3, K) [ft/s^2]
-        v_end = self.v_end_free + theta @ plan.velocity[-1, 2:]  # (B, 3)
+        r_free, a_free, v_free, y0, L = (
+            self.r_free,
+            self.a_free,
+            self.v_end_free,
+            self.y0,
+            self.attitude,
+        )
+        if rows is not None:
+            r_free, a_free, v_free = r_free[rows], a_free[rows], v_free[rows]
+            y0 = tuple(e[rows] for e in y0)
+            L = None if L is None else L[rows]
+        r = r_free + theta @ rg.T  # (B, 3, K+1) [ft]
+        a = a_free + theta @ ag.T  # (B, 3, K) [ft/s^2]
+        v_end = v_free + theta @ plan.velocity[-1, 2:]  # (B, 3)
         r_end = r[:, :, -1]
         # control + J* (eq. 7, 33) and the soft bound
         excess = np.maximum(np.abs(a) - self.a_max, 0.0)
@@ -226,7 +243,6 @@ class Objective:
         cost = cost + 0.5 * (self.sx * (r_end * r_end).sum(1) + self.sv * (v_end * v_end).sum(1))
         # the predicted information at the nodes 1..K
         x = r[:, :, 1:]  # (B, 3, K)
-        L = self.attitude
         if L is None:
             c0, c1, c2 = x[:, 0], x[:, 1], x[:, 2]
         else:
@@ -259,7 +275,7 @@ class Objective:
             m2 = tuple(L[:, :, 2, i] - h2 * L[:, :, 0, i] for i in range(3))
         scale = gate / self.sigma2
         inc = tuple(scale * (m1[i] * m1[j] + m2[i] * m2[j]) for i, j in _PAIRS)  # dY_n
-        y = tuple(y0[:, None] + np.cumsum(e, axis=1) for y0, e in zip(self.y0, inc, strict=True))
+        y = tuple(e0[:, None] + np.cumsum(e, axis=1) for e0, e in zip(y0, inc, strict=True))
         p = _sym_inverse(y)  # P_n = Y_n^-1 [ft^2]
         m0_, m1_, m2_ = self.mask
         trace = m0_ * p[0] + m1_ * p[1] + m2_ * p[2]  # tr[E P_n]
@@ -316,68 +332,73 @@ def _full(p: tuple) -> list[list[Array]]:
     return [[a, b, c], [b, d, g], [c, g, f]]
 
 
-def minimise(objective: Objective, n_batch: int) -> tuple[Array, Array, int]:
-    """Batched BFGS on ``objective`` from Delta = 0: ``(theta (B, 3, nb), J (B,), evaluations)``.
+def minimise(objective: Objective, n_batch: int) -> tuple[Array, Array, float]:
+    """Batched BFGS on ``objective`` from Delta = 0: ``(theta (B, 3, nb), J (B,),
+    evaluations per env)``.
 
     The inverse Hessian starts at the control + J* part's, one ``(nb, nb)`` block per axis;
     each iteration takes the quasi-Newton direction with an Armijo backtracking line search
-    (``MAX_HALVINGS``); an env whose line search fails keeps its point (converged).
+    (``MAX_HALVINGS``), evaluating only the envs still searching. An env stops when its
+    predicted decrease is below ``DECREASE_TOL`` x (1 + |J|) or its line search fails.
     """
     plan = objective.plan
     nb = plan.n_blocks
     n = 3 * nb
-    theta = np.zeros((n_batch, 3, nb))
-    h_inv = np.broadcast_to(np.kron(np.eye(3), plan.hessian_inv), (n_batch, n, n)).copy()
-    cost, g3 = objective(theta)
+    h0 = np.kron(np.eye(3), plan.hessian_inv)
+    theta = np.zeros((n_batch, n))
+    h_inv = np.broadcast_to(h0, (n_batch, n, n)).copy()
+    cost, g3 = objective(theta.reshape(n_batch, 3, nb))
     assert g3 is not None
     g = g3.reshape(n_batch, n)
-    active = np.ones(n_batch, dtype=bool)
-    evaluations = 1
+    active = np.arange(n_batch)
+    evaluations = float(n_batch)
     for _ in range(MAX_ITERATIONS):
-        step = -np.einsum("bij,bj->bi", h_inv, g)
-        slope = np.einsum("bi,bi->b", step, g)
+        step = -np.einsum("bij,bj->bi", h_inv[active], g[active])
+        slope = np.einsum("bi,bi->b", step, g[active])
         bad = slope >= 0.0  # not a descent direction: restart from the preconditioner
         if np.any(bad):
-            h_inv[bad] = np.kron(np.eye(3), plan.hessian_inv)
-            step[bad] = -np.einsum("bij,bj->bi", h_inv[bad], g[bad])
-            slope = np.einsum("bi,bi->b", step, g)
-        alpha = np.where(active, 1.0, 0.0)
-        accepted = ~active
-        trial_cost = cost.copy()
+            h_inv[active[bad]] = h0
+            step[bad] = -g[active[bad]] @ h0
+            slope = np.einsum("bi,bi->b", step, g[active])
+        keep = -slope > DECREASE_TOL * (1.0 + np.abs(cost[active]))
+        active, step, slope = active[keep], step[keep], slope[keep]
+        if active.size == 0:
+            break
+        alpha = np.ones(active.size)
+        accepted = np.zeros(active.size, dtype=bool)
         for _ in range(MAX_HALVINGS):
-            trial = theta + (alpha[:, None] * step).reshape(theta.shape)
-            c, _ = objective(trial, gradient=False)
-            evaluations += 1
-            ok = ~accepted & (c <= cost + ARMIJO * alpha * slope)
-            trial_cost = np.where(ok, c, trial_cost)
-            accepted |= ok
+            todo = np.nonzero(~accepted)[0]
+            rows = active[todo]
+            trial = theta[rows] + alpha[todo, None] * step[todo]
+            c, _ = objective(trial.reshape(-1, 3, nb), gradient=False, rows=rows)
+            evaluations += rows.size
+            ok = c <= cost[rows] + ARMIJO * alpha[todo] * slope[todo]
+            accepted[todo[ok]] = True
             if accepted.all():
                 break
-            alpha = np.where(accepted, alpha, 0.5 * alpha)
-        moved = accepted & active
-        active &= accepted  # a failed line search: converged there
-        if not moved.any():
+            alpha[todo[~ok]] *= 0.5
+        active, step, alpha = active[accepted], step[accepted], alpha[accepted]
+        if active.size == 0:
             break
-        s = np.where(moved[:, None], alpha[:, None] * step, 0.0)
-        theta = theta + s.reshape(theta.shape)
-        new_cost, g3 = objective(theta)
-        evaluations += 1
+        s = alpha[:, None] * step
+        theta[active] += s
+        new_cost, g3 = objective(theta[active].reshape(-1, 3, nb), rows=active)
+        evaluations += active.size
         assert g3 is not None
-        g_new = g3.reshape(n_batch, n)
-        y = g_new - g
+        g_new = g3.reshape(active.size, n)
+        y = g_new - g[active]
         sy = np.einsum("bi,bi->b", s, y)
-        update = moved & (sy > 1e-12 * np.maximum(np.abs(new_cost), 1.0))
-        if update.any():  # BFGS inverse-Hessian update
-            rho = 1.0 / np.where(update, sy, 1.0)
-            hy = np.einsum("bij,bj->bi", h_inv, y)
-            yhy = np.einsum("bi,bi->b", y, hy)
-            ss = s[:, :, None] * s[:, None]  # s s^T
-            hys = hy[:, :, None] * s[:, None]  # (H y) s^T
-            r3 = rho[:, None, None]
-            upd = (1.0 + rho * yhy)[:, None, None] * r3 * ss - r3 * (hys + hys.transpose(0, 2, 1))
-            h_inv = h_inv + np.where(update[:, None, None], upd, 0.0)
-        cost, g = np.where(moved, new_cost, cost), np.where(moved[:, None], g_new, g)
-    return theta, cost, evaluations
+        update = sy > 1e-12 * np.maximum(np.abs(new_cost), 1.0)
+        if update.any():  # the BFGS inverse-Hessian update
+            rows, s_u, y_u = active[update], s[update], y[update]
+            rho = (1.0 / sy[update])[:, None, None]
+            hy = np.einsum("bij,bj->bi", h_inv[rows], y_u)
+            yhy = np.einsum("bi,bi->b", y_u, hy)[:, None, None]
+            ss = s_u[:, :, None] * s_u[:, None]  # s s^T
+            hys = hy[:, :, None] * s_u[:, None]  # (H y) s^T
+            h_inv[rows] += (1.0 + rho * yhy) * rho * ss - rho * (hys + hys.transpose(0, 2, 1))
+        cost[active], g[active] = new_cost, g_new
+    return theta.reshape(n_batch, 3, nb), cost, evaluations / max(n_batch, 1)
 
 
 class MultiStepPolicy(ScriptedPolicy):
@@ -405,7 +426,7 @@ class MultiStepPolicy(ScriptedPolicy):
                 f"policy {self.name!r} has the analytic gradient only, got {self.gradient!r}"
             )
         self._plans: dict[float, Plan] = {}
-        self.evaluations = 0  # objective evaluations of the last decision (all groups)
+        self.evaluations = 0.0  # objective evaluations per env of the last decision
 
     def plan(self, T: float) -> Plan:
         """The rollout maps from the time to go ``T`` [s] (memoised)."""
@@ -442,7 +463,7 @@ class MultiStepPolicy(ScriptedPolicy):
         cov = tuple(np.broadcast_to(np.asarray(c, dtype=float), (n,)) for c in p.covariance)
         bore = np.stack(np.broadcast_arrays(*p.boresight), axis=1).astype(float)
         out = np.zeros((n, 3))
-        self.evaluations = 0
+        self.evaluations = 0.0
         for t in np.unique(T):
             rows = np.nonzero(T == t)[0]
             plan = self.plan(float(t))
@@ -453,7 +474,7 @@ class MultiStepPolicy(ScriptedPolicy):
                 plan, rel[rows], vel[rows], tuple(c[rows] for c in cov), attitude, self.mission
             )
             theta, _, evaluations = minimise(objective, len(rows))
-            self.evaluations += evaluations
+            self.evaluations += evaluations * len(rows) / n
             out[rows] = theta[:, :, 0]
         return out[:, 0], out[:, 1], out[:, 2]
 
