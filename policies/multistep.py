@@ -212,13 +212,20 @@ class Objective:
         lo, hi = GATE_DEPTH
         self.depth_lo, self.depth_span = lo * mission.min_depth, (hi - lo) * mission.min_depth
         self.tan_fov = mission.tan_fov
+        self.recorded: dict[str, Any] = {}
 
     def __call__(
-        self, theta: Array, gradient: bool = True, rows: NDArray[np.intp] | None = None
+        self,
+        theta: Array,
+        gradient: bool = True,
+        rows: NDArray[np.intp] | None = None,
+        record: bool = False,
     ) -> tuple[Array, Array | None]:
         """J and dJ/dDelta of maneuvers ``theta`` ``(B, 3, nb)`` [ft/s^2]: ``(B,)`` and
         ``(B, 3, nb)`` (``None`` without ``gradient``); with ``rows``, of those rows of the
-        batch only (``theta`` then has ``len(rows)`` rows)."""
+        batch only (``theta`` then has ``len(rows)`` rows). ``record`` keeps the rollout in
+        ``recorded``: ``position`` r at the nodes 0..K ``(B, 3, K + 1)`` [ft], ``covariance``
+        P_n at the nodes 1..K (6 entries ``(B, K)``) [ft^2] and ``gate`` g_n ``(B, K)``."""
         plan = self.plan
         d = plan.durations
         rg, ag = plan.position[:, 2:], plan.accel[:, 2:]
@@ -277,6 +284,8 @@ class Objective:
         inc = tuple(scale * (m1[i] * m1[j] + m2[i] * m2[j]) for i, j in _PAIRS)  # dY_n
         y = tuple(e0[:, None] + np.cumsum(e, axis=1) for e0, e in zip(y0, inc, strict=True))
         p = _sym_inverse(y)  # P_n = Y_n^-1 [ft^2]
+        if record:
+            self.recorded = {"position": r, "covariance": p, "gate": gate}
         m0_, m1_, m2_ = self.mask
         trace = m0_ * p[0] + m1_ * p[1] + m2_ * p[2]  # tr[E P_n]
         cost = cost + trace @ plan.beta

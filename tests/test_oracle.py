@@ -116,7 +116,8 @@ def test_no_policy_goes_below_the_bound_on_any_seed(env_id: str, scenario: str) 
     bound = base.mission.lq_bound(0.0, pos, vel, pts, pv)
     assert np.all(bound > 0.0)
     agent = ROOT / "agents" / env_id.split("/")[1] / "ppo-residual_seed0"
-    policies = {name: make_policy(name, vec) for name in ("eo", "osa")}
+    laws = ("eo", "osa", "msa") if env_id == BOUNDED[0] else ("eo", "osa")  # msa: rendezvous
+    policies = {name: make_policy(name, vec) for name in laws}
     policies["agent"] = TrainedAgent(agent, env=vec)
     policies["oracle"] = OracleBound(vec)
     for name, policy in policies.items():

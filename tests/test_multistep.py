@@ -1,0 +1,202 @@
+"""The multi-step dual-control laws (``msa``, ``msa20``): gradients, the reduction to OSA, the
+predicted information against the EKF, batched against single, and the cost they reach."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vision_guidance_env  # noqa: F401
+from policies import POLICY_NAMES, make_policy
+from policies.multistep import (
+    MSA_BLOCKS,
+    MSA_SHORT_HORIZON,
+    MultiStepPolicy,
+    Objective,
+    block_index,
+    make_plan,
+    minimise,
+)
+from train.evaluate import run_batch
+from vision_guidance_env import camera, ekf, guidance
+
+RDV = "VisionGuidance/Rendezvous-v0"
+
+
+def _objective(
+    env: gym.Env, obs: np.ndarray, horizon: int | None = None
+) -> tuple[MultiStepPolicy, Objective]:
+    """The msa objective of one observation (a batch of one)."""
+    policy = make_policy("msa" if horizon is None else "msa20", env)
+    assert isinstance(policy, MultiStepPolicy)
+    o = np.asarray(obs, dtype=float)[None]
+    lay = policy.layout.slices
+    rel, vel = o[:, lay["estimate"]], o[:, lay["velocity"]]
+    cov = tuple(o[:, lay["covariance"].start + i] for i in range(6))
+    plan = policy.plan(float(o[0, lay["time_to_go"].start]))
+    attitude = policy._attitudes(plan, rel, vel, o[:, lay["boresight"]])
+    return policy, Objective(plan, rel, vel, cov, attitude, policy.mission)
+
+
+def _observation_after(env: gym.Env, steps: int, seed: int) -> np.ndarray:
+    policy = make_policy("osa", env)
+    obs, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        obs, *_ = env.step(policy.predict(obs)[0])
+    return obs
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"camera": "los0", "scenario": "random"},
+        {"camera": "velocity", "fov_deg": 30.0},
+        {"camera": "gimbal", "scenario": "random"},
+        {"fov_deg": 12.0, "scenario": "random", "a_max": 0.5},  # FOV gate and the soft bound
+    ],
+)
+def test_the_analytic_gradient_equals_central_differences(kwargs: dict) -> None:
+    env = gym.make(RDV, **kwargs)
+    _, objective = _objective(env, _observation_after(env, 40, seed=2))
+    theta = np.random.default_rng(0).normal(0.0, 0.5, size=(1, 3, objective.plan.n_blocks))
+    _, grad = objective(theta)
+    assert grad is not None
+    fd = np.zeros_like(theta)
+    h = 1e-5
+    for index in np.ndindex(theta.shape):
+        e = np.zeros_like(theta)
+        e[index] = h
+        fd[index] = (objective(theta + e, False)[0] - objective(theta - e, False)[0])[0] / (2 * h)
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+    if kwargs.get("a_max") == 0.5:  # the soft bound is active somewhere on the rollout
+        a = objective.a_free + theta @ objective.plan.accel[:, 2:].T
+        assert np.abs(a).max() > 0.5
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_one_block_of_one_step_is_osa(seed: int) -> None:
+    """One block of one step, the information of the next measurement only: the Hessian of the
+    control + J* part is OSA's B_{k+1} = beta / Lambda (eq. 36, 37; the sampled EO tail against
+    the continuous value: 1e-5), and the first quasi-Newton step on the information term is
+    OSA's Delta_a (to the same 1e-5)."""
+    env = gym.make(RDV, scenario="random")
+    m = env.unwrapped.mission
+    eo, osa = make_policy("eo", env), make_policy("osa", env)
+    obs, _ = env.reset(seed=seed)
+    for k in range(60):
+        if k % 10 == 0:
+            o = np.asarray(obs, dtype=float)[None]
+            T = float(o[0, 12])
+            T1 = T - m.dt
+            plan = make_plan(m.step_durations(T), T, m.sx, m.sv, horizon=1)
+            assert plan.n_blocks == 1
+            b = guidance.osa_beta(T1, m.dt, m.sx, m.sv) / guidance.lq_lambda(T1, m.sx, m.sv)
+            np.testing.assert_allclose(plan.hessian[0, 0], b, rtol=1e-5)
+            w1 = guidance.osa_s(T1, m.sx, m.sv) / guidance.lq_lambda(T1, m.sx, m.sv)
+            beta = np.zeros_like(plan.beta)
+            beta[0] = 0.5 * w1  # J's information term: -1/2 w(T1) tr(P_0 - P_1)
+            rel, vel = o[:, 0:3], o[:, 9:12]
+            cov = tuple(o[:, 3 + i] for i in range(6))
+            zero = np.zeros((1, 3, 1))
+            g_info = Objective(dataclasses.replace(plan, beta=beta), rel, vel, cov, None, m)(zero)
+            g_none = Objective(dataclasses.replace(plan, beta=0 * beta), rel, vel, cov, None, m)(
+                zero
+            )
+            assert g_info[1] is not None and g_none[1] is not None
+            step = -(g_info[1] - g_none[1])[0, :, 0] * plan.hessian_inv[0, 0]
+            reference = osa.acceleration(o)[0] - eo.acceleration(o)[0]
+            assert np.abs(reference).max() > 1e-3
+            np.testing.assert_allclose(step, reference, rtol=1e-5, atol=1e-8)
+        obs, *_ = env.step(osa.predict(obs)[0])
+
+
+@pytest.mark.parametrize("camera_mode", ["inertial", "velocity"])
+def test_the_predicted_information_is_the_ekf_covariance_recursion(camera_mode: str) -> None:
+    """P_n = Y_n^-1 equals the EKF's covariance after an update at each predicted mean (the
+    filter's own U D U^T update, no innovation), wherever the gate is 1."""
+    env = gym.make(RDV, camera=camera_mode, scenario="random")
+    _, objective = _objective(env, _observation_after(env, 20, seed=5))
+    theta = np.random.default_rng(1).normal(0.0, 0.3, size=(1, 3, objective.plan.n_blocks))
+    objective(theta, gradient=False, record=True)
+    rec = objective.recorded
+    position, cov, gate = rec["position"][0], rec["covariance"], rec["gate"][0]
+    p = _inv6(objective.y0)  # P_0
+    checked = 0
+    L = objective.attitude
+    for n in range(position.shape[1] - 1):
+        x = tuple(position[:, n + 1])
+        att = camera.IDENTITY_ROWS if L is None else tuple(L[0, n].ravel())
+        _, h1, h2, *_ = camera.measurement_rows(x, att)
+        _, p = ekf.update_components(x, p, (h1, h2), att, env.unwrapped.mission.sigma)
+        if gate[n] == 1.0:
+            np.testing.assert_allclose(
+                p, [c[0, n] for c in cov], rtol=1e-6, atol=1e-9 * max(abs(v) for v in p)
+            )
+            checked += 1
+        else:  # the gate's last nodes: continue the recursion from the predicted value
+            p = tuple(float(c[0, n]) for c in cov)
+    assert checked > 100
+
+
+def _inv6(y: tuple) -> tuple:
+    """P_0 back from Y_0 (6 entries of a batch of one)."""
+    a, d, f, b, c, g = (float(v[0]) for v in y)
+    M = np.linalg.inv(np.array([[a, b, c], [b, d, g], [c, g, f]]))
+    return (M[0, 0], M[1, 1], M[2, 2], M[0, 1], M[0, 2], M[1, 2])
+
+
+def test_the_blocks_cover_the_maneuver_horizon() -> None:
+    assert list(block_index(20, None)) == [0, 1, 2, 2, 3, 3, 3, 3] + [4] * 8 + [5] * 4
+    assert list(block_index(3, None)) == [0, 1, 2]
+    short = block_index(200, MSA_SHORT_HORIZON)
+    assert np.all(short[MSA_SHORT_HORIZON:] == -1) and short[MSA_SHORT_HORIZON - 1] == 5
+    assert np.all(block_index(200, None) >= 0)
+    assert len(MSA_BLOCKS) + 1 == block_index(200, None).max() + 1
+
+
+def test_bfgs_lowers_the_objective_from_delta_zero() -> None:
+    env = gym.make(RDV)
+    _, objective = _objective(env, _observation_after(env, 5, seed=0))
+    start, _ = objective(np.zeros((1, 3, objective.plan.n_blocks)), gradient=False)
+    theta, cost, evaluations = minimise(objective, 1)
+    assert cost[0] < start[0] - 1.0  # the paper start: information worth buying
+    np.testing.assert_allclose(objective(theta, gradient=False)[0], cost)
+    assert 1 < evaluations < 40
+
+
+@pytest.mark.parametrize("name", ["msa", "msa20"])
+def test_batched_equals_single(name: str) -> None:
+    vec = gym.make_vec(RDV, num_envs=4, vectorization_mode="vector_entry_point", scenario="random")
+    policy = make_policy(name, vec)
+    obs, _ = vec.reset(seed=7)
+    for _ in range(30):
+        obs, *_ = vec.step(policy.predict(obs)[0])
+    batched = policy.predict(obs)[0]
+    single = np.stack([policy.predict(o)[0] for o in obs])
+    np.testing.assert_allclose(batched, single, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("scenario", "ratio"), [("paper", 0.6), ("random", 0.6)]
+)  # measured on 100 seeds: paper 5.46 / 12.1, random 6.73 / 18.5
+def test_msa_costs_less_than_osa_and_eo(scenario: str, ratio: float) -> None:
+    """Median J over 24 seeds: msa below ratio x the better of OSA and EO."""
+    vec = gym.make_vec(RDV, num_envs=24, vectorization_mode="vector_entry_point", scenario=scenario)
+    median = {}
+    for name in ("eo", "osa", "msa"):
+        cost = [ep["cost"] for ep in run_batch(vec, make_policy(name, vec), 5000)]
+        median[name] = float(np.median(cost))
+    assert median["msa"] < ratio * min(median["eo"], median["osa"]), median
+
+
+def test_registered_and_refused_where_it_does_not_apply() -> None:
+    assert "msa" in POLICY_NAMES and "msa20" in POLICY_NAMES
+    for env_id in ("VisionGuidance/MovingTarget-v0", "VisionGuidance/ObstacleAvoidance-v0"):
+        with pytest.raises(ValueError, match="written for the rendezvous"):
+            make_policy("msa", gym.make(env_id))
+    with pytest.raises(ValueError, match="analytic gradient only"):
+        make_policy("msa", gym.make(RDV), gradient="fd")
