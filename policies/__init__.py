@@ -1,8 +1,10 @@
 """The paper's guidance laws as policies with SB3's ``predict()`` protocol (and ours: the
 information laws of ``policies.information``)."""
 
-from policies import information  # noqa: F401  (registers the information laws)
-from policies import multistep  # noqa: F401  (registers the multi-step laws)
+from policies import (
+    information,  # noqa: F401  (registers the information laws)
+    multistep,  # noqa: F401  (registers the multi-step laws)
+)
 from policies.scripted import (
     MARGIN_VARIANT,
     POLICIES,
