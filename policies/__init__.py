@@ -1,5 +1,5 @@
 """The paper's guidance laws as policies with SB3's ``predict()`` protocol (and ours: the
-information laws of ``policies.information``)."""
+information laws of ``policies.information``, the multi-step laws of ``policies.multistep``)."""
 
 from policies import (
     information,  # noqa: F401  (registers the information laws)
