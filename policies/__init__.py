@@ -1,7 +1,9 @@
 """The paper's guidance laws as policies with SB3's ``predict()`` protocol (and ours: the
-information laws of ``policies.information``, the multi-step laws of ``policies.multistep``)."""
+information laws of ``policies.information``, the multi-step laws of ``policies.multistep``
+and their amortised network, ``policies.amortised``)."""
 
 from policies import (
+    amortised,  # noqa: F401  (registers the amortised planner)
     information,  # noqa: F401  (registers the information laws)
     multistep,  # noqa: F401  (registers the multi-step laws)
 )

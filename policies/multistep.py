@@ -415,15 +415,25 @@ class MultiStepPolicy(ScriptedPolicy):
 
     Args:
         env: a vision-guidance env, batched env or mission (the rendezvous).
-        horizon: the maneuver horizon [steps] (``None``: to t_f), then the EO tail.
+        horizon: the maneuver horizon [steps] (``None``: the class's, to t_f for ``msa``),
+            then the EO tail; at least 1.
     """
 
     name = "msa"
     osa = True
+    extra_options = ("horizon",)
     horizon: int | None = None
 
-    def __init__(self, env: Any, **kwargs: Any) -> None:
+    def __init__(self, env: Any, horizon: int | None = None, **kwargs: Any) -> None:
         super().__init__(env, **kwargs)
+        if horizon is not None:
+            if (
+                isinstance(horizon, bool)
+                or not isinstance(horizon, (int, np.integer))
+                or horizon < 1
+            ):
+                raise ValueError(f"horizon must be a whole number of steps >= 1, got {horizon!r}")
+            self.horizon = int(horizon)
         m = self.mission
         if m.filter.size != 3 or m.avoids_points or m.moving_points or m.n_points != 1:
             raise ValueError(

@@ -58,6 +58,8 @@ class ScriptedPolicy:
 
     name = "scripted"
     osa = False
+    extra_options: tuple[str, ...] = ()
+    """Keyword options of this law beyond ``gradient`` and ``margin`` (``make_policy``)."""
 
     def __init__(self, env: gym.Env | Any, gradient: str = "analytic", margin: float = 0.0) -> None:
         self.mission = m = mission_of(env)
@@ -353,15 +355,19 @@ def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
     ``"eo"`` and ``"osa"`` are the paper's laws; ``"eo-margin"`` and ``"osa-margin"`` add a
     3 ft margin to the collision cone's safety circle (an improved-geometry variant, not the
     paper; identical to the plain laws in the rendezvous). ``"aopt"``, ``"dopt"`` and
-    ``"perp"`` are the information laws of ``policies.information`` (ours, not the paper's).
+    ``"perp"`` are the information laws of ``policies.information``, ``"msa"`` and ``"msa20"``
+    the multi-step laws of ``policies.multistep`` (option ``horizon``), ``"msa_net"`` the
+    network that imitates msa (``policies.amortised``, option ``weights``): ours, not the
+    paper's.
     """
     base, _, variant = name.partition("-")
     if base not in POLICIES or variant not in ("", "margin"):
         raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")
-    unknown = sorted(set(kwargs) - {"gradient", "margin"})
+    allowed = ("gradient", "margin", *POLICIES[base].extra_options)
+    unknown = sorted(set(kwargs) - set(allowed))
     if unknown:
         raise ValueError(
-            f"unknown option(s) {unknown} of policy {name!r}; allowed: gradient, margin"
+            f"unknown option(s) {unknown} of policy {name!r}; allowed: {', '.join(allowed)}"
         )
     if variant == "margin":
         kwargs.setdefault("margin", MARGIN_VARIANT)

@@ -1,4 +1,5 @@
-"""Command line: ``vision-guidance {evaluate, figures, demo}`` (also ``python -m train``)."""
+"""Command line: ``vision-guidance {evaluate, figures, demo, train, imitate, ...}`` (also
+``python -m train``)."""
 
 from __future__ import annotations
 
@@ -248,6 +249,48 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_imitate(args: argparse.Namespace) -> int:
+    """``vision-guidance imitate``: the amortised planner by DAgger on msa (train/imitate.py);
+    2 on a bad setting or output path, before any work."""
+    from train.ppo import require_train_extra
+
+    if args.env not in vision_guidance_env.ENV_IDS:
+        known = list(vision_guidance_env.ENV_IDS)
+        print(f"error: unknown env id {args.env!r}; choose from {known}", file=sys.stderr)
+        return 2
+    for name, low in (("iterations", 0), ("envs", 1), ("hidden", 1), ("epochs", 1),
+                      ("validation", 1)):  # fmt: skip
+        if getattr(args, name) < low:
+            print(f"error: --{name} must be at least {low}, got {getattr(args, name)}",
+                  file=sys.stderr)  # fmt: skip
+            return 2
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        print(f"error: --out must name a .npz file, got {str(out)!r}", file=sys.stderr)
+        return 2
+    try:
+        require_train_extra()
+        from policies import make_policy
+
+        make_policy("msa", gym.make(args.env))  # the mission must be one msa plans for
+    except (ImportError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    problem = _writable_dir(out.parent, "--out's folder")
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    from train.imitate import imitate
+
+    meta = imitate(
+        args.env, out, iterations=args.iterations, n_envs=args.envs, hidden=args.hidden,
+        epochs=args.epochs, validation=args.validation, seed=args.seed,
+        log=lambda line: print(line, file=sys.stderr),
+    )  # fmt: skip
+    print(json.dumps(meta, indent=2))
+    return 0
+
+
 def cmd_final_eval(args: argparse.Namespace) -> int:
     """``vision-guidance final-eval RUN...``: re-score runs, rewrite their final_eval.json."""
     from policies.trained import TrainedAgent
@@ -482,6 +525,17 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--no-progress", dest="progress", action="store_false")
     tr.add_argument("--out", default="runs")
     tr.set_defaults(func=cmd_train)
+
+    im = sub.add_parser("imitate", help="the amortised planner msa_net: DAgger on msa's decisions")
+    im.add_argument("--env", default=DEMO_ENVS[0])
+    im.add_argument("--iterations", type=int, default=4, help="DAgger iterations after the first")
+    im.add_argument("--envs", type=int, default=256, help="episodes per iteration")
+    im.add_argument("--hidden", type=int, default=64, help="units of each hidden layer")
+    im.add_argument("--epochs", type=int, default=40, help="passes over the data per fit")
+    im.add_argument("--validation", type=int, default=200, help="validation episodes")
+    im.add_argument("--seed", type=int, default=0)
+    im.add_argument("--out", required=True, help="the network file (.npz; a .json beside it)")
+    im.set_defaults(func=cmd_imitate)
 
     fe = sub.add_parser(
         "final-eval", help="re-score trained runs on their fixed seeds (writes final_eval.json)"

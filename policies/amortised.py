@@ -1,0 +1,176 @@
+"""The amortised multi-step planner: a small network that imitates ``msa``'s maneuver.
+
+Ours, not the paper's. ``msa`` solves an optimisation at every decision (milliseconds);
+``msa_net`` is EO plus a multilayer perceptron's estimate of the maneuver msa would add,
+trained by behaviour cloning with DAgger on msa's decisions over the random distribution
+(``vision-guidance imitate``, ``train/imitate.py``). Its input is the observation's features
+(``policies.features.observation_features``: the estimate's direction and log range, log
+variances and correlations, V_v, T, the measured flag and the boresight), standardised by the
+training data's mean and std; its output the maneuver in units of a_max on each axis. It acts
+on the observation only, like every law here.
+
+The network is evaluated in numpy (two tanh layers and a linear output): no torch at run time.
+The weights ship in ``policies/data/msa_net_rendezvous.npz`` (the file ``imitate`` writes:
+``w0, b0, w1, b1, w2, b2``, ``feature_mean``, ``feature_std``, ``env_id``, ``layout_size``); a
+``weights=PATH`` option loads another.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from policies.features import feature_size, observation_features
+from policies.scripted import ScriptedPolicy, estimated_optimal, register_policy
+
+Array = NDArray[np.float64]
+
+DEFAULT_WEIGHTS = Path(__file__).parent / "data" / "msa_net_rendezvous.npz"
+"""The shipped network (trained on the rendezvous' random distribution)."""
+
+WEIGHT_KEYS = ("w0", "b0", "w1", "b1", "w2", "b2", "feature_mean", "feature_std")
+
+
+def load_weights(path: Path | str, layout_size: int) -> dict[str, Array]:
+    """The arrays of a network file, checked: every key of ``WEIGHT_KEYS``, shapes that chain,
+    finite values and the observation size ``layout_size`` it was trained for.
+
+    Raises:
+        ValueError: naming the file and what is wrong with it.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: np.asarray(data[k]) for k in data.files}
+    except FileNotFoundError:
+        raise ValueError(f"network weights {path} not found") from None
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"network weights {path} are not a readable .npz file ({exc})") from None
+    missing = [k for k in (*WEIGHT_KEYS, "layout_size") if k not in arrays]
+    if missing:
+        raise ValueError(f"network weights {path} lack {missing}")
+    if int(arrays["layout_size"]) != layout_size:
+        raise ValueError(
+            f"network weights {path} are for observations of size {int(arrays['layout_size'])}, "
+            f"this env's have {layout_size}"
+        )
+    return check_weights(arrays, f"network weights {path}")
+
+
+def check_weights(arrays: dict[str, Any], what: str = "network weights") -> dict[str, Array]:
+    """The arrays of ``WEIGHT_KEYS`` as float64, checked: shapes that chain, finite values, a
+    positive feature std; ``ValueError`` naming ``what`` otherwise."""
+    missing = [k for k in WEIGHT_KEYS if k not in arrays]
+    if missing:
+        raise ValueError(f"{what} lack {missing}")
+    w = {k: np.asarray(arrays[k], dtype=np.float64) for k in WEIGHT_KEYS}
+    path = what
+    n_in = w["feature_mean"].shape
+    chain = [
+        w["feature_std"].shape == n_in,
+        w["w0"].shape[0:1] == n_in,
+        w["b0"].shape == w["w0"].shape[1:],
+        w["w1"].shape[0:1] == w["b0"].shape,
+        w["b1"].shape == w["w1"].shape[1:],
+        w["w2"].shape[0:1] == w["b1"].shape,
+        w["b2"].shape == w["w2"].shape[1:] == (3,),
+    ]
+    if not all(chain) or not all(np.all(np.isfinite(v)) for v in w.values()):
+        raise ValueError(f"{path} have inconsistent shapes or non-finite values")
+    if np.any(w["feature_std"] <= 0.0):
+        raise ValueError(f"{path} have a non-positive feature std")
+    return w
+
+
+def network_maneuver(weights: dict[str, Array], features: Array) -> Array:
+    """The network's maneuver [a_max units] of features ``(B, m)``: ``(B, 3)``."""
+    x = (features - weights["feature_mean"]) / weights["feature_std"]
+    x = np.tanh(x @ weights["w0"] + weights["b0"])
+    x = np.tanh(x @ weights["w1"] + weights["b1"])
+    return np.asarray(x @ weights["w2"] + weights["b2"])
+
+
+class AmortisedPlanner(ScriptedPolicy):
+    """EO plus the network's estimate of msa's maneuver (module docstring).
+
+    Args:
+        env: a vision-guidance env, batched env or mission (the rendezvous).
+        weights: a network file (``None``: the shipped ``DEFAULT_WEIGHTS``), or the arrays
+            themselves (a dict of ``WEIGHT_KEYS``, for training).
+    """
+
+    name = "msa_net"
+    osa = True
+    extra_options = ("weights",)
+
+    def __init__(
+        self, env: Any, weights: Path | str | dict[str, Any] | None = None, **kwargs: Any
+    ) -> None:
+        super().__init__(env, **kwargs)
+        m = self.mission
+        if m.filter.size != 3 or m.avoids_points or m.moving_points or m.n_points != 1:
+            raise ValueError(
+                f"policy {self.name!r} imitates msa, written for the rendezvous; the {m.name} "
+                "mission is not"
+            )
+        if isinstance(weights, dict):
+            self.weights_path: Path | None = None
+            self.weights = check_weights(weights)
+        else:
+            self.weights_path = Path(DEFAULT_WEIGHTS if weights is None else weights)
+            self.weights = load_weights(self.weights_path, self.layout.size)
+        if self.weights["feature_mean"].shape != (feature_size(self.layout),):
+            raise ValueError(
+                f"network weights take {self.weights['feature_mean'].shape[0]} features, this "
+                f"env's observations give {feature_size(self.layout)}"
+            )
+
+    def predict(
+        self,
+        observation: NDArray[np.floating] | Any,
+        state: tuple[NDArray, ...] | None = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], tuple[NDArray, ...] | None]:
+        """As ``ScriptedPolicy.predict``: one observation ``(n,)`` or a batch ``(B, n)``."""
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        batch = obs[None, :] if single else obs
+        if batch.ndim != 2 or batch.shape[1] != self.layout.size:
+            raise ValueError(
+                f"observation must have shape ({self.layout.size},) or (B, {self.layout.size}), "
+                f"got {obs.shape}"
+            )
+        accel = self.acceleration(batch)
+        command = accel[:, self.controlled_axes] / self._a_max
+        actions = np.clip(command, -1.0, 1.0).astype(np.float32)
+        return (actions[0] if single else actions), state
+
+    def acceleration(self, obs: Array) -> Array:
+        """EO plus the network's maneuver [ft/s^2], ``(B, 3)``, before clipping."""
+        return np.stack(np.broadcast_arrays(*self._law_columns(np.asarray(obs))), axis=-1)
+
+    def law(self, o: Any, ops: Any) -> tuple:
+        p = self._problem(o, ops, self.margin)
+        a_eo = estimated_optimal(p)
+        obs = np.asarray(o, dtype=np.float64)
+        batch = obs[None, :] if obs.ndim == 1 else obs.T  # columns -> rows
+        delta = network_maneuver(self.weights, observation_features(batch, self.layout))
+        delta = delta * (self._a_max * self.mission.axis_mask)
+        if obs.ndim == 1:
+            return tuple(a + float(dl) for a, dl in zip(a_eo, delta[0], strict=True))
+        return tuple(a + delta[:, i] for i, a in enumerate(a_eo))
+
+
+register_policy("msa_net", AmortisedPlanner)
+
+__all__ = [
+    "DEFAULT_WEIGHTS",
+    "AmortisedPlanner",
+    "check_weights",
+    "load_weights",
+    "network_maneuver",
+]
