@@ -79,3 +79,14 @@ def test_training_benchmark_runs_and_prints_its_table(capsys) -> None:
     assert out.count("x |") >= len(CASES)  # one row per case, with its ratio
     assert "| dummy x 8, n_steps 1024, batch 256, 10 epochs, [64, 64] |" in out
     assert "1.00x" in out
+
+
+def test_planner_benchmark_runs_and_prints_its_table(capsys) -> None:
+    """A tiny run of bench_planners.py (no timing asserted): a row per law, the aims judged."""
+    from bench_planners import LAWS, main
+
+    main(["--observations", "5", "--n", "2", "--repeats", "1"])
+    out = capsys.readouterr().out
+    for law in LAWS:
+        assert f"| {law} |" in out
+    assert out.count(": met") + out.count(": NOT met") == 3

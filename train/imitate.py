@@ -47,7 +47,7 @@ VALIDATION_SEED = 900_000
 
 
 def collect(
-    env_id: str, act: Callable[[Array], Array], labeller: Any, n_envs: int, seed: int,
+    env_id: str, act: Callable[[Array], NDArray[Any]], labeller: Any, n_envs: int, seed: int,
     **config: Any,
 ) -> tuple[Array, Array]:  # fmt: skip
     """One episode in each of ``n_envs`` batched envs (seeds ``seed + i``) acting with
@@ -114,7 +114,8 @@ def fit(
 def save_weights(path: Path, weights: dict[str, Array], env_id: str, layout_size: int) -> None:
     """The network file, whole or not at all."""
     with atomic_open(path, "wb") as fh:
-        np.savez(fh, env_id=np.array(env_id), layout_size=np.array(layout_size), **weights)
+        arrays: dict[str, Any] = {"env_id": np.array(env_id), "layout_size": np.array(layout_size)}
+        np.savez(fh, **arrays, **weights)  # type: ignore[arg-type]
 
 
 def imitate(
@@ -128,7 +129,7 @@ def imitate(
 
     require_train_extra()
     t0 = time.perf_counter()
-    config = {"scenario": "random"}
+    config: dict[str, Any] = {"scenario": "random"}
     probe = gym.make(env_id, **config)
     msa = make_policy("msa", probe)
     layout = msa.layout
@@ -142,13 +143,8 @@ def imitate(
     )
     for it in range(iterations + 1):
         start = base + it * n_envs
-        if best is None:
-            obs, lab = collect(env_id, lambda o: msa.predict(o)[0], msa, n_envs, start, **config)
-        else:
-            learner = _planner(probe, best[1])
-            obs, lab = collect(
-                env_id, lambda o, p=learner: p.predict(o)[0], msa, n_envs, start, **config
-            )
+        actor: Any = msa if best is None else _planner(probe, best[1])  # DAgger: the learner
+        obs, lab = collect(env_id, lambda o, a=actor: a.predict(o)[0], msa, n_envs, start, **config)
         obs_all.append(obs)
         lab_all.append(lab)
         data = np.concatenate(obs_all)

@@ -1,0 +1,108 @@
+"""Decision cost of the planning laws: one observation and per env of a batch.
+
+Usage: ``python benchmarks/bench_planners.py [--observations 400] [--n 1024] [--repeats 3]``
+
+For each law (OSA for reference, ``msa``, ``msa20``, ``msa_net``) on the rendezvous' random
+distribution: the mean wall time of ``predict`` on single observations (those of the first
+episodes of seeds 0.., best of ``--repeats``) and the wall time of the batched ``predict`` per
+env over one whole episode of ``--n`` envs (the decision only, not the env step; its times to
+go run from t_f to 0, so the horizon msa plans over shrinks along the episode as in use).
+The aims: msa at most 5 ms on one observation and 1 ms per env at N = 1024; msa_net under
+50 us a decision.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import vision_guidance_env  # noqa: F401
+from policies import make_policy
+
+ENV = "VisionGuidance/Rendezvous-v0"
+LAWS = ("osa", "msa", "msa20", "msa_net")
+AIMS = {("msa", "single"): 5000.0, ("msa", "batched"): 1000.0, ("msa_net", "single"): 50.0}
+"""The aims [us] (issue: stronger baselines)."""
+
+
+def observations(n: int) -> list[np.ndarray]:
+    """``n`` observations of EO episodes of the random distribution (seeds 0..)."""
+    env = gym.make(ENV, scenario="random")
+    eo = make_policy("eo", env)
+    out: list[np.ndarray] = []
+    seed = 0
+    while len(out) < n:
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done and len(out) < n:
+            out.append(obs)
+            obs, _, terminated, truncated, _ = env.step(eo.predict(obs)[0])
+            done = terminated or truncated
+        seed += 1
+    return out
+
+
+def single_us(law: str, obs: list[np.ndarray], repeats: int) -> float:
+    """Best of ``repeats`` mean ``predict`` wall times on single observations [us]."""
+    policy = make_policy(law, gym.make(ENV, scenario="random"))
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for o in obs:
+            policy.predict(o)
+        best = min(best, (time.perf_counter() - t0) / len(obs))
+    return 1e6 * best
+
+
+def batched_us(law: str, n: int) -> float:
+    """Batched ``predict`` wall time per env over one episode of ``n`` envs [us]."""
+    vec = gym.make_vec(ENV, num_envs=n, vectorization_mode="vector_entry_point", scenario="random")
+    policy = make_policy(law, vec)
+    obs, _ = vec.reset(seed=0)
+    done = np.zeros(n, dtype=bool)
+    decision, steps = 0.0, 0
+    while not done.all():
+        t0 = time.perf_counter()
+        action, _ = policy.predict(obs)
+        decision += time.perf_counter() - t0
+        steps += 1
+        obs, _, terminated, truncated, _ = vec.step(action)
+        done |= terminated | truncated
+    vec.close()
+    return 1e6 * decision / (steps * n)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--observations", type=int, default=400)
+    parser.add_argument("--n", type=int, default=1024, help="batch size of the batched row")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+    obs = observations(args.observations)
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, numpy {np.__version__}"
+    )
+    print(f"{args.observations} single observations (best of {args.repeats}); one episode of "
+          f"N = {args.n} (random distribution, seed 0)\n")  # fmt: skip
+    print(f"| law | one observation [us] | per env at N = {args.n} [us] | aims |")
+    print("|---|---|---|---|")
+    for law in LAWS:
+        one = single_us(law, obs, args.repeats)
+        per_env = batched_us(law, args.n)
+        aims = []
+        for kind, value in (("single", one), ("batched", per_env)):
+            aim = AIMS.get((law, kind))
+            if aim is not None:
+                verdict = "met" if value <= aim else "NOT met"
+                aims.append(f"{kind} <= {aim:g} us: {verdict}")
+        print(f"| {law} | {one:.1f} | {per_env:.1f} | {'; '.join(aims)} |")
+
+
+if __name__ == "__main__":
+    main()
