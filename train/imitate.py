@@ -144,7 +144,7 @@ def imitate(
     for it in range(iterations + 1):
         start = base + it * n_envs
         actor: Any = msa if best is None else _planner(probe, best[1])  # DAgger: the learner
-        obs, lab = collect(env_id, lambda o, a=actor: a.predict(o)[0], msa, n_envs, start, **config)
+        obs, lab = collect(env_id, _actions_of(actor), msa, n_envs, start, **config)
         obs_all.append(obs)
         lab_all.append(lab)
         data = np.concatenate(obs_all)
@@ -170,6 +170,11 @@ def imitate(
     }  # fmt: skip
     atomic_write_text(out.with_suffix(".json"), json.dumps(meta, indent=2) + "\n")
     return meta
+
+
+def _actions_of(policy: Any) -> Callable[[Array], NDArray[Any]]:
+    """``obs -> actions`` of a policy's ``predict``."""
+    return lambda obs: policy.predict(obs)[0]
 
 
 def _planner(env: Any, weights: dict[str, Array]) -> AmortisedPlanner:
