@@ -200,3 +200,40 @@ def test_registered_and_refused_where_it_does_not_apply() -> None:
             make_policy("msa", gym.make(env_id))
     with pytest.raises(ValueError, match="analytic gradient only"):
         make_policy("msa", gym.make(RDV), gradient="fd")
+
+
+def test_the_horizon_command_writes_its_table_and_figure(tmp_path) -> None:
+    import csv
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "h"
+    cmd = [sys.executable, "-m", "train", "horizon", "--episodes", "2", "--horizons", "1", "3",
+           "--out", str(out)]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=root, timeout=300)
+    assert done.returncode == 0, done.stderr
+    rows = list(csv.DictReader((out / "horizon.csv").open()))
+    assert [r["policy"] for r in rows[:5]] == [
+        "oracle (bound: reads the truth)", "eo", "osa", "msa H=1", "msa H=3",
+    ]  # fmt: skip
+    assert len(rows) == 10 and (out / "horizon.png").stat().st_size > 10_000
+    for r in rows:
+        assert float(r["ci_low"]) <= float(r["median_J"]) <= float(r["ci_high"])
+    bad = subprocess.run(
+        [sys.executable, "-m", "train", "horizon", "--horizons", "0", "--out", str(tmp_path / "x")],
+        capture_output=True, text=True, cwd=root, timeout=120,
+    )  # fmt: skip
+    assert bad.returncode == 2 and "--horizons must be whole steps >= 1" in bad.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_horizon_option_is_checked() -> None:
+    env = gym.make(RDV)
+    assert make_policy("msa", env, horizon=5).horizon == 5
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="horizon must be a whole number of steps"):
+            make_policy("msa", env, horizon=bad)
+    with pytest.raises(ValueError, match="allowed: gradient, margin, horizon"):
+        make_policy("msa", env, weights="x")

@@ -16,6 +16,7 @@ import numpy as np
 
 import vision_guidance_env
 from policies import POLICY_NAMES
+from train.horizon import DEFAULT_HORIZONS
 from train.parsing import run_folder_parts
 
 DEMO_ENVS = (
@@ -291,6 +292,37 @@ def cmd_imitate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_horizon(args: argparse.Namespace) -> int:
+    """``vision-guidance horizon``: median J against msa's maneuver horizon (train/horizon.py);
+    2 on a bad setting, a missing plot extra or an unwritable --out, before any work."""
+    if args.episodes < 1:
+        print(f"error: --episodes must be at least 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    bad = [h for h in args.horizons if h < 1]
+    if bad or not args.horizons:
+        print(f"error: --horizons must be whole steps >= 1, got {args.horizons}", file=sys.stderr)
+        return 2
+    from importlib.util import find_spec
+
+    if find_spec("matplotlib") is None:
+        print('error: the figure needs matplotlib: pip install "vision-guidance[plot]"',
+              file=sys.stderr)  # fmt: skip
+        return 2
+    problem = _writable_dir(Path(args.out), "--out")
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    from train.horizon import horizon_study
+
+    horizon_study(
+        Path(args.out), args.horizons, args.episodes, args.seed,
+        log=lambda line: print(line, file=sys.stderr),
+    )  # fmt: skip
+    for name in ("horizon.csv", "horizon.json", "horizon.png"):
+        print(Path(args.out) / name)
+    return 0
+
+
 def cmd_final_eval(args: argparse.Namespace) -> int:
     """``vision-guidance final-eval RUN...``: re-score runs, rewrite their final_eval.json."""
     from policies.trained import TrainedAgent
@@ -536,6 +568,13 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--seed", type=int, default=0)
     im.add_argument("--out", required=True, help="the network file (.npz; a .json beside it)")
     im.set_defaults(func=cmd_imitate)
+
+    hz = sub.add_parser("horizon", help="median J against msa's maneuver horizon (a figure)")
+    hz.add_argument("--episodes", type=int, default=200, help="episodes per scenario and law")
+    hz.add_argument("--horizons", type=int, nargs="+", default=list(DEFAULT_HORIZONS))
+    hz.add_argument("--seed", type=int, default=0, help="first seed")
+    hz.add_argument("--out", default="results/horizon")
+    hz.set_defaults(func=cmd_horizon)
 
     fe = sub.add_parser(
         "final-eval", help="re-score trained runs on their fixed seeds (writes final_eval.json)"
