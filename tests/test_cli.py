@@ -115,11 +115,16 @@ def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -
     assert proc.returncode == 0, proc.stderr
     # plain and residual, three seeds each; residual only (moving target)
     agents = {"rendezvous-v0": 6, "obstacleavoidance-v0": 6, "movingtarget-v0": 3}
+    laws = {
+        "rendezvous-v0": ["oracle", "eo", "osa", "msa", "msa_net"],
+        "obstacleavoidance-v0": ["eo", "osa", "eo-margin", "osa-margin"],
+        "movingtarget-v0": ["oracle", "eo", "osa"],
+    }
     for stem, n_agents in agents.items():
         for suffix in ("", "_scenario-random"):
             meta = json.loads((tmp_path / f"{stem}{suffix}.json").read_text())
             names = [s["policy"] for s in meta["summary"]]
-            assert names[:2] == ["eo", "osa"]
+            assert names[: len(laws[stem])] == laws[stem]
             assert sum(n.startswith("ppo:") for n in names) == n_agents
     figures = tmp_path / "figures"
     assert (figures / "rendezvous_learning_curve.png").stat().st_size > 0

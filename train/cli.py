@@ -182,7 +182,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     random distribution, over ``--episodes`` seeds; then the figures.
 
     The obstacle mission also runs the labelled ``*-margin`` variants (identical to the plain
-    laws in the rendezvous, so not repeated there).
+    laws in the rendezvous, so not repeated there); the missions with an LQ goal the oracle
+    bound; the rendezvous the multi-step law msa and its network msa_net (ours).
     """
     try:
         import stable_baselines3  # noqa: F401
@@ -192,8 +193,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
         have_sb3 = False
     for env_id in DEMO_ENVS:
         laws = ["eo", "osa"]
-        if vision_guidance_env.mission_class(env_id).avoids_points:
+        mission = vision_guidance_env.mission_class(env_id)
+        if mission.avoids_points:
             laws += ["eo-margin", "osa-margin"]  # the margin widens an avoidance geometry
+        else:
+            laws = ["oracle", *laws]  # an LQ goal: the perfect-information bound
+        if not (mission.avoids_points or mission.moving_points):
+            laws += ["msa", "msa_net"]  # the rendezvous: the multi-step law and its network
         agents = shipped_agents(env_id) if have_sb3 else []
         if not agents:
             print(
