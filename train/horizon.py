@@ -73,8 +73,9 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
     """The figure of the module docstring from the study's rows."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import LogLocator, StrMethodFormatter
 
-    fig = Figure(figsize=(10, 4.2), dpi=120, layout="constrained")
+    fig = Figure(figsize=(10, 4.6), dpi=120, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(SCENARIOS), sharey=False)
     styles = {"eo": ("tab:red", "--"), "osa": ("tab:orange", "-."), ORACLE_LABEL: ("k", ":")}
@@ -95,7 +96,12 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
         ax.set_ylabel("median J (95 % CI)")
         ax.set_title(f"rendezvous, {scenario} scenario ({msa[0]['episodes']} episodes)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
+        ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_formatter(StrMethodFormatter("{x:g}"))
+        ax.yaxis.set_minor_formatter("")
+    handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9)
     atomic_save(path, lambda tmp: fig.savefig(tmp))
     return path
 
