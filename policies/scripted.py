@@ -54,6 +54,9 @@ class ScriptedPolicy:
         margin: extra radius [ft] of an avoidance geometry (the obstacle mission's collision
             cone's safety circle for the aiming point). 0 is the paper; a positive margin is
             the labelled ``*-margin`` variant.
+        confidence: k of the chance-constrained collision cone: each obstacle's cone is that
+            of its estimate moved k sigma nearer along the line of sight
+            (``guidance.near_point``; the labelled ``*-cc`` variants). 0 is the paper.
     """
 
     name = "scripted"
@@ -61,7 +64,10 @@ class ScriptedPolicy:
     extra_options: tuple[str, ...] = ()
     """Keyword options of this law beyond ``gradient`` and ``margin`` (``make_policy``)."""
 
-    def __init__(self, env: gym.Env | Any, gradient: str = "analytic", margin: float = 0.0) -> None:
+    def __init__(
+        self, env: gym.Env | Any, gradient: str = "analytic", margin: float = 0.0,
+        confidence: float = 0.0,
+    ) -> None:  # fmt: skip
         self.mission = m = mission_of(env)
         if gradient not in ("analytic", "fd"):
             raise ValueError(f"gradient must be 'analytic' or 'fd', got {gradient!r}")
@@ -72,6 +78,7 @@ class ScriptedPolicy:
             )
         self.gradient = gradient
         self.margin = MARGIN_RANGE.check("margin", margin, what="")
+        self.confidence = CONFIDENCE_RANGE.check("confidence", confidence, what="")
         self.layout = m.layout
         self.observation_space, self.action_space = m.spaces()
         self.controlled_axes = list(m.controlled_axes)
@@ -137,7 +144,10 @@ class ScriptedPolicy:
     def law(self, o: Any, ops: Any) -> tuple:
         """The commanded acceleration (x, y, z) [ft/s^2] of one observation's entries (floats,
         ``ops = FLOAT_OPS``) or of a batch's columns (arrays, ``ARRAY_OPS``)."""
-        p = self._problem(o, ops, self.margin)
+        if self.confidence > 0.0:
+            p = self._problem(o, ops, self.margin, self.confidence)
+        else:  # the paper's problem (and ~0.1 us less)
+            p = self._problem(o, ops, self.margin)
         a_eo = estimated_optimal(p)
         if not self.osa:
             return a_eo
@@ -334,8 +344,23 @@ MARGIN_VARIANT = 3.0
 MARGIN_RANGE = Range(0.0, 1e3, "ft")
 """Valid margins [ft] (the valid range of the obstacle mission's ``d_min``)."""
 
-POLICY_NAMES: tuple[str, ...] = ("eo", "osa", "eo-margin", "osa-margin")
-"""Every law's name (with its ``-margin`` variant), in registration order."""
+CONFIDENCE_RANGE = Range(0.0, 100.0)
+"""Valid confidence parameters k of the chance-constrained circle."""
+
+CC_MARGIN = 0.0
+"""Geometric margin g [ft] of the labelled ``eo-cc`` / ``osa-cc`` variants."""
+
+CC_CONFIDENCE = 3.0
+"""Confidence parameter k of the ``eo-cc`` / ``osa-cc`` variants: the cone of each obstacle
+reasons about its estimate 3 sigma nearer along the line of sight (the setting of the
+README's Pareto table that meets the paper scenario's aim)."""
+
+CC_BASES = ("eo", "osa")
+"""The laws with a chance-constrained ``-cc`` variant."""
+
+POLICY_NAMES: tuple[str, ...] = ("eo", "osa", "eo-margin", "osa-margin", "eo-cc", "osa-cc")
+"""Every law's name (with its ``-margin`` variant, and ``-cc`` for ``CC_BASES``), in
+registration order."""
 
 
 def register_policy(name: str, policy: type[ScriptedPolicy]) -> None:
@@ -346,7 +371,7 @@ def register_policy(name: str, policy: type[ScriptedPolicy]) -> None:
         raise ValueError(f"policy name {name!r} is taken or has a '-'")
     POLICIES[name] = policy
     bases = list(POLICIES)
-    POLICY_NAMES = (*bases, *(f"{b}-margin" for b in bases))
+    POLICY_NAMES = (*bases, *(f"{b}-margin" for b in bases), *(f"{b}-cc" for b in CC_BASES))
 
 
 def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
@@ -354,16 +379,17 @@ def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
 
     ``"eo"`` and ``"osa"`` are the paper's laws; ``"eo-margin"`` and ``"osa-margin"`` add a
     3 ft margin to the collision cone's safety circle (an improved-geometry variant, not the
-    paper; identical to the plain laws in the rendezvous). ``"aopt"``, ``"dopt"`` and
-    ``"perp"`` are the information laws of ``policies.information``, ``"msa"`` and ``"msa20"``
-    the multi-step laws of ``policies.multistep`` (option ``horizon``), ``"msa_net"`` the
-    network that imitates msa (``policies.amortised``, option ``weights``): ours, not the
-    paper's.
+    paper; identical to the plain laws in the rendezvous); ``"eo-cc"`` and ``"osa-cc"`` use the
+    chance-constrained cone (``CC_CONFIDENCE`` sigma nearer along the line of sight; ours).
+    ``"aopt"``, ``"dopt"`` and ``"perp"`` are the information laws of
+    ``policies.information``, ``"msa"`` and ``"msa20"`` the multi-step laws of
+    ``policies.multistep`` (option ``horizon``), ``"msa_net"`` the network that imitates msa
+    (``policies.amortised``, option ``weights``): ours, not the paper's.
     """
     base, _, variant = name.partition("-")
-    if base not in POLICIES or variant not in ("", "margin"):
+    if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")
-    allowed = ("gradient", "margin", *POLICIES[base].extra_options)
+    allowed = ("gradient", "margin", "confidence", *POLICIES[base].extra_options)
     unknown = sorted(set(kwargs) - set(allowed))
     if unknown:
         raise ValueError(
@@ -371,6 +397,9 @@ def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
         )
     if variant == "margin":
         kwargs.setdefault("margin", MARGIN_VARIANT)
+    elif variant == "cc":
+        kwargs.setdefault("margin", CC_MARGIN)
+        kwargs.setdefault("confidence", CC_CONFIDENCE)
     policy = POLICIES[base](env, **kwargs)
     policy.name = name
     return policy

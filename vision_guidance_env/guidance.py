@@ -574,6 +574,38 @@ def collision_cone_components(
     return critical, aim
 
 
+NEAR_POINT_CAP = 0.9
+"""The safety circle's radius is at most this fraction of the near point's distance."""
+
+
+def near_point(r: Sequence, p: Sequence, radius: Any, confidence: float, ops: Any) -> tuple:
+    """The chance-constrained cone's point: the estimate moved along its line of sight to the
+    near end of its k-sigma range interval (ours, not the paper's). Floats or arrays.
+
+    A bearing-only estimate is poorly known in range: sigma_los = sqrt(e^T P e) along
+    e = r / |r| (r the estimate X_obs - X_v [ft], P its covariance, 6 entries ``COV_INDEX``
+    [ft^2]). The cone's half angle asin(radius / rho) grows as the point comes nearer, so the
+    cone of the point at rho = |r| - k sigma_los is the widest of the interval: the aim point
+    then clears the circle wherever in the interval the obstacle is. rho is kept at least
+    radius / ``NEAR_POINT_CAP`` (the circle never swallows the point: the cone would call it
+    "not critical" and fly at it) and at most |r|. k = ``confidence`` = 0 returns r.
+
+    Returns:
+        the near point (x, y, z) [ft].
+    """
+    rx, ry, rz = r
+    a, d, f, b, c, g = p
+    dist = ops.sqrt(rx * rx + ry * ry + rz * rz)  # |r| [ft]
+    n = ops.where(dist > 0.0, dist, 1.0)
+    ex, ey, ez = rx / n, ry / n, rz / n
+    var = ex * (a * ex + b * ey + c * ez) + ey * (b * ex + d * ey + g * ez)
+    var = var + ez * (c * ex + g * ey + f * ez)  # e^T P e [ft^2]
+    sigma_los = ops.sqrt(ops.maximum(var, 0.0))  # [ft]
+    rho = ops.maximum(dist - confidence * sigma_los, radius / NEAR_POINT_CAP)
+    scale = ops.minimum(rho, dist) / n
+    return (rx * scale, ry * scale, rz * scale)
+
+
 def collision_cone(
     rel_obstacle: Array,
     vehicle_velocity: Array,

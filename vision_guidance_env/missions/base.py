@@ -500,10 +500,14 @@ class Mission:
     # ----------------------------------------------------------------------------------------
     # what the policies read
     # ----------------------------------------------------------------------------------------
-    def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
+    def terminal_problem(
+        self, o: Sequence, ops: Any, margin: float = 0.0, confidence: float = 0.0
+    ) -> TerminalProblem:
         """The LQ terminal problem of observation ``o`` (its entries as floats, or the columns
-        of a batch as arrays). ``margin`` [ft]: extra radius for an avoidance geometry (0 is
-        the paper)."""
+        of a batch as arrays). ``margin`` [ft]: extra radius for an avoidance geometry;
+        ``confidence`` k: the chance-constrained avoidance geometry reasons about each point
+        k sigma nearer along its line of sight (``guidance.near_point``); 0 and 0 are the
+        paper."""
         raise NotImplementedError
 
     def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:

@@ -159,7 +159,9 @@ class MovingTarget(Rendezvous):
         error = np.asarray(final["velocity_estimation_error_norm"], dtype=float)
         return {"final_velocity_error": float(np.mean(error))}
 
-    def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
+    def terminal_problem(
+        self, o: Sequence, ops: Any, margin: float = 0.0, confidence: float = 0.0
+    ) -> TerminalProblem:
         i, w, c, v, t, b = self._starts
         est = (o[i], o[i + 1], o[i + 2])  # X_hat [ft]
         closing = (-o[w], -o[w + 1], -o[w + 2])  # V_v - V_t estimated: -V_hat [ft/s]

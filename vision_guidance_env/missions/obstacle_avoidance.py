@@ -295,10 +295,14 @@ class ObstacleAvoidance(Mission):
         rel = np.asarray(points, dtype=float) - np.asarray(position, dtype=float)
         return {"obstacle_distance": np.linalg.norm(rel, axis=-1)}  # [ft]
 
-    def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
+    def terminal_problem(
+        self, o: Sequence, ops: Any, margin: float = 0.0, confidence: float = 0.0
+    ) -> TerminalProblem:
         """The waypoint law's problem (eq. 43) or, when a detected obstacle's estimate is
         critical by the collision cone, the aiming point's (eq. 44) for the closest critical
-        one, whose EKF the one-step-ahead maneuver then uses."""
+        one, whose EKF the one-step-ahead maneuver then uses. With ``confidence`` k > 0 each
+        obstacle's cone is that of its near point, the estimate moved k sigma nearer along its
+        line of sight (``guidance.near_point``; ours)."""
         v, w, t, b = self._starts
         vel = (o[v], o[v + 1], o[v + 2])  # V_v [ft/s]
         wp = (o[w], o[w + 1], o[w + 2])  # X_wp - X_v [ft]
@@ -315,7 +319,10 @@ class ObstacleAvoidance(Mission):
                 continue
             est = (o[e], o[e + 1], o[e + 2])
             dist = ops.sqrt(est[0] * est[0] + est[1] * est[1] + est[2] * est[2])
-            critical, aim_i = guidance.collision_cone_components(est, vel, radius, wp, ops)
+            cone_point = est
+            if confidence > 0.0:  # the chance-constrained cone (ours)
+                cone_point = guidance.near_point(est, tuple(o[c : c + 6]), radius, confidence, ops)
+            critical, aim_i = guidance.collision_cone_components(cone_point, vel, radius, wp, ops)
             critical = critical & det & (aim_i[0] > 0.0)
             closer = critical & (dist < best)  # the closest critical one (the first on ties)
             best = ops.where(closer, dist, best)

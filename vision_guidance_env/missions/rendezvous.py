@@ -200,7 +200,9 @@ class Rendezvous(Mission):
             gains[times == t] = self._oracle_gains[key]
         return -(gains[:, :1] * e + gains[:, 1:] * w) * self.axis_mask
 
-    def terminal_problem(self, o: Sequence, ops: Any, margin: float = 0.0) -> TerminalProblem:
+    def terminal_problem(
+        self, o: Sequence, ops: Any, margin: float = 0.0, confidence: float = 0.0
+    ) -> TerminalProblem:
         i, c, v, t, b = self._starts
         est = (o[i], o[i + 1], o[i + 2])  # X_hat [ft]
         vel = (o[v], o[v + 1], o[v + 2])  # V_v [ft/s]
