@@ -329,6 +329,33 @@ def cmd_horizon(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_pareto(args: argparse.Namespace) -> int:
+    """``vision-guidance pareto``: violation rate against cost on the obstacle mission
+    (train/pareto.py); 2 on a bad setting, a missing plot extra or an unwritable --out, before
+    any work."""
+    if args.episodes < 1:
+        print(f"error: --episodes must be at least 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    from importlib.util import find_spec
+
+    if find_spec("matplotlib") is None:
+        print('error: the figure needs matplotlib: pip install "vision-guidance[plot]"',
+              file=sys.stderr)  # fmt: skip
+        return 2
+    problem = _writable_dir(Path(args.out), "--out")
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    from train.pareto import pareto_study
+
+    pareto_study(
+        Path(args.out), args.episodes, args.seed, log=lambda line: print(line, file=sys.stderr)
+    )
+    for name in ("pareto.csv", "pareto.json", "pareto.png"):
+        print(Path(args.out) / name)
+    return 0
+
+
 def cmd_final_eval(args: argparse.Namespace) -> int:
     """``vision-guidance final-eval RUN...``: re-score runs, rewrite their final_eval.json."""
     from policies.trained import TrainedAgent
@@ -581,6 +608,14 @@ def build_parser() -> argparse.ArgumentParser:
     hz.add_argument("--seed", type=int, default=0, help="first seed")
     hz.add_argument("--out", default="results/horizon")
     hz.set_defaults(func=cmd_horizon)
+
+    pa = sub.add_parser(
+        "pareto", help="violation rate against cost of the avoidance settings (a figure)"
+    )
+    pa.add_argument("--episodes", type=int, default=1000, help="episodes per scenario and cell")
+    pa.add_argument("--seed", type=int, default=0, help="first seed")
+    pa.add_argument("--out", default="results/pareto")
+    pa.set_defaults(func=cmd_pareto)
 
     fe = sub.add_parser(
         "final-eval", help="re-score trained runs on their fixed seeds (writes final_eval.json)"

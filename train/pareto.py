@@ -1,0 +1,137 @@
+"""Safety against cost on the obstacle mission: ``vision-guidance pareto``.
+
+For each scenario (paper, random) and each setting of the avoidance geometry it runs
+``--episodes`` noisy episodes (seeds ``--seed``..) in the batched env and records the
+violation rate (any obstacle closer than d_min along the path; Wilson 95 % interval), the
+median J_t + J_c (the paper's cost, eq. 42; bootstrap 95 % interval), the median safety cost
+J_s and the closest approach (its 5 % quantile beside the median). The settings:
+
+- the paper's laws ``eo`` and ``osa`` (margin 0, k = 0);
+- the fixed margins (``eo-margin``, ``osa-margin`` families): the safety circle d_min + g for
+  g in ``MARGINS``;
+- the chance-constrained cone (``eo-cc``, ``osa-cc``; ``guidance.near_point``): each obstacle's
+  cone is that of its estimate moved k sigma nearer along the line of sight, k in
+  ``CONFIDENCES`` (g = 0).
+
+Writes ``pareto.csv``, ``pareto.json`` and ``pareto.png`` (violation rate against median
+J_t + J_c, one panel per scenario, one line per family; the violation axis is symlog: it spans
+0 to 100 %).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from policies import make_policy
+from policies.scripted import mission_of
+from train.evaluate import bootstrap_median_ci, run_batch, wilson_interval
+from train.files import atomic_open, atomic_save, atomic_write_text
+
+ENV_ID = "VisionGuidance/ObstacleAvoidance-v0"
+SCENARIOS = ("paper", "random")
+MARGINS = (1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
+"""Fixed margins g [ft] of the margin families."""
+CONFIDENCES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0)
+"""Confidence parameters k of the chance-constrained families."""
+
+
+def settings() -> list[tuple[str, str, dict[str, float]]]:
+    """``(family, law, options)`` of every cell of the grid."""
+    out: list[tuple[str, str, dict[str, float]]] = []
+    for law in ("eo", "osa"):
+        out.append(("paper law", law, {}))
+        out += [(f"{law}-margin", law, {"margin": g}) for g in MARGINS]
+        out += [(f"{law}-cc", law, {"confidence": k}) for k in CONFIDENCES]
+    return out
+
+
+def pareto_study(
+    out: Path, episodes: int = 1000, seed: int = 0, log: Any = print
+) -> list[dict[str, Any]]:
+    """The study of the module docstring; returns its rows (also written to ``out``)."""
+    rows: list[dict[str, Any]] = []
+    for scenario in SCENARIOS:
+        vec = gym.make_vec(
+            ENV_ID, num_envs=episodes, vectorization_mode="vector_entry_point", scenario=scenario
+        )
+        d_min = float(mission_of(vec).d_min)  # [ft]
+        for family, law, options in settings():
+            eps = run_batch(vec, make_policy(law, vec, **options), seed)
+            paper_cost = np.array([e["cost_paper"] for e in eps])
+            closest = np.array([e["min_obstacle_distance"] for e in eps])
+            violations = int(np.sum(closest < d_min))
+            lo, hi = wilson_interval(violations, len(eps))
+            c_lo, c_hi = bootstrap_median_ci(paper_cost)
+            row = {
+                "scenario": scenario, "family": family, "law": law,
+                "margin_ft": options.get("margin", 0.0), "k": options.get("confidence", 0.0),
+                "episodes": len(eps), "violations": violations,
+                "violation_rate": violations / len(eps), "violation_low": lo,
+                "violation_high": hi, "median_Jt_Jc": float(np.median(paper_cost)),
+                "Jt_Jc_low": c_lo, "Jt_Jc_high": c_hi,
+                "median_Js": float(np.median([e["safety_cost"] for e in eps])),
+                "closest_p05_ft": float(np.percentile(closest, 5)),
+                "closest_median_ft": float(np.median(closest)),
+            }  # fmt: skip
+            rows.append(row)
+            log(
+                f"{scenario} {family} {law} g={row['margin_ft']:g} k={row['k']:g}: violations "
+                f"{violations}/{len(eps)}, median J_t+J_c {row['median_Jt_Jc']:.1f}"
+            )
+        vec.close()
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_open(out / "pareto.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    meta = {"env_id": ENV_ID, "seeds": [seed, seed + episodes - 1], "rows": rows}
+    atomic_write_text(out / "pareto.json", json.dumps(meta, indent=2) + "\n")
+    plot(rows, out / "pareto.png")
+    return rows
+
+
+def plot(rows: list[dict[str, Any]], path: Path) -> Path:
+    """The figure of the module docstring from the study's rows."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import PercentFormatter
+
+    fig = Figure(figsize=(10, 4.6), dpi=120, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(SCENARIOS))
+    styles = {
+        "eo-margin": ("tab:red", "s", "--"), "osa-margin": ("tab:orange", "s", "--"),
+        "eo-cc": ("tab:blue", "o", "-"), "osa-cc": ("tab:green", "o", "-"),
+    }  # fmt: skip
+    for ax, scenario in zip(np.atleast_1d(axes), SCENARIOS, strict=True):
+        mine = [r for r in rows if r["scenario"] == scenario]
+        for family, (color, marker, style) in styles.items():
+            cells = [r for r in mine if r["family"] == family]
+            x = [r["median_Jt_Jc"] for r in cells]
+            y = [100.0 * r["violation_rate"] for r in cells]
+            ax.plot(x, y, marker=marker, linestyle=style, color=color, label=family, ms=4)
+        for r in (r for r in mine if r["family"] == "paper law"):
+            ax.plot(r["median_Jt_Jc"], 100.0 * r["violation_rate"], marker="*", ms=12,
+                    linestyle="none", color="k" if r["law"] == "eo" else "tab:gray",
+                    label=f"{r['law']} (paper)")  # fmt: skip
+        ax.axhline(1.0, color="k", linewidth=0.8, linestyle=":", label="1 %")
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.set_ylim(-0.05, 110.0)
+        ax.yaxis.set_major_formatter(PercentFormatter(decimals=0))
+        ax.set_xlabel("median J_t + J_c (eq. 42)")
+        ax.set_ylabel("violation rate (any obstacle < d_min)")
+        ax.set_title(f"obstacles, {scenario} scenario, {mine[0]['episodes']} episodes")
+        ax.grid(True, which="both", alpha=0.3)
+    handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
+    atomic_save(path, lambda tmp: fig.savefig(tmp))
+    return path
+
+
+__all__ = ["CONFIDENCES", "MARGINS", "pareto_study", "plot", "settings"]
