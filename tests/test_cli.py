@@ -117,7 +117,7 @@ def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -
     agents = {"rendezvous-v0": 6, "obstacleavoidance-v0": 6, "movingtarget-v0": 3}
     laws = {
         "rendezvous-v0": ["oracle", "eo", "osa", "msa", "msa_net"],
-        "obstacleavoidance-v0": ["eo", "osa", "eo-margin", "osa-margin"],
+        "obstacleavoidance-v0": ["eo", "osa", "eo-margin", "osa-margin", "eo-cc", "osa-cc"],
         "movingtarget-v0": ["oracle", "eo", "osa"],
     }
     for stem, n_agents in agents.items():

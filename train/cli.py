@@ -181,8 +181,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """EO vs OSA (and the shipped PPO agents) on both missions, on the paper scenario and the
     random distribution, over ``--episodes`` seeds; then the figures.
 
-    The obstacle mission also runs the labelled ``*-margin`` variants (identical to the plain
-    laws in the rendezvous, so not repeated there); the missions with an LQ goal the oracle
+    The obstacle mission also runs the labelled ``*-margin`` and ``*-cc`` (chance-constrained
+    cone) variants (identical to the plain laws in the rendezvous, so not repeated there); the
+    missions with an LQ goal the oracle
     bound; the rendezvous the multi-step law msa and its network msa_net (ours).
     """
     try:
@@ -194,8 +195,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for env_id in DEMO_ENVS:
         laws = ["eo", "osa"]
         mission = vision_guidance_env.mission_class(env_id)
-        if mission.avoids_points:
-            laws += ["eo-margin", "osa-margin"]  # the margin widens an avoidance geometry
+        if mission.avoids_points:  # the margin widens an avoidance geometry; -cc: chance cone
+            laws += ["eo-margin", "osa-margin", "eo-cc", "osa-cc"]
         else:
             laws = ["oracle", *laws]  # an LQ goal: the perfect-information bound
         if not (mission.avoids_points or mission.moving_points):
