@@ -9,7 +9,19 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from policies.scripted import EstimatedOptimalPolicy
+from policies.scripted import ScriptedPolicy, make_policy
+
+RESIDUAL_LAWS: dict[str, str] = {"residual": "eo", "residual-cc": "eo-cc"}
+"""The law each residual agent kind adds its residual to: the paper's EO, or EO with the
+chance-constrained collision cone (``eo-cc``; ours)."""
+
+
+def base_law(agent: str, env: Any) -> ScriptedPolicy:
+    """The scripted law a residual agent of kind ``agent`` adds its residual to, for ``env``
+    (an env, batched env or mission)."""
+    if agent not in RESIDUAL_LAWS:
+        raise ValueError(f"not a residual agent kind: {agent!r}; choose from {list(RESIDUAL_LAWS)}")
+    return make_policy(RESIDUAL_LAWS[agent], env)
 
 
 def residual_action(eo_action: NDArray, residual: NDArray, scale: float) -> NDArray[np.float32]:
@@ -21,7 +33,8 @@ def residual_action(eo_action: NDArray, residual: NDArray, scale: float) -> NDAr
 
 
 class ResidualEOWrapper(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
-    """Action = EO action + ``scale`` * residual, clipped to [-1, 1] (units of ``a_max``).
+    """Action = EO action + ``scale`` * residual, clipped to [-1, 1] (units of ``a_max``); EO,
+    or the law ``law`` (``"eo-cc"`` for the ``residual-cc`` agent).
 
     The agent's action is a residual in [-1, 1]; the wrapper adds it, scaled by ``scale``, to
     the estimated optimal law's action computed from the latest observation (the same
@@ -32,15 +45,16 @@ class ResidualEOWrapper(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     Args:
         env: a vision-guidance env.
         scale: size of the largest residual in units of ``a_max`` (default 0.25).
+        law: the scripted law the residual is added to (default ``"eo"``).
     """
 
-    def __init__(self, env: gym.Env, scale: float = 0.25) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, scale=scale)
+    def __init__(self, env: gym.Env, scale: float = 0.25, law: str = "eo") -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, scale=scale, law=law)
         gym.ActionWrapper.__init__(self, env)
         if not np.isfinite(scale) or scale <= 0.0:
             raise ValueError(f"residual scale must be a finite number > 0, got {scale!r}")
         self.scale = float(scale)
-        self.eo = EstimatedOptimalPolicy(env)
+        self.eo = make_policy(law, env)  # the base law (EO by default)
         shape = env.action_space.shape
         self.action_space = spaces.Box(-1.0, 1.0, shape=shape, dtype=np.float32)
         self._last_obs: NDArray[np.float32] | None = None

@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 
 import vision_guidance_env
 from policies.features import ObservationFeatures, observation_features
-from policies.residual import residual_action
-from policies.scripted import EstimatedOptimalPolicy, mission_of
+from policies.residual import RESIDUAL_LAWS, base_law, residual_action
+from policies.scripted import ScriptedPolicy, mission_of
 
 CHECKPOINTS = ("best", "final")
 
@@ -69,9 +69,9 @@ def read_run_config(run_dir: str | Path, finished: bool = True) -> dict[str, Any
             f"{path}: not a run's config (missing {missing or ['hyperparams as a mapping']}; "
             f"a run's config has {list(RUN_CONFIG_KEYS)})"
         )
-    if config["agent"] not in ("plain", "residual"):
+    if config["agent"] not in ("plain", *RESIDUAL_LAWS):
         raise AgentFolderError(
-            f"{path}: agent must be 'plain' or 'residual', got {config['agent']!r}"
+            f"{path}: agent must be one of {['plain', *RESIDUAL_LAWS]}, got {config['agent']!r}"
         )
     return config
 
@@ -183,7 +183,7 @@ class TrainedAgent:
             )
         self.residual_scale = float(scale)
         self.name = f"ppo-{self.agent}"
-        self.eo: EstimatedOptimalPolicy | None = None
+        self.eo: ScriptedPolicy | None = None  # the residual's base law
         # the static parameters of the env it is evaluated in (a_max, sx, the layout, ...),
         # by default the mission's default config (the training config)
         mission = (
@@ -195,8 +195,8 @@ class TrainedAgent:
                 f"{mission.name} env it is asked to act in"
             )
         self.layout = mission.layout
-        if self.agent == "residual":
-            self.eo = EstimatedOptimalPolicy(mission)
+        if self.agent in RESIDUAL_LAWS:
+            self.eo = base_law(self.agent, mission)
 
     def normalize(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
         """The network's input: the features if the agent was trained on them

@@ -278,3 +278,40 @@ def test_an_agent_without_the_train_extra_names_it(monkeypatch, capsys) -> None:
     err = capsys.readouterr().err
     assert rc == 2
     assert "a trained agent needs the train extra" in err and "vision-guidance[train]" in err
+
+
+def test_the_residual_cc_wrappers_add_to_the_chance_constrained_law() -> None:
+    """A zero residual on the residual-cc kind is eo-cc exactly, in the single-env wrapper and
+    the VecEnv wrapper alike; the base law is not EO."""
+    from policies import make_policy
+    from policies.residual import RESIDUAL_LAWS, base_law
+    from train.vec_env import BatchedVecEnv
+    from train.wrappers import VecResidualEO
+
+    assert RESIDUAL_LAWS["residual-cc"] == "eo-cc"
+    wrapped = ResidualEOWrapper(gym.make(OBS), scale=0.25, law="eo-cc")
+    plain = gym.make(OBS)
+    cc, eo = make_policy("eo-cc", plain), EstimatedOptimalPolicy(plain)
+    obs_w, _ = wrapped.reset(seed=2)
+    obs_p, _ = plain.reset(seed=2)
+    zero = np.zeros(wrapped.action_space.shape, dtype=np.float32)
+    differs = False
+    for _ in range(60):
+        action = cc.predict(obs_p)[0]
+        differs |= bool(np.any(action != eo.predict(obs_p)[0]))
+        obs_w, r_w, *_ = wrapped.step(zero)
+        obs_p, r_p, *_ = plain.step(action)
+        assert np.array_equal(obs_w, obs_p) and r_w == r_p
+    assert differs
+    venv = VecResidualEO(BatchedVecEnv(OBS, 3), 0.25, law="eo-cc")
+    ref = BatchedVecEnv(OBS, 3)
+    venv.seed(2)
+    ref.seed(2)
+    obs_v, obs_r = venv.reset(), ref.reset()
+    reference = base_law("residual-cc", plain)
+    for _ in range(40):
+        obs_v, r_v, *_ = venv.step(np.zeros((3, 2), dtype=np.float32))
+        obs_r, r_r, *_ = ref.step(reference.predict(obs_r)[0])
+        assert np.array_equal(obs_v, obs_r) and np.array_equal(r_v, r_r)
+    with pytest.raises(ValueError, match="not a residual agent kind"):
+        base_law("plain", plain)

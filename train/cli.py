@@ -584,7 +584,12 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train a PPO agent (plain or residual on EO)")
     tr.add_argument("--env", default=DEMO_ENVS[0])
     tr.add_argument("--algo", default="ppo")
-    tr.add_argument("--agent", default="plain", choices=["plain", "residual"])
+    tr.add_argument(
+        "--agent",
+        default="plain",
+        choices=["plain", "residual", "residual-cc"],
+        help="plain PPO, residual on EO, or residual on eo-cc (the chance-constrained cone)",
+    )
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
     tr.add_argument("--smoke", action="store_true", help="the tiny test configuration")

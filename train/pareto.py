@@ -60,7 +60,7 @@ def pareto_study(
         vec = gym.make_vec(
             ENV_ID, num_envs=episodes, vectorization_mode="vector_entry_point", scenario=scenario
         )
-        d_min = float(mission_of(vec).d_min)  # [ft]
+        d_min = float(mission_of(vec).safety_radius or 0.0)  # [ft]
         for family, law, options in settings():
             eps = run_batch(vec, make_policy(law, vec, **options), seed)
             paper_cost = np.array([e["cost_paper"] for e in eps])

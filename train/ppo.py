@@ -29,13 +29,13 @@ import numpy as np
 
 import vision_guidance_env
 from policies import make_policy
-from policies.residual import ResidualEOWrapper
+from policies.residual import RESIDUAL_LAWS, ResidualEOWrapper
 from policies.trained import TrainedAgent
 from train.evaluate import run_batch
 from train.files import atomic_open, atomic_save, atomic_write_text
 from train.parsing import parse_assignments, run_folder
 
-AGENTS = ("plain", "residual")
+AGENTS = ("plain", "residual", "residual-cc")
 VEC_KINDS = ("batched", "dummy", "subproc")
 """Training VecEnvs: the native batched env (``train.vec_env.BatchedVecEnv``, the default),
 or single envs in SB3's ``DummyVecEnv`` / ``SubprocVecEnv``; the same episodes for a seed."""
@@ -115,7 +115,7 @@ def load_hyperparams(
     block = dict(table[env_id])
     residual = block.pop("residual", {}) or {}
     smoke_block = block.pop("smoke", {}) or {}
-    if agent == "residual":
+    if agent in RESIDUAL_LAWS:  # every residual kind: the residual block
         block.update(residual)
     if smoke:
         block.update(smoke_block)
@@ -164,9 +164,9 @@ def _wrapper_stack(
     steps: list[tuple[bool, Callable[[Any], Any], Callable[[Any], Any]]] = [
         (shaping, CostToGoShaping, VecCostToGoShaping),
         (
-            agent == "residual",
-            partial(ResidualEOWrapper, scale=residual_scale),
-            partial(VecResidualEO, scale=residual_scale),
+            agent in RESIDUAL_LAWS,
+            partial(ResidualEOWrapper, scale=residual_scale, law=RESIDUAL_LAWS.get(agent, "eo")),
+            partial(VecResidualEO, scale=residual_scale, law=RESIDUAL_LAWS.get(agent, "eo")),
         ),
         (features, ObservationFeatures, VecObservationFeatures),
     ]

@@ -18,7 +18,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from policies.features import feature_space, observation_features
 from policies.residual import residual_action
-from policies.scripted import EstimatedOptimalPolicy, mission_of
+from policies.scripted import make_policy, mission_of
 
 
 class CostToGoShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -117,15 +117,17 @@ class VecResidualEO(VecEnvWrapper):
     Args:
         venv: a VecEnv of a vision-guidance env.
         scale: size of the largest residual in units of ``a_max`` (default 0.25).
+        law: the scripted law the residual is added to (default ``"eo"``; ``"eo-cc"`` for the
+            ``residual-cc`` agent).
     """
 
-    def __init__(self, venv: VecEnv, scale: float = 0.25) -> None:
+    def __init__(self, venv: VecEnv, scale: float = 0.25, law: str = "eo") -> None:
         if not np.isfinite(scale) or scale <= 0.0:
             raise ValueError(f"residual scale must be a finite number > 0, got {scale!r}")
         shape = venv.action_space.shape
         super().__init__(venv, action_space=spaces.Box(-1.0, 1.0, shape=shape, dtype=np.float32))
         self.scale = float(scale)
-        self.eo = EstimatedOptimalPolicy(vec_mission(venv))
+        self.eo = make_policy(law, vec_mission(venv))  # the base law (EO by default)
         self._last_obs: np.ndarray | None = None
 
     def reset(self) -> VecEnvObs:
