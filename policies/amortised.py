@@ -17,14 +17,16 @@ The weights ship in ``policies/data/msa_net_rendezvous.npz`` (the file ``imitate
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from policies.features import feature_size, observation_features
+from policies.features import feature_size, observation_features, observation_features_floats
 from policies.scripted import ScriptedPolicy, estimated_optimal, register_policy
+from vision_guidance_env.guidance import FLOAT_OPS
 
 Array = NDArray[np.float64]
 
@@ -33,10 +35,16 @@ DEFAULT_WEIGHTS = Path(__file__).parent / "data" / "msa_net_rendezvous.npz"
 
 WEIGHT_KEYS = ("w0", "b0", "w1", "b1", "w2", "b2", "feature_mean", "feature_std")
 
+STATIC_KEYS = ("dt", "sigma", "camera", "fov_deg", "min_depth", "a_max", "sx", "sv", "t_f")
+"""The configuration keys msa's maneuver depends on: a network file records the values it was
+trained with (``config``, JSON) and is refused in an env whose values differ (the network
+has learnt msa's maneuver for those, in units of that a_max)."""
 
-def load_weights(path: Path | str, layout_size: int) -> dict[str, Array]:
-    """The arrays of a network file, checked: every key of ``WEIGHT_KEYS``, shapes that chain,
-    finite values and the observation size ``layout_size`` it was trained for.
+
+def load_weights(path: Path | str, layout_size: int) -> tuple[dict[str, Array], dict[str, Any]]:
+    """The arrays of a network file and its training config, checked: every key of
+    ``WEIGHT_KEYS``, shapes that chain, finite values, the observation size ``layout_size`` it
+    was trained for, and a config that gives ``STATIC_KEYS``.
 
     Raises:
         ValueError: naming the file and what is wrong with it.
@@ -57,7 +65,16 @@ def load_weights(path: Path | str, layout_size: int) -> dict[str, Array]:
             f"network weights {path} are for observations of size {int(arrays['layout_size'])}, "
             f"this env's have {layout_size}"
         )
-    return check_weights(arrays, f"network weights {path}")
+    weights = check_weights(arrays, f"network weights {path}")
+    if "config" not in arrays:
+        raise ValueError(f"network weights {path} lack the training config (key 'config')")
+    try:
+        config = json.loads(str(arrays["config"]))
+    except ValueError:
+        raise ValueError(f"network weights {path}: 'config' is not JSON") from None
+    if not isinstance(config, dict) or not set(STATIC_KEYS) <= set(config):
+        raise ValueError(f"network weights {path}: 'config' must give {list(STATIC_KEYS)}")
+    return weights, config
 
 
 def check_weights(arrays: dict[str, Any], what: str = "network weights") -> dict[str, Array]:
@@ -116,12 +133,19 @@ class AmortisedPlanner(ScriptedPolicy):
                 f"policy {self.name!r} imitates msa, written for the rendezvous; the {m.name} "
                 "mission is not"
             )
-        if isinstance(weights, dict):
+        if isinstance(weights, dict):  # in-memory weights (training): for this env
             self.weights_path: Path | None = None
             self.weights = check_weights(weights)
         else:
             self.weights_path = Path(DEFAULT_WEIGHTS if weights is None else weights)
-            self.weights = load_weights(self.weights_path, self.layout.size)
+            self.weights, trained = load_weights(self.weights_path, self.layout.size)
+            for key in STATIC_KEYS:
+                if trained[key] != m.config[key]:
+                    raise ValueError(
+                        f"network weights {self.weights_path} were trained with {key}="
+                        f"{trained[key]!r}; this env has {key}={m.config[key]!r} (msa_net "
+                        f"needs the training values of {list(STATIC_KEYS)})"
+                    )
         if self.weights["feature_mean"].shape != (feature_size(self.layout),):
             raise ValueError(
                 f"network weights take {self.weights['feature_mean'].shape[0]} features, this "
@@ -136,6 +160,18 @@ class AmortisedPlanner(ScriptedPolicy):
         deterministic: bool = True,
     ) -> tuple[NDArray[np.float32], tuple[NDArray, ...] | None]:
         """As ``ScriptedPolicy.predict``: one observation ``(n,)`` or a batch ``(B, n)``."""
+        if isinstance(observation, np.ndarray) and observation.shape == (self.layout.size,):
+            # one observation: EO and the features in Python floats (about 30 us less)
+            o = observation.tolist()
+            a_eo = estimated_optimal(self._problem(o, FLOAT_OPS, self.margin))
+            feats = np.asarray(observation_features_floats(o, self.layout), dtype=np.float32)
+            delta = network_maneuver(self.weights, feats.astype(np.float64))
+            a_max = self._a_max
+            action = []
+            for i in self._axes:  # clip to [-1, 1], keeping a NaN (the env then raises)
+                c = (a_eo[i] + float(delta[i]) * a_max) / a_max
+                action.append(-1.0 if c < -1.0 else 1.0 if c > 1.0 else c)
+            return np.array(action, dtype=np.float32), state
         obs = np.asarray(observation)
         single = obs.ndim == 1
         batch = obs[None, :] if single else obs

@@ -25,6 +25,7 @@ before its normalisation (``policies.trained.TrainedAgent``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -98,6 +99,40 @@ def observation_features(obs: NDArray[np.floating], layout: ObservationLayout) -
     out = np.clip(np.concatenate(parts, axis=1), -FEATURE_BOUND, FEATURE_BOUND)
     feats = out.astype(np.float32)
     return feats[0] if single else feats
+
+
+def observation_features_floats(o: Sequence[float], layout: ObservationLayout) -> list[float]:
+    """``observation_features`` of one observation given as Python floats (its entries), in
+    Python floats: the same numbers before the float32 cast (tested), without the numpy calls
+    that cost a single decision about 30 us."""
+    out: list[float] = []
+    log10, sqrt = math.log10, math.sqrt
+    for f in layout.fields:
+        sl = layout.slices[f.name]
+        block = o[sl.start : sl.stop]
+        flag = f"{_point(f.name)}_detected"
+        seen = o[layout.slices[flag].start] > 0.5 if flag in layout.slices else True
+        if _is_position(f.name):
+            r = max(sqrt(sum(v * v for v in block)), RANGE_FLOOR)  # |X_hat| [ft]
+            out += (
+                [v / r for v in block] + [log10(r)] if seen else [0.0] * len(block) + [UNSEEN_LOG]
+            )
+        elif f.name.endswith("covariance"):
+            k = int(round((math.sqrt(8 * f.size + 1) - 1) / 2))
+            var = [max(v, VARIANCE_FLOOR) for v in block[:k]]
+            if not seen:
+                out += [UNSEEN_LOG] * k + [0.0] * (f.size - k)
+                continue
+            std = [sqrt(v) for v in var]
+            out += [log10(v) for v in var]
+            for m, (i, j) in enumerate(cov_index(k)):
+                if m >= k:
+                    c = block[m] / (std[i] * std[j])
+                    out.append(-1.0 if c < -1.0 else 1.0 if c > 1.0 else c)
+        else:
+            out += list(block)
+    bound = FEATURE_BOUND
+    return [-bound if v < -bound else bound if v > bound else v for v in out]
 
 
 def feature_space(layout: ObservationLayout) -> spaces.Box:

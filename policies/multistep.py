@@ -30,9 +30,14 @@ SB3 ``state`` argument is returned unchanged):
 - minimised by BFGS (batched over envs, analytic gradient by an adjoint pass: reverse sums of
   dJ/dY_n, then the chain rule through the image point and the linear rollout), from Delta = 0,
   the inverse-Hessian preconditioned by the exact Hessian of the control + J* part (the same
-  for every env and axis of one time to go), so that for one block of one step the first step
-  is OSA's (that Hessian is OSA's B_{k+1} of eq. 28, 36 up to the sampled EO tail). The
+  for every env and axis of one time to go): for one block of one step, with the information
+  of the next measurement only, the first step is OSA's (that Hessian is OSA's B_{k+1} of
+  eq. 28, 36 up to the sampled EO tail; tested); ``msa`` itself counts every measurement. The
   action is EO(T_0) + Delta_1.
+
+``MAX_ITERATIONS`` = 10 BFGS iterations reach the optimum to 4 digits at the defaults; where
+a_max is small enough for the soft bound to dominate (a_max = 0.5 ft/s^2: the EO tail of the
+rollout is not clipped, so the penalty carries most of the cost) they can stop short of it.
 
 Written for the rendezvous (a stationary target and the 3-state filter); the moving target's
 and the obstacle mission's problems are refused.
@@ -97,8 +102,8 @@ class Plan:
     Attributes:
         durations: the env's steps d_j [s], shape ``(K,)``.
         position: r at the nodes 0..K, shape ``(K + 1, 2 + nb)`` [ft per basis unit].
-        velocity_end: v at node K, shape ``(2 + nb,)``.
-        velocity: v at the nodes 0..K, shape ``(K + 1, 2 + nb)`` (the velocity camera's axis).
+        velocity: v at the nodes 0..K, shape ``(K + 1, 2 + nb)`` (its last row gives v(t_f),
+            the others the velocity camera's axis).
         accel: a at the steps 0..K-1, shape ``(K, 2 + nb)``.
         beta: the coefficient of tr[E P_n] in J for the nodes 1..K, shape ``(K,)``:
             1/2 (w_n - w_{n+1}), w_{K+1} = 0.
@@ -167,9 +172,9 @@ def make_plan(durations: list[float], T: float, sx: float, sv: float, horizon: i
     return Plan(d, position, velocity, accel, beta, hessian, np.linalg.inv(hessian))
 
 
-def _sym_inverse(e: tuple) -> tuple:
-    """Inverse of symmetric 3 x 3 matrices given as 6 arrays (P11, P22, P33, P12, P13, P23)
-    by the adjugate (positive definite inputs)."""
+def _sym_inverse(e: tuple[Array, ...]) -> tuple[Array, ...]:
+    """Inverse of symmetric 3 x 3 matrices given as 6 arrays (P11, P22, P33, P12, P13, P23),
+    each of one shape, by the adjugate (positive definite inputs)."""
     a, d, f, b, c, g = e
     i00, i01, i02 = d * f - g * g, c * g - b * f, b * g - c * d
     i11, i12, i22 = a * f - c * c, b * c - a * g, a * d - b * b
@@ -336,7 +341,8 @@ class Objective:
         return cost, grad * self.mask[None, :, None]
 
 
-def _full(p: tuple) -> list[list[Array]]:
+def _full(p: tuple[Array, ...]) -> list[list[Array]]:
+    """The 3 x 3 nested list of a symmetric matrix from its 6 entries (``COV_INDEX``)."""
     a, d, f, b, c, g = p
     return [[a, b, c], [b, d, g], [c, g, f]]
 

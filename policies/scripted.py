@@ -389,7 +389,8 @@ def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
     base, _, variant = name.partition("-")
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")
-    allowed = ("gradient", "margin", "confidence", *POLICIES[base].extra_options)
+    cc = ("confidence",) if base in CC_BASES else ()  # the chance cone: eo and osa only
+    allowed = ("gradient", "margin", *cc, *POLICIES[base].extra_options)
     unknown = sorted(set(kwargs) - set(allowed))
     if unknown:
         raise ValueError(

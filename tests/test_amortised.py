@@ -87,22 +87,27 @@ def test_bad_weight_files_are_refused_naming_the_file(tmp_path: Path) -> None:
     garbage.write_bytes(b"not a zip")
     with pytest.raises(ValueError, match="not a readable"):
         load_weights(garbage, size)
-    good = load_weights(DEFAULT_WEIGHTS, size)
+    good, config = load_weights(DEFAULT_WEIGHTS, size)
+    assert config == {k: gym.make(RDV).unwrapped.mission.config[k] for k in config}
     other = tmp_path / "other.npz"
-    save_weights(other, good, RDV, 20)
+    save_weights(other, good, RDV, 20, config)
     with pytest.raises(ValueError, match="size 20"):
         load_weights(other, size)
     bad = dict(good, w1=good["w1"][:-1])
     broken = tmp_path / "broken.npz"
-    save_weights(broken, bad, RDV, size)
+    save_weights(broken, bad, RDV, size, config)
     with pytest.raises(ValueError, match="inconsistent shapes"):
         load_weights(broken, size)
     nan = dict(good, b0=good["b0"] * np.nan)
-    save_weights(broken, nan, RDV, size)
+    save_weights(broken, nan, RDV, size, config)
     with pytest.raises(ValueError, match="non-finite"):
         make_policy("msa_net", gym.make(RDV), weights=broken)
     with pytest.raises(ValueError, match="written for the rendezvous"):
         make_policy("msa_net", gym.make("VisionGuidance/MovingTarget-v0"))
+    for key, value in (("a_max", 100.0), ("sigma", 5.0), ("camera", "velocity"), ("dt", 0.05)):
+        with pytest.raises(ValueError, match=f"trained with {key}="):
+            make_policy("msa_net", gym.make(RDV, **{key: value}))
+    make_policy("msa_net", gym.make(RDV, noise=False, scenario="paper"))  # not static: allowed
     layout = AmortisedPlanner(gym.make(RDV)).layout
     assert feature_size(layout) == good["feature_mean"].size == 18
     assert observation_features(np.ones((1, size)), layout).shape == (1, 18)

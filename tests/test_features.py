@@ -9,7 +9,12 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import vision_guidance_env
-from policies.features import ObservationFeatures, feature_size, observation_features
+from policies.features import (
+    ObservationFeatures,
+    feature_size,
+    observation_features,
+    observation_features_floats,
+)
 from vision_guidance_env.layout import unpack_covariance
 
 IDS = list(vision_guidance_env.ENV_IDS)
@@ -56,6 +61,8 @@ def test_features_equal_the_plain_numpy_form_along_episodes(env_id: str) -> None
     for row, obs in zip(feats, raw, strict=True):
         np.testing.assert_allclose(row, plain_features(obs, layout), rtol=1e-5, atol=1e-6)
         np.testing.assert_array_equal(observation_features(obs, layout), row)  # one = batch
+        floats = observation_features_floats(obs.tolist(), layout)  # the float fast path
+        np.testing.assert_array_equal(np.asarray(floats, dtype=np.float32), row)
     with pytest.raises(ValueError, match="observation must have shape"):
         observation_features(np.zeros(3), layout)
     bad = batch[0].copy()

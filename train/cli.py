@@ -267,7 +267,7 @@ def cmd_imitate(args: argparse.Namespace) -> int:
         print(f"error: unknown env id {args.env!r}; choose from {known}", file=sys.stderr)
         return 2
     for name, low in (("iterations", 0), ("envs", 1), ("hidden", 1), ("epochs", 1),
-                      ("validation", 1)):  # fmt: skip
+                      ("validation", 1), ("seed", 0)):  # fmt: skip
         if getattr(args, name) < low:
             print(f"error: --{name} must be at least {low}, got {getattr(args, name)}",
                   file=sys.stderr)  # fmt: skip
@@ -302,8 +302,9 @@ def cmd_imitate(args: argparse.Namespace) -> int:
 def cmd_horizon(args: argparse.Namespace) -> int:
     """``vision-guidance horizon``: median J against msa's maneuver horizon (train/horizon.py);
     2 on a bad setting, a missing plot extra or an unwritable --out, before any work."""
-    if args.episodes < 1:
-        print(f"error: --episodes must be at least 1, got {args.episodes}", file=sys.stderr)
+    if args.episodes < 1 or args.seed < 0:
+        print(f"error: --episodes must be at least 1 and --seed at least 0, got "
+              f"{args.episodes} and {args.seed}", file=sys.stderr)  # fmt: skip
         return 2
     bad = [h for h in args.horizons if h < 1]
     if bad or not args.horizons:
@@ -334,8 +335,9 @@ def cmd_pareto(args: argparse.Namespace) -> int:
     """``vision-guidance pareto``: violation rate against cost on the obstacle mission
     (train/pareto.py); 2 on a bad setting, a missing plot extra or an unwritable --out, before
     any work."""
-    if args.episodes < 1:
-        print(f"error: --episodes must be at least 1, got {args.episodes}", file=sys.stderr)
+    if args.episodes < 1 or args.seed < 0:
+        print(f"error: --episodes must be at least 1 and --seed at least 0, got "
+              f"{args.episodes} and {args.seed}", file=sys.stderr)  # fmt: skip
         return 2
     from importlib.util import find_spec
 

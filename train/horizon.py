@@ -58,6 +58,7 @@ def horizon_study(
             rows.append(row)
             log(f"{scenario} {row['policy']}: median J {row['median_J']:.3f} [{lo:.3f}, {hi:.3f}]")
         vec.close()
+    fig = figure(rows)  # drawn before anything is written: a failure leaves no partial set
     out.mkdir(parents=True, exist_ok=True)
     with atomic_open(out / "horizon.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -65,12 +66,19 @@ def horizon_study(
         writer.writerows(rows)
     meta = {"env_id": ENV_ID, "seeds": [seed, seed + episodes - 1], "rows": rows}
     atomic_write_text(out / "horizon.json", json.dumps(meta, indent=2) + "\n")
-    plot(rows, out / "horizon.png")
+    atomic_save(out / "horizon.png", lambda tmp: fig.savefig(tmp))
     return rows
 
 
 def plot(rows: list[dict[str, Any]], path: Path) -> Path:
-    """The figure of the module docstring from the study's rows."""
+    """Draw the figure of the study's rows and write it to ``path``."""
+    fig = figure(rows)
+    atomic_save(path, lambda tmp: fig.savefig(tmp))
+    return path
+
+
+def figure(rows: list[dict[str, Any]]) -> Any:
+    """The figure of the module docstring from the study's rows (a matplotlib Figure)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.ticker import LogLocator, StrMethodFormatter
@@ -102,8 +110,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
         ax.yaxis.set_minor_formatter("")
     handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9)
-    atomic_save(path, lambda tmp: fig.savefig(tmp))
-    return path
+    return fig
 
 
-__all__ = ["DEFAULT_HORIZONS", "horizon_study", "plot"]
+__all__ = ["DEFAULT_HORIZONS", "figure", "horizon_study", "plot"]

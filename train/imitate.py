@@ -8,8 +8,8 @@
 2. fits the network (``policies.amortised``: two tanh layers of ``--hidden``, a linear output;
    Adam on the mean squared error of the standardised maneuver, ``--epochs`` over the data,
    the features standardised by the data's mean and std);
-3. iterations 1.. run the network's policy (DAgger: the learner's own states), label every
-   observation with msa's maneuver, add them to the data and refit;
+3. iterations 1.. run the best network so far (DAgger: the learner's own states), label
+   every observation with msa's maneuver, add them to the data and refit;
 4. after each fit scores the network on ``--validation`` episodes (seeds from
    ``VALIDATION_SEED``, apart from training and from the evaluation seeds 0-999) and keeps
    the one of lowest median J (the selection on the evaluation metric).
@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from policies import make_policy
-from policies.amortised import AmortisedPlanner, network_maneuver
+from policies.amortised import STATIC_KEYS, AmortisedPlanner, network_maneuver
 from policies.features import observation_features
 from train.evaluate import run_batch
 from train.files import atomic_open, atomic_write_text
@@ -111,10 +111,17 @@ def fit(
     }  # fmt: skip
 
 
-def save_weights(path: Path, weights: dict[str, Array], env_id: str, layout_size: int) -> None:
-    """The network file, whole or not at all."""
+def save_weights(
+    path: Path, weights: dict[str, Array], env_id: str, layout_size: int, config: dict[str, Any]
+) -> None:
+    """The network file, whole or not at all: the weights, the env id, the observation size
+    and the training config's ``STATIC_KEYS`` (JSON)."""
+    static = {k: config[k] for k in STATIC_KEYS}
     with atomic_open(path, "wb") as fh:
-        arrays: dict[str, Any] = {"env_id": np.array(env_id), "layout_size": np.array(layout_size)}
+        arrays: dict[str, Any] = {
+            "env_id": np.array(env_id), "layout_size": np.array(layout_size),
+            "config": np.array(json.dumps(static)),
+        }  # fmt: skip
         np.savez(fh, **arrays, **weights)  # type: ignore[arg-type]
 
 
@@ -158,7 +165,7 @@ def imitate(
             best = (median, weights)
     assert best is not None
     msa_costs = [ep["cost"] for ep in run_batch(val_vec, msa, VALIDATION_SEED)]
-    save_weights(out, best[1], env_id, layout.size)
+    save_weights(out, best[1], env_id, layout.size, msa.mission.config)
     meta = {
         "env_id": env_id, "config": config, "iterations": iterations, "envs": n_envs,
         "hidden": hidden, "epochs": epochs, "validation_episodes": validation,

@@ -85,6 +85,7 @@ def pareto_study(
                 f"{violations}/{len(eps)}, median J_t+J_c {row['median_Jt_Jc']:.1f}"
             )
         vec.close()
+    fig = figure(rows)  # drawn before anything is written: a failure leaves no partial set
     out.mkdir(parents=True, exist_ok=True)
     with atomic_open(out / "pareto.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -92,12 +93,19 @@ def pareto_study(
         writer.writerows(rows)
     meta = {"env_id": ENV_ID, "seeds": [seed, seed + episodes - 1], "rows": rows}
     atomic_write_text(out / "pareto.json", json.dumps(meta, indent=2) + "\n")
-    plot(rows, out / "pareto.png")
+    atomic_save(out / "pareto.png", lambda tmp: fig.savefig(tmp))
     return rows
 
 
 def plot(rows: list[dict[str, Any]], path: Path) -> Path:
-    """The figure of the module docstring from the study's rows."""
+    """Draw the figure of the study's rows and write it to ``path``."""
+    fig = figure(rows)
+    atomic_save(path, lambda tmp: fig.savefig(tmp))
+    return path
+
+
+def figure(rows: list[dict[str, Any]]) -> Any:
+    """The figure of the module docstring from the study's rows (a matplotlib Figure)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.ticker import PercentFormatter
@@ -130,8 +138,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
         ax.grid(True, which="both", alpha=0.3)
     handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
-    atomic_save(path, lambda tmp: fig.savefig(tmp))
-    return path
+    return fig
 
 
-__all__ = ["CONFIDENCES", "MARGINS", "pareto_study", "plot", "settings"]
+__all__ = ["CONFIDENCES", "MARGINS", "figure", "pareto_study", "plot", "settings"]
