@@ -152,52 +152,19 @@ class AmortisedPlanner(ScriptedPolicy):
                 f"env's observations give {feature_size(self.layout)}"
             )
 
-    def predict(
-        self,
-        observation: NDArray[np.floating] | Any,
-        state: tuple[NDArray, ...] | None = None,
-        episode_start: NDArray[np.bool_] | None = None,
-        deterministic: bool = True,
-    ) -> tuple[NDArray[np.float32], tuple[NDArray, ...] | None]:
-        """As ``ScriptedPolicy.predict``: one observation ``(n,)`` or a batch ``(B, n)``."""
-        if isinstance(observation, np.ndarray) and observation.shape == (self.layout.size,):
-            # one observation: EO and the features in Python floats (about 30 us less)
-            o = observation.tolist()
-            a_eo = estimated_optimal(self._problem(o, FLOAT_OPS, self.margin))
-            feats = np.asarray(observation_features_floats(o, self.layout), dtype=np.float32)
-            delta = network_maneuver(self.weights, feats.astype(np.float64))
-            a_max = self._a_max
-            action = []
-            for i in self._axes:  # clip to [-1, 1], keeping a NaN (the env then raises)
-                c = (a_eo[i] + float(delta[i]) * a_max) / a_max
-                action.append(-1.0 if c < -1.0 else 1.0 if c > 1.0 else c)
-            return np.array(action, dtype=np.float32), state
-        obs = np.asarray(observation)
-        single = obs.ndim == 1
-        batch = obs[None, :] if single else obs
-        if batch.ndim != 2 or batch.shape[1] != self.layout.size:
-            raise ValueError(
-                f"observation must have shape ({self.layout.size},) or (B, {self.layout.size}), "
-                f"got {obs.shape}"
-            )
-        accel = self.acceleration(batch)
-        command = accel[:, self.controlled_axes] / self._a_max
-        actions = np.clip(command, -1.0, 1.0).astype(np.float32)
-        return (actions[0] if single else actions), state
-
-    def acceleration(self, obs: Array) -> Array:
-        """EO plus the network's maneuver [ft/s^2], ``(B, 3)``, before clipping."""
-        return np.stack(np.broadcast_arrays(*self._law_columns(np.asarray(obs))), axis=-1)
-
     def law(self, o: Any, ops: Any) -> tuple:
+        """EO plus the network's maneuver [ft/s^2] (x, y, z) of one observation's entries
+        (floats: the features in Python floats, ``observation_features_floats``) or a batch's
+        columns (arrays)."""
         p = self._problem(o, ops, self.margin)
         a_eo = estimated_optimal(p)
-        obs = np.asarray(o, dtype=np.float64)
-        batch = obs[None, :] if obs.ndim == 1 else obs.T  # columns -> rows
-        delta = network_maneuver(self.weights, observation_features(batch, self.layout))
-        delta = delta * (self._a_max * self.mission.axis_mask)
-        if obs.ndim == 1:
-            return tuple(a + float(dl) for a, dl in zip(a_eo, delta[0], strict=True))
+        scale = self._a_max * self.mission.axis_mask  # a_max units -> [ft/s^2]
+        if ops is FLOAT_OPS:
+            feats = np.asarray(observation_features_floats(o, self.layout), dtype=np.float32)
+            delta = network_maneuver(self.weights, feats.astype(np.float64)) * scale
+            return tuple(a + float(dl) for a, dl in zip(a_eo, delta, strict=True))
+        batch = np.asarray(o, dtype=np.float64).T  # columns -> rows (B, n)
+        delta = network_maneuver(self.weights, observation_features(batch, self.layout)) * scale
         return tuple(a + delta[:, i] for i, a in enumerate(a_eo))
 
 

@@ -299,24 +299,30 @@ def cmd_imitate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _study_checks(args: argparse.Namespace) -> str | None:
+    """The checks of a figure study's command (``horizon``, ``pareto``) before any work: the
+    message of the first that fails, or ``None``."""
+    from importlib.util import find_spec
+
+    if args.episodes < 1 or args.seed < 0:
+        return (
+            f"--episodes must be at least 1 and --seed at least 0, got {args.episodes} and "
+            f"{args.seed}"
+        )
+    if find_spec("matplotlib") is None:
+        return 'the figure needs matplotlib: pip install "vision-guidance[plot]"'
+    return _writable_dir(Path(args.out), "--out")
+
+
 def cmd_horizon(args: argparse.Namespace) -> int:
     """``vision-guidance horizon``: median J against msa's maneuver horizon (train/horizon.py);
     2 on a bad setting, a missing plot extra or an unwritable --out, before any work."""
-    if args.episodes < 1 or args.seed < 0:
-        print(f"error: --episodes must be at least 1 and --seed at least 0, got "
-              f"{args.episodes} and {args.seed}", file=sys.stderr)  # fmt: skip
-        return 2
     bad = [h for h in args.horizons if h < 1]
-    if bad or not args.horizons:
-        print(f"error: --horizons must be whole steps >= 1, got {args.horizons}", file=sys.stderr)
-        return 2
-    from importlib.util import find_spec
-
-    if find_spec("matplotlib") is None:
-        print('error: the figure needs matplotlib: pip install "vision-guidance[plot]"',
-              file=sys.stderr)  # fmt: skip
-        return 2
-    problem = _writable_dir(Path(args.out), "--out")
+    problem = (
+        f"--horizons must be whole steps >= 1, got {args.horizons}"
+        if bad or not args.horizons
+        else _study_checks(args)
+    )
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -335,17 +341,7 @@ def cmd_pareto(args: argparse.Namespace) -> int:
     """``vision-guidance pareto``: violation rate against cost on the obstacle mission
     (train/pareto.py); 2 on a bad setting, a missing plot extra or an unwritable --out, before
     any work."""
-    if args.episodes < 1 or args.seed < 0:
-        print(f"error: --episodes must be at least 1 and --seed at least 0, got "
-              f"{args.episodes} and {args.seed}", file=sys.stderr)  # fmt: skip
-        return 2
-    from importlib.util import find_spec
-
-    if find_spec("matplotlib") is None:
-        print('error: the figure needs matplotlib: pip install "vision-guidance[plot]"',
-              file=sys.stderr)  # fmt: skip
-        return 2
-    problem = _writable_dir(Path(args.out), "--out")
+    problem = _study_checks(args)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2

@@ -46,3 +46,21 @@ def atomic_save(path: str | Path, save: Callable[[Path], Any]) -> None:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_study(
+    out: Path, name: str, rows: list[dict[str, Any]], meta: dict[str, Any], fig: Any
+) -> None:
+    """A study's outputs in ``out``: ``name.csv`` (one row per dict), ``name.json`` (``meta``
+    with the rows) and ``name.png`` (the matplotlib figure ``fig``, drawn before any file is
+    written), each whole or not at all."""
+    import csv
+    import json
+
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_open(out / f"{name}.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    atomic_write_text(out / f"{name}.json", json.dumps({**meta, "rows": rows}, indent=2) + "\n")
+    atomic_save(out / f"{name}.png", lambda tmp: fig.savefig(tmp))

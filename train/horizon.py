@@ -11,8 +11,6 @@ the bound as horizontal lines).
 
 from __future__ import annotations
 
-import csv
-import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,7 +21,7 @@ import numpy as np
 from policies import make_policy
 from policies.oracle import ORACLE_LABEL, OracleBound
 from train.evaluate import bootstrap_median_ci, run_batch
-from train.files import atomic_open, atomic_save, atomic_write_text
+from train.files import write_study
 
 ENV_ID = "VisionGuidance/Rendezvous-v0"
 DEFAULT_HORIZONS = (1, 2, 5, 10, 20, 50, 200)
@@ -59,22 +57,8 @@ def horizon_study(
             log(f"{scenario} {row['policy']}: median J {row['median_J']:.3f} [{lo:.3f}, {hi:.3f}]")
         vec.close()
     fig = figure(rows)  # drawn before anything is written: a failure leaves no partial set
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_open(out / "horizon.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    meta = {"env_id": ENV_ID, "seeds": [seed, seed + episodes - 1], "rows": rows}
-    atomic_write_text(out / "horizon.json", json.dumps(meta, indent=2) + "\n")
-    atomic_save(out / "horizon.png", lambda tmp: fig.savefig(tmp))
+    write_study(out, "horizon", rows, {"env_id": ENV_ID, "seeds": [seed, seed + episodes - 1]}, fig)
     return rows
-
-
-def plot(rows: list[dict[str, Any]], path: Path) -> Path:
-    """Draw the figure of the study's rows and write it to ``path``."""
-    fig = figure(rows)
-    atomic_save(path, lambda tmp: fig.savefig(tmp))
-    return path
 
 
 def figure(rows: list[dict[str, Any]]) -> Any:
@@ -113,4 +97,4 @@ def figure(rows: list[dict[str, Any]]) -> Any:
     return fig
 
 
-__all__ = ["DEFAULT_HORIZONS", "figure", "horizon_study", "plot"]
+__all__ = ["DEFAULT_HORIZONS", "figure", "horizon_study"]

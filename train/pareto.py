@@ -20,8 +20,6 @@ J_t + J_c, one panel per scenario, one line per family; the violation axis is sy
 
 from __future__ import annotations
 
-import csv
-import json
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +29,7 @@ import numpy as np
 from policies import make_policy
 from policies.scripted import mission_of
 from train.evaluate import bootstrap_median_ci, run_batch, wilson_interval
-from train.files import atomic_open, atomic_save, atomic_write_text
+from train.files import write_study
 
 ENV_ID = "VisionGuidance/ObstacleAvoidance-v0"
 SCENARIOS = ("paper", "random")
@@ -86,22 +84,8 @@ def pareto_study(
             )
         vec.close()
     fig = figure(rows)  # drawn before anything is written: a failure leaves no partial set
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_open(out / "pareto.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    meta = {"env_id": ENV_ID, "seeds": [seed, seed + episodes - 1], "rows": rows}
-    atomic_write_text(out / "pareto.json", json.dumps(meta, indent=2) + "\n")
-    atomic_save(out / "pareto.png", lambda tmp: fig.savefig(tmp))
+    write_study(out, "pareto", rows, {"env_id": ENV_ID, "seeds": [seed, seed + episodes - 1]}, fig)
     return rows
-
-
-def plot(rows: list[dict[str, Any]], path: Path) -> Path:
-    """Draw the figure of the study's rows and write it to ``path``."""
-    fig = figure(rows)
-    atomic_save(path, lambda tmp: fig.savefig(tmp))
-    return path
 
 
 def figure(rows: list[dict[str, Any]]) -> Any:
@@ -141,4 +125,4 @@ def figure(rows: list[dict[str, Any]]) -> Any:
     return fig
 
 
-__all__ = ["CONFIDENCES", "MARGINS", "figure", "pareto_study", "plot", "settings"]
+__all__ = ["CONFIDENCES", "MARGINS", "figure", "pareto_study", "settings"]
