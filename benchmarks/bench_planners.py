@@ -1,8 +1,9 @@
-"""Decision cost of the planning laws: one observation and per env of a batch.
+"""Decision cost of every law on the rendezvous: one observation and per env of a batch.
 
 Usage: ``python benchmarks/bench_planners.py [--observations 400] [--n 1024] [--repeats 3]``
 
-For each law (OSA for reference, ``msa``, ``msa20``, ``msa_net``) on the rendezvous' random
+For each law (EO, OSA, the information laws, the planning laws ``msa``, ``msa20``,
+``msa_net`` and the oracle bound, which reads the env's truth) on the rendezvous' random
 distribution: the mean wall time of ``predict`` on single observations (those of the first
 episodes of seeds 0.., best of ``--repeats``) and the wall time of the batched ``predict`` per
 env over one whole episode of ``--n`` envs (the decision only, not the env step; its times to
@@ -23,9 +24,10 @@ import numpy as np
 
 import vision_guidance_env  # noqa: F401
 from policies import make_policy
+from policies.oracle import OracleBound
 
 ENV = "VisionGuidance/Rendezvous-v0"
-LAWS = ("osa", "msa", "msa20", "msa_net")
+LAWS = ("eo", "osa", "aopt", "dopt", "perp", "msa", "msa20", "msa_net", "oracle")
 AIMS = {("msa", "single"): 5000.0, ("msa", "batched"): 1000.0, ("msa_net", "single"): 50.0}
 """The aims [us] (issue: stronger baselines)."""
 
@@ -49,7 +51,9 @@ def observations(n: int) -> list[np.ndarray]:
 
 def single_us(law: str, obs: list[np.ndarray], repeats: int) -> float:
     """Best of ``repeats`` mean ``predict`` wall times on single observations [us]."""
-    policy = make_policy(law, gym.make(ENV, scenario="random"))
+    env = gym.make(ENV, scenario="random")
+    env.reset(seed=0)
+    policy = OracleBound(env) if law == "oracle" else make_policy(law, env)
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -62,7 +66,7 @@ def single_us(law: str, obs: list[np.ndarray], repeats: int) -> float:
 def batched_us(law: str, n: int) -> float:
     """Batched ``predict`` wall time per env over one episode of ``n`` envs [us]."""
     vec = gym.make_vec(ENV, num_envs=n, vectorization_mode="vector_entry_point", scenario="random")
-    policy = make_policy(law, vec)
+    policy = OracleBound(vec) if law == "oracle" else make_policy(law, vec)
     obs, _ = vec.reset(seed=0)
     done = np.zeros(n, dtype=bool)
     decision, steps = 0.0, 0

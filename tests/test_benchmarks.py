@@ -90,3 +90,4 @@ def test_planner_benchmark_runs_and_prints_its_table(capsys) -> None:
     for law in LAWS:
         assert f"| {law} |" in out
     assert out.count(": met") + out.count(": NOT met") == 3
+    assert "| oracle |" in out and "| eo |" in out
