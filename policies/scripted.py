@@ -345,7 +345,7 @@ MARGIN_RANGE = Range(0.0, 1e3, "ft")
 """Valid margins [ft] (the valid range of the obstacle mission's ``d_min``)."""
 
 CONFIDENCE_RANGE = Range(0.0, 100.0)
-"""Valid confidence parameters k of the chance-constrained circle."""
+"""Valid confidence parameters k of the chance-constrained cone."""
 
 CC_MARGIN = 0.0
 """Geometric margin g [ft] of the labelled ``eo-cc`` / ``osa-cc`` variants."""
