@@ -8,7 +8,7 @@ EPISODES ?= 1000
 # index offers a CPU build of it (as on the test machine) that is the build installed
 TORCH := torch==2.13.0
 
-.PHONY: demo test lint venv install-demo install-dev clean
+.PHONY: demo test test-pythons lint venv install-demo install-dev clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,11 @@ test: install-dev
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 	$(BIN)/python -m pytest -n 2 tests
+
+# the core suite on Python 3.10-3.13, each with a core install (tools/test_pythons.sh;
+# PYTHON_VERSIONS="3.12" for one)
+test-pythons:
+	bash tools/test_pythons.sh
 
 lint: install-dev
 	$(BIN)/ruff check .

@@ -16,6 +16,7 @@ import vision_guidance_env  # noqa: F401
 from policies import POLICY_NAMES, make_policy
 from policies.amortised import DEFAULT_WEIGHTS, AmortisedPlanner, load_weights, network_maneuver
 from policies.features import feature_size, observation_features
+from tests.extras import needs_train
 from train.evaluate import run_batch
 from train.imitate import collect, fit, save_weights
 
@@ -113,6 +114,7 @@ def test_bad_weight_files_are_refused_naming_the_file(tmp_path: Path) -> None:
     assert observation_features(np.ones((1, size)), layout).shape == (1, 18)
 
 
+@needs_train
 def test_the_imitate_command_writes_a_network_the_policy_loads(tmp_path: Path) -> None:
     out = tmp_path / "net.npz"
     cmd = [sys.executable, "-m", "train", "imitate", "--iterations", "1", "--envs", "4",
@@ -128,6 +130,7 @@ def test_the_imitate_command_writes_a_network_the_policy_loads(tmp_path: Path) -
     assert policy.weights["w0"].shape == (18, 8)
 
 
+@needs_train
 @pytest.mark.parametrize(
     ("args", "message"),
     [

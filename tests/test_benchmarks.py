@@ -13,6 +13,8 @@ import vision_guidance_env  # noqa: F401
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from numpy_reference import NumpyRendezvous  # noqa: E402
 
+from tests.extras import needs_train
+
 
 class _NoNoise:
     def standard_normal(self, n: int) -> np.ndarray:
@@ -70,6 +72,7 @@ def _flat(value: object) -> np.ndarray:
     return np.ravel(np.asarray(value, dtype=float))
 
 
+@needs_train
 def test_training_benchmark_runs_and_prints_its_table(capsys) -> None:
     """A tiny run of the training-throughput benchmark (no timing is asserted)."""
     from bench_training import CASES, main

@@ -16,6 +16,7 @@ import pytest
 import vision_guidance_env  # noqa: F401
 from policies import POLICY_NAMES, make_policy
 from policies.scripted import CC_CONFIDENCE
+from tests.extras import needs_plot
 from train.evaluate import run_batch
 from vision_guidance_env import guidance
 
@@ -134,6 +135,7 @@ def test_registered_with_their_documented_setting() -> None:
         make_policy("aopt-cc", gym.make(OBS))
 
 
+@needs_plot
 def test_the_pareto_command_writes_its_table_and_figure(tmp_path: Path) -> None:
     out = tmp_path / "p"
     done = subprocess.run(

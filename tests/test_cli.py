@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tests.cli_runner import run_cli
+from tests.extras import needs_plot, needs_train
 
 RDV = "VisionGuidance/Rendezvous-v0"
 
@@ -110,6 +111,8 @@ def test_vectorized_evaluation_runs_the_single_env_episodes_of_its_seeds(tmp_pat
         assert costs["--vectorized"][key] == pytest.approx(cost, rel=1e-9)
 
 
+@needs_train
+@needs_plot
 def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -> None:
     proc = run_cli("demo", "--episodes", "3", "--out", str(tmp_path), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from tests.cli_runner import run_cli
+from tests.extras import needs_train
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENT = ROOT / "agents" / "Rendezvous-v0" / "ppo-residual_seed0"
@@ -89,6 +90,7 @@ def _one_line_error(proc, *names: str) -> None:  # type: ignore[no-untyped-def]
         assert name in lines[0], (name, lines[0])
 
 
+@needs_train
 @pytest.mark.parametrize("fault", FAULTS)
 def test_evaluate_on_a_corrupt_agent_folder(tmp_path: Path, fault: str) -> None:
     run, message = _corrupt(tmp_path, fault)
@@ -101,6 +103,7 @@ def test_evaluate_on_a_corrupt_agent_folder(tmp_path: Path, fault: str) -> None:
     assert not out.exists()  # checked before the output folder is made
 
 
+@needs_train
 @pytest.mark.parametrize(
     "fault", ["truncated-model", "empty-vecnormalize", "config-bad-json", "env-id-not-a-string"]
 )
@@ -112,6 +115,7 @@ def test_final_eval_on_a_corrupt_agent_folder(tmp_path: Path, fault: str) -> Non
     assert (run / "final_eval.json").read_text() == before
 
 
+@needs_train
 def test_train_refuses_an_unwritable_out_before_building_anything(tmp_path: Path) -> None:
     a_file = tmp_path / "a-file"
     a_file.write_text("x")
@@ -152,6 +156,7 @@ def test_figures_and_report_refuse_bad_input_before_writing(tmp_path: Path) -> N
     assert proc.stdout == ""
 
 
+@needs_train
 def test_a_retrain_into_the_folder_of_a_failed_run_clears_its_mark(tmp_path: Path) -> None:
     from policies.trained import TrainedAgent
     from train.ppo import load_hyperparams, train
@@ -165,6 +170,7 @@ def test_a_retrain_into_the_folder_of_a_failed_run_clears_its_mark(tmp_path: Pat
     TrainedAgent(run)  # a finished agent
 
 
+@needs_train
 def test_a_training_that_fails_marks_its_folder(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

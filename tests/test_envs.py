@@ -12,12 +12,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
-from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import SubprocVecEnv
 
 import vision_guidance_env
 from policies import make_policy
+from tests.extras import HAVE_TRAIN, needs_plot, needs_train
 from vision_guidance_env.envs import RendezvousEnv
 
 RDV = "VisionGuidance/Rendezvous-v0"
@@ -67,9 +65,13 @@ def test_checkers_pass_without_warnings(env_id: str, camera: str, fov_deg: float
         warnings.simplefilter("error")
         env = gym.make(env_id, camera=camera, fov_deg=fov_deg)
         check_env(env.unwrapped, skip_render_check=True)
-        sb3_check_env(env.unwrapped, warn=True)
+        if HAVE_TRAIN:  # SB3's checker too, where the train extra is installed
+            from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+            sb3_check_env(env.unwrapped, warn=True)
 
 
+@needs_plot
 @pytest.mark.parametrize("env_id", IDS)
 def test_checker_with_rgb_array_render_passes_without_warnings(env_id: str) -> None:
     with warnings.catch_warnings():
@@ -398,9 +400,13 @@ def test_limited_fov_gates_measurements() -> None:
     assert all(i["measured"][0] for i in run["infos"][1:50])
 
 
+@needs_train
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("start_method", ["fork", "spawn"])
 def test_env_pickles_and_runs_in_subprocvecenv(env_id: str, start_method: str) -> None:
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
     env = gym.make(env_id)
     env.reset(seed=0)
     clone = pickle.loads(pickle.dumps(env.unwrapped))

@@ -6,7 +6,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import vision_guidance_env
 from policies.features import (
@@ -15,6 +14,7 @@ from policies.features import (
     observation_features,
     observation_features_floats,
 )
+from tests.extras import HAVE_TRAIN, needs_train
 from vision_guidance_env.layout import unpack_covariance
 
 IDS = list(vision_guidance_env.ENV_IDS)
@@ -103,11 +103,15 @@ def test_feature_wrapper_passes_both_env_checkers(env_id: str) -> None:
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", ".*different from the unwrapped version")  # a wrapper
         check_env(env, skip_render_check=True)
-        sb3_check_env(ObservationFeatures(gym.make(env_id)), warn=True)
+        if HAVE_TRAIN:  # SB3's checker too, where the train extra is installed
+            from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+            sb3_check_env(ObservationFeatures(gym.make(env_id)), warn=True)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
 
 
+@needs_train
 def test_vec_features_equal_the_single_wrapper_and_transform_terminal_observations() -> None:
     from train.ppo import make_vec_env
 

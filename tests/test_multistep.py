@@ -20,6 +20,7 @@ from policies.multistep import (
     make_plan,
     minimise,
 )
+from tests.extras import needs_plot
 from train.evaluate import run_batch
 from vision_guidance_env import camera, ekf, guidance
 
@@ -202,6 +203,7 @@ def test_registered_and_refused_where_it_does_not_apply() -> None:
         make_policy("msa", gym.make(RDV), gradient="fd")
 
 
+@needs_plot
 def test_the_horizon_command_writes_its_table_and_figure(tmp_path) -> None:
     import csv
     import subprocess

@@ -13,8 +13,8 @@ import pytest
 import vision_guidance_env  # noqa: F401
 from policies import POLICY_NAMES, make_policy
 from policies.oracle import ORACLE_LABEL, OracleBound
-from policies.trained import TrainedAgent
 from tests.cli_runner import run_cli
+from tests.extras import HAVE_TRAIN, needs_train
 from train.evaluate import run_batch
 from vision_guidance_env.guidance import zoh_lq_riccati
 
@@ -94,6 +94,7 @@ def test_eo_fed_the_truth_is_the_bound_to_1e_4_at_the_default_step(env_id: str) 
     assert np.median(cost / bound) > 1.05
 
 
+@needs_train
 def test_the_oracle_refuses_an_env_whose_truth_it_cannot_read() -> None:
     from train.vec_env import BatchedVecEnv
 
@@ -115,10 +116,13 @@ def test_no_policy_goes_below_the_bound_on_any_seed(env_id: str, scenario: str) 
     _, pos, vel, pts, pv = base.vehicle_and_points()
     bound = base.mission.lq_bound(0.0, pos, vel, pts, pv)
     assert np.all(bound > 0.0)
-    agent = ROOT / "agents" / env_id.split("/")[1] / "ppo-residual_seed0"
     laws = ("eo", "osa", "msa") if env_id == BOUNDED[0] else ("eo", "osa")  # msa: rendezvous
     policies = {name: make_policy(name, vec) for name in laws}
-    policies["agent"] = TrainedAgent(agent, env=vec)
+    if HAVE_TRAIN:  # a shipped agent too, where the train extra is installed
+        from policies.trained import TrainedAgent
+
+        agent = ROOT / "agents" / env_id.split("/")[1] / "ppo-residual_seed0"
+        policies["agent"] = TrainedAgent(agent, env=vec)
     policies["oracle"] = OracleBound(vec)
     for name, policy in policies.items():
         cost = np.array([ep["cost"] for ep in run_batch(vec, policy, 0)])

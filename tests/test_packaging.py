@@ -32,3 +32,18 @@ def test_readme_config_table_states_every_key_and_its_valid_range() -> None:
         for key, valid in mission.config_ranges().items():
             stated = rows[key].removeprefix("3 numbers in ")
             assert stated.startswith(str(valid)), (key, rows[key])
+
+
+def test_the_python_classifiers_are_the_versions_the_matrix_tests() -> None:
+    """pyproject's Python version classifiers = the versions tools/test_pythons.sh runs the
+    core suite on by default, and requires-python admits the lowest."""
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "pyproject.toml").read_text()
+    classified = set(re.findall(r'"Programming Language :: Python :: (3\.\d+)"', text))
+    script = (root / "tools" / "test_pythons.sh").read_text()
+    default = re.search(r'PYTHON_VERSIONS:-"([^"]+)"', script)
+    assert default is not None
+    matrix = set(default.group(1).split())
+    assert classified == matrix == {"3.10", "3.11", "3.12", "3.13"}
+    assert 'requires-python = ">=3.10"' in text
+    assert "test-pythons" in (root / ".ci" / "run").read_text()

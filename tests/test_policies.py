@@ -5,11 +5,10 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.monitor import Monitor
 
 import vision_guidance_env  # noqa: F401
 from policies import EstimatedOptimalPolicy, OSASuboptimalPolicy, make_policy
+from tests.extras import needs_train
 from vision_guidance_env import guidance
 from vision_guidance_env.layout import unpack_covariance
 
@@ -70,7 +69,11 @@ def test_a_nan_observation_gives_a_nan_action_on_both_paths(env_id: str, name: s
         env.step(single)
 
 
+@needs_train
 def test_sb3_evaluate_policy_accepts_the_scripted_laws() -> None:
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+
     env = gym.make(RDV)
     env = Monitor(env)
     env.reset(seed=0)  # seeds the env's generator; evaluate_policy then resets without a seed

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# The core test suite on every supported Python (``make test-pythons``): for each version a
+# virtual environment .venv-pyX.Y with a core install (the package and its test extra, no
+# plot or train extra), then the whole suite, whose tests of a missing extra are skipped with
+# the reason (tests/extras.py). Versions: PYTHON_VERSIONS (default 3.10 3.11 3.12 3.13), each
+# found as a working pythonX.Y on PATH or in pyenv's versions; a version not found fails.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+versions=${PYTHON_VERSIONS:-"3.10 3.11 3.12 3.13"}
+find_python() {  # a working interpreter of version $1, or nothing
+    local v=$1 py
+    if py=$(command -v "python$v") && "$py" -c "" 2>/dev/null; then
+        echo "$py"
+        return
+    fi
+    if command -v pyenv >/dev/null 2>&1; then
+        local full
+        full=$(pyenv versions --bare 2>/dev/null | grep -E "^${v//./\\.}\.[0-9]+$" | sort -V | tail -1)
+        if [ -n "$full" ] && [ -x "$(pyenv root)/versions/$full/bin/python" ]; then
+            echo "$(pyenv root)/versions/$full/bin/python"
+        fi
+    fi
+}
+for v in $versions; do
+    py=$(find_python "$v")
+    if [ -z "$py" ]; then
+        echo "test-pythons: Python $v not found (neither python$v on PATH nor in pyenv)" >&2
+        exit 1
+    fi
+    venv=".venv-py$v"
+    [ -x "$venv/bin/python" ] || "$py" -m venv "$venv"
+    "$venv/bin/pip" install -q -e ".[test]"
+    echo "== Python $("$venv/bin/python" -c 'import platform; print(platform.python_version())'): core install"
+    "$venv/bin/python" -m pytest -q -n 2 -p no:cacheprovider tests
+done
