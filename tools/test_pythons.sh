@@ -31,5 +31,7 @@ for v in $versions; do
     [ -x "$venv/bin/python" ] || "$py" -m venv "$venv"
     "$venv/bin/pip" install -q -e ".[test]"
     echo "== Python $("$venv/bin/python" -c 'import platform; print(platform.python_version())'): core install"
-    "$venv/bin/python" -m pytest -q -n 2 -p no:cacheprovider tests
+    start=$SECONDS
+    "$venv/bin/python" -m pytest -n 2 tests  # -q from pyproject: the summary line stays
+    echo "== Python $v: suite passed in $((SECONDS - start)) s"
 done
