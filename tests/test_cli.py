@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tests.cli_runner import run_cli
-from tests.extras import needs_plot, needs_train
+from tests.extras import HAVE_PLOT, needs_plot, needs_train
 
 RDV = "VisionGuidance/Rendezvous-v0"
 
@@ -227,3 +227,17 @@ def test_obstacle_summary_has_the_violation_interval_and_each_obstacles_rate(
     lo, hi = summary["violation_ci95"]
     assert lo <= summary["violation_rate"] <= hi
     assert "violation rate [Wilson 95 %] (per obstacle)" in proc.stdout
+
+
+@pytest.mark.skipif(HAVE_PLOT, reason="checks the message of an install without the plot extra")
+@pytest.mark.parametrize("command", ["figures", "demo", "pareto", "horizon"])
+def test_a_figure_command_without_matplotlib_names_the_extra_before_any_work(
+    tmp_path: Path, command: str
+) -> None:
+    out = tmp_path / "out"
+    proc = run_cli(command, "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        'error: the figures need matplotlib: pip install "vision-guidance[plot]"'
+    ]
+    assert not out.exists()

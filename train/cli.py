@@ -142,8 +142,21 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plot_extra_missing() -> str | None:
+    """The one-line error of a command that draws figures on an install without matplotlib."""
+    from importlib.util import find_spec
+
+    if find_spec("matplotlib") is None:
+        return 'the figures need matplotlib: pip install "vision-guidance[plot]"'
+    return None
+
+
 def cmd_figures(args: argparse.Namespace) -> int:
     """``vision-guidance figures``: the paper's figures and the shipped agents' learning curves."""
+    missing = _plot_extra_missing()
+    if missing:
+        print(f"error: {missing}", file=sys.stderr)
+        return 2
     from train.figures import MISSIONS, make_figures
 
     env_kwargs = _env_kwargs(args.env_kwargs)
@@ -178,14 +191,18 @@ def shipped_agents(env_id: str) -> list[str]:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """EO vs OSA (and the shipped PPO agents) on both missions, on the paper scenario and the
-    random distribution, over ``--episodes`` seeds; then the figures.
+    """EO vs OSA (and the shipped PPO agents) on the three missions, on the paper scenario and
+    the random distribution, over ``--episodes`` seeds; then the figures.
 
     The obstacle mission also runs the labelled ``*-margin`` and ``*-cc`` (chance-constrained
     cone) variants (identical to the plain laws in the rendezvous, so not repeated there); the
-    missions with an LQ goal the oracle
-    bound; the rendezvous the multi-step law msa and its network msa_net (ours).
+    missions with an LQ goal the oracle bound; the rendezvous the multi-step law msa and its
+    network msa_net (ours).
     """
+    missing = _plot_extra_missing()  # the demo ends with the figures: checked first
+    if missing:
+        print(f"error: {missing}", file=sys.stderr)
+        return 2
     try:
         import stable_baselines3  # noqa: F401
 
@@ -302,16 +319,12 @@ def cmd_imitate(args: argparse.Namespace) -> int:
 def _study_checks(args: argparse.Namespace) -> str | None:
     """The checks of a figure study's command (``horizon``, ``pareto``) before any work: the
     message of the first that fails, or ``None``."""
-    from importlib.util import find_spec
-
     if args.episodes < 1 or args.seed < 0:
         return (
             f"--episodes must be at least 1 and --seed at least 0, got {args.episodes} and "
             f"{args.seed}"
         )
-    if find_spec("matplotlib") is None:
-        return 'the figure needs matplotlib: pip install "vision-guidance[plot]"'
-    return _writable_dir(Path(args.out), "--out")
+    return _plot_extra_missing() or _writable_dir(Path(args.out), "--out")
 
 
 def cmd_horizon(args: argparse.Namespace) -> int:
