@@ -161,6 +161,7 @@ def test_report_rows_over_seeds_keep_folders_apart_and_refuse_a_seed_twice(
     assert "| policy |" not in proc.stdout  # nothing printed before the refusal
 
 
+@needs_train
 def test_evaluate_checks_everything_before_any_episode(tmp_path: Path) -> None:
     """A bad second env id, an agent of another env, an --out at a file, a bare --env-kwargs
     entry: exit 2 naming the fault, and nothing written."""

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from tests.cli_runner import run_cli
-from tests.extras import needs_train
+from tests.extras import needs_plot, needs_train
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENT = ROOT / "agents" / "Rendezvous-v0" / "ppo-residual_seed0"
@@ -142,6 +142,7 @@ def test_train_refuses_an_unwritable_out_before_building_anything(tmp_path: Path
     assert not (tmp_path / "runs").exists()
 
 
+@needs_plot
 def test_figures_and_report_refuse_bad_input_before_writing(tmp_path: Path) -> None:
     out = tmp_path / "figs"
     for setting in ("sigma=1e-9", "foo=1"):
