@@ -28,6 +28,7 @@ from typing import Any
 from policies.scripted import OSASuboptimalPolicy, ScriptedPolicy, register_policy
 from vision_guidance_env import ekf
 from vision_guidance_env.camera import measurement_rows
+from vision_guidance_env.guidance import sym3, sym3_inverse
 from vision_guidance_env.missions.base import TerminalProblem
 
 PERP_GAIN = 0.1
@@ -36,31 +37,13 @@ PERP_GAIN = 0.1
 _TINY = 1e-300
 
 
-def _sym(e: tuple) -> list:
-    a, d, f, b, c, g = e
-    return [[a, b, c], [b, d, g], [c, g, f]]
-
-
 def _sandwich(p: tuple, w: tuple) -> tuple:
     """P W P of symmetric 3 x 3 matrices (6 entries, ``COV_INDEX``): the kernel's weight S
     for a cost drop tr[W (P^- - P^+)] (f = tr[S H^T Gamma^-1 H], eq. 30; S = P W P)."""
-    P, W = _sym(p), _sym(w)
+    P, W = sym3(p), sym3(w)
     PW = [[sum(P[i][k] * W[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
     out = [[sum(PW[i][k] * P[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
     return (out[0][0], out[1][1], out[2][2], out[0][1], out[0][2], out[1][2])
-
-
-def _inverse(p: tuple, ops: Any) -> tuple:
-    """P^-1 of a symmetric positive definite 3 x 3 matrix (6 entries, ``COV_INDEX``) by the
-    adjugate, and its determinant; where the determinant is not positive (the zero
-    covariance of an obstacle not seen yet, a row whose maneuver is discarded) the adjugate
-    itself and 1."""
-    a, d, f, b, c, e = p
-    i00, i01, i02 = d * f - e * e, c * e - b * f, b * e - c * d
-    i11, i12, i22 = a * f - c * c, b * c - a * e, a * d - b * b
-    det = a * i00 + b * i01 + c * i02
-    det = ops.where(det > 0.0, det, 1.0)
-    return (i00 / det, i11 / det, i22 / det, i01 / det, i02 / det, i12 / det), det
 
 
 def _check_filter(policy: ScriptedPolicy) -> None:
@@ -118,8 +101,8 @@ class DOptimalPolicy(_InformationPolicy):
         self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any
     ) -> tuple | None:
         updated, _, f_osa = self._values(pred, cov, att, coeff)
-        inv_updated, det_updated = _inverse(updated, ops)
-        _, det_prior = _inverse(cov, ops)
+        inv_updated, det_updated = sym3_inverse(updated, ops)
+        _, det_prior = sym3_inverse(cov, ops)
         f_d = ops.log(ops.maximum(det_prior / det_updated, 1.0 + 1e-15))  # [nats] > 0
         lam = f_osa / f_d
         return _sandwich(cov, tuple(lam * v for v in inv_updated))  # W = lam (P^+)^-1

@@ -53,6 +53,7 @@ from numpy.typing import NDArray
 
 from policies.scripted import ScriptedPolicy, estimated_optimal, register_policy
 from vision_guidance_env import camera, guidance
+from vision_guidance_env.guidance import ARRAY_OPS
 
 Array = NDArray[np.float64]
 
@@ -172,17 +173,6 @@ def make_plan(durations: list[float], T: float, sx: float, sv: float, horizon: i
     return Plan(d, position, velocity, accel, beta, hessian, np.linalg.inv(hessian))
 
 
-def _sym_inverse(e: tuple[Array, ...]) -> tuple[Array, ...]:
-    """Inverse of symmetric 3 x 3 matrices given as 6 arrays (P11, P22, P33, P12, P13, P23),
-    each of one shape, by the adjugate (positive definite inputs)."""
-    a, d, f, b, c, g = e
-    i00, i01, i02 = d * f - g * g, c * g - b * f, b * g - c * d
-    i11, i12, i22 = a * f - c * c, b * c - a * g, a * d - b * b
-    det = a * i00 + b * i01 + c * i02
-    inv = 1.0 / det
-    return (i00 * inv, i11 * inv, i22 * inv, i01 * inv, i02 * inv, i12 * inv)
-
-
 _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # COV_INDEX order
 
 
@@ -208,7 +198,7 @@ class Objective:
         self.a_free = rel[:, :, None] * plan.accel[:, 0] + vel[:, :, None] * plan.accel[:, 1]
         ve = plan.velocity[-1]
         self.v_end_free = rel * ve[0] + vel * ve[1]  # (B, 3)
-        self.y0 = _sym_inverse(cov)  # Y_0 = P_0^-1 [1/ft^2]
+        self.y0 = guidance.sym3_inverse(cov, ARRAY_OPS)[0]  # Y_0 = P_0^-1 [1/ft^2]
         self.attitude = attitude
         self.mask = np.asarray(mission.mask3, dtype=float)
         self.sigma2 = mission.sigma**2
@@ -288,7 +278,7 @@ class Objective:
         scale = gate / self.sigma2
         inc = tuple(scale * (m1[i] * m1[j] + m2[i] * m2[j]) for i, j in _PAIRS)  # dY_n
         y = tuple(e0[:, None] + np.cumsum(e, axis=1) for e0, e in zip(y0, inc, strict=True))
-        p = _sym_inverse(y)  # P_n = Y_n^-1 [ft^2]
+        p = guidance.sym3_inverse(y, ARRAY_OPS)[0]  # P_n = Y_n^-1 [ft^2]
         if record:
             self.recorded = {"position": r, "covariance": p, "gate": gate}
         m0_, m1_, m2_ = self.mask
@@ -297,7 +287,7 @@ class Objective:
         if not gradient:
             return cost, None
         # adjoint: dJ/dY_n = -beta_n P_n E P_n, dJ/d(dY_m) = sum_{n >= m} dJ/dY_n
-        P = _full(p)
+        P = guidance.sym3(p)
         PE = [[P[i][k] * self.mask[k] for k in range(3)] for i in range(3)]
         beta = plan.beta
         G: list[list[Any]] = [[None] * 3 for _ in range(3)]
@@ -339,12 +329,6 @@ class Objective:
         grad = grad + self.sx * r_end[:, :, None] * rg[-1]
         grad = grad + self.sv * v_end[:, :, None] * plan.velocity[-1, 2:]
         return cost, grad * self.mask[None, :, None]
-
-
-def _full(p: tuple[Array, ...]) -> list[list[Array]]:
-    """The 3 x 3 nested list of a symmetric matrix from its 6 entries (``COV_INDEX``)."""
-    a, d, f, b, c, g = p
-    return [[a, b, c], [b, d, g], [c, g, f]]
 
 
 def minimise(objective: Objective, n_batch: int) -> tuple[Array, Array, float]:
@@ -513,12 +497,21 @@ class MultiStepPolicy(ScriptedPolicy):
         if mode == "los0":
             L = camera.attitude_from_boresight(bore)
             return np.broadcast_to(L[:, None], (len(rel), K, 3, 3))
-        coeff = plan.position if mode == "gimbal" else plan.velocity
-        axis = rel[:, None, :] * coeff[1:, 0, None] + vel[:, None, :] * coeff[1:, 1, None]
-        # a vanishing axis keeps the current boresight (camera.held_axis's rule)
-        small = np.sum(axis * axis, axis=-1) < camera.MIN_AXIS**2
-        axis = np.where(small[..., None], bore[:, None, :], axis)
-        return camera.attitude_from_boresight(axis)
+
+        def at_nodes(coeff: Array) -> tuple[Array, ...]:  # (x, y, z) at the nodes 1..K, (B, K)
+            v = rel[:, None, :] * coeff[1:, 0, None] + vel[:, None, :] * coeff[1:, 1, None]
+            return tuple(v[..., i] for i in range(3))
+
+        velocity = at_nodes(plan.velocity)  # predicted V_v [ft/s]
+        axis = velocity
+        if mode == "gimbal":  # the mission's gimbal point, the env's gimbal rule
+            estimate = at_nodes(plan.position)  # predicted X_hat [ft]
+            seen = np.ones(estimate[0].shape, dtype=bool)
+            target, ok = self.mission.gimbal_target([estimate], [seen], [estimate], ARRAY_OPS)
+            axis = camera.gimbal_axis(target, ok, velocity, ARRAY_OPS)
+        # a vanishing axis keeps the current boresight (as OSA's prediction does)
+        held = camera.held_axis(axis, tuple(bore[:, None, i] for i in range(3)), ARRAY_OPS)
+        return camera.attitude_from_boresight(np.stack(np.broadcast_arrays(*held), axis=-1))
 
 
 class MultiStepShortPolicy(MultiStepPolicy):

@@ -799,10 +799,23 @@ def osa_w_components(T1: Real, sx: Real, sv: Real) -> tuple[Real, Real, Real]:
     return y11, T * y11 + y12, T * (T * y11 + y12) + T * y12 + y22  # Phi^T Y Phi
 
 
-def _sym3(e: Sequence) -> list[list[Any]]:
+def sym3(e: Sequence) -> list[list[Any]]:
     """3 x 3 symmetric matrix (nested lists) from its 6 entries in ``COV_INDEX`` order."""
     a, d, f, b, c, g = e
     return [[a, b, c], [b, d, g], [c, g, f]]
+
+
+def sym3_inverse(p: Sequence, ops: Any) -> tuple[tuple, Any]:
+    """``(P^-1, det P)`` of a symmetric 3 x 3 matrix given as its 6 entries (``COV_INDEX``),
+    floats or arrays, by the adjugate (no LAPACK call). Where det P is not positive (a zero
+    covariance of an obstacle not seen yet, a row whose result is discarded) the adjugate
+    itself and 1."""
+    a, d, f, b, c, e = p
+    i00, i01, i02 = d * f - e * e, c * e - b * f, b * e - c * d
+    i11, i12, i22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * i00 + b * i01 + c * i02
+    det = ops.where(det > 0.0, det, 1.0)
+    return (i00 / det, i11 / det, i22 / det, i01 / det, i02 / det, i12 / det), det
 
 
 def _mul3(a: Sequence, b: Sequence) -> list[list[Any]]:
@@ -829,7 +842,7 @@ def osa_moving_weights(
     Returns:
         ``(P^-_XX, S_XX)``, 6 entries each in ``COV_INDEX`` order.
     """
-    A, C = _sym3(pxx), _sym3(pvv)
+    A, C = sym3(pxx), sym3(pvv)
     B = [list(pxv[0:3]), list(pxv[3:6]), list(pxv[6:9])]
     d2 = d * d
     qxx, qxv = q * d2 * d / 3.0, q * d2 / 2.0
