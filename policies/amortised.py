@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from policies.features import feature_size, observation_features, observation_features_floats
+from policies.multistep import check_plannable
 from policies.scripted import ScriptedPolicy, estimated_optimal, register_policy
 from vision_guidance_env.guidance import FLOAT_OPS
 
@@ -128,11 +129,7 @@ class AmortisedPlanner(ScriptedPolicy):
     ) -> None:
         super().__init__(env, **kwargs)
         m = self.mission
-        if m.filter.size != 3 or m.avoids_points or m.moving_points or m.n_points != 1:
-            raise ValueError(
-                f"policy {self.name!r} imitates msa, written for the rendezvous; the {m.name} "
-                "mission is not"
-            )
+        check_plannable(self.name, m)  # it imitates msa: msa's missions only
         if isinstance(weights, dict):  # in-memory weights (training): for this env
             self.weights_path: Path | None = None
             self.weights = check_weights(weights)

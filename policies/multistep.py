@@ -400,6 +400,17 @@ def minimise(objective: Objective, n_batch: int) -> tuple[Array, Array, float]:
     return theta.reshape(n_batch, 3, nb), cost, evaluations / max(n_batch, 1)
 
 
+def check_plannable(name: str, mission: Any) -> None:
+    """Refuse a mission msa's problem does not cover: it needs one stationary point and the
+    3-state filter (the rendezvous); ``ValueError`` naming the policy and the mission."""
+    m = mission
+    if m.filter.size != 3 or m.avoids_points or m.moving_points or m.n_points != 1:
+        raise ValueError(
+            f"policy {name!r} is written for the rendezvous (one stationary point, the "
+            f"3-state filter); the {m.name} mission is not"
+        )
+
+
 class MultiStepPolicy(ScriptedPolicy):
     """Multi-step dual control to t_f (module docstring): EO plus the first block's Delta.
 
@@ -424,12 +435,7 @@ class MultiStepPolicy(ScriptedPolicy):
             ):
                 raise ValueError(f"horizon must be a whole number of steps >= 1, got {horizon!r}")
             self.horizon = int(horizon)
-        m = self.mission
-        if m.filter.size != 3 or m.avoids_points or m.moving_points or m.n_points != 1:
-            raise ValueError(
-                f"policy {self.name!r} is written for the rendezvous (one stationary point, the "
-                f"3-state filter); the {m.name} mission is not"
-            )
+        check_plannable(self.name, self.mission)
         if self.gradient != "analytic":
             raise ValueError(
                 f"policy {self.name!r} has the analytic gradient only, got {self.gradient!r}"

@@ -144,10 +144,7 @@ class ScriptedPolicy:
     def law(self, o: Any, ops: Any) -> tuple:
         """The commanded acceleration (x, y, z) [ft/s^2] of one observation's entries (floats,
         ``ops = FLOAT_OPS``) or of a batch's columns (arrays, ``ARRAY_OPS``)."""
-        if self.confidence > 0.0:
-            p = self._problem(o, ops, self.margin, self.confidence)
-        else:  # the paper's problem (and ~0.1 us less)
-            p = self._problem(o, ops, self.margin)
+        p = self._problem(o, ops, self.margin, self.confidence)  # k = 0: the paper's problem
         a_eo = estimated_optimal(p)
         if not self.osa:
             return a_eo

@@ -4,8 +4,6 @@ refused weight files, the imitate command, and the cost it reaches beside msa.""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -16,12 +14,12 @@ import vision_guidance_env  # noqa: F401
 from policies import POLICY_NAMES, make_policy
 from policies.amortised import DEFAULT_WEIGHTS, AmortisedPlanner, load_weights, network_maneuver
 from policies.features import feature_size, observation_features
+from tests.cli_runner import run_cli
 from tests.extras import needs_train
 from train.evaluate import run_batch
 from train.imitate import collect, fit, save_weights
 
 RDV = "VisionGuidance/Rendezvous-v0"
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_the_numpy_network_equals_torch_on_the_fitted_weights() -> None:
@@ -117,9 +115,10 @@ def test_bad_weight_files_are_refused_naming_the_file(tmp_path: Path) -> None:
 @needs_train
 def test_the_imitate_command_writes_a_network_the_policy_loads(tmp_path: Path) -> None:
     out = tmp_path / "net.npz"
-    cmd = [sys.executable, "-m", "train", "imitate", "--iterations", "1", "--envs", "4",
-           "--epochs", "2", "--validation", "3", "--hidden", "8", "--out", str(out)]  # fmt: skip
-    done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    done = run_cli(
+        "imitate", "--iterations", "1", "--envs", "4", "--epochs", "2", "--validation", "3",
+        "--hidden", "8", "--out", str(out), cwd=tmp_path, timeout=300,
+    )  # fmt: skip
     assert done.returncode == 0, done.stderr
     meta = json.loads(out.with_suffix(".json").read_text())
     assert [h["samples"] for h in meta["history"]] == [800, 1600]
@@ -142,9 +141,6 @@ def test_the_imitate_command_writes_a_network_the_policy_loads(tmp_path: Path) -
 def test_imitate_refuses_bad_settings_before_any_work(
     tmp_path: Path, args: list[str], message: str
 ) -> None:
-    done = subprocess.run(
-        [sys.executable, "-m", "train", "imitate", *args], capture_output=True, text=True,
-        cwd=tmp_path, timeout=120,
-    )  # fmt: skip
+    done = run_cli("imitate", *args, cwd=tmp_path, timeout=120)
     assert done.returncode == 2 and message in done.stderr, done.stderr
     assert list(tmp_path.iterdir()) == []

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import csv
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -16,12 +14,12 @@ import pytest
 import vision_guidance_env  # noqa: F401
 from policies import POLICY_NAMES, make_policy
 from policies.scripted import CC_CONFIDENCE
+from tests.cli_runner import run_cli
 from tests.extras import needs_plot
 from train.evaluate import run_batch
 from vision_guidance_env import guidance
 
 OBS = "VisionGuidance/ObstacleAvoidance-v0"
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _spd(rng: np.random.Generator) -> np.ndarray:
@@ -138,10 +136,7 @@ def test_registered_with_their_documented_setting() -> None:
 @needs_plot
 def test_the_pareto_command_writes_its_table_and_figure(tmp_path: Path) -> None:
     out = tmp_path / "p"
-    done = subprocess.run(
-        [sys.executable, "-m", "train", "pareto", "--episodes", "3", "--out", str(out)],
-        capture_output=True, text=True, cwd=ROOT, timeout=300,
-    )  # fmt: skip
+    done = run_cli("pareto", "--episodes", "3", "--out", str(out), cwd=tmp_path, timeout=300)
     assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader((out / "pareto.csv").open()))
     families = {r["family"] for r in rows}
@@ -151,9 +146,8 @@ def test_the_pareto_command_writes_its_table_and_figure(tmp_path: Path) -> None:
         assert float(r["violation_low"]) <= float(r["violation_rate"]) <= float(r["violation_high"])
         assert int(r["violations"]) == round(float(r["violation_rate"]) * 3)
     assert (out / "pareto.png").stat().st_size > 10_000
-    bad = subprocess.run(
-        [sys.executable, "-m", "train", "pareto", "--episodes", "0", "--out", str(tmp_path / "x")],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
-    )  # fmt: skip
+    bad = run_cli(
+        "pareto", "--episodes", "0", "--out", str(tmp_path / "x"), cwd=tmp_path, timeout=120
+    )
     assert bad.returncode == 2 and "--episodes must be at least 1" in bad.stderr
     assert not (tmp_path / "x").exists()

@@ -20,6 +20,7 @@ from policies.multistep import (
     make_plan,
     minimise,
 )
+from tests.cli_runner import run_cli
 from tests.extras import needs_plot
 from train.evaluate import run_batch
 from vision_guidance_env import camera, ekf, guidance
@@ -206,15 +207,12 @@ def test_registered_and_refused_where_it_does_not_apply() -> None:
 @needs_plot
 def test_the_horizon_command_writes_its_table_and_figure(tmp_path) -> None:
     import csv
-    import subprocess
-    import sys
-    from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
     out = tmp_path / "h"
-    cmd = [sys.executable, "-m", "train", "horizon", "--episodes", "2", "--horizons", "1", "3",
-           "--out", str(out)]  # fmt: skip
-    done = subprocess.run(cmd, capture_output=True, text=True, cwd=root, timeout=300)
+    done = run_cli(
+        "horizon", "--episodes", "2", "--horizons", "1", "3", "--out", str(out),
+        cwd=tmp_path, timeout=300,
+    )  # fmt: skip
     assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader((out / "horizon.csv").open()))
     assert [r["policy"] for r in rows[:5]] == [
@@ -223,10 +221,9 @@ def test_the_horizon_command_writes_its_table_and_figure(tmp_path) -> None:
     assert len(rows) == 10 and (out / "horizon.png").stat().st_size > 10_000
     for r in rows:
         assert float(r["ci_low"]) <= float(r["median_J"]) <= float(r["ci_high"])
-    bad = subprocess.run(
-        [sys.executable, "-m", "train", "horizon", "--horizons", "0", "--out", str(tmp_path / "x")],
-        capture_output=True, text=True, cwd=root, timeout=120,
-    )  # fmt: skip
+    bad = run_cli(
+        "horizon", "--horizons", "0", "--out", str(tmp_path / "x"), cwd=tmp_path, timeout=120
+    )
     assert bad.returncode == 2 and "--horizons must be whole steps >= 1" in bad.stderr
     assert not (tmp_path / "x").exists()
 

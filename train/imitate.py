@@ -150,14 +150,19 @@ def imitate(
     )
     for it in range(iterations + 1):
         start = base + it * n_envs
-        actor: Any = msa if best is None else _planner(probe, best[1])  # DAgger: the learner
+        actor: Any = (
+            msa if best is None else AmortisedPlanner(probe, weights=best[1])
+        )  # DAgger: the learner
         obs, lab = collect(env_id, _actions_of(actor), msa, n_envs, start, **config)
         obs_all.append(obs)
         lab_all.append(lab)
         data = np.concatenate(obs_all)
         features = observation_features(data, layout).astype(np.float64)
         weights = fit(features, np.concatenate(lab_all), hidden, epochs, seed + it)
-        costs = [ep["cost"] for ep in run_batch(val_vec, _planner(probe, weights), VALIDATION_SEED)]
+        costs = [
+            ep["cost"]
+            for ep in run_batch(val_vec, AmortisedPlanner(probe, weights=weights), VALIDATION_SEED)
+        ]
         median = float(np.median(costs))
         history.append({"iteration": it, "samples": len(data), "validation_median_J": median})
         log(f"iteration {it}: {len(data)} samples, validation median J {median:.3f}")
@@ -182,11 +187,6 @@ def imitate(
 def _actions_of(policy: Any) -> Callable[[Array], NDArray[Any]]:
     """``obs -> actions`` of a policy's ``predict``."""
     return lambda obs: policy.predict(obs)[0]
-
-
-def _planner(env: Any, weights: dict[str, Array]) -> AmortisedPlanner:
-    """An ``msa_net`` policy with in-memory weights."""
-    return AmortisedPlanner(env, weights=weights)
 
 
 __all__ = ["collect", "fit", "imitate", "network_maneuver", "save_weights"]
