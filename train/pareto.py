@@ -27,7 +27,6 @@ import gymnasium as gym
 import numpy as np
 
 from policies import make_policy
-from policies.scripted import mission_of
 from train.evaluate import bootstrap_median_ci, run_batch, wilson_interval
 from train.files import write_study
 
@@ -58,12 +57,11 @@ def pareto_study(
         vec = gym.make_vec(
             ENV_ID, num_envs=episodes, vectorization_mode="vector_entry_point", scenario=scenario
         )
-        d_min = float(mission_of(vec).safety_radius or 0.0)  # [ft]
         for family, law, options in settings():
             eps = run_batch(vec, make_policy(law, vec, **options), seed)
             paper_cost = np.array([e["cost_paper"] for e in eps])
             closest = np.array([e["min_obstacle_distance"] for e in eps])
-            violations = int(np.sum(closest < d_min))
+            violations = int(sum(e["violation"] for e in eps))  # the mission's own rule
             lo, hi = wilson_interval(violations, len(eps))
             c_lo, c_hi = bootstrap_median_ci(paper_cost)
             row = {
