@@ -18,6 +18,7 @@ import vision_guidance_env
 from policies import POLICY_NAMES
 from train.horizon import DEFAULT_HORIZONS
 from train.parsing import run_folder_parts
+from train.sweep import DEFAULT_CHUNK
 
 DEMO_ENVS = (
     "VisionGuidance/Rendezvous-v0",
@@ -66,15 +67,33 @@ def _progress(total: int, desc: str) -> tuple[Any, Any]:
     return bar, bar.update
 
 
+def _result_stem(env_id: str, env_kwargs: dict[str, Any]) -> str:
+    """The file stem of one env id and config's results (``evaluate``, ``sweep``)."""
+    stem = env_id.split("/")[-1].lower() + "".join(
+        f"_{k}-{str(v).replace(', ', '-')}" for k, v in sorted(env_kwargs.items())
+    )
+    return "".join(c if c.isalnum() or c in "-_." else "" for c in stem)
+
+
+def _check_policies(env_id: str, env_kwargs: dict[str, Any], specs: list[str]) -> str | None:
+    """Build the env of ``env_kwargs`` and load every policy spec in it, before any episode
+    (a bad config or a corrupt agent folder fails here): the error message, or ``None``."""
+    from train.evaluate import check_policy_spec, load_policy
+
+    try:
+        env = gym.make(env_id, **env_kwargs)
+        for spec in specs:
+            check_policy_spec(spec, env_id)
+            load_policy(spec, env)
+        env.close()
+    except (ValueError, TypeError, ImportError, gym.error.Error) as exc:
+        return f"{env_id}: {exc}"
+    return None
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """``vision-guidance evaluate``: table on stdout, CSV/JSON under ``--out``; 2 on bad input."""
-    from train.evaluate import (
-        check_policy_spec,
-        evaluate,
-        load_policy,
-        markdown_table,
-        write_results,
-    )
+    from train.evaluate import evaluate, markdown_table, write_results
 
     env_kwargs = _env_kwargs(args.env_kwargs)
     out_dir = Path(args.out)
@@ -84,14 +103,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             known = list(vision_guidance_env.ENV_IDS)
             print(f"error: unknown env id {env_id!r}; choose from {known}", file=sys.stderr)
             return 2
-        try:
-            env = gym.make(env_id, **env_kwargs)
-            for spec in args.policy:
-                check_policy_spec(spec, env_id)
-                load_policy(spec, env)  # a corrupt agent folder fails here, before any episode
-            env.close()
-        except (ValueError, TypeError, ImportError, gym.error.Error) as exc:
-            print(f"error: {env_id}: {exc}", file=sys.stderr)
+        problem = _check_policies(env_id, env_kwargs, args.policy)
+        if problem:
+            print(f"error: {problem}", file=sys.stderr)
             return 2
     if args.episodes < 1:
         print(f"error: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
@@ -114,10 +128,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             if bar is not None:
                 bar.close()
         elapsed = time.perf_counter() - t0
-        stem = env_id.split("/")[-1].lower() + "".join(
-            f"_{k}-{str(v).replace(', ', '-')}" for k, v in sorted(env_kwargs.items())
-        )
-        stem = "".join(c if c.isalnum() or c in "-_." else "" for c in stem)
+        stem = _result_stem(env_id, env_kwargs)
         meta = {
             "env_id": env_id,
             "env_kwargs": env_kwargs,
@@ -139,6 +150,99 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         )
         print(markdown_table(results))
         print(f"\n{elapsed:.1f} s on {_machine()}; wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``vision-guidance sweep``: ``evaluate`` over a grid of configs, as tasks of episode
+    chunks run serially or on Ray (train/sweep.py); every check before any work, 2 if one
+    fails."""
+    from train.evaluate import write_results
+    from train.parsing import parse_assignments
+    from train.sweep import (
+        RAY_EXTRA,
+        Grid,
+        run_sweep,
+        sweep_markdown,
+        sweep_rows,
+        write_sweep_table,
+    )
+
+    if args.env not in vision_guidance_env.ENV_IDS:
+        known = list(vision_guidance_env.ENV_IDS)
+        print(f"error: unknown env id {args.env!r}; choose from {known}", file=sys.stderr)
+        return 2
+    try:
+        axes = parse_assignments(args.grid, "--grid entry")
+        grid = Grid(
+            args.env, tuple(args.policy), args.episodes, args.seed,
+            _env_kwargs(args.env_kwargs), axes, args.chunk,
+        )  # fmt: skip
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.backend == "ray":
+        from importlib.util import find_spec
+
+        if find_spec("ray") is None:
+            print(f"error: {RAY_EXTRA}", file=sys.stderr)
+            return 2
+    if args.backend != "ray" and (args.address or args.num_cpus is not None):
+        print("error: --address and --num-cpus are options of --backend ray", file=sys.stderr)
+        return 2
+    if args.num_cpus is not None and args.num_cpus < 1:
+        print(f"error: --num-cpus must be at least 1, got {args.num_cpus}", file=sys.stderr)
+        return 2
+    for cell in grid.cells():  # every cell's config and every policy in it, before any episode
+        problem = _check_policies(args.env, cell, args.policy)
+        if problem:
+            print(f"error: {problem} (cell {cell})", file=sys.stderr)
+            return 2
+    out_dir = Path(args.out)
+    problem = _writable_dir(out_dir, "--out")
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    total = grid.episodes * len(grid.policies) * len(grid.cells())
+    bar, update = _progress(total, f"sweep ({args.backend})")
+    t0 = time.perf_counter()
+    try:
+        results = run_sweep(grid, args.backend, args.num_cpus, args.address, update)
+    finally:
+        if bar is not None:
+            bar.close()
+    elapsed = time.perf_counter() - t0
+    where = f"Ray at {args.address}" if args.address else (
+        f"local Ray, {args.num_cpus or 'all'} CPUs" if args.backend == "ray" else "serial"
+    )  # fmt: skip
+    paths: list[Path] = []
+    for cell, cell_results in zip(grid.cells(), results, strict=True):
+        meta = {
+            "env_id": grid.env_id,
+            "env_kwargs": cell,
+            "policies": list(grid.policies),
+            "episodes": grid.episodes,
+            "seeds": [grid.seed, grid.seed + grid.episodes - 1],
+            "vectorized": True,
+            "sweep": {"axes": grid.axes, "base": grid.base, "chunk": grid.chunk, "backend": where},
+            "machine": _machine(),
+            "wall_time_s": elapsed,
+            "command": " ".join(sys.argv),
+            "version": vision_guidance_env.__version__,
+        }
+        paths += write_results(cell_results, out_dir, _result_stem(grid.env_id, cell), meta)
+    rows = sweep_rows(grid, results)
+    paths += write_sweep_table(out_dir, grid, rows)
+    seeds = f"seeds {grid.seed}-{grid.seed + grid.episodes - 1}"
+    print(
+        f"\n### {grid.env_id}  ({grid.episodes} episodes per cell and policy, {seeds}, "
+        f"{grid.base or 'default config'} plus the grid; median [95 % CI])\n"
+    )
+    print(sweep_markdown(grid, rows))
+    print(
+        f"\n{len(grid.tasks())} tasks of at most {grid.chunk} episodes, {where}: {elapsed:.1f} s "
+        f"on {_machine()}; wrote {len(paths)} files in {out_dir}"
+    )
     return 0
 
 
@@ -585,6 +689,38 @@ def build_parser() -> argparse.ArgumentParser:
         "episodes: seeds seed..seed+N-1)",
     )
     ev.set_defaults(func=cmd_evaluate)
+
+    sw = sub.add_parser(
+        "sweep", help="evaluate over a grid of configs x policies x seeds (serial or on Ray)"
+    )
+    sw.add_argument("--env", default=DEMO_ENVS[0], help="env id")
+    sw.add_argument("--policy", nargs="+", default=["eo", "osa"], help="policies, as evaluate's")
+    sw.add_argument(
+        "--grid", nargs="*", default=[], metavar="KEY=[V1,V2,...]",
+        help="config axes, e.g. sigma=[0.5,1,2] camera=['inertial','gimbal'] (every combination)",
+    )  # fmt: skip
+    sw.add_argument(
+        "--env-kwargs",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="fixed config of every cell",
+    )
+    sw.add_argument("--episodes", type=int, default=100, help="episodes per cell and policy")
+    sw.add_argument("--seed", type=int, default=0, help="first seed")
+    sw.add_argument(
+        "--chunk",
+        type=int,
+        default=DEFAULT_CHUNK,
+        help="episodes per task (a batch of the native env)",
+    )
+    sw.add_argument("--backend", choices=["serial", "ray"], default="serial")
+    sw.add_argument(
+        "--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)"
+    )
+    sw.add_argument("--address", default=None, help="an existing Ray cluster (ray.init address)")
+    sw.add_argument("--out", default="results/sweep", help="output folder")
+    sw.set_defaults(func=cmd_sweep)
 
     fig = sub.add_parser("figures", help="the paper's figures from one seeded run of each mission")
     fig.add_argument("--seed", type=int, default=0)

@@ -1,0 +1,258 @@
+"""Monte Carlo sweeps: a grid of env configs x policies x seeds, run as tasks (serial or Ray).
+
+A sweep is ``evaluate`` over every cell of a grid of config values (the cartesian product of
+``axes``, each cell on top of the fixed ``base`` config). Its work is split into **tasks**: a
+chunk of at most ``chunk`` consecutive episodes of one policy in one cell, run in the native
+batched env (``train.evaluate.run_batch``). Episode ``i`` of every cell and policy is the single
+env's episode of seed ``seed + i`` (scenario draw and measurement noise), as in ``evaluate``:
+each env of a batch draws exactly what a single env reset with its seed draws, so neither the
+chunking nor the backend changes a number (tested: a sweep equals ``evaluate`` of each cell,
+and the Ray backend equals the serial one, episode by episode, the decision time apart).
+
+Backends: ``"serial"`` runs the tasks one after the other in this process; ``"ray"`` runs each
+as a Ray task (``ray.remote``, one CPU each) on a local Ray started with ``num_cpus`` CPUs, or
+on the cluster at ``address``, whose nodes need the package installed (the ``ray`` extra:
+``pip install "vision-guidance[ray]"``). The merged results are written as ``evaluate`` writes
+them, one CSV and JSON per cell (``vision-guidance report`` reads them), and one table of the
+whole grid (``sweep.md``, ``sweep.csv``).
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from train.evaluate import PolicyResult, _fmt, load_policy, run_batch
+from train.files import atomic_open, atomic_write_text
+
+BACKENDS = ("serial", "ray")
+"""Where the tasks run."""
+
+DEFAULT_CHUNK = 250
+"""Episodes per task (a batch of the native env)."""
+
+RAY_EXTRA = 'the ray backend needs the ray extra: pip install "vision-guidance[ray]"'
+
+
+@dataclass(frozen=True)
+class Task:
+    """One chunk of episodes: ``episodes`` episodes of ``policy`` in grid cell ``cell``, the
+    single env's episodes of seeds ``seed .. seed + episodes - 1``."""
+
+    cell: int
+    policy: str
+    seed: int
+    episodes: int
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A sweep: ``env_id``, the ``policies``, ``episodes`` per policy and cell from seed
+    ``seed``, the fixed config ``base`` and the ``axes`` (config key -> its values), split in
+    tasks of at most ``chunk`` episodes.
+
+    Raises:
+        ValueError: an axis is not a non-empty list of values, an axis key is also in
+            ``base``, or ``episodes``/``chunk``/``seed`` is out of range.
+    """
+
+    env_id: str
+    policies: tuple[str, ...]
+    episodes: int
+    seed: int = 0
+    base: dict[str, Any] = field(default_factory=dict)
+    axes: dict[str, list[Any]] = field(default_factory=dict)
+    chunk: int = DEFAULT_CHUNK
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1 or self.chunk < 1 or self.seed < 0:
+            raise ValueError(
+                f"episodes and chunk must be at least 1 and seed at least 0, got episodes = "
+                f"{self.episodes}, chunk = {self.chunk}, seed = {self.seed}"
+            )
+        if not self.policies:
+            raise ValueError("a sweep needs at least one policy")
+        for key, values in self.axes.items():
+            if not isinstance(values, list) or not values:
+                raise ValueError(
+                    f"grid axis {key!r} must be a non-empty list of values, e.g. "
+                    f"{key}=[0.5,1,2], got {values!r}"
+                )
+            if key in self.base:
+                raise ValueError(f"{key!r} is both a grid axis and a fixed config key")
+
+    def cells(self) -> list[dict[str, Any]]:
+        """The grid's configs in order (the last axis fastest), each ``base`` plus one value
+        of every axis; one cell (``base``) without axes."""
+        keys = list(self.axes)
+        return [
+            {**self.base, **dict(zip(keys, values, strict=True))}
+            for values in itertools.product(*(self.axes[k] for k in keys))
+        ]
+
+    def tasks(self) -> list[Task]:
+        """Every chunk of every policy in every cell, in that order."""
+        return [
+            Task(cell, policy, self.seed + start, min(self.chunk, self.episodes - start))
+            for cell in range(len(self.cells()))
+            for policy in self.policies
+            for start in range(0, self.episodes, self.chunk)
+        ]
+
+
+def run_task(env_id: str, env_kwargs: dict[str, Any], task: Task) -> list[dict[str, float]]:
+    """The episodes of one task in the native batched env: per-episode metrics in seed order
+    (``run_batch``; ``seed`` of each is its episode's seed)."""
+    env = gym.make(env_id, **env_kwargs)
+    policy = load_policy(task.policy, env)
+    vec = gym.make_vec(
+        env_id, num_envs=task.episodes, vectorization_mode="vector_entry_point", **env_kwargs
+    )
+    try:
+        return run_batch(vec, policy, task.seed)
+    finally:
+        vec.close()
+        env.close()
+
+
+def _run_serial(
+    grid: Grid, tasks: Sequence[Task], done: Callable[[Task], None]
+) -> list[list[dict[str, float]]]:
+    cells = grid.cells()
+    out = []
+    for task in tasks:
+        out.append(run_task(grid.env_id, cells[task.cell], task))
+        done(task)
+    return out
+
+
+def _run_ray(
+    grid: Grid,
+    tasks: Sequence[Task],
+    done: Callable[[Task], None],
+    num_cpus: int | None,
+    address: str | None,
+) -> list[list[dict[str, float]]]:
+    try:
+        import ray
+    except ImportError:
+        raise ImportError(RAY_EXTRA) from None
+    started = not ray.is_initialized()
+    if started:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1)(run_task)
+        cells = grid.cells()
+        refs = [remote.remote(grid.env_id, cells[t.cell], t) for t in tasks]
+        index = {ref: i for i, ref in enumerate(refs)}
+        out: list[list[dict[str, float]] | None] = [None] * len(refs)
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                out[index[ref]] = ray.get(ref)
+                done(tasks[index[ref]])
+        return [chunk for chunk in out if chunk is not None]
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def run_sweep(
+    grid: Grid,
+    backend: str = "serial",
+    num_cpus: int | None = None,
+    address: str | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[list[PolicyResult]]:
+    """Run every task of ``grid`` on ``backend`` and merge them: for each cell, one
+    ``PolicyResult`` per policy (in ``grid.policies`` order) with its episodes in seed order.
+
+    Raises:
+        ValueError: an unknown backend.
+        ImportError: the ray backend without Ray installed (naming the extra).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    tasks = grid.tasks()
+
+    def done(task: Task) -> None:
+        if progress is not None:
+            progress(task.episodes)
+
+    if backend == "ray":
+        chunks = _run_ray(grid, tasks, done, num_cpus, address)
+    else:
+        chunks = _run_serial(grid, tasks, done)
+    merged = [[PolicyResult(p) for p in grid.policies] for _ in grid.cells()]
+    for task, episodes in sorted(
+        zip(tasks, chunks, strict=True), key=lambda tc: (tc[0].cell, tc[0].seed)
+    ):
+        merged[task.cell][grid.policies.index(task.policy)].episodes += episodes
+    return merged
+
+
+SWEEP_COLUMNS = ("miss_distance", "cost")
+"""The metrics of the sweep table (median [95 % CI]), beside the violation rate if any."""
+
+
+def sweep_rows(grid: Grid, results: Sequence[Sequence[PolicyResult]]) -> list[dict[str, Any]]:
+    """One row per cell and policy: the axis values, the policy, and the median with its
+    95 % CI of each ``SWEEP_COLUMNS`` metric (and the violation rate where the mission has
+    one)."""
+    rows = []
+    for cell, cell_results in zip(grid.cells(), results, strict=True):
+        for result in cell_results:
+            summary = result.summary()
+            row: dict[str, Any] = {k: cell[k] for k in grid.axes}
+            row["policy"] = result.name
+            row["episodes"] = summary["episodes"]
+            for key in SWEEP_COLUMNS:
+                row[f"{key}_median"] = summary[key]["median"]
+                row[f"{key}_ci95_lo"], row[f"{key}_ci95_hi"] = summary[key]["ci95"]
+            if "violation_rate" in summary:
+                row["violation_rate"] = summary["violation_rate"]
+            rows.append(row)
+    return rows
+
+
+def sweep_markdown(grid: Grid, rows: Sequence[dict[str, Any]]) -> str:
+    """The sweep table: a row per cell and policy, median [95 % CI] of miss and J."""
+    from train.evaluate import METRICS
+
+    has_violation = any("violation_rate" in r for r in rows)
+    header = [*grid.axes, "policy", *(METRICS[k] for k in SWEEP_COLUMNS)]
+    header += ["violation rate"] if has_violation else []
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        cells = [str(r[k]) for k in grid.axes] + [r["policy"]]
+        for key in SWEEP_COLUMNS:
+            lo, hi = r[f"{key}_ci95_lo"], r[f"{key}_ci95_hi"]
+            cells.append(f"{_fmt(r[f'{key}_median'])} [{_fmt(lo)}, {_fmt(hi)}]")
+        if has_violation:
+            cells.append(f"{r.get('violation_rate', float('nan')):.3f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_sweep_table(out_dir: Path, grid: Grid, rows: Sequence[dict[str, Any]]) -> list[Path]:
+    """``sweep.csv`` (one row per cell and policy) and ``sweep.md`` (its table) in
+    ``out_dir``, each whole or not at all."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path, md_path = out_dir / "sweep.csv", out_dir / "sweep.md"
+    fields = list(dict.fromkeys(k for r in rows for k in r))
+    with atomic_open(csv_path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    atomic_write_text(md_path, sweep_markdown(grid, rows) + "\n")
+    return [csv_path, md_path]
