@@ -54,6 +54,7 @@ class ResidualEOWrapper(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if not np.isfinite(scale) or scale <= 0.0:
             raise ValueError(f"residual scale must be a finite number > 0, got {scale!r}")
         self.scale = float(scale)
+        self.law = law
         self.eo = make_policy(law, env)  # the base law (EO by default)
         shape = env.action_space.shape
         self.action_space = spaces.Box(-1.0, 1.0, shape=shape, dtype=np.float32)

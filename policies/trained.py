@@ -21,6 +21,7 @@ import vision_guidance_env
 from policies.features import ObservationFeatures, observation_features
 from policies.residual import RESIDUAL_LAWS, base_law, residual_action
 from policies.scripted import ScriptedPolicy, mission_of
+from policies.zoo import is_zoo_run, read_zoo_run
 
 CHECKPOINTS = ("best", "final")
 
@@ -129,8 +130,15 @@ class TrainedAgent:
         if checkpoint not in CHECKPOINTS:
             raise ValueError(f"checkpoint must be one of {list(CHECKPOINTS)}, got {checkpoint!r}")
         run_dir = Path(run_dir)
-        model_path = run_dir / f"{checkpoint}_model.zip"
-        self.config: dict[str, Any] = read_run_config(run_dir, finished)
+        self.config: dict[str, Any]
+        stats: Path | None
+        if is_zoo_run(run_dir):  # an rl-baselines3-zoo run folder (policies.zoo)
+            zoo = read_zoo_run(run_dir, checkpoint)
+            self.config, model_path, stats = zoo.config, zoo.model, zoo.stats
+        else:
+            model_path = run_dir / f"{checkpoint}_model.zip"
+            stats = run_dir / f"{checkpoint}_vecnormalize.pkl"
+            self.config = read_run_config(run_dir, finished)
         if not model_path.is_file():
             raise FileNotFoundError(f"no trained run in {str(run_dir)!r}: {model_path} missing")
         env_id = self.config["env_id"]
@@ -154,14 +162,13 @@ class TrainedAgent:
                 f"is not its env's {expected.observation_space} ({env_id}, features="
                 f"{self.features})"
             )
-        stats = run_dir / f"{checkpoint}_vecnormalize.pkl"
         self.normalizer: VecNormalize | None = None
-        if self.config["hyperparams"].get("normalize", True) and not stats.is_file():
+        if self.config["hyperparams"].get("normalize", True) and not (stats and stats.is_file()):
             raise AgentFolderError(
                 f"{stats} missing: the agent was trained with normalize=True (its network "
                 "expects normalised observations)"
             )
-        if stats.exists():
+        if stats is not None and stats.exists():
             # SB3 attaches the statistics to a VecEnv of the same spaces; only its
             # observation normalisation is used (no statistics update, no reward scaling)
             venv = DummyVecEnv([lambda: expected])
@@ -197,6 +204,43 @@ class TrainedAgent:
         self.layout = mission.layout
         if self.agent in RESIDUAL_LAWS:
             self.eo = base_law(self.agent, mission)
+
+    @classmethod
+    def from_model(
+        cls,
+        model: Any,
+        normalizer: Any,
+        agent: str,
+        features: bool,
+        residual_scale: float,
+        env: gym.Env | Any,
+    ) -> TrainedAgent:
+        """The agent of an in-memory SB3 ``model`` and its ``VecNormalize`` (or ``None``),
+        acting as a loaded run does: ``features``, then the observation normalisation (no
+        statistics update), then, for a residual ``agent``, its base law (in ``env``'s static
+        parameters) plus ``residual_scale`` times the network's action. For scoring a model
+        during its training (``train.zoo.MedianCostCallback``)."""
+        if agent not in ("plain", *RESIDUAL_LAWS):
+            raise ValueError(f"agent must be one of {['plain', *RESIDUAL_LAWS]}, got {agent!r}")
+        self = cls.__new__(cls)
+        mission = mission_of(env)
+        self.config = {
+            "mission": mission.name,
+            "agent": agent,
+            "hyperparams": {"features": features, "residual_scale": residual_scale},
+        }
+        self.model, self.features, self.agent = model, bool(features), agent
+        self.residual_scale, self.name = float(residual_scale), f"ppo-{agent}"
+        self.layout = mission.layout
+        self.normalizer = None
+        if normalizer is not None:  # a copy that never updates its statistics
+            import copy
+
+            self.normalizer = copy.copy(normalizer)
+            self.normalizer.training = False
+            self.normalizer.norm_reward = False
+        self.eo = base_law(agent, mission) if agent in RESIDUAL_LAWS else None
+        return self
 
     def normalize(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
         """The network's input: the features if the agent was trained on them

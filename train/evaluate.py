@@ -131,7 +131,8 @@ def _unknown_policy(spec: str) -> str:
 
 def check_policy_spec(spec: str, env_id: str) -> None:
     """Check a ``--policy`` spec for ``env_id`` without loading a model: a law's name, or a
-    ``ppo:RUN_DIR`` folder with its model and a readable ``config.json`` of the same env id.
+    ``ppo:RUN_DIR`` folder with its model and a readable ``config.json`` of the same env id
+    (or an rl-baselines3-zoo run folder of that env, ``policies.zoo``).
 
     Raises:
         ValueError: naming the spec and what is wrong.
@@ -144,10 +145,14 @@ def check_policy_spec(spec: str, env_id: str) -> None:
         raise ValueError(_unknown_policy(spec))
     run = Path(spec[4:])
     from policies.trained import read_run_config
+    from policies.zoo import is_zoo_run, read_zoo_run
 
-    trained_on = read_run_config(run)["env_id"]
-    if not (run / "best_model.zip").is_file():
-        raise ValueError(f"no trained run in {str(run)!r}: {run / 'best_model.zip'} missing")
+    if is_zoo_run(run):  # an rl-baselines3-zoo run folder: its model files are found there
+        trained_on = read_zoo_run(run).config["env_id"]
+    else:
+        trained_on = read_run_config(run)["env_id"]
+        if not (run / "best_model.zip").is_file():
+            raise ValueError(f"no trained run in {str(run)!r}: {run / 'best_model.zip'} missing")
     if trained_on != env_id:
         raise ValueError(f"{spec} was trained on {trained_on}, not {env_id}")
 

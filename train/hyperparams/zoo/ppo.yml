@@ -1,0 +1,69 @@
+# PPO hyperparameters of the residual agents in rl-baselines3-zoo's format, written by
+# `python -m train.zoo hyperparams` from train/hyperparams/ppo.yml (do not edit: edit
+# ppo.yml and rerun it; a test checks this file). Train with
+#   python -m rl_zoo3.train --algo ppo --env VisionGuidance/Rendezvous-v0 \
+#     --gym-packages vision_guidance_env -conf train/hyperparams/zoo/ppo.yml \
+#     --eval-freq -1 --num-threads 1
+VisionGuidance/Rendezvous-v0:
+  n_timesteps: 2000000.0
+  n_envs: 64
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.999
+  gae_lambda: 0.95
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -2.0
+  normalize: {norm_obs: true, norm_reward: true, clip_reward: 100000.0}
+  env_kwargs: {scenario: random}
+  env_wrapper:
+  - policies.residual.ResidualEOWrapper: {scale: 0.25, law: eo}
+  callback:
+  - train.zoo.MedianCostCallback: {eval_freq: 100000, episodes: 100}
+VisionGuidance/ObstacleAvoidance-v0:
+  n_timesteps: 2000000.0
+  n_envs: 64
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.999
+  gae_lambda: 0.95
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -2.0
+  normalize: {norm_obs: true, norm_reward: true, clip_reward: 100000.0}
+  env_kwargs: {scenario: random}
+  env_wrapper:
+  - policies.residual.ResidualEOWrapper: {scale: 0.25, law: eo}
+  callback:
+  - train.zoo.MedianCostCallback: {eval_freq: 100000, episodes: 100}
+VisionGuidance/MovingTarget-v0:
+  n_timesteps: 2000000.0
+  n_envs: 64
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.999
+  gae_lambda: 0.95
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -2.0
+  normalize: {norm_obs: true, norm_reward: true, clip_reward: 100000.0}
+  env_kwargs: {scenario: random}
+  env_wrapper:
+  - policies.residual.ResidualEOWrapper: {scale: 0.25, law: eo}
+  callback:
+  - train.zoo.MedianCostCallback: {eval_freq: 100000, episodes: 100}
