@@ -8,7 +8,7 @@ EPISODES ?= 1000
 # index offers a CPU build of it (as on the test machine) that is the build installed
 TORCH := torch==2.13.0
 
-.PHONY: demo test test-pythons lint venv install-demo install-dev clean
+.PHONY: demo test test-pythons test-ray lint venv install-demo install-dev clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +38,18 @@ test: install-dev
 # PYTHON_VERSIONS="3.12" for one)
 test-pythons:
 	bash tools/test_pythons.sh
+
+# Ray, RLlib and rl-baselines3-zoo in their own venv (RLlib pins its own gymnasium): the
+# sweep's Ray backend against the serial one, one RLlib PPO iteration, a tiny rl_zoo3.train
+# run and rl_zoo3.enjoy on an exported agent (tests/test_ray.py, tests/test_zoo.py)
+RAY_VENV ?= .venv-ray
+test-ray:
+	$(PYTHON) -m venv $(RAY_VENV)
+	$(RAY_VENV)/bin/python -m pip install -q --upgrade pip
+	$(RAY_VENV)/bin/pip install -q "$(TORCH)"
+	$(RAY_VENV)/bin/pip install -q -e ".[ray,rllib,zoo,test]"
+	$(RAY_VENV)/bin/python -m pytest -p no:cacheprovider tests/test_ray.py tests/test_zoo.py \
+		tests/test_sweep.py
 
 lint: install-dev
 	$(BIN)/ruff check .
