@@ -289,21 +289,36 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}" if ax < 1 else f"{x:.2f}"
 
 
+def short_name(spec: str) -> str:
+    """A policy's name in tables: a law's own, the oracle's label, ``ppo:<run folder name>``
+    for ``ppo:PATH`` (the CSV and JSON keep the whole spec)."""
+    if spec == ORACLE_NAME:
+        return ORACLE_LABEL
+    if spec.startswith("ppo:"):
+        return "ppo:" + (Path(spec[4:]).name or spec[4:])
+    return spec
+
+
 def markdown_table(results: Sequence[PolicyResult]) -> str:
-    """``median [95 % CI of the median] (5-95 % range)`` of each metric, a row per policy."""
+    """``median [95 % CI of the median] (5-95 % range)`` of each metric, a row per policy
+    (``short_name``); a metric with one value over the episodes (the decision time of a
+    batch) as that value alone."""
     summaries = [r.summary() for r in results]
     keys = [k for k in METRICS if any(k in s for s in summaries)]
     has_violation = any("violation_rate" in s for s in summaries)
     header = ["policy"] + [METRICS[k] for k in keys] + ([VIOLATION_HEADER] if has_violation else [])
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for s in summaries:
-        cells = [ORACLE_LABEL if s["policy"] == ORACLE_NAME else s["policy"]]
+        cells = [short_name(s["policy"])]
         for k in keys:
             v = s.get(k)
             if v is None:
                 cells.append("-")
                 continue
             lo, hi = v["ci95"]
+            if v["p05"] == v["p95"] == lo == hi:  # one value (a batch's decision time): no CI
+                cells.append(_fmt(v["median"]))
+                continue
             cells.append(
                 f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}] ({_fmt(v['p05'])}-{_fmt(v['p95'])})"
             )

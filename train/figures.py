@@ -228,8 +228,10 @@ def _stacked(
     ylabels: Sequence[str],
     series: Callable[[Run], tuple[NDArray[np.float64], NDArray[np.float64]]],
     steps: bool = False,
+    log: bool = False,
 ) -> Path:
-    """One panel per component, both laws overlaid (Figs. 3-6, 10, 11)."""
+    """One panel per component, both laws overlaid (Figs. 3-6, 10, 11); ``log``: a log y
+    axis (the standard deviations, which fall by decades)."""
     fig = _new_figure((6.4, 1.9 * len(ylabels) + 0.8))
     axes = fig.subplots(len(ylabels), 1, sharex=True, squeeze=False)[:, 0]
     for name in POLICIES:
@@ -245,6 +247,8 @@ def _stacked(
     for ax, ylabel in zip(axes, ylabels, strict=True):
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
+        if log:
+            ax.set_yscale("log")
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title)
@@ -258,8 +262,10 @@ def _per_obstacle(
     title: str,
     ylabels: Sequence[str],
     key: str,
+    log: bool = False,
 ) -> Path:
-    """Figs. 14, 15: one panel per axis, each law and obstacle overlaid."""
+    """Figs. 14, 15: one panel per axis, each law and obstacle overlaid; ``log``: a log y
+    axis."""
     fig = _new_figure((6.4, 6.5))
     axes = fig.subplots(3, 1, sharex=True, squeeze=False)[:, 0]
     for name in POLICIES:
@@ -278,6 +284,8 @@ def _per_obstacle(
     for ax, ylabel in zip(axes, ylabels, strict=True):
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
+        if log:
+            ax.set_yscale("log")
     axes[0].legend(loc="best", fontsize=7)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title)
@@ -328,12 +336,19 @@ def _trajectory(runs: dict[str, Run], path: Path, title: str, obstacle: bool) ->
         box = np.concatenate([box, points + radius, wp[None, :]])
         lo, hi = box.min(axis=0), box.max(axis=0)
         ax.set_box_aspect(tuple(np.maximum(hi - lo, 0.3 * float(np.max(hi - lo)))))
-    ax.set_xlabel("X [ft]")
-    ax.set_ylabel("Y [ft]")
-    ax.set_zlabel("Z [ft]")
-    ax.legend(loc="upper left", fontsize=8)
+    from matplotlib.ticker import MaxNLocator
+
+    # few ticks on the short axes (their labels overlapped at the default density), the
+    # legend below the axes instead of over the scene
+    for axis, bins in ((ax.xaxis, 6), (ax.yaxis, 4), (ax.zaxis, 4)):
+        axis.set_major_locator(MaxNLocator(nbins=bins))
+    ax.set_xlabel("X [ft]", labelpad=8)
+    ax.set_ylabel("Y [ft]", labelpad=8)
+    ax.set_zlabel("Z [ft]", labelpad=6)
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
     ax.set_title(title)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.0, right=0.95, top=0.93, bottom=0.12)
     return _save(fig, path)
 
 
@@ -450,6 +465,7 @@ def _rendezvous_figures(runs: dict[str, Run], out: Path) -> list[Path]:
             "Error Standard Deviation",
             [f"$\\sigma_{a}$ [ft]" for a in _AXES],
             lambda r: (r["time"], r["sigma"][:, 0]),
+            log=True,
         ),
         _control_cost(
             runs,
@@ -499,6 +515,7 @@ def _obstacle_figures(runs: dict[str, Run], out: Path) -> list[Path]:
             "Error Standard Deviation",
             [f"$\\sigma_{a}$ [ft]" for a in _AXES],
             "sigma",
+            log=True,
         ),
     ]
 
@@ -520,6 +537,7 @@ def _moving_target_figures(runs: dict[str, Run], out: Path) -> list[Path]:
             "Velocity Error Standard Deviation",
             [f"$\\sigma_{{V{a}}}$ [ft/s]" for a in _AXES],
             lambda r: (r["time"], r["velocity_sigma"][:, 0]),
+            log=True,
         ),
         _control_cost(
             runs,
@@ -606,7 +624,7 @@ def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str)
     from vision_guidance_env.render import require_matplotlib
 
     require_matplotlib()
-    fig = _new_figure((6.4, 4.2))
+    fig = _new_figure((6.4, 5.0))
     ax = fig.add_subplot(1, 1, 1)
     baselines: dict[str, float] = {}
     curves: dict[str, list[tuple[list[int], list[float]]]] = {}
@@ -630,7 +648,7 @@ def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str)
         n = min(len(steps) for steps, _ in runs)  # evaluations every seed reached
         steps = runs[0][0][:n]
         costs = np.array([cost[:n] for _, cost in runs])  # (seeds, evaluations)
-        label = agent.upper()
+        label = "PPO " + agent.removeprefix("ppo-")
         if len(runs) > 1:
             label += f" (median of {len(runs)} seeds, band: min-max)"
             ax.fill_between(steps, costs.min(axis=0), costs.max(axis=0), alpha=0.25)
@@ -640,9 +658,10 @@ def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str)
     ax.set_yscale("log")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("evaluation median J")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=11, wrap=True)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    # the legend under the axes, not over the curves
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     fig.tight_layout()
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
