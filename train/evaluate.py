@@ -49,6 +49,7 @@ class PolicyResult:
 
     name: str
     episodes: list[dict[str, float]] = field(default_factory=list)
+    _summary: tuple[int, dict[str, Any]] | None = field(default=None, repr=False, compare=False)
 
     def column(self, key: str) -> np.ndarray:
         """One metric over the episodes that have it, shape ``(episodes,)``."""
@@ -56,7 +57,10 @@ class PolicyResult:
 
     def summary(self) -> dict[str, Any]:
         """Median with its bootstrap 95 % confidence interval and the 5-95 % range of each
-        metric, and the safety violation rate."""
+        metric, and the safety violation rate (computed once per number of episodes: the
+        bootstraps are most of a summary's cost)."""
+        if self._summary is not None and self._summary[0] == len(self.episodes):
+            return self._summary[1]
         out: dict[str, Any] = {"policy": self.name, "episodes": len(self.episodes)}
         for key in METRICS:
             values = self.column(key)
@@ -74,6 +78,7 @@ class PolicyResult:
             out["violation_ci95"] = list(wilson_interval(int(violations.sum()), violations.size))
             per_point = sorted(k for k in self.episodes[0] if k.startswith("violation_point"))
             out["violation_rate_per_point"] = [float(self.column(k).mean()) for k in per_point]
+        self._summary = (len(self.episodes), out)
         return out
 
 
