@@ -242,3 +242,29 @@ def test_a_figure_command_without_matplotlib_names_the_extra_before_any_work(
         'error: the figures need matplotlib: pip install "vision-guidance[plot]"'
     ]
     assert not out.exists()
+
+
+def test_compact_tables_give_a_constant_without_a_ci_and_short_agent_names(
+    tmp_path: Path,
+) -> None:
+    """A batch's decision time is one number per policy: evaluate's table and ``report
+    --decision`` give it alone, not as ``x [x, x] (x-x)``; a ``ppo:PATH`` row is named by its
+    folder (evaluate.short_name)."""
+    from train.evaluate import short_name
+
+    out = tmp_path / "res"
+    proc = run_cli("evaluate", "--policy", "eo", "osa", "--episodes", "4", "--out", str(out),
+                   cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    eo_row = next(line for line in proc.stdout.splitlines() if line.startswith("| eo |"))
+    decision = eo_row.strip("|").split("|")[-1].strip()
+    assert float(decision) > 0  # a plain number
+    rep = run_cli("report", str(out), "--decision", cwd=tmp_path)
+    assert rep.returncode == 0, rep.stderr
+    assert "decision [us/step]" in rep.stdout
+    row = next(line for line in rep.stdout.splitlines() if line.startswith("| osa |"))
+    assert float(row.strip("|").split("|")[-1]) > 0
+    plain = run_cli("report", str(out), cwd=tmp_path)
+    assert "decision" not in plain.stdout
+    assert short_name("ppo:agents/Rendezvous-v0/ppo-residual_seed2") == "ppo:ppo-residual_seed2"
+    assert short_name("oracle").startswith("oracle (bound")

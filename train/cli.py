@@ -539,7 +539,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     for path, meta, mission in metas:
         try:
-            rc = _report_file(path, meta, mission, out)
+            rc = _report_file(path, meta, mission, out, args.decision)
         except (KeyError, IndexError, TypeError, ValueError, AssertionError) as exc:
             print(f"error: {path} is not a summary written by evaluate ({exc!r})", file=sys.stderr)
             return 2
@@ -549,12 +549,17 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _report_file(path: Path, meta: dict[str, Any], mission: Any, out: Any) -> int:
-    """One results file's table, written with ``out``; 2 after an error line."""
+def _report_file(
+    path: Path, meta: dict[str, Any], mission: Any, out: Any, decision: bool = False
+) -> int:
+    """One results file's table, written with ``out``; 2 after an error line; ``decision``:
+    with the decision time [us per step and env]."""
     from train.evaluate import METRICS, VIOLATION_HEADER, _fmt
 
     cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
     cols = cols + [c for c in REPORT_EXTRA if c in meta["summary"][0]]
+    if decision and all("decision_us" in m for m in meta["summary"]):
+        cols = cols + ["decision_us"]
     names = [VIOLATION_HEADER if c == "violation_rate" else METRICS[c] for c in cols]
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for j, summary in enumerate(meta["summary"]):  # a law: a row of its own
@@ -642,6 +647,8 @@ def _report_cell(summary: dict[str, Any], column: str) -> str:
         return _violation_cell(summary)
     assert v is not None, f"no {column!r} in the summary of {summary['policy']}"
     lo, hi = v["ci95"]
+    if v["p05"] == v["p95"] == lo == hi:  # one value (a batch's decision time): no CI
+        return _fmt(v["median"])
     return f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}]"
 
 
@@ -778,6 +785,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("report", help="compact tables from the JSON files of evaluate")
     rep.add_argument("results", nargs="?", default="results")
+    rep.add_argument(
+        "--decision", action="store_true", help="add the decision time [us per step and env]"
+    )
     rep.set_defaults(func=cmd_report)
 
     demo = sub.add_parser("demo", help="EO vs OSA on both missions, table and figures")
