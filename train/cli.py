@@ -647,7 +647,7 @@ def _report_cell(summary: dict[str, Any], column: str) -> str:
         return _violation_cell(summary)
     assert v is not None, f"no {column!r} in the summary of {summary['policy']}"
     lo, hi = v["ci95"]
-    if v["p05"] == v["p95"] == lo == hi:  # one value (a batch's decision time): no CI
+    if "p05" in v and v["p05"] == v.get("p95") == lo == hi:  # one value over the episodes
         return _fmt(v["median"])
     return f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}]"
 
