@@ -34,8 +34,11 @@ from train.files import atomic_open, atomic_write_text
 BACKENDS = ("serial", "ray")
 """Where the tasks run."""
 
-DEFAULT_CHUNK = 250
-"""Episodes per task (a batch of the native env)."""
+DEFAULT_CHUNK = 1000
+"""Episodes per task (one batch of the native env; ``evaluate``'s largest batch). On 2 cores
+the example grid of the README ran in 10.4 s with tasks of 1000 episodes and in 17.3 s with
+tasks of 250 (serial: 20.7 s): each task builds its env and policy and is dispatched by Ray,
+so smaller tasks only pay where there are more cores than tasks."""
 
 RAY_EXTRA = 'the ray backend needs the ray extra: pip install "vision-guidance[ray]"'
 
