@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from tests.cli_runner import run_cli
+from tests.extras import HAVE_RLLIB, HAVE_TRAIN
 from train.evaluate import evaluate
 from train.sweep import Grid, Task, run_sweep, sweep_rows
 
@@ -136,3 +137,28 @@ def test_cli_sweep_names_the_ray_extra(tmp_path: Path) -> None:
     proc = run_cli("sweep", "--backend", "ray", "--out", str(tmp_path / "x"), cwd=ROOT)
     assert proc.returncode == 2
     assert 'pip install "vision-guidance[ray]"' in proc.stderr
+
+
+@pytest.mark.skipif(HAVE_RLLIB, reason="RLlib is installed here")
+def test_rllib_example_names_the_extra_when_missing() -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "train.rllib", "--iterations", "1"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 2
+    assert (
+        proc.stderr.strip()
+        == 'error: RLlib needs the rllib extra: pip install "vision-guidance[rllib]"'
+    )
+
+
+@pytest.mark.skipif(HAVE_TRAIN, reason="SB3 is installed here")
+def test_zoo_module_names_the_extra_when_missing() -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "train.zoo", "hyperparams"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 1
+    assert proc.stderr.count("\n") == 1 and 'pip install "torch==2.13.0"' in proc.stderr

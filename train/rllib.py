@@ -169,9 +169,13 @@ def main(argv: list[str] | None = None) -> int:
             )
         env_config = parse_assignments(args.env_config, "--env-config entry")
         make_env(args.env, env_config).close()  # a bad id or config fails before Ray starts
-        import ray  # noqa: F401
-    except (ValueError, ImportError, gym.error.Error) as exc:
+    except (ValueError, gym.error.Error) as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    from importlib.util import find_spec
+
+    if find_spec("ray") is None or find_spec("ray.rllib") is None or find_spec("torch") is None:
+        print(f"error: {RLLIB_EXTRA}", file=sys.stderr)
         return 2
     train(
         args.env, args.iterations, env_config, args.seed, args.num_env_runners,

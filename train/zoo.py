@@ -31,7 +31,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+
+try:
+    from stable_baselines3.common.callbacks import BaseCallback
+except ImportError:  # the train extra is missing: one line for the command, an error on import
+    if __name__ == "__main__":
+        raise SystemExit(
+            'error: python -m train.zoo needs the train extra: pip install "torch==2.13.0" '
+            '"vision-guidance[train]" (rl_zoo3.train and enjoy: "vision-guidance[zoo]")'
+        ) from None
+    raise
 
 import vision_guidance_env
 from policies.residual import RESIDUAL_LAWS
