@@ -19,7 +19,7 @@ HAVE_TRAIN = all(find_spec(m) is not None for m in ("stable_baselines3", "torch"
 HAVE_PLOT = find_spec("matplotlib") is not None
 """Whether the ``plot`` extra is installed."""
 
-HAVE_RAY = find_spec("ray") is not None
+HAVE_RAY = find_spec("ray") is not None and find_spec("ray").origin is not None  # not /tmp/ray
 """Whether Ray is installed (the ``ray`` extra; ``rllib`` has it too)."""
 
 HAVE_RLLIB = HAVE_RAY and HAVE_TRAIN and find_spec("ray.rllib") is not None

@@ -130,9 +130,9 @@ def test_cli_sweep_refuses_before_any_work(tmp_path: Path, args: list[str], mess
 
 
 def test_cli_sweep_names_the_ray_extra(tmp_path: Path) -> None:
-    from importlib.util import find_spec
+    from tests.extras import HAVE_RAY
 
-    if find_spec("ray") is not None:
+    if HAVE_RAY:
         pytest.skip("ray is installed here (tests/test_ray.py runs the backend)")
     proc = run_cli("sweep", "--backend", "ray", "--out", str(tmp_path / "x"), cwd=ROOT)
     assert proc.returncode == 2

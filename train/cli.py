@@ -162,6 +162,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from train.sweep import (
         RAY_EXTRA,
         Grid,
+        have_module,
         run_sweep,
         sweep_markdown,
         sweep_rows,
@@ -181,12 +182,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if args.backend == "ray":
-        from importlib.util import find_spec
-
-        if find_spec("ray") is None:
-            print(f"error: {RAY_EXTRA}", file=sys.stderr)
-            return 2
+    if args.backend == "ray" and not have_module("ray"):
+        print(f"error: {RAY_EXTRA}", file=sys.stderr)
+        return 2
     if args.backend != "ray" and (args.address or args.num_cpus is not None):
         print("error: --address and --num-cpus are options of --backend ray", file=sys.stderr)
         return 2

@@ -172,9 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, gym.error.Error) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from importlib.util import find_spec
+    from train.sweep import have_module
 
-    if find_spec("ray") is None or find_spec("ray.rllib") is None or find_spec("torch") is None:
+    if not all(have_module(m) for m in ("ray", "ray.rllib", "torch")):
         print(f"error: {RLLIB_EXTRA}", file=sys.stderr)
         return 2
     train(

@@ -43,6 +43,18 @@ so smaller tasks only pay where there are more cores than tasks."""
 RAY_EXTRA = 'the ray backend needs the ray extra: pip install "vision-guidance[ray]"'
 
 
+def have_module(name: str) -> bool:
+    """Whether ``name`` is an installed module, not a bare folder on the path (Ray's session
+    folder ``/tmp/ray`` is found as a namespace package ``ray`` from ``/tmp``)."""
+    from importlib.util import find_spec
+
+    try:
+        spec = find_spec(name)
+    except (ImportError, ValueError):  # a parent that is not a package
+        return False
+    return spec is not None and spec.origin is not None
+
+
 @dataclass(frozen=True)
 class Task:
     """One chunk of episodes: ``episodes`` episodes of ``policy`` in grid cell ``cell``, the
@@ -142,10 +154,10 @@ def _run_ray(
     num_cpus: int | None,
     address: str | None,
 ) -> list[list[dict[str, float]]]:
-    try:
-        import ray
-    except ImportError:
-        raise ImportError(RAY_EXTRA) from None
+    if not have_module("ray"):
+        raise ImportError(RAY_EXTRA)
+    import ray
+
     started = not ray.is_initialized()
     if started:
         if address:
