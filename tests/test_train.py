@@ -108,7 +108,7 @@ def test_trained_agent_is_evaluated_beside_the_laws(smoke_run: Path, tmp_path: P
         cwd=tmp_path,
     )
     assert proc.returncode == 0, proc.stderr
-    assert f"| ppo:{smoke_run} |" in proc.stdout
+    assert f"| ppo:{smoke_run.name} |" in proc.stdout  # named by its folder (short_name)
 
 
 @pytest.mark.parametrize("env_id", [RDV, OBS])

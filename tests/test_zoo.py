@@ -152,7 +152,7 @@ def test_tiny_zoo_training_selects_and_reproduces(tmp_path: Path) -> None:
     ev = run_cli("evaluate", "--policy", "eo", f"ppo:{run}", "--episodes", "5", "--out",
                  str(out), cwd=ROOT, timeout=300)  # fmt: skip
     assert ev.returncode == 0, ev.stderr
-    assert f"| ppo:{run} |" in ev.stdout
+    assert f"| ppo:{run.name} |" in ev.stdout
 
 
 @needs_zoo
