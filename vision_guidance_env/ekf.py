@@ -126,23 +126,51 @@ def update_components(
     Returns:
         ``(x', p')`` in the same layouts.
     """
-    x0, x1, x2 = x
-    a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
-    r = sigma * sigma
     # Xc, h (eqs. 4-5), M = Hbar L_c (eq. 15)
     c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(x, att)
+    # the rows of M with the innovations Xc (z - h) (the depth-scaled measurement), noise sigma^2
+    return ud_update2(
+        x, p, (m10, m11, m12), (m20, m21, m22), (z[0] - h1) * c0, (z[1] - h2) * c0, sigma * sigma
+    )
+
+
+def ud_update2(
+    x: Sequence, p: Sequence, m1: Sequence, m2: Sequence, n1: Any, n2: Any, r: Any
+) -> tuple[tuple, tuple]:
+    """A 3-state Kalman update by two scalar measurements, in U D U^T form (the kernel of
+    every 3-state filter here; floats or arrays, as ``update_components``).
+
+    The measurements are y_i = m_i . (X - x) + noise of variance ``r`` (independent), with
+    innovations ``n1``, ``n2`` against the estimate ``x``; they are applied one after the other
+    (the second's innovation corrected for the first's update: exactly the joint update).
+    P = U D U^T (pivots floored, ``_pivot``), each row by Bierman's update (``_bierman3``),
+    P' rebuilt from the factors: symmetric positive definite by construction.
+
+    Args:
+        x: estimate (3 entries).
+        p: covariance, 6 entries in ``layout.COV_INDEX`` order, positive definite.
+        m1, m2: the two measurement rows (3 entries each).
+        n1, n2: their innovations against ``x``.
+        r: the noise variance of each, > 0.
+
+    Returns:
+        ``(x', p')`` in the same layouts.
+    """
+    x0, x1, x2 = x
+    a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
+    m10, m11, m12 = m1
+    m20, m21, m22 = m2
     # P = U D U^T
     d2 = _pivot(f, f)
     u12, u02 = e / d2, c / d2
     d1 = _pivot(d - u12 * e, d)
     u01 = (b - u02 * e) / d1
     d0 = _pivot(a - u01 * u01 * d1 - u02 * c, a)
-    # first row of M, innovation n1 = Xc (z1 - h1)
+    # first row
     u01, u02, u12, d0, d1, d2, k0, k1, k2 = _bierman3(u01, u02, u12, d0, d1, d2, m10, m11, m12, r)
-    n1 = (z[0] - h1) * c0
     # second row, its innovation against the estimate after the first
     u01, u02, u12, d0, d1, d2, j0, j1, j2 = _bierman3(u01, u02, u12, d0, d1, d2, m20, m21, m22, r)
-    n2 = (z[1] - h2) * c0 - (m20 * k0 + m21 * k1 + m22 * k2) * n1
+    n2 = n2 - (m20 * k0 + m21 * k1 + m22 * k2) * n1
     new_x = (x0 + k0 * n1 + j0 * n2, x1 + k1 * n1 + j1 * n2, x2 + k2 * n1 + j2 * n2)
     # P' = U D U^T: P11, P22, P33, P12, P13, P23
     p12, p02 = u12 * d2, u02 * d2
@@ -267,8 +295,14 @@ class PositionFilter:
     are floats (one filter) or arrays of one shape (a batch), as in ``update_components``.
     """
 
+    name = "ekf"
     size = 3
-    """Entries of the state."""
+    """Entries of the estimate the observation publishes (X_hat [ft])."""
+    state_size = 3
+    """Entries of the state the envs store (``size`` first; more for a filter with an
+    internal parametrisation, ``filters.InverseDepthFilter``)."""
+    cov_size = 6
+    """Entries of the covariance the observation publishes (the first of the stored ones)."""
     unseen_cov: tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
     """Placeholder covariance of a point not yet seen (never used, keeps the kernels finite)."""
 
@@ -374,7 +408,10 @@ class PositionVelocityFilter:
     density of a white target acceleration [ft^2/s^3] in the prediction (0: none).
     """
 
+    name = "ekf"
     size = 6
+    state_size = 6
+    cov_size = 21
     unseen_cov: tuple[float, ...] = (1.0,) * 6 + (0.0,) * 15
 
     def __init__(self, v0_std: float, q: float = 0.0) -> None:

@@ -180,7 +180,10 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._time = 0.0  # t_k [s]
         filt = m.filter
         # per point: the filter state (X_hat [ft] first) and covariance (cov_index order)
-        self._est: list[Sequence[float]] = [[0.0] * filt.size for _ in range(n)]
+        self._est: list[Sequence[float]] = [[0.0] * filt.state_size for _ in range(n)]
+        # a filter with an internal parametrisation stores more than the estimate it
+        # publishes (filters.InverseDepthFilter): the missions see the first ``size`` entries
+        self._sliced = filt.state_size != filt.size
         self._cov: list[Sequence[float]] = [filt.unseen_cov] * n
         self._det = [False] * n
         self._meas = [False] * n
@@ -201,7 +204,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if m.known_at_start:
             for i in range(n):
                 self._init_point(i, rel[i])
-        direction = m.los0_direction(self._est, self._pos, self._wp)
+        direction = m.los0_direction(self._published(self._est), self._pos, self._wp)
         self._los0 = _flat(camera.attitude_from_boresight(np.array(direction)))
         self._att: tuple[float, ...] = _IDENTITY  # the axis held if there is none (V_v = 0)
         self._att = self._camera_attitude(None)
@@ -316,7 +319,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         axis: Sequence[float] = self._vel
         if mode == "gimbal":
             est = self._est if predicted is None else predicted
-            target, ok = self.mission.gimbal_target(self._est, self._det, est, FLOAT_OPS)
+            target, ok = self.mission.gimbal_target(
+                self._published(self._est), self._det, self._published(est), FLOAT_OPS
+            )
             axis = camera.gimbal_axis(target, ok, self._vel, FLOAT_OPS)
         axis = camera.held_axis(axis, self._att[:3], FLOAT_OPS)  # a vehicle at rest
         return _flat(camera.attitude_from_boresight(np.array(axis)))
@@ -394,7 +399,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         # one point without a comprehension: saves 0.1 us
         published = [observed_cov(cov[0])] if len(cov) == 1 else [observed_cov(p) for p in cov]
         values = self.mission.observe(
-            self._est, published, self._det, self._meas, self._pos,
+            self._published(self._est), published, self._det, self._meas, self._pos,
             self._vel, self._wp, T, self._att[:3], FLOAT_OPS,
         )  # fmt: skip
         # the common case in one pass: everything finite (a NaN fails the comparison) and
@@ -412,6 +417,14 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         # flags, boresight and time to go are in bounds by construction; clip the rest
         np.clip(obs, self._low, self._high, out=obs)
         return obs
+
+    def _published(self, est: Sequence[Sequence[float]]) -> Sequence[Sequence[float]]:
+        """The estimates the missions and the observation see: the first ``filter.size``
+        entries of each stored state (the whole state for the EKF: no copy)."""
+        if not self._sliced:
+            return est
+        n = self.mission.filter.size
+        return [e[:n] for e in est]
 
     def _inertial_estimates(self) -> list[tuple[float, float, float]]:
         pos = self._pos
@@ -431,7 +444,10 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             info["cost"] = self._terminal + self._control_cost + self._safety_cost_total
             point_vel = None if self._ptv is None else np.array(self._ptv)
             end = m.end_info(
-                np.array(self._min_d2), np.array(self._est), np.array(self._vel), point_vel
+                np.array(self._min_d2),
+                np.array(self._published(self._est)),
+                np.array(self._vel),
+                point_vel,
             )
             for key, value in end.items():
                 info[key] = value.item() if np.ndim(value) == 0 else value
@@ -475,8 +491,10 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             position=np.array(self._pos),
             velocity=np.array(self._vel),
             points=np.array(self._pts),
-            estimates=np.array(self._est),
-            covariances=unpack_covariance(np.array(self._cov)),
+            estimates=np.array(self._published(self._est)),
+            covariances=unpack_covariance(
+                np.array([c[: self.mission.filter.cov_size] for c in self._cov])
+            ),
             detected=np.array(self._det),
             measured=np.array(self._meas),
             attitude=np.array(self._att).reshape(3, 3),

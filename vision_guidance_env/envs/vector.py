@@ -108,7 +108,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         # filter states and covariances component-major, each component a contiguous (N, P)
         # array for the entry-by-entry EKF kernels (state: X_hat [ft] first; cov_index order)
         filt = self.mission.filter
-        self.est = np.zeros((filt.size, n, n_points))
+        self.est = np.zeros((filt.state_size, n, n_points))  # X_hat first (filt.size entries)
         self.cov = np.zeros((len(filt.unseen_cov), n, n_points))
         self.cov[:] = np.array(filt.unseen_cov)[:, None, None]
         self.detected = np.zeros((n, n_points), dtype=bool)
@@ -143,7 +143,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         ]
 
     def _est_c(self, rows: Any = slice(None), est: Array | None = None) -> list[tuple]:
-        e = self.est if est is None else est
+        e = (self.est if est is None else est)[: self.mission.filter.size]  # the estimate
         return [tuple(v[rows, i] for v in e) for i in range(self.mission.n_points)]
 
     def _waypoint_c(self, rows: Any = slice(None)) -> tuple | None:
@@ -484,7 +484,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         }
         m = self.mission
         point_vel = self.point_vel if m.moving_points else None
-        values.update(m.end_info(self.min_d2, np.moveaxis(self.est, 0, -1), self.vel, point_vel))
+        est = np.moveaxis(self.est[: m.filter.size], 0, -1)
+        values.update(m.end_info(self.min_d2, est, self.vel, point_vel))
         for key, value in values.items():
             v = np.asarray(value)
             mask = done.reshape(done.shape + (1,) * (v.ndim - 1))
@@ -546,8 +547,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             position=self.pos[i].copy(),
             velocity=self.vel[i].copy(),
             points=self.points[i].copy(),
-            estimates=self.est[:, i, :].T.copy(),
-            covariances=unpack_covariance(self.cov[:, i, :].T),
+            estimates=self.est[: self.mission.filter.size, i, :].T.copy(),
+            covariances=unpack_covariance(self.cov[: self.mission.filter.cov_size, i, :].T),
             detected=self.detected[i].copy(),
             measured=self.measured[i].copy(),
             attitude=self.attitude[i].copy(),

@@ -30,7 +30,8 @@ from gymnasium import spaces as gym_spaces
 from numpy.typing import NDArray
 
 from vision_guidance_env import camera, guidance
-from vision_guidance_env.ekf import Filter, PositionFilter
+from vision_guidance_env.ekf import Filter
+from vision_guidance_env.filters import FILTERS
 from vision_guidance_env.layout import ObservationLayout
 
 Array = NDArray[np.float64]
@@ -194,6 +195,7 @@ COMMON_CONFIG: dict[str, Any] = {
     "sv": 10.0,  # terminal velocity weight s_v
     "p0_std": 20.0,  # initial estimate standard deviation, P0 = p0_std^2 I [ft]
     "diagnostics": False,  # truth diagnostics in every step's info (else: last only)
+    "filter": "ekf",  # the points' filter: the paper's "ekf", or "idp" / "iekf" (filters.py)
 }
 """Configuration keys of every mission, with their defaults (units in the comments)."""
 
@@ -308,9 +310,15 @@ class Mission:
         """The filter's white acceleration density of the points [ft^2/s^3] (0: none)."""
         return float(getattr(self.filter, "q", 0.0))
 
+    @classmethod
+    def filter_names(cls) -> tuple[str, ...]:
+        """The ``filter`` values of the mission (``filters.FILTERS``: the 3-state filters)."""
+        return tuple(FILTERS)
+
     def make_filter(self) -> Filter:
-        """The filter model of the points: the paper's 3-state position EKF."""
-        return PositionFilter()
+        """The filter model of the points (``filter`` config key): the paper's 3-state
+        position EKF by default, or one of ``filters.FILTERS``."""
+        return FILTERS[self.config["filter"]]()
 
     def spaces(self) -> tuple[gym_spaces.Box[np.float32], gym_spaces.Box[np.float32]]:
         """``(observation space, action space)`` of one env: the layout's bounds (float32)
@@ -361,6 +369,12 @@ class Mission:
             if key in VECTOR_KEYS or (key == "fov_deg" and config[key] is None):
                 continue
             config[key] = valid.check(key, config[key])
+        filters = self.filter_names()
+        if not isinstance(config["filter"], str) or config["filter"] not in filters:
+            raise ValueError(
+                f"config 'filter' must be one of {list(filters)} for the {self.name} mission, "
+                f"got {config['filter']!r}"
+            )
         if not isinstance(config["camera"], str) or config["camera"] not in camera.CAMERA_MODES:
             raise ValueError(
                 f"config 'camera' must be one of {list(camera.CAMERA_MODES)}, "

@@ -124,6 +124,11 @@ class MovingTarget(Rendezvous):
             for k in ("estimate", "velocity_estimate", "covariance", "velocity", "time_to_go")
         ) + (lay["boresight"].start,)
 
+    @classmethod
+    def filter_names(cls) -> tuple[str, ...]:
+        """Only the paper's form: the 6-state EKF (no alternative 6-state filter is built)."""
+        return ("ekf",)
+
     def make_filter(self) -> PositionVelocityFilter:
         return PositionVelocityFilter(self.config["v0_std"], self.config["process_noise"])
 

@@ -1,0 +1,217 @@
+"""Alternative filters of a stationary point beside the paper's EKF (``filter`` config key).
+
+The paper's EKF (``"ekf"``, ``ekf.PositionFilter``) is Cartesian and linearised at the
+estimate; with a large range error and little parallax it becomes overconfident (its average
+NEES far above the chi-square band). Two alternatives, both for the 3-state missions
+(``Rendezvous``, ``ObstacleAvoidance``), both written once in the kernels' float-or-array style
+(floats for the single env, arrays of one shape for the batched env):
+
+- ``"idp"``, ``InverseDepthFilter``: the inverse-depth parametrisation of monocular SLAM
+  (Civera, Davison and Montiel, IEEE T-RO 2008), anchored at the vehicle's position at first
+  sight. The point is X = B + (u0 + alpha v1 + beta v2) / rho, with B the anchor relative to
+  the vehicle [ft], (u0, v1, v2) an orthonormal frame fixed at first sight (u0 along the
+  initial estimate), alpha, beta the point's bearing in that frame's tangent plane and rho
+  the inverse depth along u0 [1/ft]; the filter state is s = (alpha, beta, rho). rho X =
+  rho B + u0 + alpha v1 + beta v2 is linear in s and the pinhole projection is scale-free, so
+  the measurement is smooth down to rho = 0 (a point at infinity): with c = L_c (rho X) the
+  depth-scaled measurement c0 (z - h) = M G (s - s_hat) + noise, M = Hbar L_c (eq. 15),
+  G = [v1, v2, B], of variance sigma^2 rho^2 (eq. 16's R = sigma^2/Xc^2 I times c0^2,
+  c0 = rho Xc). Initialised from the prior X_hat_0, P0 = p0^2 I: s0 = (0, 0, 1/|X_hat_0|),
+  P_s0 = p0^2 diag(rho^2, rho^2, rho^4) (the prior's bearing std p0/r and its range std p0
+  as an inverse-depth std p0/r^2; the first-order transform of P0).
+- ``"iekf"``, ``IteratedFilter``: the iterated EKF (Gauss-Newton on the measurement), the
+  paper's Cartesian state and prediction, the update relinearised ``ITERATIONS`` times at the
+  new estimate (an iterate behind the camera is not taken).
+
+The observation keeps its meaning with any filter: the Cartesian relative estimate X_hat and
+its covariance. For ``"idp"`` they are the first-order transform of (s, P_s): X_hat = B +
+(u0 + alpha v1 + beta v2) / rho, P = J P_s J^T, J = dX/ds = [v1 / rho, v2 / rho,
+-(X_hat - B) / rho] (tested against a Monte Carlo of the filter's own Gaussian).
+
+State layout (what the envs store per point, ``size`` observable entries first): ``"idp"``
+x = (X_hat (3) [ft], alpha, beta, rho [1/ft], B (3) [ft], u0 (3), v1 (3), v2 (3)), 18 entries;
+its covariance (P (6) [ft^2], P_s (6)), both in ``layout.COV_INDEX`` order, 12 entries.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from vision_guidance_env.camera import measurement_rows
+from vision_guidance_env.dynamics import propagate_relative_components
+from vision_guidance_env.ekf import OBSERVED_INFLATION, PositionFilter, _pivot, ud_update2
+
+RHO_MIN = 1e-5
+"""Smallest inverse depth the ``"idp"`` filter keeps [1/ft] (a point 100,000 ft away, the
+observation's bound): an update that would take rho to 0 or below (the point at or beyond
+infinity) is floored here; its covariance is not changed."""
+
+ITERATIONS = 3
+"""Linearisations of the ``"iekf"`` update (1 would be the EKF)."""
+
+
+def _sym6(p: Sequence) -> tuple:
+    """The 3x3 symmetric matrix of 6 entries (``COV_INDEX``) as its 9 entries row by row."""
+    a, d, f, b, c, e = p
+    return (a, b, c, b, d, e, c, e, f)
+
+
+def _congruence(j: Sequence, p: Sequence) -> tuple:
+    """J P J^T of a 3x3 ``j`` (9 entries row by row) and a symmetric ``p`` (6 entries), as
+    6 entries (``COV_INDEX``)."""
+    q = _sym6(p)
+    # W = J P (rows of J times P)
+    w = [
+        j[3 * r] * q[c] + j[3 * r + 1] * q[3 + c] + j[3 * r + 2] * q[6 + c]
+        for r in range(3)
+        for c in range(3)
+    ]
+
+    def entry(r: int, c: int) -> Any:
+        return w[3 * r] * j[3 * c] + w[3 * r + 1] * j[3 * c + 1] + w[3 * r + 2] * j[3 * c + 2]
+
+    return (entry(0, 0), entry(1, 1), entry(2, 2), entry(0, 1), entry(0, 2), entry(1, 2))
+
+
+def anchor_frame(x: Any, y: Any, z: Any) -> tuple:
+    """An orthonormal frame (u0, v1, v2) with u0 along (x, y, z) (nonzero): v1 across it and
+    the helper axis (Z, or X where u0 is within 26 deg of Z), v2 = u0 x v1. 9 entries."""
+    r = (x * x + y * y + z * z) ** 0.5
+    u = (x / r, y / r, z / r)
+    w = (abs(u[2]) < 0.9) * 1.0  # helper axis: Z (w = 1) or X (w = 0), no branch
+    a = (1.0 - w, 0.0 * w, w)
+    v1 = (a[1] * u[2] - a[2] * u[1], a[2] * u[0] - a[0] * u[2], a[0] * u[1] - a[1] * u[0])
+    n = (v1[0] * v1[0] + v1[1] * v1[1] + v1[2] * v1[2]) ** 0.5
+    v1 = (v1[0] / n, v1[1] / n, v1[2] / n)
+    v2 = (u[1] * v1[2] - u[2] * v1[1], u[2] * v1[0] - u[0] * v1[2], u[0] * v1[1] - u[1] * v1[0])
+    return (*u, *v1, *v2)
+
+
+def idp_cartesian(s: Sequence, anchor: Sequence, frame: Sequence, ps: Sequence) -> tuple:
+    """``(X_hat, P)``: the Cartesian relative estimate [ft] and its covariance [ft^2] (6
+    entries) of an inverse-depth state ``s`` = (alpha, beta, rho), anchor B [ft], frame
+    (u0, v1, v2) (9 entries) and covariance ``ps`` of s: X = B + (u0 + alpha v1 + beta v2) /
+    rho, P = J P_s J^T (first order)."""
+    al, be, rho = s
+    u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
+    inv = 1.0 / rho
+    mx = (u0x + al * v1x + be * v2x) * inv  # (X - B), the anchor-to-point vector
+    my = (u0y + al * v1y + be * v2y) * inv
+    mz = (u0z + al * v1z + be * v2z) * inv
+    x = (anchor[0] + mx, anchor[1] + my, anchor[2] + mz)
+    jac = (
+        v1x * inv, v2x * inv, -mx * inv,
+        v1y * inv, v2y * inv, -my * inv,
+        v1z * inv, v2z * inv, -mz * inv,
+    )  # fmt: skip
+    return x, _congruence(jac, ps)
+
+
+class InverseDepthFilter(PositionFilter):
+    """The anchored inverse-depth filter (``filter="idp"``; module docstring). Components
+    are floats or arrays, as the EKF's."""
+
+    name = "idp"
+    state_size = 18
+    """Entries of the stored state (the first ``size`` = 3 are X_hat)."""
+    unseen_cov: tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0) * 2
+
+    def initial(self, position: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
+        """``(x, p)`` at first sight from the prior X_hat_0 = ``position`` [ft], P0 = p0^2 I:
+        anchor B = 0 (the vehicle now), u0 along X_hat_0, s0 = (0, 0, 1/|X_hat_0|), P_s0 =
+        p0^2 diag(rho^2, rho^2, rho^4); the published P is P0 itself."""
+        x0, x1, x2 = position
+        frame = anchor_frame(x0, x1, x2)
+        rho = 1.0 / (x0 * x0 + x1 * x1 + x2 * x2) ** 0.5
+        p0 = p0_std * p0_std
+        zero = 0.0 * rho
+        sa = p0 * rho * rho  # var of alpha, beta (a bearing std of p0 / r) [-]
+        sr = sa * rho * rho  # var of rho (a range std of p0 as p0 / r^2) [1/ft^2]
+        x = (x0, x1, x2, zero, zero, rho, zero, zero, zero, *frame)
+        return x, (p0 + zero, p0 + zero, p0 + zero, zero, zero, zero, sa, sa, sr, zero, zero, zero)
+
+    def predict(
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+    ) -> tuple:
+        """The point and the anchor move relative to the vehicle (eq. 10); s, P_s and the
+        published P are unchanged (the point is stationary)."""
+        xc = propagate_relative_components(x[:3], vehicle_velocity, accel, d)
+        anchor = propagate_relative_components(x[6:9], vehicle_velocity, accel, d)
+        return (*xc, x[3], x[4], x[5], *anchor, *x[9:]), p
+
+    def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        """``(x, p)`` after the image point ``z``: the depth-scaled update of s (rows M G,
+        noise sigma^2 rho^2; module docstring) by ``ekf.ud_update2``, rho floored at
+        ``RHO_MIN``, then the Cartesian estimate and covariance of the new s."""
+        al, be, rho = x[3], x[4], x[5]
+        b0, b1, b2 = x[6], x[7], x[8]
+        frame = x[9:]
+        u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
+        # q = rho X = rho B + u0 + alpha v1 + beta v2: the projection of q is that of X
+        q = (
+            rho * b0 + u0x + al * v1x + be * v2x,
+            rho * b1 + u0y + al * v1y + be * v2y,
+            rho * b2 + u0z + al * v1z + be * v2z,
+        )
+        c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(q, att)  # (eqs. 4-5, 15)
+        g1 = (  # M G, G = [v1, v2, B]: the rows of d(c0 h)/ds
+            m10 * v1x + m11 * v1y + m12 * v1z,
+            m10 * v2x + m11 * v2y + m12 * v2z,
+            m10 * b0 + m11 * b1 + m12 * b2,
+        )
+        g2 = (
+            m20 * v1x + m21 * v1y + m22 * v1z,
+            m20 * v2x + m21 * v2y + m22 * v2z,
+            m20 * b0 + m21 * b1 + m22 * b2,
+        )
+        s, ps = ud_update2(
+            (al, be, rho), p[6:], g1, g2, (z[0] - h1) * c0, (z[1] - h2) * c0,
+            sigma * sigma * rho * rho,
+        )  # fmt: skip
+        s = (s[0], s[1], _pivot(s[2] - RHO_MIN, 0.0) + RHO_MIN)  # rho >= RHO_MIN
+        xc, pc = idp_cartesian(s, (b0, b1, b2), frame, ps)
+        return (*xc, *s, b0, b1, b2, *frame), (*pc, *ps)
+
+    def position_cov(self, p: Sequence) -> Sequence:
+        """The published covariance's 6 entries: the Cartesian P."""
+        return p[:6]
+
+    def observed_cov(self, p: Sequence) -> tuple:
+        """The Cartesian P as the observation publishes it (``ekf.observed_covariance``)."""
+        g = OBSERVED_INFLATION
+        return (p[0] * g, p[1] * g, p[2] * g, p[3], p[4], p[5])
+
+
+class IteratedFilter(PositionFilter):
+    """The iterated EKF (``filter="iekf"``): the paper's state, covariance and prediction; the
+    update relinearised ``ITERATIONS`` times. Iterate i+1 is x^- + K_i (Xc_i (z - h(x_i)) -
+    M_i (x^- - x_i)) with K_i and P_i of the rows M_i at x_i (the depth-scaled form of
+    the EKF's update, ``ekf.ud_update2`` from x^-, P^-); an iterate with a depth <= 0 is not
+    taken (the previous one is kept). The first iterate is the EKF's update."""
+
+    name = "iekf"
+
+    def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        r = sigma * sigma
+        xi, pi = x, p
+        for _ in range(ITERATIONS):
+            c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(xi, att)
+            dx = (x[0] - xi[0], x[1] - xi[1], x[2] - xi[2])  # x^- - x_i
+            n1 = (z[0] - h1) * c0 - (m10 * dx[0] + m11 * dx[1] + m12 * dx[2])
+            n2 = (z[1] - h2) * c0 - (m20 * dx[0] + m21 * dx[1] + m22 * dx[2])
+            new_x, new_p = ud_update2(x, p, (m10, m11, m12), (m20, m21, m22), n1, n2, r)
+            depth = att[0] * new_x[0] + att[1] * new_x[1] + att[2] * new_x[2]
+            ok = (depth > 0.0) * 1.0  # 1: take the iterate, 0: keep the last (no branch)
+            keep = 1.0 - ok
+            xi = tuple(ok * a + keep * b for a, b in zip(new_x, xi, strict=True))
+            pi = tuple(ok * a + keep * b for a, b in zip(new_p, pi, strict=True))
+        return xi, pi
+
+
+FILTERS: dict[str, type[PositionFilter]] = {
+    "ekf": PositionFilter,
+    "idp": InverseDepthFilter,
+    "iekf": IteratedFilter,
+}
+"""The ``filter`` config values of the 3-state missions and their models."""
