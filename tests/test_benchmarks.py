@@ -94,3 +94,14 @@ def test_planner_benchmark_runs_and_prints_its_table(capsys) -> None:
         assert f"| {law} |" in out
     assert out.count(": met") + out.count(": NOT met") == 3
     assert "| oracle |" in out and "| eo |" in out
+
+
+def test_filter_benchmark_runs_and_prints_its_table(capsys) -> None:
+    """A tiny run of bench_filters.py (no timing asserted): a row per mission and filter."""
+    from bench_filters import main
+
+    main(["--steps", "50", "--repeats", "1", "--n", "4"])
+    out = capsys.readouterr().out
+    for name in ("ekf", "idp", "iekf"):
+        assert out.count(f"| {name} |") == 2
+    assert "| Rendezvous-v0 | ekf |" in out and "| 1.00 |" in out

@@ -470,6 +470,25 @@ def cmd_pareto(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_consistency(args: argparse.Namespace) -> int:
+    """``vision-guidance consistency``: the filters' average NEES against its chi-square band
+    with EO's and OSA's scores (train/consistency.py); 2 on a bad setting, a missing plot
+    extra or an unwritable --out, before any work."""
+    problem = _study_checks(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    from train.consistency import consistency_markdown, consistency_study
+
+    rows = consistency_study(
+        Path(args.out), args.episodes, args.seed, log=lambda line: print(line, file=sys.stderr)
+    )
+    print(consistency_markdown(rows))
+    for name in ("consistency.csv", "consistency.json", "consistency.png", "consistency.md"):
+        print(Path(args.out) / name)
+    return 0
+
+
 def cmd_final_eval(args: argparse.Namespace) -> int:
     """``vision-guidance final-eval RUN...``: re-score runs, rewrite their final_eval.json."""
     from policies.trained import TrainedAgent
@@ -774,6 +793,14 @@ def build_parser() -> argparse.ArgumentParser:
     pa.add_argument("--seed", type=int, default=0, help="first seed")
     pa.add_argument("--out", default="results/pareto")
     pa.set_defaults(func=cmd_pareto)
+
+    co = sub.add_parser(
+        "consistency", help="the filters' average NEES against its chi-square band (a figure)"
+    )
+    co.add_argument("--episodes", type=int, default=1000, help="runs per cell")
+    co.add_argument("--seed", type=int, default=0, help="first seed")
+    co.add_argument("--out", default="results/consistency")
+    co.set_defaults(func=cmd_consistency)
 
     fe = sub.add_parser(
         "final-eval", help="re-score trained runs on their fixed seeds (writes final_eval.json)"

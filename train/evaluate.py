@@ -37,6 +37,8 @@ METRICS: dict[str, str] = {
     "final_estimation_error": "final est. error [ft]",
     "final_velocity_error": "final vel. error [ft/s]",
     "decision_us": "decision [us/step]",
+    "nees_time_avg": "time-avg NEES",
+    "nees_in_band": "NEES in 95 % band",
 }
 """Per-episode metrics and their table headers."""
 
@@ -183,11 +185,59 @@ def episode_metrics(
     return metrics
 
 
+NEES_BAND_3 = (0.2157952826238, 9.348403604496)
+"""The 95 % band of one 3-dof NEES value: the chi-square(3) 2.5 % and 97.5 % quantiles
+(``consistency.chi2_quantile`` gives them to 1e-3; these are the exact values, tested against
+mpmath)."""
+
+
+class NeesRecord:
+    """The consistency metrics of episodes from the per-step ``info["nees"]`` (the
+    ``diagnostics`` config key): per episode, the time average of the NEES of the points
+    seen (``nees_time_avg``; 3 for a consistent filter) and the fraction of the per-step,
+    per-point values inside the 95 % chi-square(3) band (``nees_in_band``; 0.95 for a
+    consistent filter). Shapes: ``add`` takes the NEES of one step, ``(N, P)`` or ``(P,)``
+    (NaN: unseen), and ``live`` ``(N,)``, the envs still in their first episode."""
+
+    def __init__(self, n: int) -> None:
+        self.total = np.zeros(n)
+        self.count = np.zeros(n)
+        self.inside = np.zeros(n)
+
+    def add(self, nees: Any, live: Any = True) -> None:
+        values = np.asarray(nees, dtype=float).reshape(len(self.total), -1)
+        seen = np.isfinite(values) & np.reshape(live, (-1, 1))
+        lo, hi = NEES_BAND_3
+        self.total += np.where(seen, values, 0.0).sum(axis=1)
+        self.count += seen.sum(axis=1)
+        self.inside += (seen & (values >= lo) & (values <= hi)).sum(axis=1)
+
+    def metrics(self, i: int) -> dict[str, float]:
+        """Env ``i``'s two metrics (none if it never saw a point)."""
+        if not self.count[i]:
+            return {}
+        return {
+            "nees_time_avg": float(self.total[i] / self.count[i]),
+            "nees_in_band": float(self.inside[i] / self.count[i]),
+        }
+
+
 def run_episode(env: gym.Env, policy: Any, seed: int) -> dict[str, float]:
-    """Run one episode with ``policy.predict`` (``rollout.run``) and return its metrics."""
-    ep = rollout.run(env, policy, seed)
+    """Run one episode with ``policy.predict`` (``rollout.run``) and return its metrics; with
+    the env's ``diagnostics`` on, its NEES metrics too (``NeesRecord``)."""
+    record = NeesRecord(1)
+    calls = [0]
+
+    def on_step(info: dict[str, Any]) -> None:  # after the reset, then after every step
+        calls[0] += 1
+        if calls[0] > 1 and "nees" in info:  # the steps' values, as the batched env's
+            record.add(info["nees"])
+
+    ep = rollout.run(env, policy, seed, on_step)
     metrics = episode_metrics(ep.info, seed, ep.total_reward, ep.steps, mission_of(env))
     metrics["decision_us"] = 1e6 * ep.decision_s / ep.steps
+    if mission_of(env).diagnostics:
+        metrics.update(record.metrics(0))
     return metrics
 
 
@@ -195,12 +245,19 @@ BATCH = 1000
 """Largest batch of the vectorised evaluation."""
 
 
-def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[str, float]]:
+def run_batch(
+    vec: gym.vector.VectorEnv,
+    policy: Any,
+    seed: int,
+    on_step: Callable[[dict[str, Any], np.ndarray], None] | None = None,
+) -> list[dict[str, float]]:
     """Run one episode in each env of a batched vector env; metrics of each, in env order.
 
     Env ``i`` is reset with ``seed + i`` (the single env's episode of that seed, noise
     included); the batch is stepped until each env has ended its first episode (later,
-    autoreset episodes are not scored).
+    autoreset episodes are not scored). With the env's ``diagnostics`` on, each episode's
+    NEES metrics too (``NeesRecord``). ``on_step(info, live)`` is called after every step
+    (``live`` (N,): the envs whose first episode the step belongs to).
     """
     mission = mission_of(vec)
     n = vec.num_envs
@@ -213,6 +270,7 @@ def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[st
     steps = np.zeros(n)
     decision = 0.0
     n_steps = 0
+    record = NeesRecord(n)
     while not np.all(done):
         t0 = time.perf_counter()
         action, _ = policy.predict(obs, deterministic=True)
@@ -220,6 +278,10 @@ def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[st
         n_steps += 1
         obs, reward, terminated, truncated, info = vec.step(action)
         live = ~done
+        if mission.diagnostics and "nees" in info:
+            record.add(info["nees"], live)
+        if on_step is not None:
+            on_step(info, live)
         returns[live] += reward[live]
         steps[live] += 1
         ended = live & (terminated | truncated)
@@ -227,6 +289,8 @@ def run_batch(vec: gym.vector.VectorEnv, policy: Any, seed: int) -> list[dict[st
             final = {k: v[i] for k, v in info.items() if not k.startswith("_")}
             m = episode_metrics(final, seed + i, float(returns[i]), int(steps[i]), mission)
             m["index"] = float(i)
+            if mission.diagnostics:
+                m.update(record.metrics(int(i)))
             out[i] = m
         done |= ended
     per_step = 1e6 * decision / (n_steps * n)

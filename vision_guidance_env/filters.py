@@ -35,8 +35,11 @@ its covariance (P (6) [ft^2], P_s (6)), both in ``layout.COV_INDEX`` order, 12 e
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
+
+import numpy as np
 
 from vision_guidance_env.camera import measurement_rows
 from vision_guidance_env.dynamics import propagate_relative_components
@@ -45,10 +48,28 @@ from vision_guidance_env.ekf import OBSERVED_INFLATION, PositionFilter, _pivot, 
 RHO_MIN = 1e-5
 """Smallest inverse depth the ``"idp"`` filter keeps [1/ft] (a point 100,000 ft away, the
 observation's bound): an update that would take rho to 0 or below (the point at or beyond
-infinity) is floored here; its covariance is not changed."""
+infinity) is floored here; its covariance is not changed (and the published estimate is at
+most 1 / std(rho) away: ``idp_cartesian``)."""
 
 ITERATIONS = 3
 """Linearisations of the ``"iekf"`` update (1 would be the EKF)."""
+
+
+def _sqrt(x: Any) -> Any:
+    """The square root of a float (``math.sqrt``) or an array (``np.sqrt``): both correctly
+    rounded, so the single and the batched env agree bit for bit (numpy's ``x ** 0.5`` and
+    ``x ** 4`` on arrays may take vectorised power routines a few ulp off Python's)."""
+    return math.sqrt(x) if isinstance(x, float) else np.sqrt(x)
+
+
+def _any(flag: Any) -> bool:
+    """Whether a 0/1 flag (a float, or an array of them) is 1 anywhere."""
+    return bool(flag) if isinstance(flag, float) else bool(np.any(flag))
+
+
+def _all(flag: Any) -> bool:
+    """Whether a 0/1 flag (a float, or an array of them) is 1 everywhere."""
+    return bool(flag) if isinstance(flag, float) else bool(np.all(flag))
 
 
 def _sym6(p: Sequence) -> tuple:
@@ -77,12 +98,12 @@ def _congruence(j: Sequence, p: Sequence) -> tuple:
 def anchor_frame(x: Any, y: Any, z: Any) -> tuple:
     """An orthonormal frame (u0, v1, v2) with u0 along (x, y, z) (nonzero): v1 across it and
     the helper axis (Z, or X where u0 is within 26 deg of Z), v2 = u0 x v1. 9 entries."""
-    r = (x * x + y * y + z * z) ** 0.5
+    r = _sqrt(x * x + y * y + z * z)
     u = (x / r, y / r, z / r)
     w = (abs(u[2]) < 0.9) * 1.0  # helper axis: Z (w = 1) or X (w = 0), no branch
     a = (1.0 - w, 0.0 * w, w)
     v1 = (a[1] * u[2] - a[2] * u[1], a[2] * u[0] - a[0] * u[2], a[0] * u[1] - a[1] * u[0])
-    n = (v1[0] * v1[0] + v1[1] * v1[1] + v1[2] * v1[2]) ** 0.5
+    n = _sqrt(v1[0] * v1[0] + v1[1] * v1[1] + v1[2] * v1[2])
     v1 = (v1[0] / n, v1[1] / n, v1[2] / n)
     v2 = (u[1] * v1[2] - u[2] * v1[1], u[2] * v1[0] - u[0] * v1[2], u[0] * v1[1] - u[1] * v1[0])
     return (*u, *v1, *v2)
@@ -92,9 +113,15 @@ def idp_cartesian(s: Sequence, anchor: Sequence, frame: Sequence, ps: Sequence) 
     """``(X_hat, P)``: the Cartesian relative estimate [ft] and its covariance [ft^2] (6
     entries) of an inverse-depth state ``s`` = (alpha, beta, rho), anchor B [ft], frame
     (u0, v1, v2) (9 entries) and covariance ``ps`` of s: X = B + (u0 + alpha v1 + beta v2) /
-    rho, P = J P_s J^T (first order)."""
+    rho, P = J P_s J^T (first order), both at rho_pub = max(rho, std of rho): where the
+    inverse depth is not known to better than itself (its Gaussian reaches rho = 0, the point
+    at infinity, which no Cartesian Gaussian describes), the point is published at the depth
+    1 / std(rho) instead of beyond, which keeps P's condition number below about
+    1 / var(alpha, beta) (the filter's own state s is unchanged)."""
     al, be, rho = s
     u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
+    spread = _sqrt(ps[2])  # std of rho [1/ft]
+    rho = 0.5 * (rho + spread + abs(rho - spread))  # max(rho, std of rho), no branch
     inv = 1.0 / rho
     mx = (u0x + al * v1x + be * v2x) * inv  # (X - B), the anchor-to-point vector
     my = (u0y + al * v1y + be * v2y) * inv
@@ -108,27 +135,42 @@ def idp_cartesian(s: Sequence, anchor: Sequence, frame: Sequence, ps: Sequence) 
     return x, _congruence(jac, ps)
 
 
+DEPTH_FLOOR = 1.0
+"""Smallest depth [ft] the ``"idp"`` filter's first measurement starts from (the prior
+projected on the measured line of sight, where that is nearer or behind)."""
+
+
 class InverseDepthFilter(PositionFilter):
-    """The anchored inverse-depth filter (``filter="idp"``; module docstring). Components
-    are floats or arrays, as the EKF's."""
+    """The anchored inverse-depth filter (``filter="idp"``; module docstring), initialised
+    at the point's first measurement (Civera et al.'s undelayed initialisation): until then
+    the published estimate and covariance are the prior's, X_hat_0 and P0 = p0^2 I; the first
+    image point z fixes the anchor (the vehicle then), the frame (u0 along the measured line of
+    sight L_c^T (1, z1, z2)), the bearing (alpha = beta = 0, variance (sigma rho0 / l)^2,
+    l = |(1, z1, z2)|: the image noise sigma / Xc seen as an angle) and the inverse depth from
+    the prior along that line (rho0 = 1 / t, t = u0 . X_hat^- floored at ``DEPTH_FLOOR``, its
+    variance u0^T P^- u0 / t^4). Components are floats or arrays, as the EKF's; the state's
+    last entry marks a point not yet measured (1), and where a batch holds both kinds both
+    updates are computed and each point's kept (no branch per point)."""
 
     name = "idp"
-    state_size = 18
-    """Entries of the stored state (the first ``size`` = 3 are X_hat)."""
+    state_size = 19
+    """Entries of the stored state (the first ``size`` = 3 are X_hat; the last is 1 until the
+    first measurement, then 0)."""
     unseen_cov: tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0) * 2
 
     def initial(self, position: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
-        """``(x, p)`` at first sight from the prior X_hat_0 = ``position`` [ft], P0 = p0^2 I:
-        anchor B = 0 (the vehicle now), u0 along X_hat_0, s0 = (0, 0, 1/|X_hat_0|), P_s0 =
-        p0^2 diag(rho^2, rho^2, rho^4); the published P is P0 itself."""
+        """``(x, p)`` at first sight: the prior X_hat_0 = ``position`` [ft], P0 = p0^2 I, to be
+        replaced at the first measurement; the inverse-depth part holds a valid placeholder
+        (anchor B = 0, u0 along X_hat_0, s = (0, 0, 1/|X_hat_0|)) so that the kernels stay
+        finite."""
         x0, x1, x2 = position
         frame = anchor_frame(x0, x1, x2)
-        rho = 1.0 / (x0 * x0 + x1 * x1 + x2 * x2) ** 0.5
+        rho = 1.0 / _sqrt(x0 * x0 + x1 * x1 + x2 * x2)
         p0 = p0_std * p0_std
         zero = 0.0 * rho
-        sa = p0 * rho * rho  # var of alpha, beta (a bearing std of p0 / r) [-]
-        sr = sa * rho * rho  # var of rho (a range std of p0 as p0 / r^2) [1/ft^2]
-        x = (x0, x1, x2, zero, zero, rho, zero, zero, zero, *frame)
+        sa = p0 * rho * rho  # placeholder variances (a bearing std of p0 / r)
+        sr = sa * rho * rho
+        x = (x0, x1, x2, zero, zero, rho, zero, zero, zero, *frame, zero + 1.0)
         return x, (p0 + zero, p0 + zero, p0 + zero, zero, zero, zero, sa, sa, sr, zero, zero, zero)
 
     def predict(
@@ -143,10 +185,63 @@ class InverseDepthFilter(PositionFilter):
     def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
         """``(x, p)`` after the image point ``z``: the depth-scaled update of s (rows M G,
         noise sigma^2 rho^2; module docstring) by ``ekf.ud_update2``, rho floored at
-        ``RHO_MIN``, then the Cartesian estimate and covariance of the new s."""
+        ``RHO_MIN``, then the Cartesian estimate and covariance of the new s; at the point's
+        first measurement, the initialisation from ``z`` and the prior instead."""
+        pending = x[18]
+        if not _any(pending):  # every point measured before (the common case)
+            new_x, new_p = self._tracked_update(x, p, z, att, sigma)
+            return (*new_x, pending), new_p
+        first = self._first_measurement(x, p, z, att, sigma)
+        if _all(pending):
+            return (*first[0], 0.0 * pending), first[1]
+        tracked = self._tracked_update(x, p, z, att, sigma)
+        keep = 1.0 - pending
+        new_x = tuple(keep * a + pending * b for a, b in zip(tracked[0], first[0], strict=True))
+        new_p = tuple(keep * a + pending * b for a, b in zip(tracked[1], first[1], strict=True))
+        return (*new_x, 0.0 * pending), new_p
+
+    @staticmethod
+    def _first_measurement(
+        x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float
+    ) -> tuple:
+        """The state and covariance (without the flag) initialised from the first image point
+        (class docstring)."""
+        # the measured line of sight L_c^T (1, z1, z2) (camera rows: L_c X = camera coords)
+        lx = att[0] + att[3] * z[0] + att[6] * z[1]
+        ly = att[1] + att[4] * z[0] + att[7] * z[1]
+        lz = att[2] + att[5] * z[0] + att[8] * z[1]
+        length = _sqrt(1.0 + z[0] * z[0] + z[1] * z[1])
+        frame = anchor_frame(lx, ly, lz)
+        u0x, u0y, u0z = frame[0], frame[1], frame[2]
+        along = u0x * x[0] + u0y * x[1] + u0z * x[2]  # the prior's depth on that line [ft]
+        t = _pivot(along - DEPTH_FLOOR, 0.0) + DEPTH_FLOOR
+        a, d, f, b, c, e = p[:6]  # the prior's Cartesian P^-
+        var_t = (
+            a * u0x * u0x + d * u0y * u0y + f * u0z * u0z
+            + 2.0 * (b * u0x * u0y + c * u0x * u0z + e * u0y * u0z)
+        )  # fmt: skip
+        rho = 1.0 / t
+        std_b = sigma * rho / length  # the bearing's std [rad]
+        var_b = std_b * std_b
+        zero = 0.0 * rho
+        s = (zero, zero, rho)
+        rho2 = rho * rho
+        ps = (var_b, var_b, var_t * (rho2 * rho2), zero, zero, zero)
+        anchor = (zero, zero, zero)  # the vehicle now
+        xc, pc = idp_cartesian(s, anchor, frame, ps)
+        return (*xc, *s, *anchor, *frame), (*pc, *ps)
+
+    @staticmethod
+    def _tracked_update(
+        x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float
+    ) -> tuple:
+        """The update of a point already measured (state and covariance, without the flag):
+        the EKF update of s in its depth-scaled form; an update that would put the point
+        behind the camera is not taken (as the iterated EKF's iterates; Gauss-Newton
+        iterations of this update, tried, made both missions less consistent)."""
         al, be, rho = x[3], x[4], x[5]
         b0, b1, b2 = x[6], x[7], x[8]
-        frame = x[9:]
+        frame = x[9:18]
         u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
         # q = rho X = rho B + u0 + alpha v1 + beta v2: the projection of q is that of X
         q = (
@@ -170,6 +265,15 @@ class InverseDepthFilter(PositionFilter):
             sigma * sigma * rho * rho,
         )  # fmt: skip
         s = (s[0], s[1], _pivot(s[2] - RHO_MIN, 0.0) + RHO_MIN)  # rho >= RHO_MIN
+        depth = (  # the new estimate's depth in the camera times its rho (> 0: ahead)
+            att[0] * (s[2] * b0 + u0x + s[0] * v1x + s[1] * v2x)
+            + att[1] * (s[2] * b1 + u0y + s[0] * v1y + s[1] * v2y)
+            + att[2] * (s[2] * b2 + u0z + s[0] * v1z + s[1] * v2z)
+        )
+        ok = (depth > 0.0) * 1.0  # 1: take the update, 0: keep the prediction (no branch)
+        keep = 1.0 - ok
+        s = (ok * s[0] + keep * al, ok * s[1] + keep * be, ok * s[2] + keep * rho)
+        ps = tuple(ok * a + keep * b for a, b in zip(ps, p[6:], strict=True))
         xc, pc = idp_cartesian(s, (b0, b1, b2), frame, ps)
         return (*xc, *s, b0, b1, b2, *frame), (*pc, *ps)
 

@@ -20,12 +20,13 @@ seeds the batch reproduces the single envs' episodes, noise included.
 
 ``info`` holds ``time`` (N,) every step and, where an episode ended this step (mask ``_cost``
 etc.), ``cost``, ``terminal_cost``, ``control_cost``, ``safety_cost``, ``miss_distance``,
-``estimation_error_norm`` (N, P) [ft] (NaN while a point is unseen) and the mission's end
-entries (for obstacles ``min_obstacle_distance`` (N, P) and ``safety_violation``); with
-``diagnostics=True``, ``measured``, ``detected`` and ``estimation_error_norm`` (N, P, mask all
-true) every step. ``reset`` returns only ``time``. On an autoreset step the info describes the
-new episode. To keep the batched step cheap, the single env's per-step ``nees``,
-``estimation_error``, ``accel``, ``action_clipped``, ``reward_terms`` and the mission's
+``estimation_error_norm`` (N, P) [ft] and ``nees`` (N, P) (NaN while a point is unseen) and
+the mission's end entries (for obstacles ``min_obstacle_distance`` (N, P) and
+``safety_violation``); with ``diagnostics=True``, ``measured``, ``detected``,
+``estimation_error_norm`` and ``nees`` (N, P, mask all true) every step. ``reset`` returns
+only ``time``. On an autoreset step the info describes the new episode. To keep the batched
+step cheap, the single env's per-step ``estimation_error``, ``accel``, ``action_clipped``,
+``reward_terms`` and the mission's
 per-step diagnostics are left out. ``truth(i)`` gives env i's true state.
 """
 
@@ -42,7 +43,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from vision_guidance_env import camera
+from vision_guidance_env import camera, ekf
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_vehicle
 from vision_guidance_env.envs.single import _NOISE_BLOCK, TIME_EPS, Truth, action_array
@@ -431,20 +432,29 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     def _error_info(
         self, info: dict[str, Any], terminated: NDArray[np.bool_], every_env: bool
     ) -> None:
-        """``estimation_error_norm`` (N, P) [ft] (NaN: unseen) of every env, with ``measured``
-        and ``detected`` (``every_env``, the per-step diagnostics), or of the ``terminated``
-        envs only (NaN elsewhere)."""
+        """``estimation_error_norm`` (N, P) [ft] and ``nees`` (N, P) (the position error's
+        NEES against the published position covariance, as the single env's; NaN: unseen) of
+        every env, with ``measured`` and ``detected`` (``every_env``, the per-step
+        diagnostics), or of the ``terminated`` envs only (NaN elsewhere)."""
         rel = self.points - self.pos[:, None, :]
-        err = np.sqrt(sum((rel[..., c] - self.est[c]) ** 2 for c in range(3)))
+        error = tuple(rel[..., c] - self.est[c] for c in range(3))
+        err = np.sqrt(error[0] ** 2 + error[1] ** 2 + error[2] ** 2)
         err = np.where(self.detected, err, np.nan)  # NaN: unseen
+        with np.errstate(divide="ignore", invalid="ignore"):  # unseen points' placeholders
+            nees = ekf.nees_components(error, self.mission.filter.position_cov(tuple(self.cov)))
+        nees = np.where(self.detected, nees, np.nan)
         if every_env:
             info["measured"] = self.measured.copy()
             info["detected"] = self.detected.copy()
             info["estimation_error_norm"] = err
             info["_estimation_error_norm"] = np.ones(self.num_envs, dtype=bool)
+            info["nees"] = nees
+            info["_nees"] = np.ones(self.num_envs, dtype=bool)
         else:
             info["estimation_error_norm"] = np.where(terminated[:, None], err, np.nan)
             info["_estimation_error_norm"] = terminated.copy()
+            info["nees"] = np.where(terminated[:, None], nees, np.nan)
+            info["_nees"] = terminated.copy()
 
     def _step_noise(self, T: Array) -> Array:
         """Each env's image noise of this step (N, P, 2), from its own block (drawn as the

@@ -1,0 +1,83 @@
+"""Step cost of each filter (``filter`` config key) against the paper's EKF, in one process.
+
+Usage: ``python benchmarks/bench_filters.py [--steps 20000] [--repeats 5] [--n 1024]``
+
+Prints a markdown table: microseconds per single-env step (``gymnasium.make``, pre-drawn random
+actions) and per env-step of the native batched env of ``--n`` envs (EO deciding, batched),
+for the rendezvous and the obstacle mission, with each filter's ratio to the EKF's (the aim:
+at most 2x). Each figure is the best of ``--repeats`` interleaved runs. The suite only checks
+that the script runs: timings are never tested.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_step import env_step_us, interleaved_best  # noqa: E402
+
+from policies import make_policy  # noqa: E402
+from vision_guidance_env.filters import FILTERS  # noqa: E402
+
+ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
+
+
+def batched_step_us(env_id: str, n: int, steps: int, filter_name: str) -> float:
+    """Wall time per env-step [us] of the native batched env of ``n`` envs with EO deciding
+    (batched, inside the timing), ``steps`` steps from a seeded reset (autoresets inside)."""
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                       filter=filter_name, scenario="random")  # fmt: skip
+    policy = make_policy("eo", vec.unwrapped)
+    obs, _ = vec.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        obs, *_ = vec.step(policy.predict(obs)[0])
+    elapsed = time.perf_counter() - t0
+    vec.close()
+    return 1e6 * elapsed / (steps * n)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--n", type=int, default=1024, help="batched env size")
+    args = parser.parse_args(argv)
+    vec_steps = max(2, args.steps // args.n) * 10  # a few hundred batched steps
+    cases: dict[str, Callable[[], float]] = {}
+    for env_id in ENVS:
+        for name in FILTERS:
+            cases[f"{env_id}|single|{name}"] = lambda e=env_id, f=name: env_step_us(
+                e, args.steps, filter=f, scenario="random"
+            )
+            cases[f"{env_id}|batched|{name}"] = lambda e=env_id, f=name: batched_step_us(
+                e, args.n, vec_steps, f
+            )
+    best = interleaved_best(cases, args.repeats)
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, numpy {np.__version__}; best of {args.repeats} runs\n"
+    )
+    head = f"| env | filter | single step [us] | x EKF | batched N={args.n}, EO [us/env-step] |"
+    print(head + " x EKF |")
+    print("|---|---|---|---|---|---|")
+    for env_id in ENVS:
+        s0, b0 = best[f"{env_id}|single|ekf"], best[f"{env_id}|batched|ekf"]
+        for name in FILTERS:
+            s, b = best[f"{env_id}|single|{name}"], best[f"{env_id}|batched|{name}"]
+            print(
+                f"| {env_id.split('/')[1]} | {name} | {s:.1f} | {s / s0:.2f} | {b:.3f} | "
+                f"{b / b0:.2f} |"
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,323 @@
+"""The alternative filters (vision_guidance_env/filters.py, ``filter`` config key): each
+against an independent covariance-form implementation, the inverse-depth covariance transform
+against a Monte Carlo of the filter's own Gaussian, agreement with the paper's EKF where the
+problem is near linear, positive definite covariances, the batched env equal to the single env,
+and the consistency tooling (chi-square quantiles against mpmath)."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import vision_guidance_env  # noqa: F401
+from vision_guidance_env.ekf import PositionFilter
+from vision_guidance_env.filters import (
+    FILTERS,
+    ITERATIONS,
+    InverseDepthFilter,
+    IteratedFilter,
+    anchor_frame,
+    idp_cartesian,
+)
+from vision_guidance_env.layout import COV_INDEX
+
+RDV, OBS = "VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0"
+
+
+def _mat(p: tuple) -> np.ndarray:
+    out = np.empty((3, 3))
+    for (i, j), v in zip(COV_INDEX, p, strict=True):
+        out[i, j] = out[j, i] = v
+    return out
+
+
+def _attitude(yaw: float, pitch: float) -> tuple:
+    """A camera attitude L_c (rows: the camera axes in the inertial frame), row-major."""
+    cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+    b = np.array([cp * cy, cp * sy, sp])
+    y = np.array([-sy, cy, 0.0])
+    z = np.cross(b, y)
+    return tuple(np.stack([b, y, z]).ravel())
+
+
+def _project(x: np.ndarray, att: tuple) -> np.ndarray:
+    c = np.array(att).reshape(3, 3) @ x
+    return np.array([c[1] / c[0], c[2] / c[0]])
+
+
+def _jacobian(x: np.ndarray, att: tuple) -> np.ndarray:
+    """dh/dX of the pinhole projection by central differences (independent of the kernels'
+    analytic H = Hbar L_c / Xc)."""
+    eps = 1e-6 * max(1.0, float(np.linalg.norm(x)))
+    cols = [
+        (_project(x + eps * e, att) - _project(x - eps * e, att)) / (2 * eps) for e in np.eye(3)
+    ]
+    return np.stack(cols, axis=1)
+
+
+def _kalman(x, P, z, h, H, R):
+    """The covariance-form Kalman update with Joseph's form (the textbook, eqs. 12-14)."""
+    S = H @ P @ H.T + R
+    K = P @ H.T @ np.linalg.inv(S)
+    x_new = x + K @ (z - h)
+    IKH = np.eye(len(x)) - K @ H
+    return x_new, IKH @ P @ IKH.T + K @ R @ K.T
+
+
+def _random_case(rng: np.random.Generator):
+    att = _attitude(rng.uniform(-0.5, 0.5), rng.uniform(-0.4, 0.4))
+    boresight = np.array(att[:3])
+    truth = boresight * rng.uniform(20.0, 120.0) + rng.normal(0.0, 3.0, 3)
+    prior = truth + rng.normal(0.0, 2.0, 3)
+    A = rng.normal(size=(3, 3))
+    P = 4.0 * np.eye(3) + A @ A.T
+    sigma = rng.uniform(0.3, 2.0)
+    z = _project(truth, att) + rng.normal(0.0, sigma / (np.array(att[:3]) @ truth), 2)
+    return att, prior, P, sigma, z
+
+
+def test_iterated_ekf_against_a_covariance_form_gauss_newton() -> None:
+    """IteratedFilter.update = the textbook iterated EKF (Gauss-Newton with R = sigma^2 /
+    Xc_i^2 at each iterate, H by finite differences, Joseph form) to 1e-7."""
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        att, prior, P, sigma, z = _random_case(rng)
+        p6 = tuple(P[i, j] for i, j in COV_INDEX)
+        x_new, p_new = IteratedFilter().update(tuple(prior), p6, tuple(z), att, sigma)
+        xi = prior.copy()
+        for _ in range(ITERATIONS):
+            H = _jacobian(xi, att)
+            depth = np.array(att[:3]) @ xi
+            R = (sigma / depth) ** 2 * np.eye(2)
+            h_lin = _project(xi, att) + H @ (prior - xi)  # h(x_i) + H_i (x^- - x_i)
+            xi, Pi = _kalman(prior, P, z, h_lin, H, R)
+        scale = max(1.0, float(np.abs(prior).max()))
+        np.testing.assert_allclose(x_new, xi, rtol=0, atol=1e-7 * scale)
+        np.testing.assert_allclose(_mat(p_new), Pi, rtol=1e-6, atol=1e-9)
+
+
+def _point(anchor: np.ndarray, frame: tuple, si: np.ndarray) -> np.ndarray:
+    """X(s) = B + (u0 + alpha v1 + beta v2) / rho (the inverse-depth point, written here
+    independently of filters.idp_cartesian)."""
+    u0, v1, v2 = np.array(frame[:3]), np.array(frame[3:6]), np.array(frame[6:])
+    return anchor + (u0 + si[0] * v1 + si[1] * v2) / si[2]
+
+
+def test_inverse_depth_update_against_a_covariance_form_ekf_on_its_state() -> None:
+    """InverseDepthFilter's tracked update = the textbook EKF on s = (alpha, beta, rho) with
+    h(s) the projection of X(s), H = dh/ds by finite differences and R = sigma^2 / Xc_hat^2 I
+    (eq. 16), to 1e-6; its published estimate and covariance are X(s') and J P_s' J^T (J by
+    finite differences). The image points come from truths drawn from the filter's Gaussian."""
+    rng = np.random.default_rng(2)
+    filt = InverseDepthFilter()
+    for _ in range(50):
+        att, prior, _, sigma, _ = _random_case(rng)
+        anchor = rng.normal(0.0, 2.0, 3)
+        frame = anchor_frame(*(prior - anchor))
+        rho0 = 1.0 / np.linalg.norm(prior - anchor)
+        s = np.array([rng.normal(0, 0.02), rng.normal(0, 0.02), rho0])
+        A = np.diag([0.01, 0.01, 0.1 * rho0]) @ rng.normal(size=(3, 3))  # rows scaled
+        Ps = A @ A.T + np.diag([1e-4, 1e-4, (0.05 * rho0) ** 2])  # rho's std ~ 0.2 rho
+        ps6 = tuple(Ps[i, j] for i, j in COV_INDEX)
+        truth = _point(anchor, frame, rng.multivariate_normal(s, Ps))
+        depth_true = np.array(att[:3]) @ truth
+        z = _project(truth, att) + rng.normal(0.0, sigma / depth_true, 2)
+        xc, pc = idp_cartesian(tuple(s), tuple(anchor), frame, ps6)
+        new_x, new_p = filt.update(
+            (*xc, *s, *anchor, *frame, 0.0), (*pc, *ps6), tuple(z), att, sigma
+        )
+        eps = 1e-7
+        H = np.stack(
+            [(_project(_point(anchor, frame, s + eps * e), att)
+              - _project(_point(anchor, frame, s - eps * e), att)) / (2 * eps) for e in np.eye(3)],
+            axis=1,
+        )  # fmt: skip
+        depth = np.array(att[:3]) @ _point(anchor, frame, s)
+        R = (sigma / depth) ** 2 * np.eye(2)
+        s_ref, Ps_ref = _kalman(s, Ps, z, _project(_point(anchor, frame, s), att), H, R)
+        np.testing.assert_allclose(new_x[3:6], s_ref, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(_mat(new_p[6:]), Ps_ref, rtol=1e-5, atol=1e-12)
+        np.testing.assert_allclose(new_x[:3], _point(anchor, frame, s_ref), rtol=1e-6)
+        J = np.stack(
+            [(_point(anchor, frame, s_ref + 1e-8 * e) - _point(anchor, frame, s_ref - 1e-8 * e))
+             / 2e-8 for e in np.eye(3)],
+            axis=1,
+        )  # fmt: skip
+        np.testing.assert_allclose(_mat(new_p[:6]), J @ Ps_ref @ J.T, rtol=1e-4, atol=1e-9)
+        assert new_x[18] == 0.0
+
+
+def test_inverse_depth_covariance_transform_against_monte_carlo() -> None:
+    """The published covariance J P_s J^T against the sample covariance of X(s) over 200,000
+    draws of s ~ N(s_hat, P_s) at a typical spread (relative range std 5 %): within 3 % (the
+    first-order transform's own error at that spread is about 1 %)."""
+    rng = np.random.default_rng(3)
+    frame = anchor_frame(60.0, 10.0, -5.0)
+    u0, v1, v2 = (np.array(frame[i : i + 3]) for i in (0, 3, 6))
+    anchor = np.array([-2.0, 1.0, 0.5])
+    s = np.array([0.01, -0.02, 1 / 60.0])
+    Ps = np.diag([0.02**2, 0.015**2, (0.05 * s[2]) ** 2])
+    Ps[0, 2] = Ps[2, 0] = 0.3 * 0.02 * 0.05 * s[2]
+    draws = rng.multivariate_normal(s, Ps, size=200_000)
+    X = anchor + (u0 + draws[:, :1] * v1 + draws[:, 1:2] * v2) / draws[:, 2:3]
+    _, pc = idp_cartesian(tuple(s), tuple(anchor), frame, tuple(Ps[i, j] for i, j in COV_INDEX))
+    sample = np.cov(X.T)
+    np.testing.assert_allclose(
+        _mat(pc),
+        sample,
+        rtol=0.03,
+        atol=0.03 * np.sqrt(np.outer(np.diag(sample), np.diag(sample))).max() * 0.05,
+    )
+
+
+@pytest.mark.parametrize("name", ["idp", "iekf"])
+def test_near_linear_problem_gives_the_ekf_estimate(name: str) -> None:
+    """Negligible noise (sigma = 1e-3) and a tight prior (p0_std = 0.01 ft): the filter's
+    estimates stay within 1e-3 ft of the EKF's over a whole rendezvous episode (the same EO
+    actions in both)."""
+    from policies import make_policy
+
+    kw = {"sigma": 1e-3, "p0_std": 0.01, "scenario": "random"}
+    a, b = gym.make(RDV, **kw), gym.make(RDV, filter=name, **kw)
+    eo = make_policy("eo", a)
+    oa, _ = a.reset(seed=4)
+    b.reset(seed=4)
+    worst, done = 0.0, False
+    while not done:
+        action = eo.predict(oa)[0]
+        oa, _, done, _, _ = a.step(action)
+        b.step(action)
+        gap = a.unwrapped.truth().estimates - b.unwrapped.truth().estimates
+        worst = max(worst, float(np.abs(gap).max()))
+    assert worst < 1e-3
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    name=st.sampled_from(["idp", "iekf"]),
+    sigma=st.sampled_from([1e-3, 0.1, 1.0, 10.0]),
+    camera=st.sampled_from(["inertial", "gimbal", "los0", "velocity"]),
+    env_id=st.sampled_from([RDV, OBS]),
+)
+def test_covariances_stay_symmetric_positive_definite(
+    seed: int, name: str, sigma: float, camera: str, env_id: str
+) -> None:
+    """Random episodes (random actions): every published covariance has a Cholesky factor in
+    float64 and in float32 (the observation), and the estimates are finite."""
+    env = gym.make(env_id, filter=name, sigma=sigma, camera=camera, scenario="random")
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    lay = env.unwrapped.mission.layout
+    for _ in range(60):
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        t = env.unwrapped.truth()
+        assert np.all(np.isfinite(t.estimates))
+        for det, cov in zip(t.detected, t.covariances, strict=True):
+            if det:
+                np.linalg.cholesky(cov)
+        for field in [k for k in lay.slices if k.endswith("covariance")]:
+            p = tuple(obs[lay.slices[field]].astype(np.float64))
+            if any(p):
+                np.linalg.cholesky(_mat(p).astype(np.float32))
+        if terminated or truncated:
+            break
+
+
+@pytest.mark.parametrize("env_id", [RDV, OBS])
+@pytest.mark.parametrize("name", ["idp", "iekf"])
+def test_batched_env_equals_single_envs(env_id: str, name: str) -> None:
+    """The batched env's episodes are the single envs' of the same seeds: with the inertial
+    camera bit for bit, NEES metrics included; with the gimbal camera bit for bit in cost and
+    miss, the NEES to 1e-9 where the filter holds (its float64 state differs from the single
+    env's in the last bits there, as the EKF's does: the camera attitude's numpy arithmetic on
+    one axis and on a batch; the float32 observation, and so every action, is the same)."""
+    from train.evaluate import evaluate
+
+    for camera in ("inertial", "gimbal"):
+        kw = {"filter": name, "scenario": "random", "camera": camera, "diagnostics": True}
+        a = evaluate(env_id, ["eo", "osa"], 12, 3, kw, vectorized=True)
+        b = evaluate(env_id, ["eo", "osa"], 12, 3, kw, vectorized=False)
+        for x, y in zip(a, b, strict=True):
+            for ex, ey in zip(x.episodes, y.episodes, strict=True):
+                assert (ex["cost"], ex["miss_distance"]) == (ey["cost"], ey["miss_distance"])
+                if camera == "inertial":
+                    assert (ex["nees_time_avg"], ex["nees_in_band"]) == (
+                        ey["nees_time_avg"], ey["nees_in_band"]
+                    )  # fmt: skip
+                elif ey["nees_time_avg"] < 1e3:
+                    assert ex["nees_time_avg"] == pytest.approx(ey["nees_time_avg"], rel=1e-9)
+
+
+def test_filter_key_is_validated_and_the_ekf_is_the_default() -> None:
+    assert isinstance(gym.make(RDV).unwrapped.mission.filter, PositionFilter)
+    assert type(gym.make(RDV).unwrapped.mission.filter) is FILTERS["ekf"]
+    with pytest.raises(
+        ValueError, match="config 'filter' must be one of \\['ekf', 'idp', 'iekf'\\]"
+    ):
+        gym.make(RDV, filter="ukf")
+    with pytest.raises(ValueError, match="must be one of \\['ekf'\\] for the moving_target"):
+        gym.make("VisionGuidance/MovingTarget-v0", filter="idp")
+    with pytest.raises(ValueError, match="config 'filter'"):
+        gym.make_vec(RDV, num_envs=2, vectorization_mode="vector_entry_point", filter=3)
+
+
+def test_the_first_measurement_initialises_the_inverse_depth_state() -> None:
+    """Before its first measurement an idp point publishes the prior (X_hat_0, p0^2 I, as the
+    EKF); the first image point sets the anchor at the vehicle and u0 along the measured line
+    of sight, with alpha = beta = 0."""
+    a, b = gym.make(RDV, scenario="random"), gym.make(RDV, scenario="random", filter="idp")
+    oa, _ = a.reset(seed=9)
+    ob, _ = b.reset(seed=9)
+    np.testing.assert_array_equal(oa, ob)  # the prior, published the same
+    ob, *_ = b.step(np.zeros(3, dtype=np.float32))
+    state = b.unwrapped._est[0]
+    assert state[18] == 0.0 and state[3] == 0.0 and state[4] == 0.0
+    z = b.unwrapped.truth().image_points[0]
+    los = np.array([1.0, z[0], z[1]])
+    np.testing.assert_allclose(state[9:12], los / np.linalg.norm(los), atol=1e-12)  # inertial L_c
+    anchor = np.array(state[6:9])
+    assert np.linalg.norm(anchor) == 0.0  # the vehicle at the measurement
+
+
+def test_chi_square_quantiles_against_mpmath() -> None:
+    """consistency.chi2_quantile (Wilson-Hilferty) against mpmath's exact quantile to 1e-3
+    from 30 degrees of freedom on, and evaluate.NEES_BAND_3 exact to 1e-9."""
+    import mpmath
+
+    from train.consistency import average_nees_band, chi2_quantile
+    from train.evaluate import NEES_BAND_3
+
+    def exact(p: float, k: float) -> float:
+        def cdf(x: float) -> mpmath.mpf:
+            return mpmath.gammainc(k / 2, 0, x / 2, regularized=True) - p
+
+        return float(mpmath.re(mpmath.findroot(cdf, (1e-6, 10.0 * k + 40.0), solver="bisect")))
+
+    for k in (30, 300, 3000, 30000):
+        for p in (0.025, 0.975):
+            assert chi2_quantile(p, k) == pytest.approx(exact(p, k), rel=1e-3)
+    assert NEES_BAND_3[0] == pytest.approx(exact(0.025, 3), rel=1e-9)
+    assert NEES_BAND_3[1] == pytest.approx(exact(0.975, 3), rel=1e-9)
+    lo, hi = average_nees_band(1000)
+    assert lo < 3.0 < hi and hi - lo == pytest.approx(2 * 1.96 * math.sqrt(6 / 1000), rel=0.02)
+
+
+def test_consistency_study_rows_and_the_ekf_inconsistency() -> None:
+    """A small consistency run: rows for every cell, and on the random rendezvous the paper's
+    EKF has its average NEES outside the band at most steps while the inverse-depth filter has
+    it inside at most (the study's finding at 1000 runs, checked here at 100)."""
+    from train.consistency import average_nees_band, nees_trace
+
+    out = {}
+    for name in ("ekf", "idp"):
+        _, t, mean, count = nees_trace(RDV, "eo", {"scenario": "random", "filter": name}, 100, 0)
+        bands = np.array([average_nees_band(int(c)) for c in count])
+        out[name] = float(np.mean((mean >= bands[:, 0]) & (mean <= bands[:, 1])))
+        assert len(t) == 200 and np.all(count == 100)
+    assert out["ekf"] < 0.1 and out["idp"] > 0.8
