@@ -15,34 +15,16 @@ import argparse
 import os
 import platform
 import sys
-import time
 from collections.abc import Callable
 
-import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_step import env_step_us, interleaved_best  # noqa: E402
+from bench_step import env_step_us, interleaved_best, vector_step_us  # noqa: E402
 
-from policies import make_policy  # noqa: E402
 from vision_guidance_env.filters import FILTERS  # noqa: E402
 
 ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
-
-
-def batched_step_us(env_id: str, n: int, steps: int, filter_name: str) -> float:
-    """Wall time per env-step [us] of the native batched env of ``n`` envs with EO deciding
-    (batched, inside the timing), ``steps`` steps from a seeded reset (autoresets inside)."""
-    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
-                       filter=filter_name, scenario="random")  # fmt: skip
-    policy = make_policy("eo", vec.unwrapped)
-    obs, _ = vec.reset(seed=0)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        obs, *_ = vec.step(policy.predict(obs)[0])
-    elapsed = time.perf_counter() - t0
-    vec.close()
-    return 1e6 * elapsed / (steps * n)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -58,8 +40,8 @@ def main(argv: list[str] | None = None) -> None:
             cases[f"{env_id}|single|{name}"] = lambda e=env_id, f=name: env_step_us(
                 e, args.steps, filter=f, scenario="random"
             )
-            cases[f"{env_id}|batched|{name}"] = lambda e=env_id, f=name: batched_step_us(
-                e, args.n, vec_steps, f
+            cases[f"{env_id}|batched|{name}"] = lambda e=env_id, f=name: vector_step_us(
+                e, args.n, "vector_entry_point", vec_steps, "eo", filter=f, scenario="random"
             )
     best = interleaved_best(cases, args.repeats)
     print(

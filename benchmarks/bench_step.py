@@ -107,16 +107,19 @@ def decision_us(env_id: str, policy: str, steps: int) -> float:
     return 1e6 * (time.perf_counter() - t0) / (reps * len(observations))
 
 
-def vector_step_us(env_id: str, n: int, mode: str, steps: int, policy: str | None) -> float:
-    """Wall time per env-step [us] of a vector env of ``n`` envs (``policy`` decides, batched,
-    inside the timing; ``None``: pre-drawn random actions). Autoresets are inside the timing:
-    use ``steps`` of at least an episode for the aggregate throughput."""
-    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode)
+def vector_step_us(
+    env_id: str, n: int, mode: str, steps: int, policy: str | None, **kwargs: object
+) -> float:
+    """Wall time per env-step [us] of a vector env of ``n`` envs of config ``kwargs``
+    (``policy`` decides, batched, inside the timing; ``None``: pre-drawn random actions).
+    Autoresets are inside the timing: use ``steps`` of at least an episode for the aggregate
+    throughput."""
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, **kwargs)
     obs, _ = vec.reset(seed=0)
     vec.action_space.seed(0)
     pol = None
     if policy is not None:
-        single = vec.unwrapped if mode == "vector_entry_point" else gym.make(env_id)
+        single = vec.unwrapped if mode == "vector_entry_point" else gym.make(env_id, **kwargs)
         pol = make_policy(policy, single)
     actions = [vec.action_space.sample() for _ in range(min(steps, 50))]
     t0 = time.perf_counter()

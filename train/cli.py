@@ -779,28 +779,22 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--out", required=True, help="the network file (.npz; a .json beside it)")
     im.set_defaults(func=cmd_imitate)
 
-    hz = sub.add_parser("horizon", help="median J against msa's maneuver horizon (a figure)")
-    hz.add_argument("--episodes", type=int, default=200, help="episodes per scenario and law")
+    def study(name: str, what: str, episodes: int, per: str, func: Any) -> Any:
+        """A figure study's command: --episodes, --seed, --out results/<name>."""
+        parser = sub.add_parser(name, help=f"{what} (a figure)")
+        parser.add_argument("--episodes", type=int, default=episodes, help=f"episodes per {per}")
+        parser.add_argument("--seed", type=int, default=0, help="first seed")
+        parser.add_argument("--out", default=f"results/{name}")
+        parser.set_defaults(func=func)
+        return parser
+
+    hz = study("horizon", "median J against msa's maneuver horizon", 200, "scenario and law",
+               cmd_horizon)  # fmt: skip
     hz.add_argument("--horizons", type=int, nargs="+", default=list(DEFAULT_HORIZONS))
-    hz.add_argument("--seed", type=int, default=0, help="first seed")
-    hz.add_argument("--out", default="results/horizon")
-    hz.set_defaults(func=cmd_horizon)
-
-    pa = sub.add_parser(
-        "pareto", help="violation rate against cost of the avoidance settings (a figure)"
-    )
-    pa.add_argument("--episodes", type=int, default=1000, help="episodes per scenario and cell")
-    pa.add_argument("--seed", type=int, default=0, help="first seed")
-    pa.add_argument("--out", default="results/pareto")
-    pa.set_defaults(func=cmd_pareto)
-
-    co = sub.add_parser(
-        "consistency", help="the filters' average NEES against its chi-square band (a figure)"
-    )
-    co.add_argument("--episodes", type=int, default=1000, help="runs per cell")
-    co.add_argument("--seed", type=int, default=0, help="first seed")
-    co.add_argument("--out", default="results/consistency")
-    co.set_defaults(func=cmd_consistency)
+    study("pareto", "violation rate against cost of the avoidance settings", 1000,
+          "scenario and cell", cmd_pareto)  # fmt: skip
+    study("consistency", "the filters' average NEES against its chi-square band", 1000,
+          "mission, scenario, filter and law", cmd_consistency)  # fmt: skip
 
     fe = sub.add_parser(
         "final-eval", help="re-score trained runs on their fixed seeds (writes final_eval.json)"
