@@ -72,27 +72,35 @@ def _all(flag: Any) -> bool:
     return bool(flag) if isinstance(flag, float) else bool(np.all(flag))
 
 
-def _sym6(p: Sequence) -> tuple:
-    """The 3x3 symmetric matrix of 6 entries (``COV_INDEX``) as its 9 entries row by row."""
-    a, d, f, b, c, e = p
-    return (a, b, c, b, d, e, c, e, f)
-
-
 def _congruence(j: Sequence, p: Sequence) -> tuple:
     """J P J^T of a 3x3 ``j`` (9 entries row by row) and a symmetric ``p`` (6 entries), as
-    6 entries (``COV_INDEX``)."""
-    q = _sym6(p)
-    # W = J P (rows of J times P)
-    w = [
-        j[3 * r] * q[c] + j[3 * r + 1] * q[3 + c] + j[3 * r + 2] * q[6 + c]
-        for r in range(3)
-        for c in range(3)
-    ]
-
-    def entry(r: int, c: int) -> Any:
-        return w[3 * r] * j[3 * c] + w[3 * r + 1] * j[3 * c + 1] + w[3 * r + 2] * j[3 * c + 2]
-
-    return (entry(0, 0), entry(1, 1), entry(2, 2), entry(0, 1), entry(0, 2), entry(1, 2))
+    6 entries (``COV_INDEX``); written out (the single env's step: no loop, no call)."""
+    j00, j01, j02, j10, j11, j12, j20, j21, j22 = j
+    a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
+    # W = J P, row by row
+    w00, w01, w02 = (
+        j00 * a + j01 * b + j02 * c,
+        j00 * b + j01 * d + j02 * e,
+        j00 * c + j01 * e + j02 * f,
+    )
+    w10, w11, w12 = (
+        j10 * a + j11 * b + j12 * c,
+        j10 * b + j11 * d + j12 * e,
+        j10 * c + j11 * e + j12 * f,
+    )
+    w20, w21, w22 = (
+        j20 * a + j21 * b + j22 * c,
+        j20 * b + j21 * d + j22 * e,
+        j20 * c + j21 * e + j22 * f,
+    )
+    return (
+        w00 * j00 + w01 * j01 + w02 * j02,
+        w10 * j10 + w11 * j11 + w12 * j12,
+        w20 * j20 + w21 * j21 + w22 * j22,
+        w00 * j10 + w01 * j11 + w02 * j12,
+        w00 * j20 + w01 * j21 + w02 * j22,
+        w10 * j20 + w11 * j21 + w12 * j22,
+    )
 
 
 def anchor_frame(x: Any, y: Any, z: Any) -> tuple:
@@ -273,7 +281,9 @@ class InverseDepthFilter(PositionFilter):
         ok = (depth > 0.0) * 1.0  # 1: take the update, 0: keep the prediction (no branch)
         keep = 1.0 - ok
         s = (ok * s[0] + keep * al, ok * s[1] + keep * be, ok * s[2] + keep * rho)
-        ps = tuple(ok * a + keep * b for a, b in zip(ps, p[6:], strict=True))
+        q0, q1, q2, q3, q4, q5 = p[6:]
+        ps = (ok * ps[0] + keep * q0, ok * ps[1] + keep * q1, ok * ps[2] + keep * q2,
+              ok * ps[3] + keep * q3, ok * ps[4] + keep * q4, ok * ps[5] + keep * q5)  # fmt: skip
         xc, pc = idp_cartesian(s, (b0, b1, b2), frame, ps)
         return (*xc, *s, b0, b1, b2, *frame), (*pc, *ps)
 
@@ -308,8 +318,11 @@ class IteratedFilter(PositionFilter):
             depth = att[0] * new_x[0] + att[1] * new_x[1] + att[2] * new_x[2]
             ok = (depth > 0.0) * 1.0  # 1: take the iterate, 0: keep the last (no branch)
             keep = 1.0 - ok
-            xi = tuple(ok * a + keep * b for a, b in zip(new_x, xi, strict=True))
-            pi = tuple(ok * a + keep * b for a, b in zip(new_p, pi, strict=True))
+            xi = (ok * new_x[0] + keep * xi[0], ok * new_x[1] + keep * xi[1],
+                  ok * new_x[2] + keep * xi[2])  # fmt: skip
+            pi = (ok * new_p[0] + keep * pi[0], ok * new_p[1] + keep * pi[1],
+                  ok * new_p[2] + keep * pi[2], ok * new_p[3] + keep * pi[3],
+                  ok * new_p[4] + keep * pi[4], ok * new_p[5] + keep * pi[5])  # fmt: skip
         return xi, pi
 
 
