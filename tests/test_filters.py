@@ -11,10 +11,11 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import vision_guidance_env  # noqa: F401
+from tests.profiles import examples
 from vision_guidance_env.ekf import PositionFilter
 from vision_guidance_env.filters import (
     FILTERS,
@@ -111,8 +112,9 @@ def _point(anchor: np.ndarray, frame: tuple, si: np.ndarray) -> np.ndarray:
 def test_inverse_depth_update_against_a_covariance_form_ekf_on_its_state() -> None:
     """InverseDepthFilter's tracked update = the textbook EKF on s = (alpha, beta, rho) with
     h(s) the projection of X(s), H = dh/ds by finite differences and R = sigma^2 / Xc_hat^2 I
-    (eq. 16), to 1e-6; its published estimate and covariance are X(s') and J P_s' J^T (J by
-    finite differences). The image points come from truths drawn from the filter's Gaussian."""
+    (eq. 16): its point X(s') to 1e-6 and its published covariance J P_s' J^T (J by finite
+    differences) to 1e-4, whatever frame the update then re-centres on. The image points come
+    from truths drawn from the filter's Gaussian."""
     rng = np.random.default_rng(2)
     filt = InverseDepthFilter()
     for _ in range(50):
@@ -140,8 +142,14 @@ def test_inverse_depth_update_against_a_covariance_form_ekf_on_its_state() -> No
         depth = np.array(att[:3]) @ _point(anchor, frame, s)
         R = (sigma / depth) ** 2 * np.eye(2)
         s_ref, Ps_ref = _kalman(s, Ps, z, _project(_point(anchor, frame, s), att), H, R)
-        np.testing.assert_allclose(new_x[3:6], s_ref, rtol=1e-6, atol=1e-9)
-        np.testing.assert_allclose(_mat(new_p[6:]), Ps_ref, rtol=1e-5, atol=1e-12)
+        # the update's own state is re-centred (alpha = beta = 0, filters.recentre): its point
+        # and first-order covariance are the reference's
+        assert new_x[3] == 0.0 and new_x[4] == 0.0
+        new_frame = new_x[9:18]
+        np.testing.assert_allclose(
+            _point(np.array(new_x[6:9]), new_frame, np.array(new_x[3:6])),
+            _point(anchor, frame, s_ref), rtol=1e-6,
+        )  # fmt: skip
         np.testing.assert_allclose(new_x[:3], _point(anchor, frame, s_ref), rtol=1e-6)
         J = np.stack(
             [(_point(anchor, frame, s_ref + 1e-8 * e) - _point(anchor, frame, s_ref - 1e-8 * e))
@@ -197,7 +205,8 @@ def test_near_linear_problem_gives_the_ekf_estimate(name: str) -> None:
     assert worst < 1e-3
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60))
+@example(seed=3, name="idp", sigma=10.0, camera="gimbal", env_id=RDV)  # a frame drift once
 @given(
     seed=st.integers(0, 10_000),
     name=st.sampled_from(["idp", "iekf"]),
@@ -321,3 +330,72 @@ def test_consistency_study_rows_and_the_ekf_inconsistency() -> None:
         out[name] = float(np.mean((mean >= bands[:, 0]) & (mean <= bands[:, 1])))
         assert len(t) == 200 and np.all(count == 100)
     assert out["ekf"] < 0.1 and out["idp"] > 0.8
+
+
+def test_recentre_keeps_the_point_and_its_covariance() -> None:
+    """filters.recentre turns the frame onto the bearing (alpha = beta = 0, u0 along it) and
+    leaves the published X and J P_s J^T unchanged (to 1e-12 and 1e-9), for bearings up to 60
+    degrees off u0."""
+    from vision_guidance_env.filters import recentre
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        frame = anchor_frame(*rng.normal(size=3))
+        s = np.array([*rng.uniform(-1.5, 1.5, 2), rng.uniform(0.002, 0.5)])
+        A = rng.normal(size=(3, 3)) * np.array([[0.02], [0.02], [0.2 * s[2]]])
+        ps = tuple((A @ A.T + 1e-6 * np.eye(3))[i, j] for i, j in COV_INDEX)
+        anchor = tuple(rng.normal(size=3))
+        x0, p0 = idp_cartesian(tuple(s), anchor, frame, ps)
+        s1, frame1, ps1 = recentre(tuple(s), frame, ps)
+        assert s1[0] == 0.0 and s1[1] == 0.0
+        x1, p1 = idp_cartesian(s1, anchor, frame1, ps1)
+        np.testing.assert_allclose(x1, x0, rtol=1e-12, atol=1e-12 * np.abs(x0).max())
+        np.testing.assert_allclose(_mat(p1), _mat(p0), rtol=1e-9, atol=1e-12 * np.abs(p0).max())
+        np.linalg.cholesky(_mat(ps1))
+
+
+def test_first_measurement_bearing_covariance_against_monte_carlo() -> None:
+    """The first measurement's bearing covariance (sigma rho)^2 (I - w w^T) against the
+    spread of the measured line of sight's (alpha, beta) over 100,000 noisy image points of
+    one point 40 ft away, 35 deg off the boresight (l = 1.22): both variances to 3 %."""
+    att = _attitude(0.3, -0.2)
+    L = np.array(att).reshape(3, 3)
+    direction = L.T @ np.array([1.0, 0.55, -0.42])
+    point = 40.0 * direction / np.linalg.norm(direction)
+    sigma = 1.0
+    z0 = _project(point, att)
+    depth = L[0] @ point
+    filt = InverseDepthFilter()
+    x, p = filt.initial(tuple(point), (10.0, 0.0, 0.0), 5.0)  # the prior at the point
+    new_x, new_p = filt.update(x, p, tuple(z0), att, sigma)
+    frame = new_x[9:18]
+    u0, v1, v2 = np.array(frame[:3]), np.array(frame[3:6]), np.array(frame[6:])
+    rng = np.random.default_rng(6)
+    zs = z0 + rng.normal(0.0, sigma / depth, (100_000, 2))
+    rays = (L.T @ np.stack([np.ones(len(zs)), zs[:, 0], zs[:, 1]])).T
+    ab = np.stack([rays @ v1, rays @ v2], axis=1) / (rays @ u0)[:, None]
+    np.testing.assert_allclose(_mat(new_p[6:])[:2, :2], np.cov(ab.T), rtol=0.03, atol=1e-9)
+    assert new_x[5] == pytest.approx(1.0 / 40.0, rel=1e-12)  # the prior's depth on the ray
+    # its variance: the prior's along the ray (5 ft) as an inverse depth, 5^2 / 40^4
+    assert _mat(new_p[6:])[2, 2] == pytest.approx(25.0 / 40.0**4, rel=1e-9)
+
+
+def test_inverse_depth_floor_at_a_point_beyond_infinity() -> None:
+    """An image point that says "farther than infinity" (on the anchor's own bearing, seen
+    from 5 ft aside of the anchor, with the depth barely known) floors rho at RHO_MIN; the
+    point is then published at 1000 ft (RHO_PUBLISHED), its covariance positive definite."""
+    from vision_guidance_env.filters import RHO_MIN, RHO_PUBLISHED
+
+    filt = InverseDepthFilter()
+    att = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # looking along X
+    frame = anchor_frame(1.0, 0.25, 0.0)
+    anchor = (0.0, -5.0, 0.0)
+    s = (0.0, 0.0, math.hypot(1.0, 0.25) / 20.0)  # X = (18.8, -0.3, 0): 20 ft from the anchor
+    ps = (1e-8, 1e-8, 4e-3, 0.0, 0.0, 0.0)
+    xc, pc = idp_cartesian(s, anchor, frame, ps)
+    new_x, new_p = filt.update((*xc, *s, *anchor, *frame, 0.0), (*pc, *ps), (0.3, 0.0), att, 1e-3)
+    assert new_x[5] == pytest.approx(RHO_MIN, rel=1e-9)
+    assert np.linalg.norm(np.array(new_x[:3]) - anchor) == pytest.approx(
+        1.0 / RHO_PUBLISHED, rel=1e-6
+    )
+    np.linalg.cholesky(_mat(new_p[:6]))

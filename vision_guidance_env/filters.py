@@ -7,18 +7,18 @@ NEES far above the chi-square band). Two alternatives, both for the 3-state miss
 (floats for the single env, arrays of one shape for the batched env):
 
 - ``"idp"``, ``InverseDepthFilter``: the inverse-depth parametrisation of monocular SLAM
-  (Civera, Davison and Montiel, IEEE T-RO 2008), anchored at the vehicle's position at first
-  sight. The point is X = B + (u0 + alpha v1 + beta v2) / rho, with B the anchor relative to
-  the vehicle [ft], (u0, v1, v2) an orthonormal frame fixed at first sight (u0 along the
-  initial estimate), alpha, beta the point's bearing in that frame's tangent plane and rho
-  the inverse depth along u0 [1/ft]; the filter state is s = (alpha, beta, rho). rho X =
-  rho B + u0 + alpha v1 + beta v2 is linear in s and the pinhole projection is scale-free, so
-  the measurement is smooth down to rho = 0 (a point at infinity): with c = L_c (rho X) the
-  depth-scaled measurement c0 (z - h) = M G (s - s_hat) + noise, M = Hbar L_c (eq. 15),
-  G = [v1, v2, B], of variance sigma^2 rho^2 (eq. 16's R = sigma^2/Xc^2 I times c0^2,
-  c0 = rho Xc). Initialised from the prior X_hat_0, P0 = p0^2 I: s0 = (0, 0, 1/|X_hat_0|),
-  P_s0 = p0^2 diag(rho^2, rho^2, rho^4) (the prior's bearing std p0/r and its range std p0
-  as an inverse-depth std p0/r^2; the first-order transform of P0).
+  (Civera, Davison and Montiel, IEEE T-RO 2008), anchored at the vehicle's position at the
+  point's first measurement. The point is X = B + (u0 + alpha v1 + beta v2) / rho, with B the
+  anchor relative to the vehicle [ft], (u0, v1, v2) an orthonormal frame, alpha, beta the
+  point's bearing in that frame's tangent plane and rho the inverse depth along u0 [1/ft];
+  the filter state is s = (alpha, beta, rho). rho X = rho B + u0 + alpha v1 + beta v2 is
+  linear in s and the pinhole projection is scale-free, so the measurement is smooth down to
+  rho = 0 (a point at infinity): with c = L_c (rho X) the depth-scaled measurement
+  c0 (z - h) = M G (s - s_hat) + noise, M = Hbar L_c (eq. 15), G = [v1, v2, B], of variance
+  sigma^2 rho^2 (eq. 16's R = sigma^2/Xc^2 I times c0^2, c0 = rho Xc). After each update the
+  frame is turned onto the new bearing (``recentre``: alpha = beta = 0, the same point and
+  first-order covariance). Initialised at the first measurement from the image point and the
+  prior (``InverseDepthFilter``'s docstring); until then it publishes the prior.
 - ``"iekf"``, ``IteratedFilter``: the iterated EKF (Gauss-Newton on the measurement), the
   paper's Cartesian state and prediction, the update relinearised ``ITERATIONS`` times at the
   new estimate (an iterate behind the camera is not taken).
@@ -29,8 +29,9 @@ its covariance. For ``"idp"`` they are the first-order transform of (s, P_s): X_
 -(X_hat - B) / rho] (tested against a Monte Carlo of the filter's own Gaussian).
 
 State layout (what the envs store per point, ``size`` observable entries first): ``"idp"``
-x = (X_hat (3) [ft], alpha, beta, rho [1/ft], B (3) [ft], u0 (3), v1 (3), v2 (3)), 18 entries;
-its covariance (P (6) [ft^2], P_s (6)), both in ``layout.COV_INDEX`` order, 12 entries.
+x = (X_hat (3) [ft], alpha, beta, rho [1/ft], B (3) [ft], u0 (3), v1 (3), v2 (3), the
+not-yet-measured flag), 19 entries; its covariance (P (6) [ft^2], P_s (6)), both in
+``layout.COV_INDEX`` order, 12 entries.
 """
 
 from __future__ import annotations
@@ -46,10 +47,12 @@ from vision_guidance_env.dynamics import propagate_relative_components
 from vision_guidance_env.ekf import OBSERVED_INFLATION, PositionFilter, _pivot, ud_update2
 
 RHO_MIN = 1e-5
-"""Smallest inverse depth the ``"idp"`` filter keeps [1/ft] (a point 100,000 ft away, the
-observation's bound): an update that would take rho to 0 or below (the point at or beyond
-infinity) is floored here; its covariance is not changed (and the published estimate is at
-most 1 / std(rho) away: ``idp_cartesian``)."""
+"""Smallest inverse depth the ``"idp"`` filter keeps [1/ft] (100,000 ft): an update that
+would take rho to 0 or below (the point at or beyond infinity) is floored here; its covariance
+is not changed."""
+
+RHO_PUBLISHED = 1e-3
+"""Smallest inverse depth the ``"idp"`` filter publishes [1/ft] (1000 ft; ``idp_cartesian``)."""
 
 ITERATIONS = 3
 """Linearisations of the ``"iekf"`` update (1 would be the EKF)."""
@@ -121,15 +124,14 @@ def idp_cartesian(s: Sequence, anchor: Sequence, frame: Sequence, ps: Sequence) 
     """``(X_hat, P)``: the Cartesian relative estimate [ft] and its covariance [ft^2] (6
     entries) of an inverse-depth state ``s`` = (alpha, beta, rho), anchor B [ft], frame
     (u0, v1, v2) (9 entries) and covariance ``ps`` of s: X = B + (u0 + alpha v1 + beta v2) /
-    rho, P = J P_s J^T (first order), both at rho_pub = max(rho, std of rho): where the
-    inverse depth is not known to better than itself (its Gaussian reaches rho = 0, the point
-    at infinity, which no Cartesian Gaussian describes), the point is published at the depth
-    1 / std(rho) instead of beyond, which keeps P's condition number below about
-    1 / var(alpha, beta) (the filter's own state s is unchanged)."""
+    rho, P = J P_s J^T (first order), both at rho_pub = max(rho, ``RHO_PUBLISHED``): a
+    point the filter puts beyond 1000 ft (none of the missions' points is beyond about 200 ft)
+    is published at 1000 ft, which keeps P's condition number within 1e6 times P_s's (with the
+    frame centred on the estimate, alpha = beta = 0, J is a rotation times diag(1/rho, 1/rho,
+    1/rho^2)); the filter's own state s is unchanged."""
     al, be, rho = s
     u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
-    spread = _sqrt(ps[2])  # std of rho [1/ft]
-    rho = 0.5 * (rho + spread + abs(rho - spread))  # max(rho, std of rho), no branch
+    rho = 0.5 * (rho + RHO_PUBLISHED + abs(rho - RHO_PUBLISHED))  # max(rho, ...), no branch
     inv = 1.0 / rho
     mx = (u0x + al * v1x + be * v2x) * inv  # (X - B), the anchor-to-point vector
     my = (u0y + al * v1y + be * v2y) * inv
@@ -143,6 +145,33 @@ def idp_cartesian(s: Sequence, anchor: Sequence, frame: Sequence, ps: Sequence) 
     return x, _congruence(jac, ps)
 
 
+def recentre(s: Sequence, frame: Sequence, ps: Sequence) -> tuple:
+    """``(s', frame', P_s')``: the same point with the frame turned onto its bearing, so that
+    alpha' = beta' = 0 (the tangent-plane bearing covers only the half space around u0, and
+    its Jacobian degrades as the bearing drifts from u0).
+
+    With m = u0 + alpha v1 + beta v2 and n = |m|: u0' = m / n, (v1', v2') from
+    ``anchor_frame``, rho' = rho / n (the depth along u0' of the same point), and P_s' =
+    T P_s T^T with T = ds'/ds = [[v1.v1', v2.v1', 0] / n, [v1.v2', v2.v2', 0] / n,
+    [-rho v1.u0' / n^2, -rho v2.u0' / n^2, 1 / n]], so that the published Cartesian
+    estimate and covariance are unchanged (J' T = J)."""
+    al, be, rho = s
+    u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
+    mx, my, mz = u0x + al * v1x + be * v2x, u0y + al * v1y + be * v2y, u0z + al * v1z + be * v2z
+    n = _sqrt(mx * mx + my * my + mz * mz)
+    new = anchor_frame(mx, my, mz)
+    ux, uy, uz, ax, ay, az, cx, cy, cz = new
+    inv = 1.0 / n
+    t = (
+        (v1x * ax + v1y * ay + v1z * az) * inv, (v2x * ax + v2y * ay + v2z * az) * inv, 0.0 * inv,
+        (v1x * cx + v1y * cy + v1z * cz) * inv, (v2x * cx + v2y * cy + v2z * cz) * inv, 0.0 * inv,
+        -rho * (v1x * ux + v1y * uy + v1z * uz) * inv * inv,
+        -rho * (v2x * ux + v2y * uy + v2z * uz) * inv * inv, inv,
+    )  # fmt: skip
+    zero = 0.0 * rho
+    return (zero, zero, rho * inv), new, _congruence(t, ps)
+
+
 DEPTH_FLOOR = 1.0
 """Smallest depth [ft] the ``"idp"`` filter's first measurement starts from (the prior
 projected on the measured line of sight, where that is nearer or behind)."""
@@ -153,8 +182,9 @@ class InverseDepthFilter(PositionFilter):
     at the point's first measurement (Civera et al.'s undelayed initialisation): until then
     the published estimate and covariance are the prior's, X_hat_0 and P0 = p0^2 I; the first
     image point z fixes the anchor (the vehicle then), the frame (u0 along the measured line of
-    sight L_c^T (1, z1, z2)), the bearing (alpha = beta = 0, variance (sigma rho0 / l)^2,
-    l = |(1, z1, z2)|: the image noise sigma / Xc seen as an angle) and the inverse depth from
+    sight L_c^T (1, z1, z2)), the bearing (alpha = beta = 0, std sigma rho0 across the image
+    radius and sigma rho0 / l along it, l = |(1, z1, z2)|: the image noise sigma / Xc seen as
+    angles) and the inverse depth from
     the prior along that line (rho0 = 1 / t, t = u0 . X_hat^- floored at ``DEPTH_FLOOR``, its
     variance u0^T P^- u0 / t^4). Components are floats or arrays, as the EKF's; the state's
     last entry marks a point not yet measured (1), and where a batch holds both kinds both
@@ -218,7 +248,6 @@ class InverseDepthFilter(PositionFilter):
         lx = att[0] + att[3] * z[0] + att[6] * z[1]
         ly = att[1] + att[4] * z[0] + att[7] * z[1]
         lz = att[2] + att[5] * z[0] + att[8] * z[1]
-        length = _sqrt(1.0 + z[0] * z[0] + z[1] * z[1])
         frame = anchor_frame(lx, ly, lz)
         u0x, u0y, u0z = frame[0], frame[1], frame[2]
         along = u0x * x[0] + u0y * x[1] + u0z * x[2]  # the prior's depth on that line [ft]
@@ -229,12 +258,21 @@ class InverseDepthFilter(PositionFilter):
             + 2.0 * (b * u0x * u0y + c * u0x * u0z + e * u0y * u0z)
         )  # fmt: skip
         rho = 1.0 / t
-        std_b = sigma * rho / length  # the bearing's std [rad]
-        var_b = std_b * std_b
+        # the bearing: the image noise sigma / Xc (Xc = t / l, l = |(1, z)|) is an angle of
+        # std sigma rho across the line of sight and sigma rho / l along the image radius
+        # (the pinhole's dz = l^2 d(angle) radially, l d(angle) tangentially); w, the
+        # boresight's part across u0 in (v1, v2), has |w|^2 = 1 - 1/l^2, so the bearing
+        # covariance (sigma rho)^2 (I - w w^T) has exactly those two variances
+        v = sigma * rho
+        v = v * v
+        bx, by, bz = att[0], att[1], att[2]  # the boresight (L_c's first row)
+        w1 = bx * frame[3] + by * frame[4] + bz * frame[5]
+        w2 = bx * frame[6] + by * frame[7] + bz * frame[8]
         zero = 0.0 * rho
         s = (zero, zero, rho)
         rho2 = rho * rho
-        ps = (var_b, var_b, var_t * (rho2 * rho2), zero, zero, zero)
+        ps = (v * (1.0 - w1 * w1), v * (1.0 - w2 * w2), var_t * (rho2 * rho2),
+              -v * w1 * w2, zero, zero)  # fmt: skip
         anchor = (zero, zero, zero)  # the vehicle now
         xc, pc = idp_cartesian(s, anchor, frame, ps)
         return (*xc, *s, *anchor, *frame), (*pc, *ps)
@@ -284,6 +322,7 @@ class InverseDepthFilter(PositionFilter):
         q0, q1, q2, q3, q4, q5 = p[6:]
         ps = (ok * ps[0] + keep * q0, ok * ps[1] + keep * q1, ok * ps[2] + keep * q2,
               ok * ps[3] + keep * q3, ok * ps[4] + keep * q4, ok * ps[5] + keep * q5)  # fmt: skip
+        s, frame, ps = recentre(s, frame, ps)
         xc, pc = idp_cartesian(s, (b0, b1, b2), frame, ps)
         return (*xc, *s, b0, b1, b2, *frame), (*pc, *ps)
 
