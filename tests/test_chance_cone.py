@@ -141,7 +141,13 @@ def test_the_pareto_command_writes_its_table_and_figure(tmp_path: Path) -> None:
     rows = list(csv.DictReader((out / "pareto.csv").open()))
     families = {r["family"] for r in rows}
     assert families == {"paper law", "eo-margin", "osa-margin", "eo-cc", "osa-cc"}
-    assert len(rows) == 2 * 2 * (1 + 7 + 8)
+    assert len(rows) == 2 * 2 * (1 + 7 + 11)
+    assert {r["filter"] for r in rows} == {"ekf"}
+    assert "| eo-cc | 0 | 10 |" in done.stdout  # EO's family, as a table
+    other = run_cli("pareto", "--episodes", "2", "--filter", "iekf", "--out", str(tmp_path / "i"),
+                    cwd=tmp_path, timeout=300)  # fmt: skip
+    assert other.returncode == 0, other.stderr
+    assert {r["filter"] for r in csv.DictReader((tmp_path / "i" / "pareto.csv").open())} == {"iekf"}
     for r in rows:
         assert float(r["violation_low"]) <= float(r["violation_rate"]) <= float(r["violation_high"])
         assert int(r["violations"]) == round(float(r["violation_rate"]) * 3)

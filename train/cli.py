@@ -456,15 +456,25 @@ def cmd_pareto(args: argparse.Namespace) -> int:
     """``vision-guidance pareto``: violation rate against cost on the obstacle mission
     (train/pareto.py); 2 on a bad setting, a missing plot extra or an unwritable --out, before
     any work."""
-    problem = _study_checks(args)
+    from vision_guidance_env.filters import FILTERS
+
+    problem = (
+        f"--filter must be one of {list(FILTERS)}, got {args.filter!r}"
+        if args.filter not in FILTERS
+        else _study_checks(args)
+    )
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    from train.pareto import pareto_study
+    from train.pareto import SCENARIOS, markdown, pareto_study
 
-    pareto_study(
-        Path(args.out), args.episodes, args.seed, log=lambda line: print(line, file=sys.stderr)
-    )
+    rows = pareto_study(
+        Path(args.out), args.episodes, args.seed,
+        log=lambda line: print(line, file=sys.stderr), filter_name=args.filter,
+    )  # fmt: skip
+    for scenario in SCENARIOS:
+        print(f"\n{scenario} scenario, filter {args.filter}:\n\n{markdown(rows, scenario)}")
+    print()
     for name in ("pareto.csv", "pareto.json", "pareto.png"):
         print(Path(args.out) / name)
     return 0
@@ -791,8 +801,9 @@ def build_parser() -> argparse.ArgumentParser:
     hz = study("horizon", "median J against msa's maneuver horizon", 200, "scenario and law",
                cmd_horizon)  # fmt: skip
     hz.add_argument("--horizons", type=int, nargs="+", default=list(DEFAULT_HORIZONS))
-    study("pareto", "violation rate against cost of the avoidance settings", 1000,
-          "scenario and cell", cmd_pareto)  # fmt: skip
+    pa = study("pareto", "violation rate against cost of the avoidance settings", 1000,
+               "scenario and cell", cmd_pareto)  # fmt: skip
+    pa.add_argument("--filter", default="ekf", help="the filter of every cell (filter key)")
     study("consistency", "the filters' average NEES against its chi-square band", 1000,
           "mission, scenario, filter and law", cmd_consistency)  # fmt: skip
 

@@ -13,9 +13,11 @@ J_s and the closest approach (its 5 % quantile beside the median). The settings:
   cone is that of its estimate moved k sigma nearer along the line of sight, k in
   ``CONFIDENCES`` (g = 0).
 
-Writes ``pareto.csv``, ``pareto.json`` and ``pareto.png`` (violation rate against median
-J_t + J_c, one panel per scenario, one line per family; the violation axis is symlog: it spans
-0 to 100 %).
+Every cell runs with the filter ``filter_name`` (the ``filter`` config key: the paper's EKF
+by default; the cone's k sigma is only calibrated by a consistent filter). Writes
+``pareto.csv``, ``pareto.json`` and ``pareto.png`` (violation rate against median J_t + J_c,
+one panel per scenario, one line per family; the violation axis is symlog: it spans 0 to
+100 %); ``markdown`` gives EO's family as a table per scenario.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ ENV_ID = "VisionGuidance/ObstacleAvoidance-v0"
 SCENARIOS = ("paper", "random")
 MARGINS = (1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
 """Fixed margins g [ft] of the margin families."""
-CONFIDENCES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0)
+CONFIDENCES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
 """Confidence parameters k of the chance-constrained families."""
 
 
@@ -49,14 +51,15 @@ def settings() -> list[tuple[str, str, dict[str, float]]]:
 
 
 def pareto_study(
-    out: Path, episodes: int = 1000, seed: int = 0, log: Any = print
+    out: Path, episodes: int = 1000, seed: int = 0, log: Any = print, filter_name: str = "ekf"
 ) -> list[dict[str, Any]]:
     """The study of the module docstring; returns its rows (also written to ``out``)."""
     rows: list[dict[str, Any]] = []
     for scenario in SCENARIOS:
         vec = gym.make_vec(
-            ENV_ID, num_envs=episodes, vectorization_mode="vector_entry_point", scenario=scenario
-        )
+            ENV_ID, num_envs=episodes, vectorization_mode="vector_entry_point",
+            scenario=scenario, filter=filter_name,
+        )  # fmt: skip
         for family, law, options in settings():
             eps = run_batch(vec, make_policy(law, vec, **options), seed)
             paper_cost = np.array([e["cost_paper"] for e in eps])
@@ -65,7 +68,7 @@ def pareto_study(
             lo, hi = wilson_interval(violations, len(eps))
             c_lo, c_hi = bootstrap_median_ci(paper_cost)
             row = {
-                "scenario": scenario, "family": family, "law": law,
+                "scenario": scenario, "filter": filter_name, "family": family, "law": law,
                 "margin_ft": options.get("margin", 0.0), "k": options.get("confidence", 0.0),
                 "episodes": len(eps), "violations": violations,
                 "violation_rate": violations / len(eps), "violation_low": lo,
@@ -82,8 +85,28 @@ def pareto_study(
             )
         vec.close()
     fig = figure(rows)  # drawn before anything is written: a failure leaves no partial set
-    write_study(out, "pareto", rows, {"env_id": ENV_ID, "seeds": [seed, seed + episodes - 1]}, fig)
+    meta = {"env_id": ENV_ID, "filter": filter_name, "seeds": [seed, seed + episodes - 1]}
+    write_study(out, "pareto", rows, meta, fig)
     return rows
+
+
+def markdown(rows: list[dict[str, Any]], scenario: str, law: str = "eo") -> str:
+    """``law``'s family (its paper law, margins and cone) in ``scenario`` as a markdown table:
+    violations with their Wilson 95 % interval, median J_t + J_c with its 95 % CI, closest
+    approach 5 % quantile / median."""
+    head = ("| setting | g [ft] | k | violations in {n} [Wilson 95 %, %] | median J_t+J_c [95 %] "
+            "| closest approach 5 % / median [ft] |")  # fmt: skip
+    mine = [r for r in rows if r["scenario"] == scenario and r["law"] == law]
+    lines = [head.format(n=mine[0]["episodes"]), "|---|---|---|---|---|---|"]
+    for r in mine:
+        name = f"{law} (paper)" if r["family"] == "paper law" else r["family"]
+        lines.append(
+            f"| {name} | {r['margin_ft']:g} | {r['k']:g} | {r['violations']} "
+            f"[{100 * r['violation_low']:.2f}, {100 * r['violation_high']:.2f}] | "
+            f"{r['median_Jt_Jc']:.1f} [{r['Jt_Jc_low']:.1f}, {r['Jt_Jc_high']:.1f}] | "
+            f"{r['closest_p05_ft']:.2f} / {r['closest_median_ft']:.2f} |"
+        )
+    return "\n".join(lines)
 
 
 def figure(rows: list[dict[str, Any]]) -> Any:
@@ -116,11 +139,14 @@ def figure(rows: list[dict[str, Any]]) -> Any:
         ax.yaxis.set_major_formatter(PercentFormatter(decimals=0))
         ax.set_xlabel("median J_t + J_c (eq. 42)")
         ax.set_ylabel("violation rate (any obstacle < d_min)")
-        ax.set_title(f"obstacles, {scenario} scenario, {mine[0]['episodes']} episodes")
+        ax.set_title(
+            f"obstacles, {scenario} scenario, {mine[0]['episodes']} episodes, "
+            f"filter {mine[0]['filter']}", fontsize=10,
+        )  # fmt: skip
         ax.grid(True, which="both", alpha=0.3)
     handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
     return fig
 
 
-__all__ = ["CONFIDENCES", "MARGINS", "figure", "pareto_study", "settings"]
+__all__ = ["CONFIDENCES", "MARGINS", "figure", "markdown", "pareto_study", "settings"]
