@@ -46,6 +46,7 @@ def test_grid_cells_and_tasks() -> None:
         ({"chunk": 0}, "chunk = 0"),
         ({"episodes": 0}, "episodes = 0"),
         ({"seed": -1}, "seed = -1"),
+        ({"axes": {"sigma": [1.0, 1.0]}}, "grid axis 'sigma' lists a value twice"),
     ],
 )
 def test_grid_refuses(kwargs: dict, message: str) -> None:
@@ -79,6 +80,11 @@ def test_sweep_obstacles_has_violation_rate() -> None:
     grid = Grid("VisionGuidance/ObstacleAvoidance-v0", ("eo-cc",), 4, axes={"noise": [True]})
     rows = sweep_rows(grid, run_sweep(grid))
     assert 0.0 <= rows[0]["violation_rate"] <= 1.0
+
+
+def test_grid_refuses_a_policy_twice() -> None:
+    with pytest.raises(ValueError, match="policy listed twice: \\['eo'\\]"):
+        Grid(ENV, ("eo", "osa", "eo"), 3)
 
 
 def test_sweep_refuses_unknown_backend() -> None:
@@ -119,6 +125,10 @@ def test_cli_sweep_writes_cells_and_table(tmp_path: Path) -> None:
         (["--env", "VisionGuidance/Nope-v0"], "unknown env id"),
         (["--address", "auto"], "--address and --num-cpus are options of --backend ray"),
         (["--chunk", "0"], "chunk = 0"),
+        (["--policy", "eo", "eo"], "policy listed twice"),
+        (["--grid", "dt=[0.1,0.1]"], "lists a value twice"),
+        (["--env-kwargs", "max_episode_steps=5"], "max_episode_steps"),  # the batched env's
+        (["--backend", "ray", "--address", "x:1", "--num-cpus", "2"], "not with --address"),
     ],
 )
 def test_cli_sweep_refuses_before_any_work(tmp_path: Path, args: list[str], message: str) -> None:

@@ -69,6 +69,21 @@ def test_exported_run_acts_as_the_run(tmp_path: Path) -> None:
     assert _costs(f"ppo:{folder}", 0, 20) == _costs(f"ppo:{SHIPPED}", 0, 20)
     with pytest.raises(ValueError, match="exists already"):
         export_run(SHIPPED, tmp_path / "logs")
+    # a plain agent with the observation features (and shaping in training): the export has
+    # the features and no shaping, and acts as the run (the obstacle mission, 10 episodes)
+    plain = ROOT / "agents" / "ObstacleAvoidance-v0" / "ppo-plain_seed0"
+    folder = export_run(plain, tmp_path / "logs")
+    config = read_zoo_run(folder).config
+    assert config["agent"] == "plain" and config["hyperparams"]["features"] is True
+    import yaml
+
+    wrappers = yaml.safe_load((folder / folder.name.rsplit("_", 1)[0] / "config.yml").read_text())
+    assert wrappers["env_wrapper"] == ["policies.features.ObservationFeatures"]
+    from train.evaluate import evaluate
+
+    obs_id = "VisionGuidance/ObstacleAvoidance-v0"
+    a = evaluate(obs_id, [f"ppo:{folder}", f"ppo:{plain}"], 10, 0)
+    assert [e["cost"] for e in a[0].episodes] == [e["cost"] for e in a[1].episodes]
 
 
 def _zoo_folder(tmp_path: Path, wrappers: object, env: str = ENV) -> Path:
@@ -125,10 +140,10 @@ def test_export_refuses_an_unfinished_run(tmp_path: Path) -> None:
 
 @needs_zoo
 def test_tiny_zoo_training_selects_and_reproduces(tmp_path: Path) -> None:
-    """``rl_zoo3.train`` with train/hyperparams/zoo/ppo.yml (4 envs, 2048 steps): our residual
-    wrapper, normalisation and callback; the kept checkpoint's median J on the callback's 5
-    seeds is the lowest of its curve, reproduced by ``--policy ppo:<zoo run>``; evaluate
-    scores the run beside EO."""
+    """``rl_zoo3.train`` with train/hyperparams/zoo/ppo.yml (4 envs, 2048 steps, sigma = 2 by
+    zoo's --env-kwargs): our residual wrapper, normalisation and callback; the kept
+    checkpoint's median J on the callback's 5 seeds in the training config is the lowest of
+    its curve, reproduced by ``--policy ppo:<zoo run>``; evaluate scores the run beside EO."""
     import subprocess
     import sys
 
@@ -139,6 +154,7 @@ def test_tiny_zoo_training_selects_and_reproduces(tmp_path: Path) -> None:
         "-n", "2048", "--eval-freq", "-1", "--num-threads", "1", "-f", str(logs), "--seed", "0",
         "--hyperparams", "n_envs:4", "n_steps:256", "batch_size:256",
         "callback:[{'train.zoo.MedianCostCallback':{'eval_freq':1024,'episodes':5}}]",
+        "--env-kwargs", "scenario:'random'", "sigma:2.0",
     ]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -146,7 +162,7 @@ def test_tiny_zoo_training_selects_and_reproduces(tmp_path: Path) -> None:
     with open(run / "median_evaluations.csv") as fh:
         curve = [float(row["median_cost"]) for row in csv.DictReader(fh)]
     assert len(curve) == 3  # 1024, 2048 and the end of training
-    costs = _costs(f"ppo:{run}", 10_000, 5, scenario="random")
+    costs = _costs(f"ppo:{run}", 10_000, 5, scenario="random", sigma=2.0)  # the training config
     assert float(np.median([m["cost"] for m in costs])) == pytest.approx(min(curve), rel=1e-9)
     out = tmp_path / "eval"
     ev = run_cli("evaluate", "--policy", "eo", f"ppo:{run}", "--episodes", "5", "--out",

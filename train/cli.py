@@ -182,17 +182,27 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if args.backend == "ray" and not have_module("ray"):
-        print(f"error: {RAY_EXTRA}", file=sys.stderr)
-        return 2
     if args.backend != "ray" and (args.address or args.num_cpus is not None):
         print("error: --address and --num-cpus are options of --backend ray", file=sys.stderr)
+        return 2
+    if args.address and args.num_cpus is not None:
+        print("error: --num-cpus is for a local Ray, not with --address", file=sys.stderr)
         return 2
     if args.num_cpus is not None and args.num_cpus < 1:
         print(f"error: --num-cpus must be at least 1, got {args.num_cpus}", file=sys.stderr)
         return 2
+    if args.backend == "ray" and not have_module("ray"):
+        print(f"error: {RAY_EXTRA}", file=sys.stderr)
+        return 2
     for cell in grid.cells():  # every cell's config and every policy in it, before any episode
         problem = _check_policies(args.env, cell, args.policy)
+        if not problem:  # the batched env the tasks run in takes the config too
+            try:
+                gym.make_vec(
+                    args.env, num_envs=1, vectorization_mode="vector_entry_point", **cell
+                ).close()
+            except (ValueError, TypeError, gym.error.Error) as exc:
+                problem = f"{args.env}: {exc}"
         if problem:
             print(f"error: {problem} (cell {cell})", file=sys.stderr)
             return 2
@@ -210,7 +220,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     elapsed = time.perf_counter() - t0
-    where = f"Ray at {args.address}" if args.address else (
+    import os
+
+    address = args.address or os.environ.get("RAY_ADDRESS")
+    where = f"Ray at {address}" if args.backend == "ray" and address else (
         f"local Ray, {args.num_cpus or 'all'} CPUs" if args.backend == "ray" else "serial"
     )  # fmt: skip
     paths: list[Path] = []

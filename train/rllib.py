@@ -167,9 +167,13 @@ def main(argv: list[str] | None = None) -> int:
                 f"at least 0, got {args.iterations}, {args.train_batch_size}, "
                 f"{args.num_env_runners}"
             )
+        if args.env not in vision_guidance_env.ENV_IDS:
+            raise ValueError(
+                f"unknown env id {args.env!r}; choose from {list(vision_guidance_env.ENV_IDS)}"
+            )
         env_config = parse_assignments(args.env_config, "--env-config entry")
         make_env(args.env, env_config).close()  # a bad id or config fails before Ray starts
-    except (ValueError, gym.error.Error) as exc:
+    except (ValueError, TypeError, gym.error.Error) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from train.sweep import have_module

@@ -93,12 +93,17 @@ class Grid:
             )
         if not self.policies:
             raise ValueError("a sweep needs at least one policy")
+        twice = sorted({p for p in self.policies if self.policies.count(p) > 1})
+        if twice:
+            raise ValueError(f"policy listed twice: {twice}")
         for key, values in self.axes.items():
             if not isinstance(values, list) or not values:
                 raise ValueError(
                     f"grid axis {key!r} must be a non-empty list of values, e.g. "
                     f"{key}=[0.5,1,2], got {values!r}"
                 )
+            if len({repr(v) for v in values}) < len(values):
+                raise ValueError(f"grid axis {key!r} lists a value twice: {values!r}")
             if key in self.base:
                 raise ValueError(f"{key!r} is both a grid axis and a fixed config key")
 
@@ -158,7 +163,7 @@ def _run_ray(
         raise ImportError(RAY_EXTRA)
     import ray
 
-    started = not ray.is_initialized()
+    started = not ray.is_initialized()  # a Ray the caller started is used as it is
     if started:
         if address:
             ray.init(address=address, log_to_driver=False)
@@ -192,6 +197,9 @@ def run_sweep(
     """Run every task of ``grid`` on ``backend`` and merge them: for each cell, one
     ``PolicyResult`` per policy (in ``grid.policies`` order) with its episodes in seed order.
 
+    With Ray already initialised by the caller, that session is used (``num_cpus`` and
+    ``address`` then do not apply) and left running.
+
     Raises:
         ValueError: an unknown backend.
         ImportError: the ray backend without Ray installed (naming the extra).
@@ -212,6 +220,8 @@ def run_sweep(
     for task, episodes in sorted(
         zip(tasks, chunks, strict=True), key=lambda tc: (tc[0].cell, tc[0].seed)
     ):
+        for ep in episodes:  # the episode's index from the first, as evaluate numbers them
+            ep["index"] = ep.get("index", 0.0) + float(task.seed - grid.seed)
         merged[task.cell][grid.policies.index(task.policy)].episodes += episodes
     return merged
 
@@ -242,14 +252,14 @@ def sweep_rows(grid: Grid, results: Sequence[Sequence[PolicyResult]]) -> list[di
 
 def sweep_markdown(grid: Grid, rows: Sequence[dict[str, Any]]) -> str:
     """The sweep table: a row per cell and policy, median [95 % CI] of miss and J."""
-    from train.evaluate import METRICS
+    from train.evaluate import METRICS, short_name
 
     has_violation = any("violation_rate" in r for r in rows)
     header = [*grid.axes, "policy", *(METRICS[k] for k in SWEEP_COLUMNS)]
     header += ["violation rate"] if has_violation else []
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
-        cells = [str(r[k]) for k in grid.axes] + [r["policy"]]
+        cells = [str(r[k]) for k in grid.axes] + [short_name(r["policy"])]
         for key in SWEEP_COLUMNS:
             lo, hi = r[f"{key}_ci95_lo"], r[f"{key}_ci95_hi"]
             cells.append(f"{_fmt(r[f'{key}_median'])} [{_fmt(lo)}, {_fmt(hi)}]")

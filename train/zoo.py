@@ -69,12 +69,18 @@ CALLBACK = "train.zoo.MedianCostCallback"
 
 
 def zoo_hyperparams(env_id: str, agent: str) -> dict[str, Any]:
-    """``ppo.yml``'s resolved block for ``env_id`` and ``agent`` in zoo keys (see the module
-    docstring). Training-only keys of ours with no zoo meaning (``final_episodes``,
-    ``vec_env``: zoo runs single envs in its VecEnv) are dropped."""
+    """``ppo.yml``'s resolved block for ``env_id`` and ``agent`` in zoo keys (``zoo_keys``)."""
     from train.ppo import load_hyperparams
 
-    hp = load_hyperparams(env_id, agent)
+    return zoo_keys(load_hyperparams(env_id, agent), agent)
+
+
+def zoo_keys(hp: dict[str, Any], agent: str, training: bool = True) -> dict[str, Any]:
+    """A resolved hyperparameter block of ours (``ppo.yml``'s, or a run's ``config.json``)
+    for ``agent`` in zoo keys (see the module docstring). Keys with no zoo meaning
+    (``final_episodes``; ``vec_env``: zoo runs single envs in its VecEnv) are dropped;
+    ``training=False`` (an exported agent, to act) drops the training-only shaping and the
+    callback too, so that ``rl_zoo3.enjoy`` reports the env's own return, -J."""
     out = {k: hp[k] for k in ZOO_PASSED if k in hp}
     out["n_timesteps"] = float(out["n_timesteps"])
     if hp.get("normalize", True):
@@ -83,7 +89,7 @@ def zoo_hyperparams(env_id: str, agent: str) -> dict[str, Any]:
         }  # fmt: skip
     out["env_kwargs"] = {"scenario": hp.get("scenario", "random")}
     wrappers: list[Any] = []
-    if hp.get("shaping", False):
+    if training and hp.get("shaping", False):
         wrappers.append(SHAPING_WRAPPER)
     if agent in RESIDUAL_LAWS:
         scale = float(hp.get("residual_scale", 0.25))
@@ -92,9 +98,10 @@ def zoo_hyperparams(env_id: str, agent: str) -> dict[str, Any]:
         wrappers.append(FEATURES_WRAPPER)
     if wrappers:
         out["env_wrapper"] = wrappers
-    out["callback"] = [
-        {CALLBACK: {"eval_freq": int(hp["eval_freq"]), "episodes": int(hp["eval_episodes"])}}
-    ]
+    if training:
+        out["callback"] = [
+            {CALLBACK: {"eval_freq": int(hp["eval_freq"]), "episodes": int(hp["eval_episodes"])}}
+        ]
     return out
 
 
@@ -135,7 +142,7 @@ def _monitor_dir(venv: Any) -> Path | None:
 
 class MedianCostCallback(BaseCallback):
     """Every ``eval_freq`` env steps, the median J of the current agent on ``episodes``
-    episodes of seeds ``seed ..`` (the native batched env, the training scenario); the best
+    episodes of seeds ``seed ..`` (the native batched env, in the training env's config); the best
     kept as ``median_best_model.zip`` + ``median_best_vecnormalize.pkl`` in ``save_path``
     (default: zoo's run folder, found from the first env's Monitor file), each evaluation in
     ``median_evaluations.csv``.
@@ -184,10 +191,11 @@ class MedianCostCallback(BaseCallback):
         self.residual = bool(venv.env_is_wrapped(ResidualEOWrapper)[0])
         self.scale = float(venv.get_attr("scale")[0]) if self.residual else 0.25
         self.law = str(venv.get_attr("law")[0]) if self.residual else "eo"
-        scenario = (spec.kwargs or {}).get("scenario", "random")
+        # the training env's whole config (zoo's env_kwargs or --env-kwargs, e.g. sigma)
+        self.config = dict(venv.get_attr("mission")[0].config)
         self.eval_vec = gym.make_vec(
             self.env_id, num_envs=self.episodes, vectorization_mode="vector_entry_point",
-            scenario=scenario,
+            **self.config,
         )  # fmt: skip
 
     def _on_step(self) -> bool:
@@ -250,15 +258,7 @@ def export_run(run_dir: str | Path, log_folder: str | Path, exp_id: int = 1) -> 
     folder = Path(log_folder) / "ppo" / f"{name}_{exp_id}"
     if folder.exists():
         raise ValueError(f"{folder} exists already: choose another --exp-id or folder")
-    hp = zoo_hyperparams(env_id, agent)
-    trained = config["hyperparams"]  # the run's own values where they matter for acting
-    for key in ("n_timesteps", "n_envs", "policy", "gamma", "policy_kwargs"):
-        if key in trained:
-            hp[key] = float(trained[key]) if key == "n_timesteps" else trained[key]
-    for wrapper in hp.get("env_wrapper", []):
-        if isinstance(wrapper, dict) and RESIDUAL_WRAPPER in wrapper:
-            wrapper[RESIDUAL_WRAPPER]["scale"] = float(trained.get("residual_scale", 0.25))
-    hp.pop("callback", None)
+    hp = zoo_keys(config["hyperparams"], agent, training=False)  # the run's own values
     args = {
         "algo": "ppo", "env": env_id, "seed": config.get("seed"), "env_kwargs": hp["env_kwargs"],
         "gym_packages": ["vision_guidance_env"], "exported_from": str(run_dir),
