@@ -207,6 +207,7 @@ def test_near_linear_problem_gives_the_ekf_estimate(name: str) -> None:
 
 @settings(max_examples=examples(60))
 @example(seed=3, name="idp", sigma=10.0, camera="gimbal", env_id=RDV)  # a frame drift once
+@example(seed=2233, name="idp", sigma=1.0, camera="inertial", env_id=OBS)  # a clipped variance
 @given(
     seed=st.integers(0, 10_000),
     name=st.sampled_from(["idp", "iekf"]),

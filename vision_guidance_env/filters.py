@@ -54,6 +54,9 @@ is not changed."""
 RHO_PUBLISHED = 1e-3
 """Smallest inverse depth the ``"idp"`` filter publishes [1/ft] (1000 ft; ``idp_cartesian``)."""
 
+SPREAD_PUBLISHED = 0.1
+"""The published inverse depth is at least this times its std (``idp_cartesian``)."""
+
 ITERATIONS = 3
 """Linearisations of the ``"iekf"`` update (1 would be the EKF)."""
 
@@ -124,14 +127,19 @@ def idp_cartesian(s: Sequence, anchor: Sequence, frame: Sequence, ps: Sequence) 
     """``(X_hat, P)``: the Cartesian relative estimate [ft] and its covariance [ft^2] (6
     entries) of an inverse-depth state ``s`` = (alpha, beta, rho), anchor B [ft], frame
     (u0, v1, v2) (9 entries) and covariance ``ps`` of s: X = B + (u0 + alpha v1 + beta v2) /
-    rho, P = J P_s J^T (first order), both at rho_pub = max(rho, ``RHO_PUBLISHED``): a
-    point the filter puts beyond 1000 ft (none of the missions' points is beyond about 200 ft)
-    is published at 1000 ft, which keeps P's condition number within 1e6 times P_s's (with the
-    frame centred on the estimate, alpha = beta = 0, J is a rotation times diag(1/rho, 1/rho,
+    rho, P = J P_s J^T (first order), both at rho_pub = max(rho, ``RHO_PUBLISHED``,
+    ``SPREAD_PUBLISHED`` std(rho)): a point the filter puts beyond 1000 ft (none of the
+    missions' points is beyond about 200 ft), or whose inverse depth is within a tenth of its
+    std of 0 (the point at infinity), is published nearer, which bounds the published depth
+    std by 1e4 ft (variances within the observation's 1e9 ft^2, where a clip would break
+    definiteness) and keeps P's condition within about 1e6 times P_s's (with the frame
+    centred on the estimate, alpha = beta = 0, J is a rotation times diag(1/rho, 1/rho,
     1/rho^2)); the filter's own state s is unchanged."""
     al, be, rho = s
     u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
-    rho = 0.5 * (rho + RHO_PUBLISHED + abs(rho - RHO_PUBLISHED))  # max(rho, ...), no branch
+    floor = SPREAD_PUBLISHED * _sqrt(ps[2])  # a tenth of the std of rho [1/ft]
+    floor = 0.5 * (floor + RHO_PUBLISHED + abs(floor - RHO_PUBLISHED))
+    rho = 0.5 * (rho + floor + abs(rho - floor))  # max(rho, floor), no branch
     inv = 1.0 / rho
     mx = (u0x + al * v1x + be * v2x) * inv  # (X - B), the anchor-to-point vector
     my = (u0y + al * v1y + be * v2y) * inv
