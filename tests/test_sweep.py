@@ -172,3 +172,24 @@ def test_zoo_module_names_the_extra_when_missing() -> None:
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 1
     assert proc.stderr.count("\n") == 1 and 'pip install "torch==2.13.0"' in proc.stderr
+
+
+def test_cli_sweep_reports_a_failing_task_in_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A task that fails after the checks (here a stand-in error) ends the command with exit
+    status 2 and one error line naming it; no result file is written."""
+    import train.sweep
+    from train.cli import main
+
+    def broken(*args: object) -> list:
+        raise FloatingPointError("EKF produced a non-finite state")
+
+    monkeypatch.setattr(train.sweep, "run_task", broken)
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--episodes", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == (
+        "error: a sweep task failed (FloatingPointError: EKF produced a non-finite state)"
+    )
+    assert list(out.iterdir()) == []

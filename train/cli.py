@@ -216,6 +216,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         results = run_sweep(grid, args.backend, args.num_cpus, args.address, update)
+    except Exception as exc:  # noqa: BLE001 - a task's failure (on Ray: RayTaskError), in a line
+        cause = getattr(exc, "cause", None) or exc
+        text = " ".join(str(cause).split())[:300]
+        print(f"error: a sweep task failed ({type(cause).__name__}: {text})", file=sys.stderr)
+        return 2
     finally:
         if bar is not None:
             bar.close()
