@@ -36,15 +36,13 @@ not-yet-measured flag), 19 entries; its covariance (P (6) [ft^2], P_s (6)), both
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
-
-import numpy as np
 
 from vision_guidance_env.camera import measurement_rows
 from vision_guidance_env.dynamics import propagate_relative_components
 from vision_guidance_env.ekf import OBSERVED_INFLATION, PositionFilter, _pivot, ud_update2
+from vision_guidance_env.guidance import ARRAY_OPS, FLOAT_OPS
 
 RHO_MIN = 1e-5
 """Smallest inverse depth the ``"idp"`` filter keeps [1/ft] (100,000 ft): an update that
@@ -61,21 +59,17 @@ ITERATIONS = 3
 """Linearisations of the ``"iekf"`` update (1 would be the EKF)."""
 
 
+def _ops(value: Any) -> Any:
+    """The kernels' elementwise operations for ``value``: ``guidance.FLOAT_OPS`` for a float
+    (the single env), ``guidance.ARRAY_OPS`` for an array (the batched env)."""
+    return FLOAT_OPS if isinstance(value, float) else ARRAY_OPS
+
+
 def _sqrt(x: Any) -> Any:
-    """The square root of a float (``math.sqrt``) or an array (``np.sqrt``): both correctly
-    rounded, so the single and the batched env agree bit for bit (numpy's ``x ** 0.5`` and
-    ``x ** 4`` on arrays may take vectorised power routines a few ulp off Python's)."""
-    return math.sqrt(x) if isinstance(x, float) else np.sqrt(x)
-
-
-def _any(flag: Any) -> bool:
-    """Whether a 0/1 flag (a float, or an array of them) is 1 anywhere."""
-    return bool(flag) if isinstance(flag, float) else bool(np.any(flag))
-
-
-def _all(flag: Any) -> bool:
-    """Whether a 0/1 flag (a float, or an array of them) is 1 everywhere."""
-    return bool(flag) if isinstance(flag, float) else bool(np.all(flag))
+    """The square root of a float or an array (``_ops``): both correctly rounded, so the
+    single and the batched env agree bit for bit (numpy's ``x ** 0.5`` and ``x ** 4`` on
+    arrays may take vectorised power routines a few ulp off Python's)."""
+    return _ops(x).sqrt(x)
 
 
 def _congruence(j: Sequence, p: Sequence) -> tuple:
@@ -234,11 +228,12 @@ class InverseDepthFilter(PositionFilter):
         ``RHO_MIN``, then the Cartesian estimate and covariance of the new s; at the point's
         first measurement, the initialisation from ``z`` and the prior instead."""
         pending = x[18]
-        if not _any(pending):  # every point measured before (the common case)
+        ops = _ops(pending)
+        if not ops.any(pending):  # every point measured before (the common case)
             new_x, new_p = self._tracked_update(x, p, z, att, sigma)
             return (*new_x, pending), new_p
         first = self._first_measurement(x, p, z, att, sigma)
-        if _all(pending):
+        if ops.all(pending):
             return (*first[0], 0.0 * pending), first[1]
         tracked = self._tracked_update(x, p, z, att, sigma)
         keep = 1.0 - pending
