@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -53,8 +54,6 @@ def _writable_dir(path: Path, option: str) -> str | None:
 
 
 def _machine() -> str:
-    import os
-
     return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
@@ -73,6 +72,27 @@ def _result_stem(env_id: str, env_kwargs: dict[str, Any]) -> str:
         f"_{k}-{str(v).replace(', ', '-')}" for k, v in sorted(env_kwargs.items())
     )
     return "".join(c if c.isalnum() or c in "-_." else "" for c in stem)
+
+
+def _results_meta(
+    env_id: str, env_kwargs: dict[str, Any], policies: Any, episodes: int, seed: int,
+    vectorized: bool, elapsed: float, **extra: Any,
+) -> dict[str, Any]:  # fmt: skip
+    """The record of one env id and config's results beside its table (``evaluate``,
+    ``sweep``): what ran, on which seeds, on which machine, by which command and version."""
+    return {
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "policies": list(policies),
+        "episodes": episodes,
+        "seeds": [seed, seed + episodes - 1],
+        "vectorized": vectorized,
+        **extra,
+        "machine": _machine(),
+        "wall_time_s": elapsed,
+        "command": " ".join(sys.argv),
+        "version": vision_guidance_env.__version__,
+    }
 
 
 def _check_policies(env_id: str, env_kwargs: dict[str, Any], specs: list[str]) -> str | None:
@@ -129,18 +149,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 bar.close()
         elapsed = time.perf_counter() - t0
         stem = _result_stem(env_id, env_kwargs)
-        meta = {
-            "env_id": env_id,
-            "env_kwargs": env_kwargs,
-            "policies": list(args.policy),
-            "episodes": args.episodes,
-            "seeds": [args.seed, args.seed + args.episodes - 1],
-            "vectorized": args.vectorized,
-            "machine": _machine(),
-            "wall_time_s": elapsed,
-            "command": " ".join(sys.argv),
-            "version": vision_guidance_env.__version__,
-        }
+        meta = _results_meta(
+            env_id, env_kwargs, args.policy, args.episodes, args.seed, args.vectorized, elapsed
+        )
         where = "batched env" if args.vectorized else "single env"
         seeds = f"{where}, seeds {args.seed}-{args.seed + args.episodes - 1}"
         paths = write_results(results, out_dir, stem, meta)
@@ -225,27 +236,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     elapsed = time.perf_counter() - t0
-    import os
-
     address = args.address or os.environ.get("RAY_ADDRESS")
     where = f"Ray at {address}" if args.backend == "ray" and address else (
         f"local Ray, {args.num_cpus or 'all'} CPUs" if args.backend == "ray" else "serial"
     )  # fmt: skip
     paths: list[Path] = []
     for cell, cell_results in zip(grid.cells(), results, strict=True):
-        meta = {
-            "env_id": grid.env_id,
-            "env_kwargs": cell,
-            "policies": list(grid.policies),
-            "episodes": grid.episodes,
-            "seeds": [grid.seed, grid.seed + grid.episodes - 1],
-            "vectorized": True,
-            "sweep": {"axes": grid.axes, "base": grid.base, "chunk": grid.chunk, "backend": where},
-            "machine": _machine(),
-            "wall_time_s": elapsed,
-            "command": " ".join(sys.argv),
-            "version": vision_guidance_env.__version__,
-        }
+        meta = _results_meta(
+            grid.env_id, cell, grid.policies, grid.episodes, grid.seed, True, elapsed,
+            sweep={"axes": grid.axes, "base": grid.base, "chunk": grid.chunk, "backend": where},
+        )  # fmt: skip
         paths += write_results(cell_results, out_dir, _result_stem(grid.env_id, cell), meta)
     rows = sweep_rows(grid, results)
     paths += write_sweep_table(out_dir, grid, rows)
@@ -683,7 +683,7 @@ def _seed_of(policy: str) -> str:
 
 def _report_cell(summary: dict[str, Any], column: str) -> str:
     """One policy's cell: median [95 % CI] (the violation rate as a fraction)."""
-    from train.evaluate import _fmt
+    from train.evaluate import _fmt, single_value
 
     v = summary.get(column)
     if column == "violation_rate":
@@ -692,7 +692,7 @@ def _report_cell(summary: dict[str, Any], column: str) -> str:
         return _violation_cell(summary)
     assert v is not None, f"no {column!r} in the summary of {summary['policy']}"
     lo, hi = v["ci95"]
-    if "p05" in v and v["p05"] == v.get("p95") == lo == hi:  # one value over the episodes
+    if single_value(v):  # one value over the episodes (a batch's decision time)
         return _fmt(v["median"])
     return f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}]"
 

@@ -358,6 +358,14 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}" if ax < 1 else f"{x:.2f}"
 
 
+def single_value(entry: dict[str, Any]) -> bool:
+    """Whether a metric's summary entry (``PolicyResult.summary``) is one value over all the
+    episodes (its range and CI collapsed), which tables give without a CI. An entry without
+    its 5-95 % range (a summary written by hand) is not."""
+    lo, hi = entry["ci95"]
+    return "p05" in entry and entry["p05"] == entry.get("p95") == lo == hi
+
+
 def short_name(spec: str) -> str:
     """A policy's name in tables: a law's own, the oracle's label, ``ppo:<run folder name>``
     for ``ppo:PATH`` (the CSV and JSON keep the whole spec)."""
@@ -385,7 +393,7 @@ def markdown_table(results: Sequence[PolicyResult]) -> str:
                 cells.append("-")
                 continue
             lo, hi = v["ci95"]
-            if v["p05"] == v["p95"] == lo == hi:  # one value (a batch's decision time): no CI
+            if single_value(v):  # one value (a batch's decision time): no CI
                 cells.append(_fmt(v["median"]))
                 continue
             cells.append(
