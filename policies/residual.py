@@ -15,6 +15,9 @@ RESIDUAL_LAWS: dict[str, str] = {"residual": "eo", "residual-cc": "eo-cc"}
 """The law each residual agent kind adds its residual to: the paper's EO, or EO with the
 chance-constrained collision cone (``eo-cc``; ours)."""
 
+RESIDUAL_AGENTS: dict[str, str] = {law: agent for agent, law in RESIDUAL_LAWS.items()}
+"""The residual agent kind of each base law (``RESIDUAL_LAWS`` read backwards)."""
+
 
 def base_law(agent: str, env: Any) -> ScriptedPolicy:
     """The scripted law a residual agent of kind ``agent`` adds its residual to, for ``env``

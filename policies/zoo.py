@@ -105,7 +105,7 @@ def read_zoo_run(run_dir: str | Path, checkpoint: str = "best") -> ZooRun:
         ZooFolderError: not a zoo run, an env that is not this package's, a wrapper this
             package does not know, or a missing model file.
     """
-    from policies.residual import RESIDUAL_LAWS
+    from policies.residual import RESIDUAL_AGENTS
 
     run_dir = Path(run_dir)
     params = params_folder(run_dir)
@@ -124,7 +124,6 @@ def read_zoo_run(run_dir: str | Path, checkpoint: str = "best") -> ZooRun:
             f"{list(vision_guidance_env.ENV_IDS)}"
         )
     agent, features, scale = "plain", False, 0.25
-    law_to_agent = {law: kind for kind, law in RESIDUAL_LAWS.items()}
     for name, kwargs in _wrappers(hyper.get("env_wrapper"), params / "config.yml"):
         if name not in KNOWN_WRAPPERS:
             raise ZooFolderError(
@@ -133,12 +132,12 @@ def read_zoo_run(run_dir: str | Path, checkpoint: str = "best") -> ZooRun:
             )
         if name == RESIDUAL_WRAPPER:
             law = kwargs.get("law", "eo")
-            if law not in law_to_agent:
+            if law not in RESIDUAL_AGENTS:
                 raise ZooFolderError(
                     f"{params / 'config.yml'}: residual law {law!r} is not one of "
-                    f"{list(law_to_agent)}"
+                    f"{list(RESIDUAL_AGENTS)}"
                 )
-            agent, scale = law_to_agent[law], kwargs.get("scale", 0.25)
+            agent, scale = RESIDUAL_AGENTS[law], kwargs.get("scale", 0.25)
         features = features or name == FEATURES_WRAPPER
     normalize = bool(hyper.get("normalize", False))
     config = {

@@ -43,7 +43,7 @@ except ImportError:  # the train extra is missing: one line for the command, an 
     raise
 
 import vision_guidance_env
-from policies.residual import RESIDUAL_LAWS
+from policies.residual import RESIDUAL_AGENTS, RESIDUAL_LAWS
 from policies.zoo import (
     FEATURES_WRAPPER,
     MEDIAN_BEST_MODEL,
@@ -218,9 +218,8 @@ class MedianCostCallback(BaseCallback):
 
         assert self.save_path is not None
         normalizer = self.model.get_vec_normalize_env()
-        law_to_agent = {law: kind for kind, law in RESIDUAL_LAWS.items()}
         agent = TrainedAgent.from_model(
-            self.model, normalizer, law_to_agent[self.law] if self.residual else "plain",
+            self.model, normalizer, RESIDUAL_AGENTS[self.law] if self.residual else "plain",
             self.features, self.scale, self.eval_vec,
         )  # fmt: skip
         cost = float(np.median([m["cost"] for m in run_batch(self.eval_vec, agent, self.seed)]))
