@@ -26,8 +26,8 @@ the mission's end entries (for obstacles ``min_obstacle_distance`` (N, P) and
 ``estimation_error_norm`` and ``nees`` (N, P, mask all true) every step. ``reset`` returns
 only ``time``. On an autoreset step the info describes the new episode. To keep the batched
 step cheap, the single env's per-step ``estimation_error``, ``accel``, ``action_clipped``,
-``reward_terms`` and the mission's
-per-step diagnostics are left out. ``truth(i)`` gives env i's true state.
+``reward_terms`` and the mission's per-step diagnostics are left out. ``truth(i)`` gives env
+i's true state.
 """
 
 from __future__ import annotations
