@@ -9,6 +9,8 @@ import os
 import platform
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -57,13 +59,20 @@ def _machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def _progress(total: int, desc: str) -> tuple[Any, Any]:
+@contextmanager
+def _progress(total: int, desc: str) -> Iterator[Any]:
+    """A progress bar of ``total`` steps on stderr, for the ``with`` block: yields its
+    ``update`` (``None`` without tqdm) and closes the bar however the block ends."""
     try:
         from tqdm.auto import tqdm
     except ImportError:  # pragma: no cover - tqdm is a dependency
-        return None, None
+        yield None
+        return
     bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=False, disable=None)
-    return bar, bar.update
+    try:
+        yield bar.update
+    finally:
+        bar.close()
 
 
 def _result_stem(env_id: str, env_kwargs: dict[str, Any]) -> str:
@@ -135,18 +144,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"error: {problem}", file=sys.stderr)
         return 2
     for env_id in args.env:
-        bar, update = _progress(args.episodes * len(args.policy), env_id)
         t0 = time.perf_counter()
-        try:
-            results = evaluate(
-                env_id, args.policy, args.episodes, args.seed, env_kwargs, update, args.vectorized
-            )
-        except (ValueError, gym.error.Error) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        finally:
-            if bar is not None:
-                bar.close()
+        with _progress(args.episodes * len(args.policy), env_id) as update:
+            try:
+                results = evaluate(
+                    env_id, args.policy, args.episodes, args.seed, env_kwargs, update,
+                    args.vectorized,
+                )  # fmt: skip
+            except (ValueError, gym.error.Error) as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
         elapsed = time.perf_counter() - t0
         stem = _result_stem(env_id, env_kwargs)
         meta = _results_meta(
@@ -223,18 +230,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"error: {problem}", file=sys.stderr)
         return 2
     total = grid.episodes * len(grid.policies) * len(grid.cells())
-    bar, update = _progress(total, f"sweep ({args.backend})")
     t0 = time.perf_counter()
-    try:
-        results = run_sweep(grid, args.backend, args.num_cpus, args.address, update)
-    except Exception as exc:  # noqa: BLE001 - a task's failure (on Ray: RayTaskError), in a line
-        cause = getattr(exc, "cause", None) or exc
-        text = " ".join(str(cause).split())[:300]
-        print(f"error: a sweep task failed ({type(cause).__name__}: {text})", file=sys.stderr)
-        return 2
-    finally:
-        if bar is not None:
-            bar.close()
+    with _progress(total, f"sweep ({args.backend})") as update:
+        try:
+            results = run_sweep(grid, args.backend, args.num_cpus, args.address, update)
+        except Exception as exc:  # noqa: BLE001 - a task's failure (on Ray: RayTaskError)
+            cause = getattr(exc, "cause", None) or exc
+            text = " ".join(str(cause).split())[:300]
+            print(f"error: a sweep task failed ({type(cause).__name__}: {text})", file=sys.stderr)
+            return 2
     elapsed = time.perf_counter() - t0
     address = args.address or os.environ.get("RAY_ADDRESS")
     where = f"Ray at {address}" if args.backend == "ray" and address else (
