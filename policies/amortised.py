@@ -129,7 +129,7 @@ class AmortisedPlanner(ScriptedPolicy):
     ) -> None:
         super().__init__(env, **kwargs)
         m = self.mission
-        check_plannable(self.name, m)  # it imitates msa: msa's missions only
+        check_plannable(self.name, m, moving_ok=False)  # it imitates msa on the rendezvous
         if isinstance(weights, dict):  # in-memory weights (training): for this env
             self.weights_path: Path | None = None
             self.weights = check_weights(weights)

@@ -39,8 +39,19 @@ SB3 ``state`` argument is returned unchanged):
 a_max is small enough for the soft bound to dominate (a_max = 0.5 ft/s^2: the EO tail of the
 rollout is not clipped, so the penalty carries most of the cost) they can stop short of it.
 
-Written for the rendezvous (a stationary target and the 3-state filter); the moving target's
-and the obstacle mission's problems are refused.
+The moving target (a point at an unknown constant velocity, the 6-state [X; V] filter): the
+same rollout (r = X_hat, v = V_v - V_hat_t: the relative motion under a is the same), the
+information about the state now, x_0 = [X_0; V_0], whose measurement at node n has the rows
+M_n [I, tau_n I] (tau_n the time from now), so Y0_n = Y_0 + sum_m [I; tau_m I] S_m [I, tau_m I]
+with S_m the position information above; each update's drop weighed by W(T_n) of eq. 29 (per
+axis the 2 x 2 of ``guidance.osa_w_components``; its XX entry is the rendezvous' w): J's
+information term is -1/2 sum_n tr[Phi(tau_n)^T W(T_n) Phi(tau_n) (P0_{n-1} - P0_n)]
+(``Objective._information6``). Without process noise this is the EKF's recursion (tested); the
+filter's ``process_noise`` q is left out of the prediction (exact at the default q = 0). The
+predicted vehicle velocity (the velocity camera's axis) adds the target's estimated velocity.
+``MAX_ITERATIONS_MOVING`` BFGS iterations: the 6-state problem converges more slowly.
+
+The obstacle mission's problem is refused.
 """
 
 from __future__ import annotations
@@ -54,6 +65,7 @@ from numpy.typing import NDArray
 from policies.scripted import ScriptedPolicy, estimated_optimal, register_policy
 from vision_guidance_env import camera, guidance
 from vision_guidance_env.guidance import ARRAY_OPS
+from vision_guidance_env.layout import COV6_INDEX
 
 Array = NDArray[np.float64]
 
@@ -73,7 +85,11 @@ BOUND_PENALTY = 100.0
 """rho of the soft bound 1/2 rho sum_j d_j max(|a_j| - a_max, 0)^2 (the control weight is 1)."""
 
 MAX_ITERATIONS = 10
-"""BFGS iterations per decision."""
+"""BFGS iterations per decision (the 3-state problem of the rendezvous)."""
+
+MAX_ITERATIONS_MOVING = 60
+"""BFGS iterations per decision of the moving target's 6-state problem (median J on the paper
+scenario, seeds 5000-5099: 518 at 10, 393 at 30, 371 at 60, 369 at 150 iterations)."""
 
 MAX_HALVINGS = 8
 """Backtracking steps of the Armijo line search (step 1, 1/2, ...)."""
@@ -108,6 +124,10 @@ class Plan:
         accel: a at the steps 0..K-1, shape ``(K, 2 + nb)``.
         beta: the coefficient of tr[E P_n] in J for the nodes 1..K, shape ``(K,)``:
             1/2 (w_n - w_{n+1}), w_{K+1} = 0.
+        beta_pv, beta_vv: for the 6-state [X; V], the coefficients of tr[E P0_n,XV] (each of
+            the two off-diagonal blocks) and tr[E P0_n,VV] for the nodes 1..K, shape ``(K,)``:
+            1/2 of the differences of Phi(tau_n)^T W(T_n) Phi(tau_n) (``make_plan``).
+        elapsed: tau_n = T - T_n, the time from now to the nodes 1..K [s], shape ``(K,)``.
         hessian_inv: the inverse Hessian of the control + J* part in the nb maneuvers of one
             axis, shape ``(nb, nb)``; ``hessian`` itself.
     """
@@ -117,6 +137,9 @@ class Plan:
     velocity: Array
     accel: Array
     beta: Array
+    beta_pv: Array
+    beta_vv: Array
+    elapsed: Array
     hessian: Array
     hessian_inv: Array
 
@@ -167,10 +190,25 @@ def make_plan(durations: list[float], T: float, sx: float, sv: float, horizon: i
         position[j + 1], velocity[j + 1] = cr, cv
     w = np.asarray(guidance.osa_s(times[1:], sx, sv) / guidance.lq_lambda(times[1:], sx, sv))
     # w = s / Lambda at the nodes 1..K (eq. 36)
-    beta = 0.5 * (w - np.concatenate((w[1:], [0.0])))
+
+    def half_difference(v: Array) -> Array:  # 1/2 (v_n - v_{n+1}), v_{K+1} = 0
+        return np.asarray(0.5 * (v - np.concatenate((v[1:], [0.0]))))
+
+    beta = half_difference(w)
+    # the 6-state [X; V]: the drop of update n is 1/2 tr[W(T_n) (P^-_n - P_n)] (eq. 29), and
+    # P_n = Phi(tau_n) P0_n Phi(tau_n)^T with P0_n the covariance of the state now given the
+    # measurements to node n, so its weight on P0_n is Phi^T W Phi (per axis, Phi = [[1, tau],
+    # [0, 1]]): the XX entry w_pp (= w), XV tau w_pp + w_pv, VV tau^2 w_pp + 2 tau w_pv + w_vv
+    elapsed = T - times[1:]  # tau_n [s]
+    wpp, wpv, wvv = (np.asarray(c) for c in guidance.osa_w_components(times[1:], sx, sv))
+    beta_pv = half_difference(elapsed * wpp + wpv)
+    beta_vv = half_difference(elapsed * (elapsed * wpp + 2.0 * wpv) + wvv)
     ag, rg, vg = accel[:, 2:], position[K, 2:], velocity[K, 2:]
     hessian = ag.T @ (d[:, None] * ag) + sx * np.outer(rg, rg) + sv * np.outer(vg, vg)
-    return Plan(d, position, velocity, accel, beta, hessian, np.linalg.inv(hessian))
+    return Plan(
+        d, position, velocity, accel, beta, beta_pv, beta_vv, elapsed, hessian,
+        np.linalg.inv(hessian),
+    )  # fmt: skip
 
 
 _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # COV_INDEX order
@@ -183,14 +221,17 @@ class Objective:
     Args:
         plan: the rollout maps (``make_plan``).
         rel, vel: r_0 = X_hat and v_0 = V_v, shape ``(B, 3)`` [ft, ft/s].
-        cov: the observed covariance P_0, 6 entries each ``(B,)`` [ft^2].
+        cov: the observed covariance P_0 (of X), 6 entries each ``(B,)`` [ft^2].
         attitude: L_c at the nodes 1..K, shape ``(B, K, 3, 3)``, or ``None`` (inertial: I).
         mission: the static parameters (sigma, a_max, sx, sv, min_depth, tan_fov, mask3).
+        cross: for the 6-state [X; V] (a moving point), the observed P_XV (9 entries,
+            row-major) [ft^2/s] and P_VV (6 entries) [ft^2/s^2], each ``(B,)``; ``None``: the
+            3-state filter (X only).
     """
 
     def __init__(
         self, plan: Plan, rel: Array, vel: Array, cov: tuple, attitude: Array | None,
-        mission: Any,
+        mission: Any, cross: tuple[tuple, tuple] | None = None,
     ) -> None:  # fmt: skip
         self.plan = plan
         z_part = plan.position[:, :2]  # (K+1, 2)
@@ -198,7 +239,11 @@ class Objective:
         self.a_free = rel[:, :, None] * plan.accel[:, 0] + vel[:, :, None] * plan.accel[:, 1]
         ve = plan.velocity[-1]
         self.v_end_free = rel * ve[0] + vel * ve[1]  # (B, 3)
-        self.y0 = guidance.sym3_inverse(cov, ARRAY_OPS)[0]  # Y_0 = P_0^-1 [1/ft^2]
+        if cross is None:
+            self.y0 = guidance.sym3_inverse(cov, ARRAY_OPS)[0]  # Y_0 = P_0^-1 [1/ft^2]
+        else:
+            self.y0 = information6(cov, *cross)
+        self.six = cross is not None
         self.attitude = attitude
         self.mask = np.asarray(mission.mask3, dtype=float)
         self.sigma2 = mission.sigma**2
@@ -277,25 +322,30 @@ class Objective:
             m2 = tuple(L[:, :, 2, i] - h2 * L[:, :, 0, i] for i in range(3))
         scale = gate / self.sigma2
         inc = tuple(scale * (m1[i] * m1[j] + m2[i] * m2[j]) for i, j in _PAIRS)  # dY_n
-        y = tuple(e0[:, None] + np.cumsum(e, axis=1) for e0, e in zip(y0, inc, strict=True))
-        p = guidance.sym3_inverse(y, ARRAY_OPS)[0]  # P_n = Y_n^-1 [ft^2]
+        if self.six:
+            info, covariance, G6 = self._information6(y0, inc, gradient)
+            cost = cost + info
+        else:
+            y = tuple(e0[:, None] + np.cumsum(e, axis=1) for e0, e in zip(y0, inc, strict=True))
+            covariance = p = guidance.sym3_inverse(y, ARRAY_OPS)[0]  # P_n = Y_n^-1 [ft^2]
+            m0_, m1_, m2_ = self.mask
+            trace = m0_ * p[0] + m1_ * p[1] + m2_ * p[2]  # tr[E P_n]
+            cost = cost + trace @ plan.beta
         if record:
-            self.recorded = {"position": r, "covariance": p, "gate": gate}
-        m0_, m1_, m2_ = self.mask
-        trace = m0_ * p[0] + m1_ * p[1] + m2_ * p[2]  # tr[E P_n]
-        cost = cost + trace @ plan.beta
+            self.recorded = {"position": r, "covariance": covariance, "gate": gate}
         if not gradient:
             return cost, None
-        # adjoint: dJ/dY_n = -beta_n P_n E P_n, dJ/d(dY_m) = sum_{n >= m} dJ/dY_n
-        P = guidance.sym3(p)
-        PE = [[P[i][k] * self.mask[k] for k in range(3)] for i in range(3)]
-        beta = plan.beta
-        G: list[list[Any]] = [[None] * 3 for _ in range(3)]
-        for i in range(3):
-            for j in range(i, 3):
-                pep = PE[i][0] * P[0][j] + PE[i][1] * P[1][j] + PE[i][2] * P[2][j]
-                g = -np.cumsum((pep * beta)[:, ::-1], axis=1)[:, ::-1]
-                G[i][j] = G[j][i] = g
+        if self.six:
+            G = G6
+        else:  # adjoint: dJ/dY_n = -beta_n P_n E P_n, dJ/d(dY_m) = sum_{n >= m} dJ/dY_n
+            P = guidance.sym3(p)
+            PE = [[P[i][k] * self.mask[k] for k in range(3)] for i in range(3)]
+            beta = plan.beta
+            G = [[None] * 3 for _ in range(3)]
+            for i in range(3):
+                for j in range(i, 3):
+                    pep = PE[i][0] * P[0][j] + PE[i][1] * P[1][j] + PE[i][2] * P[2][j]
+                    G[i][j] = G[j][i] = -_reverse_cumsum(pep * beta)
         # tr(G dY) with dY = (gate / sigma^2) (m1 m1^T + m2 m2^T), dm_k = -dh_k L_0
         Gm1 = [G[i][0] * m1[0] + G[i][1] * m1[1] + G[i][2] * m1[2] for i in range(3)]
         Gm2 = [G[i][0] * m2[0] + G[i][1] * m2[1] + G[i][2] * m2[2] for i in range(3)]
@@ -330,10 +380,133 @@ class Objective:
         grad = grad + self.sv * v_end[:, :, None] * plan.velocity[-1, 2:]
         return cost, grad * self.mask[None, :, None]
 
+    def _information6(self, y0: tuple, inc: tuple, gradient: bool) -> tuple[Array, tuple, Any]:
+        """The 6-state information term: ``(its cost (B,), P_n at the nodes 1..K (21 entries,
+        ``COV6_INDEX``, each (B, K)) [ft^2, ft^2/s, ft^2/s^2], G)`` with G the 3 x 3 (nested,
+        each (B, K)) of dJ/dS_m, S_m = the measurement's position information (``None``
+        without ``gradient``).
 
-def minimise(objective: Objective, n_batch: int) -> tuple[Array, Array, float]:
-    """Batched BFGS on ``objective`` from Delta = 0: ``(theta (B, 3, nb), J (B,),
-    evaluations per env)``.
+        The information about the state now, x_0 = [X_0; V_0]: a measurement at node m sees
+        X_m = X_0 + tau_m V_0 + (known control terms), so its rows are M_m [I, tau_m I] and
+        Y0_n = Y_0 + sum_{m <= n} [I; tau_m I] S_m [I, tau_m I] (exactly the EKF recursion of
+        Phi = [[I, d I], [0, I]] without process noise); P0_n = Y0_n^-1 by blocks (the 3 x 3
+        adjugate and its Schur complement), J's term sum_n tr[B_n P0_n] (``Plan.beta*``),
+        dJ/dY0_n = -P0_n B_n P0_n, and dJ/dS_m = [I, tau_m I] (sum_{n >= m} dJ/dY0_n) [I; tau_m I].
+        """
+        plan = self.plan
+        tau = plan.elapsed  # (K,) [s]
+        yxx0, yxv0, yvv0 = y0[0:6], y0[6:15], y0[15:21]
+        A = tuple(e0[:, None] + np.cumsum(e, axis=1) for e0, e in zip(yxx0, inc, strict=True))
+        bs = guidance.sym3([np.cumsum(e * tau, axis=1) for e in inc])
+        Bm = [[yxv0[3 * i + j][:, None] + bs[i][j] for j in range(3)] for i in range(3)]
+        C = tuple(
+            e0[:, None] + np.cumsum(e * (tau * tau), axis=1)
+            for e0, e in zip(yvv0, inc, strict=True)
+        )
+        Ai = guidance.sym3(guidance.sym3_inverse(A, ARRAY_OPS)[0])  # Y_XX^-1
+        F = _mul(Ai, Bm)  # Y_XX^-1 Y_XV
+        BtF = _mul(_transpose(Bm), F)
+        S = tuple(C[k] - 0.5 * (BtF[i][j] + BtF[j][i]) for k, (i, j) in enumerate(_PAIRS))
+        Z = guidance.sym3(guidance.sym3_inverse(S, ARRAY_OPS)[0])  # P_VV = Schur^-1
+        Y = [[-v for v in row] for row in _mul(F, Z)]  # P_XV = -Y_XX^-1 Y_XV P_VV
+        YFt = _mul(Y, _transpose(F))
+        X = guidance.sym3(
+            tuple(Ai[i][j] - 0.5 * (YFt[i][j] + YFt[j][i]) for i, j in _PAIRS)
+        )  # P_XX = Y_XX^-1 + F P_VV F^T
+        e = self.mask
+        b1, b2, b3 = plan.beta, plan.beta_pv, plan.beta_vv
+        info = sum(
+            e[i] * ((X[i][i] @ b1) + 2.0 * (Y[i][i] @ b2) + (Z[i][i] @ b3)) for i in range(3)
+        )
+        # P_n at node n: Phi(tau_n) P0_n Phi(tau_n)^T
+        xv = [[Y[i][j] + tau * Z[i][j] for j in range(3)] for i in range(3)]
+        full = [[None] * 6 for _ in range(6)]
+        for i in range(3):
+            for j in range(3):
+                full[i][j] = X[i][j] + tau * (Y[i][j] + Y[j][i]) + (tau * tau) * Z[i][j]
+                full[i][3 + j], full[3 + j][i], full[3 + i][3 + j] = xv[i][j], xv[i][j], Z[i][j]
+        covariance = tuple(full[i][j] for i, j in COV6_INDEX)
+        if not gradient:
+            return info, covariance, None
+        # P B P blocks with B = [[b1 E, b2 E], [b2 E, b3 E]]: the rows of P B are
+        # [L1, L2] = [(b1 X + b2 Y) E, (b2 X + b3 Y) E] and [M1, M2] = [(b1 Yt + b2 Z) E, ...]
+        Yt = _transpose(Y)
+        L1 = [[(b1 * X[i][k] + b2 * Y[i][k]) * e[k] for k in range(3)] for i in range(3)]
+        L2 = [[(b2 * X[i][k] + b3 * Y[i][k]) * e[k] for k in range(3)] for i in range(3)]
+        M1 = [[(b1 * Yt[i][k] + b2 * Z[i][k]) * e[k] for k in range(3)] for i in range(3)]
+        M2 = [[(b2 * Yt[i][k] + b3 * Z[i][k]) * e[k] for k in range(3)] for i in range(3)]
+        dxx, dxv, dvv = (
+            _add(_mul(L1, X), _mul(L2, Yt)),
+            _add(_mul(L1, Y), _mul(L2, Z)),
+            _add(_mul(M1, Y), _mul(M2, Z)),
+        )
+        G: list[list[Any]] = [[None] * 3 for _ in range(3)]
+        for i, j in _PAIRS:
+            g = -(
+                _reverse_cumsum(dxx[i][j])
+                + tau * _reverse_cumsum(dxv[i][j] + dxv[j][i])
+                + (tau * tau) * _reverse_cumsum(dvv[i][j])
+            )
+            G[i][j] = G[j][i] = g
+        return info, covariance, G
+
+
+def _reverse_cumsum(x: Array) -> Array:
+    """sum_{n >= m} x_n along the last axis."""
+    return np.cumsum(x[..., ::-1], axis=-1)[..., ::-1]
+
+
+def _mul(a: list, b: list) -> list[list[Any]]:
+    """3 x 3 product of nested lists (entries floats or arrays)."""
+    return [[a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for j in range(3)]
+            for i in range(3)]  # fmt: skip
+
+
+def _transpose(a: list) -> list[list[Any]]:
+    return [[a[j][i] for j in range(3)] for i in range(3)]
+
+
+def _add(a: list, b: list) -> list[list[Any]]:
+    return [[a[i][j] + b[i][j] for j in range(3)] for i in range(3)]
+
+
+EIGEN_FLOOR = 1e-12
+"""Smallest eigenvalue of the observed 6 x 6 covariance msa inverts, relative to its largest: a
+known target velocity (``v0_std`` = 0, P_VV = 0) and float32 rounding give a finite Y_0."""
+
+
+def information6(pxx: tuple, pxv: tuple, pvv: tuple) -> tuple[Array, ...]:
+    """Y_0 = P_0^-1 of the observed 6 x 6 covariance, its eigenvalues floored at
+    ``EIGEN_FLOOR`` x the largest: 21 entries, (Y_XX 6 (``COV_INDEX``), Y_XV 9 row-major,
+    Y_VV 6), each ``(B,)``.
+
+    Args:
+        pxx: P_XX, 6 entries (``COV_INDEX``) [ft^2]; pxv: P_XV, 9 entries row-major [ft^2/s];
+            pvv: P_VV, 6 entries [ft^2/s^2]; each ``(B,)``.
+    """
+    n = np.broadcast(*pxx).shape[0]
+    P = np.empty((n, 6, 6))
+    for k, (i, j) in enumerate(_PAIRS):
+        P[:, i, j] = P[:, j, i] = pxx[k]
+        P[:, 3 + i, 3 + j] = P[:, 3 + j, 3 + i] = pvv[k]
+    for i in range(3):
+        for j in range(3):
+            P[:, i, 3 + j] = P[:, 3 + j, i] = pxv[3 * i + j]
+    lam, vec = np.linalg.eigh(P)
+    lam = np.maximum(lam, EIGEN_FLOOR * np.maximum(lam[:, -1:], _TINY))
+    Y = (vec / lam[:, None, :]) @ vec.transpose(0, 2, 1)
+    return (
+        *(Y[:, i, j] for i, j in _PAIRS),
+        *(Y[:, i, 3 + j] for i in range(3) for j in range(3)),
+        *(Y[:, 3 + i, 3 + j] for i, j in _PAIRS),
+    )
+
+
+def minimise(
+    objective: Objective, n_batch: int, iterations: int = MAX_ITERATIONS
+) -> tuple[Array, Array, float]:
+    """Batched BFGS on ``objective`` from Delta = 0, at most ``iterations`` iterations:
+    ``(theta (B, 3, nb), J (B,), evaluations per env)``.
 
     The inverse Hessian starts at the control + J* part's, one ``(nb, nb)`` block per axis;
     each iteration takes the quasi-Newton direction with an Armijo backtracking line search
@@ -351,7 +524,7 @@ def minimise(objective: Objective, n_batch: int) -> tuple[Array, Array, float]:
     g = g3.reshape(n_batch, n)
     active = np.arange(n_batch)
     evaluations = float(n_batch)
-    for _ in range(MAX_ITERATIONS):
+    for _ in range(iterations):
         step = -np.einsum("bij,bj->bi", h_inv[active], g[active])
         slope = np.einsum("bi,bi->b", step, g[active])
         bad = slope >= 0.0  # not a descent direction: restart from the preconditioner
@@ -400,15 +573,18 @@ def minimise(objective: Objective, n_batch: int) -> tuple[Array, Array, float]:
     return theta.reshape(n_batch, 3, nb), cost, evaluations / max(n_batch, 1)
 
 
-def check_plannable(name: str, mission: Any) -> None:
-    """Refuse a mission msa's problem does not cover: it needs one stationary point and the
-    3-state filter (the rendezvous); ``ValueError`` naming the policy and the mission."""
+def check_plannable(name: str, mission: Any, moving_ok: bool = True) -> None:
+    """Refuse a mission msa's problem does not cover: it needs one point to meet, stationary
+    with the 3-state filter (the rendezvous) or, with ``moving_ok``, moving with the 6-state
+    [X; V] filter (the moving target); ``ValueError`` naming the policy and the mission."""
     m = mission
-    if m.filter.size != 3 or m.avoids_points or m.moving_points or m.n_points != 1:
-        raise ValueError(
-            f"policy {name!r} is written for the rendezvous (one stationary point, the "
-            f"3-state filter); the {m.name} mission is not"
-        )
+    three = m.filter.size == 3 and not m.moving_points  # the rendezvous
+    six = m.filter.size == 6 and m.moving_points  # the moving target
+    if m.avoids_points or m.n_points != 1 or not (three or (six and moving_ok)):
+        what = "the rendezvous (a stationary point and the 3-state filter)"
+        if moving_ok:
+            what += " and the moving target (a moving point and the 6-state filter)"
+        raise ValueError(f"policy {name!r} is written for {what}; the {m.name} mission is not")
 
 
 class MultiStepPolicy(ScriptedPolicy):
@@ -459,10 +635,15 @@ class MultiStepPolicy(ScriptedPolicy):
         a_eo = estimated_optimal(p)
         single = isinstance(p.T, float)
         if single:
+
+            def column(v: tuple) -> tuple:
+                return tuple(np.array([e]) for e in v)
+
             p = p._replace(
-                rel=tuple(np.array([v]) for v in p.rel), dvel=tuple(np.array([v]) for v in p.dvel),
-                T=np.array([p.T]), covariance=tuple(np.array([v]) for v in p.covariance),
-                boresight=tuple(np.array([v]) for v in p.boresight),
+                rel=column(p.rel), dvel=column(p.dvel), T=np.array([p.T]),
+                covariance=column(p.covariance), boresight=column(p.boresight),
+                velocity=column(p.velocity),
+                cross=None if p.cross is None else tuple(column(c) for c in p.cross),
             )  # fmt: skip
         delta = self.maneuver(p)
         if single:
@@ -477,6 +658,15 @@ class MultiStepPolicy(ScriptedPolicy):
         T = np.broadcast_to(np.asarray(p.T, dtype=float), (n,))
         cov = tuple(np.broadcast_to(np.asarray(c, dtype=float), (n,)) for c in p.covariance)
         bore = np.stack(np.broadcast_arrays(*p.boresight), axis=1).astype(float)
+        # V_v - (V_v - V_point): the point's estimated velocity (0 for a stationary one) [ft/s]
+        offset = np.stack(np.broadcast_arrays(*p.velocity), axis=1).astype(float) - vel
+        cross: tuple[tuple, tuple] | None = None
+        if p.cross is not None:
+            pxv, pvv = (
+                tuple(np.broadcast_to(np.asarray(c, dtype=float), (n,)) for c in block)
+                for block in p.cross
+            )
+            cross = (pxv, pvv)
         out = np.zeros((n, 3))
         self.evaluations = 0.0
         for t in np.unique(T):
@@ -484,18 +674,26 @@ class MultiStepPolicy(ScriptedPolicy):
             plan = self.plan(float(t))
             if plan.n_blocks == 0:
                 continue
-            attitude = self._attitudes(plan, rel[rows], vel[rows], bore[rows])
+            attitude = self._attitudes(plan, rel[rows], vel[rows], bore[rows], offset[rows])
+            part = None
+            if cross is not None:
+                part = (tuple(c[rows] for c in cross[0]), tuple(c[rows] for c in cross[1]))
             objective = Objective(
-                plan, rel[rows], vel[rows], tuple(c[rows] for c in cov), attitude, self.mission
-            )
-            theta, _, evaluations = minimise(objective, len(rows))
+                plan, rel[rows], vel[rows], tuple(c[rows] for c in cov), attitude, self.mission,
+                part,
+            )  # fmt: skip
+            iterations = MAX_ITERATIONS if cross is None else MAX_ITERATIONS_MOVING
+            theta, _, evaluations = minimise(objective, len(rows), iterations)
             self.evaluations += evaluations * len(rows) / n
             out[rows] = theta[:, :, 0]
         return out[:, 0], out[:, 1], out[:, 2]
 
-    def _attitudes(self, plan: Plan, rel: Array, vel: Array, bore: Array) -> Array | None:
+    def _attitudes(
+        self, plan: Plan, rel: Array, vel: Array, bore: Array, offset: Array | None = None
+    ) -> Array | None:
         """L_c at the nodes 1..K along the Delta = 0 rollout, ``(B, K, 3, 3)`` (``None``: the
-        inertial camera, L_c = I)."""
+        inertial camera, L_c = I). ``vel`` is V_v - V_point and ``offset`` the point's
+        estimated velocity (``None``: 0), so V_v = vel + offset [ft/s]."""
         mode = self.mission.camera_mode
         if mode == "inertial":
             return None
@@ -508,7 +706,9 @@ class MultiStepPolicy(ScriptedPolicy):
             v = rel[:, None, :] * coeff[1:, 0, None] + vel[:, None, :] * coeff[1:, 1, None]
             return tuple(v[..., i] for i in range(3))
 
-        velocity = at_nodes(plan.velocity)  # predicted V_v [ft/s]
+        velocity = at_nodes(plan.velocity)  # predicted V_v - V_point [ft/s]
+        if offset is not None:
+            velocity = tuple(velocity[i] + offset[:, None, i] for i in range(3))  # V_v
         axis = velocity
         if mode == "gimbal":  # the mission's gimbal point, the env's gimbal rule
             estimate = at_nodes(plan.position)  # predicted X_hat [ft]

@@ -26,6 +26,7 @@ from train.evaluate import run_batch
 from vision_guidance_env import camera, ekf, guidance
 
 RDV = "VisionGuidance/Rendezvous-v0"
+MT = "VisionGuidance/MovingTarget-v0"
 
 
 def _objective(
@@ -197,9 +198,15 @@ def test_msa_costs_less_than_osa_and_eo(scenario: str, ratio: float) -> None:
 
 def test_registered_and_refused_where_it_does_not_apply() -> None:
     assert "msa" in POLICY_NAMES and "msa20" in POLICY_NAMES
-    for env_id in ("VisionGuidance/MovingTarget-v0", "VisionGuidance/ObstacleAvoidance-v0"):
-        with pytest.raises(ValueError, match="written for the rendezvous"):
-            make_policy("msa", gym.make(env_id))
+    with pytest.raises(ValueError, match="written for the rendezvous .* and the moving target"):
+        make_policy("msa", gym.make("VisionGuidance/ObstacleAvoidance-v0"))
+    make_policy("msa", gym.make(MT))  # the moving target: the 6-state problem
+    with pytest.raises(
+        ValueError,
+        match="'msa_net' is written for the rendezvous .a stationary "
+        "point and the 3-state filter.; the moving_target mission is not",
+    ):
+        make_policy("msa_net", gym.make(MT))
     with pytest.raises(ValueError, match="analytic gradient only"):
         make_policy("msa", gym.make(RDV), gradient="fd")
 
@@ -236,3 +243,166 @@ def test_the_horizon_option_is_checked() -> None:
             make_policy("msa", env, horizon=bad)
     with pytest.raises(ValueError, match="allowed: gradient, margin, horizon"):
         make_policy("msa", env, weights="x")
+
+
+# --------------------------------------------------------------------------------------------
+# The moving target: the 6-state [X; V] problem
+# --------------------------------------------------------------------------------------------
+def _objective6(env: gym.Env, obs: np.ndarray, horizon: int | None = None) -> Objective:
+    """The moving target's msa objective of one observation (a batch of one), assembled from
+    the mission's terminal problem as ``MultiStepPolicy.maneuver`` does."""
+    policy = make_policy("msa", env, horizon=horizon)
+    assert isinstance(policy, MultiStepPolicy)
+    p = policy.mission.terminal_problem(list(np.asarray(obs, dtype=float)[:, None]), None)
+
+    def stack(v: tuple) -> np.ndarray:
+        return np.stack([np.asarray(e, dtype=float) for e in v], axis=1)
+
+    rel, vel, bore = stack(p.rel), stack(p.dvel), stack(p.boresight)
+    plan = policy.plan(float(np.asarray(p.T)[0]))
+    attitude = policy._attitudes(plan, rel, vel, bore, stack(p.velocity) - vel)
+    assert p.cross is not None
+    cross = tuple(tuple(np.asarray(c, dtype=float) for c in b) for b in p.cross)
+    cov = tuple(np.asarray(c, dtype=float) for c in p.covariance)
+    return Objective(plan, rel, vel, cov, attitude, policy.mission, cross)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"camera": "velocity", "fov_deg": 30.0, "scenario": "random"},
+        {"camera": "gimbal", "sv": 0.0},
+    ],
+)
+def test_moving_target_gradient_equals_central_differences(kwargs: dict) -> None:
+    env = gym.make(MT, **kwargs)
+    objective = _objective6(env, _observation_after(env, 40, seed=2))
+    theta = np.random.default_rng(0).normal(0.0, 0.5, size=(1, 3, objective.plan.n_blocks))
+    _, grad = objective(theta)
+    assert grad is not None
+    fd = np.zeros_like(theta)
+    h = 1e-5
+    for index in np.ndindex(theta.shape):
+        e = np.zeros_like(theta)
+        e[index] = h
+        fd[index] = (objective(theta + e, False)[0] - objective(theta - e, False)[0])[0] / (2 * h)
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+@pytest.mark.parametrize("camera_mode", ["inertial", "velocity"])
+def test_moving_target_information_is_the_6_state_ekf_recursion(camera_mode: str) -> None:
+    """P_n = Phi P0_n Phi^T equals the 6-state EKF's covariance (its own prediction and
+    U D U^T update, no innovation) at each predicted mean, wherever the gate is 1."""
+    env = gym.make(MT, camera=camera_mode, scenario="random")
+    obs = _observation_after(env, 20, seed=5)
+    objective = _objective6(env, obs)
+    theta = np.random.default_rng(1).normal(0.0, 0.3, size=(1, 3, objective.plan.n_blocks))
+    objective(theta, gradient=False, record=True)
+    rec = objective.recorded
+    position, cov, gate = rec["position"][0], rec["covariance"], rec["gate"][0]
+    lay = env.unwrapped.mission.layout.slices
+    p = tuple(float(v) for v in np.asarray(obs, dtype=float)[lay["covariance"]])  # P_0
+    sigma = env.unwrapped.mission.sigma
+    L = objective.attitude
+    checked = 0
+    for n, d in enumerate(objective.plan.durations):
+        x = tuple(position[:, n + 1])
+        _, p = ekf.predict6_components((*x, 0.0, 0.0, 0.0), p, (0.0, 0.0, 0.0), float(d))
+        att = camera.IDENTITY_ROWS if L is None else tuple(L[0, n].ravel())
+        _, h1, h2, *_ = camera.measurement_rows(x, att)
+        _, p = ekf.update6_components((*x, 0.0, 0.0, 0.0), p, (h1, h2), att, sigma)
+        if gate[n] == 1.0:
+            np.testing.assert_allclose(
+                p, [c[0, n] for c in cov], rtol=1e-6, atol=1e-9 * max(abs(v) for v in p)
+            )
+            checked += 1
+        else:  # the gate's last nodes: continue the recursion from the predicted value
+            p = tuple(float(c[0, n]) for c in cov)
+    assert checked > 100
+
+
+def test_moving_target_objective_with_a_known_velocity_is_the_rendezvous() -> None:
+    """With P_XV = P_VV = 0 (a known target velocity), the 6-state objective equals the
+    3-state one, its value and its gradient (to 1e-7 and 1e-5: the floored eigenvalues of
+    P_0 stand in for the zero velocity variance, multistep.EIGEN_FLOOR)."""
+    env = gym.make(RDV, scenario="random", camera="velocity", fov_deg=40.0)
+    obs = _observation_after(env, 30, seed=6)
+    _, three = _objective(env, obs)
+    lay = env.unwrapped.mission.layout.slices
+    o = np.asarray(obs, dtype=float)[None]
+    cov = tuple(o[:, lay["covariance"].start + i] for i in range(6))
+    zero = np.zeros(1)
+    cross = (tuple(zero for _ in range(9)), tuple(zero for _ in range(6)))
+    six = Objective(
+        three.plan, o[:, lay["estimate"]], o[:, lay["velocity"]], cov, three.attitude,
+        env.unwrapped.mission, cross,
+    )  # fmt: skip
+    theta = np.random.default_rng(2).normal(0.0, 0.5, size=(1, 3, three.plan.n_blocks))
+    c3, g3 = three(theta)
+    c6, g6 = six(theta)
+    assert g3 is not None and g6 is not None
+    np.testing.assert_allclose(c6, c3, rtol=1e-7)
+    np.testing.assert_allclose(g6, g3, rtol=1e-5, atol=1e-8 * np.abs(g3).max())
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_moving_target_one_block_of_one_step_is_osa(seed: int) -> None:
+    """One block of one step with the next measurement's information only, weighed by
+    Phi(d)^T W(T1) Phi(d): the first quasi-Newton step is the moving target's OSA Delta_a
+    (S_XX = [P^- W P^-]_XX, ``guidance.osa_moving_weights``), to 1e-5."""
+    env = gym.make(MT, scenario="random")
+    m = env.unwrapped.mission
+    eo, osa = make_policy("eo", env), make_policy("osa", env)
+    obs, _ = env.reset(seed=seed)
+    t_index = m.layout.slices["time_to_go"].start
+    for k in range(60):
+        if k % 10 == 0:
+            o = np.asarray(obs, dtype=float)
+            T = float(o[t_index])
+            T1 = T - m.dt
+            objective = _objective6(env, obs, horizon=1)
+            plan = objective.plan
+            assert plan.n_blocks == 1 and plan.elapsed[0] == pytest.approx(m.dt)
+            wpp, wpv, wvv = guidance.osa_w_components(T1, m.sx, m.sv)
+            tau = m.dt
+            beta = [np.zeros_like(plan.beta) for _ in range(3)]
+            beta[0][0] = 0.5 * wpp
+            beta[1][0] = 0.5 * (tau * wpp + wpv)
+            beta[2][0] = 0.5 * (tau * (tau * wpp + 2 * wpv) + wvv)
+            zero = np.zeros((1, 3, 1))
+            grads = []
+            for b in (beta, [0 * v for v in beta]):
+                objective.plan = dataclasses.replace(plan, beta=b[0], beta_pv=b[1], beta_vv=b[2])
+                g = objective(zero)[1]
+                assert g is not None
+                grads.append(g)
+            step = -(grads[0] - grads[1])[0, :, 0] * plan.hessian_inv[0, 0]
+            reference = osa.acceleration(o[None])[0] - eo.acceleration(o[None])[0]
+            assert np.abs(reference).max() > 1e-3
+            np.testing.assert_allclose(step, reference, rtol=1e-5, atol=1e-8)
+        obs, *_ = env.step(osa.predict(obs)[0])
+
+
+def test_moving_target_batched_equals_single() -> None:
+    vec = gym.make_vec(MT, num_envs=4, vectorization_mode="vector_entry_point", scenario="random")
+    policy = make_policy("msa", vec)
+    obs, _ = vec.reset(seed=7)
+    for _ in range(30):
+        obs, *_ = vec.step(policy.predict(obs)[0])
+    batched = policy.predict(obs)[0]
+    single = np.stack([policy.predict(o)[0] for o in obs])
+    np.testing.assert_allclose(batched, single, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("scenario", "ratio"), [("paper", 0.9), ("random", 0.3)]
+)  # measured on 100 seeds 5000-5099: paper 371 / 553, random 66.8 / 508
+def test_moving_target_msa_costs_less_than_osa(scenario: str, ratio: float) -> None:
+    """Median J over 24 seeds: msa below ratio x OSA's (EO is far above both)."""
+    vec = gym.make_vec(MT, num_envs=24, vectorization_mode="vector_entry_point", scenario=scenario)
+    median = {}
+    for name in ("osa", "msa"):
+        cost = [ep["cost"] for ep in run_batch(vec, make_policy(name, vec), 5000)]
+        median[name] = float(np.median(cost))
+    assert median["msa"] < ratio * median["osa"], median

@@ -421,7 +421,10 @@ def cmd_imitate(args: argparse.Namespace) -> int:
         require_train_extra()
         from policies import make_policy
 
-        make_policy("msa", gym.make(args.env))  # the mission must be one msa plans for
+        from policies.multistep import check_plannable
+
+        msa = make_policy("msa", gym.make(args.env))  # the mission must be one msa plans for
+        check_plannable("msa_net", msa.mission, moving_ok=False)  # and msa_net's features fit
     except (ImportError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
