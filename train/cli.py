@@ -420,7 +420,6 @@ def cmd_imitate(args: argparse.Namespace) -> int:
     try:
         require_train_extra()
         from policies import make_policy
-
         from policies.multistep import check_plannable
 
         msa = make_policy("msa", gym.make(args.env))  # the mission must be one msa plans for
