@@ -86,14 +86,15 @@ def test_training_benchmark_runs_and_prints_its_table(capsys) -> None:
 
 def test_planner_benchmark_runs_and_prints_its_table(capsys) -> None:
     """A tiny run of bench_planners.py (no timing asserted): a row per law, the aims judged."""
-    from bench_planners import LAWS, main
+    from bench_planners import MISSIONS, main
 
     main(["--observations", "5", "--n", "2", "--repeats", "1"])
     out = capsys.readouterr().out
-    for law in LAWS:
-        assert f"| {law} |" in out
-    assert out.count(": met") + out.count(": NOT met") == 3
-    assert "| oracle |" in out and "| eo |" in out
+    for env_id, laws in MISSIONS.items():
+        table = out.split(env_id)[1].split("VisionGuidance/")[0]
+        for law in laws:
+            assert f"| {law} |" in table
+    assert out.count(": met") + out.count(": NOT met") == 5  # msa twice each, msa_net once
 
 
 def test_filter_benchmark_runs_and_prints_its_table(capsys) -> None:
