@@ -19,20 +19,25 @@ from tests.profiles import examples
 from vision_guidance_env.ekf import PositionFilter
 from vision_guidance_env.filters import (
     FILTERS,
+    FILTERS6,
     ITERATIONS,
     InverseDepthFilter,
     IteratedFilter,
+    IteratedPositionVelocityFilter,
     anchor_frame,
     idp_cartesian,
 )
-from vision_guidance_env.layout import COV_INDEX
+from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
 
 RDV, OBS = "VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0"
+MT = "VisionGuidance/MovingTarget-v0"
 
 
 def _mat(p: tuple) -> np.ndarray:
-    out = np.empty((3, 3))
-    for (i, j), v in zip(COV_INDEX, p, strict=True):
+    """The symmetric matrix of 6 (``COV_INDEX``) or 21 (``COV6_INDEX``) entries."""
+    n, index = (3, COV_INDEX) if len(p) == 6 else (6, COV6_INDEX)
+    out = np.empty((n, n))
+    for (i, j), v in zip(index, p, strict=True):
         out[i, j] = out[j, i] = v
     return out
 
@@ -98,6 +103,33 @@ def test_iterated_ekf_against_a_covariance_form_gauss_newton() -> None:
             h_lin = _project(xi, att) + H @ (prior - xi)  # h(x_i) + H_i (x^- - x_i)
             xi, Pi = _kalman(prior, P, z, h_lin, H, R)
         scale = max(1.0, float(np.abs(prior).max()))
+        np.testing.assert_allclose(x_new, xi, rtol=0, atol=1e-7 * scale)
+        np.testing.assert_allclose(_mat(p_new), Pi, rtol=1e-6, atol=1e-9)
+
+
+def test_iterated_6_state_ekf_against_a_covariance_form_gauss_newton() -> None:
+    """IteratedPositionVelocityFilter.update = the textbook iterated EKF on [X; V] (H = [dh/dX,
+    0] by finite differences, R = sigma^2 / Xc_i^2, Joseph form) to 1e-7; its first iterate
+    alone is the 6-state EKF's update."""
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        att, prior, P3, sigma, z = _random_case(rng)
+        A = rng.normal(size=(6, 6))
+        P = 0.5 * (A @ A.T) + np.eye(6)
+        P[:3, :3] += P3
+        x6 = np.concatenate((prior, rng.normal(0.0, 2.0, 3)))
+        p21 = tuple(P[i, j] for i, j in COV6_INDEX)
+        x_new, p_new = IteratedPositionVelocityFilter(2.0).update(
+            tuple(x6), p21, tuple(z), att, sigma
+        )
+        xi = x6.copy()
+        for _ in range(ITERATIONS):
+            H = np.hstack((_jacobian(xi[:3], att), np.zeros((2, 3))))
+            depth = np.array(att[:3]) @ xi[:3]
+            R = (sigma / depth) ** 2 * np.eye(2)
+            h_lin = _project(xi[:3], att) + H @ (x6 - xi)
+            xi, Pi = _kalman(x6, P, z, h_lin, H, R)
+        scale = max(1.0, float(np.abs(x6).max()))
         np.testing.assert_allclose(x_new, xi, rtol=0, atol=1e-7 * scale)
         np.testing.assert_allclose(_mat(p_new), Pi, rtol=1e-6, atol=1e-9)
 
@@ -183,15 +215,17 @@ def test_inverse_depth_covariance_transform_against_monte_carlo() -> None:
     )
 
 
-@pytest.mark.parametrize("name", ["idp", "iekf"])
-def test_near_linear_problem_gives_the_ekf_estimate(name: str) -> None:
-    """Negligible noise (sigma = 1e-3) and a tight prior (p0_std = 0.01 ft): the filter's
-    estimates stay within 1e-3 ft of the EKF's over a whole rendezvous episode (the same EO
-    actions in both)."""
+@pytest.mark.parametrize(("env_id", "name"), [(RDV, "idp"), (RDV, "iekf"), (MT, "iekf")])
+def test_near_linear_problem_gives_the_ekf_estimate(env_id: str, name: str) -> None:
+    """Negligible noise (sigma = 1e-3) and a tight prior (p0_std = 0.01 ft; the moving
+    target's v0_std = 0.01 ft/s): the filter's estimates stay within 1e-3 ft (and ft/s) of the
+    EKF's over a whole episode (the same EO actions in both)."""
     from policies import make_policy
 
-    kw = {"sigma": 1e-3, "p0_std": 0.01, "scenario": "random"}
-    a, b = gym.make(RDV, **kw), gym.make(RDV, filter=name, **kw)
+    kw: dict = {"sigma": 1e-3, "p0_std": 0.01, "scenario": "random"}
+    if env_id == MT:
+        kw["v0_std"] = 0.01
+    a, b = gym.make(env_id, **kw), gym.make(env_id, filter=name, **kw)
     eo = make_policy("eo", a)
     oa, _ = a.reset(seed=4)
     b.reset(seed=4)
@@ -213,13 +247,16 @@ def test_near_linear_problem_gives_the_ekf_estimate(name: str) -> None:
     name=st.sampled_from(["idp", "iekf"]),
     sigma=st.sampled_from([1e-3, 0.1, 1.0, 10.0]),
     camera=st.sampled_from(["inertial", "gimbal", "los0", "velocity"]),
-    env_id=st.sampled_from([RDV, OBS]),
+    env_id=st.sampled_from([RDV, OBS, MT]),
 )
 def test_covariances_stay_symmetric_positive_definite(
     seed: int, name: str, sigma: float, camera: str, env_id: str
 ) -> None:
     """Random episodes (random actions): every published covariance has a Cholesky factor in
-    float64 and in float32 (the observation), and the estimates are finite."""
+    float64 and in float32 (the observation), and the estimates are finite (the moving
+    target: its 6-state filters)."""
+    if env_id == MT and name == "idp":
+        name = "iekf"  # the moving target has no inverse-depth filter
     env = gym.make(env_id, filter=name, sigma=sigma, camera=camera, scenario="random")
     obs, _ = env.reset(seed=seed)
     env.action_space.seed(seed)
@@ -239,8 +276,9 @@ def test_covariances_stay_symmetric_positive_definite(
             break
 
 
-@pytest.mark.parametrize("env_id", [RDV, OBS])
-@pytest.mark.parametrize("name", ["idp", "iekf"])
+@pytest.mark.parametrize(
+    ("env_id", "name"), [(RDV, "idp"), (RDV, "iekf"), (OBS, "idp"), (OBS, "iekf"), (MT, "iekf")]
+)
 def test_batched_env_equals_single_envs(env_id: str, name: str) -> None:
     """The batched env's episodes are the single envs' of the same seeds: with the inertial
     camera bit for bit, NEES metrics included; with the gimbal camera bit for bit in cost and
@@ -271,8 +309,11 @@ def test_filter_key_is_validated_and_the_ekf_is_the_default() -> None:
         ValueError, match="config 'filter' must be one of \\['ekf', 'idp', 'iekf'\\]"
     ):
         gym.make(RDV, filter="ukf")
-    with pytest.raises(ValueError, match="must be one of \\['ekf'\\] for the moving_target"):
-        gym.make("VisionGuidance/MovingTarget-v0", filter="idp")
+    with pytest.raises(
+        ValueError, match="must be one of \\['ekf', 'iekf'\\] for the moving_target"
+    ):
+        gym.make(MT, filter="idp")
+    assert type(gym.make(MT, filter="iekf").unwrapped.mission.filter) is FILTERS6["iekf"]
     with pytest.raises(ValueError, match="config 'filter'"):
         gym.make_vec(RDV, num_envs=2, vectorization_mode="vector_entry_point", filter=3)
 

@@ -116,7 +116,7 @@ def test_no_policy_goes_below_the_bound_on_any_seed(env_id: str, scenario: str) 
     _, pos, vel, pts, pv = base.vehicle_and_points()
     bound = base.mission.lq_bound(0.0, pos, vel, pts, pv)
     assert np.all(bound > 0.0)
-    laws = ("eo", "osa", "msa") if env_id == BOUNDED[0] else ("eo", "osa")  # msa: rendezvous
+    laws = ("eo", "osa", "msa")
     policies = {name: make_policy(name, vec) for name in laws}
     if HAVE_TRAIN:  # a shipped agent too, where the train extra is installed
         from policies.trained import TrainedAgent

@@ -43,18 +43,34 @@ def source() -> str:
         "from typing import Any",
         "",
         "from vision_guidance_env.camera import measurement_rows",
-        "",
-        "",
-        "def update6_ud(",
-        "    x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float,",
-        "    pivot: Callable[[Any, Any], Any],",
-        ") -> tuple[tuple, tuple]:",
-        '    """``(x\', p\')`` after the image point ``z``; ``p`` in ``COV6_INDEX`` order; each',
-        '    pivot of the factorisation is ``pivot(value, diagonal entry)`` (the floor)."""',
-        "    r = sigma * sigma",
-        "    c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(x[:3], att)",
-        "    " + ", ".join(f"p{k}" for k in range(len(index))) + " = p",
     ]
+    heads = {
+        "update6_ud": [
+            "def update6_ud(",
+            "    x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float,",
+            "    pivot: Callable[[Any, Any], Any],",
+            ") -> tuple[tuple, tuple]:",
+            '    """``(x\', p\')`` after the image point ``z``; ``p`` in ``COV6_INDEX`` order; each',
+            '    pivot of the factorisation is ``pivot(value, diagonal entry)`` (the floor)."""',
+            "    r = sigma * sigma",
+            "    c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(x[:3], att)",
+            "    " + ", ".join(f"p{k}" for k in range(len(index))) + " = p",
+        ],
+        "update6_rows": [
+            "def update6_rows(",
+            "    x: Sequence, p: Sequence, m1: Sequence, m2: Sequence, e1: Any, e2: Any, r: Any,",
+            "    pivot: Callable[[Any, Any], Any],",
+            ") -> tuple[tuple, tuple]:",
+            '    """``(x\', p\')`` after the scaled measurement rows [m1, 0] and [m2, 0] with the',
+            "    innovations ``e1``, ``e2`` (both against ``x``) and noise variance ``r``: the",
+            "    update of ``update6_ud`` with its rows and innovations given (the iterated EKF's",
+            '    relinearised update)."""',
+            "    m10, m11, m12 = m1",
+            "    m20, m21, m22 = m2",
+            "    " + ", ".join(f"p{k}" for k in range(len(index))) + " = p",
+        ],
+    }
+    body: list[str] = []
 
     def P(a: int, b: int) -> str:  # factor indices -> the entry of p
         return f"p{slot[(state[a], state[b])]}"
@@ -62,40 +78,44 @@ def source() -> str:
     # U D U^T factorisation, from the last column
     for j in range(N - 1, -1, -1):
         terms = "".join(f" - d{k} * u{j}{k} * u{j}{k}" for k in range(j + 1, N))
-        lines.append(f"    d{j} = pivot({P(j, j)}{terms}, {P(j, j)})")
+        body.append(f"    d{j} = pivot({P(j, j)}{terms}, {P(j, j)})")
         for i in range(j):
             terms = "".join(f" - d{k} * u{i}{k} * u{j}{k}" for k in range(j + 1, N))
             expr = f"({P(i, j)}{terms}) / d{j}" if terms else f"{P(i, j)} / d{j}"
-            lines.append(f"    u{i}{j} = {expr}")
+            body.append(f"    u{i}{j} = {expr}")
     # Bierman's update by each image row: h = m on the position states (factor 3, 4, 5)
     for row, (h0, h1, h2), gain in (
         (1, ("m10", "m11", "m12"), "k"),
         (2, ("m20", "m21", "m22"), "g"),
     ):
-        lines.append(f"    # image row {row}")
-        lines.append(f"    f3 = {h0}")
-        lines.append(f"    f4 = {h1} + u34 * {h0}")
-        lines.append(f"    f5 = {h2} + u35 * {h0} + u45 * {h1}")
-        lines.append("    v3, v4, v5 = d3 * f3, d4 * f4, d5 * f5")
-        lines.append("    a3 = r + f3 * v3")
-        lines.append("    d3 = d3 * (r / a3)")
+        body.append(f"    # image row {row}")
+        body.append(f"    f3 = {h0}")
+        body.append(f"    f4 = {h1} + u34 * {h0}")
+        body.append(f"    f5 = {h2} + u35 * {h0} + u45 * {h1}")
+        body.append("    v3, v4, v5 = d3 * f3, d4 * f4, d5 * f5")
+        body.append("    a3 = r + f3 * v3")
+        body.append("    d3 = d3 * (r / a3)")
         for i in range(3):
-            lines.append(f"    b{i} = u{i}3 * v3")
-        lines.append("    b3 = v3")
+            body.append(f"    b{i} = u{i}3 * v3")
+        body.append("    b3 = v3")
         prev = "a3"
         for j in (4, 5):
-            lines.append(f"    a{j} = {prev} + f{j} * v{j}")
-            lines.append(f"    d{j} = d{j} * ({prev} / a{j})")
-            lines.append(f"    lam = -f{j} / {prev}")
+            body.append(f"    a{j} = {prev} + f{j} * v{j}")
+            body.append(f"    d{j} = d{j} * ({prev} / a{j})")
+            body.append(f"    lam = -f{j} / {prev}")
             for i in range(j):
-                lines.append(f"    u{i}{j}, b{i} = u{i}{j} + b{i} * lam, b{i} + u{i}{j} * v{j}")
-            lines.append(f"    b{j} = v{j}")
+                body.append(f"    u{i}{j}, b{i} = u{i}{j} + b{i} * lam, b{i} + u{i}{j} * v{j}")
+            body.append(f"    b{j} = v{j}")
             prev = f"a{j}"
         for k in range(N):
-            lines.append(f"    {gain}{state[k]} = b{k} / a5")
-    lines.append("    n1 = (z[0] - h1) * c0")
-    lines.append("    n2 = (z[1] - h2) * c0 - (m20 * k0 + m21 * k1 + m22 * k2) * n1")
-    lines.append(
+            body.append(f"    {gain}{state[k]} = b{k} / a5")
+    innovations = {
+        "update6_ud": ["    n1 = (z[0] - h1) * c0", "    n2 = (z[1] - h2) * c0"],
+        "update6_rows": ["    n1 = e1", "    n2 = e2"],
+    }
+    tail = ["    n2 = n2 - (m20 * k0 + m21 * k1 + m22 * k2) * n1"]
+    split = len(body)
+    body.append(
         "    new_x = (" + ", ".join(f"x[{s}] + k{s} * n1 + g{s} * n2" for s in range(N)) + ")"
     )
     # P' = U D U^T in COV6_INDEX order
@@ -109,11 +129,13 @@ def source() -> str:
             ub = "" if k == b else f" * u{b}{k}"
             terms.append(f"{ua}d{k}{ub}")
         entries.append(" + ".join(terms))
-    lines.append("    new_p = (")
+    body.append("    new_p = (")
     for e in entries:
-        lines.append(f"        {e},")
-    lines.append("    )")
-    lines.append("    return new_x, new_p")
+        body.append(f"        {e},")
+    body.append("    )")
+    body.append("    return new_x, new_p")
+    for name, head in heads.items():
+        lines += ["", "", *head, *body[:split], *innovations[name], *tail, *body[split:]]
     return "\n".join(lines) + "\n"
 
 

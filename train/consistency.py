@@ -8,7 +8,8 @@ minus the estimated relative position, P the published covariance) is averaged o
 N_k samples: eps_bar_k. For a consistent filter N_k eps_bar_k is chi-square with 3 N_k degrees
 of freedom, so eps_bar_k lies in [chi2(0.025; 3 N_k), chi2(0.975; 3 N_k)] / N_k with
 probability 0.95 (the obstacle mission's two points of a run are counted as two samples; they
-are nearly independent). The test applies where the initial error is drawn from the filter's
+are nearly independent; the moving target's NEES is of the position block, 3 degrees of
+freedom, as for the others). The test applies where the initial error is drawn from the filter's
 prior: the random scenarios. The paper scenarios' initial error is a fixed offset (the same in
 every run), so their band is only a reference there.
 """
@@ -23,12 +24,25 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+import vision_guidance_env
 from policies import make_policy
 from train.evaluate import PolicyResult, run_batch
 
-MISSIONS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
+MISSIONS = (
+    "VisionGuidance/Rendezvous-v0",
+    "VisionGuidance/ObstacleAvoidance-v0",
+    "VisionGuidance/MovingTarget-v0",
+)
 SCENARIOS = ("random", "paper")
 FILTER_NAMES = ("ekf", "idp", "iekf")
+"""Every filter; a mission runs those it has (``Mission.filter_names``: the moving target's
+6-state [X; V] filters are ``"ekf"`` and ``"iekf"``)."""
+
+
+def mission_filters(env_id: str) -> tuple[str, ...]:
+    """The filters of ``FILTER_NAMES`` the mission ``env_id`` has."""
+    names = vision_guidance_env.mission_class(env_id).filter_names()
+    return tuple(name for name in FILTER_NAMES if name in names)
 POLICIES = ("eo", "osa")
 LEVEL = 0.95
 
@@ -115,7 +129,7 @@ def consistency_rows(
     traces: dict[tuple[str, str, str], tuple] = {}
     for env_id in MISSIONS:
         for scenario in SCENARIOS:
-            for name in FILTER_NAMES:
+            for name in mission_filters(env_id):
                 for policy_name in POLICIES:
                     result, t, mean, count = nees_trace(
                         env_id, policy_name, {"scenario": scenario, "filter": name},
@@ -155,7 +169,7 @@ def consistency_figure(traces: dict[tuple[str, str, str], tuple]) -> Any:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(10.0, 7.0), dpi=100)
+    fig = Figure(figsize=(10.0, 3.3 * len(MISSIONS) + 0.4), dpi=100)
     FigureCanvasAgg(fig)
     axes = fig.subplots(len(MISSIONS), len(SCENARIOS), squeeze=False)
     colors = {"ekf": "tab:red", "idp": "tab:blue", "iekf": "tab:green"}
@@ -163,7 +177,7 @@ def consistency_figure(traces: dict[tuple[str, str, str], tuple]) -> Any:
     for r, env_id in enumerate(MISSIONS):
         for c, scenario in enumerate(SCENARIOS):
             ax = axes[r, c]
-            for name in FILTER_NAMES:
+            for name in mission_filters(env_id):
                 t, mean, bands = traces[(env_id, scenario, name)]
                 ax.plot(t, mean, color=colors[name], lw=1.3, label=labels[name])
                 if name == "ekf":

@@ -1,4 +1,4 @@
-"""Alternative filters of a stationary point beside the paper's EKF (``filter`` config key).
+"""Alternative filters beside the paper's EKF (``filter`` config key).
 
 The paper's EKF (``"ekf"``, ``ekf.PositionFilter``) is Cartesian and linearised at the
 estimate; with a large range error and little parallax it becomes overconfident (its average
@@ -23,6 +23,11 @@ NEES far above the chi-square band). Two alternatives, both for the 3-state miss
   paper's Cartesian state and prediction, the update relinearised ``ITERATIONS`` times at the
   new estimate (an iterate behind the camera is not taken).
 
+The moving target's 6-state [X; V] filter has one alternative, ``"iekf"``
+(``IteratedPositionVelocityFilter``, the same iteration on the 6-state update); the
+inverse-depth form is of a stationary point (its anchored ray does not move) and is not built
+for a moving one.
+
 The observation keeps its meaning with any filter: the Cartesian relative estimate X_hat and
 its covariance. For ``"idp"`` they are the first-order transform of (s, P_s): X_hat = B +
 (u0 + alpha v1 + beta v2) / rho, P = J P_s J^T, J = dX/ds = [v1 / rho, v2 / rho,
@@ -39,9 +44,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from vision_guidance_env._ud6 import update6_rows
 from vision_guidance_env.camera import measurement_rows
 from vision_guidance_env.dynamics import propagate_relative_components
-from vision_guidance_env.ekf import OBSERVED_INFLATION, PositionFilter, _pivot, ud_update2
+from vision_guidance_env.ekf import (
+    OBSERVED_INFLATION,
+    PositionFilter,
+    PositionVelocityFilter,
+    _pivot,
+    ud_update2,
+)
 from vision_guidance_env.guidance import ARRAY_OPS, FLOAT_OPS
 
 RHO_MIN = 1e-5
@@ -374,3 +386,37 @@ FILTERS: dict[str, type[PositionFilter]] = {
     "iekf": IteratedFilter,
 }
 """The ``filter`` config values of the 3-state missions and their models."""
+
+
+class IteratedPositionVelocityFilter(PositionVelocityFilter):
+    """The iterated EKF of a moving point (``filter="iekf"`` on the moving target): the
+    6-state [X; V] EKF's state, covariance and prediction (``ekf.PositionVelocityFilter``),
+    the update relinearised ``ITERATIONS`` times as ``IteratedFilter``'s: iterate i+1 is
+    x^- + K_i (Xc_i (z - h(x_i)) - M_i (X^- - X_i)) with K_i and P_i of the rows [M_i, 0]
+    at x_i (``_ud6.update6_rows`` from x^-, P^-, the U D U^T update of the EKF); an iterate
+    with a depth <= 0 is not taken. The first iterate is the EKF's update."""
+
+    name = "iekf"
+
+    def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        r = sigma * sigma
+        xi, pi = tuple(x), tuple(p)
+        for _ in range(ITERATIONS):
+            c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(xi[:3], att)
+            dx = (x[0] - xi[0], x[1] - xi[1], x[2] - xi[2])  # X^- - X_i
+            n1 = (z[0] - h1) * c0 - (m10 * dx[0] + m11 * dx[1] + m12 * dx[2])
+            n2 = (z[1] - h2) * c0 - (m20 * dx[0] + m21 * dx[1] + m22 * dx[2])
+            new_x, new_p = update6_rows(x, p, (m10, m11, m12), (m20, m21, m22), n1, n2, r, _pivot)
+            depth = att[0] * new_x[0] + att[1] * new_x[1] + att[2] * new_x[2]
+            ok = (depth > 0.0) * 1.0  # 1: take the iterate, 0: keep the last (no branch)
+            keep = 1.0 - ok
+            xi = tuple(ok * a + keep * b for a, b in zip(new_x, xi, strict=True))
+            pi = tuple(ok * a + keep * b for a, b in zip(new_p, pi, strict=True))
+        return xi, pi
+
+
+FILTERS6: dict[str, type[PositionVelocityFilter]] = {
+    "ekf": PositionVelocityFilter,
+    "iekf": IteratedPositionVelocityFilter,
+}
+"""The ``filter`` config values of the 6-state [X; V] mission (the moving target)."""

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from vision_guidance_env.ekf import PositionVelocityFilter
 from vision_guidance_env.envs.single import VisionGuidanceEnv
 from vision_guidance_env.envs.vector import VisionGuidanceVectorEnv
+from vision_guidance_env.filters import FILTERS6
 from vision_guidance_env.layout import (
     BORESIGHT_FIELD,
     BOUND_COVARIANCE,
@@ -126,11 +127,12 @@ class MovingTarget(Rendezvous):
 
     @classmethod
     def filter_names(cls) -> tuple[str, ...]:
-        """Only the paper's form: the 6-state EKF (no alternative 6-state filter is built)."""
-        return ("ekf",)
+        """The 6-state filters (``filters.FILTERS6``): the paper's EKF and the iterated EKF."""
+        return tuple(FILTERS6)
 
     def make_filter(self) -> PositionVelocityFilter:
-        return PositionVelocityFilter(self.config["v0_std"], self.config["process_noise"])
+        model = FILTERS6[self.config["filter"]]
+        return model(self.config["v0_std"], self.config["process_noise"])
 
     def draw_scenario(self, rng: np.random.Generator) -> Scenario:
         """The rendezvous draw (paper geometry or random, ``rendezvous_scenario``) plus V_t:
