@@ -50,7 +50,8 @@ def source() -> str:
             "    x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float,",
             "    pivot: Callable[[Any, Any], Any],",
             ") -> tuple[tuple, tuple]:",
-            '    """``(x\', p\')`` after the image point ``z``; ``p`` in ``COV6_INDEX`` order; each',
+            '    """``(x\', p\')`` after the image point ``z``; ``p`` in ``COV6_INDEX`` '
+            "order; each",
             '    pivot of the factorisation is ``pivot(value, diagonal entry)`` (the floor)."""',
             "    r = sigma * sigma",
             "    c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(x[:3], att)",

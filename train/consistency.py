@@ -43,6 +43,8 @@ def mission_filters(env_id: str) -> tuple[str, ...]:
     """The filters of ``FILTER_NAMES`` the mission ``env_id`` has."""
     names = vision_guidance_env.mission_class(env_id).filter_names()
     return tuple(name for name in FILTER_NAMES if name in names)
+
+
 POLICIES = ("eo", "osa")
 LEVEL = 0.95
 
