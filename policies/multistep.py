@@ -102,6 +102,9 @@ DECREASE_TOL = 1e-7
 
 _TINY = 1e-300
 
+CHUNK = 32
+"""Rows of the batch the objective evaluates at once."""
+
 
 def smoothstep(x: Array) -> tuple[Array, Array]:
     """``(s, ds/dx)`` of s = 3x^2 - 2x^3 on [0, 1], 0 below, 1 above."""
@@ -255,6 +258,28 @@ class Objective:
         self.recorded: dict[str, Any] = {}
 
     def __call__(
+        self,
+        theta: Array,
+        gradient: bool = True,
+        rows: NDArray[np.intp] | None = None,
+        record: bool = False,
+    ) -> tuple[Array, Array | None]:
+        """``evaluate`` on chunks of at most ``CHUNK`` rows (the same numbers; arrays of a
+        chunk's nodes stay in the CPU's cache: ``bench_planners.py``)."""
+        n = theta.shape[0]
+        if n <= CHUNK or record:
+            return self.evaluate(theta, gradient, rows, record)
+        index = np.arange(n) if rows is None else np.asarray(rows)
+        parts = [
+            self.evaluate(theta[i : i + CHUNK], gradient, index[i : i + CHUNK])
+            for i in range(0, n, CHUNK)
+        ]
+        cost = np.concatenate([c for c, _ in parts])
+        if not gradient:
+            return cost, None
+        return cost, np.concatenate([g for _, g in parts if g is not None])
+
+    def evaluate(
         self,
         theta: Array,
         gradient: bool = True,

@@ -406,3 +406,43 @@ def test_moving_target_msa_costs_less_than_osa(scenario: str, ratio: float) -> N
         cost = [ep["cost"] for ep in run_batch(vec, make_policy(name, vec), 5000)]
         median[name] = float(np.median(cost))
     assert median["msa"] < ratio * median["osa"], median
+
+
+@pytest.mark.parametrize("env_id", [RDV, MT])
+def test_the_chunked_objective_is_the_whole_batch_objective(env_id: str) -> None:
+    """Objective evaluates ``CHUNK`` rows at a time (a speed trick): the same numbers, bit for
+    bit, as one evaluation of the whole batch, for every row subset."""
+    import policies.multistep as multistep
+
+    n = 2 * multistep.CHUNK + 5
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                       scenario="random")  # fmt: skip
+    osa = make_policy("osa", vec)
+    obs, _ = vec.reset(seed=11)
+    for _ in range(25):
+        obs, *_ = vec.step(osa.predict(obs)[0])
+    policy = make_policy("msa", vec)
+    built: list[Objective] = []
+    original = multistep.minimise
+
+    def capture(objective: Objective, *args: object) -> object:
+        built.append(objective)
+        return original(objective, *args)
+
+    multistep.minimise = capture  # type: ignore[assignment]
+    try:
+        policy.predict(obs)
+    finally:
+        multistep.minimise = original
+    objective = built[0]
+    rows = np.arange(objective.r_free.shape[0])
+    theta = np.random.default_rng(3).normal(0.0, 0.4, (rows.size, 3, objective.plan.n_blocks))
+    assert rows.size > multistep.CHUNK
+    whole = objective.evaluate(theta)
+    chunked = objective(theta)
+    np.testing.assert_array_equal(chunked[0], whole[0])
+    np.testing.assert_array_equal(chunked[1], whole[1])
+    some = rows[::2]
+    np.testing.assert_array_equal(
+        objective(theta[some], False, some)[0], objective.evaluate(theta[some], False, some)[0]
+    )
