@@ -41,6 +41,7 @@ not-yet-measured flag), 19 entries; its covariance (P (6) [ft^2], P_s (6)), both
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -53,8 +54,9 @@ from vision_guidance_env.ekf import (
     PositionVelocityFilter,
     _pivot,
     ud_update2,
+    update_components,
 )
-from vision_guidance_env.guidance import ARRAY_OPS, FLOAT_OPS
+from vision_guidance_env.guidance import ARRAY_OPS, FLOAT_OPS, sym3_inverse
 
 RHO_MIN = 1e-5
 """Smallest inverse depth the ``"idp"`` filter keeps [1/ft] (100,000 ft): an update that
@@ -361,29 +363,220 @@ class IteratedFilter(PositionFilter):
     name = "iekf"
 
     def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        return iterated_update(x, p, z, att, sigma)
+
+
+def iterated_update(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+    """``(x, p)`` of the 3-state iterated EKF's update (``IteratedFilter``)."""
+    r = sigma * sigma
+    xi, pi = x, p
+    for _ in range(ITERATIONS):
+        c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(xi, att)
+        dx = (x[0] - xi[0], x[1] - xi[1], x[2] - xi[2])  # x^- - x_i
+        n1 = (z[0] - h1) * c0 - (m10 * dx[0] + m11 * dx[1] + m12 * dx[2])
+        n2 = (z[1] - h2) * c0 - (m20 * dx[0] + m21 * dx[1] + m22 * dx[2])
+        new_x, new_p = ud_update2(x, p, (m10, m11, m12), (m20, m21, m22), n1, n2, r)
+        depth = att[0] * new_x[0] + att[1] * new_x[1] + att[2] * new_x[2]
+        ok = (depth > 0.0) * 1.0  # 1: take the iterate, 0: keep the last (no branch)
+        keep = 1.0 - ok
+        xi = (ok * new_x[0] + keep * xi[0], ok * new_x[1] + keep * xi[1],
+              ok * new_x[2] + keep * xi[2])  # fmt: skip
+        pi = (ok * new_p[0] + keep * pi[0], ok * new_p[1] + keep * pi[1],
+              ok * new_p[2] + keep * pi[2], ok * new_p[3] + keep * pi[3],
+              ok * new_p[4] + keep * pi[4], ok * new_p[5] + keep * pi[5])  # fmt: skip
+    return xi, pi
+
+
+_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # COV_INDEX order
+
+BANK_SIZE = 12
+"""Components of the ``"bank"`` filter (the median time-averaged NEES of its tuning runs:
+module docstring)."""
+
+BANK_SPAN = 3.0
+"""The bank's depths span the prior's depth on the first line of sight +- this many of its
+std (nearer than ``DEPTH_FLOOR`` left out)."""
+
+BANK_SPREAD = 0.6
+"""A component's depth std, as a fraction of half the gap to its neighbours' depths."""
+
+BANK_LOG_FLOOR = -700.0
+"""Smallest log-weight of a component relative to the largest (exp stays a normal float)."""
+
+BANK_BEHIND = -1.0e3
+"""Log-likelihood given to a component behind the camera when the point is measured."""
+
+
+class RangeBankFilter(PositionFilter):
+    """A range-parameterised bank of iterated EKFs (``filter="bank"``; module docstring): a
+    Gaussian sum whose ``BANK_SIZE`` components are placed at the point's first measurement
+    along the measured line of sight, at depths geometrically spaced over the prior's
+    (Peach, IEE Proc. Radar Sonar Navig. 1995; the Gaussian sum of Alspach and Sorenson, IEEE
+    TAC 1972). Until then the published estimate and covariance are the prior's, as the EKF's.
+
+    At the first image point z: with w the unit line of sight L_c^T (1, z1, z2) / |.|, the prior
+    N(X_hat^-, P^-) on the line X = t w has the depth t* = w^T Y X_hat^- / w^T Y w and variance
+    s^2 = 1 / w^T Y w (Y = P^-^-1); the components' depths t_k run geometrically from
+    max(t* - ``BANK_SPAN`` s, ``DEPTH_FLOOR``) to max(t* + ``BANK_SPAN`` s, twice that),
+    ratio rho; component k starts at t_k w with the prior's covariance across w and the depth
+    std ``BANK_SPREAD`` x (rho - 1/rho) / 2 x t_k along it, updated by z (the EKF's update,
+    its innovation 0 on the line), and its log-weight 3 log t_k - (t_k - t*)^2 / (2 s^2) (the
+    prior density on the line, t^2 of the cone of bearings that z admits at depth t, and t for
+    the geometric spacing). Each later image point updates every component by the iterated
+    EKF (``iterated_update``) and adds to its log-weight the log-likelihood of z under its
+    prediction: the density of Xc (z - h) ~ N(0, M P M^T + sigma^2 I) (the depth-scaled form
+    of eq. 15-16), times Xc^2 for the change of variable; a component behind the camera keeps
+    its state and gets ``BANK_BEHIND``. The log-weights are normalised (floored at
+    ``BANK_LOG_FLOOR`` below the largest). Published: the mixture's mean and covariance,
+    X_hat = sum w_k X_k, P = sum w_k (P_k + (X_k - X_hat)(X_k - X_hat)^T).
+
+    State: X_hat (3), X_1 .. X_K (3 each), the log-weights (K), the not-yet-measured flag;
+    covariance: P (6), P_1 .. P_K (6 each), ``COV_INDEX`` order. Floats or arrays, as the
+    other kernels; where a batch holds both measured and unmeasured points both updates are
+    computed and each point's kept.
+    """
+
+    name = "bank"
+    state_size = 3 + 4 * BANK_SIZE + 1
+    unseen_cov: tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0) * (BANK_SIZE + 1)
+
+    def initial(self, position: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
+        """The prior X_hat_0 = ``position`` [ft], P0 = p0^2 I, in the published slots and in
+        every component (equal weights) until the first measurement."""
+        p0 = p0_std * p0_std
+        zero = 0.0 * position[0]
+        lw = zero - math.log(BANK_SIZE)
+        prior = (p0 + zero, p0 + zero, p0 + zero, zero, zero, zero)
+        x = (*position, *(tuple(position) * BANK_SIZE), *((lw,) * BANK_SIZE), zero + 1.0)
+        return x, prior * (BANK_SIZE + 1)
+
+    def predict(
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+    ) -> tuple:
+        """Every component and the published estimate move relative to the vehicle (eq. 10);
+        the covariances and weights are unchanged (the point is stationary)."""
+        out: list[Any] = []
+        for k in range(BANK_SIZE + 1):
+            out += propagate_relative_components(x[3 * k : 3 * k + 3], vehicle_velocity, accel, d)
+        return (*out, *x[3 * BANK_SIZE + 3 :]), p
+
+    def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        """``(x, p)`` after the image point ``z`` (class docstring)."""
+        pending = x[-1]
+        ops = _ops(pending)
+        if not ops.any(pending):
+            return self._tracked(x, p, z, att, sigma)
+        first = self._first(p, x, z, att, sigma)
+        if ops.all(pending):
+            return first
+        tracked = self._tracked(x, p, z, att, sigma)
+        on = pending > 0.0
+        return ops.select(on, first[0], tracked[0]), ops.select(on, first[1], tracked[1])
+
+    @staticmethod
+    def _mixture(xs: list, ps: list, lw: list, ops: Any) -> tuple:
+        """The normalised log-weights and the mixture's mean and covariance (6 entries)."""
+        top = lw[0]
+        for v in lw[1:]:
+            top = ops.maximum(top, v)
+        lw = [ops.maximum(v - top, BANK_LOG_FLOOR) for v in lw]
+        w = [ops.exp(v) for v in lw]
+        total = sum(w[1:], w[0])
+        lw = [v - ops.log(total) for v in lw]
+        w = [v / total for v in w]
+        m = tuple(sum(w[k] * xs[k][i] for k in range(BANK_SIZE)) for i in range(3))
+        cov = tuple(
+            sum(w[k] * (ps[k][e] + (xs[k][i] - m[i]) * (xs[k][j] - m[j])) for k in range(BANK_SIZE))
+            for e, (i, j) in enumerate(_PAIRS)
+        )
+        return lw, m, cov
+
+    @staticmethod
+    def _first(p: Sequence, x: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        lx = att[0] + att[3] * z[0] + att[6] * z[1]  # the measured line of sight L_c^T (1, z)
+        ly = att[1] + att[4] * z[0] + att[7] * z[1]
+        lz = att[2] + att[5] * z[0] + att[8] * z[1]
+        ops = _ops(lx)
+        norm = ops.sqrt(lx * lx + ly * ly + lz * lz)
+        w = (lx / norm, ly / norm, lz / norm)
+        P = [[p[0], p[3], p[4]], [p[3], p[1], p[5]], [p[4], p[5], p[2]]]  # the prior's P^-
+        (ya, yd, yf, yb, yc, ye), _ = sym3_inverse(p[:6], ops)
+        yw = (ya * w[0] + yb * w[1] + yc * w[2], yb * w[0] + yd * w[1] + ye * w[2],
+              yc * w[0] + ye * w[1] + yf * w[2])  # fmt: skip
+        s2 = 1.0 / (w[0] * yw[0] + w[1] * yw[1] + w[2] * yw[2])  # [ft^2]
+        t_star = s2 * (yw[0] * x[0] + yw[1] * x[1] + yw[2] * x[2])  # [ft]
+        s = ops.sqrt(s2)
+        t_min = ops.maximum(t_star - BANK_SPAN * s, DEPTH_FLOOR)
+        t_max = ops.maximum(t_star + BANK_SPAN * s, 2.0 * t_min)
+        log_ratio = ops.log(t_max / t_min) / (BANK_SIZE - 1)
+        rho = ops.exp(log_ratio)
+        half_gap = 0.5 * BANK_SPREAD * (rho - 1.0 / rho)
+        pw = [P[i][0] * w[0] + P[i][1] * w[1] + P[i][2] * w[2] for i in range(3)]
+        wpw = w[0] * pw[0] + w[1] * pw[1] + w[2] * pw[2]
+        across = [[P[i][j] - w[i] * pw[j] - pw[i] * w[j] + w[i] * w[j] * wpw for j in range(3)]
+                  for i in range(3)]  # (I - w w^T) P^- (I - w w^T)  # fmt: skip
+        xs, ps, lw = [], [], []
+        for k in range(BANK_SIZE):
+            t = t_min * ops.exp(log_ratio * k)  # [ft]
+            sd = half_gap * t
+            xk = (t * w[0], t * w[1], t * w[2])
+            pk = tuple(across[i][j] + sd * sd * w[i] * w[j] for i, j in _PAIRS)
+            new_x, new_p = update_components(xk, pk, z, att, sigma)
+            xs.append(new_x)
+            ps.append(new_p)
+            lw.append(3.0 * ops.log(t) - 0.5 * (t - t_star) * (t - t_star) / s2)
+        lw, m, cov = RangeBankFilter._mixture(xs, ps, lw, ops)
+        zero = 0.0 * m[0]
+        return (*m, *(e for xk in xs for e in xk), *lw, zero), (*cov, *(e for pk in ps for e in pk))
+
+    @staticmethod
+    def _tracked(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
         r = sigma * sigma
-        xi, pi = x, p
-        for _ in range(ITERATIONS):
-            c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(xi, att)
-            dx = (x[0] - xi[0], x[1] - xi[1], x[2] - xi[2])  # x^- - x_i
-            n1 = (z[0] - h1) * c0 - (m10 * dx[0] + m11 * dx[1] + m12 * dx[2])
-            n2 = (z[1] - h2) * c0 - (m20 * dx[0] + m21 * dx[1] + m22 * dx[2])
-            new_x, new_p = ud_update2(x, p, (m10, m11, m12), (m20, m21, m22), n1, n2, r)
-            depth = att[0] * new_x[0] + att[1] * new_x[1] + att[2] * new_x[2]
-            ok = (depth > 0.0) * 1.0  # 1: take the iterate, 0: keep the last (no branch)
-            keep = 1.0 - ok
-            xi = (ok * new_x[0] + keep * xi[0], ok * new_x[1] + keep * xi[1],
-                  ok * new_x[2] + keep * xi[2])  # fmt: skip
-            pi = (ok * new_p[0] + keep * pi[0], ok * new_p[1] + keep * pi[1],
-                  ok * new_p[2] + keep * pi[2], ok * new_p[3] + keep * pi[3],
-                  ok * new_p[4] + keep * pi[4], ok * new_p[5] + keep * pi[5])  # fmt: skip
-        return xi, pi
+        ops = _ops(x[0])
+        xs, ps, lw = [], [], []
+        for k in range(BANK_SIZE):
+            xk = tuple(x[3 + 3 * k : 6 + 3 * k])
+            pk = tuple(p[6 + 6 * k : 12 + 6 * k])
+            c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(xk, att)
+            ok = c0 > DEPTH_FLOOR * 1e-3
+            depth = ops.where(ok, c0, 1.0)
+            n1, n2 = (z[0] - h1) * c0, (z[1] - h2) * c0  # Xc (z - h) (eq. 15)
+            a, d, f, b, c, e = pk
+            q1 = (a * m10 + b * m11 + c * m12, b * m10 + d * m11 + e * m12,
+                  c * m10 + e * m11 + f * m12)  # fmt: skip
+            q2 = (a * m20 + b * m21 + c * m22, b * m20 + d * m21 + e * m22,
+                  c * m20 + e * m21 + f * m22)  # fmt: skip
+            s11 = m10 * q1[0] + m11 * q1[1] + m12 * q1[2] + r  # M P M^T + sigma^2 I
+            s12 = m20 * q1[0] + m21 * q1[1] + m22 * q1[2]
+            s22 = m20 * q2[0] + m21 * q2[1] + m22 * q2[2] + r
+            det = s11 * s22 - s12 * s12
+            quad = (s22 * n1 * n1 - 2.0 * s12 * n1 * n2 + s11 * n2 * n2) / det
+            loglik = -0.5 * quad - 0.5 * ops.log(det) + 2.0 * ops.log(depth)
+            new_x, new_p = iterated_update(xk, pk, z, att, sigma)
+            xs.append(ops.select(ok, new_x, xk))
+            ps.append(ops.select(ok, new_p, pk))
+            lw.append(x[3 + 3 * BANK_SIZE + k] + ops.where(ok, loglik, BANK_BEHIND))
+        lw, m, cov = RangeBankFilter._mixture(xs, ps, lw, ops)
+        return (*m, *(e for xk in xs for e in xk), *lw, x[-1]), (
+            *cov,
+            *(e for pk in ps for e in pk),
+        )
+
+    def position_cov(self, p: Sequence) -> Sequence:
+        """The published covariance's 6 entries: the mixture's P."""
+        return p[:6]
+
+    def observed_cov(self, p: Sequence) -> tuple:
+        """The mixture's P as the observation publishes it (``ekf.observed_covariance``)."""
+        g = OBSERVED_INFLATION
+        return (p[0] * g, p[1] * g, p[2] * g, p[3], p[4], p[5])
 
 
 FILTERS: dict[str, type[PositionFilter]] = {
     "ekf": PositionFilter,
     "idp": InverseDepthFilter,
     "iekf": IteratedFilter,
+    "bank": RangeBankFilter,
 }
 """The ``filter`` config values of the 3-state missions and their models."""
 

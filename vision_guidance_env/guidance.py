@@ -457,14 +457,15 @@ def osa_delta_a(
 # Elementwise operations on floats or on arrays, for the entry-by-entry kernels
 # --------------------------------------------------------------------------------------------
 class FloatOps:
-    """sqrt / log / any / all / min / max / clip / where / select on Python floats (no numpy
-    call).
+    """sqrt / log / exp / any / all / min / max / clip / where / select on Python floats (no
+    numpy call).
 
     Like numpy's, ``minimum``, ``maximum`` and ``clip`` keep a NaN (Python's min/max do not).
     """
 
     sqrt = staticmethod(math.sqrt)
     log = staticmethod(math.log)
+    exp = staticmethod(math.exp)
     any = staticmethod(bool)  # whether any entry is true: a bool is its own
     all = staticmethod(bool)
 
@@ -495,6 +496,7 @@ class ArrayOps:
 
     sqrt = staticmethod(np.sqrt)
     log = staticmethod(np.log)
+    exp = staticmethod(np.exp)
     any = staticmethod(np.any)
     all = staticmethod(np.all)
     minimum = staticmethod(np.minimum)
