@@ -18,12 +18,14 @@ import vision_guidance_env  # noqa: F401
 from tests.profiles import examples
 from vision_guidance_env.ekf import PositionFilter
 from vision_guidance_env.filters import (
+    BANK_SIZE,
     FILTERS,
     FILTERS6,
     ITERATIONS,
     InverseDepthFilter,
     IteratedFilter,
     IteratedPositionVelocityFilter,
+    RangeBankFilter,
     anchor_frame,
     idp_cartesian,
 )
@@ -134,6 +136,98 @@ def test_iterated_6_state_ekf_against_a_covariance_form_gauss_newton() -> None:
         np.testing.assert_allclose(_mat(p_new), Pi, rtol=1e-6, atol=1e-9)
 
 
+def _textbook_iekf(prior: np.ndarray, P: np.ndarray, z: np.ndarray, att: tuple, sigma: float):
+    """The covariance-form iterated EKF (finite-difference H, R = sigma^2 / Xc_i^2, Joseph)."""
+    xi = prior.copy()
+    for _ in range(ITERATIONS):
+        H = _jacobian(xi, att)
+        R = (sigma / (np.array(att[:3]) @ xi)) ** 2 * np.eye(2)
+        xi, Pi = _kalman(prior, P, z, _project(xi, att) + H @ (prior - xi), H, R)
+    return xi, Pi
+
+
+def _bank_state(rng: np.random.Generator, att: tuple, centre: np.ndarray) -> tuple:
+    """A measured bank (flag 0): components near ``centre``, random PD covariances and
+    weights, as the filter stores them."""
+    xs = [centre + rng.normal(0.0, 3.0, 3) for _ in range(BANK_SIZE)]
+    ps = []
+    for _ in range(BANK_SIZE):
+        A = rng.normal(size=(3, 3))
+        ps.append(2.0 * np.eye(3) + A @ A.T)
+    lw = np.log(rng.dirichlet(np.ones(BANK_SIZE)))
+    x = (0.0, 0.0, 0.0, *np.concatenate(xs), *lw, 0.0)
+    p = (0.0,) * 6 + tuple(P[i, j] for P in ps for i, j in COV_INDEX)
+    return tuple(float(v) for v in x), tuple(float(v) for v in p), xs, ps, lw
+
+
+def test_bank_update_against_a_textbook_gaussian_sum() -> None:
+    """RangeBankFilter's measured update = an independent Gaussian sum: each component by the
+    covariance-form iterated EKF, its weight times the density of z under N(h(X_k),
+    H P_k H^T + sigma^2 / Xc_k^2 I) in image units (H by finite differences), the published
+    estimate and covariance the mixture's moments; to 1e-6."""
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        att, prior, _, sigma, z = _random_case(rng)
+        x, p, xs, ps, lw = _bank_state(rng, att, prior)
+        new_x, new_p = RangeBankFilter().update(x, p, tuple(z), att, sigma)
+        means, covs, logs = [], [], []
+        for xk, pk, wk in zip(xs, ps, lw, strict=True):
+            H = _jacobian(xk, att)
+            S = H @ pk @ H.T + (sigma / (np.array(att[:3]) @ xk)) ** 2 * np.eye(2)
+            r = z - _project(xk, att)
+            logs.append(wk - 0.5 * r @ np.linalg.solve(S, r) - 0.5 * np.log(np.linalg.det(S)))
+            m, c = _textbook_iekf(xk, pk, z, att, sigma)
+            means.append(m)
+            covs.append(c)
+        logs = np.array(logs) - np.max(logs)
+        w = np.exp(logs) / np.exp(logs).sum()
+        mean = sum(wk * m for wk, m in zip(w, means, strict=True))
+        cov = sum(
+            wk * (c + np.outer(m - mean, m - mean)) for wk, m, c in zip(w, means, covs, strict=True)
+        )
+        scale = float(np.abs(prior).max())
+        np.testing.assert_allclose(new_x[:3], mean, rtol=0, atol=1e-6 * scale)
+        np.testing.assert_allclose(_mat(new_p[:6]), cov, rtol=1e-5, atol=1e-7 * np.abs(cov).max())
+        got_w = np.exp(np.array(new_x[3 + 3 * BANK_SIZE : 3 + 4 * BANK_SIZE]))
+        np.testing.assert_allclose(got_w, w, rtol=1e-5, atol=1e-9)
+        assert got_w.sum() == pytest.approx(1.0, rel=1e-12)
+
+
+def test_bank_first_measurement_against_the_depth_posterior() -> None:
+    """At the first image point the bank's depth along the measured line of sight has the
+    mean and std of the exact posterior of the prior on that line, p(t | z) ~ t^2 N(t w;
+    X_hat, P) (the image noise's cone admits a cross-section ~ t^2 at depth t), integrated on
+    a grid: the mean within 2 %, the std 1.0-1.2x (the components' own depth spread widens
+    it: measured 1.05-1.15x); every component starts on the line."""
+    rng = np.random.default_rng(4)
+    ratios = []
+    for _ in range(10):
+        att = _attitude(rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3))
+        L = np.array(att).reshape(3, 3)
+        truth = L[0] * rng.uniform(15.0, 60.0) + rng.normal(0.0, 2.0, 3)
+        p0 = 20.0
+        prior = truth + rng.normal(0.0, p0, 3)
+        z = _project(truth, att)
+        bank = RangeBankFilter()
+        x, p = bank.initial(tuple(prior), (0.0, 0.0, 0.0), p0)
+        new_x, new_p = bank.update(x, p, tuple(z), att, 1e-3)
+        w = L.T @ np.array([1.0, z[0], z[1]])
+        w /= np.linalg.norm(w)
+        t = np.linspace(1e-3, 400.0, 400_001)
+        density = t**2 * np.exp(-0.5 * np.sum((t[:, None] * w - prior) ** 2, axis=1) / p0**2)
+        mean = np.sum(t * density) / np.sum(density)
+        std = np.sqrt(np.sum((t - mean) ** 2 * density) / np.sum(density))
+        m = np.array(new_x[:3])
+        assert np.linalg.norm(np.cross(m, w)) < 1e-6 * np.linalg.norm(m)  # on the line
+        assert m @ w == pytest.approx(mean, rel=0.02)
+        ratios.append(np.sqrt(w @ _mat(new_p[:6]) @ w) / std)
+        for k in range(BANK_SIZE):
+            xk = np.array(new_x[3 + 3 * k : 6 + 3 * k])
+            assert np.linalg.norm(np.cross(xk, w)) < 1e-6 * np.linalg.norm(xk)
+        assert new_x[-1] == 0.0
+    assert 1.0 <= min(ratios) and max(ratios) <= 1.2, ratios
+
+
 def _point(anchor: np.ndarray, frame: tuple, si: np.ndarray) -> np.ndarray:
     """X(s) = B + (u0 + alpha v1 + beta v2) / rho (the inverse-depth point, written here
     independently of filters.idp_cartesian)."""
@@ -215,7 +309,9 @@ def test_inverse_depth_covariance_transform_against_monte_carlo() -> None:
     )
 
 
-@pytest.mark.parametrize(("env_id", "name"), [(RDV, "idp"), (RDV, "iekf"), (MT, "iekf")])
+@pytest.mark.parametrize(
+    ("env_id", "name"), [(RDV, "idp"), (RDV, "iekf"), (RDV, "bank"), (MT, "iekf")]
+)
 def test_near_linear_problem_gives_the_ekf_estimate(env_id: str, name: str) -> None:
     """Negligible noise (sigma = 1e-3) and a tight prior (p0_std = 0.01 ft; the moving
     target's v0_std = 0.01 ft/s): the filter's estimates stay within 1e-3 ft (and ft/s) of the
@@ -244,7 +340,7 @@ def test_near_linear_problem_gives_the_ekf_estimate(env_id: str, name: str) -> N
 @example(seed=2233, name="idp", sigma=1.0, camera="inertial", env_id=OBS)  # a clipped variance
 @given(
     seed=st.integers(0, 10_000),
-    name=st.sampled_from(["idp", "iekf"]),
+    name=st.sampled_from(["idp", "iekf", "bank"]),
     sigma=st.sampled_from([1e-3, 0.1, 1.0, 10.0]),
     camera=st.sampled_from(["inertial", "gimbal", "los0", "velocity"]),
     env_id=st.sampled_from([RDV, OBS, MT]),
@@ -255,8 +351,8 @@ def test_covariances_stay_symmetric_positive_definite(
     """Random episodes (random actions): every published covariance has a Cholesky factor in
     float64 and in float32 (the observation), and the estimates are finite (the moving
     target: its 6-state filters)."""
-    if env_id == MT and name == "idp":
-        name = "iekf"  # the moving target has no inverse-depth filter
+    if env_id == MT and name in ("idp", "bank"):
+        name = "iekf"  # the moving target's 6-state filters: the EKF and the iterated EKF
     env = gym.make(env_id, filter=name, sigma=sigma, camera=camera, scenario="random")
     obs, _ = env.reset(seed=seed)
     env.action_space.seed(seed)
@@ -277,14 +373,19 @@ def test_covariances_stay_symmetric_positive_definite(
 
 
 @pytest.mark.parametrize(
-    ("env_id", "name"), [(RDV, "idp"), (RDV, "iekf"), (OBS, "idp"), (OBS, "iekf"), (MT, "iekf")]
+    ("env_id", "name"),
+    [(RDV, f) for f in ("idp", "iekf", "bank")]
+    + [(OBS, f) for f in ("idp", "iekf", "bank")]
+    + [(MT, "iekf")],
 )
 def test_batched_env_equals_single_envs(env_id: str, name: str) -> None:
     """The batched env's episodes are the single envs' of the same seeds: with the inertial
     camera bit for bit, NEES metrics included; with the gimbal camera bit for bit in cost and
     miss, the NEES to 1e-9 where the filter holds (its float64 state differs from the single
     env's in the last bits there, as the EKF's does: the camera attitude's numpy arithmetic on
-    one axis and on a batch; the float32 observation, and so every action, is the same)."""
+    one axis and on a batch; the float32 observation, and so every action, is the same). The
+    bank's NEES likewise to 1e-9 (numpy's exp on arrays and Python's differ in the last bit
+    of one value in about twenty), its costs bit for bit."""
     from train.evaluate import evaluate
 
     for camera in ("inertial", "gimbal"):
@@ -294,7 +395,7 @@ def test_batched_env_equals_single_envs(env_id: str, name: str) -> None:
         for x, y in zip(a, b, strict=True):
             for ex, ey in zip(x.episodes, y.episodes, strict=True):
                 assert (ex["cost"], ex["miss_distance"]) == (ey["cost"], ey["miss_distance"])
-                if camera == "inertial":
+                if camera == "inertial" and name != "bank":
                     assert (ex["nees_time_avg"], ex["nees_in_band"]) == (
                         ey["nees_time_avg"], ey["nees_in_band"]
                     )  # fmt: skip
@@ -306,7 +407,7 @@ def test_filter_key_is_validated_and_the_ekf_is_the_default() -> None:
     assert isinstance(gym.make(RDV).unwrapped.mission.filter, PositionFilter)
     assert type(gym.make(RDV).unwrapped.mission.filter) is FILTERS["ekf"]
     with pytest.raises(
-        ValueError, match="config 'filter' must be one of \\['ekf', 'idp', 'iekf'\\]"
+        ValueError, match="config 'filter' must be one of \\['ekf', 'idp', 'iekf', 'bank'\\]"
     ):
         gym.make(RDV, filter="ukf")
     with pytest.raises(

@@ -390,15 +390,20 @@ def iterated_update(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma:
 _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # COV_INDEX order
 
 BANK_SIZE = 12
-"""Components of the ``"bank"`` filter (the median time-averaged NEES of its tuning runs:
-module docstring)."""
+"""Components of the ``"bank"`` filter (on EO's random obstacle runs, seeds 0-299, with EKF
+components and a spread of 1: the median over the steps of the average NEES 8.5 at 5, 3.4 at
+8, 3.19 at 12, 3.14 at 16 components; with iterated components, spread 0.6, seeds 0-999:
+3.03 at 12)."""
 
 BANK_SPAN = 3.0
 """The bank's depths span the prior's depth on the first line of sight +- this many of its
 std (nearer than ``DEPTH_FLOOR`` left out)."""
 
-BANK_SPREAD = 0.6
-"""A component's depth std, as a fraction of half the gap to its neighbours' depths."""
+BANK_SPREAD = 0.4
+"""A component's depth std, as a fraction of half the gap to its neighbours' depths (chosen on
+EO's random runs, seeds 0-999: the steps in the band of the obstacle mission / the
+rendezvous were 57/104 at 0.2, 95/160 at 0.3, 88/188 at 0.4, 88/158 at 0.5, 88/176 at 0.6,
+81/172 at 0.8, of 100/200)."""
 
 BANK_LOG_FLOOR = -700.0
 """Smallest log-weight of a component relative to the largest (exp stays a normal float)."""
@@ -416,18 +421,18 @@ class RangeBankFilter(PositionFilter):
 
     At the first image point z: with w the unit line of sight L_c^T (1, z1, z2) / |.|, the prior
     N(X_hat^-, P^-) on the line X = t w has the depth t* = w^T Y X_hat^- / w^T Y w and variance
-    s^2 = 1 / w^T Y w (Y = P^-^-1); the components' depths t_k run geometrically from
-    max(t* - ``BANK_SPAN`` s, ``DEPTH_FLOOR``) to max(t* + ``BANK_SPAN`` s, twice that),
-    ratio rho; component k starts at t_k w with the prior's covariance across w and the depth
-    std ``BANK_SPREAD`` x (rho - 1/rho) / 2 x t_k along it, updated by z (the EKF's update,
-    its innovation 0 on the line), and its log-weight 3 log t_k - (t_k - t*)^2 / (2 s^2) (the
-    prior density on the line, t^2 of the cone of bearings that z admits at depth t, and t for
-    the geometric spacing). Each later image point updates every component by the iterated
-    EKF (``iterated_update``) and adds to its log-weight the log-likelihood of z under its
-    prediction: the density of Xc (z - h) ~ N(0, M P M^T + sigma^2 I) (the depth-scaled form
-    of eq. 15-16), times Xc^2 for the change of variable; a component behind the camera keeps
-    its state and gets ``BANK_BEHIND``. The log-weights are normalised (floored at
-    ``BANK_LOG_FLOOR`` below the largest). Published: the mixture's mean and covariance,
+    s^2 = 1 / w^T Y w (Y = P^-^-1); the components' depths t_k run geometrically from t_min =
+    max(t* - ``BANK_SPAN`` s, ``DEPTH_FLOOR``) to max(t* + ``BANK_SPAN`` s, t_min), ratio rho
+    (at least 1 + 1e-12 per step); component k starts at t_k w with the prior's covariance
+    across w and the depth std ``BANK_SPREAD`` x (rho - 1/rho) / 2 x t_k along it, updated by z
+    (the EKF's update, its innovation 0 on the line), and its log-weight 3 log t_k - (t_k -
+    t*)^2 / (2 s^2) (the prior density on the line, t^2 of the cone of bearings that z admits at
+    depth t, and t for the geometric spacing). Each later image point updates every component by
+    the iterated EKF (``iterated_update``) and adds to its log-weight the log-likelihood of z
+    under its prediction: the density of Xc (z - h) ~ N(0, M P M^T + sigma^2 I) (the
+    depth-scaled form of eq. 15-16), times Xc^2 for the change of variable; a component behind
+    the camera keeps its state and gets ``BANK_BEHIND``. The log-weights are normalised (floored
+    at ``BANK_LOG_FLOOR`` below the largest). Published: the mixture's mean and covariance,
     X_hat = sum w_k X_k, P = sum w_k (P_k + (X_k - X_hat)(X_k - X_hat)^T).
 
     State: X_hat (3), X_1 .. X_K (3 each), the log-weights (K), the not-yet-measured flag;
@@ -507,8 +512,8 @@ class RangeBankFilter(PositionFilter):
         t_star = s2 * (yw[0] * x[0] + yw[1] * x[1] + yw[2] * x[2])  # [ft]
         s = ops.sqrt(s2)
         t_min = ops.maximum(t_star - BANK_SPAN * s, DEPTH_FLOOR)
-        t_max = ops.maximum(t_star + BANK_SPAN * s, 2.0 * t_min)
-        log_ratio = ops.log(t_max / t_min) / (BANK_SIZE - 1)
+        t_max = ops.maximum(t_star + BANK_SPAN * s, t_min)
+        log_ratio = ops.maximum(ops.log(t_max / t_min), 1e-12) / (BANK_SIZE - 1)
         rho = ops.exp(log_ratio)
         half_gap = 0.5 * BANK_SPREAD * (rho - 1.0 / rho)
         pw = [P[i][0] * w[0] + P[i][1] * w[1] + P[i][2] * w[2] for i in range(3)]
