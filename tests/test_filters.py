@@ -15,6 +15,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import vision_guidance_env  # noqa: F401
+from tests.extras import needs_plot
 from tests.profiles import examples
 from vision_guidance_env.ekf import PositionFilter
 from vision_guidance_env.filters import (
@@ -542,3 +543,24 @@ def test_inverse_depth_floor_at_a_point_beyond_infinity() -> None:
         1.0 / RHO_PUBLISHED, rel=1e-6
     )
     np.linalg.cholesky(_mat(new_p[:6]))
+
+
+@needs_plot
+def test_the_consistency_command_writes_every_missions_filters(tmp_path) -> None:
+    """``vision-guidance consistency``: a row per mission x scenario x its filters x law (the
+    moving target: its two 6-state filters) and the four files."""
+    import csv
+
+    from tests.cli_runner import run_cli
+
+    out = tmp_path / "c"
+    done = run_cli("consistency", "--episodes", "2", "--out", str(out), cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr
+    rows = list(csv.DictReader((out / "consistency.csv").open()))
+    cells = {(r["env_id"], r["filter"]) for r in rows}
+    assert cells == {(e, f) for e in (RDV, OBS) for f in ("ekf", "idp", "iekf", "bank")} | {
+        (MT, "ekf"), (MT, "iekf"),
+    }  # fmt: skip
+    assert len(rows) == 10 * 2 * 2
+    assert (out / "consistency.png").stat().st_size > 10_000
+    assert "| MovingTarget-v0 | random | iekf | osa |" in (out / "consistency.md").read_text()

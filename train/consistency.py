@@ -34,7 +34,7 @@ MISSIONS = (
     "VisionGuidance/MovingTarget-v0",
 )
 SCENARIOS = ("random", "paper")
-FILTER_NAMES = ("ekf", "idp", "iekf")
+FILTER_NAMES = ("ekf", "idp", "iekf", "bank")
 """Every filter; a mission runs those it has (``Mission.filter_names``: the moving target's
 6-state [X; V] filters are ``"ekf"`` and ``"iekf"``)."""
 
@@ -174,8 +174,9 @@ def consistency_figure(traces: dict[tuple[str, str, str], tuple]) -> Any:
     fig = Figure(figsize=(10.0, 3.3 * len(MISSIONS) + 0.4), dpi=100)
     FigureCanvasAgg(fig)
     axes = fig.subplots(len(MISSIONS), len(SCENARIOS), squeeze=False)
-    colors = {"ekf": "tab:red", "idp": "tab:blue", "iekf": "tab:green"}
-    labels = {"ekf": "EKF (paper)", "idp": "inverse depth", "iekf": "iterated EKF"}
+    colors = {"ekf": "tab:red", "idp": "tab:blue", "iekf": "tab:green", "bank": "tab:purple"}
+    labels = {"ekf": "EKF (paper)", "idp": "inverse depth", "iekf": "iterated EKF",
+              "bank": "range bank of iterated EKFs"}  # fmt: skip
     for r, env_id in enumerate(MISSIONS):
         for c, scenario in enumerate(SCENARIOS):
             ax = axes[r, c]
@@ -192,7 +193,7 @@ def consistency_figure(traces: dict[tuple[str, str, str], tuple]) -> Any:
             ax.set_ylabel("average NEES (EO's runs)")
             ax.grid(True, which="both", alpha=0.3)
     handles, names = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, names, loc="lower center", ncol=4, frameon=False, fontsize=9)
+    fig.legend(handles, names, loc="lower center", ncol=5, frameon=False, fontsize=9)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     return fig
 

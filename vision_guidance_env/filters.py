@@ -2,8 +2,8 @@
 
 The paper's EKF (``"ekf"``, ``ekf.PositionFilter``) is Cartesian and linearised at the
 estimate; with a large range error and little parallax it becomes overconfident (its average
-NEES far above the chi-square band). Two alternatives, both for the 3-state missions
-(``Rendezvous``, ``ObstacleAvoidance``), both written once in the kernels' float-or-array style
+NEES far above the chi-square band). Three alternatives for the 3-state missions
+(``Rendezvous``, ``ObstacleAvoidance``), each written once in the kernels' float-or-array style
 (floats for the single env, arrays of one shape for the batched env):
 
 - ``"idp"``, ``InverseDepthFilter``: the inverse-depth parametrisation of monocular SLAM
@@ -22,6 +22,10 @@ NEES far above the chi-square band). Two alternatives, both for the 3-state miss
 - ``"iekf"``, ``IteratedFilter``: the iterated EKF (Gauss-Newton on the measurement), the
   paper's Cartesian state and prediction, the update relinearised ``ITERATIONS`` times at the
   new estimate (an iterate behind the camera is not taken).
+- ``"bank"``, ``RangeBankFilter``: a range-parameterised bank of ``BANK_SIZE`` iterated EKFs
+  (a Gaussian sum; Peach 1995), placed at the first measurement along the measured line of
+  sight at geometrically spaced depths over the prior's, weighted by each one's likelihood of
+  the image points; it publishes the mixture's mean and covariance.
 
 The moving target's 6-state [X; V] filter has one alternative, ``"iekf"``
 (``IteratedPositionVelocityFilter``, the same iteration on the 6-state update); the
