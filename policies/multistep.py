@@ -89,10 +89,16 @@ MAX_ITERATIONS = 10
 
 MAX_ITERATIONS_MOVING = 60
 """BFGS iterations per decision of the moving target's 6-state problem (median J on the paper
-scenario, seeds 5000-5099: 518 at 10, 393 at 30, 371 at 60, 369 at 150 iterations)."""
+scenario, seeds 5000-5099: 105 at 10, 90 at 20, 43 at 30, 23.5 at 60 iterations)."""
 
 MAX_HALVINGS = 8
-"""Backtracking steps of the Armijo line search (step 1, 1/2, ...)."""
+"""Backtracking steps of the Armijo line search (with ``"halve"`` the moving target's first
+steps failed it at 1/256: its BFGS then stopped at Delta = 0, a median J of 371 on the paper
+scenario against 23.5 with ``"quadratic"``, seeds 5000-5099)."""
+
+BACKTRACK = "quadratic"
+"""Each backtracking step: ``"quadratic"``, the minimum of the quadratic through J(0), J'(0)
+and J(alpha), kept within [0.1, 0.5] alpha; ``"halve"``, alpha / 2."""
 
 ARMIJO = 1e-4
 """The Armijo condition's fraction of the predicted decrease."""
@@ -535,8 +541,9 @@ def minimise(
 
     The inverse Hessian starts at the control + J* part's, one ``(nb, nb)`` block per axis;
     each iteration takes the quasi-Newton direction with an Armijo backtracking line search
-    (``MAX_HALVINGS``), evaluating only the envs still searching. An env stops when its
-    predicted decrease is below ``DECREASE_TOL`` x (1 + |J|) or its line search fails.
+    (``MAX_HALVINGS`` steps of ``BACKTRACK``), evaluating only the envs still searching. An
+    env stops when its predicted decrease is below ``DECREASE_TOL`` x (1 + |J|) or its line
+    search fails.
     """
     plan = objective.plan
     nb = plan.n_blocks
@@ -573,7 +580,15 @@ def minimise(
             accepted[todo[ok]] = True
             if accepted.all():
                 break
-            alpha[todo[~ok]] *= 0.5
+            if BACKTRACK == "halve":
+                alpha[todo[~ok]] *= 0.5
+            else:  # the minimum of the quadratic through J(0), J'(0) and J(alpha)
+                a, d0, f = alpha[todo], slope[todo], c - cost[rows]
+                curv = f - d0 * a  # > 0 where the Armijo test failed
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    guess = np.where(curv > 0.0, -0.5 * d0 * a * a / curv, 0.1 * a)
+                guess = np.where(np.isfinite(guess), guess, 0.1 * a)
+                alpha[todo[~ok]] = np.clip(guess, 0.1 * a, 0.5 * a)[~ok]
         active, step, alpha = active[accepted], step[accepted], alpha[accepted]
         if active.size == 0:
             break

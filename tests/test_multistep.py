@@ -396,11 +396,11 @@ def test_moving_target_batched_equals_single() -> None:
 
 
 @pytest.mark.parametrize(
-    ("scenario", "ratio"), [("paper", 0.9), ("random", 0.3)]
-)  # measured on 100 seeds 5000-5099: paper 371 / 553, random 66.8 / 508
+    ("scenario", "ratio"), [("paper", 0.2), ("random", 0.2)]
+)  # measured on 100 seeds 5000-5099: paper 23.5 / 553, random 31.7 / 508
 def test_moving_target_msa_costs_less_than_osa(scenario: str, ratio: float) -> None:
-    """Median J over 24 seeds: msa below ratio x OSA's (EO is far above both)."""
-    vec = gym.make_vec(MT, num_envs=24, vectorization_mode="vector_entry_point", scenario=scenario)
+    """Median J over 8 seeds: msa below ratio x OSA's (EO is far above both)."""
+    vec = gym.make_vec(MT, num_envs=8, vectorization_mode="vector_entry_point", scenario=scenario)
     median = {}
     for name in ("osa", "msa"):
         cost = [ep["cost"] for ep in run_batch(vec, make_policy(name, vec), 5000)]

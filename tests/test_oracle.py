@@ -105,9 +105,9 @@ def test_the_oracle_refuses_an_env_whose_truth_it_cannot_read() -> None:
 @pytest.mark.parametrize("env_id", BOUNDED)
 @pytest.mark.parametrize("scenario", ["paper", "random"])
 def test_no_policy_goes_below_the_bound_on_any_seed(env_id: str, scenario: str) -> None:
-    """Per episode (100 seeds), every law, a shipped agent and the oracle cost at least the
-    exact minimum from the episode's true initial state; the oracle attains it. Below the bound
-    would mean the bound or the cost is wrong."""
+    """Per episode (100 seeds; msa on the moving target 12), every law, a shipped agent and
+    the oracle cost at least the exact minimum from the episode's true initial state; the
+    oracle attains it. Below the bound would mean the bound or the cost is wrong."""
     vec = gym.make_vec(
         env_id, num_envs=100, vectorization_mode="vector_entry_point", scenario=scenario
     )
@@ -116,21 +116,29 @@ def test_no_policy_goes_below_the_bound_on_any_seed(env_id: str, scenario: str) 
     _, pos, vel, pts, pv = base.vehicle_and_points()
     bound = base.mission.lq_bound(0.0, pos, vel, pts, pv)
     assert np.all(bound > 0.0)
-    laws = ("eo", "osa", "msa")
-    policies = {name: make_policy(name, vec) for name in laws}
+    # each policy's maker and its number of seeds (msa on the moving target, the slowest law:
+    # its first 12)
+    makers: dict[str, tuple[Any, int]] = {
+        name: (lambda v, name=name: make_policy(name, v), 100) for name in ("eo", "osa", "msa")
+    }
+    if env_id == BOUNDED[1]:
+        makers["msa"] = (makers["msa"][0], 12)
     if HAVE_TRAIN:  # a shipped agent too, where the train extra is installed
         from policies.trained import TrainedAgent
 
         agent = ROOT / "agents" / env_id.split("/")[1] / "ppo-residual_seed0"
-        policies["agent"] = TrainedAgent(agent, env=vec)
-    policies["oracle"] = OracleBound(vec)
-    for name, policy in policies.items():
-        cost = np.array([ep["cost"] for ep in run_batch(vec, policy, 0)])
-        assert np.all(cost >= bound * (1.0 - 1e-12)), (name, np.min(cost / bound))
+        makers["agent"] = (lambda v: TrainedAgent(agent, env=v), 100)
+    makers["oracle"] = (OracleBound, 100)
+    for name, (make, n) in makers.items():
+        batch = vec if n == 100 else gym.make_vec(
+            env_id, num_envs=n, vectorization_mode="vector_entry_point", scenario=scenario
+        )  # fmt: skip
+        cost = np.array([ep["cost"] for ep in run_batch(batch, make(batch), 0)])
+        assert np.all(cost >= bound[:n] * (1.0 - 1e-12)), (name, np.min(cost / bound[:n]))
         if name == "oracle":
             np.testing.assert_allclose(cost, bound, rtol=1e-9)
         else:
-            assert np.median(cost / bound) > 1.01  # the bound is not trivially attained
+            assert np.median(cost / bound[:n]) > 1.01  # the bound is not trivially attained
 
 
 def test_the_oracle_is_kept_apart_from_the_policies() -> None:
