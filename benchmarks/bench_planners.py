@@ -11,7 +11,9 @@ episodes of seeds 0.., best of ``--repeats``) and the wall time of the batched `
 env over one whole episode of ``--n`` envs (the decision only, not the env step; its times to
 go run from t_f to 0, so the horizon msa plans over shrinks along the episode as in use).
 The aims: msa at most 5 ms on one observation and 1 ms per env at N = 1024 (judged on both
-missions); msa_net under 50 us a decision.
+missions; the moving target's batch is ``--n-moving``, 128 by default: its msa would take
+about ten minutes for an episode of 1024 envs, and the cost per env falls with N); msa_net
+under 50 us a decision.
 """
 
 from __future__ import annotations
@@ -95,6 +97,10 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--observations", type=int, default=400)
     parser.add_argument("--n", type=int, default=1024, help="batch size of the batched row")
+    parser.add_argument(
+        "--n-moving", type=int, default=128,
+        help="the moving target's batch size (its msa takes about 10 min an episode at 1024)",
+    )  # fmt: skip
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
     print(
@@ -105,12 +111,13 @@ def main(argv: list[str] | None = None) -> None:
           f"N = {args.n} (random distribution, seed 0)")  # fmt: skip
     for env_id, laws in MISSIONS.items():
         obs = observations(env_id, args.observations)
+        n = args.n_moving if "MovingTarget" in env_id else args.n
         print(f"\n{env_id}\n")
-        print(f"| law | one observation [us] | per env at N = {args.n} [us] | aims |")
+        print(f"| law | one observation [us] | per env at N = {n} [us] | aims |")
         print("|---|---|---|---|")
         for law in laws:
             one = single_us(env_id, law, obs, args.repeats)
-            per_env = batched_us(env_id, law, args.n)
+            per_env = batched_us(env_id, law, n)
             aims = []
             for kind, value in (("single", one), ("batched", per_env)):
                 aim = AIMS.get((law, kind))

@@ -88,7 +88,7 @@ def test_planner_benchmark_runs_and_prints_its_table(capsys) -> None:
     """A tiny run of bench_planners.py (no timing asserted): a row per law, the aims judged."""
     from bench_planners import MISSIONS, main
 
-    main(["--observations", "5", "--n", "2", "--repeats", "1"])
+    main(["--observations", "5", "--n", "2", "--n-moving", "2", "--repeats", "1"])
     out = capsys.readouterr().out
     for env_id, laws in MISSIONS.items():
         table = out.split(env_id)[1].split("VisionGuidance/")[0]
