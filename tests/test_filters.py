@@ -229,6 +229,34 @@ def test_bank_first_measurement_against_the_depth_posterior() -> None:
     assert 1.0 <= min(ratios) and max(ratios) <= 1.2, ratios
 
 
+def test_bank_first_measurement_of_a_prior_behind_the_camera_keeps_a_depth_spread() -> None:
+    """A prior whose depth on the measured line is behind the camera (t* < 0): the bank still
+    spans ``BANK_SPAN`` prior stds of depth from the floor (its depth std over 5 ft), and every
+    entry is finite."""
+    bank = RangeBankFilter()
+    att = _attitude(0.0, 0.0)
+    x, p = bank.initial((-80.0, 0.0, 0.0), (0.0, 0.0, 0.0), 20.0)
+    new_x, new_p = bank.update(x, p, (0.01, 0.0), att, 1.0)
+    assert np.all(np.isfinite(new_x)) and np.all(np.isfinite(new_p))
+    assert new_x[0] > 0.0 and np.sqrt(new_p[0]) > 5.0
+
+
+def test_bank_component_behind_the_camera_is_kept_and_loses_its_weight() -> None:
+    """A component behind the camera when the point is measured: its state and covariance are
+    kept as they were, its weight falls to ~0 (``BANK_BEHIND``), and the mixture is the
+    others'."""
+    rng = np.random.default_rng(5)
+    att, prior, _, sigma, z = _random_case(rng)
+    x, p, xs, ps, lw = _bank_state(rng, att, prior)
+    behind = -np.array(att[:3]) * 10.0  # 10 ft behind the camera
+    x = (*x[:3], *behind, *x[6:])
+    new_x, new_p = RangeBankFilter().update(x, p, tuple(z), att, sigma)
+    np.testing.assert_array_equal(new_x[3:6], behind)
+    np.testing.assert_array_equal(new_p[6:12], p[6:12])
+    weights = np.exp(np.array(new_x[3 + 3 * BANK_SIZE : 3 + 4 * BANK_SIZE]))
+    assert weights[0] < 1e-300 and weights.sum() == pytest.approx(1.0)
+
+
 def _point(anchor: np.ndarray, frame: tuple, si: np.ndarray) -> np.ndarray:
     """X(s) = B + (u0 + alpha v1 + beta v2) / rho (the inverse-depth point, written here
     independently of filters.idp_cartesian)."""

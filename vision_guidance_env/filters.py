@@ -61,6 +61,7 @@ from vision_guidance_env.ekf import (
     update_components,
 )
 from vision_guidance_env.guidance import ARRAY_OPS, FLOAT_OPS, sym3_inverse
+from vision_guidance_env.layout import COV_INDEX
 
 RHO_MIN = 1e-5
 """Smallest inverse depth the ``"idp"`` filter keeps [1/ft] (100,000 ft): an update that
@@ -197,7 +198,21 @@ DEPTH_FLOOR = 1.0
 projected on the measured line of sight, where that is nearer or behind)."""
 
 
-class InverseDepthFilter(PositionFilter):
+class _PublishedFirst(PositionFilter):
+    """A 3-state filter that stores more than it publishes: the published Cartesian covariance
+    is the first 6 of its stored entries."""
+
+    def position_cov(self, p: Sequence) -> Sequence:
+        """The published covariance's 6 entries: the Cartesian P."""
+        return p[:6]
+
+    def observed_cov(self, p: Sequence) -> tuple:
+        """The Cartesian P as the observation publishes it (``ekf.observed_covariance``)."""
+        g = OBSERVED_INFLATION
+        return (p[0] * g, p[1] * g, p[2] * g, p[3], p[4], p[5])
+
+
+class InverseDepthFilter(_PublishedFirst):
     """The anchored inverse-depth filter (``filter="idp"``; module docstring), initialised
     at the point's first measurement (Civera et al.'s undelayed initialisation): until then
     the published estimate and covariance are the prior's, X_hat_0 and P0 = p0^2 I; the first
@@ -347,15 +362,6 @@ class InverseDepthFilter(PositionFilter):
         xc, pc = idp_cartesian(s, (b0, b1, b2), frame, ps)
         return (*xc, *s, b0, b1, b2, *frame), (*pc, *ps)
 
-    def position_cov(self, p: Sequence) -> Sequence:
-        """The published covariance's 6 entries: the Cartesian P."""
-        return p[:6]
-
-    def observed_cov(self, p: Sequence) -> tuple:
-        """The Cartesian P as the observation publishes it (``ekf.observed_covariance``)."""
-        g = OBSERVED_INFLATION
-        return (p[0] * g, p[1] * g, p[2] * g, p[3], p[4], p[5])
-
 
 class IteratedFilter(PositionFilter):
     """The iterated EKF (``filter="iekf"``): the paper's state, covariance and prediction; the
@@ -391,8 +397,6 @@ def iterated_update(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma:
     return xi, pi
 
 
-_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # COV_INDEX order
-
 BANK_SIZE = 12
 """Components of the ``"bank"`` filter (on EO's random obstacle runs, seeds 0-299, with EKF
 components and a spread of 1: the median over the steps of the average NEES 8.5 at 5, 3.4 at
@@ -416,7 +420,7 @@ BANK_BEHIND = -1.0e3
 """Log-likelihood given to a component behind the camera when the point is measured."""
 
 
-class RangeBankFilter(PositionFilter):
+class RangeBankFilter(_PublishedFirst):
     """A range-parameterised bank of iterated EKFs (``filter="bank"``; module docstring): a
     Gaussian sum whose ``BANK_SIZE`` components are placed at the point's first measurement
     along the measured line of sight, at depths geometrically spaced over the prior's
@@ -426,18 +430,20 @@ class RangeBankFilter(PositionFilter):
     At the first image point z: with w the unit line of sight L_c^T (1, z1, z2) / |.|, the prior
     N(X_hat^-, P^-) on the line X = t w has the depth t* = w^T Y X_hat^- / w^T Y w and variance
     s^2 = 1 / w^T Y w (Y = P^-^-1); the components' depths t_k run geometrically from t_min =
-    max(t* - ``BANK_SPAN`` s, ``DEPTH_FLOOR``) to max(t* + ``BANK_SPAN`` s, t_min), ratio rho
-    (at least 1 + 1e-12 per step); component k starts at t_k w with the prior's covariance
-    across w and the depth std ``BANK_SPREAD`` x (rho - 1/rho) / 2 x t_k along it, updated by z
-    (the EKF's update, its innovation 0 on the line), and its log-weight 3 log t_k - (t_k -
-    t*)^2 / (2 s^2) (the prior density on the line, t^2 of the cone of bearings that z admits at
-    depth t, and t for the geometric spacing). Each later image point updates every component by
-    the iterated EKF (``iterated_update``) and adds to its log-weight the log-likelihood of z
-    under its prediction: the density of Xc (z - h) ~ N(0, M P M^T + sigma^2 I) (the
-    depth-scaled form of eq. 15-16), times Xc^2 for the change of variable; a component behind
-    the camera keeps its state and gets ``BANK_BEHIND``. The log-weights are normalised (floored
-    at ``BANK_LOG_FLOOR`` below the largest). Published: the mixture's mean and covariance,
-    X_hat = sum w_k X_k, P = sum w_k (P_k + (X_k - X_hat)(X_k - X_hat)^T).
+    max(t* - ``BANK_SPAN`` s, ``DEPTH_FLOOR``) to max(t*, t_min) + ``BANK_SPAN`` s (a prior
+    whose depth on the line is nearer than the floor still gets a span), ratio rho; component k
+    starts at t_k w with the prior's covariance across w and the depth std ``BANK_SPREAD`` x
+    (rho - 1/rho) / 2 x t_k along it, updated by z (the EKF's update, its innovation 0 on the
+    line), and its log-weight 3 log t_k - (t_k - t*)^2 / (2 s^2) (the prior density on the line;
+    t^2 from the image noise: z's density has the factor t^2 / sigma^2 of its std sigma / t,
+    while the points near the line that z admits have a cross-section of sigma^2 at every depth;
+    and t for the geometric spacing). Each later image point updates every component by the
+    iterated EKF (``iterated_update``) and adds to its log-weight the log-likelihood of z under
+    its prediction: the density of Xc (z - h) ~ N(0, M P M^T + sigma^2 I) (the depth-scaled form
+    of eq. 15-16), times Xc^2 for the change of variable; a component behind the camera keeps
+    its state and gets ``BANK_BEHIND``. The log-weights are normalised (floored at
+    ``BANK_LOG_FLOOR`` below the largest). Published: the mixture's mean and covariance, X_hat =
+    sum w_k X_k, P = sum w_k (P_k + (X_k - X_hat)(X_k - X_hat)^T).
 
     State: X_hat (3), X_1 .. X_K (3 each), the log-weights (K), the not-yet-measured flag;
     covariance: P (6), P_1 .. P_K (6 each), ``COV_INDEX`` order. Floats or arrays, as the
@@ -496,7 +502,7 @@ class RangeBankFilter(PositionFilter):
         m = tuple(sum(w[k] * xs[k][i] for k in range(BANK_SIZE)) for i in range(3))
         cov = tuple(
             sum(w[k] * (ps[k][e] + (xs[k][i] - m[i]) * (xs[k][j] - m[j])) for k in range(BANK_SIZE))
-            for e, (i, j) in enumerate(_PAIRS)
+            for e, (i, j) in enumerate(COV_INDEX)
         )
         return lw, m, cov
 
@@ -516,7 +522,7 @@ class RangeBankFilter(PositionFilter):
         t_star = s2 * (yw[0] * x[0] + yw[1] * x[1] + yw[2] * x[2])  # [ft]
         s = ops.sqrt(s2)
         t_min = ops.maximum(t_star - BANK_SPAN * s, DEPTH_FLOOR)
-        t_max = ops.maximum(t_star + BANK_SPAN * s, t_min)
+        t_max = ops.maximum(t_star + BANK_SPAN * s, t_min + BANK_SPAN * s)
         log_ratio = ops.maximum(ops.log(t_max / t_min), 1e-12) / (BANK_SIZE - 1)
         rho = ops.exp(log_ratio)
         half_gap = 0.5 * BANK_SPREAD * (rho - 1.0 / rho)
@@ -529,7 +535,7 @@ class RangeBankFilter(PositionFilter):
             t = t_min * ops.exp(log_ratio * k)  # [ft]
             sd = half_gap * t
             xk = (t * w[0], t * w[1], t * w[2])
-            pk = tuple(across[i][j] + sd * sd * w[i] * w[j] for i, j in _PAIRS)
+            pk = tuple(across[i][j] + sd * sd * w[i] * w[j] for i, j in COV_INDEX)
             new_x, new_p = update_components(xk, pk, z, att, sigma)
             xs.append(new_x)
             ps.append(new_p)
@@ -570,15 +576,6 @@ class RangeBankFilter(PositionFilter):
             *cov,
             *(e for pk in ps for e in pk),
         )
-
-    def position_cov(self, p: Sequence) -> Sequence:
-        """The published covariance's 6 entries: the mixture's P."""
-        return p[:6]
-
-    def observed_cov(self, p: Sequence) -> tuple:
-        """The mixture's P as the observation publishes it (``ekf.observed_covariance``)."""
-        g = OBSERVED_INFLATION
-        return (p[0] * g, p[1] * g, p[2] * g, p[3], p[4], p[5])
 
 
 FILTERS: dict[str, type[PositionFilter]] = {
