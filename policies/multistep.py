@@ -47,7 +47,8 @@ with S_m the position information above; each update's drop weighed by W(T_n) of
 axis the 2 x 2 of ``guidance.osa_w_components``; its XX entry is the rendezvous' w): J's
 information term is -1/2 sum_n tr[Phi(tau_n)^T W(T_n) Phi(tau_n) (P0_{n-1} - P0_n)]
 (``Objective._information6``). Without process noise this is the EKF's recursion (tested); the
-filter's ``process_noise`` q is left out of the prediction (exact at the default q = 0). The
+filter's ``process_noise`` q must be 0 (its default): the prediction has none (refused
+otherwise). The
 predicted vehicle velocity (the velocity camera's axis) adds the target's estimated velocity.
 ``MAX_ITERATIONS_MOVING`` BFGS iterations: the 6-state problem converges more slowly.
 
@@ -91,7 +92,7 @@ MAX_ITERATIONS_MOVING = 60
 """BFGS iterations per decision of the moving target's 6-state problem (median J on the paper
 scenario, seeds 5000-5099: 105 at 10, 90 at 20, 43 at 30, 23.5 at 60 iterations)."""
 
-MAX_HALVINGS = 8
+MAX_BACKTRACKS = 8
 """Backtracking steps of the Armijo line search (with ``"halve"`` the moving target's first
 steps failed it at 1/256: its BFGS then stopped at Delta = 0, a median J of 371 on the paper
 scenario against 23.5 with ``"quadratic"``, seeds 5000-5099)."""
@@ -229,7 +230,8 @@ class Objective:
 
     Args:
         plan: the rollout maps (``make_plan``).
-        rel, vel: r_0 = X_hat and v_0 = V_v, shape ``(B, 3)`` [ft, ft/s].
+        rel, vel: r_0 = X_hat and v_0 = V_v - V_point (the rendezvous: V_v; the moving
+            target: -V_hat), shape ``(B, 3)`` [ft, ft/s].
         cov: the observed covariance P_0 (of X), 6 entries each ``(B,)`` [ft^2].
         attitude: L_c at the nodes 1..K, shape ``(B, K, 3, 3)``, or ``None`` (inertial: I).
         mission: the static parameters (sigma, a_max, sx, sv, min_depth, tan_fov, mask3).
@@ -296,7 +298,8 @@ class Objective:
         ``(B, 3, nb)`` (``None`` without ``gradient``); with ``rows``, of those rows of the
         batch only (``theta`` then has ``len(rows)`` rows). ``record`` keeps the rollout in
         ``recorded``: ``position`` r at the nodes 0..K ``(B, 3, K + 1)`` [ft], ``covariance``
-        P_n at the nodes 1..K (6 entries ``(B, K)``) [ft^2] and ``gate`` g_n ``(B, K)``."""
+        P_n at the nodes 1..K (6 entries ``(B, K)`` [ft^2]; the 6-state problem's 21, its
+        ``COV6_INDEX``) and ``gate`` g_n ``(B, K)``."""
         plan = self.plan
         d = plan.durations
         rg, ag = plan.position[:, 2:], plan.accel[:, 2:]
@@ -354,7 +357,7 @@ class Objective:
         scale = gate / self.sigma2
         inc = tuple(scale * (m1[i] * m1[j] + m2[i] * m2[j]) for i, j in _PAIRS)  # dY_n
         if self.six:
-            info, covariance, G6 = self._information6(y0, inc, gradient)
+            info, covariance, G6 = self._information6(y0, inc, gradient, record)
             cost = cost + info
         else:
             y = tuple(e0[:, None] + np.cumsum(e, axis=1) for e0, e in zip(y0, inc, strict=True))
@@ -411,17 +414,19 @@ class Objective:
         grad = grad + self.sv * v_end[:, :, None] * plan.velocity[-1, 2:]
         return cost, grad * self.mask[None, :, None]
 
-    def _information6(self, y0: tuple, inc: tuple, gradient: bool) -> tuple[Array, tuple, Any]:
+    def _information6(
+        self, y0: tuple, inc: tuple, gradient: bool, record: bool = False
+    ) -> tuple[Array, tuple, Any]:
         """The 6-state information term: ``(its cost (B,), P_n at the nodes 1..K (21 entries,
-        ``COV6_INDEX``, each (B, K)) [ft^2, ft^2/s, ft^2/s^2], G)`` with G the 3 x 3 (nested,
-        each (B, K)) of dJ/dS_m, S_m = the measurement's position information (``None``
-        without ``gradient``).
+        ``COV6_INDEX``, each (B, K)) [ft^2, ft^2/s, ft^2/s^2] with ``record``, else (), G)``
+        with G the 3 x 3 (nested, each (B, K)) of dJ/dS_m, S_m = the measurement's position
+        information (``None`` without ``gradient``).
 
         The information about the state now, x_0 = [X_0; V_0]: a measurement at node m sees
         X_m = X_0 + tau_m V_0 + (known control terms), so its rows are M_m [I, tau_m I] and
         Y0_n = Y_0 + sum_{m <= n} [I; tau_m I] S_m [I, tau_m I] (exactly the EKF recursion of
-        Phi = [[I, d I], [0, I]] without process noise); P0_n = Y0_n^-1 by blocks (the 3 x 3
-        adjugate and its Schur complement), J's term sum_n tr[B_n P0_n] (``Plan.beta*``),
+        Phi = [[I, d I], [0, I]] without process noise, which msa requires); P0_n = Y0_n^-1
+        by blocks (the 3 x 3 adjugate and its Schur complement), J's term sum_n tr[B_n P0_n] (``Plan.beta*``),
         dJ/dY0_n = -P0_n B_n P0_n, and dJ/dS_m = [I, tau_m I] (sum_{n >= m} dJ/dY0_n) [I; tau_m I].
         """
         plan = self.plan
@@ -435,12 +440,12 @@ class Objective:
             for e0, e in zip(yvv0, inc, strict=True)
         )
         Ai = guidance.sym3(guidance.sym3_inverse(A, ARRAY_OPS)[0])  # Y_XX^-1
-        F = _mul(Ai, Bm)  # Y_XX^-1 Y_XV
-        BtF = _mul(_transpose(Bm), F)
+        F = guidance.mul3(Ai, Bm)  # Y_XX^-1 Y_XV
+        BtF = guidance.mul3(_transpose(Bm), F)
         S = tuple(C[k] - 0.5 * (BtF[i][j] + BtF[j][i]) for k, (i, j) in enumerate(_PAIRS))
         Z = guidance.sym3(guidance.sym3_inverse(S, ARRAY_OPS)[0])  # P_VV = Schur^-1
-        Y = [[-v for v in row] for row in _mul(F, Z)]  # P_XV = -Y_XX^-1 Y_XV P_VV
-        YFt = _mul(Y, _transpose(F))
+        Y = [[-v for v in row] for row in guidance.mul3(F, Z)]  # P_XV = -Y_XX^-1 Y_XV P_VV
+        YFt = guidance.mul3(Y, _transpose(F))
         X = guidance.sym3(
             tuple(Ai[i][j] - 0.5 * (YFt[i][j] + YFt[j][i]) for i, j in _PAIRS)
         )  # P_XX = Y_XX^-1 + F P_VV F^T
@@ -449,14 +454,16 @@ class Objective:
         info = sum(
             e[i] * ((X[i][i] @ b1) + 2.0 * (Y[i][i] @ b2) + (Z[i][i] @ b3)) for i in range(3)
         )
-        # P_n at node n: Phi(tau_n) P0_n Phi(tau_n)^T
-        xv = [[Y[i][j] + tau * Z[i][j] for j in range(3)] for i in range(3)]
-        full = [[None] * 6 for _ in range(6)]
-        for i in range(3):
-            for j in range(3):
-                full[i][j] = X[i][j] + tau * (Y[i][j] + Y[j][i]) + (tau * tau) * Z[i][j]
-                full[i][3 + j], full[3 + j][i], full[3 + i][3 + j] = xv[i][j], xv[i][j], Z[i][j]
-        covariance = tuple(full[i][j] for i, j in COV6_INDEX)
+        covariance: tuple = ()
+        if record:  # P_n at node n: Phi(tau_n) P0_n Phi(tau_n)^T
+            xv = [[Y[i][j] + tau * Z[i][j] for j in range(3)] for i in range(3)]
+            full: list[list[Any]] = [[None] * 6 for _ in range(6)]
+            for i in range(3):
+                for j in range(3):
+                    full[i][j] = X[i][j] + tau * (Y[i][j] + Y[j][i]) + (tau * tau) * Z[i][j]
+                    full[i][3 + j] = full[3 + j][i] = xv[i][j]
+                    full[3 + i][3 + j] = Z[i][j]
+            covariance = tuple(full[i][j] for i, j in COV6_INDEX)
         if not gradient:
             return info, covariance, None
         # P B P blocks with B = [[b1 E, b2 E], [b2 E, b3 E]]: the rows of P B are
@@ -467,9 +474,9 @@ class Objective:
         M1 = [[(b1 * Yt[i][k] + b2 * Z[i][k]) * e[k] for k in range(3)] for i in range(3)]
         M2 = [[(b2 * Yt[i][k] + b3 * Z[i][k]) * e[k] for k in range(3)] for i in range(3)]
         dxx, dxv, dvv = (
-            _add(_mul(L1, X), _mul(L2, Yt)),
-            _add(_mul(L1, Y), _mul(L2, Z)),
-            _add(_mul(M1, Y), _mul(M2, Z)),
+            _add(guidance.mul3(L1, X), guidance.mul3(L2, Yt)),
+            _add(guidance.mul3(L1, Y), guidance.mul3(L2, Z)),
+            _add(guidance.mul3(M1, Y), guidance.mul3(M2, Z)),
         )
         G: list[list[Any]] = [[None] * 3 for _ in range(3)]
         for i, j in _PAIRS:
@@ -485,12 +492,6 @@ class Objective:
 def _reverse_cumsum(x: Array) -> Array:
     """sum_{n >= m} x_n along the last axis."""
     return np.cumsum(x[..., ::-1], axis=-1)[..., ::-1]
-
-
-def _mul(a: list, b: list) -> list[list[Any]]:
-    """3 x 3 product of nested lists (entries floats or arrays)."""
-    return [[a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for j in range(3)]
-            for i in range(3)]  # fmt: skip
 
 
 def _transpose(a: list) -> list[list[Any]]:
@@ -541,7 +542,7 @@ def minimise(
 
     The inverse Hessian starts at the control + J* part's, one ``(nb, nb)`` block per axis;
     each iteration takes the quasi-Newton direction with an Armijo backtracking line search
-    (``MAX_HALVINGS`` steps of ``BACKTRACK``), evaluating only the envs still searching. An
+    (``MAX_BACKTRACKS`` steps of ``BACKTRACK``), evaluating only the envs still searching. An
     env stops when its predicted decrease is below ``DECREASE_TOL`` x (1 + |J|) or its line
     search fails.
     """
@@ -570,7 +571,7 @@ def minimise(
             break
         alpha = np.ones(active.size)
         accepted = np.zeros(active.size, dtype=bool)
-        for _ in range(MAX_HALVINGS):
+        for _ in range(MAX_BACKTRACKS):
             todo = np.nonzero(~accepted)[0]
             rows = active[todo]
             trial = theta[rows] + alpha[todo, None] * step[todo]
@@ -652,6 +653,12 @@ class MultiStepPolicy(ScriptedPolicy):
                 raise ValueError(f"horizon must be a whole number of steps >= 1, got {horizon!r}")
             self.horizon = int(horizon)
         check_plannable(self.name, self.mission)
+        if self.mission.filter_q > 0.0:
+            raise ValueError(
+                f"policy {self.name!r} predicts the information without process noise; the "
+                f"{self.mission.name} mission's process_noise must be 0 for it, got "
+                f"{self.mission.filter_q!r} [ft^2/s^3]"
+            )
         if self.gradient != "analytic":
             raise ValueError(
                 f"policy {self.name!r} has the analytic gradient only, got {self.gradient!r}"

@@ -201,6 +201,8 @@ def test_registered_and_refused_where_it_does_not_apply() -> None:
     with pytest.raises(ValueError, match="written for the rendezvous .* and the moving target"):
         make_policy("msa", gym.make("VisionGuidance/ObstacleAvoidance-v0"))
     make_policy("msa", gym.make(MT))  # the moving target: the 6-state problem
+    with pytest.raises(ValueError, match="process_noise must be 0 for it, got 0.01"):
+        make_policy("msa", gym.make(MT, process_noise=0.01))
     with pytest.raises(
         ValueError,
         match="'msa_net' is written for the rendezvous .a stationary "
@@ -411,7 +413,8 @@ def test_moving_target_msa_costs_less_than_osa(scenario: str, ratio: float) -> N
 @pytest.mark.parametrize("env_id", [RDV, MT])
 def test_the_chunked_objective_is_the_whole_batch_objective(env_id: str) -> None:
     """Objective evaluates ``CHUNK`` rows at a time (a speed trick): the same numbers, bit for
-    bit, as one evaluation of the whole batch, for every row subset."""
+    bit, as one evaluation of the whole batch: every row, and a subset of rows (the line
+    search's), cost and gradient."""
     import policies.multistep as multistep
 
     n = 2 * multistep.CHUNK + 5
@@ -443,6 +446,30 @@ def test_the_chunked_objective_is_the_whole_batch_objective(env_id: str) -> None
     np.testing.assert_array_equal(chunked[0], whole[0])
     np.testing.assert_array_equal(chunked[1], whole[1])
     some = rows[::2]
-    np.testing.assert_array_equal(
-        objective(theta[some], False, some)[0], objective.evaluate(theta[some], False, some)[0]
+    for a, b in zip(
+        objective(theta[some], True, some), objective.evaluate(theta[some], True, some)
+    ):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_moving_target_weights_are_phi_t_w_phi() -> None:
+    """Plan's weights on P0_n: their sums from node n to the end are half of Phi(tau_n)^T
+    W(T_n) Phi(tau_n)'s entries (eq. 29, ``guidance.osa_w_components``): XX w_pp, XV
+    tau w_pp + w_pv, VV tau^2 w_pp + 2 tau w_pv + w_vv, tau_n the time from now."""
+    from policies.multistep import _reverse_cumsum
+
+    m = gym.make(MT).unwrapped.mission
+    T = 13.7
+    plan = make_plan(m.step_durations(T), T, m.sx, m.sv, None)
+    times = T - np.cumsum(plan.durations)  # T_n at the nodes 1..K
+    tau = T - times
+    np.testing.assert_allclose(plan.elapsed, tau, rtol=1e-12)
+    wpp, wpv, wvv = (np.asarray(v) for v in guidance.osa_w_components(times, m.sx, m.sv))
+    np.testing.assert_allclose(2 * _reverse_cumsum(plan.beta), wpp, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        2 * _reverse_cumsum(plan.beta_pv), tau * wpp + wpv, rtol=1e-9, atol=1e-9
     )
+    np.testing.assert_allclose(
+        2 * _reverse_cumsum(plan.beta_vv), tau * (tau * wpp + 2 * wpv) + wvv, rtol=1e-9,
+        atol=1e-9,
+    )  # fmt: skip

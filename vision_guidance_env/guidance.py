@@ -820,7 +820,8 @@ def sym3_inverse(p: Sequence, ops: Any) -> tuple[tuple, Any]:
     return (i00 / det, i11 / det, i22 / det, i01 / det, i02 / det, i12 / det), det
 
 
-def _mul3(a: Sequence, b: Sequence) -> list[list[Any]]:
+def mul3(a: Sequence, b: Sequence) -> list[list[Any]]:
+    """The 3 x 3 product of nested lists (entries floats or arrays)."""
     return [[a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for j in range(3)]
             for i in range(3)]  # fmt: skip
 
@@ -852,8 +853,8 @@ def osa_moving_weights(
            for j in range(3)] for i in range(3)]  # fmt: skip
     Bp = [[B[i][j] + d * C[i][j] + (qxv if i == j else 0.0) for j in range(3)] for i in range(3)]
     wpp, wpv, wvv = osa_w_components(T1, sx, sv)
-    AA, BA = _mul3(Ap, Ap), _mul3(Bp, Ap)
-    BBt = _mul3(Bp, [[Bp[j][i] for j in range(3)] for i in range(3)])
+    AA, BA = mul3(Ap, Ap), mul3(Bp, Ap)
+    BBt = mul3(Bp, [[Bp[j][i] for j in range(3)] for i in range(3)])
     S = [[wpp * AA[i][j] + wpv * (BA[i][j] + BA[j][i]) + wvv * BBt[i][j] for j in range(3)]
          for i in range(3)]  # fmt: skip
     entries = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
