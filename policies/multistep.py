@@ -424,10 +424,11 @@ class Objective:
 
         The information about the state now, x_0 = [X_0; V_0]: a measurement at node m sees
         X_m = X_0 + tau_m V_0 + (known control terms), so its rows are M_m [I, tau_m I] and
-        Y0_n = Y_0 + sum_{m <= n} [I; tau_m I] S_m [I, tau_m I] (exactly the EKF recursion of
-        Phi = [[I, d I], [0, I]] without process noise, which msa requires); P0_n = Y0_n^-1
-        by blocks (the 3 x 3 adjugate and its Schur complement), J's term sum_n tr[B_n P0_n] (``Plan.beta*``),
-        dJ/dY0_n = -P0_n B_n P0_n, and dJ/dS_m = [I, tau_m I] (sum_{n >= m} dJ/dY0_n) [I; tau_m I].
+        Y0_n = Y_0 + sum_{m <= n} [I; tau_m I] S_m [I, tau_m I] (exactly the EKF recursion
+        of Phi = [[I, d I], [0, I]] without process noise, which msa requires); P0_n =
+        Y0_n^-1 by blocks (the 3 x 3 adjugate and its Schur complement), J's term sum_n
+        tr[B_n P0_n] (``Plan.beta*``), dJ/dY0_n = -P0_n B_n P0_n, and dJ/dS_m = [I, tau_m I]
+        (sum_{n >= m} dJ/dY0_n) [I; tau_m I].
         """
         plan = self.plan
         tau = plan.elapsed  # (K,) [s]

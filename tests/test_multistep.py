@@ -446,9 +446,9 @@ def test_the_chunked_objective_is_the_whole_batch_objective(env_id: str) -> None
     np.testing.assert_array_equal(chunked[0], whole[0])
     np.testing.assert_array_equal(chunked[1], whole[1])
     some = rows[::2]
-    for a, b in zip(
-        objective(theta[some], True, some), objective.evaluate(theta[some], True, some)
-    ):
+    chunked_some = objective(theta[some], True, some)
+    whole_some = objective.evaluate(theta[some], True, some)
+    for a, b in zip(chunked_some, whole_some, strict=True):
         np.testing.assert_array_equal(a, b)
 
 
