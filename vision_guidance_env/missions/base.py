@@ -195,7 +195,7 @@ COMMON_CONFIG: dict[str, Any] = {
     "sv": 10.0,  # terminal velocity weight s_v
     "p0_std": 20.0,  # initial estimate standard deviation, P0 = p0_std^2 I [ft]
     "diagnostics": False,  # truth diagnostics in every step's info (else: last only)
-    "filter": "ekf",  # the points' filter: the paper's "ekf", or "idp" / "iekf" (filters.py)
+    "filter": "ekf",  # the points' filter: the paper's "ekf", or "idp" / "iekf" / "bank"
 }
 """Configuration keys of every mission, with their defaults (units in the comments)."""
 
