@@ -9,16 +9,21 @@ of the next measurement in another measure:
 - ``dopt`` (D-optimal): f = lam_D log(det P^- / det P^+), the information gain in nats (its
   gradient is that of tr[W (P^- - P^+)] with W = (P^+)^-1 frozen at Delta = 0);
 - ``perp``: no objective, the observer heuristic "accelerate perpendicular to the line of
-  sight": Delta_a = ``PERP_GAIN`` a_max along the part of V_v perpendicular to the estimated
-  line of sight (the direction that adds parallax), where OSA's maneuver applies.
+  sight": Delta_a = ``PERP_GAIN`` a_max along the part of the relative velocity (V_v for a
+  stationary point) perpendicular to the estimated line of sight (the direction that adds
+  parallax), where OSA's maneuver applies.
 
 OSA's f = tr[S_{k+1} H^T Gamma^-1 H] (eq. 30) with S_{k+1} = (s / Lambda) P E P (eq. 36),
 that is f = (s / Lambda) tr[E (P^- - P^+)] (tr[S H^T Gamma^-1 H] = tr[W (P^- - P^+)] for
 S = P W P), is the expected drop of the terminal cost; each law here hands the same gradient
 kernel its own S = P W P. So that only the measure's shape differs, lam_A and lam_D scale
 each measure to OSA's value at Delta = 0 (lam = f_OSA(0) / f(0)): the same expected value of
-the next measurement, spread over the directions differently. Written for the 3-state filter
-(rendezvous, obstacle mission); the moving target's 6-state filter is refused.
+the next measurement, spread over the directions differently. The moving target (the 6-state
+[X; V] filter): the measures are of the position block P^-_XX (the image informs V only
+through X, H = [H_X, 0]; ``dopt``'s log-det ratio is that of the whole 6 x 6 covariance as
+well, by the matrix determinant lemma: both equal log det(Gamma / R)), scaled to OSA's value
+with its 6-state weight S_XX = [P^- W P^-]_XX (eq. 29); ``perp`` turns the relative velocity
+V_v - V_hat_t across the line of sight (the rendezvous: V_v).
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from typing import Any
 from policies.scripted import OSASuboptimalPolicy, ScriptedPolicy, register_policy
 from vision_guidance_env import ekf
 from vision_guidance_env.camera import measurement_rows
-from vision_guidance_env.guidance import sym3, sym3_inverse
+from vision_guidance_env.guidance import mul3, sym3, sym3_inverse
 from vision_guidance_env.missions.base import TerminalProblem
 
 PERP_GAIN = 0.1
@@ -46,35 +51,36 @@ def _sandwich(p: tuple, w: tuple) -> tuple:
     return (out[0][0], out[1][1], out[2][2], out[0][1], out[0][2], out[1][2])
 
 
-def _check_filter(policy: ScriptedPolicy) -> None:
-    if policy.mission.filter.size != 3:
-        raise ValueError(
-            f"policy {policy.name!r} is written for the 3-state filter; the "
-            f"{policy.mission.name} mission's has {policy.mission.filter.size} states"
-        )
-
-
 class _InformationPolicy(OSASuboptimalPolicy):
     """OSA's maneuver on another information measure (``information_weight``); the analytic
     gradient only (the finite-difference test path is OSA's objective)."""
 
     def __init__(self, env: Any, **kwargs: Any) -> None:
         super().__init__(env, **kwargs)
-        _check_filter(self)
         if self.gradient != "analytic":
             raise ValueError(
                 f"policy {self.name!r} has the analytic gradient only, got {self.gradient!r}"
             )
 
-    def _values(self, pred: tuple, cov: tuple, att: tuple, coeff: Any) -> tuple:
+    def _values(
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any, s_osa: tuple | None
+    ) -> tuple:
         """``(P^+, P^- - P^+, f_OSA)`` at Delta = 0: the update of P^- by a measurement at the
         predicted estimate (no innovation: only the covariance is used) and OSA's value
-        f_OSA = tr[W (P^- - P^+)], W = (s / Lambda) E (eq. 36)."""
+        f_OSA = tr[S H^T Gamma^-1 H] (eq. 30): with S = (s / Lambda) P E P (eq. 36) that is
+        (s / Lambda) tr[E (P^- - P^+)]; with the 6-state filter's S = s_osa it is
+        tr[P^-1 S P^-1 (P^- - P^+)] (P^- - P^+ = P H^T Gamma^-1 H P, P the position block:
+        H = [H_X, 0] informs V only through it)."""
         _, h1, h2, *_ = measurement_rows(pred, att)
         _, updated = ekf.update_components(pred, cov, (h1, h2), att, self.mission.sigma)
         drop = tuple(c - u for c, u in zip(cov, updated, strict=True))
-        m0, m1, m2 = self.mission.mask3
-        return updated, drop, coeff * (m0 * drop[0] + m1 * drop[1] + m2 * drop[2])
+        if s_osa is None:
+            m0, m1, m2 = self.mission.mask3
+            return updated, drop, coeff * (m0 * drop[0] + m1 * drop[1] + m2 * drop[2])
+        inv = sym3(sym3_inverse(cov, ops)[0])
+        w = mul3(mul3(inv, sym3(s_osa)), inv)  # P^-1 S P^-1
+        dm = sym3(drop)
+        return updated, drop, sum(w[i][j] * dm[j][i] for i in range(3) for j in range(3))
 
 
 class AOptimalPolicy(_InformationPolicy):
@@ -83,9 +89,10 @@ class AOptimalPolicy(_InformationPolicy):
     name = "aopt"
 
     def information_weight(
-        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any
-    ) -> tuple | None:
-        _, drop, f_osa = self._values(pred, cov, att, coeff)
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any,
+        s_osa: tuple | None = None,
+    ) -> tuple | None:  # fmt: skip
+        _, drop, f_osa = self._values(pred, cov, att, coeff, ops, s_osa)
         f_a = drop[0] + drop[1] + drop[2]
         lam = f_osa / ops.maximum(f_a, _TINY)
         zero = 0.0 * lam
@@ -98,9 +105,10 @@ class DOptimalPolicy(_InformationPolicy):
     name = "dopt"
 
     def information_weight(
-        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any
-    ) -> tuple | None:
-        updated, _, f_osa = self._values(pred, cov, att, coeff)
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any,
+        s_osa: tuple | None = None,
+    ) -> tuple | None:  # fmt: skip
+        updated, _, f_osa = self._values(pred, cov, att, coeff, ops, s_osa)
         inv_updated, det_updated = sym3_inverse(updated, ops)
         _, det_prior = sym3_inverse(cov, ops)
         f_d = ops.log(ops.maximum(det_prior / det_updated, 1.0 + 1e-15))  # [nats] > 0
@@ -109,23 +117,20 @@ class DOptimalPolicy(_InformationPolicy):
 
 
 class PerpendicularPolicy(ScriptedPolicy):
-    """The observer heuristic: EO plus ``PERP_GAIN`` a_max along the part of V_v perpendicular
-    to the estimated line of sight, where OSA's maneuver applies (the same gating: a point to
-    inform and a measurement expected at t_{k+1}; module docstring)."""
+    """The observer heuristic: EO plus ``PERP_GAIN`` a_max along the part of the relative
+    velocity (V_v for a stationary point) perpendicular to the estimated line of sight, where
+    OSA's maneuver applies (the same gating: a point to inform and a measurement expected at
+    t_{k+1}; module docstring)."""
 
     name = "perp"
     osa = True
-
-    def __init__(self, env: Any, **kwargs: Any) -> None:
-        super().__init__(env, **kwargs)
-        _check_filter(self)
 
     def _with_delta(self, p: TerminalProblem, a_eo: tuple, ops: Any) -> tuple:
         if not ops.any(p.active):
             return a_eo
         expected = self._next_measurement(p, a_eo, ops)[3]  # OSA's gating
         x, y, z = p.estimate
-        vx, vy, vz = p.velocity
+        vx, vy, vz = p.velocity if p.closing_velocity is None else p.closing_velocity
         r2 = x * x + y * y + z * z
         along = (vx * x + vy * y + vz * z) / ops.maximum(r2, _TINY)
         px, py, pz = vx - along * x, vy - along * y, vz - along * z  # V_v across the LOS

@@ -192,8 +192,10 @@ class ScriptedPolicy:
             p_pred, s_xx = guidance.osa_moving_weights(
                 p.covariance, p.cross[0], p.cross[1], d, T1, p.sx, p.sv, m.filter_q
             )
-            _, scale = self._time_terms(T1, d, p.sx, p.sv)
-            grad = guidance.osa_gradient_components(pred, p_pred, s_xx, att, m.sigma, d)
+            coeff, scale = self._time_terms(T1, d, p.sx, p.sv)
+            weight = self.information_weight(pred, p_pred, att, coeff, ops, s_xx)
+            weight = s_xx if weight is None else weight
+            grad = guidance.osa_gradient_components(pred, p_pred, weight, att, m.sigma, d)
             m0, m1, m2 = m.mask3
             delta = (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
         elif self.gradient == "fd":
@@ -217,12 +219,15 @@ class ScriptedPolicy:
         )
 
     def information_weight(
-        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any
-    ) -> tuple | None:
-        """The weight S of the information term tr[S (P^- - P^+)] the maneuver climbs, as 6
-        entries (``COV_INDEX``), from the predicted estimate, P^-, L_c(t_{k+1}) and OSA's
-        coefficient s / Lambda (eq. 36); ``None``: OSA's S_{k+1} = coeff P E P (eq. 36), the
-        paper's. The information laws (``policies.information``) override it."""
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any,
+        s_osa: tuple | None = None,
+    ) -> tuple | None:  # fmt: skip
+        """The weight S of the information term tr[S H^T Gamma^-1 H] the maneuver climbs (eq.
+        30), as 6 entries (``COV_INDEX``), from the predicted estimate, P^- (of the position),
+        L_c(t_{k+1}) and OSA's coefficient s / Lambda (eq. 36); ``s_osa``: OSA's weight where
+        it is not coeff P E P (the 6-state filter's S_XX = [P^- W P^-]_XX, eq. 29). ``None``:
+        OSA's weight, the paper's. The information laws (``policies.information``) override
+        it."""
         return None
 
     def _time_terms(self, T1: Any, d: Any, sx: Any, sv: Any) -> tuple:

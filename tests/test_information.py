@@ -82,7 +82,7 @@ def test_a_optimal_is_osa_where_the_terminal_weight_covers_every_axis() -> None:
 
 
 @pytest.mark.parametrize("name", ["aopt", "dopt", "perp"])
-@pytest.mark.parametrize("env_id", [RDV, OBS])
+@pytest.mark.parametrize("env_id", [RDV, OBS, MT])
 def test_information_laws_batched_equal_single(name: str, env_id: str) -> None:
     env = gym.make(env_id, scenario="random")
     policy = make_policy(name, env)
@@ -110,11 +110,81 @@ def test_perp_adds_its_gain_across_the_line_of_sight() -> None:
     assert np.linalg.norm(delta) == pytest.approx(PERP_GAIN * a_max, rel=1e-4)
 
 
-def test_information_laws_are_registered_and_the_6_state_filter_is_refused() -> None:
+def test_information_laws_are_registered() -> None:
     for name in ("aopt", "dopt", "perp", "aopt-margin"):
         assert name in POLICY_NAMES
-    with pytest.raises(ValueError, match="written for the 3-state filter"):
-        make_policy("dopt", gym.make(MT))
+        make_policy(name, gym.make(MT))  # the 6-state filter too
+
+
+def test_perp_turns_the_relative_velocity_on_the_moving_target() -> None:
+    env = gym.make(MT)
+    eo, perp = make_policy("eo", env), make_policy("perp", env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = env.step(eo.predict(obs)[0])
+    lay = env.unwrapped.layout.slices
+    a_max = env.unwrapped.mission.a_max
+    delta = (perp.predict(obs)[0] - eo.predict(obs)[0]) * a_max
+    los = obs[lay["estimate"]] / np.linalg.norm(obs[lay["estimate"]])
+    closing = -obs[lay["velocity_estimate"]]  # V_v - V_hat_t
+    across = closing - (closing @ los) * los
+    np.testing.assert_allclose(delta, PERP_GAIN * a_max * across / np.linalg.norm(across),
+                               rtol=1e-4, atol=1e-6)  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["aopt", "dopt"])
+def test_the_moving_target_maneuver_is_osas_step_on_its_scaled_objective(name: str) -> None:
+    """The moving target: the maneuver equals (Lambda / 2 beta) times the finite-difference
+    gradient of lam f, f the measure of the predicted position block P^-_XX and lam =
+    f_OSA(0) / f(0), with OSA's value f_OSA = tr[W (P^- - P^+)] of the whole 6-state
+    covariance (W of eq. 29, ``guidance.osa_w_components``) from the 6-state EKF update."""
+    from policies.scripted import estimated_optimal
+    from vision_guidance_env.layout import COV6_INDEX
+
+    env = gym.make(MT, scenario="random", a_max=1e4)
+    policy = make_policy(name, env)
+    m = env.unwrapped.mission
+    sigma = m.sigma
+    lay = m.layout.slices
+    obs, _ = env.reset(seed=5)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        o = obs.tolist()
+        p = policy._problem(o, FLOAT_OPS, 0.0)
+        a_eo = estimated_optimal(p)
+        d, pred, att, expected = policy._next_measurement(p, a_eo, FLOAT_OPS)
+        assert expected
+        T1 = max(p.T - d, 0.0)
+        _, scale = policy._time_terms(T1, d, p.sx, p.sv)
+        p6 = tuple(float(v) for v in obs[lay["covariance"]])
+        _, p6_pred = ekf.predict6_components((0.0,) * 6, p6, (0.0, 0.0, 0.0), d)
+        K = {ij: k for k, ij in enumerate(COV6_INDEX)}
+        cov = tuple(p6_pred[K[ij]] for ij in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)))
+        x0 = np.array(pred)
+        _, h1, h2, *_ = measurement_rows(tuple(x0), att)
+        _, up6 = ekf.update6_components((*x0, 0.0, 0.0, 0.0), p6_pred, (h1, h2), att, sigma)
+        wpp, wpv, wvv = guidance.osa_w_components(T1, m.sx, m.sv)
+        W = np.kron(np.array([[wpp, wpv], [wpv, wvv]]), np.eye(3))
+        drop6 = np.zeros((6, 6))
+        for (i, j), a, b in zip(COV6_INDEX, p6_pred, up6, strict=True):
+            drop6[i, j] = drop6[j, i] = a - b
+        f_osa = float(np.trace(W @ drop6))
+
+        def measure(y: np.ndarray, cov: tuple = cov, att: tuple = att) -> float:
+            up = _updated(y, cov, att, sigma)
+            if name == "aopt":
+                return sum(cov[:3]) - sum(up[:3])
+            return float(np.log(np.linalg.det(_full(cov)) / np.linalg.det(_full(up))))
+
+        lam = f_osa / measure(x0)
+        grad = np.empty(3)
+        for i in range(3):
+            e = np.zeros(3)
+            e[i] = 1e-3
+            grad[i] = (measure(x0 - 0.5 * d * d * e) - measure(x0 + 0.5 * d * d * e)) / 2e-3
+        delta = np.array(policy.law(o, FLOAT_OPS)) - np.array(a_eo)
+        np.testing.assert_allclose(delta, scale * lam * grad, rtol=1e-4, atol=1e-9)
+        obs, *_ = env.step(rng.uniform(-1e-4, 1e-4, 3).astype(np.float32))
 
 
 @pytest.mark.parametrize("name", ["aopt", "dopt"])
@@ -166,5 +236,3 @@ def _full(p: tuple) -> np.ndarray:
 def test_information_laws_have_the_analytic_gradient_only() -> None:
     with pytest.raises(ValueError, match="analytic gradient only"):
         make_policy("dopt", gym.make(RDV), gradient="fd")
-    with pytest.raises(ValueError, match="written for the 3-state filter"):
-        make_policy("perp", gym.make(MT))
