@@ -170,20 +170,9 @@ def test_the_moving_target_maneuver_is_osas_step_on_its_scaled_objective(name: s
             drop6[i, j] = drop6[j, i] = a - b
         f_osa = float(np.trace(W @ drop6))
 
-        def measure(y: np.ndarray, cov: tuple = cov, att: tuple = att) -> float:
-            up = _updated(y, cov, att, sigma)
-            if name == "aopt":
-                return sum(cov[:3]) - sum(up[:3])
-            return float(np.log(np.linalg.det(_full(cov)) / np.linalg.det(_full(up))))
-
-        lam = f_osa / measure(x0)
-        grad = np.empty(3)
-        for i in range(3):
-            e = np.zeros(3)
-            e[i] = 1e-3
-            grad[i] = (measure(x0 - 0.5 * d * d * e) - measure(x0 + 0.5 * d * d * e)) / 2e-3
+        f0, grad = _measure_and_gradient(name, x0, cov, att, sigma, d)
         delta = np.array(policy.law(o, FLOAT_OPS)) - np.array(a_eo)
-        np.testing.assert_allclose(delta, scale * lam * grad, rtol=1e-4, atol=1e-9)
+        np.testing.assert_allclose(delta, scale * (f_osa / f0) * grad, rtol=1e-4, atol=1e-9)
         obs, *_ = env.step(rng.uniform(-1e-4, 1e-4, 3).astype(np.float32))
 
 
@@ -209,23 +198,33 @@ def test_the_laws_maneuver_is_osas_step_on_its_scaled_objective(name: str) -> No
         cov = p.covariance
         x0 = np.array(pred)
 
-        def measure(y: np.ndarray, cov: tuple = cov, att: tuple = att) -> float:
-            up = _updated(y, cov, att, sigma)
-            if name == "aopt":
-                return sum(cov[:3]) - sum(up[:3])
-            return float(np.log(np.linalg.det(_full(cov)) / np.linalg.det(_full(up))))
-
+        f0, grad = _measure_and_gradient(name, x0, cov, att, sigma, d)
         drop0 = sum(cov[:3]) - sum(_updated(x0, cov, att, sigma)[:3])
-        lam = coeff * drop0 / measure(x0)
-        grad = np.empty(3)
-        for i in range(3):
-            e = np.zeros(3)
-            e[i] = 1e-3
-            grad[i] = (measure(x0 - 0.5 * d * d * e) - measure(x0 + 0.5 * d * d * e)) / 2e-3
-        expected_delta = scale * lam * grad
+        expected_delta = scale * (coeff * drop0 / f0) * grad
         delta = np.array(policy.law(o, FLOAT_OPS)) - np.array(a_eo)
         np.testing.assert_allclose(delta, expected_delta, rtol=1e-4, atol=1e-9)
         obs, *_ = env.step(rng.uniform(-1e-4, 1e-4, 3).astype(np.float32))
+
+
+def _measure_and_gradient(
+    name: str, x0: np.ndarray, cov: tuple, att: tuple, sigma: float, d: float
+) -> tuple[float, np.ndarray]:
+    """The law's measure f of the next measurement at the predicted estimate ``x0`` (A: the
+    drop of tr P; D: log(det P^- / det P^+), from the EKF update alone) and its gradient
+    w.r.t. the maneuver (X^- = X - Delta d^2 / 2) by central differences."""
+
+    def measure(y: np.ndarray) -> float:
+        up = _updated(y, cov, att, sigma)
+        if name == "aopt":
+            return sum(cov[:3]) - sum(up[:3])
+        return float(np.log(np.linalg.det(_full(cov)) / np.linalg.det(_full(up))))
+
+    grad = np.empty(3)
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = 1e-3
+        grad[i] = (measure(x0 - 0.5 * d * d * e) - measure(x0 + 0.5 * d * d * e)) / 2e-3
+    return measure(x0), grad
 
 
 def _full(p: tuple) -> np.ndarray:

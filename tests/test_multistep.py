@@ -52,6 +52,22 @@ def _observation_after(env: gym.Env, steps: int, seed: int) -> np.ndarray:
     return obs
 
 
+def _assert_gradient_is_central_differences(objective: Objective) -> np.ndarray:
+    """The analytic gradient at random maneuvers (seed 0) against central differences (step
+    1e-5) to 1e-5; the maneuvers."""
+    theta = np.random.default_rng(0).normal(0.0, 0.5, size=(1, 3, objective.plan.n_blocks))
+    _, grad = objective(theta)
+    assert grad is not None
+    fd = np.zeros_like(theta)
+    h = 1e-5
+    for index in np.ndindex(theta.shape):
+        e = np.zeros_like(theta)
+        e[index] = h
+        fd[index] = (objective(theta + e, False)[0] - objective(theta - e, False)[0])[0] / (2 * h)
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+    return theta
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [
@@ -65,16 +81,7 @@ def _observation_after(env: gym.Env, steps: int, seed: int) -> np.ndarray:
 def test_the_analytic_gradient_equals_central_differences(kwargs: dict) -> None:
     env = gym.make(RDV, **kwargs)
     _, objective = _objective(env, _observation_after(env, 40, seed=2))
-    theta = np.random.default_rng(0).normal(0.0, 0.5, size=(1, 3, objective.plan.n_blocks))
-    _, grad = objective(theta)
-    assert grad is not None
-    fd = np.zeros_like(theta)
-    h = 1e-5
-    for index in np.ndindex(theta.shape):
-        e = np.zeros_like(theta)
-        e[index] = h
-        fd[index] = (objective(theta + e, False)[0] - objective(theta - e, False)[0])[0] / (2 * h)
-    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+    theta = _assert_gradient_is_central_differences(objective)
     if kwargs.get("a_max") == 0.5:  # the soft bound is active somewhere on the rollout
         a = objective.a_free + theta @ objective.plan.accel[:, 2:].T
         assert np.abs(a).max() > 0.5
@@ -279,17 +286,7 @@ def _objective6(env: gym.Env, obs: np.ndarray, horizon: int | None = None) -> Ob
 )
 def test_moving_target_gradient_equals_central_differences(kwargs: dict) -> None:
     env = gym.make(MT, **kwargs)
-    objective = _objective6(env, _observation_after(env, 40, seed=2))
-    theta = np.random.default_rng(0).normal(0.0, 0.5, size=(1, 3, objective.plan.n_blocks))
-    _, grad = objective(theta)
-    assert grad is not None
-    fd = np.zeros_like(theta)
-    h = 1e-5
-    for index in np.ndindex(theta.shape):
-        e = np.zeros_like(theta)
-        e[index] = h
-        fd[index] = (objective(theta + e, False)[0] - objective(theta - e, False)[0])[0] / (2 * h)
-    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+    _assert_gradient_is_central_differences(_objective6(env, _observation_after(env, 40, seed=2)))
 
 
 @pytest.mark.parametrize("camera_mode", ["inertial", "velocity"])
