@@ -178,9 +178,11 @@ def test_bfgs_lowers_the_objective_from_delta_zero() -> None:
     assert 1 < evaluations < 40
 
 
-@pytest.mark.parametrize("name", ["msa", "msa20"])
-def test_batched_equals_single(name: str) -> None:
-    vec = gym.make_vec(RDV, num_envs=4, vectorization_mode="vector_entry_point", scenario="random")
+@pytest.mark.parametrize(("env_id", "name"), [(RDV, "msa"), (RDV, "msa20"), (MT, "msa")])
+def test_batched_equals_single(env_id: str, name: str) -> None:
+    vec = gym.make_vec(
+        env_id, num_envs=4, vectorization_mode="vector_entry_point", scenario="random"
+    )
     policy = make_policy(name, vec)
     obs, _ = vec.reset(seed=7)
     for _ in range(30):
@@ -381,17 +383,6 @@ def test_moving_target_one_block_of_one_step_is_osa(seed: int) -> None:
             assert np.abs(reference).max() > 1e-3
             np.testing.assert_allclose(step, reference, rtol=1e-5, atol=1e-8)
         obs, *_ = env.step(osa.predict(obs)[0])
-
-
-def test_moving_target_batched_equals_single() -> None:
-    vec = gym.make_vec(MT, num_envs=4, vectorization_mode="vector_entry_point", scenario="random")
-    policy = make_policy("msa", vec)
-    obs, _ = vec.reset(seed=7)
-    for _ in range(30):
-        obs, *_ = vec.step(policy.predict(obs)[0])
-    batched = policy.predict(obs)[0]
-    single = np.stack([policy.predict(o)[0] for o in obs])
-    np.testing.assert_allclose(batched, single, rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize(
