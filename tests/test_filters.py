@@ -197,7 +197,7 @@ def test_bank_update_against_a_textbook_gaussian_sum() -> None:
 def test_bank_first_measurement_against_the_depth_posterior() -> None:
     """At the first image point the bank's depth along the measured line of sight has the
     mean and std of the exact posterior of the prior on that line, p(t | z) ~ t^2 N(t w;
-    X_hat, P) (the image noise's cone admits a cross-section ~ t^2 at depth t), integrated on
+    X_hat, P) (t^2 from the image noise's density at depth t, std sigma / t), integrated on
     a grid: the mean within 2 %, the std 1.0-1.2x (the components' own depth spread widens
     it: measured 1.05-1.15x); every component starts on the line."""
     rng = np.random.default_rng(4)
