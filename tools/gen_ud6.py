@@ -44,33 +44,34 @@ def source() -> str:
         "",
         "from vision_guidance_env.camera import measurement_rows",
     ]
-    heads = {
-        "update6_ud": [
-            "def update6_ud(",
-            "    x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float,",
-            "    pivot: Callable[[Any, Any], Any],",
-            ") -> tuple[tuple, tuple]:",
-            '    """``(x\', p\')`` after the image point ``z``; ``p`` in ``COV6_INDEX`` '
-            "order; each",
-            '    pivot of the factorisation is ``pivot(value, diagonal entry)`` (the floor)."""',
-            "    r = sigma * sigma",
-            "    c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(x[:3], att)",
-            "    " + ", ".join(f"p{k}" for k in range(len(index))) + " = p",
-        ],
-        "update6_rows": [
-            "def update6_rows(",
-            "    x: Sequence, p: Sequence, m1: Sequence, m2: Sequence, e1: Any, e2: Any, r: Any,",
-            "    pivot: Callable[[Any, Any], Any],",
-            ") -> tuple[tuple, tuple]:",
-            '    """``(x\', p\')`` after the scaled measurement rows [m1, 0] and [m2, 0] with the',
-            "    innovations ``e1``, ``e2`` (both against ``x``) and noise variance ``r``: the",
-            "    update of ``update6_ud`` with its rows and innovations given (the iterated EKF's",
-            '    relinearised update)."""',
-            "    m10, m11, m12 = m1",
-            "    m20, m21, m22 = m2",
-            "    " + ", ".join(f"p{k}" for k in range(len(index))) + " = p",
-        ],
-    }
+    wrapper = [
+        "",
+        "",
+        "def update6_ud(",
+        "    x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float,",
+        "    pivot: Callable[[Any, Any], Any],",
+        ") -> tuple[tuple, tuple]:",
+        '    """``(x\', p\')`` after the image point ``z``; ``p`` in ``COV6_INDEX`` order; each',
+        '    pivot of the factorisation is ``pivot(value, diagonal entry)`` (the floor)."""',
+        "    c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(x[:3], att)",
+        "    return update6_rows(",
+        "        x, p, (m10, m11, m12), (m20, m21, m22), (z[0] - h1) * c0, (z[1] - h2) * c0,",
+        "        sigma * sigma, pivot,",
+        "    )",
+    ]
+    head = [
+        "def update6_rows(",
+        "    x: Sequence, p: Sequence, m1: Sequence, m2: Sequence, e1: Any, e2: Any, r: Any,",
+        "    pivot: Callable[[Any, Any], Any],",
+        ") -> tuple[tuple, tuple]:",
+        '    """``(x\', p\')`` after the scaled measurement rows [m1, 0] and [m2, 0] with the',
+        "    innovations ``e1``, ``e2`` (both against ``x``) and noise variance ``r``: the",
+        "    EKF's update (``update6_ud`` passes the image point's rows and innovations; the",
+        '    iterated EKF its relinearised ones)."""',
+        "    m10, m11, m12 = m1",
+        "    m20, m21, m22 = m2",
+        "    " + ", ".join(f"p{k}" for k in range(len(index))) + " = p",
+    ]
     body: list[str] = []
 
     def P(a: int, b: int) -> str:  # factor indices -> the entry of p
@@ -110,12 +111,8 @@ def source() -> str:
             prev = f"a{j}"
         for k in range(N):
             body.append(f"    {gain}{state[k]} = b{k} / a5")
-    innovations = {
-        "update6_ud": ["    n1 = (z[0] - h1) * c0", "    n2 = (z[1] - h2) * c0"],
-        "update6_rows": ["    n1 = e1", "    n2 = e2"],
-    }
-    tail = ["    n2 = n2 - (m20 * k0 + m21 * k1 + m22 * k2) * n1"]
-    split = len(body)
+    body.append("    n1 = e1")
+    body.append("    n2 = e2 - (m20 * k0 + m21 * k1 + m22 * k2) * n1")
     body.append(
         "    new_x = (" + ", ".join(f"x[{s}] + k{s} * n1 + g{s} * n2" for s in range(N)) + ")"
     )
@@ -135,8 +132,7 @@ def source() -> str:
         body.append(f"        {e},")
     body.append("    )")
     body.append("    return new_x, new_p")
-    for name, head in heads.items():
-        lines += ["", "", *head, *body[:split], *innovations[name], *tail, *body[split:]]
+    lines += [*wrapper, "", "", *head, *body]
     return "\n".join(lines) + "\n"
 
 

@@ -17,126 +17,11 @@ def update6_ud(
 ) -> tuple[tuple, tuple]:
     """``(x', p')`` after the image point ``z``; ``p`` in ``COV6_INDEX`` order; each
     pivot of the factorisation is ``pivot(value, diagonal entry)`` (the floor)."""
-    r = sigma * sigma
     c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(x[:3], att)
-    p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16, p17, p18, p19, p20 = p
-    d5 = pivot(p2, p2)
-    u05 = p15 / d5
-    u15 = p16 / d5
-    u25 = p17 / d5
-    u35 = p7 / d5
-    u45 = p11 / d5
-    d4 = pivot(p1 - d5 * u45 * u45, p1)
-    u04 = (p12 - d5 * u05 * u45) / d4
-    u14 = (p13 - d5 * u15 * u45) / d4
-    u24 = (p14 - d5 * u25 * u45) / d4
-    u34 = (p6 - d5 * u35 * u45) / d4
-    d3 = pivot(p0 - d4 * u34 * u34 - d5 * u35 * u35, p0)
-    u03 = (p8 - d4 * u04 * u34 - d5 * u05 * u35) / d3
-    u13 = (p9 - d4 * u14 * u34 - d5 * u15 * u35) / d3
-    u23 = (p10 - d4 * u24 * u34 - d5 * u25 * u35) / d3
-    d2 = pivot(p5 - d3 * u23 * u23 - d4 * u24 * u24 - d5 * u25 * u25, p5)
-    u02 = (p19 - d3 * u03 * u23 - d4 * u04 * u24 - d5 * u05 * u25) / d2
-    u12 = (p20 - d3 * u13 * u23 - d4 * u14 * u24 - d5 * u15 * u25) / d2
-    d1 = pivot(p4 - d2 * u12 * u12 - d3 * u13 * u13 - d4 * u14 * u14 - d5 * u15 * u15, p4)
-    u01 = (p18 - d2 * u02 * u12 - d3 * u03 * u13 - d4 * u04 * u14 - d5 * u05 * u15) / d1
-    d0 = pivot(p3 - d1 * u01 * u01 - d2 * u02 * u02 - d3 * u03 * u03 - d4 * u04 * u04 - d5 * u05 * u05, p3)
-    # image row 1
-    f3 = m10
-    f4 = m11 + u34 * m10
-    f5 = m12 + u35 * m10 + u45 * m11
-    v3, v4, v5 = d3 * f3, d4 * f4, d5 * f5
-    a3 = r + f3 * v3
-    d3 = d3 * (r / a3)
-    b0 = u03 * v3
-    b1 = u13 * v3
-    b2 = u23 * v3
-    b3 = v3
-    a4 = a3 + f4 * v4
-    d4 = d4 * (a3 / a4)
-    lam = -f4 / a3
-    u04, b0 = u04 + b0 * lam, b0 + u04 * v4
-    u14, b1 = u14 + b1 * lam, b1 + u14 * v4
-    u24, b2 = u24 + b2 * lam, b2 + u24 * v4
-    u34, b3 = u34 + b3 * lam, b3 + u34 * v4
-    b4 = v4
-    a5 = a4 + f5 * v5
-    d5 = d5 * (a4 / a5)
-    lam = -f5 / a4
-    u05, b0 = u05 + b0 * lam, b0 + u05 * v5
-    u15, b1 = u15 + b1 * lam, b1 + u15 * v5
-    u25, b2 = u25 + b2 * lam, b2 + u25 * v5
-    u35, b3 = u35 + b3 * lam, b3 + u35 * v5
-    u45, b4 = u45 + b4 * lam, b4 + u45 * v5
-    b5 = v5
-    k3 = b0 / a5
-    k4 = b1 / a5
-    k5 = b2 / a5
-    k0 = b3 / a5
-    k1 = b4 / a5
-    k2 = b5 / a5
-    # image row 2
-    f3 = m20
-    f4 = m21 + u34 * m20
-    f5 = m22 + u35 * m20 + u45 * m21
-    v3, v4, v5 = d3 * f3, d4 * f4, d5 * f5
-    a3 = r + f3 * v3
-    d3 = d3 * (r / a3)
-    b0 = u03 * v3
-    b1 = u13 * v3
-    b2 = u23 * v3
-    b3 = v3
-    a4 = a3 + f4 * v4
-    d4 = d4 * (a3 / a4)
-    lam = -f4 / a3
-    u04, b0 = u04 + b0 * lam, b0 + u04 * v4
-    u14, b1 = u14 + b1 * lam, b1 + u14 * v4
-    u24, b2 = u24 + b2 * lam, b2 + u24 * v4
-    u34, b3 = u34 + b3 * lam, b3 + u34 * v4
-    b4 = v4
-    a5 = a4 + f5 * v5
-    d5 = d5 * (a4 / a5)
-    lam = -f5 / a4
-    u05, b0 = u05 + b0 * lam, b0 + u05 * v5
-    u15, b1 = u15 + b1 * lam, b1 + u15 * v5
-    u25, b2 = u25 + b2 * lam, b2 + u25 * v5
-    u35, b3 = u35 + b3 * lam, b3 + u35 * v5
-    u45, b4 = u45 + b4 * lam, b4 + u45 * v5
-    b5 = v5
-    g3 = b0 / a5
-    g4 = b1 / a5
-    g5 = b2 / a5
-    g0 = b3 / a5
-    g1 = b4 / a5
-    g2 = b5 / a5
-    n1 = (z[0] - h1) * c0
-    n2 = (z[1] - h2) * c0
-    n2 = n2 - (m20 * k0 + m21 * k1 + m22 * k2) * n1
-    new_x = (x[0] + k0 * n1 + g0 * n2, x[1] + k1 * n1 + g1 * n2, x[2] + k2 * n1 + g2 * n2, x[3] + k3 * n1 + g3 * n2, x[4] + k4 * n1 + g4 * n2, x[5] + k5 * n1 + g5 * n2)
-    new_p = (
-        d3 + u34 * d4 * u34 + u35 * d5 * u35,
-        d4 + u45 * d5 * u45,
-        d5,
-        d0 + u01 * d1 * u01 + u02 * d2 * u02 + u03 * d3 * u03 + u04 * d4 * u04 + u05 * d5 * u05,
-        d1 + u12 * d2 * u12 + u13 * d3 * u13 + u14 * d4 * u14 + u15 * d5 * u15,
-        d2 + u23 * d3 * u23 + u24 * d4 * u24 + u25 * d5 * u25,
-        u34 * d4 + u35 * d5 * u45,
-        u35 * d5,
-        u03 * d3 + u04 * d4 * u34 + u05 * d5 * u35,
-        u13 * d3 + u14 * d4 * u34 + u15 * d5 * u35,
-        u23 * d3 + u24 * d4 * u34 + u25 * d5 * u35,
-        u45 * d5,
-        u04 * d4 + u05 * d5 * u45,
-        u14 * d4 + u15 * d5 * u45,
-        u24 * d4 + u25 * d5 * u45,
-        u05 * d5,
-        u15 * d5,
-        u25 * d5,
-        u01 * d1 + u02 * d2 * u12 + u03 * d3 * u13 + u04 * d4 * u14 + u05 * d5 * u15,
-        u02 * d2 + u03 * d3 * u23 + u04 * d4 * u24 + u05 * d5 * u25,
-        u12 * d2 + u13 * d3 * u23 + u14 * d4 * u24 + u15 * d5 * u25,
+    return update6_rows(
+        x, p, (m10, m11, m12), (m20, m21, m22), (z[0] - h1) * c0, (z[1] - h2) * c0,
+        sigma * sigma, pivot,
     )
-    return new_x, new_p
 
 
 def update6_rows(
@@ -145,8 +30,8 @@ def update6_rows(
 ) -> tuple[tuple, tuple]:
     """``(x', p')`` after the scaled measurement rows [m1, 0] and [m2, 0] with the
     innovations ``e1``, ``e2`` (both against ``x``) and noise variance ``r``: the
-    update of ``update6_ud`` with its rows and innovations given (the iterated EKF's
-    relinearised update)."""
+    EKF's update (``update6_ud`` passes the image point's rows and innovations; the
+    iterated EKF its relinearised ones)."""
     m10, m11, m12 = m1
     m20, m21, m22 = m2
     p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16, p17, p18, p19, p20 = p
@@ -240,8 +125,7 @@ def update6_rows(
     g1 = b4 / a5
     g2 = b5 / a5
     n1 = e1
-    n2 = e2
-    n2 = n2 - (m20 * k0 + m21 * k1 + m22 * k2) * n1
+    n2 = e2 - (m20 * k0 + m21 * k1 + m22 * k2) * n1
     new_x = (x[0] + k0 * n1 + g0 * n2, x[1] + k1 * n1 + g1 * n2, x[2] + k2 * n1 + g2 * n2, x[3] + k3 * n1 + g3 * n2, x[4] + k4 * n1 + g4 * n2, x[5] + k5 * n1 + g5 * n2)
     new_p = (
         d3 + u34 * d4 * u34 + u35 * d5 * u35,
