@@ -4,6 +4,7 @@ predicted information against the EKF, batched against single, and the cost they
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -124,24 +125,19 @@ def test_one_block_of_one_step_is_osa(seed: int) -> None:
         obs, *_ = env.step(osa.predict(obs)[0])
 
 
-@pytest.mark.parametrize("camera_mode", ["inertial", "velocity"])
-def test_the_predicted_information_is_the_ekf_covariance_recursion(camera_mode: str) -> None:
-    """P_n = Y_n^-1 equals the EKF's covariance after an update at each predicted mean (the
-    filter's own U D U^T update, no innovation), wherever the gate is 1."""
-    env = gym.make(RDV, camera=camera_mode, scenario="random")
-    _, objective = _objective(env, _observation_after(env, 20, seed=5))
+def _assert_the_recorded_covariance_is(objective: Objective, p0: tuple, update: Any) -> None:
+    """Roll the filter's own recursion ``update(x, p, att, d) -> p`` (no innovation) from
+    ``p0`` along the objective's predicted means (random maneuvers, seed 1) and compare it
+    with the recorded P_n wherever the gate is 1 (more than 100 nodes)."""
     theta = np.random.default_rng(1).normal(0.0, 0.3, size=(1, 3, objective.plan.n_blocks))
     objective(theta, gradient=False, record=True)
     rec = objective.recorded
     position, cov, gate = rec["position"][0], rec["covariance"], rec["gate"][0]
-    p = _inv6(objective.y0)  # P_0
-    checked = 0
     L = objective.attitude
-    for n in range(position.shape[1] - 1):
-        x = tuple(position[:, n + 1])
+    p, checked = p0, 0
+    for n, d in enumerate(objective.plan.durations):
         att = camera.IDENTITY_ROWS if L is None else tuple(L[0, n].ravel())
-        _, h1, h2, *_ = camera.measurement_rows(x, att)
-        _, p = ekf.update_components(x, p, (h1, h2), att, env.unwrapped.mission.sigma)
+        p = update(tuple(position[:, n + 1]), p, att, float(d))
         if gate[n] == 1.0:
             np.testing.assert_allclose(
                 p, [c[0, n] for c in cov], rtol=1e-6, atol=1e-9 * max(abs(v) for v in p)
@@ -150,6 +146,21 @@ def test_the_predicted_information_is_the_ekf_covariance_recursion(camera_mode: 
         else:  # the gate's last nodes: continue the recursion from the predicted value
             p = tuple(float(c[0, n]) for c in cov)
     assert checked > 100
+
+
+@pytest.mark.parametrize("camera_mode", ["inertial", "velocity"])
+def test_the_predicted_information_is_the_ekf_covariance_recursion(camera_mode: str) -> None:
+    """P_n = Y_n^-1 equals the EKF's covariance after an update at each predicted mean (the
+    filter's own U D U^T update, no innovation), wherever the gate is 1."""
+    env = gym.make(RDV, camera=camera_mode, scenario="random")
+    _, objective = _objective(env, _observation_after(env, 20, seed=5))
+    sigma = env.unwrapped.mission.sigma
+
+    def update(x: tuple, p: tuple, att: tuple, d: float) -> tuple:
+        _, h1, h2, *_ = camera.measurement_rows(x, att)
+        return ekf.update_components(x, p, (h1, h2), att, sigma)[1]
+
+    _assert_the_recorded_covariance_is(objective, _inv6(objective.y0), update)
 
 
 def _inv6(y: tuple) -> tuple:
@@ -301,30 +312,16 @@ def test_moving_target_information_is_the_6_state_ekf_recursion(camera_mode: str
     U D U^T update, no innovation) at each predicted mean, wherever the gate is 1."""
     env = gym.make(MT, camera=camera_mode, scenario="random")
     obs = _observation_after(env, 20, seed=5)
-    objective = _objective6(env, obs)
-    theta = np.random.default_rng(1).normal(0.0, 0.3, size=(1, 3, objective.plan.n_blocks))
-    objective(theta, gradient=False, record=True)
-    rec = objective.recorded
-    position, cov, gate = rec["position"][0], rec["covariance"], rec["gate"][0]
     lay = env.unwrapped.mission.layout.slices
-    p = tuple(float(v) for v in np.asarray(obs, dtype=float)[lay["covariance"]])  # P_0
+    p0 = tuple(float(v) for v in np.asarray(obs, dtype=float)[lay["covariance"]])  # P_0
     sigma = env.unwrapped.mission.sigma
-    L = objective.attitude
-    checked = 0
-    for n, d in enumerate(objective.plan.durations):
-        x = tuple(position[:, n + 1])
-        _, p = ekf.predict6_components((*x, 0.0, 0.0, 0.0), p, (0.0, 0.0, 0.0), float(d))
-        att = camera.IDENTITY_ROWS if L is None else tuple(L[0, n].ravel())
+
+    def update(x: tuple, p: tuple, att: tuple, d: float) -> tuple:
+        _, p = ekf.predict6_components((*x, 0.0, 0.0, 0.0), p, (0.0, 0.0, 0.0), d)
         _, h1, h2, *_ = camera.measurement_rows(x, att)
-        _, p = ekf.update6_components((*x, 0.0, 0.0, 0.0), p, (h1, h2), att, sigma)
-        if gate[n] == 1.0:
-            np.testing.assert_allclose(
-                p, [c[0, n] for c in cov], rtol=1e-6, atol=1e-9 * max(abs(v) for v in p)
-            )
-            checked += 1
-        else:  # the gate's last nodes: continue the recursion from the predicted value
-            p = tuple(float(c[0, n]) for c in cov)
-    assert checked > 100
+        return ekf.update6_components((*x, 0.0, 0.0, 0.0), p, (h1, h2), att, sigma)[1]
+
+    _assert_the_recorded_covariance_is(_objective6(env, obs), p0, update)
 
 
 def test_moving_target_objective_with_a_known_velocity_is_the_rendezvous() -> None:
