@@ -3,6 +3,8 @@ the paper's OSA."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -138,28 +140,20 @@ def test_the_moving_target_maneuver_is_osas_step_on_its_scaled_objective(name: s
     gradient of lam f, f the measure of the predicted position block P^-_XX and lam =
     f_OSA(0) / f(0), with OSA's value f_OSA = tr[W (P^- - P^+)] of the whole 6-state
     covariance (W of eq. 29, ``guidance.osa_w_components``) from the 6-state EKF update."""
-    from policies.scripted import estimated_optimal
-    from vision_guidance_env.layout import COV6_INDEX
+    from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
 
     env = gym.make(MT, scenario="random", a_max=1e4)
     policy = make_policy(name, env)
     m = env.unwrapped.mission
     sigma = m.sigma
     lay = m.layout.slices
-    obs, _ = env.reset(seed=5)
-    rng = np.random.default_rng(2)
-    for _ in range(5):
-        o = obs.tolist()
-        p = policy._problem(o, FLOAT_OPS, 0.0)
-        a_eo = estimated_optimal(p)
-        d, pred, att, expected = policy._next_measurement(p, a_eo, FLOAT_OPS)
-        assert expected
+    for obs, p, a_eo, d, pred, att in _next_measurements(env, policy):
         T1 = max(p.T - d, 0.0)
         _, scale = policy._time_terms(T1, d, p.sx, p.sv)
         p6 = tuple(float(v) for v in obs[lay["covariance"]])
         _, p6_pred = ekf.predict6_components((0.0,) * 6, p6, (0.0, 0.0, 0.0), d)
         K = {ij: k for k, ij in enumerate(COV6_INDEX)}
-        cov = tuple(p6_pred[K[ij]] for ij in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)))
+        cov = tuple(p6_pred[K[ij]] for ij in COV_INDEX)  # P^-_XX
         x0 = np.array(pred)
         _, h1, h2, *_ = measurement_rows(tuple(x0), att)
         _, up6 = ekf.update6_components((*x0, 0.0, 0.0, 0.0), p6_pred, (h1, h2), att, sigma)
@@ -171,9 +165,8 @@ def test_the_moving_target_maneuver_is_osas_step_on_its_scaled_objective(name: s
         f_osa = float(np.trace(W @ drop6))
 
         f0, grad = _measure_and_gradient(name, x0, cov, att, sigma, d)
-        delta = np.array(policy.law(o, FLOAT_OPS)) - np.array(a_eo)
+        delta = np.array(policy.law(obs.tolist(), FLOAT_OPS)) - np.array(a_eo)
         np.testing.assert_allclose(delta, scale * (f_osa / f0) * grad, rtol=1e-4, atol=1e-9)
-        obs, *_ = env.step(rng.uniform(-1e-4, 1e-4, 3).astype(np.float32))
 
 
 @pytest.mark.parametrize("name", ["aopt", "dopt"])
@@ -181,19 +174,10 @@ def test_the_laws_maneuver_is_osas_step_on_its_scaled_objective(name: str) -> No
     """The policy's maneuver (its action minus EO's) equals (Lambda / 2 beta) times the
     finite-difference gradient of lam f, with lam = f_OSA(0) / f(0) and f the measure,
     computed here from the EKF update alone (rendezvous: every axis controlled)."""
-    from policies.scripted import estimated_optimal
-
     env = gym.make(RDV, scenario="random", a_max=1e4)
     policy = make_policy(name, env)
     sigma = env.unwrapped.mission.sigma
-    obs, _ = env.reset(seed=5)
-    rng = np.random.default_rng(2)
-    for _ in range(5):
-        o = obs.tolist()
-        p = policy._problem(o, FLOAT_OPS, 0.0)
-        a_eo = estimated_optimal(p)
-        d, pred, att, expected = policy._next_measurement(p, a_eo, FLOAT_OPS)
-        assert expected
+    for obs, p, a_eo, d, pred, att in _next_measurements(env, policy):
         coeff, scale = policy._time_terms(max(p.T - d, 0.0), d, p.sx, p.sv)
         cov = p.covariance
         x0 = np.array(pred)
@@ -201,8 +185,25 @@ def test_the_laws_maneuver_is_osas_step_on_its_scaled_objective(name: str) -> No
         f0, grad = _measure_and_gradient(name, x0, cov, att, sigma, d)
         drop0 = sum(cov[:3]) - sum(_updated(x0, cov, att, sigma)[:3])
         expected_delta = scale * (coeff * drop0 / f0) * grad
-        delta = np.array(policy.law(o, FLOAT_OPS)) - np.array(a_eo)
+        delta = np.array(policy.law(obs.tolist(), FLOAT_OPS)) - np.array(a_eo)
         np.testing.assert_allclose(delta, expected_delta, rtol=1e-4, atol=1e-9)
+
+
+def _next_measurements(env: gym.Env, policy: Any) -> Any:
+    """Five observations of an episode of seed 5 under tiny random actions (seed 2), each with
+    its terminal problem, EO's action, the next step d [s], the predicted estimate and the
+    camera attitude then (a measurement is expected at each): ``(obs, p, a_eo, d, pred,
+    att)``."""
+    from policies.scripted import estimated_optimal
+
+    obs, _ = env.reset(seed=5)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        p = policy._problem(obs.tolist(), FLOAT_OPS, 0.0)
+        a_eo = estimated_optimal(p)
+        d, pred, att, expected = policy._next_measurement(p, a_eo, FLOAT_OPS)
+        assert expected
+        yield obs, p, a_eo, d, pred, att
         obs, *_ = env.step(rng.uniform(-1e-4, 1e-4, 3).astype(np.float32))
 
 
