@@ -703,18 +703,16 @@ class MultiStepPolicy(ScriptedPolicy):
         rel = np.stack(np.broadcast_arrays(*p.rel), axis=1).astype(float)
         vel = np.stack(np.broadcast_arrays(*p.dvel), axis=1).astype(float)
         n = rel.shape[0]
-        T = np.broadcast_to(np.asarray(p.T, dtype=float), (n,))
-        cov = tuple(np.broadcast_to(np.asarray(c, dtype=float), (n,)) for c in p.covariance)
+
+        def columns(entries: tuple) -> tuple:  # each entry as an (n,) float array
+            return tuple(np.broadcast_to(np.asarray(c, dtype=float), (n,)) for c in entries)
+
+        T = columns((p.T,))[0]
+        cov = columns(p.covariance)
         bore = np.stack(np.broadcast_arrays(*p.boresight), axis=1).astype(float)
         # V_v - (V_v - V_point): the point's estimated velocity (0 for a stationary one) [ft/s]
         offset = np.stack(np.broadcast_arrays(*p.velocity), axis=1).astype(float) - vel
-        cross: tuple[tuple, tuple] | None = None
-        if p.cross is not None:
-            pxv, pvv = (
-                tuple(np.broadcast_to(np.asarray(c, dtype=float), (n,)) for c in block)
-                for block in p.cross
-            )
-            cross = (pxv, pvv)
+        cross = None if p.cross is None else (columns(p.cross[0]), columns(p.cross[1]))
         out = np.zeros((n, 3))
         self.evaluations = 0.0
         for t in np.unique(T):

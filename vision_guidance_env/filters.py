@@ -50,7 +50,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from vision_guidance_env._ud6 import update6_rows
-from vision_guidance_env.camera import measurement_rows
+from vision_guidance_env.camera import innovation_terms, measurement_rows
 from vision_guidance_env.dynamics import propagate_relative_components
 from vision_guidance_env.ekf import (
     OBSERVED_INFLATION,
@@ -552,18 +552,12 @@ class RangeBankFilter(_PublishedFirst):
         for k in range(BANK_SIZE):
             xk = tuple(x[3 + 3 * k : 6 + 3 * k])
             pk = tuple(p[6 + 6 * k : 12 + 6 * k])
-            c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(xk, att)
+            terms = innovation_terms(xk, pk, att, r)  # (eqs. 4-5, 15)
+            c0, h1, h2 = terms[0], terms[1], terms[2]
+            s11, s12, s22 = terms[15], terms[16], terms[17]  # M P M^T + sigma^2 I
             ok = c0 > DEPTH_FLOOR * 1e-3
             depth = ops.where(ok, c0, 1.0)
             n1, n2 = (z[0] - h1) * c0, (z[1] - h2) * c0  # Xc (z - h) (eq. 15)
-            a, d, f, b, c, e = pk
-            q1 = (a * m10 + b * m11 + c * m12, b * m10 + d * m11 + e * m12,
-                  c * m10 + e * m11 + f * m12)  # fmt: skip
-            q2 = (a * m20 + b * m21 + c * m22, b * m20 + d * m21 + e * m22,
-                  c * m20 + e * m21 + f * m22)  # fmt: skip
-            s11 = m10 * q1[0] + m11 * q1[1] + m12 * q1[2] + r  # M P M^T + sigma^2 I
-            s12 = m20 * q1[0] + m21 * q1[1] + m22 * q1[2]
-            s22 = m20 * q2[0] + m21 * q2[1] + m22 * q2[2] + r
             det = s11 * s22 - s12 * s12
             quad = (s22 * n1 * n1 - 2.0 * s12 * n1 * n2 + s11 * n2 * n2) / det
             loglik = -0.5 * quad - 0.5 * ops.log(det) + 2.0 * ops.log(depth)
