@@ -98,25 +98,26 @@ VisionGuidance/ObstacleAvoidance-v0:
     final_episodes: 3
 
 VisionGuidance/MovingTarget-v0:
-  n_timesteps: 600000
-  n_envs: 8
+  n_timesteps: 3000000    # plain agent: the rendezvous' setting (train.ablation's p64-feat-256)
+  n_envs: 64
   policy: MlpPolicy
-  n_steps: 1024
-  batch_size: 256
-  n_epochs: 10
+  n_steps: 256
+  batch_size: 4096
+  n_epochs: 5
   gamma: 1.0              # finite-horizon episodic cost: no discount
   gae_lambda: 0.99
-  learning_rate: 0.0001
+  learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
+  policy_kwargs: {net_arch: [256, 256], log_std_init: -1.5}
+  features: true          # observation features (policies.features)
   normalize: true
   clip_reward: 100000.0   # VecNormalize's default (10) made PPO diverge on this cost scale
   shaping: true           # cost-to-go potential (training only, see train/wrappers.py)
   scenario: random
   residual_scale: 0.25
-  eval_freq: 25000        # environment steps between evaluations
-  eval_episodes: 20
+  eval_freq: 250000       # environment steps between evaluations
+  eval_episodes: 100
   final_episodes: 100     # final evaluation on seeds 20000.. (disjoint from selection)
   residual:               # 64 batched envs, large minibatches (train.ablation: b64-4096x5)
     n_timesteps: 2000000
