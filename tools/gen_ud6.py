@@ -132,8 +132,76 @@ def source() -> str:
         body.append(f"        {e},")
     body.append("    )")
     body.append("    return new_x, new_p")
-    lines += [*wrapper, "", "", *head, *body]
+    lines += [*wrapper, "", "", *head, *body, "", "", *full_rows(slot, index)]
     return "\n".join(lines) + "\n"
+
+
+def full_rows(slot: dict[tuple[int, int], int], index: list[tuple[int, int]]) -> list[str]:
+    """``update6_full``: the same update for rows on all six states (the moving point's
+    inverse-depth filter, whose rows [M v1, M v2, M B, tau M] span them), factored in the
+    state order."""
+    lines = [
+        "def update6_full(",
+        "    x: Sequence, p: Sequence, h1: Sequence, h2: Sequence, e1: Any, e2: Any, r: Any,",
+        "    pivot: Callable[[Any, Any], Any],",
+        ") -> tuple[tuple, tuple]:",
+        '    """``(x\', p\')`` after the scaled measurement rows ``h1`` and ``h2`` (6 entries',
+        "    each) with the innovations ``e1``, ``e2`` (both against ``x``) and noise variance",
+        "    ``r``: Bierman's U D U^T update of ``update6_rows`` on every state (P factored in",
+        '    the state order; symmetric positive definite by construction)."""',
+        "    " + ", ".join(f"p{k}" for k in range(len(index))) + " = p",
+    ]
+
+    def P(a: int, b: int) -> str:
+        return f"p{slot[(a, b)]}"
+
+    for j in range(N - 1, -1, -1):
+        terms = "".join(f" - d{k} * u{j}{k} * u{j}{k}" for k in range(j + 1, N))
+        lines.append(f"    d{j} = pivot({P(j, j)}{terms}, {P(j, j)})")
+        for i in range(j):
+            terms = "".join(f" - d{k} * u{i}{k} * u{j}{k}" for k in range(j + 1, N))
+            expr = f"({P(i, j)}{terms}) / d{j}" if terms else f"{P(i, j)} / d{j}"
+            lines.append(f"    u{i}{j} = {expr}")
+    for row, h, gain in ((1, "h1", "k"), (2, "h2", "g")):
+        lines.append(f"    # measurement row {row}")
+        for j in range(N):
+            terms = "".join(f" + u{i}{j} * {h}[{i}]" for i in range(j))
+            lines.append(f"    f{j} = {h}[{j}]{terms}")
+        lines.append(
+            "    "
+            + ", ".join(f"v{j}" for j in range(N))
+            + " = "
+            + ", ".join(f"d{j} * f{j}" for j in range(N))
+        )
+        lines.append("    a0 = r + f0 * v0")
+        lines.append("    d0 = d0 * (r / a0)")
+        lines.append("    b0 = v0")
+        for j in range(1, N):
+            lines.append(f"    a{j} = a{j - 1} + f{j} * v{j}")
+            lines.append(f"    d{j} = d{j} * (a{j - 1} / a{j})")
+            lines.append(f"    lam = -f{j} / a{j - 1}")
+            for i in range(j):
+                lines.append(f"    u{i}{j}, b{i} = u{i}{j} + b{i} * lam, b{i} + u{i}{j} * v{j}")
+            lines.append(f"    b{j} = v{j}")
+        for k in range(N):
+            lines.append(f"    {gain}{k} = b{k} / a{N - 1}")
+    lines.append("    n1 = e1")
+    lines.append("    n2 = e2 - (" + " + ".join(f"h2[{s}] * k{s}" for s in range(N)) + ") * n1")
+    lines.append(
+        "    new_x = (" + ", ".join(f"x[{s}] + k{s} * n1 + g{s} * n2" for s in range(N)) + ")"
+    )
+    lines.append("    new_p = (")
+    for s, t in index:
+        a, b = sorted((s, t))
+        terms = []
+        for k in range(b, N):
+            ua = "" if k == a else f"u{a}{k} * "
+            ub = "" if k == b else f" * u{b}{k}"
+            terms.append(f"{ua}d{k}{ub}")
+        lines.append(f"        {' + '.join(terms)},")
+    lines.append("    )")
+    lines.append("    return new_x, new_p")
+    return lines
 
 
 def main() -> int:

@@ -36,7 +36,7 @@ MISSIONS = (
 SCENARIOS = ("random", "paper")
 FILTER_NAMES = ("ekf", "idp", "iekf", "bank")
 """Every filter; a mission runs those it has (``Mission.filter_names``: the moving target's
-6-state [X; V] filters are ``"ekf"`` and ``"iekf"``)."""
+6-state [X; V] filters are ``"ekf"``, ``"idp"`` and ``"iekf"``)."""
 
 
 def mission_filters(env_id: str) -> tuple[str, ...]:

@@ -151,3 +151,166 @@ def update6_rows(
         u12 * d2 + u13 * d3 * u23 + u14 * d4 * u24 + u15 * d5 * u25,
     )
     return new_x, new_p
+
+
+def update6_full(
+    x: Sequence, p: Sequence, h1: Sequence, h2: Sequence, e1: Any, e2: Any, r: Any,
+    pivot: Callable[[Any, Any], Any],
+) -> tuple[tuple, tuple]:
+    """``(x', p')`` after the scaled measurement rows ``h1`` and ``h2`` (6 entries
+    each) with the innovations ``e1``, ``e2`` (both against ``x``) and noise variance
+    ``r``: Bierman's U D U^T update of ``update6_rows`` on every state (P factored in
+    the state order; symmetric positive definite by construction)."""
+    p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16, p17, p18, p19, p20 = p
+    d5 = pivot(p5, p5)
+    u05 = p10 / d5
+    u15 = p14 / d5
+    u25 = p17 / d5
+    u35 = p19 / d5
+    u45 = p20 / d5
+    d4 = pivot(p4 - d5 * u45 * u45, p4)
+    u04 = (p9 - d5 * u05 * u45) / d4
+    u14 = (p13 - d5 * u15 * u45) / d4
+    u24 = (p16 - d5 * u25 * u45) / d4
+    u34 = (p18 - d5 * u35 * u45) / d4
+    d3 = pivot(p3 - d4 * u34 * u34 - d5 * u35 * u35, p3)
+    u03 = (p8 - d4 * u04 * u34 - d5 * u05 * u35) / d3
+    u13 = (p12 - d4 * u14 * u34 - d5 * u15 * u35) / d3
+    u23 = (p15 - d4 * u24 * u34 - d5 * u25 * u35) / d3
+    d2 = pivot(p2 - d3 * u23 * u23 - d4 * u24 * u24 - d5 * u25 * u25, p2)
+    u02 = (p7 - d3 * u03 * u23 - d4 * u04 * u24 - d5 * u05 * u25) / d2
+    u12 = (p11 - d3 * u13 * u23 - d4 * u14 * u24 - d5 * u15 * u25) / d2
+    d1 = pivot(p1 - d2 * u12 * u12 - d3 * u13 * u13 - d4 * u14 * u14 - d5 * u15 * u15, p1)
+    u01 = (p6 - d2 * u02 * u12 - d3 * u03 * u13 - d4 * u04 * u14 - d5 * u05 * u15) / d1
+    d0 = pivot(p0 - d1 * u01 * u01 - d2 * u02 * u02 - d3 * u03 * u03 - d4 * u04 * u04 - d5 * u05 * u05, p0)
+    # measurement row 1
+    f0 = h1[0]
+    f1 = h1[1] + u01 * h1[0]
+    f2 = h1[2] + u02 * h1[0] + u12 * h1[1]
+    f3 = h1[3] + u03 * h1[0] + u13 * h1[1] + u23 * h1[2]
+    f4 = h1[4] + u04 * h1[0] + u14 * h1[1] + u24 * h1[2] + u34 * h1[3]
+    f5 = h1[5] + u05 * h1[0] + u15 * h1[1] + u25 * h1[2] + u35 * h1[3] + u45 * h1[4]
+    v0, v1, v2, v3, v4, v5 = d0 * f0, d1 * f1, d2 * f2, d3 * f3, d4 * f4, d5 * f5
+    a0 = r + f0 * v0
+    d0 = d0 * (r / a0)
+    b0 = v0
+    a1 = a0 + f1 * v1
+    d1 = d1 * (a0 / a1)
+    lam = -f1 / a0
+    u01, b0 = u01 + b0 * lam, b0 + u01 * v1
+    b1 = v1
+    a2 = a1 + f2 * v2
+    d2 = d2 * (a1 / a2)
+    lam = -f2 / a1
+    u02, b0 = u02 + b0 * lam, b0 + u02 * v2
+    u12, b1 = u12 + b1 * lam, b1 + u12 * v2
+    b2 = v2
+    a3 = a2 + f3 * v3
+    d3 = d3 * (a2 / a3)
+    lam = -f3 / a2
+    u03, b0 = u03 + b0 * lam, b0 + u03 * v3
+    u13, b1 = u13 + b1 * lam, b1 + u13 * v3
+    u23, b2 = u23 + b2 * lam, b2 + u23 * v3
+    b3 = v3
+    a4 = a3 + f4 * v4
+    d4 = d4 * (a3 / a4)
+    lam = -f4 / a3
+    u04, b0 = u04 + b0 * lam, b0 + u04 * v4
+    u14, b1 = u14 + b1 * lam, b1 + u14 * v4
+    u24, b2 = u24 + b2 * lam, b2 + u24 * v4
+    u34, b3 = u34 + b3 * lam, b3 + u34 * v4
+    b4 = v4
+    a5 = a4 + f5 * v5
+    d5 = d5 * (a4 / a5)
+    lam = -f5 / a4
+    u05, b0 = u05 + b0 * lam, b0 + u05 * v5
+    u15, b1 = u15 + b1 * lam, b1 + u15 * v5
+    u25, b2 = u25 + b2 * lam, b2 + u25 * v5
+    u35, b3 = u35 + b3 * lam, b3 + u35 * v5
+    u45, b4 = u45 + b4 * lam, b4 + u45 * v5
+    b5 = v5
+    k0 = b0 / a5
+    k1 = b1 / a5
+    k2 = b2 / a5
+    k3 = b3 / a5
+    k4 = b4 / a5
+    k5 = b5 / a5
+    # measurement row 2
+    f0 = h2[0]
+    f1 = h2[1] + u01 * h2[0]
+    f2 = h2[2] + u02 * h2[0] + u12 * h2[1]
+    f3 = h2[3] + u03 * h2[0] + u13 * h2[1] + u23 * h2[2]
+    f4 = h2[4] + u04 * h2[0] + u14 * h2[1] + u24 * h2[2] + u34 * h2[3]
+    f5 = h2[5] + u05 * h2[0] + u15 * h2[1] + u25 * h2[2] + u35 * h2[3] + u45 * h2[4]
+    v0, v1, v2, v3, v4, v5 = d0 * f0, d1 * f1, d2 * f2, d3 * f3, d4 * f4, d5 * f5
+    a0 = r + f0 * v0
+    d0 = d0 * (r / a0)
+    b0 = v0
+    a1 = a0 + f1 * v1
+    d1 = d1 * (a0 / a1)
+    lam = -f1 / a0
+    u01, b0 = u01 + b0 * lam, b0 + u01 * v1
+    b1 = v1
+    a2 = a1 + f2 * v2
+    d2 = d2 * (a1 / a2)
+    lam = -f2 / a1
+    u02, b0 = u02 + b0 * lam, b0 + u02 * v2
+    u12, b1 = u12 + b1 * lam, b1 + u12 * v2
+    b2 = v2
+    a3 = a2 + f3 * v3
+    d3 = d3 * (a2 / a3)
+    lam = -f3 / a2
+    u03, b0 = u03 + b0 * lam, b0 + u03 * v3
+    u13, b1 = u13 + b1 * lam, b1 + u13 * v3
+    u23, b2 = u23 + b2 * lam, b2 + u23 * v3
+    b3 = v3
+    a4 = a3 + f4 * v4
+    d4 = d4 * (a3 / a4)
+    lam = -f4 / a3
+    u04, b0 = u04 + b0 * lam, b0 + u04 * v4
+    u14, b1 = u14 + b1 * lam, b1 + u14 * v4
+    u24, b2 = u24 + b2 * lam, b2 + u24 * v4
+    u34, b3 = u34 + b3 * lam, b3 + u34 * v4
+    b4 = v4
+    a5 = a4 + f5 * v5
+    d5 = d5 * (a4 / a5)
+    lam = -f5 / a4
+    u05, b0 = u05 + b0 * lam, b0 + u05 * v5
+    u15, b1 = u15 + b1 * lam, b1 + u15 * v5
+    u25, b2 = u25 + b2 * lam, b2 + u25 * v5
+    u35, b3 = u35 + b3 * lam, b3 + u35 * v5
+    u45, b4 = u45 + b4 * lam, b4 + u45 * v5
+    b5 = v5
+    g0 = b0 / a5
+    g1 = b1 / a5
+    g2 = b2 / a5
+    g3 = b3 / a5
+    g4 = b4 / a5
+    g5 = b5 / a5
+    n1 = e1
+    n2 = e2 - (h2[0] * k0 + h2[1] * k1 + h2[2] * k2 + h2[3] * k3 + h2[4] * k4 + h2[5] * k5) * n1
+    new_x = (x[0] + k0 * n1 + g0 * n2, x[1] + k1 * n1 + g1 * n2, x[2] + k2 * n1 + g2 * n2, x[3] + k3 * n1 + g3 * n2, x[4] + k4 * n1 + g4 * n2, x[5] + k5 * n1 + g5 * n2)
+    new_p = (
+        d0 + u01 * d1 * u01 + u02 * d2 * u02 + u03 * d3 * u03 + u04 * d4 * u04 + u05 * d5 * u05,
+        d1 + u12 * d2 * u12 + u13 * d3 * u13 + u14 * d4 * u14 + u15 * d5 * u15,
+        d2 + u23 * d3 * u23 + u24 * d4 * u24 + u25 * d5 * u25,
+        d3 + u34 * d4 * u34 + u35 * d5 * u35,
+        d4 + u45 * d5 * u45,
+        d5,
+        u01 * d1 + u02 * d2 * u12 + u03 * d3 * u13 + u04 * d4 * u14 + u05 * d5 * u15,
+        u02 * d2 + u03 * d3 * u23 + u04 * d4 * u24 + u05 * d5 * u25,
+        u03 * d3 + u04 * d4 * u34 + u05 * d5 * u35,
+        u04 * d4 + u05 * d5 * u45,
+        u05 * d5,
+        u12 * d2 + u13 * d3 * u23 + u14 * d4 * u24 + u15 * d5 * u25,
+        u13 * d3 + u14 * d4 * u34 + u15 * d5 * u35,
+        u14 * d4 + u15 * d5 * u45,
+        u15 * d5,
+        u23 * d3 + u24 * d4 * u34 + u25 * d5 * u35,
+        u24 * d4 + u25 * d5 * u45,
+        u25 * d5,
+        u34 * d4 + u35 * d5 * u45,
+        u35 * d5,
+        u45 * d5,
+    )
+    return new_x, new_p

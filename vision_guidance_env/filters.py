@@ -27,10 +27,11 @@ NEES far above the chi-square band). Three alternatives for the 3-state missions
   sight at geometrically spaced depths over the prior's, weighted by each one's likelihood of
   the image points; it publishes the mixture's mean and covariance.
 
-The moving target's 6-state [X; V] filter has one alternative, ``"iekf"``
-(``IteratedPositionVelocityFilter``, the same iteration on the 6-state update); the
-inverse-depth form is of a stationary point (its anchored ray does not move) and is not built
-for a moving one.
+The moving target's 6-state [X; V] filter has two alternatives: ``"iekf"``
+(``IteratedPositionVelocityFilter``, the same iteration on the 6-state update) and ``"idp"``
+(``InverseDepthPositionVelocityFilter``: the anchored inverse depth of the target's position
+at its first measurement and its velocity scaled by that inverse depth, w = rho V_t, so that
+rho X stays linear in the state; ``_ud6.update6_full``).
 
 The observation keeps its meaning with any filter: the Cartesian relative estimate X_hat and
 its covariance. For ``"idp"`` they are the first-order transform of (s, P_s): X_hat = B +
@@ -49,19 +50,21 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from vision_guidance_env._ud6 import update6_rows
+from vision_guidance_env._ud6 import update6_full, update6_rows
 from vision_guidance_env.camera import innovation_terms, measurement_rows
 from vision_guidance_env.dynamics import propagate_relative_components
 from vision_guidance_env.ekf import (
+    _K6,
     OBSERVED_INFLATION,
     PositionFilter,
     PositionVelocityFilter,
     _pivot,
+    predict6_components,
     ud_update2,
     update_components,
 )
 from vision_guidance_env.guidance import ARRAY_OPS, FLOAT_OPS, sym3_inverse
-from vision_guidance_env.layout import COV_INDEX
+from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
 
 RHO_MIN = 1e-5
 """Smallest inverse depth the ``"idp"`` filter keeps [1/ft] (100,000 ft): an update that
@@ -75,6 +78,12 @@ SPREAD_PUBLISHED = 0.1
 """The published inverse depth is at least this times its std (``idp_cartesian``)."""
 
 ITERATIONS = 3
+
+RHO_MIN_MOVING = RHO_PUBLISHED
+"""Smallest inverse depth the moving target's ``"idp"`` filter keeps [1/ft] (1000 ft; the
+missions' points are within about 200 ft). Its depth-scaled noise sigma^2 rho^2 makes a point
+the filter puts far away look nearly noiseless; at ``RHO_MIN`` (1e5 ft) EO's runs with the
+gimbal camera reached published covariances of condition 1e13 (a negative NEES)."""
 """Linearisations of the ``"iekf"`` update (1 would be the EKF)."""
 
 
@@ -608,8 +617,258 @@ class IteratedPositionVelocityFilter(PositionVelocityFilter):
         return xi, pi
 
 
+def _congruence6(j: Sequence, p: Sequence) -> tuple:
+    """J P J^T of a 6x6 ``j`` (36 entries row by row) and a symmetric ``p`` (21 entries,
+    ``COV6_INDEX``), as 21 entries (``COV6_INDEX``); floats or arrays."""
+    full = [[p[_K6[r][c]] for c in range(6)] for r in range(6)]
+    w = [[sum(j[6 * r + k] * full[k][c] for k in range(6)) for c in range(6)] for r in range(6)]
+    return tuple(sum(w[r][k] * j[6 * c + k] for k in range(6)) for r, c in COV6_INDEX)
+
+
+def idp6_cartesian(
+    s: Sequence, anchor: Sequence, w_off: Sequence, tau: Any, frame: Sequence, ps: Sequence
+) -> tuple:
+    """``(x, P)``: the relative estimate [X; V] [ft, ft/s] (6) and its covariance (21 entries,
+    ``COV6_INDEX``) of a moving point's inverse-depth state ``s`` = (alpha, beta, rho, w)
+    (``InverseDepthPositionVelocityFilter``): X = B + (u0 + alpha v1 + beta v2 + tau w) /
+    rho, V = w / rho + W, P = J P_s J^T (first order), at rho_pub as ``idp_cartesian``'s (the
+    published point nearer, V_t = w / rho_pub with it).
+
+    Args:
+        s: (alpha, beta, rho [1/ft], w (3) [1/s]); anchor: B (3) [ft]; w_off: W = -V_v (3)
+            [ft/s]; tau: time since the anchor [s]; frame: (u0, v1, v2) (9); ps: P_s (21).
+    """
+    al, be, rho, w0, w1, w2 = s
+    u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
+    floor = SPREAD_PUBLISHED * _sqrt(ps[2])  # a tenth of the std of rho [1/ft]
+    floor = 0.5 * (floor + RHO_PUBLISHED + abs(floor - RHO_PUBLISHED))
+    rho = 0.5 * (rho + floor + abs(rho - floor))  # max(rho, floor), no branch
+    inv = 1.0 / rho
+    mx = (u0x + al * v1x + be * v2x + tau * w0) * inv  # X - B [ft]
+    my = (u0y + al * v1y + be * v2y + tau * w1) * inv
+    mz = (u0z + al * v1z + be * v2z + tau * w2) * inv
+    vx, vy, vz = w0 * inv, w1 * inv, w2 * inv  # V_t [ft/s]
+    x = (anchor[0] + mx, anchor[1] + my, anchor[2] + mz,
+         vx + w_off[0], vy + w_off[1], vz + w_off[2])  # fmt: skip
+    ti, zero = tau * inv, 0.0 * inv
+    jac = (
+        v1x * inv, v2x * inv, -mx * inv, ti, zero, zero,
+        v1y * inv, v2y * inv, -my * inv, zero, ti, zero,
+        v1z * inv, v2z * inv, -mz * inv, zero, zero, ti,
+        zero, zero, -vx * inv, inv, zero, zero,
+        zero, zero, -vy * inv, zero, inv, zero,
+        zero, zero, -vz * inv, zero, zero, inv,
+    )  # fmt: skip
+    return x, _congruence6(jac, ps)
+
+
+def recentre6(s: Sequence, frame: Sequence, ps: Sequence) -> tuple:
+    """``recentre`` of a moving point's state (alpha, beta, rho, w): the same point and
+    velocity with alpha' = beta' = 0, rho' = rho / n and w' = w / n (n = |u0 + alpha v1 +
+    beta v2|), P_s' = T P_s T^T with ``recentre``'s rows for (alpha, beta, rho) and dw'/ds =
+    [-w v1.u0' / n^2, -w v2.u0' / n^2, 0, I / n]."""
+    al, be, rho, w0, w1, w2 = s
+    u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
+    mx, my, mz = u0x + al * v1x + be * v2x, u0y + al * v1y + be * v2y, u0z + al * v1z + be * v2z
+    n = _sqrt(mx * mx + my * my + mz * mz)
+    new = anchor_frame(mx, my, mz)
+    ux, uy, uz, ax, ay, az, cx, cy, cz = new
+    inv = 1.0 / n
+    zero = 0.0 * inv
+    g1 = -(v1x * ux + v1y * uy + v1z * uz) * inv * inv  # d(1/n)/d alpha
+    g2 = -(v2x * ux + v2y * uy + v2z * uz) * inv * inv
+    t = (
+        (v1x * ax + v1y * ay + v1z * az) * inv, (v2x * ax + v2y * ay + v2z * az) * inv,
+        zero, zero, zero, zero,
+        (v1x * cx + v1y * cy + v1z * cz) * inv, (v2x * cx + v2y * cy + v2z * cz) * inv,
+        zero, zero, zero, zero,
+        rho * g1, rho * g2, inv, zero, zero, zero,
+        w0 * g1, w0 * g2, zero, inv, zero, zero,
+        w1 * g1, w1 * g2, zero, zero, inv, zero,
+        w2 * g1, w2 * g2, zero, zero, zero, inv,
+    )  # fmt: skip
+    return (zero, zero, rho * inv, w0 * inv, w1 * inv, w2 * inv), new, _congruence6(t, ps)
+
+
+class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
+    """The anchored inverse-depth filter of a moving point (``filter="idp"`` on the moving
+    target; ours, the stationary form of Civera et al. extended by the target's velocity).
+
+    The target's relative position at time t, a time tau after the anchor (its first
+    measurement), is X = B + (u0 + alpha v1 + beta v2 + tau w) / rho: B the anchor (the
+    vehicle's position then) relative to the vehicle [ft], (alpha, beta, rho) the bearing and
+    inverse depth of the target's position then in the frame (u0, v1, v2), as ``"idp"``'s, and
+    w = rho V_t [1/s] its inertial velocity scaled by the inverse depth. The state is s =
+    (alpha, beta, rho, w), constant between measurements (the target's velocity is constant;
+    ``process_noise`` must be 0). rho X = rho B + u0 + alpha v1 + beta v2 + tau w is linear in
+    s, so the depth-scaled measurement is c0 (z - h) = M [v1, v2, B, tau I] (s - s_hat) +
+    noise, of variance sigma^2 rho^2 (as ``"idp"``'s), applied by ``_ud6.update6_full``; an
+    update that would put the point behind the camera is not taken, rho is floored at
+    ``RHO_MIN_MOVING``, and the frame is recentred (``recentre6``). The anchor stays at the first
+    measurement: re-anchoring at the vehicle after every update (the same point and velocity,
+    first order), tried, put fewer steps in the consistency band (random scenario under OSA,
+    200 runs: 197 of 200 against 200; paper scenario 117 against 143).
+
+    The observation's [X; V] and covariance are the first-order transform of (s, P_s)
+    (``idp6_cartesian``; V = w / rho + W with W = -V_v, the vehicle's velocity, propagated as
+    the EKF's V: W - a d). The prediction moves the published Gaussian as the EKF's does
+    (``ekf.predict6_components``): exact for the transform, whose Jacobian at tau + d is Phi
+    times the one at tau. Until the first measurement it publishes the EKF's prior; that
+    measurement sets the frame, bearing and inverse depth as ``"idp"``'s do (from the image
+    point and the predicted position block P_XX^-) and w = rho V_t^- with covariance rho^2
+    P_VV^- (V_t^- = V^- - W, 0 before any update), uncorrelated with the bearing and depth
+    (P_XV^- is dropped there).
+
+    State (29 entries): X_hat, V_hat (the published 6), alpha, beta, rho, w (3), B (3), W (3),
+    tau, u0, v1, v2 (9), the not-yet-measured flag; covariance (42): the published P (21),
+    P_s (21), both in ``COV6_INDEX`` order.
+    """
+
+    name = "idp"
+    state_size = 29
+    unseen_cov: tuple[float, ...] = ((1.0,) * 6 + (0.0,) * 15) * 2
+
+    def __init__(self, v0_std: float, q: float = 0.0) -> None:
+        if q != 0.0:
+            raise ValueError(
+                f"config 'process_noise' must be 0 with filter 'idp' on the moving target (its "
+                f"state holds the target's constant velocity), got {q!r}"
+            )
+        super().__init__(v0_std, q)
+
+    def initial(self, position: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
+        """``(x, p)`` at first sight: the EKF's prior (``PositionVelocityFilter.initial``),
+        W = -V_v, tau = 0, and a valid placeholder inverse-depth part (u0 along X_hat_0, s =
+        (0, 0, 1/|X_hat_0|, 0)) replaced at the first measurement."""
+        x_pub, p_pub = super().initial(position, vehicle_velocity, p0_std)
+        x0, x1, x2 = position
+        frame = anchor_frame(x0, x1, x2)
+        rho = 1.0 / _sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        zero = 0.0 * rho
+        p0 = p0_std * p0_std
+        sa = p0 * rho * rho  # placeholder variances (a bearing std of p0 / r)
+        sw = self.v0_std * self.v0_std * rho * rho
+        ps = (sa, sa, sa * rho * rho, sw, sw, sw) + (zero,) * 15
+        w_off = tuple(-v + zero for v in vehicle_velocity)
+        x = (*x_pub, zero, zero, rho, zero, zero, zero, zero, zero, zero, *w_off, zero, *frame,
+             zero + 1.0)  # fmt: skip
+        return x, (*p_pub, *ps)
+
+    def predict(
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+    ) -> tuple:
+        """The published [X; V] and P as the EKF's (``predict6_components``); the anchor moves
+        relative to the vehicle (eq. 10), W by -a d, tau by d; s and P_s are unchanged."""
+        x_pub, p_pub = predict6_components(x[:6], p[:21], accel, d, 0.0)
+        anchor = propagate_relative_components(x[12:15], vehicle_velocity, accel, d)
+        w_off = (x[15] - accel[0] * d, x[16] - accel[1] * d, x[17] - accel[2] * d)
+        return (*x_pub, *x[6:12], *anchor, *w_off, x[18] + d, *x[19:]), (*p_pub, *p[21:])
+
+    def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        """``(x, p)`` after the image point ``z`` (class docstring); at the point's first
+        measurement the initialisation instead (both computed where a batch holds both)."""
+        pending = x[28]
+        ops = _ops(pending)
+        if not ops.any(pending):
+            new_x, new_p = self._tracked(x, p, z, att, sigma)
+            return (*new_x, pending), new_p
+        first = self._first(x, p, z, att, sigma)
+        if ops.all(pending):
+            return (*first[0], 0.0 * pending), first[1]
+        tracked = self._tracked(x, p, z, att, sigma)
+        keep = 1.0 - pending
+        new_x = tuple(keep * a + pending * b for a, b in zip(tracked[0], first[0], strict=True))
+        new_p = tuple(keep * a + pending * b for a, b in zip(tracked[1], first[1], strict=True))
+        return (*new_x, 0.0 * pending), new_p
+
+    @staticmethod
+    def _first(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        """The state and covariance (without the flag) at the first image point."""
+        three = InverseDepthFilter._first_measurement(x[:3], _position_block(p), z, att, sigma)
+        frame = three[0][9:18]
+        sa, sb, sr, sab = three[1][6], three[1][7], three[1][8], three[1][9]
+        rho = three[0][5]
+        w_off = x[15:18]
+        vt = (x[3] - w_off[0], x[4] - w_off[1], x[5] - w_off[2])  # V_t^- [ft/s]
+        w = (rho * vt[0], rho * vt[1], rho * vt[2])
+        K = _K6
+        r2 = rho * rho
+        vv = [[r2 * p[K[3 + i][3 + j]] for j in range(3)] for i in range(3)]  # rho^2 P_VV^-
+        zero = 0.0 * rho
+        # P_s in COV6_INDEX order: the diagonal, then (0,1..5), (1,2..5), (2,3..5), (3,4..5), (4,5)
+        ps = (
+            sa, sb, sr, vv[0][0], vv[1][1], vv[2][2],
+            sab, zero, zero, zero, zero,
+            zero, zero, zero, zero,
+            vt[0] * sr, vt[1] * sr, vt[2] * sr,
+            vv[0][1], vv[0][2],
+            vv[1][2],
+        )  # fmt: skip
+        s = (zero, zero, rho, *w)
+        anchor = (zero, zero, zero)  # the vehicle now
+        tau = zero
+        xc, pc = idp6_cartesian(s, anchor, w_off, tau, frame, ps)
+        return (*xc, *s, *anchor, *w_off, tau, *frame), (*pc, *ps)
+
+    @staticmethod
+    def _tracked(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+        """The update of a point measured before (state and covariance, without the flag)."""
+        al, be, rho, w0, w1, w2 = x[6:12]
+        b0, b1, b2 = x[12:15]
+        w_off, tau, frame = x[15:18], x[18], x[19:28]
+        u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
+        q = (  # rho X = rho B + u0 + alpha v1 + beta v2 + tau w
+            rho * b0 + u0x + al * v1x + be * v2x + tau * w0,
+            rho * b1 + u0y + al * v1y + be * v2y + tau * w1,
+            rho * b2 + u0z + al * v1z + be * v2z + tau * w2,
+        )
+        c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(q, att)  # (eqs. 4-5, 15)
+        g1 = (  # M [v1, v2, B, tau I]: the rows of d(c0 h)/ds
+            m10 * v1x + m11 * v1y + m12 * v1z, m10 * v2x + m11 * v2y + m12 * v2z,
+            m10 * b0 + m11 * b1 + m12 * b2, tau * m10, tau * m11, tau * m12,
+        )  # fmt: skip
+        g2 = (
+            m20 * v1x + m21 * v1y + m22 * v1z, m20 * v2x + m21 * v2y + m22 * v2z,
+            m20 * b0 + m21 * b1 + m22 * b2, tau * m20, tau * m21, tau * m22,
+        )  # fmt: skip
+        s_old, ps_old = x[6:12], p[21:]
+        s, ps = update6_full(
+            s_old, ps_old, g1, g2, (z[0] - h1) * c0, (z[1] - h2) * c0, sigma * sigma * rho * rho,
+            _pivot,
+        )  # fmt: skip
+        floor = RHO_MIN_MOVING
+        s = (s[0], s[1], _pivot(s[2] - floor, 0.0) + floor, s[3], s[4], s[5])
+        depth = (  # the new estimate's depth in the camera times its rho (> 0: ahead)
+            att[0] * (s[2] * b0 + u0x + s[0] * v1x + s[1] * v2x + tau * s[3])
+            + att[1] * (s[2] * b1 + u0y + s[0] * v1y + s[1] * v2y + tau * s[4])
+            + att[2] * (s[2] * b2 + u0z + s[0] * v1z + s[1] * v2z + tau * s[5])
+        )
+        ok = (depth > 0.0) * 1.0  # 1: take the update, 0: keep the prediction (no branch)
+        keep = 1.0 - ok
+        s = tuple(ok * a + keep * b for a, b in zip(s, s_old, strict=True))
+        ps = tuple(ok * a + keep * b for a, b in zip(ps, ps_old, strict=True))
+        s, frame, ps = recentre6(s, frame, ps)
+        xc, pc = idp6_cartesian(s, (b0, b1, b2), w_off, tau, frame, ps)
+        return (*xc, *s, b0, b1, b2, *w_off, tau, *frame), (*pc, *ps)
+
+    def position_cov(self, p: Sequence) -> Sequence:
+        """The 6 entries (``COV_INDEX``) of the published position block P_XX."""
+        return super().position_cov(p[:21])
+
+    def observed_cov(self, p: Sequence) -> tuple:
+        """The published P as the observation publishes it (``observed_covariance``)."""
+        return super().observed_cov(p[:21])
+
+
+def _position_block(p: Sequence) -> tuple:
+    """The position block P_XX (6 entries, ``COV_INDEX``) of a 6-state covariance (21)."""
+    K = _K6
+    return (p[0], p[1], p[2], p[K[0][1]], p[K[0][2]], p[K[1][2]])
+
+
 FILTERS6: dict[str, type[PositionVelocityFilter]] = {
     "ekf": PositionVelocityFilter,
     "iekf": IteratedPositionVelocityFilter,
+    "idp": InverseDepthPositionVelocityFilter,
 }
 """The ``filter`` config values of the 6-state [X; V] mission (the moving target)."""

@@ -127,7 +127,8 @@ class MovingTarget(Rendezvous):
 
     @classmethod
     def filter_names(cls) -> tuple[str, ...]:
-        """The 6-state filters (``filters.FILTERS6``): the paper's EKF and the iterated EKF."""
+        """The 6-state filters (``filters.FILTERS6``): the paper's EKF, the iterated EKF and the
+        moving point's inverse depth."""
         return tuple(FILTERS6)
 
     def make_filter(self) -> PositionVelocityFilter:
