@@ -24,11 +24,14 @@ from vision_guidance_env.filters import (
     FILTERS6,
     ITERATIONS,
     InverseDepthFilter,
+    InverseDepthPositionVelocityFilter,
     IteratedFilter,
     IteratedPositionVelocityFilter,
     RangeBankFilter,
     anchor_frame,
+    idp6_cartesian,
     idp_cartesian,
+    recentre6,
 )
 from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
 
@@ -339,12 +342,15 @@ def test_inverse_depth_covariance_transform_against_monte_carlo() -> None:
 
 
 @pytest.mark.parametrize(
-    ("env_id", "name"), [(RDV, "idp"), (RDV, "iekf"), (RDV, "bank"), (MT, "iekf")]
+    ("env_id", "name"),
+    [(RDV, "idp"), (RDV, "iekf"), (RDV, "bank"), (MT, "iekf"), (MT, "idp")],
 )
 def test_near_linear_problem_gives_the_ekf_estimate(env_id: str, name: str) -> None:
     """Negligible noise (sigma = 1e-3) and a tight prior (p0_std = 0.01 ft; the moving
     target's v0_std = 0.01 ft/s): the filter's estimates stay within 1e-3 ft (and ft/s) of the
-    EKF's over a whole episode (the same EO actions in both)."""
+    EKF's over a whole episode (the same EO actions in both); the moving target's idp within
+    3e-3 (it starts from the first image point and the prior's position block, P_XV^- dropped:
+    on seed 4 the gap is 2.1e-3 ft while both are 0.026-0.028 ft from the truth)."""
     from policies import make_policy
 
     kw: dict = {"sigma": 1e-3, "p0_std": 0.01, "scenario": "random"}
@@ -361,7 +367,7 @@ def test_near_linear_problem_gives_the_ekf_estimate(env_id: str, name: str) -> N
         b.step(action)
         gap = a.unwrapped.truth().estimates - b.unwrapped.truth().estimates
         worst = max(worst, float(np.abs(gap).max()))
-    assert worst < 1e-3
+    assert worst < (3e-3 if (env_id, name) == (MT, "idp") else 1e-3)
 
 
 @settings(max_examples=examples(60))
@@ -380,8 +386,8 @@ def test_covariances_stay_symmetric_positive_definite(
     """Random episodes (random actions): every published covariance has a Cholesky factor in
     float64 and in float32 (the observation), and the estimates are finite (the moving
     target: its 6-state filters)."""
-    if env_id == MT and name in ("idp", "bank"):
-        name = "iekf"  # the moving target's 6-state filters: the EKF and the iterated EKF
+    if env_id == MT and name == "bank":
+        name = "iekf"  # the moving target's 6-state filters: the EKF, iekf and idp
     env = gym.make(env_id, filter=name, sigma=sigma, camera=camera, scenario="random")
     obs, _ = env.reset(seed=seed)
     env.action_space.seed(seed)
@@ -405,14 +411,16 @@ def test_covariances_stay_symmetric_positive_definite(
     ("env_id", "name"),
     [(RDV, f) for f in ("idp", "iekf", "bank")]
     + [(OBS, f) for f in ("idp", "iekf", "bank")]
-    + [(MT, "iekf")],
+    + [(MT, "iekf"), (MT, "idp")],
 )
 def test_batched_env_equals_single_envs(env_id: str, name: str) -> None:
     """The batched env's episodes are the single envs' of the same seeds: with the inertial
     camera bit for bit, NEES metrics included; with the gimbal camera bit for bit in cost and
     miss, the NEES to 1e-9 where the filter holds (its float64 state differs from the single
     env's in the last bits there, as the EKF's does: the camera attitude's numpy arithmetic on
-    one axis and on a batch; the float32 observation, and so every action, is the same). The
+    one axis and on a batch; the float32 observation, and so every action, is the same; the
+    moving target's idp to 1e-3: under EO its covariance is ill-conditioned, and the NEES,
+    e^T P^-1 e, magnifies those bits to 8e-5 in one run). The
     bank's NEES likewise to 1e-9 (numpy's exp on arrays and Python's differ in the last bit
     of one value in about twenty), its costs bit for bit."""
     from train.evaluate import evaluate
@@ -429,7 +437,8 @@ def test_batched_env_equals_single_envs(env_id: str, name: str) -> None:
                         ey["nees_time_avg"], ey["nees_in_band"]
                     )  # fmt: skip
                 elif ey["nees_time_avg"] < 1e3:
-                    assert ex["nees_time_avg"] == pytest.approx(ey["nees_time_avg"], rel=1e-9)
+                    rel = 1e-3 if (env_id, name) == (MT, "idp") else 1e-9
+                    assert ex["nees_time_avg"] == pytest.approx(ey["nees_time_avg"], rel=rel)
 
 
 def test_filter_key_is_validated_and_the_ekf_is_the_default() -> None:
@@ -440,10 +449,13 @@ def test_filter_key_is_validated_and_the_ekf_is_the_default() -> None:
     ):
         gym.make(RDV, filter="ukf")
     with pytest.raises(
-        ValueError, match="must be one of \\['ekf', 'iekf'\\] for the moving_target"
+        ValueError, match="must be one of \\['ekf', 'iekf', 'idp'\\] for the moving_target"
     ):
-        gym.make(MT, filter="idp")
+        gym.make(MT, filter="bank")
     assert type(gym.make(MT, filter="iekf").unwrapped.mission.filter) is FILTERS6["iekf"]
+    assert type(gym.make(MT, filter="idp").unwrapped.mission.filter) is FILTERS6["idp"]
+    with pytest.raises(ValueError, match="'process_noise' must be 0 with filter 'idp'.*got 0.01"):
+        gym.make(MT, filter="idp", process_noise=0.01)
     with pytest.raises(ValueError, match="config 'filter'"):
         gym.make_vec(RDV, num_envs=2, vectorization_mode="vector_entry_point", filter=3)
 
@@ -576,7 +588,7 @@ def test_inverse_depth_floor_at_a_point_beyond_infinity() -> None:
 @needs_plot
 def test_the_consistency_command_writes_every_missions_filters(tmp_path) -> None:
     """``vision-guidance consistency``: a row per mission x scenario x its filters x law (the
-    moving target: its two 6-state filters) and the four files."""
+    moving target: its three 6-state filters) and the four files."""
     import csv
 
     from tests.cli_runner import run_cli
@@ -587,8 +599,150 @@ def test_the_consistency_command_writes_every_missions_filters(tmp_path) -> None
     rows = list(csv.DictReader((out / "consistency.csv").open()))
     cells = {(r["env_id"], r["filter"]) for r in rows}
     assert cells == {(e, f) for e in (RDV, OBS) for f in ("ekf", "idp", "iekf", "bank")} | {
-        (MT, "ekf"), (MT, "iekf"),
+        (MT, "ekf"), (MT, "idp"), (MT, "iekf"),
     }  # fmt: skip
-    assert len(rows) == 10 * 2 * 2
+    assert len(rows) == 11 * 2 * 2
     assert (out / "consistency.png").stat().st_size > 10_000
-    assert "| MovingTarget-v0 | random | iekf | osa |" in (out / "consistency.md").read_text()
+    text = (out / "consistency.md").read_text()
+    assert "| MovingTarget-v0 | random | iekf | osa |" in text
+    assert "| MovingTarget-v0 | random | idp | osa |" in text
+
+
+def _moving_point(anchor: np.ndarray, frame: tuple, tau: float, si: np.ndarray) -> np.ndarray:
+    """[X; V_t](s) of the moving point's inverse-depth state s = (alpha, beta, rho, w): X = B +
+    (u0 + alpha v1 + beta v2 + tau w) / rho, V_t = w / rho (written here independently of
+    filters.idp6_cartesian)."""
+    u0, v1, v2 = np.array(frame[:3]), np.array(frame[3:6]), np.array(frame[6:])
+    w = si[3:6]
+    return np.concatenate([anchor + (u0 + si[0] * v1 + si[1] * v2 + tau * w) / si[2], w / si[2]])
+
+
+def _moving_case(rng: np.random.Generator) -> tuple:
+    """A moving point's state: the anchor, frame, tau, s and P_s (rho's std 5-20 %)."""
+    att = _attitude(rng.uniform(-0.5, 0.5), rng.uniform(-0.4, 0.4))
+    anchor = rng.normal(0.0, 5.0, 3)
+    frame = anchor_frame(*(np.array(att[:3]) * 80.0 + rng.normal(0.0, 5.0, 3)))
+    rho0 = 1.0 / rng.uniform(40.0, 120.0)
+    s = np.array([rng.normal(0, 0.02), rng.normal(0, 0.02), rho0, *rng.normal(0, 2.0, 3) * rho0])
+    A = np.diag([0.01, 0.01, 0.1 * rho0, rho0, rho0, rho0]) @ rng.normal(size=(6, 6))
+    Ps = A @ A.T + np.diag([1e-4, 1e-4, (0.05 * rho0) ** 2, *[(0.5 * rho0) ** 2] * 3])
+    return att, anchor, frame, float(rng.uniform(0.5, 5.0)), s, Ps
+
+
+def test_moving_inverse_depth_update_against_a_covariance_form_ekf_on_its_state() -> None:
+    """The moving target's idp update = the textbook EKF on s = (alpha, beta, rho, w) with
+    h(s) the projection of X(s), H = dh/ds by finite differences and R = sigma^2 / Xc_hat^2 I
+    (eq. 16): its [X; V] to 1e-6 and its published covariance J P_s' J^T (J by finite
+    differences) to 1e-4, after the frame is re-centred. Image points from truths drawn from
+    the filter's Gaussian."""
+    rng = np.random.default_rng(12)
+    filt = InverseDepthPositionVelocityFilter(2.0)
+    for _ in range(50):
+        att, anchor, frame, tau, s, Ps = _moving_case(rng)
+        sigma = rng.uniform(0.3, 2.0)
+        w_off = rng.normal(0.0, 10.0, 3)  # W = -V_v [ft/s]
+        ps = tuple(Ps[i, j] for i, j in COV6_INDEX)
+        truth = _moving_point(anchor, frame, tau, rng.multivariate_normal(s, Ps))[:3]
+        z = _project(truth, att) + rng.normal(0.0, sigma / (np.array(att[:3]) @ truth), 2)
+        xc, pc = idp6_cartesian(tuple(s), tuple(anchor), tuple(w_off), tau, frame, ps)
+        state = (*xc, *s, *anchor, *w_off, tau, *frame, 0.0)
+        new_x, new_p = filt.update(state, (*pc, *ps), tuple(z), att, sigma)
+
+        def h(si: np.ndarray, anchor=anchor, frame=frame, tau=tau, att=att) -> np.ndarray:
+            return _project(_moving_point(anchor, frame, tau, si)[:3], att)
+
+        eps = 1e-7
+        H = np.stack([(h(s + eps * e) - h(s - eps * e)) / (2 * eps) for e in np.eye(6)], axis=1)
+        depth = np.array(att[:3]) @ _moving_point(anchor, frame, tau, s)[:3]
+        s_ref, Ps_ref = _kalman(s, Ps, z, h(s), H, (sigma / depth) ** 2 * np.eye(2))
+        ref = _moving_point(anchor, frame, tau, s_ref) + np.concatenate([np.zeros(3), w_off])
+        assert new_x[6] == 0.0 and new_x[7] == 0.0  # re-centred
+        np.testing.assert_allclose(new_x[:6], ref, rtol=1e-6, atol=1e-8)
+        J = np.stack(
+            [(_moving_point(anchor, frame, tau, s_ref + 1e-9 * e)
+              - _moving_point(anchor, frame, tau, s_ref - 1e-9 * e)) / 2e-9 for e in np.eye(6)],
+            axis=1,
+        )  # fmt: skip
+        np.testing.assert_allclose(_mat(new_p[:21]), J @ Ps_ref @ J.T, rtol=1e-4, atol=1e-8)
+        assert new_x[28] == 0.0 and new_x[12:19] == state[12:19]  # anchor, W, tau kept
+
+
+def test_moving_inverse_depth_transform_against_monte_carlo() -> None:
+    """idp6_cartesian's covariance against the sample covariance of [X; V](s) over 200,000
+    draws of s ~ N(s_hat, P_s) at rho's relative std 5 % (and w's 10 %): within 4 % of the
+    largest entry of each block's scale (the first-order transform's own error there is about
+    1 %)."""
+    rng = np.random.default_rng(13)
+    frame = anchor_frame(60.0, 10.0, -5.0)
+    anchor, tau, rho = np.array([-2.0, 1.0, 0.5]), 3.0, 1 / 60.0
+    s = np.array([0.01, -0.02, rho, 2.0 * rho, -1.0 * rho, 0.5 * rho])
+    Ps = np.diag([0.02**2, 0.015**2, (0.05 * rho) ** 2, *[(0.2 * rho) ** 2] * 3])
+    Ps[0, 2] = Ps[2, 0] = 0.3 * 0.02 * 0.05 * rho
+    Ps[2, 3] = Ps[3, 2] = 0.2 * 0.05 * 0.2 * rho * rho
+    draws = rng.multivariate_normal(s, Ps, size=200_000)
+    u0, v1, v2 = (np.array(frame[i : i + 3]) for i in (0, 3, 6))
+    w = draws[:, 3:6]
+    X = anchor + (u0 + draws[:, :1] * v1 + draws[:, 1:2] * v2 + tau * w) / draws[:, 2:3]
+    V = w / draws[:, 2:3]
+    sample = np.cov(np.hstack([X, V]).T)
+    _, pc = idp6_cartesian(
+        tuple(s), tuple(anchor), (0.0, 0.0, 0.0), tau, frame,
+        tuple(Ps[i, j] for i, j in COV6_INDEX),
+    )  # fmt: skip
+    scale = np.sqrt(np.outer(np.diag(sample), np.diag(sample)))
+    assert np.abs(_mat(pc) - sample).max() < 0.04 * scale.max()
+    np.testing.assert_allclose(np.diag(_mat(pc)), np.diag(sample), rtol=0.04)
+
+
+def test_recentre6_keeps_the_point_its_velocity_and_covariance() -> None:
+    """filters.recentre6 turns the frame onto the bearing (alpha = beta = 0) and leaves the
+    published [X; V] and J P_s J^T unchanged (1e-12, 1e-9), bearings up to 60 deg off u0."""
+    rng = np.random.default_rng(14)
+    for _ in range(200):
+        _, anchor, frame, tau, s, Ps = _moving_case(rng)
+        s[:2] = rng.uniform(-1.5, 1.5, 2)
+        ps = tuple(Ps[i, j] for i, j in COV6_INDEX)
+        w_off = tuple(rng.normal(size=3))
+        x0, p0 = idp6_cartesian(tuple(s), tuple(anchor), w_off, tau, frame, ps)
+        s1, frame1, ps1 = recentre6(tuple(s), frame, ps)
+        assert s1[0] == 0.0 and s1[1] == 0.0
+        x1, p1 = idp6_cartesian(s1, tuple(anchor), w_off, tau, frame1, ps1)
+        np.testing.assert_allclose(x1, x0, rtol=1e-12, atol=1e-12 * np.abs(x0).max())
+        np.testing.assert_allclose(_mat(p1), _mat(p0), rtol=1e-9, atol=1e-12 * np.abs(p0).max())
+        np.linalg.cholesky(_mat(ps1))
+
+
+def test_the_moving_inverse_depth_filter_publishes_the_ekfs_prior_until_it_measures() -> None:
+    """Before the first measurement the idp target publishes the EKF's prior; the first image
+    point anchors it at the vehicle (B = 0, tau = 0, u0 along the measured line of sight), w
+    = rho V_t^- = 0; the prediction then moves tau by the step and keeps s."""
+    kw = {"scenario": "random"}
+    a, b = gym.make(MT, **kw), gym.make(MT, filter="idp", **kw)
+    oa, _ = a.reset(seed=9)
+    ob, _ = b.reset(seed=9)
+    np.testing.assert_array_equal(oa, ob)
+    b.step(np.zeros(3, dtype=np.float32))
+    x = b.unwrapped._est[0]
+    assert x[28] == 0.0 and x[6] == x[7] == 0.0 and x[9:12] == (0.0, 0.0, 0.0)
+    assert x[12:15] == (0.0, 0.0, 0.0) and x[18] == 0.0
+    z = b.unwrapped.truth().image_points[0]
+    los = np.array([1.0, z[0], z[1]])
+    np.testing.assert_allclose(x[19:22], los / np.linalg.norm(los), atol=1e-12)
+    s_before = x[6:12]
+    b.step(np.zeros(3, dtype=np.float32))
+    x = b.unwrapped._est[0]
+    assert x[18] == pytest.approx(0.1) or x[6:12] != s_before  # predicted (and updated)
+
+
+def test_the_moving_inverse_depth_filter_is_consistent_under_osa() -> None:
+    """The consistency test on the moving target's random scenario under OSA, 100 runs: the
+    EKF's average NEES is outside the band at nearly every step, idp's inside at most (200 of
+    200 steps at 1000 runs, README)."""
+    from train.consistency import average_nees_band, nees_trace
+
+    out = {}
+    for name in ("ekf", "idp"):
+        _, _, mean, count = nees_trace(MT, "osa", {"scenario": "random", "filter": name}, 100, 0)
+        bands = np.array([average_nees_band(int(c)) for c in count])
+        out[name] = float(np.mean((mean >= bands[:, 0]) & (mean <= bands[:, 1])))
+    assert out["ekf"] < 0.1 and out["idp"] > 0.8, out
