@@ -4,9 +4,10 @@ Usage: ``python benchmarks/bench_filters.py [--steps 20000] [--repeats 5] [--n 1
 
 Prints a markdown table: microseconds per single-env step (``gymnasium.make``, pre-drawn random
 actions) and per env-step of the native batched env of ``--n`` envs (EO deciding, batched),
-for the rendezvous and the obstacle mission, with each filter's ratio to the EKF's (the aim:
-at most 2x). Each figure is the best of ``--repeats`` interleaved runs. The suite only checks
-that the script runs: timings are never tested.
+for every mission and each of its filters (``Mission.filter_names``: the moving target's are
+the 6-state ones), with each filter's ratio to the EKF's (the aim: at most 2x). Each figure
+is the best of ``--repeats`` interleaved runs. The suite only checks that the script runs:
+timings are never tested.
 """
 
 from __future__ import annotations
@@ -22,9 +23,18 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_step import env_step_us, interleaved_best, vector_step_us  # noqa: E402
 
-from vision_guidance_env.filters import FILTERS  # noqa: E402
+import vision_guidance_env  # noqa: E402
 
-ENVS = ("VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0")
+ENVS = (
+    "VisionGuidance/Rendezvous-v0",
+    "VisionGuidance/ObstacleAvoidance-v0",
+    "VisionGuidance/MovingTarget-v0",
+)
+
+
+def filter_names(env_id: str) -> tuple[str, ...]:
+    """The mission's filters, the EKF first."""
+    return vision_guidance_env.mission_class(env_id).filter_names()
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -36,7 +46,7 @@ def main(argv: list[str] | None = None) -> None:
     vec_steps = max(2, args.steps // args.n) * 10  # a few hundred batched steps
     cases: dict[str, Callable[[], float]] = {}
     for env_id in ENVS:
-        for name in FILTERS:
+        for name in filter_names(env_id):
             cases[f"{env_id}|single|{name}"] = lambda e=env_id, f=name: env_step_us(
                 e, args.steps, filter=f, scenario="random"
             )
@@ -53,7 +63,7 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|---|---|---|")
     for env_id in ENVS:
         s0, b0 = best[f"{env_id}|single|ekf"], best[f"{env_id}|batched|ekf"]
-        for name in FILTERS:
+        for name in filter_names(env_id):
             s, b = best[f"{env_id}|single|{name}"], best[f"{env_id}|batched|{name}"]
             print(
                 f"| {env_id.split('/')[1]} | {name} | {s:.1f} | {s / s0:.2f} | {b:.3f} | "

@@ -133,7 +133,58 @@ def source() -> str:
     body.append("    )")
     body.append("    return new_x, new_p")
     lines += [*wrapper, "", "", *head, *body, "", "", *full_rows(slot, index)]
+    for name, pattern, what in CONGRUENCES:
+        lines += ["", "", *congruence(name, pattern, what, slot, index)]
     return "\n".join(lines) + "\n"
+
+
+CONGRUENCES = (
+    (
+        "idp6_congruence",
+        ((0, 1, 2, 3), (0, 1, 2, 4), (0, 1, 2, 5), (2, 3), (2, 4), (2, 5)),
+        "d[X; V]/ds of ``filters.idp6_cartesian``",
+    ),
+    (
+        "recentre6_congruence",
+        ((0, 1), (0, 1), (0, 1, 2), (0, 1, 3), (0, 1, 4), (0, 1, 5)),
+        "ds'/ds of ``filters.recentre6``",
+    ),
+)
+"""The sparse J P J^T kernels: name, the nonzero columns of each row of J, what J is."""
+
+
+def congruence(
+    name: str, pattern: tuple, what: str, slot: dict[tuple[int, int], int],
+    index: list[tuple[int, int]],
+) -> list[str]:  # fmt: skip
+    """J P J^T for a J of the sparsity ``pattern`` (its nonzero entries given row by row, in
+    the pattern's order), P and the result in ``COV6_INDEX`` order, unrolled."""
+    n_j = sum(len(cols) for cols in pattern)
+    lines = [
+        f"def {name}(j: Sequence, p: Sequence) -> tuple:",
+        f'    """J P J^T with J = {what} ({n_j} nonzero entries, row by row), ``p`` and the',
+        '    result in ``COV6_INDEX`` order."""',
+        "    " + ", ".join(f"p{k}" for k in range(len(index))) + " = p",
+    ]
+    names: dict[tuple[int, int], str] = {}
+    k = 0
+    for r, cols in enumerate(pattern):
+        for c in cols:
+            names[(r, c)] = f"j{r}{c}"
+            k += 1
+    lines.append("    " + ", ".join(names.values()) + " = j")
+    used = {(r, q) for r, c in index for q in pattern[c]}  # the entries of W the result reads
+    for r, cols in enumerate(pattern):  # W = J P, row r
+        for c in range(N):
+            if (r, c) in used:
+                terms = " + ".join(f"{names[(r, q)]} * p{slot[(q, c)]}" for q in cols)
+                lines.append(f"    w{r}{c} = {terms}")
+    lines.append("    return (")
+    for r, c in index:  # (W J^T)_{rc} = sum over J's row c
+        terms = " + ".join(f"w{r}{q} * {names[(c, q)]}" for q in pattern[c])
+        lines.append(f"        {terms},")
+    lines.append("    )")
+    return lines
 
 
 def full_rows(slot: dict[tuple[int, int], int], index: list[tuple[int, int]]) -> list[str]:

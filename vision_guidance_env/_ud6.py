@@ -314,3 +314,120 @@ def update6_full(
         u45 * d5,
     )
     return new_x, new_p
+
+
+def idp6_congruence(j: Sequence, p: Sequence) -> tuple:
+    """J P J^T with J = d[X; V]/ds of ``filters.idp6_cartesian`` (18 nonzero entries, row by row), ``p`` and the
+    result in ``COV6_INDEX`` order."""
+    p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16, p17, p18, p19, p20 = p
+    j00, j01, j02, j03, j10, j11, j12, j14, j20, j21, j22, j25, j32, j33, j42, j44, j52, j55 = j
+    w00 = j00 * p0 + j01 * p6 + j02 * p7 + j03 * p8
+    w01 = j00 * p6 + j01 * p1 + j02 * p11 + j03 * p12
+    w02 = j00 * p7 + j01 * p11 + j02 * p2 + j03 * p15
+    w03 = j00 * p8 + j01 * p12 + j02 * p15 + j03 * p3
+    w04 = j00 * p9 + j01 * p13 + j02 * p16 + j03 * p18
+    w05 = j00 * p10 + j01 * p14 + j02 * p17 + j03 * p19
+    w10 = j10 * p0 + j11 * p6 + j12 * p7 + j14 * p9
+    w11 = j10 * p6 + j11 * p1 + j12 * p11 + j14 * p13
+    w12 = j10 * p7 + j11 * p11 + j12 * p2 + j14 * p16
+    w13 = j10 * p8 + j11 * p12 + j12 * p15 + j14 * p18
+    w14 = j10 * p9 + j11 * p13 + j12 * p16 + j14 * p4
+    w15 = j10 * p10 + j11 * p14 + j12 * p17 + j14 * p20
+    w20 = j20 * p0 + j21 * p6 + j22 * p7 + j25 * p10
+    w21 = j20 * p6 + j21 * p1 + j22 * p11 + j25 * p14
+    w22 = j20 * p7 + j21 * p11 + j22 * p2 + j25 * p17
+    w23 = j20 * p8 + j21 * p12 + j22 * p15 + j25 * p19
+    w24 = j20 * p9 + j21 * p13 + j22 * p16 + j25 * p20
+    w25 = j20 * p10 + j21 * p14 + j22 * p17 + j25 * p5
+    w32 = j32 * p2 + j33 * p15
+    w33 = j32 * p15 + j33 * p3
+    w34 = j32 * p16 + j33 * p18
+    w35 = j32 * p17 + j33 * p19
+    w42 = j42 * p2 + j44 * p16
+    w44 = j42 * p16 + j44 * p4
+    w45 = j42 * p17 + j44 * p20
+    w52 = j52 * p2 + j55 * p17
+    w55 = j52 * p17 + j55 * p5
+    return (
+        w00 * j00 + w01 * j01 + w02 * j02 + w03 * j03,
+        w10 * j10 + w11 * j11 + w12 * j12 + w14 * j14,
+        w20 * j20 + w21 * j21 + w22 * j22 + w25 * j25,
+        w32 * j32 + w33 * j33,
+        w42 * j42 + w44 * j44,
+        w52 * j52 + w55 * j55,
+        w00 * j10 + w01 * j11 + w02 * j12 + w04 * j14,
+        w00 * j20 + w01 * j21 + w02 * j22 + w05 * j25,
+        w02 * j32 + w03 * j33,
+        w02 * j42 + w04 * j44,
+        w02 * j52 + w05 * j55,
+        w10 * j20 + w11 * j21 + w12 * j22 + w15 * j25,
+        w12 * j32 + w13 * j33,
+        w12 * j42 + w14 * j44,
+        w12 * j52 + w15 * j55,
+        w22 * j32 + w23 * j33,
+        w22 * j42 + w24 * j44,
+        w22 * j52 + w25 * j55,
+        w32 * j42 + w34 * j44,
+        w32 * j52 + w35 * j55,
+        w42 * j52 + w45 * j55,
+    )
+
+
+def recentre6_congruence(j: Sequence, p: Sequence) -> tuple:
+    """J P J^T with J = ds'/ds of ``filters.recentre6`` (16 nonzero entries, row by row), ``p`` and the
+    result in ``COV6_INDEX`` order."""
+    p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16, p17, p18, p19, p20 = p
+    j00, j01, j10, j11, j20, j21, j22, j30, j31, j33, j40, j41, j44, j50, j51, j55 = j
+    w00 = j00 * p0 + j01 * p6
+    w01 = j00 * p6 + j01 * p1
+    w02 = j00 * p7 + j01 * p11
+    w03 = j00 * p8 + j01 * p12
+    w04 = j00 * p9 + j01 * p13
+    w05 = j00 * p10 + j01 * p14
+    w10 = j10 * p0 + j11 * p6
+    w11 = j10 * p6 + j11 * p1
+    w12 = j10 * p7 + j11 * p11
+    w13 = j10 * p8 + j11 * p12
+    w14 = j10 * p9 + j11 * p13
+    w15 = j10 * p10 + j11 * p14
+    w20 = j20 * p0 + j21 * p6 + j22 * p7
+    w21 = j20 * p6 + j21 * p1 + j22 * p11
+    w22 = j20 * p7 + j21 * p11 + j22 * p2
+    w23 = j20 * p8 + j21 * p12 + j22 * p15
+    w24 = j20 * p9 + j21 * p13 + j22 * p16
+    w25 = j20 * p10 + j21 * p14 + j22 * p17
+    w30 = j30 * p0 + j31 * p6 + j33 * p8
+    w31 = j30 * p6 + j31 * p1 + j33 * p12
+    w33 = j30 * p8 + j31 * p12 + j33 * p3
+    w34 = j30 * p9 + j31 * p13 + j33 * p18
+    w35 = j30 * p10 + j31 * p14 + j33 * p19
+    w40 = j40 * p0 + j41 * p6 + j44 * p9
+    w41 = j40 * p6 + j41 * p1 + j44 * p13
+    w44 = j40 * p9 + j41 * p13 + j44 * p4
+    w45 = j40 * p10 + j41 * p14 + j44 * p20
+    w50 = j50 * p0 + j51 * p6 + j55 * p10
+    w51 = j50 * p6 + j51 * p1 + j55 * p14
+    w55 = j50 * p10 + j51 * p14 + j55 * p5
+    return (
+        w00 * j00 + w01 * j01,
+        w10 * j10 + w11 * j11,
+        w20 * j20 + w21 * j21 + w22 * j22,
+        w30 * j30 + w31 * j31 + w33 * j33,
+        w40 * j40 + w41 * j41 + w44 * j44,
+        w50 * j50 + w51 * j51 + w55 * j55,
+        w00 * j10 + w01 * j11,
+        w00 * j20 + w01 * j21 + w02 * j22,
+        w00 * j30 + w01 * j31 + w03 * j33,
+        w00 * j40 + w01 * j41 + w04 * j44,
+        w00 * j50 + w01 * j51 + w05 * j55,
+        w10 * j20 + w11 * j21 + w12 * j22,
+        w10 * j30 + w11 * j31 + w13 * j33,
+        w10 * j40 + w11 * j41 + w14 * j44,
+        w10 * j50 + w11 * j51 + w15 * j55,
+        w20 * j30 + w21 * j31 + w23 * j33,
+        w20 * j40 + w21 * j41 + w24 * j44,
+        w20 * j50 + w21 * j51 + w25 * j55,
+        w30 * j40 + w31 * j41 + w34 * j44,
+        w30 * j50 + w31 * j51 + w35 * j55,
+        w40 * j50 + w41 * j51 + w45 * j55,
+    )

@@ -50,7 +50,12 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from vision_guidance_env._ud6 import update6_full, update6_rows
+from vision_guidance_env._ud6 import (
+    idp6_congruence,
+    recentre6_congruence,
+    update6_full,
+    update6_rows,
+)
 from vision_guidance_env.camera import innovation_terms, measurement_rows
 from vision_guidance_env.dynamics import propagate_relative_components
 from vision_guidance_env.ekf import (
@@ -64,7 +69,7 @@ from vision_guidance_env.ekf import (
     update_components,
 )
 from vision_guidance_env.guidance import ARRAY_OPS, FLOAT_OPS, sym3_inverse
-from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
+from vision_guidance_env.layout import COV_INDEX
 
 RHO_MIN = 1e-5
 """Smallest inverse depth the ``"idp"`` filter keeps [1/ft] (100,000 ft): an update that
@@ -617,14 +622,6 @@ class IteratedPositionVelocityFilter(PositionVelocityFilter):
         return xi, pi
 
 
-def _congruence6(j: Sequence, p: Sequence) -> tuple:
-    """J P J^T of a 6x6 ``j`` (36 entries row by row) and a symmetric ``p`` (21 entries,
-    ``COV6_INDEX``), as 21 entries (``COV6_INDEX``); floats or arrays."""
-    full = [[p[_K6[r][c]] for c in range(6)] for r in range(6)]
-    w = [[sum(j[6 * r + k] * full[k][c] for k in range(6)) for c in range(6)] for r in range(6)]
-    return tuple(sum(w[r][k] * j[6 * c + k] for k in range(6)) for r, c in COV6_INDEX)
-
-
 def idp6_cartesian(
     s: Sequence, anchor: Sequence, w_off: Sequence, tau: Any, frame: Sequence, ps: Sequence
 ) -> tuple:
@@ -650,16 +647,14 @@ def idp6_cartesian(
     vx, vy, vz = w0 * inv, w1 * inv, w2 * inv  # V_t [ft/s]
     x = (anchor[0] + mx, anchor[1] + my, anchor[2] + mz,
          vx + w_off[0], vy + w_off[1], vz + w_off[2])  # fmt: skip
-    ti, zero = tau * inv, 0.0 * inv
-    jac = (
-        v1x * inv, v2x * inv, -mx * inv, ti, zero, zero,
-        v1y * inv, v2y * inv, -my * inv, zero, ti, zero,
-        v1z * inv, v2z * inv, -mz * inv, zero, zero, ti,
-        zero, zero, -vx * inv, inv, zero, zero,
-        zero, zero, -vy * inv, zero, inv, zero,
-        zero, zero, -vz * inv, zero, zero, inv,
+    ti = tau * inv
+    jac = (  # d[X; V]/ds, the nonzero entries row by row (_ud6.idp6_congruence)
+        v1x * inv, v2x * inv, -mx * inv, ti,
+        v1y * inv, v2y * inv, -my * inv, ti,
+        v1z * inv, v2z * inv, -mz * inv, ti,
+        -vx * inv, inv, -vy * inv, inv, -vz * inv, inv,
     )  # fmt: skip
-    return x, _congruence6(jac, ps)
+    return x, idp6_congruence(jac, ps)
 
 
 def recentre6(s: Sequence, frame: Sequence, ps: Sequence) -> tuple:
@@ -677,17 +672,14 @@ def recentre6(s: Sequence, frame: Sequence, ps: Sequence) -> tuple:
     zero = 0.0 * inv
     g1 = -(v1x * ux + v1y * uy + v1z * uz) * inv * inv  # d(1/n)/d alpha
     g2 = -(v2x * ux + v2y * uy + v2z * uz) * inv * inv
-    t = (
+    t = (  # ds'/ds, the nonzero entries row by row (_ud6.recentre6_congruence)
         (v1x * ax + v1y * ay + v1z * az) * inv, (v2x * ax + v2y * ay + v2z * az) * inv,
-        zero, zero, zero, zero,
         (v1x * cx + v1y * cy + v1z * cz) * inv, (v2x * cx + v2y * cy + v2z * cz) * inv,
-        zero, zero, zero, zero,
-        rho * g1, rho * g2, inv, zero, zero, zero,
-        w0 * g1, w0 * g2, zero, inv, zero, zero,
-        w1 * g1, w1 * g2, zero, zero, inv, zero,
-        w2 * g1, w2 * g2, zero, zero, zero, inv,
+        rho * g1, rho * g2, inv,
+        w0 * g1, w0 * g2, inv, w1 * g1, w1 * g2, inv, w2 * g1, w2 * g2, inv,
     )  # fmt: skip
-    return (zero, zero, rho * inv, w0 * inv, w1 * inv, w2 * inv), new, _congruence6(t, ps)
+    s_new = (zero, zero, rho * inv, w0 * inv, w1 * inv, w2 * inv)
+    return s_new, new, recentre6_congruence(t, ps)
 
 
 class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
