@@ -18,8 +18,8 @@ SHIPPED = sorted(p for p in AGENTS.glob("*/ppo-*") if (p / "best_model.zip").exi
 
 def test_every_agent_ships_with_three_training_seeds() -> None:
     names = {(p.parent.name, p.name) for p in SHIPPED}
-    expected = [(env, "plain") for env in ("Rendezvous-v0", "ObstacleAvoidance-v0")]
-    expected += [(i.split("/")[-1], "residual") for i in vision_guidance_env.ENV_IDS]
+    envs = [i.split("/")[-1] for i in vision_guidance_env.ENV_IDS]
+    expected = [(env, agent) for env in envs for agent in ("plain", "residual")]
     expected += [("ObstacleAvoidance-v0", "residual-cc")]  # residual on the chance cone
     for env, agent in expected:
         assert {(env, f"ppo-{agent}_seed{s}") for s in (0, 1, 2)} <= names
