@@ -10,9 +10,11 @@ training data's mean and std; its output the maneuver in units of a_max on each 
 on the observation only, like every law here.
 
 The network is evaluated in numpy (two tanh layers and a linear output): no torch at run time.
-The weights ship in ``policies/data/msa_net_rendezvous.npz`` (the file ``imitate`` writes:
-``w0, b0, w1, b1, w2, b2``, ``feature_mean``, ``feature_std``, ``env_id``, ``layout_size``); a
-``weights=PATH`` option loads another.
+One network per mission msa plans for, the rendezvous and the moving target (whose features
+add the velocity estimate and the 6 x 6 covariance's log variances and correlations): the
+weights ship in ``policies/data/msa_net_<mission>.npz`` (``SHIPPED_WEIGHTS``; the file
+``imitate`` writes: ``w0, b0, w1, b1, w2, b2``, ``feature_mean``, ``feature_std``, ``env_id``,
+``layout_size``, ``config``); a ``weights=PATH`` option loads another.
 """
 
 from __future__ import annotations
@@ -31,8 +33,14 @@ from vision_guidance_env.guidance import FLOAT_OPS
 
 Array = NDArray[np.float64]
 
-DEFAULT_WEIGHTS = Path(__file__).parent / "data" / "msa_net_rendezvous.npz"
-"""The shipped network (trained on the rendezvous' random distribution)."""
+SHIPPED_WEIGHTS = {
+    name: Path(__file__).parent / "data" / f"msa_net_{name}.npz"
+    for name in ("rendezvous", "moving_target")
+}
+"""The shipped networks by mission name, each trained on its mission's random distribution."""
+
+DEFAULT_WEIGHTS = SHIPPED_WEIGHTS["rendezvous"]
+"""The rendezvous' shipped network."""
 
 WEIGHT_KEYS = ("w0", "b0", "w1", "b1", "w2", "b2", "feature_mean", "feature_std")
 
@@ -115,9 +123,10 @@ class AmortisedPlanner(ScriptedPolicy):
     """EO plus the network's estimate of msa's maneuver (module docstring).
 
     Args:
-        env: a vision-guidance env, batched env or mission (the rendezvous).
-        weights: a network file (``None``: the shipped ``DEFAULT_WEIGHTS``), or the arrays
-            themselves (a dict of ``WEIGHT_KEYS``, for training).
+        env: a vision-guidance env, batched env or mission (the rendezvous or the moving
+            target).
+        weights: a network file (``None``: the mission's in ``SHIPPED_WEIGHTS``), or the
+            arrays themselves (a dict of ``WEIGHT_KEYS``, for training).
     """
 
     name = "msa_net"
@@ -129,12 +138,12 @@ class AmortisedPlanner(ScriptedPolicy):
     ) -> None:
         super().__init__(env, **kwargs)
         m = self.mission
-        check_plannable(self.name, m, moving_ok=False)  # it imitates msa on the rendezvous
+        check_plannable(self.name, m)  # it imitates msa: the missions msa plans for
         if isinstance(weights, dict):  # in-memory weights (training): for this env
             self.weights_path: Path | None = None
             self.weights = check_weights(weights)
         else:
-            self.weights_path = Path(DEFAULT_WEIGHTS if weights is None else weights)
+            self.weights_path = Path(SHIPPED_WEIGHTS[m.name] if weights is None else weights)
             self.weights, trained = load_weights(self.weights_path, self.layout.size)
             for key in STATIC_KEYS:
                 if trained[key] != m.config[key]:
@@ -169,6 +178,7 @@ register_policy("msa_net", AmortisedPlanner)
 
 __all__ = [
     "DEFAULT_WEIGHTS",
+    "SHIPPED_WEIGHTS",
     "AmortisedPlanner",
     "check_weights",
     "load_weights",

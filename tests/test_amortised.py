@@ -12,7 +12,13 @@ import pytest
 
 import vision_guidance_env  # noqa: F401
 from policies import POLICY_NAMES, make_policy
-from policies.amortised import DEFAULT_WEIGHTS, AmortisedPlanner, load_weights, network_maneuver
+from policies.amortised import (
+    DEFAULT_WEIGHTS,
+    SHIPPED_WEIGHTS,
+    AmortisedPlanner,
+    load_weights,
+    network_maneuver,
+)
 from policies.features import feature_size, observation_features
 from tests.cli_runner import run_cli
 from tests.extras import needs_train
@@ -20,6 +26,7 @@ from train.evaluate import run_batch
 from train.imitate import collect, fit, save_weights
 
 RDV = "VisionGuidance/Rendezvous-v0"
+MT = "VisionGuidance/MovingTarget-v0"
 
 
 def test_the_numpy_network_equals_torch_on_the_fitted_weights() -> None:
@@ -53,10 +60,13 @@ def test_the_labels_are_msas_maneuver_over_a_max() -> None:
     assert np.abs(labels).max() > 1e-3
 
 
-def test_the_shipped_network_loads_and_batched_equals_single() -> None:
-    assert "msa_net" in POLICY_NAMES and DEFAULT_WEIGHTS.is_file()
-    vec = gym.make_vec(RDV, num_envs=3, vectorization_mode="vector_entry_point")
+@pytest.mark.parametrize("env_id", [RDV, MT])
+def test_each_missions_shipped_network_loads_and_batched_equals_single(env_id: str) -> None:
+    vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+    assert "msa_net" in POLICY_NAMES
     policy = make_policy("msa_net", vec)
+    assert policy.weights_path == SHIPPED_WEIGHTS[policy.mission.name]
+    assert policy.weights_path.is_file()
     obs, _ = vec.reset(seed=4)
     for _ in range(10):
         obs, *_ = vec.step(policy.predict(obs)[0])
@@ -65,6 +75,17 @@ def test_the_shipped_network_loads_and_batched_equals_single() -> None:
     np.testing.assert_allclose(batched, single, rtol=1e-6, atol=1e-7)
     eo = make_policy("eo", vec)
     assert np.abs(policy.acceleration(obs) - eo.acceleration(obs)).max() > 1e-4  # not EO
+
+
+def test_the_moving_targets_network_is_far_below_osa() -> None:
+    """Median J over 24 random seeds of the moving target: under a fifth of OSA's (msa's is
+    about a seventeenth of it in the README's 1000 seeds; msa itself is too slow for here)."""
+    vec = gym.make_vec(MT, num_envs=24, vectorization_mode="vector_entry_point", scenario="random")
+    median = {
+        name: float(np.median([ep["cost"] for ep in run_batch(vec, make_policy(name, vec), 7000)]))
+        for name in ("osa", "msa_net")
+    }
+    assert median["msa_net"] < 0.2 * median["osa"], median
 
 
 def test_msa_net_is_near_msa_and_below_osa() -> None:
@@ -101,8 +122,8 @@ def test_bad_weight_files_are_refused_naming_the_file(tmp_path: Path) -> None:
     save_weights(broken, nan, RDV, size, config)
     with pytest.raises(ValueError, match="non-finite"):
         make_policy("msa_net", gym.make(RDV), weights=broken)
-    with pytest.raises(ValueError, match="written for the rendezvous"):
-        make_policy("msa_net", gym.make("VisionGuidance/MovingTarget-v0"))
+    with pytest.raises(ValueError, match="are for observations of size 17, this env's have 35"):
+        make_policy("msa_net", gym.make(MT), weights=DEFAULT_WEIGHTS)  # the rendezvous' network
     for key, value in (("a_max", 100.0), ("sigma", 5.0), ("camera", "velocity"), ("dt", 0.05)):
         with pytest.raises(ValueError, match=f"trained with {key}="):
             make_policy("msa_net", gym.make(RDV, **{key: value}))
@@ -134,7 +155,7 @@ def test_the_imitate_command_writes_a_network_the_policy_loads(tmp_path: Path) -
     ("args", "message"),
     [
         (["--out", "x.txt"], "must name a .npz"),
-        (["--env", "VisionGuidance/ObstacleAvoidance-v0", "--out", "x.npz"], "rendezvous"),
+        (["--env", "VisionGuidance/ObstacleAvoidance-v0", "--out", "x.npz"], "moving target"),
         (["--envs", "0", "--out", "x.npz"], "--envs must be at least 1"),
     ],
 )

@@ -116,12 +116,12 @@ def test_vectorized_evaluation_runs_the_single_env_episodes_of_its_seeds(tmp_pat
 def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -> None:
     proc = run_cli("demo", "--episodes", "3", "--out", str(tmp_path), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    # plain, residual (and residual-cc: obstacles), three seeds each; residual only (moving target)
-    agents = {"rendezvous-v0": 6, "obstacleavoidance-v0": 9, "movingtarget-v0": 3}
+    # plain, residual (and residual-cc: obstacles), three seeds each
+    agents = {"rendezvous-v0": 6, "obstacleavoidance-v0": 9, "movingtarget-v0": 6}
     laws = {
         "rendezvous-v0": ["oracle", "eo", "osa", "msa", "msa_net"],
         "obstacleavoidance-v0": ["eo", "osa", "eo-margin", "osa-margin", "eo-cc", "osa-cc"],
-        "movingtarget-v0": ["oracle", "eo", "osa"],
+        "movingtarget-v0": ["oracle", "eo", "osa", "msa_net"],
     }
     for stem, n_agents in agents.items():
         for suffix in ("", "_scenario-random"):

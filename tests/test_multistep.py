@@ -229,10 +229,11 @@ def test_registered_and_refused_where_it_does_not_apply() -> None:
         make_policy("msa", gym.make(MT, process_noise=0.01))
     with pytest.raises(
         ValueError,
-        match="'msa_net' is written for the rendezvous .a stationary "
-        "point and the 3-state filter.; the moving_target mission is not",
+        match="'msa_net' is written for the rendezvous .a stationary point and the 3-state "
+        "filter. and the moving target .a moving point and the 6-state filter.; the "
+        "obstacle_avoidance mission is not",
     ):
-        make_policy("msa_net", gym.make(MT))
+        make_policy("msa_net", gym.make("VisionGuidance/ObstacleAvoidance-v0"))
     with pytest.raises(ValueError, match="analytic gradient only"):
         make_policy("msa", gym.make(RDV), gradient="fd")
 

@@ -320,9 +320,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     The obstacle mission also runs the labelled ``*-margin`` and ``*-cc`` (chance-constrained
     cone) variants (identical to the plain laws in the rendezvous, so not repeated there); the
-    missions with an LQ goal the oracle bound; the rendezvous the multi-step law msa and its
-    network msa_net (ours; msa on the moving target is left out: its decisions take minutes
-    per thousand episodes, see the README's optimality gap).
+    missions with an LQ goal the oracle bound and the multi-step law's network msa_net; the
+    rendezvous the multi-step law msa itself (ours; msa on the moving target is left out: its
+    decisions take a quarter of an hour per thousand episodes, see the README's optimality
+    gap).
     """
     missing = _plot_extra_missing()  # the demo ends with the figures: checked first
     if missing:
@@ -341,8 +342,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
             laws += ["eo-margin", "osa-margin", "eo-cc", "osa-cc"]
         else:
             laws = ["oracle", *laws]  # an LQ goal: the perfect-information bound
-        if not (mission.avoids_points or mission.moving_points):
-            laws += ["msa", "msa_net"]  # the rendezvous: the multi-step law and its network
+        if not mission.avoids_points:  # the multi-step law (the rendezvous) and its network
+            laws += ["msa_net"] if mission.moving_points else ["msa", "msa_net"]
         agents = shipped_agents(env_id) if have_sb3 else []
         if not agents:
             print(
@@ -421,10 +422,8 @@ def cmd_imitate(args: argparse.Namespace) -> int:
     try:
         require_train_extra()
         from policies import make_policy
-        from policies.multistep import check_plannable
 
-        msa = make_policy("msa", gym.make(args.env))  # the mission must be one msa plans for
-        check_plannable("msa_net", msa.mission, moving_ok=False)  # and msa_net's features fit
+        make_policy("msa", gym.make(args.env))  # the mission must be one msa plans for
     except (ImportError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
