@@ -262,7 +262,9 @@ class MovingTargetEnv(VisionGuidanceEnv):
     ``initial_velocity``, ``a_max``, ``sx``, ``sv``, ``p0_std``, ``t_f``, ``diagnostics``,
     ``render_mode``) and ``target_velocity`` [ft/s] (2, -1, 0.5), ``v0_std`` [ft/s] 2.0,
     ``process_noise`` [ft^2/s^3] 0 (the filter's white target acceleration density; the true
-    target moves at constant velocity).
+    target moves at constant velocity), ``filter`` ``"ekf"`` (the 6-state filters: ``"ekf"``,
+    ``"iekf"``, ``"idp"``, see ``vision_guidance_env.filters``; ``"idp"`` needs
+    ``process_noise`` 0).
 
     ## Version History
 
