@@ -4,8 +4,8 @@ env of a batch.
 Usage: ``python benchmarks/bench_planners.py [--observations 400] [--n 1024] [--repeats 3]``
 
 For each law (EO, OSA, the information laws, the planning laws ``msa``, ``msa20``,
-``msa_net`` and the oracle bound, which reads the env's truth; on the moving target those that
-apply: EO, OSA, ``msa``, ``msa20``, the bound) on each mission's random distribution: the mean
+``msa_net`` and the oracle bound, which reads the env's truth), on each mission's random
+distribution (the rendezvous and the moving target, each with its own msa_net): the mean
 wall time of ``predict`` on single observations (those of the first
 episodes of seeds 0.., best of ``--repeats``) and the wall time of the batched ``predict`` per
 env over one whole episode of ``--n`` envs (the decision only, not the env step; its times to
@@ -13,7 +13,7 @@ go run from t_f to 0, so the horizon msa plans over shrinks along the episode as
 The aims: msa at most 5 ms on one observation and 1 ms per env at N = 1024 (judged on both
 missions; the moving target's batch is ``--n-moving``, 128 by default: its msa would take
 about ten minutes for an episode of 1024 envs, and the cost per env falls with N); msa_net
-under 50 us a decision.
+under 50 us a decision (both missions).
 """
 
 from __future__ import annotations
@@ -34,7 +34,9 @@ MISSIONS = {
     "VisionGuidance/Rendezvous-v0": (
         "eo", "osa", "aopt", "dopt", "perp", "msa", "msa20", "msa_net", "oracle",
     ),
-    "VisionGuidance/MovingTarget-v0": ("eo", "osa", "msa", "msa20", "oracle"),
+    "VisionGuidance/MovingTarget-v0": (
+        "eo", "osa", "aopt", "dopt", "perp", "msa", "msa20", "msa_net", "oracle",
+    ),
 }  # fmt: skip
 """The laws timed on each mission."""
 LAWS = MISSIONS["VisionGuidance/Rendezvous-v0"]

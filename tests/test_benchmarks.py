@@ -94,7 +94,7 @@ def test_planner_benchmark_runs_and_prints_its_table(capsys) -> None:
         table = out.split(env_id)[1].split("VisionGuidance/")[0]
         for law in laws:
             assert f"| {law} |" in table
-    assert out.count(": met") + out.count(": NOT met") == 5  # msa twice each, msa_net once
+    assert out.count(": met") + out.count(": NOT met") == 6  # msa twice, msa_net once: each
 
 
 def test_filter_benchmark_runs_and_prints_its_table(capsys) -> None:
@@ -104,5 +104,7 @@ def test_filter_benchmark_runs_and_prints_its_table(capsys) -> None:
     main(["--steps", "50", "--repeats", "1", "--n", "4"])
     out = capsys.readouterr().out
     for name in ("ekf", "idp", "iekf"):
-        assert out.count(f"| {name} |") == 2
-    assert "| Rendezvous-v0 | ekf |" in out and "| 1.00 |" in out
+        assert out.count(f"| {name} |") == 3  # the three missions
+    assert out.count("| bank |") == 2  # the 3-state missions only
+    assert "| Rendezvous-v0 | ekf |" in out and "| MovingTarget-v0 | idp |" in out
+    assert "| 1.00 |" in out
