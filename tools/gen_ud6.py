@@ -13,6 +13,7 @@ the same algorithm in loops.
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 N = 6
@@ -74,17 +75,7 @@ def source() -> str:
     ]
     body: list[str] = []
 
-    def P(a: int, b: int) -> str:  # factor indices -> the entry of p
-        return f"p{slot[(state[a], state[b])]}"
-
-    # U D U^T factorisation, from the last column
-    for j in range(N - 1, -1, -1):
-        terms = "".join(f" - d{k} * u{j}{k} * u{j}{k}" for k in range(j + 1, N))
-        body.append(f"    d{j} = pivot({P(j, j)}{terms}, {P(j, j)})")
-        for i in range(j):
-            terms = "".join(f" - d{k} * u{i}{k} * u{j}{k}" for k in range(j + 1, N))
-            expr = f"({P(i, j)}{terms}) / d{j}" if terms else f"{P(i, j)} / d{j}"
-            body.append(f"    u{i}{j} = {expr}")
+    body += factorisation(lambda a, b: f"p{slot[(state[a], state[b])]}")
     # Bierman's update by each image row: h = m on the position states (factor 3, 4, 5)
     for row, (h0, h1, h2), gain in (
         (1, ("m10", "m11", "m12"), "k"),
@@ -187,6 +178,20 @@ def congruence(
     return lines
 
 
+def factorisation(entry: Callable[[int, int], str]) -> list[str]:
+    """P = U D U^T, unrolled from the last column; ``entry(a, b)`` names P's entry of factor
+    indices a, b; each pivot floored by ``pivot(value, diagonal entry)``."""
+    lines = []
+    for j in range(N - 1, -1, -1):
+        terms = "".join(f" - d{k} * u{j}{k} * u{j}{k}" for k in range(j + 1, N))
+        lines.append(f"    d{j} = pivot({entry(j, j)}{terms}, {entry(j, j)})")
+        for i in range(j):
+            terms = "".join(f" - d{k} * u{i}{k} * u{j}{k}" for k in range(j + 1, N))
+            expr = f"({entry(i, j)}{terms}) / d{j}" if terms else f"{entry(i, j)} / d{j}"
+            lines.append(f"    u{i}{j} = {expr}")
+    return lines
+
+
 def full_rows(slot: dict[tuple[int, int], int], index: list[tuple[int, int]]) -> list[str]:
     """``update6_full``: the same update for rows on all six states (the moving point's
     inverse-depth filter, whose rows [M v1, M v2, M B, tau M] span them), factored in the
@@ -203,16 +208,7 @@ def full_rows(slot: dict[tuple[int, int], int], index: list[tuple[int, int]]) ->
         "    " + ", ".join(f"p{k}" for k in range(len(index))) + " = p",
     ]
 
-    def P(a: int, b: int) -> str:
-        return f"p{slot[(a, b)]}"
-
-    for j in range(N - 1, -1, -1):
-        terms = "".join(f" - d{k} * u{j}{k} * u{j}{k}" for k in range(j + 1, N))
-        lines.append(f"    d{j} = pivot({P(j, j)}{terms}, {P(j, j)})")
-        for i in range(j):
-            terms = "".join(f" - d{k} * u{i}{k} * u{j}{k}" for k in range(j + 1, N))
-            expr = f"({P(i, j)}{terms}) / d{j}" if terms else f"{P(i, j)} / d{j}"
-            lines.append(f"    u{i}{j} = {expr}")
+    lines += factorisation(lambda a, b: f"p{slot[(a, b)]}")
     for row, h, gain in ((1, "h1", "k"), (2, "h2", "g")):
         lines.append(f"    # measurement row {row}")
         for j in range(N):

@@ -47,7 +47,7 @@ not-yet-measured flag), 19 entries; its covariance (P (6) [ft^2], P_s (6)), both
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from vision_guidance_env._ud6 import (
@@ -212,6 +212,28 @@ DEPTH_FLOOR = 1.0
 projected on the measured line of sight, where that is nearer or behind)."""
 
 
+def _first_or_tracked(
+    pending: Any, first: Callable[[], tuple], tracked: Callable[[], tuple]
+) -> tuple:
+    """``(x, p)`` of an inverse-depth update: ``tracked()`` where the point was measured
+    before (its not-yet-measured flag ``pending`` 0), ``first()`` where this is its first
+    measurement (1), each giving the state without the flag and the covariance; where a batch
+    holds both, both are computed and each point's kept (no branch per point). The flag of the
+    result is 0."""
+    ops = _ops(pending)
+    if not ops.any(pending):  # every point measured before (the common case)
+        new_x, new_p = tracked()
+        return (*new_x, pending), new_p
+    one = first()
+    if ops.all(pending):
+        return (*one[0], 0.0 * pending), one[1]
+    other = tracked()
+    keep = 1.0 - pending
+    new_x = tuple(keep * a + pending * b for a, b in zip(other[0], one[0], strict=True))
+    new_p = tuple(keep * a + pending * b for a, b in zip(other[1], one[1], strict=True))
+    return (*new_x, 0.0 * pending), new_p
+
+
 class _PublishedFirst(PositionFilter):
     """A 3-state filter that stores more than it publishes: the published Cartesian covariance
     is the first 6 of its stored entries."""
@@ -274,19 +296,11 @@ class InverseDepthFilter(_PublishedFirst):
         noise sigma^2 rho^2; module docstring) by ``ekf.ud_update2``, rho floored at
         ``RHO_MIN``, then the Cartesian estimate and covariance of the new s; at the point's
         first measurement, the initialisation from ``z`` and the prior instead."""
-        pending = x[18]
-        ops = _ops(pending)
-        if not ops.any(pending):  # every point measured before (the common case)
-            new_x, new_p = self._tracked_update(x, p, z, att, sigma)
-            return (*new_x, pending), new_p
-        first = self._first_measurement(x, p, z, att, sigma)
-        if ops.all(pending):
-            return (*first[0], 0.0 * pending), first[1]
-        tracked = self._tracked_update(x, p, z, att, sigma)
-        keep = 1.0 - pending
-        new_x = tuple(keep * a + pending * b for a, b in zip(tracked[0], first[0], strict=True))
-        new_p = tuple(keep * a + pending * b for a, b in zip(tracked[1], first[1], strict=True))
-        return (*new_x, 0.0 * pending), new_p
+        return _first_or_tracked(
+            x[18],
+            lambda: self._first_measurement(x, p, z, att, sigma),
+            lambda: self._tracked_update(x, p, z, att, sigma),
+        )
 
     @staticmethod
     def _first_measurement(
@@ -759,19 +773,11 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
     def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
         """``(x, p)`` after the image point ``z`` (class docstring); at the point's first
         measurement the initialisation instead (both computed where a batch holds both)."""
-        pending = x[28]
-        ops = _ops(pending)
-        if not ops.any(pending):
-            new_x, new_p = self._tracked(x, p, z, att, sigma)
-            return (*new_x, pending), new_p
-        first = self._first(x, p, z, att, sigma)
-        if ops.all(pending):
-            return (*first[0], 0.0 * pending), first[1]
-        tracked = self._tracked(x, p, z, att, sigma)
-        keep = 1.0 - pending
-        new_x = tuple(keep * a + pending * b for a, b in zip(tracked[0], first[0], strict=True))
-        new_p = tuple(keep * a + pending * b for a, b in zip(tracked[1], first[1], strict=True))
-        return (*new_x, 0.0 * pending), new_p
+        return _first_or_tracked(
+            x[28],
+            lambda: self._first(x, p, z, att, sigma),
+            lambda: self._tracked(x, p, z, att, sigma),
+        )
 
     @staticmethod
     def _first(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
