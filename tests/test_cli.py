@@ -121,7 +121,7 @@ def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -
     laws = {
         "rendezvous-v0": ["oracle", "eo", "osa", "msa", "msa_net"],
         "obstacleavoidance-v0": ["eo", "osa", "eo-margin", "osa-margin", "eo-cc", "osa-cc"],
-        "movingtarget-v0": ["oracle", "eo", "osa", "msa_net"],
+        "movingtarget-v0": ["oracle", "eo", "osa", "msa", "msa_net"],
     }
     for stem, n_agents in agents.items():
         for suffix in ("", "_scenario-random"):

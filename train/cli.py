@@ -320,10 +320,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     The obstacle mission also runs the labelled ``*-margin`` and ``*-cc`` (chance-constrained
     cone) variants (identical to the plain laws in the rendezvous, so not repeated there); the
-    missions with an LQ goal the oracle bound and the multi-step law's network msa_net; the
-    rendezvous the multi-step law msa itself (ours; msa on the moving target is left out: its
-    decisions take a quarter of an hour per thousand episodes, see the README's optimality
-    gap).
+    missions with an LQ goal the oracle bound, the multi-step law msa and its network msa_net
+    (ours; msa's decisions on the moving target take most of the demo's time, about a quarter
+    of an hour per thousand episodes and scenario).
     """
     missing = _plot_extra_missing()  # the demo ends with the figures: checked first
     if missing:
@@ -342,8 +341,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
             laws += ["eo-margin", "osa-margin", "eo-cc", "osa-cc"]
         else:
             laws = ["oracle", *laws]  # an LQ goal: the perfect-information bound
-        if not mission.avoids_points:  # the multi-step law (the rendezvous) and its network
-            laws += ["msa_net"] if mission.moving_points else ["msa", "msa_net"]
+        if not mission.avoids_points:  # the multi-step law and its network
+            laws += ["msa", "msa_net"]
         agents = shipped_agents(env_id) if have_sb3 else []
         if not agents:
             print(
