@@ -669,9 +669,8 @@ def test_moving_inverse_depth_update_against_a_covariance_form_ekf_on_its_state(
 
 def test_moving_inverse_depth_transform_against_monte_carlo() -> None:
     """idp6_cartesian's covariance against the sample covariance of [X; V](s) over 200,000
-    draws of s ~ N(s_hat, P_s) at rho's relative std 5 % (and w's 10 %): within 4 % of the
-    largest entry of each block's scale (the first-order transform's own error there is about
-    1 %)."""
+    draws of s ~ N(s_hat, P_s) at rho's relative std 5 % (and w's 20 %): every entry within
+    4 % of sqrt(P_ii P_jj) (the first-order transform's own error there is about 1 %)."""
     rng = np.random.default_rng(13)
     frame = anchor_frame(60.0, 10.0, -5.0)
     anchor, tau, rho = np.array([-2.0, 1.0, 0.5]), 3.0, 1 / 60.0
@@ -689,9 +688,8 @@ def test_moving_inverse_depth_transform_against_monte_carlo() -> None:
         tuple(s), tuple(anchor), (0.0, 0.0, 0.0), tau, frame,
         tuple(Ps[i, j] for i, j in COV6_INDEX),
     )  # fmt: skip
-    scale = np.sqrt(np.outer(np.diag(sample), np.diag(sample)))
-    assert np.abs(_mat(pc) - sample).max() < 0.04 * scale.max()
-    np.testing.assert_allclose(np.diag(_mat(pc)), np.diag(sample), rtol=0.04)
+    scale = np.sqrt(np.outer(np.diag(sample), np.diag(sample)))  # sqrt(P_ii P_jj)
+    assert np.all(np.abs(_mat(pc) - sample) < 0.04 * scale)
 
 
 def test_recentre6_keeps_the_point_its_velocity_and_covariance() -> None:
@@ -715,7 +713,7 @@ def test_recentre6_keeps_the_point_its_velocity_and_covariance() -> None:
 def test_the_moving_inverse_depth_filter_publishes_the_ekfs_prior_until_it_measures() -> None:
     """Before the first measurement the idp target publishes the EKF's prior; the first image
     point anchors it at the vehicle (B = 0, tau = 0, u0 along the measured line of sight), w
-    = rho V_t^- = 0; the prediction then moves tau by the step and keeps s."""
+    = rho V_t^- = 0."""
     kw = {"scenario": "random"}
     a, b = gym.make(MT, **kw), gym.make(MT, filter="idp", **kw)
     oa, _ = a.reset(seed=9)
@@ -728,10 +726,7 @@ def test_the_moving_inverse_depth_filter_publishes_the_ekfs_prior_until_it_measu
     z = b.unwrapped.truth().image_points[0]
     los = np.array([1.0, z[0], z[1]])
     np.testing.assert_allclose(x[19:22], los / np.linalg.norm(los), atol=1e-12)
-    s_before = x[6:12]
-    b.step(np.zeros(3, dtype=np.float32))
-    x = b.unwrapped._est[0]
-    assert x[18] == pytest.approx(0.1) or x[6:12] != s_before  # predicted (and updated)
+
 
 
 def test_the_moving_inverse_depth_filter_is_consistent_under_osa() -> None:
@@ -746,3 +741,67 @@ def test_the_moving_inverse_depth_filter_is_consistent_under_osa() -> None:
         bands = np.array([average_nees_band(int(c)) for c in count])
         out[name] = float(np.mean((mean >= bands[:, 0]) & (mean <= bands[:, 1])))
     assert out["ekf"] < 0.1 and out["idp"] > 0.8, out
+
+
+def test_the_moving_inverse_depth_prediction_keeps_s_and_moves_the_published_gaussian() -> None:
+    """The prediction keeps s and P_s, moves tau by d, W by -a d and the anchor as a
+    stationary point (eq. 10); its published [X; V] and P (the EKF's prediction of them) are
+    the transform of the propagated state (Jacobian at tau + d = Phi times that at tau)."""
+    from vision_guidance_env.dynamics import propagate_relative_components
+
+    rng = np.random.default_rng(15)
+    filt = InverseDepthPositionVelocityFilter(2.0)
+    for _ in range(20):
+        _, anchor, frame, tau, s, Ps = _moving_case(rng)
+        w_off = tuple(rng.normal(0.0, 10.0, 3))
+        ps = tuple(Ps[i, j] for i, j in COV6_INDEX)
+        xc, pc = idp6_cartesian(tuple(s), tuple(anchor), w_off, tau, frame, ps)
+        x = (*xc, *s, *anchor, *w_off, tau, *frame, 0.0)
+        vel = tuple(-v for v in w_off)  # V_v, as in the env: W = -V_v
+        acc, d = tuple(rng.normal(0, 5, 3)), 0.1
+        nx, npc = filt.predict(x, (*pc, *ps), vel, acc, d)
+        assert nx[6:12] == x[6:12] and npc[21:] == ps and nx[19:] == x[19:]
+        assert nx[18] == pytest.approx(tau + d, abs=1e-15)
+        np.testing.assert_allclose(nx[15:18], np.array(w_off) - np.array(acc) * d, rtol=1e-15)
+        b = propagate_relative_components(tuple(anchor), vel, acc, d)
+        np.testing.assert_allclose(nx[12:15], b, rtol=1e-15)
+        ref_x, ref_p = idp6_cartesian(tuple(s), tuple(b), tuple(nx[15:18]), nx[18], frame, ps)
+        np.testing.assert_allclose(nx[:6], ref_x, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(_mat(npc[:21]), _mat(ref_p), rtol=1e-10, atol=1e-14)
+
+
+def test_the_moving_first_measurement_covariance_is_the_first_order_one() -> None:
+    """The first measurement with a nonzero V_t^- (not reached in the missions, where it is 0
+    then): w = rho V_t^-, cov(w) = rho^2 P_VV^- + V_t V_t^T var(rho), cov(rho, w) = V_t
+    var(rho), P_s positive definite."""
+    filt = InverseDepthPositionVelocityFilter(2.0)
+    att = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    x_pub, p_pub = filt.initial((80.0, 5.0, -3.0), (-10.0, 0.0, 0.0), 20.0)
+    x0 = list(filt.initial((80.0, 5.0, -3.0), (-10.0, 0.0, 0.0), 20.0)[0])
+    x0[15:18] = (0.0, 0.0, 0.0)  # W = 0 while V^- = 10 ft/s: V_t^- = (10, 0, 0)
+    new_x, new_p = filt.update(tuple(x0), p_pub, (0.06, -0.04), att, 1.0)
+    rho, vt = new_x[8], np.array([10.0, 0.0, 0.0])
+    P = _mat(new_p[21:])
+    np.testing.assert_allclose(new_x[9:12], rho * vt, rtol=1e-12)
+    expected = rho**2 * 4.0 * np.eye(3) + np.outer(vt, vt) * P[2, 2]
+    np.testing.assert_allclose(P[3:, 3:], expected, rtol=1e-12)
+    np.testing.assert_allclose(P[2, 3:], vt * P[2, 2], rtol=1e-12)
+    np.linalg.cholesky(P)
+
+
+def test_the_moving_inverse_depth_floor() -> None:
+    """An image point that pulls the depth beyond 1000 ft floors rho at RHO_MIN_MOVING (to
+    the re-centring's factor), the published covariance positive definite."""
+    from vision_guidance_env.filters import RHO_MIN_MOVING, anchor_frame
+
+    filt = InverseDepthPositionVelocityFilter(2.0)
+    att = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # looking along X
+    frame = anchor_frame(1.0, 0.25, 0.0)
+    anchor = (0.0, -5.0, 0.0)
+    s = (0.0, 0.0, math.hypot(1.0, 0.25) / 20.0, 0.0, 0.0, 0.0)  # 20 ft from the anchor
+    ps = (1e-8, 1e-8, 4e-3, 1e-8, 1e-8, 1e-8) + (0.0,) * 15
+    xc, pc = idp6_cartesian(s, anchor, (0.0, 0.0, 0.0), 0.0, frame, ps)
+    x = (*xc, *s, *anchor, 0.0, 0.0, 0.0, 0.0, *frame, 0.0)
+    new_x, new_p = filt.update(x, (*pc, *ps), (0.3, 0.0), att, 1e-3)
+    assert new_x[8] == pytest.approx(RHO_MIN_MOVING, rel=1e-2) and new_x[8] <= RHO_MIN_MOVING
+    np.linalg.cholesky(_mat(new_p[:21]))

@@ -83,13 +83,14 @@ SPREAD_PUBLISHED = 0.1
 """The published inverse depth is at least this times its std (``idp_cartesian``)."""
 
 ITERATIONS = 3
+"""Linearisations of the ``"iekf"`` update (1 would be the EKF)."""
 
 RHO_MIN_MOVING = RHO_PUBLISHED
 """Smallest inverse depth the moving target's ``"idp"`` filter keeps [1/ft] (1000 ft; the
 missions' points are within about 200 ft). Its depth-scaled noise sigma^2 rho^2 makes a point
-the filter puts far away look nearly noiseless; at ``RHO_MIN`` (1e5 ft) EO's runs with the
-gimbal camera reached published covariances of condition 1e13 (a negative NEES)."""
-"""Linearisations of the ``"iekf"`` update (1 would be the EKF)."""
+the filter puts far away look nearly noiseless: with this set to ``RHO_MIN`` (1e5 ft), EO's
+runs with the gimbal camera reached published covariances of condition 1e13 (a negative
+NEES in the batched env's diagnostics, seed 3)."""
 
 
 def _ops(value: Any) -> Any:
@@ -710,10 +711,10 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
     s, so the depth-scaled measurement is c0 (z - h) = M [v1, v2, B, tau I] (s - s_hat) +
     noise, of variance sigma^2 rho^2 (as ``"idp"``'s), applied by ``_ud6.update6_full``; an
     update that would put the point behind the camera is not taken, rho is floored at
-    ``RHO_MIN_MOVING``, and the frame is recentred (``recentre6``). The anchor stays at the first
-    measurement: re-anchoring at the vehicle after every update (the same point and velocity,
-    first order), tried, put fewer steps in the consistency band (random scenario under OSA,
-    200 runs: 197 of 200 against 200; paper scenario 117 against 143).
+    ``RHO_MIN_MOVING``, and the frame is recentred (``recentre6``; rho / n, so a floored rho
+    may end a part of a percent below it). The anchor stays at the first measurement:
+    re-anchoring at the vehicle after every update (the same point and velocity, first
+    order) was tried and put fewer steps in the consistency band; not kept.
 
     The observation's [X; V] and covariance are the first-order transform of (s, P_s)
     (``idp6_cartesian``; V = w / rho + W with W = -V_v, the vehicle's velocity, propagated as
@@ -721,9 +722,10 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
     (``ekf.predict6_components``): exact for the transform, whose Jacobian at tau + d is Phi
     times the one at tau. Until the first measurement it publishes the EKF's prior; that
     measurement sets the frame, bearing and inverse depth as ``"idp"``'s do (from the image
-    point and the predicted position block P_XX^-) and w = rho V_t^- with covariance rho^2
-    P_VV^- (V_t^- = V^- - W, 0 before any update), uncorrelated with the bearing and depth
-    (P_XV^- is dropped there).
+    point and the predicted position block P_XX^-) and w = rho V_t^- (V_t^- = V^- - W, 0
+    before any update), to first order of covariance rho^2 P_VV^- + V_t^- V_t^-^T var(rho)
+    and cross-covariance V_t^- var(rho) with rho, none with the bearing (P_XV^- is dropped
+    there).
 
     State (29 entries): X_hat, V_hat (the published 6), alpha, beta, rho, w (3), B (3), W (3),
     tau, u0, v1, v2 (9), the not-yet-measured flag; covariance (42): the published P (21),
@@ -784,14 +786,17 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
         """The state and covariance (without the flag) at the first image point."""
         three = InverseDepthFilter._first_measurement(x[:3], _position_block(p), z, att, sigma)
         frame = three[0][9:18]
-        sa, sb, sr, sab = three[1][6], three[1][7], three[1][8], three[1][9]
+        sa, sb, sab = three[1][6], three[1][7], three[1][9]
         rho = three[0][5]
         w_off = x[15:18]
         vt = (x[3] - w_off[0], x[4] - w_off[1], x[5] - w_off[2])  # V_t^- [ft/s]
         w = (rho * vt[0], rho * vt[1], rho * vt[2])
         K = _K6
         r2 = rho * rho
-        vv = [[r2 * p[K[3 + i][3 + j]] for j in range(3)] for i in range(3)]  # rho^2 P_VV^-
+        sr = three[1][8]  # var(rho)
+        vv = [  # cov(w) = rho^2 P_VV^- + V_t V_t^T var(rho), first order
+            [r2 * p[K[3 + i][3 + j]] + vt[i] * vt[j] * sr for j in range(3)] for i in range(3)
+        ]
         zero = 0.0 * rho
         # P_s in COV6_INDEX order: the diagonal, then (0,1..5), (1,2..5), (2,3..5), (3,4..5), (4,5)
         ps = (
