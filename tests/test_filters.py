@@ -728,7 +728,6 @@ def test_the_moving_inverse_depth_filter_publishes_the_ekfs_prior_until_it_measu
     np.testing.assert_allclose(x[19:22], los / np.linalg.norm(los), atol=1e-12)
 
 
-
 def test_the_moving_inverse_depth_filter_is_consistent_under_osa() -> None:
     """The consistency test on the moving target's random scenario under OSA, 100 runs: the
     EKF's average NEES is outside the band at nearly every step, idp's inside at most (200 of
