@@ -143,6 +143,12 @@ class AmortisedPlanner(ScriptedPolicy):
             self.weights_path: Path | None = None
             self.weights = check_weights(weights)
         else:
+            if weights is None and m.name not in SHIPPED_WEIGHTS:
+                raise ValueError(
+                    f"no shipped msa_net network for the {m.name} mission (shipped: "
+                    f"{list(SHIPPED_WEIGHTS)}); pass weights=PATH (vision-guidance imitate "
+                    "writes one)"
+                )
             self.weights_path = Path(SHIPPED_WEIGHTS[m.name] if weights is None else weights)
             self.weights, trained = load_weights(self.weights_path, self.layout.size)
             for key in STATIC_KEYS:
