@@ -165,3 +165,12 @@ def test_imitate_refuses_bad_settings_before_any_work(
     done = run_cli("imitate", *args, cwd=tmp_path, timeout=120)
     assert done.returncode == 2 and message in done.stderr, done.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_mission_without_a_shipped_network_is_refused_naming_the_shipped(monkeypatch) -> None:
+    import policies.amortised as amortised
+
+    monkeypatch.setattr(amortised, "SHIPPED_WEIGHTS", {"rendezvous": DEFAULT_WEIGHTS})
+    with pytest.raises(ValueError, match="no shipped msa_net network for the moving_target"):
+        make_policy("msa_net", gym.make(MT))
+    make_policy("msa_net", gym.make(MT), weights=SHIPPED_WEIGHTS["moving_target"])  # a path: ok
