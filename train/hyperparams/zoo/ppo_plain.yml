@@ -45,22 +45,22 @@ VisionGuidance/ObstacleAvoidance-v0:
   callback:
   - train.zoo.MedianCostCallback: {eval_freq: 250000, episodes: 100}
 VisionGuidance/MovingTarget-v0:
-  n_timesteps: 600000.0
-  n_envs: 8
+  n_timesteps: 3000000.0
+  n_envs: 64
   policy: MlpPolicy
-  n_steps: 1024
-  batch_size: 256
-  n_epochs: 10
+  n_steps: 256
+  batch_size: 4096
+  n_epochs: 5
   gamma: 1.0
   gae_lambda: 0.99
-  learning_rate: 0.0001
+  learning_rate: 0.0003
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs:
-    net_arch: [64, 64]
+    net_arch: [256, 256]
     log_std_init: -1.5
   normalize: {norm_obs: true, norm_reward: true, clip_reward: 100000.0}
   env_kwargs: {scenario: random}
-  env_wrapper: [train.wrappers.CostToGoShaping]
+  env_wrapper: [train.wrappers.CostToGoShaping, policies.features.ObservationFeatures]
   callback:
-  - train.zoo.MedianCostCallback: {eval_freq: 25000, episodes: 20}
+  - train.zoo.MedianCostCallback: {eval_freq: 250000, episodes: 100}
