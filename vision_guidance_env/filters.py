@@ -192,20 +192,31 @@ def recentre(s: Sequence, frame: Sequence, ps: Sequence) -> tuple:
     [-rho v1.u0' / n^2, -rho v2.u0' / n^2, 1 / n]], so that the published Cartesian
     estimate and covariance are unchanged (J' T = J)."""
     al, be, rho = s
+    new, inv, (a1, a2, c1, c2, u1, u2) = _turned_frame(al, be, frame)
+    t = (
+        a1 * inv, a2 * inv, 0.0 * inv,
+        c1 * inv, c2 * inv, 0.0 * inv,
+        -rho * u1 * inv * inv, -rho * u2 * inv * inv, inv,
+    )  # fmt: skip
+    zero = 0.0 * rho
+    return (zero, zero, rho * inv), new, _congruence(t, ps)
+
+
+def _turned_frame(al: Any, be: Any, frame: Sequence) -> tuple:
+    """The frame turned onto the bearing m = u0 + alpha v1 + beta v2 (``anchor_frame``, 9
+    entries), 1 / |m|, and the dot products (v1.v1', v2.v1', v1.v2', v2.v2', v1.u0', v2.u0')
+    of the old tangent axes with the new frame (``recentre``, ``recentre6``)."""
     u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
     mx, my, mz = u0x + al * v1x + be * v2x, u0y + al * v1y + be * v2y, u0z + al * v1z + be * v2z
     n = _sqrt(mx * mx + my * my + mz * mz)
     new = anchor_frame(mx, my, mz)
     ux, uy, uz, ax, ay, az, cx, cy, cz = new
-    inv = 1.0 / n
-    t = (
-        (v1x * ax + v1y * ay + v1z * az) * inv, (v2x * ax + v2y * ay + v2z * az) * inv, 0.0 * inv,
-        (v1x * cx + v1y * cy + v1z * cz) * inv, (v2x * cx + v2y * cy + v2z * cz) * inv, 0.0 * inv,
-        -rho * (v1x * ux + v1y * uy + v1z * uz) * inv * inv,
-        -rho * (v2x * ux + v2y * uy + v2z * uz) * inv * inv, inv,
+    dots = (
+        v1x * ax + v1y * ay + v1z * az, v2x * ax + v2y * ay + v2z * az,
+        v1x * cx + v1y * cy + v1z * cz, v2x * cx + v2y * cy + v2z * cz,
+        v1x * ux + v1y * uy + v1z * uz, v2x * ux + v2y * uy + v2z * uz,
     )  # fmt: skip
-    zero = 0.0 * rho
-    return (zero, zero, rho * inv), new, _congruence(t, ps)
+    return new, 1.0 / n, dots
 
 
 DEPTH_FLOOR = 1.0
@@ -309,6 +320,17 @@ class InverseDepthFilter(_PublishedFirst):
     ) -> tuple:
         """The state and covariance (without the flag) initialised from the first image point
         (class docstring)."""
+        s, frame, ps = InverseDepthFilter._first_bearing_and_depth(x, p, z, att, sigma)
+        anchor = (0.0 * s[2], 0.0 * s[2], 0.0 * s[2])  # the vehicle now
+        xc, pc = idp_cartesian(s, anchor, frame, ps)
+        return (*xc, *s, *anchor, *frame), (*pc, *ps)
+
+    @staticmethod
+    def _first_bearing_and_depth(
+        x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float
+    ) -> tuple:
+        """``(s, frame, P_s)`` from the first image point ``z`` and the prior X_hat^- = ``x[:3]``
+        [ft], P^- = ``p[:6]`` (class docstring); the anchor is the vehicle then."""
         # the measured line of sight L_c^T (1, z1, z2) (camera rows: L_c X = camera coords)
         lx = att[0] + att[3] * z[0] + att[6] * z[1]
         ly = att[1] + att[4] * z[0] + att[7] * z[1]
@@ -338,9 +360,7 @@ class InverseDepthFilter(_PublishedFirst):
         rho2 = rho * rho
         ps = (v * (1.0 - w1 * w1), v * (1.0 - w2 * w2), var_t * (rho2 * rho2),
               -v * w1 * w2, zero, zero)  # fmt: skip
-        anchor = (zero, zero, zero)  # the vehicle now
-        xc, pc = idp_cartesian(s, anchor, frame, ps)
-        return (*xc, *s, *anchor, *frame), (*pc, *ps)
+        return s, frame, ps
 
     @staticmethod
     def _tracked_update(
@@ -678,18 +698,12 @@ def recentre6(s: Sequence, frame: Sequence, ps: Sequence) -> tuple:
     beta v2|), P_s' = T P_s T^T with ``recentre``'s rows for (alpha, beta, rho) and dw'/ds =
     [-w v1.u0' / n^2, -w v2.u0' / n^2, 0, I / n]."""
     al, be, rho, w0, w1, w2 = s
-    u0x, u0y, u0z, v1x, v1y, v1z, v2x, v2y, v2z = frame
-    mx, my, mz = u0x + al * v1x + be * v2x, u0y + al * v1y + be * v2y, u0z + al * v1z + be * v2z
-    n = _sqrt(mx * mx + my * my + mz * mz)
-    new = anchor_frame(mx, my, mz)
-    ux, uy, uz, ax, ay, az, cx, cy, cz = new
-    inv = 1.0 / n
+    new, inv, (a1, a2, c1, c2, u1, u2) = _turned_frame(al, be, frame)
     zero = 0.0 * inv
-    g1 = -(v1x * ux + v1y * uy + v1z * uz) * inv * inv  # d(1/n)/d alpha
-    g2 = -(v2x * ux + v2y * uy + v2z * uz) * inv * inv
+    g1 = -u1 * inv * inv  # d(1/n)/d alpha
+    g2 = -u2 * inv * inv
     t = (  # ds'/ds, the nonzero entries row by row (_ud6.recentre6_congruence)
-        (v1x * ax + v1y * ay + v1z * az) * inv, (v2x * ax + v2y * ay + v2z * az) * inv,
-        (v1x * cx + v1y * cy + v1z * cz) * inv, (v2x * cx + v2y * cy + v2z * cz) * inv,
+        a1 * inv, a2 * inv, c1 * inv, c2 * inv,
         rho * g1, rho * g2, inv,
         w0 * g1, w0 * g2, inv, w1 * g1, w1 * g2, inv, w2 * g1, w2 * g2, inv,
     )  # fmt: skip
@@ -781,19 +795,18 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
             lambda: self._tracked(x, p, z, att, sigma),
         )
 
-    @staticmethod
-    def _first(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
+    def _first(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
         """The state and covariance (without the flag) at the first image point."""
-        three = InverseDepthFilter._first_measurement(x[:3], _position_block(p), z, att, sigma)
-        frame = three[0][9:18]
-        sa, sb, sab = three[1][6], three[1][7], three[1][9]
-        rho = three[0][5]
+        s3, frame, ps3 = InverseDepthFilter._first_bearing_and_depth(
+            x[:3], self.position_cov(p), z, att, sigma
+        )
+        sa, sb, sr, sab = ps3[0], ps3[1], ps3[2], ps3[3]
+        rho = s3[2]
         w_off = x[15:18]
         vt = (x[3] - w_off[0], x[4] - w_off[1], x[5] - w_off[2])  # V_t^- [ft/s]
         w = (rho * vt[0], rho * vt[1], rho * vt[2])
         K = _K6
         r2 = rho * rho
-        sr = three[1][8]  # var(rho)
         vv = [  # cov(w) = rho^2 P_VV^- + V_t V_t^T var(rho), first order
             [r2 * p[K[3 + i][3 + j]] + vt[i] * vt[j] * sr for j in range(3)] for i in range(3)
         ]
@@ -861,12 +874,6 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
     def observed_cov(self, p: Sequence) -> tuple:
         """The published P as the observation publishes it (``observed_covariance``)."""
         return super().observed_cov(p[:21])
-
-
-def _position_block(p: Sequence) -> tuple:
-    """The position block P_XX (6 entries, ``COV_INDEX``) of a 6-state covariance (21)."""
-    K = _K6
-    return (p[0], p[1], p[2], p[K[0][1]], p[K[0][2]], p[K[1][2]])
 
 
 FILTERS6: dict[str, type[PositionVelocityFilter]] = {
