@@ -118,16 +118,18 @@ def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -
     assert proc.returncode == 0, proc.stderr
     # plain, residual (and residual-cc: obstacles), three seeds each
     agents = {"rendezvous-v0": 6, "obstacleavoidance-v0": 9, "movingtarget-v0": 6}
-    laws = {
-        "rendezvous-v0": ["oracle", "eo", "osa", "msa", "msa_net"],
-        "obstacleavoidance-v0": ["eo", "osa", "eo-margin", "osa-margin", "eo-cc", "osa-cc"],
-        "movingtarget-v0": ["oracle", "eo", "osa", "msa", "msa_net"],
+    laws = ["eo", "osa", "aopt", "dopt", "perp"]
+    lq = ["oracle", *laws, "msa", "msa20", "msa_net"]
+    laws_of = {
+        "rendezvous-v0": lq,
+        "obstacleavoidance-v0": [*laws, "eo-margin", "osa-margin", "eo-cc", "osa-cc"],
+        "movingtarget-v0": lq,
     }
     for stem, n_agents in agents.items():
         for suffix in ("", "_scenario-random"):
             meta = json.loads((tmp_path / f"{stem}{suffix}.json").read_text())
             names = [s["policy"] for s in meta["summary"]]
-            assert names[: len(laws[stem])] == laws[stem]
+            assert names[: len(laws_of[stem])] == laws_of[stem]
             assert sum(n.startswith("ppo:") for n in names) == n_agents
     figures = tmp_path / "figures"
     assert (figures / "rendezvous_learning_curve.png").stat().st_size > 0

@@ -318,11 +318,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """EO vs OSA (and the shipped PPO agents) on the three missions, on the paper scenario and
     the random distribution, over ``--episodes`` seeds; then the figures.
 
-    The obstacle mission also runs the labelled ``*-margin`` and ``*-cc`` (chance-constrained
-    cone) variants (identical to the plain laws in the rendezvous, so not repeated there); the
-    missions with an LQ goal the oracle bound, the multi-step law msa and its network msa_net
-    (ours; msa's decisions on the moving target take most of the demo's time, about a quarter
-    of an hour per thousand episodes and scenario).
+    Every mission also runs the information laws aopt, dopt and perp (ours). The obstacle
+    mission runs the labelled ``*-margin`` and ``*-cc`` (chance-constrained cone) variants
+    (identical to the plain laws in the rendezvous, so not repeated there); the missions with an
+    LQ goal the oracle bound, the multi-step laws msa and msa20 and msa's network msa_net (ours;
+    msa's and msa20's decisions on the moving target take most of the demo's time).
     """
     missing = _plot_extra_missing()  # the demo ends with the figures: checked first
     if missing:
@@ -335,14 +335,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     except ImportError:
         have_sb3 = False
     for env_id in DEMO_ENVS:
-        laws = ["eo", "osa"]
+        laws = ["eo", "osa", "aopt", "dopt", "perp"]  # the paper's laws; information (ours)
         mission = vision_guidance_env.mission_class(env_id)
         if mission.avoids_points:  # the margin widens an avoidance geometry; -cc: chance cone
             laws += ["eo-margin", "osa-margin", "eo-cc", "osa-cc"]
-        else:
-            laws = ["oracle", *laws]  # an LQ goal: the perfect-information bound
-        if not mission.avoids_points:  # the multi-step law and its network
-            laws += ["msa", "msa_net"]
+        else:  # an LQ goal: the perfect-information bound, the multi-step laws, their network
+            laws = ["oracle", *laws, "msa", "msa20", "msa_net"]
         agents = shipped_agents(env_id) if have_sb3 else []
         if not agents:
             print(
