@@ -101,36 +101,67 @@ def observation_features(obs: NDArray[np.floating], layout: ObservationLayout) -
     return feats[0] if single else feats
 
 
+_FloatStep = tuple[str, int, int, int | None, int, tuple[tuple[int, int, int], ...]]
+_FLOAT_PLANS: dict[int, tuple[ObservationLayout, list[_FloatStep]]] = {}
+
+
+def _float_plan(layout: ObservationLayout) -> list[_FloatStep]:
+    """``observation_features_floats``' walk over ``layout``, worked out once per layout: each
+    field's kind (``"position"``, ``"covariance"`` or ``"raw"``), its start and stop, the index
+    of its point's detected flag (``None``: always seen), the covariance's k and its
+    off-diagonal entries (m, i, j)."""
+    cached = _FLOAT_PLANS.get(id(layout))
+    if cached is not None and cached[0] is layout:
+        return cached[1]
+    plan: list[_FloatStep] = []
+    for f in layout.fields:
+        sl = layout.slices[f.name]
+        flag = f"{_point(f.name)}_detected"
+        seen_at = layout.slices[flag].start if flag in layout.slices else None
+        k = 0
+        off: tuple[tuple[int, int, int], ...] = ()
+        if _is_position(f.name):
+            kind = "position"
+        elif f.name.endswith("covariance"):
+            kind = "covariance"
+            k = int(round((math.sqrt(8 * f.size + 1) - 1) / 2))  # f.size = k (k + 1) / 2
+            off = tuple((m, i, j) for m, (i, j) in enumerate(cov_index(k)) if m >= k)
+        else:
+            kind = "raw"
+        plan.append((kind, sl.start, sl.stop, seen_at, k, off))
+    if len(_FLOAT_PLANS) > 64:
+        _FLOAT_PLANS.clear()
+    _FLOAT_PLANS[id(layout)] = (layout, plan)
+    return plan
+
+
 def observation_features_floats(o: Sequence[float], layout: ObservationLayout) -> list[float]:
     """``observation_features`` of one observation given as Python floats (its entries), in
     Python floats: the same numbers before the float32 cast (tested), without the numpy calls
-    that cost a single decision about 30 us."""
+    that cost a single decision about 30 us (the walk over the layout worked out once,
+    ``_float_plan``)."""
     out: list[float] = []
     log10, sqrt = math.log10, math.sqrt
-    for f in layout.fields:
-        sl = layout.slices[f.name]
-        block = o[sl.start : sl.stop]
-        flag = f"{_point(f.name)}_detected"
-        seen = o[layout.slices[flag].start] > 0.5 if flag in layout.slices else True
-        if _is_position(f.name):
+    for kind, start, stop, seen_at, k, off in _float_plan(layout):
+        block = o[start:stop]
+        seen = seen_at is None or o[seen_at] > 0.5
+        if kind == "position":
             r = max(sqrt(sum(v * v for v in block)), RANGE_FLOOR)  # |X_hat| [ft]
             out += (
                 [v / r for v in block] + [log10(r)] if seen else [0.0] * len(block) + [UNSEEN_LOG]
             )
-        elif f.name.endswith("covariance"):
-            k = int(round((math.sqrt(8 * f.size + 1) - 1) / 2))
-            var = [max(v, VARIANCE_FLOOR) for v in block[:k]]
+        elif kind == "covariance":
             if not seen:
-                out += [UNSEEN_LOG] * k + [0.0] * (f.size - k)
+                out += [UNSEEN_LOG] * k + [0.0] * (stop - start - k)
                 continue
+            var = [max(v, VARIANCE_FLOOR) for v in block[:k]]
             std = [sqrt(v) for v in var]
             out += [log10(v) for v in var]
-            for m, (i, j) in enumerate(cov_index(k)):
-                if m >= k:
-                    c = block[m] / (std[i] * std[j])
-                    out.append(-1.0 if c < -1.0 else 1.0 if c > 1.0 else c)
+            for m, i, j in off:
+                c = block[m] / (std[i] * std[j])
+                out.append(-1.0 if c < -1.0 else 1.0 if c > 1.0 else c)
         else:
-            out += list(block)
+            out += block
     bound = FEATURE_BOUND
     return [-bound if v < -bound else bound if v > bound else v for v in out]
 
