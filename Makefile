@@ -1,4 +1,5 @@
-# Quick start: `make demo` (EO vs OSA table and the paper's figures) and `make test`.
+# Quick start: `make demo` (every law, the bound and the agents on the three missions; the
+# paper's figures; EPISODES=100 for a quick look) and `make test`.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin

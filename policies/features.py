@@ -109,7 +109,8 @@ def _float_plan(layout: ObservationLayout) -> list[_FloatStep]:
     """``observation_features_floats``' walk over ``layout``, worked out once per layout: each
     field's kind (``"position"``, ``"covariance"`` or ``"raw"``), its start and stop, the index
     of its point's detected flag (``None``: always seen), the covariance's k and its
-    off-diagonal entries (m, i, j)."""
+    off-diagonal entries (m, i, j). Layouts are treated as immutable (none is changed after
+    its env is built): the plan is kept per layout object."""
     cached = _FLOAT_PLANS.get(id(layout))
     if cached is not None and cached[0] is layout:
         return cached[1]
@@ -161,7 +162,7 @@ def observation_features_floats(o: Sequence[float], layout: ObservationLayout) -
                 c = block[m] / (std[i] * std[j])
                 out.append(-1.0 if c < -1.0 else 1.0 if c > 1.0 else c)
         else:
-            out += block
+            out.extend(block)  # not +=: an ndarray block would add, not append
     bound = FEATURE_BOUND
     return [-bound if v < -bound else bound if v > bound else v for v in out]
 

@@ -92,6 +92,9 @@ def test_an_unseen_obstacle_has_placeholder_features_not_the_nearest_point() -> 
     )  # fmt: skip
     np.testing.assert_array_equal(feats[start : start + 4], [0.0, 0.0, 0.0, 2.0])
     np.testing.assert_array_equal(feats[start + 4 : start + 10], [2.0, 2.0, 2.0, 0.0, 0.0, 0.0])
+    for o in (obs.tolist(), tuple(obs.tolist()), obs):  # the float fast path, on any sequence
+        floats = observation_features_floats(o, layout)
+        np.testing.assert_array_equal(np.asarray(floats, dtype=np.float32), feats)
 
 
 @pytest.mark.parametrize("env_id", IDS)

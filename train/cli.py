@@ -315,8 +315,8 @@ def shipped_agents(env_id: str) -> list[str]:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """EO vs OSA (and the shipped PPO agents) on the three missions, on the paper scenario and
-    the random distribution, over ``--episodes`` seeds; then the figures.
+    """Every law, the oracle bound and the shipped PPO agents on the three missions, on the
+    paper scenario and the random distribution, over ``--episodes`` seeds; then the figures.
 
     Every mission also runs the information laws aopt, dopt and perp (ours). The obstacle
     mission runs the labelled ``*-margin`` and ``*-cc`` (chance-constrained cone) variants
@@ -339,7 +339,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         mission = vision_guidance_env.mission_class(env_id)
         if mission.avoids_points:  # the margin widens an avoidance geometry; -cc: chance cone
             laws += ["eo-margin", "osa-margin", "eo-cc", "osa-cc"]
-        else:  # an LQ goal: the perfect-information bound, the multi-step laws, their network
+        else:  # an LQ goal: the perfect-information bound, the multi-step laws, msa's network
             laws = ["oracle", *laws, "msa", "msa20", "msa_net"]
         agents = shipped_agents(env_id) if have_sb3 else []
         if not agents:
@@ -841,7 +841,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.set_defaults(func=cmd_report)
 
-    demo = sub.add_parser("demo", help="EO vs OSA on both missions, table and figures")
+    demo = sub.add_parser(
+        "demo", help="every law, the bound and the agents on the three missions; tables, figures"
+    )
     demo.add_argument("--episodes", type=int, default=1000)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--out", default="results")
