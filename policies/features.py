@@ -55,66 +55,20 @@ def feature_size(layout: ObservationLayout) -> int:
     return layout.size + sum(1 for f in layout.fields if _is_position(f.name))
 
 
-def observation_features(obs: NDArray[np.floating], layout: ObservationLayout) -> NDArray:
-    """The features of observations ``(n,)`` or ``(B, n)`` of ``layout``: ``(m,)`` or
-    ``(B, m)`` float32, ``m = feature_size(layout)``; see the module docstring."""
-    x = np.asarray(obs, dtype=np.float64)
-    single = x.ndim == 1
-    batch = x[None, :] if single else x
-    if batch.ndim != 2 or batch.shape[1] != layout.size:
-        raise ValueError(
-            f"observation must have shape ({layout.size},) or (B, {layout.size}), got {x.shape}"
-        )
-    if not np.all(np.isfinite(batch)):
-        raise ValueError("observation must be finite to compute its features")
-    parts: list[NDArray[np.float64]] = []
-    for f in layout.fields:
-        block = batch[:, layout[f.name]]
-        flag = f"{_point(f.name)}_detected"
-        seen = batch[:, layout[flag]] > 0.5 if flag in layout.slices else None  # (B, 1)
-        if _is_position(f.name):
-            r = np.sqrt(np.sum(block * block, axis=1, keepdims=True))  # |X_hat| [ft]
-            r_floor = np.maximum(r, RANGE_FLOOR)
-            unit, log_r = block / r_floor, np.log10(r_floor)
-            if seen is not None:
-                unit, log_r = np.where(seen, unit, 0.0), np.where(seen, log_r, UNSEEN_LOG)
-            parts += [unit, log_r]
-        elif f.name.endswith("covariance"):
-            k = int(round((math.sqrt(8 * f.size + 1) - 1) / 2))  # f.size = k (k + 1) / 2
-            pairs = cov_index(k)
-            var = np.maximum(block[:, :k], VARIANCE_FLOOR)
-            std = np.sqrt(var)
-            log_var = np.log10(var)
-            corr = [
-                block[:, m] / (std[:, i] * std[:, j]) for m, (i, j) in enumerate(pairs) if m >= k
-            ]
-            if seen is not None:
-                log_var = np.where(seen, log_var, UNSEEN_LOG)
-            parts.append(log_var)
-            if corr:
-                c = np.clip(np.stack(corr, axis=1), -1.0, 1.0)
-                parts.append(c if seen is None else np.where(seen, c, 0.0))
-        else:
-            parts.append(block)
-    out = np.clip(np.concatenate(parts, axis=1), -FEATURE_BOUND, FEATURE_BOUND)
-    feats = out.astype(np.float32)
-    return feats[0] if single else feats
+_FeatureStep = tuple[str, int, int, int | None, int, tuple[tuple[int, int, int], ...]]
+_FEATURE_PLANS: dict[int, tuple[ObservationLayout, list[_FeatureStep]]] = {}
 
 
-_FloatStep = tuple[str, int, int, int | None, int, tuple[tuple[int, int, int], ...]]
-_FLOAT_PLANS: dict[int, tuple[ObservationLayout, list[_FloatStep]]] = {}
-
-
-def _float_plan(layout: ObservationLayout) -> list[_FloatStep]:
-    """``observation_features_floats``' walk over ``layout``, worked out once per layout: each
-    field's kind (``"position"``, ``"covariance"`` or ``"raw"``), its start and stop, the index
-    of its point's detected flag (``None``: always seen), the covariance's k and its
-    off-diagonal entries (m, i, j). Layouts are treated as immutable (none is changed after
-    its env is built): the plan is kept per layout object."""
-    cached = _FLOAT_PLANS.get(id(layout))
+def _feature_plan(layout: ObservationLayout) -> list[_FeatureStep]:
+    """The features' walk over ``layout`` (``observation_features`` and its float form), worked
+    out once per layout: each field's kind (``"position"``, ``"covariance"`` or ``"raw"``), its
+    start and stop, the index of its point's detected flag (``None``: always seen), the
+    covariance's k and its off-diagonal entries (m, i, j). Layouts are treated as immutable
+    (none is changed after its env is built): the plan is kept per layout object."""
+    cached = _FEATURE_PLANS.get(id(layout))
     if cached is not None and cached[0] is layout:
         return cached[1]
-    plan: list[_FloatStep] = []
+    plan: list[_FeatureStep] = []
     for f in layout.fields:
         sl = layout.slices[f.name]
         flag = f"{_point(f.name)}_detected"
@@ -130,20 +84,61 @@ def _float_plan(layout: ObservationLayout) -> list[_FloatStep]:
         else:
             kind = "raw"
         plan.append((kind, sl.start, sl.stop, seen_at, k, off))
-    if len(_FLOAT_PLANS) > 64:
-        _FLOAT_PLANS.clear()
-    _FLOAT_PLANS[id(layout)] = (layout, plan)
+    if len(_FEATURE_PLANS) > 64:
+        _FEATURE_PLANS.clear()
+    _FEATURE_PLANS[id(layout)] = (layout, plan)
     return plan
+
+
+def observation_features(obs: NDArray[np.floating], layout: ObservationLayout) -> NDArray:
+    """The features of observations ``(n,)`` or ``(B, n)`` of ``layout``: ``(m,)`` or
+    ``(B, m)`` float32, ``m = feature_size(layout)``; see the module docstring."""
+    x = np.asarray(obs, dtype=np.float64)
+    single = x.ndim == 1
+    batch = x[None, :] if single else x
+    if batch.ndim != 2 or batch.shape[1] != layout.size:
+        raise ValueError(
+            f"observation must have shape ({layout.size},) or (B, {layout.size}), got {x.shape}"
+        )
+    if not np.all(np.isfinite(batch)):
+        raise ValueError("observation must be finite to compute its features")
+    parts: list[NDArray[np.float64]] = []
+    for kind, start, stop, seen_at, k, off in _feature_plan(layout):
+        block = batch[:, start:stop]
+        seen = None if seen_at is None else batch[:, seen_at : seen_at + 1] > 0.5  # (B, 1)
+        if kind == "position":
+            r = np.sqrt(np.sum(block * block, axis=1, keepdims=True))  # |X_hat| [ft]
+            r_floor = np.maximum(r, RANGE_FLOOR)
+            unit, log_r = block / r_floor, np.log10(r_floor)
+            if seen is not None:
+                unit, log_r = np.where(seen, unit, 0.0), np.where(seen, log_r, UNSEEN_LOG)
+            parts += [unit, log_r]
+        elif kind == "covariance":
+            var = np.maximum(block[:, :k], VARIANCE_FLOOR)
+            std = np.sqrt(var)
+            log_var = np.log10(var)
+            corr = [block[:, m] / (std[:, i] * std[:, j]) for m, i, j in off]
+            if seen is not None:
+                log_var = np.where(seen, log_var, UNSEEN_LOG)
+            parts.append(log_var)
+            if corr:
+                c = np.clip(np.stack(corr, axis=1), -1.0, 1.0)
+                parts.append(c if seen is None else np.where(seen, c, 0.0))
+        else:
+            parts.append(block)
+    out = np.clip(np.concatenate(parts, axis=1), -FEATURE_BOUND, FEATURE_BOUND)
+    feats = out.astype(np.float32)
+    return feats[0] if single else feats
 
 
 def observation_features_floats(o: Sequence[float], layout: ObservationLayout) -> list[float]:
     """``observation_features`` of one observation given as Python floats (its entries), in
     Python floats: the same numbers before the float32 cast (tested), without the numpy calls
     that cost a single decision about 30 us (the walk over the layout worked out once,
-    ``_float_plan``)."""
+    ``_feature_plan``)."""
     out: list[float] = []
     log10, sqrt = math.log10, math.sqrt
-    for kind, start, stop, seen_at, k, off in _float_plan(layout):
+    for kind, start, stop, seen_at, k, off in _feature_plan(layout):
         block = o[start:stop]
         seen = seen_at is None or o[seen_at] > 0.5
         if kind == "position":
