@@ -4,27 +4,34 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 EPISODES ?= 1000
-# the torch version the project is tested with: the same pin as pyproject.toml's train extra
-# (tests/test_packaging.py checks it), installed first on its own; where the configured package
-# index offers a CPU build of it (as on the test machine) that is the build installed
-TORCH := torch==2.13.0
+# Every install comes from a lock in requirements/ (`make lock` refreshes them: tools/lock.sh):
+# pip itself from requirements/pip.txt, every library and tool from the environment's lock
+# (torch 2.13.0, the CPU build, among them), then this package with --no-deps, so nothing
+# unpinned enters. NO_DEPS installs the package itself into a venv whose lock is in.
+NO_DEPS := --no-deps --no-build-isolation -e .
 
-.PHONY: demo test test-pythons test-ray lint venv install-demo install-dev clean
+.PHONY: demo test test-fast test-slow test-pythons test-ray lint lock venv install-demo \
+	install-dev clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -r requirements/pip.txt
 
 venv: $(BIN)/python
 
 # the demo scores the shipped PPO agents too, so it needs the train extra (torch pinned first)
 install-demo: venv
-	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[plot,train]"
+	$(BIN)/pip install -q -r requirements/demo.txt
+	$(BIN)/pip install -q $(NO_DEPS)
 
 install-dev: venv
-	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[dev]"
+	$(BIN)/pip install -q -r requirements/dev.txt
+	$(BIN)/pip install -q $(NO_DEPS)
+
+# refresh every lock from pyproject.toml's extras (LOCKS="dev demo" for some of them), then
+# review the diff and commit requirements/
+lock:
+	bash tools/lock.sh
 
 demo: install-demo
 	$(BIN)/vision-guidance demo --episodes $(EPISODES) --out results
@@ -46,9 +53,9 @@ test-pythons:
 RAY_VENV ?= .venv-ray
 test-ray:
 	$(PYTHON) -m venv $(RAY_VENV)
-	$(RAY_VENV)/bin/python -m pip install -q --upgrade pip
-	$(RAY_VENV)/bin/pip install -q "$(TORCH)"
-	$(RAY_VENV)/bin/pip install -q -e ".[ray,rllib,zoo,test]"
+	$(RAY_VENV)/bin/python -m pip install -q -r requirements/pip.txt
+	$(RAY_VENV)/bin/pip install -q -r requirements/ray.txt
+	$(RAY_VENV)/bin/pip install -q $(NO_DEPS)
 	$(RAY_VENV)/bin/python -m pytest -p no:cacheprovider tests/test_ray.py tests/test_zoo.py \
 		tests/test_sweep.py
 

@@ -127,6 +127,11 @@ class TrainedAgent:
                 'pip install "torch==2.13.0" "vision-guidance[train]"'
             ) from None
 
+        import torch
+
+        # one thread in inference as in training: a step's tiny network ran 30x slower with
+        # torch's default threads on a busy 2-core machine (125 against 4.3 us a step)
+        torch.set_num_threads(1)
         if checkpoint not in CHECKPOINTS:
             raise ValueError(f"checkpoint must be one of {list(CHECKPOINTS)}, got {checkpoint!r}")
         run_dir = Path(run_dir)

@@ -19,15 +19,13 @@ import numpy as np
 
 import vision_guidance_env
 from policies import POLICY_NAMES
+from train.demo import (
+    DEMO_ENVS,  # noqa: E402 - the missions of the demo and the figures
+    DEMO_EPISODES,
+)
 from train.horizon import DEFAULT_HORIZONS
 from train.parsing import run_folder_parts
 from train.sweep import DEFAULT_CHUNK
-
-DEMO_ENVS = (
-    "VisionGuidance/Rendezvous-v0",
-    "VisionGuidance/ObstacleAvoidance-v0",
-    "VisionGuidance/MovingTarget-v0",
-)
 
 
 def _env_kwargs(pairs: list[str]) -> dict[str, Any]:
@@ -60,19 +58,26 @@ def _machine() -> str:
 
 
 @contextmanager
-def _progress(total: int, desc: str) -> Iterator[Any]:
-    """A progress bar of ``total`` steps on stderr, for the ``with`` block: yields its
-    ``update`` (``None`` without tqdm) and closes the bar however the block ends."""
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        yield None
-        return
-    bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=False, disable=None)
-    try:
-        yield bar.update
-    finally:
-        bar.close()
+def _progress(total: float, desc: str) -> Iterator[Any]:
+    """Progress of ``total`` units on stderr for the ``with`` block (``train.progress``: a bar
+    on a terminal, log lines with an ETA otherwise); yields its ``update``."""
+    from train.progress import progress
+
+    with progress(total, desc) as update:
+        yield update
+
+
+def _refuse_existing(paths: list[Path], overwrite: bool) -> str | None:
+    """The error of a command about to replace files it wrote before (``None`` when none of
+    ``paths`` exists or ``--overwrite`` was given): results are never replaced silently."""
+    existing = [str(p) for p in paths if p.exists()]
+    if overwrite or not existing:
+        return None
+    more = f" and {len(existing) - 3} more" if len(existing) > 3 else ""
+    return (
+        f"{', '.join(existing[:3])}{more} exist(s); pass --overwrite to replace them, or choose "
+        "another --out"
+    )
 
 
 def _result_stem(env_id: str, env_kwargs: dict[str, Any]) -> str:
@@ -139,7 +144,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         print(f"error: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
         return 2
-    problem = _writable_dir(out_dir, "--out")
+    stems = [_result_stem(env_id, env_kwargs) for env_id in args.env]
+    problem = _refuse_existing(
+        [out_dir / f"{stem}.{ext}" for stem in stems for ext in ("csv", "json")],
+        args.overwrite,
+    ) or _writable_dir(out_dir, "--out")
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -225,7 +234,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             print(f"error: {problem} (cell {cell})", file=sys.stderr)
             return 2
     out_dir = Path(args.out)
-    problem = _writable_dir(out_dir, "--out")
+    planned = [out_dir / "sweep.csv", out_dir / "sweep.md"] + [
+        out_dir / f"{_result_stem(grid.env_id, cell)}.{ext}"
+        for cell in grid.cells()
+        for ext in ("csv", "json")
+    ]
+    problem = _refuse_existing(planned, args.overwrite) or _writable_dir(out_dir, "--out")
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -281,7 +295,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
     if missing:
         print(f"error: {missing}", file=sys.stderr)
         return 2
-    from train.figures import MISSIONS, make_figures
+    from train.figures import FIGURES, MISSIONS, make_figures
 
     env_kwargs = _env_kwargs(args.env_kwargs)
     for env_id in MISSIONS.values():  # the config of every mission drawn, before any work
@@ -290,17 +304,20 @@ def cmd_figures(args: argparse.Namespace) -> int:
         except (ValueError, TypeError, gym.error.Error) as exc:
             print(f"error: {env_id}: {exc}", file=sys.stderr)
             return 2
-    problem = _writable_dir(Path(args.out), "--out")
+    out = Path(args.out)
+    names = [out / f"{m}_{f}.png" for m, figs in FIGURES.items() for f in figs]
+    names += [out / f"{_short(env_id)}_learning_curve.png" for env_id in DEMO_ENVS]
+    problem = _refuse_existing(names, args.overwrite) or _writable_dir(out, "--out")
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    paths = make_figures(Path(args.out), seed=args.seed, **env_kwargs)
+    paths = make_figures(out, seed=args.seed, **env_kwargs)
     from train.figures import learning_curve
 
     for env_id in DEMO_ENVS:
         runs = [Path(spec[4:]) for spec in shipped_agents(env_id)]
         if runs:
-            name = env_id.split("/")[-1].split("-")[0].lower()
+            name = _short(env_id)
             title = f"{env_id.split('/')[-1]}: PPO learning curves (evaluation seeds)"
             paths.append(learning_curve(runs, Path(args.out) / f"{name}_learning_curve.png", title))
     for p in paths:
@@ -308,25 +325,42 @@ def cmd_figures(args: argparse.Namespace) -> int:
     return 0
 
 
+def _short(env_id: str) -> str:
+    """A mission's file prefix: ``rendezvous``, ``obstacleavoidance``, ``movingtarget``."""
+    return env_id.split("/")[-1].split("-")[0].lower()
+
+
 def shipped_agents(env_id: str) -> list[str]:
     """``ppo:RUN_DIR`` specs of the agents shipped in ``agents/`` for ``env_id``."""
-    root = Path(__file__).resolve().parents[1] / "agents" / env_id.split("/")[-1]
-    return [f"ppo:{p}" for p in sorted(root.glob("ppo-*")) if (p / "best_model.zip").exists()]
+    from train.demo import shipped_agents as agents
+
+    return agents(env_id)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Every law, the oracle bound and the shipped PPO agents on the three missions, on the
-    paper scenario and the random distribution, over ``--episodes`` seeds; then the figures.
+    """``vision-guidance demo``: the laws a user compares first, the oracle bound and one
+    shipped PPO agent per kind on the three missions and both scenarios, then the figures and
+    a report (train/demo.py); ``--full``: every law and every shipped agent. Every check
+    (the plot extra, every policy in every cell, the output files) before any episode."""
+    from train.demo import (
+        DEMO_ENVS as ENVS,
+    )
+    from train.demo import (
+        SCENARIOS,
+        demo_policies,
+        env_kwargs_of,
+        headline,
+        planned_outputs,
+        run_demo,
+        text_table,
+    )
 
-    Every mission also runs the information laws aopt, dopt and perp (ours). The obstacle
-    mission runs the labelled ``*-margin`` and ``*-cc`` (chance-constrained cone) variants
-    (identical to the plain laws in the rendezvous, so not repeated there); the missions with an
-    LQ goal the oracle bound, the multi-step laws msa and msa20 and msa's network msa_net (ours;
-    msa's and msa20's decisions on the moving target take most of the demo's time).
-    """
     missing = _plot_extra_missing()  # the demo ends with the figures: checked first
     if missing:
         print(f"error: {missing}", file=sys.stderr)
+        return 2
+    if args.episodes < 1:
+        print(f"error: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
         return 2
     try:
         import stable_baselines3  # noqa: F401
@@ -334,35 +368,43 @@ def cmd_demo(args: argparse.Namespace) -> int:
         have_sb3 = True
     except ImportError:
         have_sb3 = False
-    for env_id in DEMO_ENVS:
-        laws = ["eo", "osa", "aopt", "dopt", "perp"]  # the paper's laws; information (ours)
-        mission = vision_guidance_env.mission_class(env_id)
-        if mission.avoids_points:  # the margin widens an avoidance geometry; -cc: chance cone
-            laws += ["eo-margin", "osa-margin", "eo-cc", "osa-cc"]
-        else:  # an LQ goal: the perfect-information bound, the multi-step laws, msa's network
-            laws = ["oracle", *laws, "msa", "msa20", "msa_net"]
-        agents = shipped_agents(env_id) if have_sb3 else []
-        if not agents:
+    for env_id in ENVS:
+        specs = demo_policies(env_id, args.full, have_sb3)
+        if not any(s.startswith("ppo:") for s in specs):
             print(
                 f"note: no shipped PPO agents for {env_id} (needs the train extra and agents/ "
                 "of a source checkout); scoring the scripted laws only",
                 file=sys.stderr,
             )
-        for scenario in ("paper", "random"):
-            ns = argparse.Namespace(
-                env=[env_id],
-                policy=laws + agents,
-                episodes=args.episodes,
-                seed=args.seed,
-                env_kwargs=[] if scenario == "paper" else ["scenario=random"],
-                out=args.out,
-                vectorized=True,
-            )
-            rc = cmd_evaluate(ns)
-            if rc:
-                return rc
-    fig_dir = str(Path(args.out) / "figures")
-    return cmd_figures(argparse.Namespace(out=fig_dir, seed=args.seed, env_kwargs=[]))
+        for scenario in SCENARIOS:
+            problem = _check_policies(env_id, env_kwargs_of(scenario), specs)
+            if problem:
+                print(f"error: {problem}", file=sys.stderr)
+                return 2
+    out = Path(args.out)
+    problem = _refuse_existing(planned_outputs(out, ENVS), args.overwrite) or _writable_dir(
+        out, "--out"
+    )
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    meta = {
+        "machine": _machine(),
+        "command": " ".join(["vision-guidance", *sys.argv[1:]]),
+        "version": vision_guidance_env.__version__,
+    }
+    from train.progress import progress
+
+    cells, paths = run_demo(
+        out, args.episodes, args.seed, args.full, have_sb3,
+        log=lambda line: print(line, file=sys.stderr), progress=progress, meta=meta,
+    )  # fmt: skip
+    for title, header, rows in headline(cells):
+        print(f"\n{title}: median [95 % CI]\n")
+        print(text_table(header, rows))
+    report = out / "report.html"
+    print(f"\nwrote {len(paths)} files in {out}; the report: {report} (and report.md)")
+    return 0
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -374,11 +416,23 @@ def cmd_train(args: argparse.Namespace) -> int:
         known = list(vision_guidance_env.ENV_IDS)
         print(f"error: unknown env id {args.env!r}; choose from {known}", file=sys.stderr)
         return 2
-    from train.ppo import check_hyperparams, load_hyperparams, require_train_extra, train
+    from train.ppo import (
+        check_hyperparams,
+        load_hyperparams,
+        require_train_extra,
+        train,
+        whole_rollouts,
+    )
+
+    if args.steps is not None and args.steps < 1:
+        print(f"error: --steps must be at least 1, got {args.steps}", file=sys.stderr)
+        return 2
 
     try:
         require_train_extra()
         hp = load_hyperparams(args.env, args.agent, args.smoke, args.hyperparams)
+        if args.steps is not None:
+            hp["n_timesteps"] = args.steps
         check_hyperparams(hp)
     except (ImportError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -387,14 +441,41 @@ def cmd_train(args: argparse.Namespace) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
+    total = whole_rollouts(hp)
+    rollout = f"{hp.get('n_envs', 1)} envs x {hp.get('n_steps', 2048)} steps"
+    rounded = "" if total == hp["n_timesteps"] else f" ({hp['n_timesteps']:,} rounded up)"
+    print(
+        f"training PPO {args.agent} on {args.env}, seed {args.seed}: {total:,} env-steps"
+        f"{rounded}, whole rollouts of {rollout}",
+        file=sys.stderr,
+    )
     try:
         run_dir = train(args.env, args.agent, args.seed, hp, args.out, progress_bar=args.progress)
     except (ValueError, TypeError) as exc:  # a bad setting, refused before any folder exists
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
-    print((run_dir / "final_eval.json").read_text())
+    print(final_eval_summary(json.loads((run_dir / "final_eval.json").read_text())))
     print(f"run folder: {run_dir}")
     return 0
+
+
+def final_eval_summary(final: dict[str, Any]) -> str:
+    """The final evaluation of a run (its ``final_eval.json``) as lines: per scenario the
+    agent's median J beside EO's and OSA's on the same seeds."""
+    from train.evaluate import _fmt
+
+    lines = []
+    for scenario in ("paper", "random"):
+        entry = final.get(scenario)
+        if not isinstance(entry, dict) or "median_cost" not in entry:
+            continue
+        first, last = entry.get("seeds", ["?", "?"])
+        lines.append(
+            f"final evaluation, {scenario} scenario (seeds {first}-{last}): median J "
+            f"{_fmt(entry['median_cost'])} (EO {_fmt(entry['eo_median_cost'])}, OSA "
+            f"{_fmt(entry['osa_median_cost'])})"
+        )
+    return "\n".join(lines)
 
 
 def cmd_imitate(args: argparse.Namespace) -> int:
@@ -447,7 +528,16 @@ def _study_checks(args: argparse.Namespace) -> str | None:
             f"--episodes must be at least 1 and --seed at least 0, got {args.episodes} and "
             f"{args.seed}"
         )
-    return _plot_extra_missing() or _writable_dir(Path(args.out), "--out")
+    names = {
+        "horizon": ("horizon.csv", "horizon.json", "horizon.png"),
+        "pareto": ("pareto.csv", "pareto.json", "pareto.png"),
+        "consistency": ("consistency.csv", "consistency.json", "consistency.png", "consistency.md"),
+    }[args.command]
+    return (
+        _plot_extra_missing()
+        or _refuse_existing([Path(args.out) / n for n in names], args.overwrite)
+        or _writable_dir(Path(args.out), "--out")
+    )
 
 
 def cmd_horizon(args: argparse.Namespace) -> int:
@@ -618,7 +708,8 @@ def _report_file(
         )
         groups.setdefault(key, []).append(summary)
     labels = [
-        f"PPO {agent}" if folder else _law_label(agent.split("#")[0]) for folder, agent in groups
+        f"PPO {agent}{_trained_steps(members)}" if folder else _law_label(agent.split("#")[0])
+        for (folder, agent), members in groups.items()
     ]
     for (folder, agent), members in groups.items():
         seeds = [_seed_of(m["policy"]) for m in members]
@@ -663,6 +754,26 @@ def _report_file(
             "(min-max across seeds). " + "; ".join(per_seed) + "."
         )
     return 0
+
+
+def _trained_steps(members: list[dict[str, Any]]) -> str:
+    """`` (2.0M steps)``: the env-steps the agents of a row trained for (their run folders'
+    ``meta.json``; a range when the seeds differ, nothing when no folder says)."""
+    steps = []
+    for m in members:
+        try:
+            meta = json.loads((Path(m["policy"][4:]) / "meta.json").read_text())
+            steps.append(int(meta["timesteps"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            return ""
+    if not steps:
+        return ""
+
+    def short(n: int) -> str:
+        return f"{n / 1e6:.1f}M" if n >= 1e6 else f"{n / 1e3:.0f}k" if n >= 1e3 else str(n)
+
+    lo, hi = short(min(steps)), short(max(steps))
+    return f" ({lo} steps)" if lo == hi else f" ({lo}-{hi} steps)"
 
 
 def _law_label(name: str) -> str:
@@ -713,6 +824,9 @@ def _seeds_cell(values: list[Any], column: str) -> str:
     return f"{_fmt(float(np.median(medians)))} ({_fmt(min(medians))}-{_fmt(max(medians))})"
 
 
+OVERWRITE_HELP = "replace the output files of an earlier run (refused otherwise)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vision-guidance",
@@ -736,6 +850,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="env config, e.g. dt=0.05"
     )
     ev.add_argument("--out", default="results", help="output folder for CSV/JSON")
+    ev.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     ev.add_argument(
         "--vectorized",
         action=argparse.BooleanOptionalAction,
@@ -775,12 +890,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("--address", default=None, help="an existing Ray cluster (ray.init address)")
     sw.add_argument("--out", default="results/sweep", help="output folder")
+    sw.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     sw.set_defaults(func=cmd_sweep)
 
     fig = sub.add_parser("figures", help="the paper's figures from one seeded run of each mission")
     fig.add_argument("--seed", type=int, default=0)
     fig.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE")
     fig.add_argument("--out", default="results/figures")
+    fig.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     fig.set_defaults(func=cmd_figures)
 
     tr = sub.add_parser("train", help="train a PPO agent (plain or residual on EO)")
@@ -793,6 +910,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="plain PPO, residual on EO, or residual on eo-cc (the chance-constrained cone)",
     )
     tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument(
+        "--steps", type=int, default=None,
+        help="env-steps to train (n_timesteps; default: train/hyperparams/ppo.yml's), rounded "
+        "up to whole rollouts",
+    )  # fmt: skip
     tr.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
     tr.add_argument("--smoke", action="store_true", help="the tiny test configuration")
     tr.add_argument("--no-progress", dest="progress", action="store_false")
@@ -816,6 +938,7 @@ def build_parser() -> argparse.ArgumentParser:
         parser.add_argument("--episodes", type=int, default=episodes, help=f"episodes per {per}")
         parser.add_argument("--seed", type=int, default=0, help="first seed")
         parser.add_argument("--out", default=f"results/{name}")
+        parser.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
         parser.set_defaults(func=func)
         return parser
 
@@ -842,11 +965,18 @@ def build_parser() -> argparse.ArgumentParser:
     rep.set_defaults(func=cmd_report)
 
     demo = sub.add_parser(
-        "demo", help="every law, the bound and the agents on the three missions; tables, figures"
+        "demo",
+        help="the main laws, the bound and the agents on the three missions; a report",
     )
-    demo.add_argument("--episodes", type=int, default=1000)
-    demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--out", default="results")
+    demo.add_argument(
+        "--episodes", type=int, default=DEMO_EPISODES, help="episodes per mission, scenario, policy"
+    )
+    demo.add_argument("--seed", type=int, default=0, help="first seed")
+    demo.add_argument(
+        "--full", action="store_true", help="every law and every shipped agent (long)"
+    )
+    demo.add_argument("--out", default="results/demo")
+    demo.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     demo.set_defaults(func=cmd_demo)
     return parser
 

@@ -172,14 +172,14 @@ def episode_metrics(
     err = np.asarray(final["estimation_error_norm"], dtype=float)
     err = err[np.isfinite(err)]  # NaN while a point is undetected
     metrics = {
-        "seed": float(seed),
+        "seed": int(seed),
         "return": float(total_reward),
         "miss_distance": float(final["miss_distance"]),
         "terminal_cost": float(final["terminal_cost"]),
         "control_cost": float(final["control_cost"]),
         "cost": float(final["cost"]),
         "final_estimation_error": float(np.mean(err)) if err.size else float("nan"),
-        "steps": float(steps),
+        "steps": int(steps),
     }
     metrics.update(mission.metrics(final))
     return metrics
@@ -288,7 +288,7 @@ def run_batch(
         for i in np.flatnonzero(ended):
             final = {k: v[i] for k, v in info.items() if not k.startswith("_")}
             m = episode_metrics(final, seed + i, float(returns[i]), int(steps[i]), mission)
-            m["index"] = float(i)
+            m["index"] = int(i)
             if mission.diagnostics:
                 m.update(record.metrics(int(i)))
             out[i] = m
@@ -302,13 +302,33 @@ def run_batch(
     return done_metrics
 
 
+class _BatchProgress:
+    """``run_batch``'s ``on_step`` that feeds ``progress`` the episodes done as fractions: each
+    live env's step is 1/``n_steps`` of an episode, so a long batch shows an ETA before its
+    end; ``finish`` adds what is left of the batch's ``n`` episodes."""
+
+    def __init__(self, progress: Callable[[float], Any] | None, n: int, n_steps: int) -> None:
+        self.progress, self.n, self.n_steps, self.done = progress, n, n_steps, 0.0
+
+    def __call__(self, info: dict[str, Any], live: np.ndarray) -> None:
+        if self.progress is not None:
+            part = min(float(np.count_nonzero(live)) / self.n_steps, self.n - self.done)
+            self.done += part
+            self.progress(part)
+
+    def finish(self) -> None:
+        if self.progress is not None and self.n - self.done > 0:
+            self.progress(self.n - self.done)
+        self.done = float(self.n)
+
+
 def evaluate(
     env_id: str,
     policy_specs: Sequence[str],
     episodes: int,
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[float], Any] | None = None,
     vectorized: bool = True,
 ) -> list[PolicyResult]:
     """Score each policy on the same episodes (common random numbers).
@@ -323,6 +343,8 @@ def evaluate(
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     kwargs = env_kwargs or {}
     env = gym.make(env_id, **kwargs)
+    mission = mission_of(env)
+    n_steps = max(len(mission.step_durations(mission.episode_duration(mission.config))), 1)
     results = []
     for spec in policy_specs:
         policy = load_policy(spec, env)
@@ -333,10 +355,10 @@ def evaluate(
                 vec = gym.make_vec(
                     env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs
                 )
-                result.episodes += run_batch(vec, policy, seed + start)
+                ticks = _BatchProgress(progress, n, n_steps)
+                result.episodes += run_batch(vec, policy, seed + start, ticks)
                 vec.close()
-                if progress is not None:
-                    progress(n)
+                ticks.finish()
         else:
             for i in range(episodes):
                 result.episodes.append(run_episode(env, policy, seed + i))

@@ -276,6 +276,14 @@ def final_evaluation(
     return final
 
 
+def whole_rollouts(hp: dict[str, Any]) -> int:
+    """The env-steps PPO trains for ``n_timesteps``: rounded up to whole rollouts of
+    ``n_envs`` x ``n_steps`` (PPO collects whole rollouts; its progress bar then ends at the
+    total it shows)."""
+    rollout = int(hp.get("n_envs", 1)) * int(hp.get("n_steps", 2048))
+    return -(-int(hp["n_timesteps"]) // rollout) * rollout
+
+
 def check_hyperparams(hp: dict[str, Any]) -> None:
     """The numeric hyperparameters' ranges (``train`` checks them before it builds anything).
 
@@ -461,9 +469,7 @@ def _train_in(
 
     callback = EvalAgainstLaws()
     t0 = time.perf_counter()
-    model.learn(
-        total_timesteps=int(hp["n_timesteps"]), callback=callback, progress_bar=progress_bar
-    )
+    model.learn(total_timesteps=whole_rollouts(hp), callback=callback, progress_bar=progress_bar)
     callback.evaluate()
     wall = time.perf_counter() - t0
     final_evaluation(run_dir, int(hp.get("final_episodes", FINAL_EPISODES)), finished=False)

@@ -273,9 +273,9 @@ class ObstacleAvoidance(Mission):
             "safety_cost": float(final["safety_cost"]),
             "cost_paper": float(final["terminal_cost"]) + float(final["control_cost"]),  # eq. 42
             "min_obstacle_distance": float(np.min(final["min_obstacle_distance"])),
-            "violation": float(final["safety_violation"]),
+            "violation": int(bool(final["safety_violation"])),
             **{
-                f"violation_point{i}": float(d < self.d_min)  # each obstacle's own violation
+                f"violation_point{i}": int(d < self.d_min)  # each obstacle's own violation
                 for i, d in enumerate(np.asarray(final["min_obstacle_distance"]).reshape(-1))
             },
         }
