@@ -318,7 +318,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
         runs = [Path(spec[4:]) for spec in shipped_agents(env_id)]
         if runs:
             name = _short(env_id)
-            title = f"{env_id.split('/')[-1]}: PPO learning curves (evaluation seeds)"
+            title = f"{env_id.split('/')[-1]}: PPO learning curves"
             paths.append(learning_curve(runs, Path(args.out) / f"{name}_learning_curve.png", title))
     for p in paths:
         print(p)

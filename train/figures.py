@@ -108,6 +108,7 @@ def _sample(truth: Truth, info: dict[str, Any]) -> dict[str, NDArray[Any]]:
         "control_cost": np.asarray(float(info["control_cost"])),
         "detected": detected.copy(),
         "measured": np.asarray(info["measured"], dtype=bool).copy(),
+        "point_path": np.array(truth.points, dtype=float),
     }
     if "obstacle_distance" in info:
         row["obstacle_distance"] = np.array(info["obstacle_distance"], dtype=float)
@@ -132,6 +133,7 @@ SAMPLE_KEYS = (
     "control_cost",
     "detected",
     "measured",
+    "point_path",
 )
 """Keys of ``run_episode`` holding one row per time t_0 .. t_K (``obstacle_distance`` too, in
 the obstacle mission)."""
@@ -160,6 +162,8 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> Run:
         - ``estimation_error`` X - X_hat (K+1, N, 3) [ft], ``sigma`` sqrt(diag P)
           (K+1, N, 3) [ft], ``estimate`` inertial X_hat + X_v (K+1, N, 3) [ft], all NaN while
           a point is undetected; ``detected``, ``measured`` (K+1, N) bool;
+        - ``point_path`` the points' true positions (K+1, N, 3) [ft] (they move in the moving
+          target mission);
         - ``control_cost`` cumulative J_c (K+1,);
         - ``obstacle_distance`` (K+1, N) [ft] (obstacle mission only);
 
@@ -305,7 +309,15 @@ def _trajectory(runs: dict[str, Run], path: Path, title: str, obstacle: bool) ->
     ref = runs[POLICIES[0]]
     points = ref["points"]
     if not obstacle:
-        ax.scatter(*points[0], color="k", marker="*", s=120, depthshade=False, label="Target")
+        path_t = ref["point_path"][:, 0]  # (K+1, 3) [ft]
+        if np.ptp(path_t, axis=0).max() > 0.0:  # a moving target: its path, start to t_f
+            ax.plot(*path_t.T, color="k", ls=":", lw=1.5, label="Target path")
+            ax.scatter(*path_t[0], color="k", marker="o", s=30, depthshade=False,
+                       label="Target at t = 0")  # fmt: skip
+            ax.scatter(*path_t[-1], color="k", marker="*", s=120, depthshade=False,
+                       label="Target at $t_f$")  # fmt: skip
+        else:
+            ax.scatter(*points[0], color="k", marker="*", s=120, depthshade=False, label="Target")
     else:
         wp = ref["waypoint"]
         ax.scatter(*wp, color="k", marker="D", s=50, depthshade=False, label="Waypoint")
@@ -332,6 +344,16 @@ def _trajectory(runs: dict[str, Run], path: Path, title: str, obstacle: bool) ->
                 label="Obstacle Safety Boundary" if i == 0 else None,
             )
             ax.text(point[0], point[1], point[2] + radius + 2.0, f"Obstacle{i + 1}", fontsize=8)
+        for name in POLICIES:  # where a path comes nearer an obstacle than d_min
+            pos = runs[name]["position"]
+            dist = np.linalg.norm(pos[:, None, :] - points[None, :, :], axis=-1).min(axis=1)
+            inside = dist < radius
+            if inside.any():
+                ax.scatter(
+                    *pos[inside].T, color=_STYLE[name]["color"], marker="x", s=18,
+                    depthshade=False,
+                    label=f"{LABELS[name]}: inside $d_{{min}}$ (closest {dist.min():.3g} ft)",
+                )  # fmt: skip
         box = np.concatenate([runs[n]["position"] for n in POLICIES] + [points - radius])
         box = np.concatenate([box, points + radius, wp[None, :]])
         lo, hi = box.min(axis=0), box.max(axis=0)
@@ -352,53 +374,56 @@ def _trajectory(runs: dict[str, Run], path: Path, title: str, obstacle: bool) ->
     return _save(fig, path)
 
 
-def _cost_text(runs: dict[str, Run], key: str, fmt: str = "{:.4g}") -> str:
-    return "\n".join(f"{LABELS[n]}: {fmt.format(float(runs[n][key]))}" for n in POLICIES)
-
-
 def _control_cost(runs: dict[str, Run], path: Path, title: str, obstacle: bool) -> Path:
-    """Figs. 7, 13: the control cost J_c(t), with the totals of each law annotated."""
-    fig = _new_figure((6.4, 4.8))
-    ax = fig.add_subplot(1, 1, 1)
+    """Figs. 7, 13: the control cost J_c(t) of each law, and a table of each law's episode
+    costs (J_c, J_t, J_s on the obstacle mission, J) under the axes. A log axis when the
+    laws' final J_c differ by more than ``LOG_RATIO`` (the moving target's EO and OSA)."""
+    fig = _new_figure((6.4, 5.4))
+    ax = fig.add_axes((0.13, 0.32, 0.82, 0.6))
+    finals = [float(runs[n]["control_cost"][-1]) for n in POLICIES]
+    log = min(finals) > 0.0 and max(finals) / min(finals) > LOG_RATIO
     for name in POLICIES:
-        ax.plot(runs[name]["time"], runs[name]["control_cost"], label=LABELS[name], **_STYLE[name])
+        t, jc = runs[name]["time"], runs[name]["control_cost"]
+        if log:  # J_c(0) = 0 has no place on a log axis
+            t, jc = t[jc > 0.0], jc[jc > 0.0]
+        ax.plot(t, jc, label=LABELS[name], **_STYLE[name])
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("$J_c$: Control Cost")
-    ax.grid(True, alpha=0.3)
-    top = max(float(np.nanmax(runs[n]["control_cost"])) for n in POLICIES)
-    ax.set_ylim(0.0, 1.6 * max(top, 1e-9))  # room for the annotations above the curves
-    ax.legend(loc="upper left", fontsize=8)
-    box = {"boxstyle": "round", "facecolor": "white", "alpha": 0.85, "edgecolor": "0.6"}
-    if not obstacle:
-        notes = [
-            (0.36, "Terminal Tracking Error $J_t$\n" + _cost_text(runs, "terminal_cost")),
-            (0.685, "Total Cost $J$\n" + _cost_text(runs, "cost")),
-        ]
+    ax.set_ylabel("$J_c$: Control Cost" + (" (log scale)" if log else ""))
+    ax.grid(True, which="both", alpha=0.3)
+    if log:
+        ax.set_yscale("log")
     else:
-        notes = [
-            (
-                0.36,
-                "\n".join(
-                    f"{LABELS[n]}: $J_t$ {float(runs[n]['terminal_cost']):.4g}, "
-                    f"$J_s$ {float(runs[n]['safety_cost']):.4g}, $J$ {float(runs[n]['cost']):.4g}"
-                    for n in POLICIES
-                ),
-            )
-        ]
-    for x, text in notes:
-        ax.text(
-            x,
-            0.97,
-            text,
-            transform=ax.transAxes,
-            ha="left",
-            va="top",
-            fontsize=8,
-            bbox=box,
-        )
+        ax.set_ylim(bottom=0.0)
+    ax.legend(loc="best", fontsize=8)
+    columns = ["$J_c$", "$J_t$", *(["$J_s$"] if obstacle else []), "$J$"]
+    keys = ["final_control_cost", "terminal_cost", *(["safety_cost"] if obstacle else []), "cost"]
+    cells = []
+    for name, final in zip(POLICIES, finals, strict=True):
+        values = {k: float(runs[name][k]) for k in keys[1:]}
+        cells.append([LABELS[name], *(_cost(v) for v in (final, *values.values()))])
+    widths = [0.34] + [0.66 / len(columns)] * len(columns)
+    table = ax.table(
+        cellText=cells, colLabels=["", *columns], colWidths=widths, cellLoc="center",
+        bbox=(0.0, -0.5, 1.0, 0.3),
+    )  # fmt: skip
+    table.auto_set_font_size(False)
+    table.set_fontsize(9)
     ax.set_title(title)
-    fig.tight_layout()
     return _save(fig, path)
+
+
+def _cost(x: float) -> str:
+    """A cost to 4 significant digits, without an exponent below 1e7 (41,580 not 4.158e+04)."""
+    if not np.isfinite(x) or x == 0.0 or abs(x) >= 1e7 or abs(x) < 1e-3:
+        return f"{x:.4g}"
+    digits = 3 - int(np.floor(np.log10(abs(x))))
+    r = round(x, digits)
+    return f"{r:,.0f}" if digits <= 0 else f"{r:.{digits}f}"
+
+
+LOG_RATIO = 30.0
+"""Ratio of the laws' final control costs above which Figs. 7, 13 and the moving target's
+cost figure use a log axis."""
 
 
 def _obstacle_distance(runs: dict[str, Run], path: Path, title: str) -> Path:
@@ -470,7 +495,7 @@ def _rendezvous_figures(runs: dict[str, Run], out: Path) -> list[Path]:
         _control_cost(
             runs,
             out / f"{p}fig07_costs.png",
-            "Control Cost, Terminal Tracking Error and Total Cost",
+            "Control Cost $J_c(t)$ and the Episode's Costs",
             False,
         ),
     ]
@@ -542,7 +567,7 @@ def _moving_target_figures(runs: dict[str, Run], out: Path) -> list[Path]:
         _control_cost(
             runs,
             out / f"{p}costs.png",
-            "Control Cost, Terminal Tracking Error and Total Cost",
+            "Control Cost $J_c(t)$ and the Episode's Costs",
             False,
         ),
     ]
@@ -621,6 +646,7 @@ def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str)
     """
     import csv
 
+    from train.ppo import EVAL_SEED
     from vision_guidance_env.render import require_matplotlib
 
     require_matplotlib()
@@ -644,6 +670,7 @@ def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str)
             "Estimated Optimal": float(rows[0]["eo_median_cost"]),
             "OSA Suboptimal": float(rows[0]["osa_median_cost"]),
         }
+        episodes = _eval_episodes(run)
     for agent, runs in curves.items():
         n = min(len(steps) for steps, _ in runs)  # evaluations every seed reached
         steps = runs[0][0][:n]
@@ -653,12 +680,29 @@ def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str)
             label += f" (median of {len(runs)} seeds, band: min-max)"
             ax.fill_between(steps, costs.min(axis=0), costs.max(axis=0), alpha=0.25)
         ax.plot(steps, np.median(costs, axis=0), marker="o", ms=3, label=label)
-    for (label, value), style in zip(baselines.items(), ("--", ":"), strict=False):
-        ax.axhline(value, ls=style, color="k", lw=1.2, label=f"{label} ({value:.3g})")
+    # EO and OSA can score within a few % of each other (18.7 and 19.0 on the random
+    # rendezvous): each its own colour and style, its value in the legend
+    for (label, value), style, color in zip(
+        baselines.items(), ("--", ":"), ("k", "0.45"), strict=False
+    ):
+        ax.axhline(value, ls=style, color=color, lw=1.8, label=f"{label} ({value:.3g})")
+    if baselines:  # their values at the right end: two lines a few % apart look like one
+        eo, osa = baselines["Estimated Optimal"], baselines["OSA Suboptimal"]
+        ax.annotate(
+            f"EO {eo:.3g}, OSA {osa:.3g}", xy=(1.0, max(eo, osa)),
+            xycoords=("axes fraction", "data"), xytext=(-4, 4), textcoords="offset points",
+            ha="right", va="bottom", fontsize=8,
+        )  # fmt: skip
     ax.set_yscale("log")
     ax.set_xlabel("environment steps")
-    ax.set_ylabel("evaluation median J")
-    ax.set_title(title, fontsize=11, wrap=True)
+    seeds = (
+        f"seeds {EVAL_SEED}-{EVAL_SEED + episodes - 1}" if episodes else f"seeds from {EVAL_SEED}"
+    )
+    ax.set_ylabel(f"median J of the selection episodes ({seeds})", fontsize=9)
+    ax.set_title(
+        f"{title}\n(the checkpoint-selection seeds, not the demo's or the tables')",
+        fontsize=10,
+    )
     ax.grid(True, which="both", alpha=0.3)
     # the legend under the axes, not over the curves
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
@@ -666,6 +710,17 @@ def learning_curve(run_dirs: Sequence[str | Path], path: str | Path, title: str)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     return _save(fig, out)
+
+
+def _eval_episodes(run: Path) -> int:
+    """The number of checkpoint-selection episodes of a run (its config's ``eval_episodes``;
+    0 when the config does not say)."""
+    import json
+
+    try:
+        return int(json.loads((run / "config.json").read_text())["hyperparams"]["eval_episodes"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
 
 
 def main(argv: Sequence[str] | None = None) -> None:
