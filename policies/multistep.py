@@ -85,32 +85,39 @@ GATE_FOV = 0.8
 BOUND_PENALTY = 100.0
 """rho of the soft bound 1/2 rho sum_j d_j max(|a_j| - a_max, 0)^2 (the control weight is 1)."""
 
-MAX_ITERATIONS = 10
-"""BFGS iterations per decision (the 3-state problem of the rendezvous)."""
+GRAD_TOL = 1e-8
+"""An env's solve has converged when max |dJ/dDelta| <= GRAD_TOL x (1 + |J|) [J per ft/s^2]."""
 
-MAX_ITERATIONS_MOVING = 60
-"""BFGS iterations per decision of the moving target's 6-state problem (median J on the paper
-scenario, seeds 5000-5099: 105 at 10, 90 at 20, 43 at 30, 23.5 at 60 iterations)."""
+MAX_ITERATIONS = 200
+"""Newton iterations per decision at most (a cold start on the moving target takes the most)."""
 
-MAX_BACKTRACKS = 8
-"""Backtracking steps of the Armijo line search (with ``"halve"`` the moving target's first
-steps failed it at 1/256: its BFGS then stopped at Delta = 0, a median J of 371 on the paper
-scenario against 23.5 with ``"quadratic"``, seeds 5000-5099)."""
+FD_STEP = 1e-6
+"""Relative step of the finite-difference Hessian (of the analytic gradient)."""
 
-BACKTRACK = "quadratic"
-"""Each backtracking step: ``"quadratic"``, the minimum of the quadratic through J(0), J'(0)
-and J(alpha), kept within [0.1, 0.5] alpha; ``"halve"``, alpha / 2."""
+ACCEPT = 0.1
+"""A Newton step is accepted where J falls by at least this fraction of the predicted decrease."""
 
-ARMIJO = 1e-4
-"""The Armijo condition's fraction of the predicted decrease."""
+ROUNDING = 1e-13
+"""Changes of J below this x (1 + |J|) are rounding: there a step is accepted if max |g| falls."""
 
-DECREASE_TOL = 1e-7
-"""An env's BFGS stops when the predicted decrease -g^T H g is below this x (1 + |J|)."""
+REFRESH_RATIO = 0.1
+"""A secant-updated Hessian is recomputed exactly after an accepted step that reduced |g| by
+less than this factor."""
+
+MAX_DAMPING = 6
+"""Raises of the damping mu (x 10, from at least 1) before the step falls back to H0's."""
 
 _TINY = 1e-300
 
 CHUNK = 32
 """Rows of the batch the objective evaluates at once."""
+
+SHIFT_TOL = 1e-6
+"""A plan made at T_old [s] warm-starts the decision at T where |T_old - d_0 - T| <= SHIFT_TOL x
+max(1, T) (d_0 its first step; the observation's times to go are float32)."""
+
+NB_MAX = len(MSA_BLOCKS) + 1
+"""Most maneuver blocks of a plan (the state's layout)."""
 
 
 def smoothstep(x: Array) -> tuple[Array, Array]:
@@ -140,6 +147,7 @@ class Plan:
         elapsed: tau_n = T - T_n, the time from now to the nodes 1..K [s], shape ``(K,)``.
         hessian_inv: the inverse Hessian of the control + J* part in the nb maneuvers of one
             axis, shape ``(nb, nb)``; ``hessian`` itself.
+        blocks: the maneuver block of each step (-1 past the maneuver horizon), ``(K,)``.
     """
 
     durations: Array
@@ -152,6 +160,7 @@ class Plan:
     elapsed: Array
     hessian: Array
     hessian_inv: Array
+    blocks: NDArray[np.int64]
 
     @property
     def n_blocks(self) -> int:
@@ -217,8 +226,49 @@ def make_plan(durations: list[float], T: float, sx: float, sv: float, horizon: i
     hessian = ag.T @ (d[:, None] * ag) + sx * np.outer(rg, rg) + sv * np.outer(vg, vg)
     return Plan(
         d, position, velocity, accel, beta, beta_pv, beta_vv, elapsed, hessian,
-        np.linalg.inv(hessian),
+        np.linalg.inv(hessian), blocks,
     )  # fmt: skip
+
+
+def shift_maps(old: Plan, new: Plan, shift: float) -> tuple[Array, Array] | None:
+    """The receding-horizon maps from the plan of one decision to that of the next, ``shift``
+    [s] later: ``(M, A)`` with M ``(nb_new, nb_old)`` and A ``(nb_old, nb_new)`` (``None``
+    where either plan has no maneuver).
+
+    The old plan's maneuver profile per step (Delta of each step's block, 0 past the horizon)
+    is resampled at the new steps (the old step holding each new step's midpoint) and
+    averaged over the new blocks, weighted by the steps' durations: Delta_new = M Delta_old
+    (the warm start). A maps the other way (each old block's mean of the new profile, the old
+    steps now past getting 0): a model Hessian's information part H - H0 in the old maneuvers
+    carries over as A^T (H - H0) A (per axis pair). By time, not step index: a time to go
+    read from the float32 observation can add a last step of a few microseconds.
+    """
+    nb_old, nb_new = old.n_blocks, new.n_blocks
+    if nb_old == 0 or nb_new == 0:
+        return None
+    d_old, d_new = old.durations, new.durations
+    start_old = np.concatenate(([0.0], np.cumsum(d_old)[:-1]))  # [s] from the old decision
+    start_new = np.concatenate(([0.0], np.cumsum(d_new)[:-1]))  # [s] from the new decision
+
+    def step_at(t: Array, starts: Array) -> NDArray[np.intp]:
+        return np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(starts) - 1)
+
+    # the old step of each new step (midpoints), and the new step of each old step
+    bo = old.blocks[step_at(shift + start_new + 0.5 * d_new, start_old)]
+    bn = new.blocks
+    both = (bo >= 0) & (bn >= 0)
+    M = np.zeros((nb_new, nb_old))
+    np.add.at(M, (bn[both], bo[both]), d_new[both])
+    M /= np.bincount(bn[bn >= 0], weights=d_new[bn >= 0], minlength=nb_new)[:, None]
+    mid_old = start_old + 0.5 * d_old - shift  # [s] from the new decision
+    bn_old = np.where(mid_old >= 0.0, new.blocks[step_at(mid_old, start_new)], -1)
+    bo_all = old.blocks
+    pair = (bo_all >= 0) & (bn_old >= 0)
+    A = np.zeros((nb_old, nb_new))
+    np.add.at(A, (bo_all[pair], bn_old[pair]), d_old[pair])
+    weight = np.bincount(bo_all[bo_all >= 0], weights=d_old[bo_all >= 0], minlength=nb_old)
+    A /= weight[:, None]
+    return M, A
 
 
 _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # COV_INDEX order
@@ -452,8 +502,8 @@ class Objective:
         )  # P_XX = Y_XX^-1 + F P_VV F^T
         e = self.mask
         b1, b2, b3 = plan.beta, plan.beta_pv, plan.beta_vv
-        info = sum(
-            e[i] * ((X[i][i] @ b1) + 2.0 * (Y[i][i] @ b2) + (Z[i][i] @ b3)) for i in range(3)
+        info = np.asarray(
+            sum(e[i] * ((X[i][i] @ b1) + 2.0 * (Y[i][i] @ b2) + (Z[i][i] @ b3)) for i in range(3))
         )
         covariance: tuple = ()
         if record:  # P_n at node n: Phi(tau_n) P0_n Phi(tau_n)^T
@@ -535,84 +585,209 @@ def information6(pxx: tuple, pxv: tuple, pvv: tuple) -> tuple[Array, ...]:
     )
 
 
-def minimise(
-    objective: Objective, n_batch: int, iterations: int = MAX_ITERATIONS
-) -> tuple[Array, Array, float]:
-    """Batched BFGS on ``objective`` from Delta = 0, at most ``iterations`` iterations:
-    ``(theta (B, 3, nb), J (B,), evaluations per env)``.
+@dataclass
+class Solution:
+    """What ``minimise`` leaves for a batch of ``B`` envs with ``n = 3 nb`` maneuvers.
 
-    The inverse Hessian starts at the control + J* part's, one ``(nb, nb)`` block per axis;
-    each iteration takes the quasi-Newton direction with an Armijo backtracking line search
-    (``MAX_BACKTRACKS`` steps of ``BACKTRACK``), evaluating only the envs still searching. An
-    env stops when its predicted decrease is below ``DECREASE_TOL`` x (1 + |J|) or its line
-    search fails.
+    Attributes:
+        theta: the maneuvers Delta, shape ``(B, 3, nb)`` [ft/s^2].
+        cost: J there, shape ``(B,)``.
+        hessian: the model Hessian of J there (exact or secant-updated), shape ``(B, n, n)``
+            [1/(ft/s^2)^2 J units], in the order of ``theta.reshape(B, n)``.
+        iterations: the Newton iterations each env took, shape ``(B,)``.
+        converged: each env met max |g| <= tol (1 + |J|), shape ``(B,)``.
+        evaluations: the objective's rows (cost and gradient) per env, the finite-difference
+            Hessians' included.
+        hessians: the finite-difference Hessians per env.
+    """
+
+    theta: Array
+    cost: Array
+    hessian: Array
+    iterations: NDArray[np.int64]
+    converged: NDArray[np.bool_]
+    evaluations: float
+    hessians: float
+
+
+def _free_directions(objective: Objective) -> NDArray[np.bool_]:
+    """The maneuvers of the controlled axes, ``(3 nb,)`` (the others stay 0)."""
+    return np.repeat(objective.mask > 0.0, objective.plan.n_blocks)
+
+
+def fd_hessian(objective: Objective, theta: Array, grad: Array, rows: NDArray[np.intp]) -> Array:
+    """The Hessian of J by forward differences of the analytic gradient along each controlled
+    maneuver (steps ``FD_STEP`` x (1 + |Delta|)), symmetrised: ``(R, n, n)`` for ``theta`` and
+    ``grad`` ``(R, n)`` of the batch's ``rows``; one objective call of R x (free directions)
+    rows. The other axes' rows and columns are 0."""
+    nb = objective.plan.n_blocks
+    R, n = theta.shape
+    free = np.flatnonzero(_free_directions(objective))
+    f = free.size
+    h = FD_STEP * (1.0 + np.abs(theta[:, free]))  # (R, f) [ft/s^2]
+    trial = np.repeat(theta[:, None, :], f, axis=1)  # (R, f, n)
+    trial[:, np.arange(f), free] += h
+    _, g = objective(trial.reshape(R * f, 3, nb), rows=np.repeat(rows, f))
+    assert g is not None
+    diff = (g.reshape(R, f, n) - grad[:, None, :]) / h[:, :, None]  # row k: column free[k]
+    H = np.zeros((R, n, n))
+    H[:, free, :] = diff
+    return 0.5 * (H + H.transpose(0, 2, 1))
+
+
+def minimise(
+    objective: Objective,
+    n_batch: int,
+    iterations: int = MAX_ITERATIONS,
+    theta0: Array | None = None,
+    hessian0: Array | None = None,
+    tol: float = GRAD_TOL,
+) -> Solution:
+    """Trust-region Newton on ``objective`` for each env of the batch, at most
+    ``iterations`` iterations.
+
+    Start: ``theta0`` ``(B, 3, nb)`` (``None``: Delta = 0) and the model Hessian
+    ``hessian0`` ``(B, n, n)`` (``None``, or NaN rows: the exact one, ``fd_hessian``; such a
+    cold row's trust radius starts at the length of the control + J* part's Newton step,
+    the first step of the BFGS this replaced, a warm row's is unbounded). Each iteration
+    solves (H + mu H0) s = -g per env (one dense ``(n, n)`` solve; H0 the control + J*
+    part's exact Hessian, its metric |s|_H0 = sqrt(s^T H0 s) the trust region's; mu >= 0 is
+    raised only where H is indefinite enough to give no descent direction), shortens s to
+    the radius and evaluates J and g at theta + s. The step is accepted where J falls by at
+    least ``ACCEPT`` x the model's predicted decrease (or, within rounding of J, where
+    max |g| falls): the radius then doubles if the step reached it and the model predicted
+    well; a refused step quarters it. An accepted step updates H by BFGS's secant formula;
+    where it cut |g| by less than ``REFRESH_RATIO``, or a step on an updated H was refused,
+    H is recomputed exactly. An env stops when max |g| <= ``tol`` (1 + |J|).
     """
     plan = objective.plan
     nb = plan.n_blocks
     n = 3 * nb
-    h0 = np.kron(np.eye(3), plan.hessian_inv)
-    theta = np.zeros((n_batch, n))
-    h_inv = np.broadcast_to(h0, (n_batch, n, n)).copy()
+    free = _free_directions(objective)
+    fixed = np.flatnonzero(~free)
+    H0 = np.kron(np.eye(3), plan.hessian)
+    H0[fixed, :] = 0.0
+    H0[:, fixed] = 0.0
+    H0[fixed, fixed] = 1.0
+    all_rows = np.arange(n_batch)
+    theta = np.zeros((n_batch, n)) if theta0 is None else theta0.reshape(n_batch, n).copy()
     cost, g3 = objective(theta.reshape(n_batch, 3, nb))
     assert g3 is not None
     g = g3.reshape(n_batch, n)
-    active = np.arange(n_batch)
-    evaluations = float(n_batch)
+    rows_evaluated = float(n_batch)
+    n_hessians = 0
+    H = np.zeros((n_batch, n, n)) if hessian0 is None else hessian0.copy()
+    cold = np.ones(n_batch, bool) if hessian0 is None else ~np.isfinite(H).all(axis=(1, 2))
+    exact = cold.copy()
+    radius = np.full(n_batch, np.inf)
+    if cold.any():  # the exact Hessian where none is given
+        rows = all_rows[cold]
+        H[rows] = fd_hessian(objective, theta[rows], g[rows], rows)
+        rows_evaluated += rows.size * int(free.sum())
+        n_hessians += rows.size
+        h0_step = np.linalg.solve(H0, g[rows].T).T
+        radius[rows] = np.sqrt(np.einsum("bi,bi->b", h0_step, g[rows]))
+    mu = np.zeros(n_batch)
+    count = np.zeros(n_batch, dtype=np.int64)
+    refresh = np.zeros(n_batch, dtype=bool)
+    converged = np.abs(g).max(axis=1) <= tol * (1.0 + np.abs(cost))
     for _ in range(iterations):
-        step = -np.einsum("bij,bj->bi", h_inv[active], g[active])
-        slope = np.einsum("bi,bi->b", step, g[active])
-        bad = slope >= 0.0  # not a descent direction: restart from the preconditioner
-        if np.any(bad):
-            h_inv[active[bad]] = h0
-            step[bad] = -g[active[bad]] @ h0
-            slope = np.einsum("bi,bi->b", step, g[active])
-        keep = -slope > DECREASE_TOL * (1.0 + np.abs(cost[active]))
-        active, step, slope = active[keep], step[keep], slope[keep]
+        active = np.flatnonzero(~converged)
         if active.size == 0:
             break
-        alpha = np.ones(active.size)
-        accepted = np.zeros(active.size, dtype=bool)
-        for _ in range(MAX_BACKTRACKS):
-            todo = np.nonzero(~accepted)[0]
-            rows = active[todo]
-            trial = theta[rows] + alpha[todo, None] * step[todo]
-            c, _ = objective(trial.reshape(-1, 3, nb), gradient=False, rows=rows)
-            evaluations += rows.size
-            ok = c <= cost[rows] + ARMIJO * alpha[todo] * slope[todo]
-            accepted[todo[ok]] = True
-            if accepted.all():
+        todo = active[refresh[active] & ~exact[active]]
+        if todo.size:  # the exact Hessian where the model's steps were poor
+            H[todo] = fd_hessian(objective, theta[todo], g[todo], todo)
+            rows_evaluated += todo.size * int(free.sum())
+            n_hessians += todo.size
+            exact[todo] = True
+            refresh[todo] = False
+        ga = g[active]
+        model = H[active]
+        model[:, fixed, :] = 0.0
+        model[:, :, fixed] = 0.0
+        model[:, fixed, fixed] = 1.0
+        m = 0.1 * mu[active]  # the damping decays unless needed again
+        m[m < 1e-6] = 0.0
+        step = np.zeros_like(ga)
+        pending = np.arange(active.size)
+        for _ in range(MAX_DAMPING):  # raise mu where H + mu H0 gives no descent direction
+            A = model[pending] + m[pending, None, None] * H0
+            with np.errstate(all="ignore"):
+                try:
+                    s = -np.linalg.solve(A, ga[pending][:, :, None])[:, :, 0]
+                except np.linalg.LinAlgError:  # a singular system somewhere: one by one
+                    s = np.stack(
+                        [_solve_or_nan(a, -b) for a, b in zip(A, ga[pending], strict=True)]
+                    )
+            slope = np.einsum("bi,bi->b", s, ga[pending])
+            ok = np.isfinite(slope) & (slope < 0.0)
+            step[pending[ok]] = s[ok]
+            pending = pending[~ok]
+            if pending.size == 0:
                 break
-            if BACKTRACK == "halve":
-                alpha[todo[~ok]] *= 0.5
-            else:  # the minimum of the quadratic through J(0), J'(0) and J(alpha)
-                a, d0, f = alpha[todo], slope[todo], c - cost[rows]
-                curv = f - d0 * a  # > 0 where the Armijo test failed
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    guess = np.where(curv > 0.0, -0.5 * d0 * a * a / curv, 0.1 * a)
-                guess = np.where(np.isfinite(guess), guess, 0.1 * a)
-                alpha[todo[~ok]] = np.clip(guess, 0.1 * a, 0.5 * a)[~ok]
-        active, step, alpha = active[accepted], step[accepted], alpha[accepted]
-        if active.size == 0:
-            break
-        s = alpha[:, None] * step
-        theta[active] += s
-        new_cost, g3 = objective(theta[active].reshape(-1, 3, nb), rows=active)
-        evaluations += active.size
+            m[pending] = np.maximum(10.0 * m[pending], 1.0)
+        if pending.size:  # the control + J* part's Newton step: always a descent direction
+            step[pending] = -np.linalg.solve(H0, ga[pending].T).T
+        mu[active] = m
+        length = np.sqrt(np.einsum("bi,ij,bj->b", step, H0, step))  # |s|_H0
+        cut = np.minimum(1.0, radius[active] / np.maximum(length, _TINY))
+        step *= cut[:, None]
+        slope = np.einsum("bi,bi->b", step, ga)
+        # the damped model's decrease along t s_N (s_N its minimiser): (t - t^2 / 2) g.s_N
+        predicted = (1.0 - 0.5 * cut) * slope
+        new_cost, g3 = objective((theta[active] + step).reshape(-1, 3, nb), rows=active)
         assert g3 is not None
+        rows_evaluated += active.size
         g_new = g3.reshape(active.size, n)
-        y = g_new - g[active]
-        sy = np.einsum("bi,bi->b", s, y)
-        update = sy > 1e-12 * np.maximum(np.abs(new_cost), 1.0)
-        if update.any():  # the BFGS inverse-Hessian update
-            rows, s_u, y_u = active[update], s[update], y[update]
-            rho = (1.0 / sy[update])[:, None, None]
-            hy = np.einsum("bij,bj->bi", h_inv[rows], y_u)
-            yhy = np.einsum("bi,bi->b", y_u, hy)[:, None, None]
-            ss = s_u[:, :, None] * s_u[:, None]  # s s^T
-            hys = hy[:, :, None] * s_u[:, None]  # (H y) s^T
-            h_inv[rows] += (1.0 + rho * yhy) * rho * ss - rho * (hys + hys.transpose(0, 2, 1))
-        cost[active], g[active] = new_cost, g_new
-    return theta.reshape(n_batch, 3, nb), cost, evaluations / max(n_batch, 1)
+        change = new_cost - cost[active]
+        flat = np.abs(change) <= ROUNDING * (1.0 + np.abs(cost[active]))
+        better_g = np.abs(g_new).max(axis=1) < np.abs(ga).max(axis=1)
+        ratio = change / np.minimum(predicted, -_TINY)
+        accept = np.isfinite(new_cost) & ((ratio >= ACCEPT) | (flat & better_g))
+        count[active] += 1
+        r = radius[active]
+        grow = accept & (ratio > 0.75) & (cut < 1.0)
+        r = np.where(grow, 2.0 * r, r)
+        r = np.where(accept, r, 0.25 * length * cut)
+        radius[active] = r
+        refresh[active[~accept & ~exact[active]]] = True  # refused on an updated model
+        rows_a = active[accept]
+        if rows_a.size:
+            s_a, y_a = step[accept], g_new[accept] - ga[accept]
+            H_a = H[rows_a]
+            Hs = np.einsum("bij,bj->bi", H_a, s_a)
+            sHs = np.einsum("bi,bi->b", s_a, Hs)
+            sy = np.einsum("bi,bi->b", s_a, y_a)
+            scale = 1e-12 * np.einsum("bi,bi->b", s_a, s_a)
+            upd = (sy > scale) & (sHs > scale)
+            if upd.any():  # BFGS on the Hessian: H s = y afterwards
+                u, Hu, yu = H_a[upd], Hs[upd], y_a[upd]
+                H_a[upd] = (
+                    u
+                    + yu[:, :, None] * yu[:, None, :] / sy[upd][:, None, None]
+                    - Hu[:, :, None] * Hu[:, None, :] / sHs[upd][:, None, None]
+                )
+            H[rows_a] = H_a
+            g_norm = np.linalg.norm(ga[accept], axis=1)
+            g_new_norm = np.linalg.norm(g_new[accept], axis=1)
+            exact[rows_a] = False
+            refresh[rows_a] = g_new_norm > REFRESH_RATIO * g_norm
+            theta[rows_a] += s_a
+            cost[rows_a] = new_cost[accept]
+            g[rows_a] = g_new[accept]
+            converged[rows_a] = np.abs(g[rows_a]).max(axis=1) <= tol * (1.0 + np.abs(cost[rows_a]))
+    return Solution(
+        theta.reshape(n_batch, 3, nb), cost, H, count, converged,
+        rows_evaluated / max(n_batch, 1), n_hessians / max(n_batch, 1),
+    )  # fmt: skip
+
+
+def _solve_or_nan(a: Array, b: Array) -> Array:
+    try:
+        return np.asarray(np.linalg.solve(a, b))
+    except np.linalg.LinAlgError:
+        return np.full_like(b, np.nan)
 
 
 def check_plannable(name: str, mission: Any, moving_ok: bool = True) -> None:
@@ -665,7 +840,71 @@ class MultiStepPolicy(ScriptedPolicy):
                 f"policy {self.name!r} has the analytic gradient only, got {self.gradient!r}"
             )
         self._plans: dict[float, Plan] = {}
-        self.evaluations = 0.0  # objective evaluations per env of the last decision
+        self._shifts: dict[tuple[float, float], tuple[Array, Array] | None] = {}
+        self._state_in: tuple[Array, Array, Array] | None = None
+        self._state_out: tuple[Array, Array, Array] | None = None
+        self.evaluations = 0.0  # objective rows per env of the last decision
+        self.iterations = np.zeros(0, dtype=np.int64)  # per row of the last decision
+        self.converged = np.zeros(0, dtype=bool)  # per row of the last decision
+        self.warm = np.zeros(0, dtype=bool)  # per row of the last decision
+        self.cost = np.zeros(0)  # the predicted J of each row's plan, the last decision
+
+    def predict(
+        self,
+        observation: NDArray[np.floating] | Any,
+        state: tuple[NDArray, ...] | None = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], tuple[NDArray, ...] | None]:
+        """SB3 ``predict`` with the receding-horizon warm start (module docstring).
+
+        Args:
+            observation: ``(n,)`` or ``(B, n)`` raw env observation(s).
+            state: ``None`` (every row starts cold: the memoryless answer) or the state an
+                earlier call returned for the same rows: ``(Delta (B, 3, NB_MAX) [ft/s^2],
+                model Hessian (B, 3 NB_MAX, 3 NB_MAX), T (B,) [s])``, one row per env (a
+                single observation: B = 1), T NaN where the row has no plan.
+            episode_start: ``(B,)`` bool; True rows start cold (``None``: none).
+            deterministic: unused (the law is deterministic).
+
+        Returns:
+            ``(action, state)``: the action as ``ScriptedPolicy.predict``'s and the plan of
+            this decision for the next one (the same layout).
+        """
+        obs = np.asarray(observation)
+        n = 1 if obs.ndim == 1 else int(obs.shape[0])
+        self._state_in = self._incoming(state, episode_start, n)
+        self._state_out = None
+        try:
+            action, _ = super().predict(observation, None, None, deterministic)
+        finally:
+            self._state_in = None
+        out, self._state_out = self._state_out, None
+        return action, out
+
+    @staticmethod
+    def _incoming(
+        state: tuple[NDArray, ...] | None, episode_start: NDArray[np.bool_] | None, n: int
+    ) -> tuple[Array, Array, Array] | None:
+        """The warm start's input: ``state`` checked, with ``episode_start`` rows cleared."""
+        if state is None:
+            return None
+        if not isinstance(state, tuple) or len(state) != 3:
+            raise ValueError("state must be None or the 3-tuple an earlier msa predict returned")
+        theta, hessian, T = (np.asarray(a, dtype=float) for a in state)
+        nh = 3 * NB_MAX
+        if theta.shape != (n, 3, NB_MAX) or hessian.shape != (n, nh, nh) or T.shape != (n,):
+            raise ValueError(
+                f"state for {n} observation(s) must have shapes ({n}, 3, {NB_MAX}), "
+                f"({n}, {nh}, {nh}), ({n},); got {theta.shape}, {hessian.shape}, {T.shape}"
+            )
+        T = T.copy()
+        if episode_start is not None:
+            start = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if start.shape != (n,):
+                raise ValueError(f"episode_start must have shape ({n},), got {start.shape}")
+            T[start] = np.nan
+        return theta, hessian, T
 
     def plan(self, T: float) -> Plan:
         """The rollout maps from the time to go ``T`` [s] (memoised)."""
@@ -714,11 +953,23 @@ class MultiStepPolicy(ScriptedPolicy):
         offset = np.stack(np.broadcast_arrays(*p.velocity), axis=1).astype(float) - vel
         cross = None if p.cross is None else (columns(p.cross[0]), columns(p.cross[1]))
         out = np.zeros((n, 3))
+        nh = 3 * NB_MAX
+        theta_out = np.zeros((n, 3, NB_MAX))
+        hessian_out = np.zeros((n, 3, NB_MAX, 3, NB_MAX))
+        T_out = np.full(n, np.nan)
         self.evaluations = 0.0
+        self.iterations = np.zeros(n, dtype=np.int64)
+        self.converged = np.ones(n, dtype=bool)
+        self.warm = np.zeros(n, dtype=bool)
+        self.cost = np.full(n, np.nan)
+        incoming = self._state_in
+        if incoming is not None and incoming[0].shape[0] != n:
+            incoming = None  # not this batch's state (e.g. acceleration() inside predict)
         for t in np.unique(T):
             rows = np.nonzero(T == t)[0]
             plan = self.plan(float(t))
-            if plan.n_blocks == 0:
+            nb = plan.n_blocks
+            if nb == 0:
                 continue
             attitude = self._attitudes(plan, rel[rows], vel[rows], bore[rows], offset[rows])
             part = None
@@ -728,11 +979,63 @@ class MultiStepPolicy(ScriptedPolicy):
                 plan, rel[rows], vel[rows], tuple(c[rows] for c in cov), attitude, self.mission,
                 part,
             )  # fmt: skip
-            iterations = MAX_ITERATIONS if cross is None else MAX_ITERATIONS_MOVING
-            theta, _, evaluations = minimise(objective, len(rows), iterations)
-            self.evaluations += evaluations * len(rows) / n
-            out[rows] = theta[:, :, 0]
+            theta0, hessian0, warm = self._warm_start(plan, float(t), rows, incoming)
+            solution = minimise(objective, len(rows), MAX_ITERATIONS, theta0, hessian0)
+            self.evaluations += solution.evaluations * len(rows) / n
+            self.iterations[rows] = solution.iterations
+            self.converged[rows] = solution.converged
+            self.warm[rows] = warm
+            self.cost[rows] = solution.cost
+            out[rows] = solution.theta[:, :, 0]
+            theta_out[rows, :, :nb] = solution.theta
+            hessian_out[rows, :, :nb, :, :nb] = solution.hessian.reshape(-1, 3, nb, 3, nb)
+            T_out[rows] = t
+        self._state_out = (theta_out, hessian_out.reshape(n, nh, nh), T_out)
         return out[:, 0], out[:, 1], out[:, 2]
+
+    def _warm_start(
+        self, plan: Plan, T: float, rows: NDArray[np.intp], incoming: tuple | None
+    ) -> tuple[Array | None, Array | None, NDArray[np.bool_]]:
+        """``(theta0 (R, 3, nb), hessian0 (R, n, n), warm (R,))`` for the ``rows`` of one time
+        to go ``T`` [s]: the previous plan one step on (``shift_maps``) where the state holds
+        the plan of the decision one step before, else Delta = 0 and NaN (the exact Hessian
+        there); ``(None, None, all False)`` without any warm row."""
+        R = rows.size
+        warm = np.zeros(R, dtype=bool)
+        if incoming is None:
+            return None, None, warm
+        theta_in, hessian_in, T_in = incoming
+        nb = plan.n_blocks
+        n = 3 * nb
+        theta0 = np.zeros((R, 3, nb))
+        hessian0 = np.full((R, n, n), np.nan)
+        H0_new = np.kron(np.eye(3), plan.hessian)
+        previous = T_in[rows]
+        for t_old in np.unique(previous[np.isfinite(previous)]):
+            old = self.plan(float(t_old))
+            if abs(float(t_old) - float(old.durations[0]) - T) > SHIFT_TOL * max(1.0, T):
+                continue  # not the decision one step before this one
+            key = (float(t_old), T)
+            if key not in self._shifts:
+                if len(self._shifts) > 4096:
+                    self._shifts.clear()
+                self._shifts[key] = shift_maps(old, plan, float(t_old) - T)
+            maps = self._shifts[key]
+            if maps is None:
+                continue
+            M, A = maps
+            nbo = old.n_blocks
+            sel = np.nonzero(previous == t_old)[0]
+            src = rows[sel]
+            theta0[sel] = theta_in[src, :, :nbo] @ M.T
+            h_old = hessian_in[src].reshape(-1, 3, NB_MAX, 3, NB_MAX)[:, :, :nbo, :, :nbo]
+            info = h_old.reshape(-1, 3 * nbo, 3 * nbo) - np.kron(np.eye(3), old.hessian)
+            K = np.kron(np.eye(3), A)  # (3 nb_old, 3 nb_new)
+            hessian0[sel] = H0_new + K.T @ info @ K
+            warm[sel] = True
+        if not warm.any():
+            return None, None, warm
+        return theta0, hessian0, warm
 
     def _attitudes(
         self, plan: Plan, rel: Array, vel: Array, bore: Array, offset: Array | None = None

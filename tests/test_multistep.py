@@ -13,13 +13,16 @@ import pytest
 import vision_guidance_env  # noqa: F401
 from policies import POLICY_NAMES, make_policy
 from policies.multistep import (
+    GRAD_TOL,
     MSA_BLOCKS,
     MSA_SHORT_HORIZON,
+    NB_MAX,
     MultiStepPolicy,
     Objective,
     block_index,
     make_plan,
     minimise,
+    shift_maps,
 )
 from tests.cli_runner import run_cli
 from tests.extras import needs_plot
@@ -179,32 +182,205 @@ def test_the_blocks_cover_the_maneuver_horizon() -> None:
     assert len(MSA_BLOCKS) + 1 == block_index(200, None).max() + 1
 
 
-def test_bfgs_lowers_the_objective_from_delta_zero() -> None:
+def test_newton_converges_from_delta_zero() -> None:
     env = gym.make(RDV)
     _, objective = _objective(env, _observation_after(env, 5, seed=0))
     start, _ = objective(np.zeros((1, 3, objective.plan.n_blocks)), gradient=False)
-    theta, cost, evaluations = minimise(objective, 1)
-    assert cost[0] < start[0] - 1.0  # the paper start: information worth buying
-    np.testing.assert_allclose(objective(theta, gradient=False)[0], cost)
-    assert 1 < evaluations < 40
+    solution = minimise(objective, 1)
+    assert solution.cost[0] < start[0] - 1.0  # the paper start: information worth buying
+    cost, grad = objective(solution.theta)
+    assert grad is not None
+    np.testing.assert_allclose(cost, solution.cost)
+    assert solution.converged[0]
+    assert np.abs(grad).max() <= GRAD_TOL * (1.0 + abs(cost[0]))
+    assert 1 <= solution.iterations[0] <= 20
 
 
 @pytest.mark.parametrize(("env_id", "name"), [(RDV, "msa"), (RDV, "msa20"), (MT, "msa")])
 def test_batched_equals_single(env_id: str, name: str) -> None:
+    """The batched decision equals the single ones to 1e-6 in every action (a_max units),
+    memoryless and warm-started (each row with its own state): each converges."""
     vec = gym.make_vec(
         env_id, num_envs=4, vectorization_mode="vector_entry_point", scenario="random"
     )
     policy = make_policy(name, vec)
+    assert isinstance(policy, MultiStepPolicy)
     obs, _ = vec.reset(seed=7)
+    state = None
     for _ in range(30):
-        obs, *_ = vec.step(policy.predict(obs)[0])
-    batched = policy.predict(obs)[0]
-    single = np.stack([policy.predict(o)[0] for o in obs])
-    # the moving target's 60 BFGS iterations on its ill-conditioned 6-state problem carry the
-    # last-bit differences of numpy's batch and one-row arithmetic further: 4e-5 relative
-    # (3e-6 of a_max) measured with Python 3.12's numpy; the rendezvous' 10 agree to 1e-5
-    tol = {"rtol": 1e-3, "atol": 1e-4} if env_id == MT else {"rtol": 1e-5, "atol": 1e-6}
-    np.testing.assert_allclose(batched, single, **tol)
+        action, state = policy.predict(obs, state)
+        obs, *_ = vec.step(action)
+    assert state is not None
+    for rows_state in (None, state):
+        batched = policy.predict(obs, rows_state)[0]
+        assert policy.converged.all()
+        single = []
+        for i, o in enumerate(obs):
+            one = None if rows_state is None else tuple(a[i : i + 1] for a in rows_state)
+            single.append(policy.predict(o, one)[0])
+            assert policy.converged[0] and policy.warm[0] == (rows_state is not None)
+        np.testing.assert_allclose(batched, np.stack(single), rtol=0.0, atol=1e-6)
+
+
+def _episode_decisions(
+    env_id: str, name: str, seed: int, every: int, **kwargs: Any
+) -> list[tuple[np.ndarray, Any, Any]]:
+    """``(obs, state before, state after)`` of every ``every``-th decision of a warm-started
+    episode of the law ``name`` (single env)."""
+    env = gym.make(env_id, **kwargs)
+    policy = make_policy(name, env)
+    obs, _ = env.reset(seed=seed)
+    state, start, out, k, done = None, np.ones(1, bool), [], 0, False
+    while not done:
+        action, new_state = policy.predict(obs, state, start)
+        if k % every == every - 1:
+            out.append((obs, state, new_state))
+        state, start = new_state, np.zeros(1, bool)
+        obs, _, terminated, truncated, _ = env.step(action)
+        done = terminated or truncated
+        k += 1
+    return out
+
+
+@pytest.mark.parametrize(("env_id", "name"), [(RDV, "msa"), (RDV, "msa20"), (MT, "msa")])
+def test_warm_started_and_memoryless_plans_agree(env_id: str, name: str) -> None:
+    """Along a warm-started episode, the memoryless decision (state None, from Delta = 0)
+    and the warm-started one (the previous plan one step on) both converge and reach the
+    same plan, every block's Delta to 1e-6 ft/s^2; on the moving target, whose J has several
+    local minima, at least 4 of the 11 checked decisions, the others another minimum whose J
+    is at most 1 % above the memoryless one (measured: 0.15 %, and as low as 1/80 of it)."""
+    env = gym.make(env_id, scenario="random")
+    policy = make_policy(name, env)
+    assert isinstance(policy, MultiStepPolicy)
+    same = other = 0
+    for obs, before, after in _episode_decisions(env_id, name, 3, 17, scenario="random"):
+        policy.predict(obs, before, np.zeros(1, bool))
+        assert policy.warm[0] and policy.converged[0]
+        warm_cost = policy.cost[0]
+        _, cold = policy.predict(obs)
+        assert not policy.warm[0] and policy.converged[0]
+        if np.abs(after[0] - cold[0]).max() <= 1e-6:
+            same += 1
+        else:
+            assert env_id == MT and warm_cost < 1.01 * policy.cost[0], (warm_cost, policy.cost)
+            other += 1
+    assert same + other == 11 and same >= (11 if env_id == RDV else 4), (same, other)
+
+
+@pytest.mark.parametrize("env_id", [RDV, MT])
+def test_tightening_the_tolerance_100x_moves_no_action(env_id: str) -> None:
+    """``GRAD_TOL`` is tight enough: solved to GRAD_TOL / 100 from the same start, no action
+    (Delta_1 / a_max) moves by more than 1e-6; both solves converge."""
+    import policies.multistep as multistep
+
+    vec = gym.make_vec(
+        env_id, num_envs=6, vectorization_mode="vector_entry_point", scenario="random"
+    )
+    policy = make_policy("msa", vec)
+    assert isinstance(policy, MultiStepPolicy)
+    a_max = policy.mission.a_max
+    built: list[Objective] = []
+    original = multistep.minimise
+
+    def capture(objective: Objective, *args: Any) -> Any:
+        built.append(objective)
+        return original(objective, *args)
+
+    obs, _ = vec.reset(seed=21)
+    state, moved = None, []
+    for k in range(120):
+        if k % 30 == 10:
+            built.clear()
+            multistep.minimise = capture  # type: ignore[assignment]
+            try:
+                policy.predict(obs)
+            finally:
+                multistep.minimise = original
+            (objective,) = built
+            loose = minimise(objective, 6)
+            tight = minimise(objective, 6, tol=GRAD_TOL / 100)
+            assert loose.converged.all() and tight.converged.all()
+            moved.append(np.abs(loose.theta[:, :, 0] - tight.theta[:, :, 0]).max() / a_max)
+        action, state = policy.predict(obs, state)
+        obs, *_ = vec.step(action)
+    assert len(moved) == 4 and max(moved) <= 1e-6, moved
+
+
+def test_the_shift_maps_resample_the_previous_plan() -> None:
+    """One step on, the warm start is the previous per-step maneuver profile (less its first
+    step) averaged over the new blocks, and A gives the old first step (now past) nothing."""
+    m = gym.make(RDV).unwrapped.mission
+    for horizon, T in ((None, 20.0), (MSA_SHORT_HORIZON, 20.0), (None, 1.75)):
+        old = make_plan(m.step_durations(T), T, m.sx, m.sv, horizon)
+        new = make_plan(m.step_durations(T - m.dt), T - m.dt, m.sx, m.sv, horizon)
+        maps = shift_maps(old, new, m.dt)
+        assert maps is not None
+        M, A = maps
+        theta = np.random.default_rng(4).normal(size=old.n_blocks)
+        profile = np.where(old.blocks >= 0, theta[old.blocks], 0.0)[1:]  # on the new steps
+        assert len(profile) == len(new.durations)
+        expected = [
+            np.average(profile[new.blocks == b], weights=new.durations[new.blocks == b])
+            for b in range(new.n_blocks)
+        ]
+        np.testing.assert_allclose(M @ theta, expected, rtol=1e-12)
+        if horizon is None:  # within the horizon every new step had an old block
+            np.testing.assert_allclose(M.sum(axis=1), 1.0, rtol=1e-12)
+        assert np.all(A.sum(axis=1) <= 1.0 + 1e-12) and A[0].sum() == 0.0
+
+
+@pytest.mark.parametrize("env_id", [RDV, MT])
+def test_the_state_protocol(env_id: str) -> None:
+    """SB3's ``predict(obs, state, episode_start)``: the state holds one plan per row;
+    ``episode_start`` rows, ``state=None`` and a stale state start cold; a state of the
+    wrong shape is refused; the other laws still return the state unchanged."""
+    vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+    policy = make_policy("msa", vec)
+    assert isinstance(policy, MultiStepPolicy)
+    first, _ = vec.reset(seed=1)
+    action, state = policy.predict(first)
+    assert not policy.warm.any()
+    assert state is not None and [a.shape for a in state] == [
+        (3, 3, NB_MAX), (3, 3 * NB_MAX, 3 * NB_MAX), (3,),
+    ]  # fmt: skip
+    obs, *_ = vec.step(action)
+    policy.predict(obs, state, np.array([False, True, False]))
+    assert list(policy.warm) == [True, False, True]
+    policy.predict(obs, state)  # episode_start None: no row restarts
+    assert policy.warm.all()
+    policy.predict(obs[0], tuple(a[:1] for a in state), np.zeros(1, bool))
+    assert policy.warm[0]
+    policy.predict(first, state, np.zeros(3, bool))  # not the decision one step before
+    assert not policy.warm.any()
+    with pytest.raises(ValueError, match="state for 3 observation"):
+        policy.predict(obs, tuple(a[:2] for a in state))
+    with pytest.raises(ValueError, match="episode_start must have shape"):
+        policy.predict(obs, state, np.zeros(2, bool))
+    eo_state = (np.zeros(3),)
+    assert make_policy("eo", vec).predict(obs, eo_state)[1] is eo_state
+
+
+def test_run_batch_passes_the_state_and_the_episode_starts() -> None:
+    """The batched evaluation loop hands each decision the state the previous one returned
+    and, as episode_start, the rows whose episode ended on the previous step (all at the
+    reset)."""
+    vec = gym.make_vec(RDV, num_envs=2, vectorization_mode="vector_entry_point", t_f=1.0)
+    eo = make_policy("eo", vec)
+    seen: list[tuple[Any, np.ndarray]] = []
+
+    class Recorder:
+        def predict(
+            self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
+            deterministic: bool = True,
+        ) -> tuple[np.ndarray, Any]:  # fmt: skip
+            seen.append((state, np.asarray(episode_start).copy()))
+            return eo.predict(obs)[0], len(seen)
+
+    run_batch(vec, Recorder(), 0)
+    assert seen[0][0] is None and seen[0][1].tolist() == [True, True]
+    assert [s for s, _ in seen[1:]] == list(range(1, len(seen)))
+    assert not any(start.any() for _, start in seen[1:])
+    assert len(seen) == 10  # t_f / dt decisions, the envs ending together
 
 
 @pytest.mark.parametrize(

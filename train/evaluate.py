@@ -271,12 +271,17 @@ def run_batch(
     decision = 0.0
     n_steps = 0
     record = NeesRecord(n)
+    state = None
+    episode_start = np.ones(n, dtype=bool)
     while not np.all(done):
         t0 = time.perf_counter()
-        action, _ = policy.predict(obs, deterministic=True)
+        action, state = policy.predict(
+            obs, state=state, episode_start=episode_start, deterministic=True
+        )
         decision += time.perf_counter() - t0
         n_steps += 1
         obs, reward, terminated, truncated, info = vec.step(action)
+        episode_start = np.asarray(terminated | truncated, dtype=bool)  # autoreset rows
         live = ~done
         if mission.diagnostics and "nees" in info:
             record.add(info["nees"], live)
