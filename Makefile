@@ -1,17 +1,17 @@
-# Quick start: `make demo` (every law, the bound and the agents on the three missions; the
-# paper's figures; EPISODES=100 for a quick look) and `make test`.
+# Quick start: `make demo` (the main laws, the oracle bound and one shipped agent per kind on
+# the three missions, 200 episodes each; the paper's figures; a report in results/demo) and
+# `make test`. `make demo-full`: every law and every shipped agent on 1000 episodes (long).
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-EPISODES ?= 1000
+EPISODES ?= 200
 # Every install comes from a lock in requirements/ (`make lock` refreshes them: tools/lock.sh):
 # pip itself from requirements/pip.txt, every library and tool from the environment's lock
 # (torch 2.13.0, the CPU build, among them), then this package with --no-deps, so nothing
 # unpinned enters. NO_DEPS installs the package itself into a venv whose lock is in.
 NO_DEPS := --no-deps --no-build-isolation -e .
 
-.PHONY: demo test test-fast test-slow test-pythons test-ray lint lock venv install-demo \
-	install-dev clean
+.PHONY: demo demo-full test test-pythons test-ray lint lock venv install-demo install-dev clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,7 +19,7 @@ $(BIN)/python:
 
 venv: $(BIN)/python
 
-# the demo scores the shipped PPO agents too, so it needs the train extra (torch pinned first)
+# the demo scores the shipped PPO agents too: its lock has the plot and train extras
 install-demo: venv
 	$(BIN)/pip install -q -r requirements/demo.txt
 	$(BIN)/pip install -q $(NO_DEPS)
@@ -33,14 +33,20 @@ install-dev: venv
 lock:
 	bash tools/lock.sh
 
+# the demo replaces its own earlier output (results/demo); the command alone refuses to
 demo: install-demo
-	$(BIN)/vision-guidance demo --episodes $(EPISODES) --out results
+	$(BIN)/vision-guidance demo --episodes $(EPISODES) --out results/demo --overwrite
 
+demo-full: install-demo
+	$(BIN)/vision-guidance demo --full --episodes 1000 --out results/demo-full --overwrite
+
+# lint, the main suite, then the slow end-to-end tests (marked slow) as a second step
 test: install-dev
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest -n 2 tests
+	$(BIN)/python -m pytest -n 2 -m "not slow" tests
+	$(BIN)/python -m pytest -n 2 -m slow tests
 
 # the core suite on Python 3.10-3.13, each with a core install (tools/test_pythons.sh;
 # PYTHON_VERSIONS="3.12" for one)

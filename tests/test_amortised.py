@@ -133,6 +133,7 @@ def test_bad_weight_files_are_refused_naming_the_file(tmp_path: Path) -> None:
     assert observation_features(np.ones((1, size)), layout).shape == (1, 18)
 
 
+@pytest.mark.slow
 @needs_train
 def test_the_imitate_command_writes_a_network_the_policy_loads(tmp_path: Path) -> None:
     out = tmp_path / "net.npz"

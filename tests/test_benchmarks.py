@@ -7,6 +7,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import vision_guidance_env  # noqa: F401
 
@@ -72,6 +73,7 @@ def _flat(value: object) -> np.ndarray:
     return np.ravel(np.asarray(value, dtype=float))
 
 
+@pytest.mark.slow
 @needs_train
 def test_training_benchmark_runs_and_prints_its_table(capsys) -> None:
     """A tiny run of the training-throughput benchmark (no timing is asserted)."""
@@ -84,6 +86,7 @@ def test_training_benchmark_runs_and_prints_its_table(capsys) -> None:
     assert "1.00x" in out
 
 
+@pytest.mark.slow
 def test_planner_benchmark_runs_and_prints_its_table(capsys) -> None:
     """A tiny run of bench_planners.py (no timing asserted): a row per law, the aims judged."""
     from bench_planners import MISSIONS, main

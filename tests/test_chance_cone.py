@@ -133,6 +133,7 @@ def test_registered_with_their_documented_setting() -> None:
         make_policy("aopt-cc", gym.make(OBS))
 
 
+@pytest.mark.slow
 @needs_plot
 def test_the_pareto_command_writes_its_table_and_figure(tmp_path: Path) -> None:
     out = tmp_path / "p"

@@ -113,27 +113,64 @@ def test_vectorized_evaluation_runs_the_single_env_episodes_of_its_seeds(tmp_pat
 
 @needs_train
 @needs_plot
-def test_demo_scores_laws_and_shipped_agents_on_both_scenarios(tmp_path: Path) -> None:
-    proc = run_cli("demo", "--episodes", "3", "--out", str(tmp_path), cwd=tmp_path)
+@pytest.mark.slow
+def test_demo_scores_the_main_laws_and_one_agent_per_kind_then_writes_a_report(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "demo"
+    proc = run_cli("demo", "--episodes", "3", "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    # plain, residual (and residual-cc: obstacles), three seeds each
-    agents = {"rendezvous-v0": 6, "obstacleavoidance-v0": 9, "movingtarget-v0": 6}
-    laws = ["eo", "osa", "aopt", "dopt", "perp"]
-    lq = ["oracle", *laws, "msa", "msa20", "msa_net"]
-    laws_of = {
-        "rendezvous-v0": lq,
-        "obstacleavoidance-v0": [*laws, "eo-margin", "osa-margin", "eo-cc", "osa-cc"],
-        "movingtarget-v0": lq,
+    agents = {  # one shipped agent per kind, training seed 0
+        "rendezvous-v0": ["ppo-plain_seed0", "ppo-residual_seed0"],
+        "obstacleavoidance-v0": ["ppo-plain_seed0", "ppo-residual-cc_seed0", "ppo-residual_seed0"],
+        "movingtarget-v0": ["ppo-plain_seed0", "ppo-residual_seed0"],
     }
-    for stem, n_agents in agents.items():
+    lq = ["oracle", "eo", "osa", "msa_net"]
+    laws_of = {"rendezvous-v0": lq, "obstacleavoidance-v0": ["eo", "osa", "eo-cc"],
+               "movingtarget-v0": lq}  # fmt: skip
+    for stem, runs in agents.items():
         for suffix in ("", "_scenario-random"):
-            meta = json.loads((tmp_path / f"{stem}{suffix}.json").read_text())
+            meta = json.loads((out / f"{stem}{suffix}.json").read_text())
             names = [s["policy"] for s in meta["summary"]]
             assert names[: len(laws_of[stem])] == laws_of[stem]
-            assert sum(n.startswith("ppo:") for n in names) == n_agents
-    figures = tmp_path / "figures"
-    assert (figures / "rendezvous_learning_curve.png").stat().st_size > 0
-    assert len(list(figures.glob("*.png"))) == 13 + 4 + len(agents)  # figures + curves
+            assert all(n.startswith("ppo:") for n in names[len(laws_of[stem]) :])
+            assert [Path(n[4:]).name for n in names[len(laws_of[stem]) :]] == runs
+            assert meta["seeds"] == [0, 2]
+    figures = out / "figures"
+    assert len(list(figures.glob("*.png"))) == 17 + len(agents)  # the figures, the curves
+    report = (out / "report.md").read_text()
+    assert "## Headline" in report and "### Rendezvous-v0 (3 episodes per cell)" in report
+    assert report.count("![") == 17 + len(agents)
+    page = (out / "report.html").read_text()
+    assert page.count('<img src="data:image/png;base64,') == 17 + len(agents)
+    # the headline on stdout: every law of every mission, no line over 100 columns
+    assert "PPO residual-cc (seed 0)" in proc.stdout and "msa_net" in proc.stdout
+    lines = proc.stdout.splitlines()
+    assert lines[-1] == str(out / "report.html")  # the report's path, last
+    assert max(len(line) for line in lines[:-2]) <= 100  # the tables
+    # not a terminal: progress as log lines with an ETA
+    assert "MovingTarget-v0 random: " in proc.stderr and "ETA" in proc.stderr
+    # a second run refuses to replace the first's files, before any work
+    again = run_cli("demo", "--episodes", "3", "--out", str(out), cwd=tmp_path)
+    assert again.returncode == 2 and "--overwrite" in again.stderr
+    assert "ETA" not in again.stderr
+
+
+def test_evaluate_refuses_to_replace_results_without_overwrite(tmp_path: Path) -> None:
+    args = ("evaluate", "--policy", "eo", "--episodes", "2", "--out", str(tmp_path / "r"))
+    first = run_cli(*args, cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    table = (tmp_path / "r" / "rendezvous-v0.csv").read_text()
+    second = run_cli(*args[:-2], "--seed", "7", "--out", str(tmp_path / "r"), cwd=tmp_path)
+    assert second.returncode == 2
+    assert "rendezvous-v0.csv" in second.stderr and "--overwrite" in second.stderr
+    assert (tmp_path / "r" / "rendezvous-v0.csv").read_text() == table  # untouched
+    third = run_cli(*args[:-2], "--seed", "7", "--out", str(tmp_path / "r"), "--overwrite",
+                    cwd=tmp_path)  # fmt: skip
+    assert third.returncode == 0, third.stderr
+    rows = list(csv.DictReader((tmp_path / "r" / "rendezvous-v0.csv").open()))
+    assert [r["seed"] for r in rows] == ["7", "8"]  # integers written as integers
+    assert [r["steps"] for r in rows] == [rows[0]["steps"]] * 2 and rows[0]["steps"].isdigit()
 
 
 def _summary(policy: str, median: float) -> dict:

@@ -409,7 +409,8 @@ def test_covariances_stay_symmetric_positive_definite(
 
 @pytest.mark.parametrize(
     ("env_id", "name"),
-    [(RDV, f) for f in ("idp", "iekf", "bank")]
+    [(RDV, f) for f in ("idp", "iekf")]
+    + [pytest.param(RDV, "bank", marks=pytest.mark.slow)]
     + [(OBS, f) for f in ("idp", "iekf", "bank")]
     + [(MT, "iekf"), (MT, "idp")],
 )
@@ -585,6 +586,7 @@ def test_inverse_depth_floor_at_a_point_beyond_infinity() -> None:
     np.linalg.cholesky(_mat(new_p[:6]))
 
 
+@pytest.mark.slow
 @needs_plot
 def test_the_consistency_command_writes_every_missions_filters(tmp_path) -> None:
     """``vision-guidance consistency``: a row per mission x scenario x its filters x law (the

@@ -102,6 +102,7 @@ def test_the_oracle_refuses_an_env_whose_truth_it_cannot_read() -> None:
         OracleBound(BatchedVecEnv(BOUNDED[0], 2))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", BOUNDED)
 @pytest.mark.parametrize("scenario", ["paper", "random"])
 def test_no_policy_goes_below_the_bound_on_any_seed(env_id: str, scenario: str) -> None:

@@ -8,13 +8,46 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_torch_is_pinned_the_same_in_pyproject_and_the_makefile() -> None:
+LOCKS = ("dev", "demo", "ray")
+"""The lock files of the environments that install torch (requirements/)."""
+
+
+def _lock(name: str) -> dict[str, str]:
+    """``{package (lower case): version}`` of ``requirements/<name>.txt``."""
+    pins = {}
+    for line in (ROOT / "requirements" / f"{name}.txt").read_text().splitlines():
+        if line and not line.startswith("#"):
+            package, _, version = line.partition("==")
+            assert version, f"{name}.txt: {line!r} is not pinned with =="
+            pins[package.lower().replace("_", "-")] = version
+    return pins
+
+
+def test_torch_is_pinned_the_same_in_pyproject_and_every_lock() -> None:
     pins = re.findall(r'^\s*"(torch[^"]*)",', (ROOT / "pyproject.toml").read_text(), re.M)
-    assert len(pins) == 1, pins
-    pin = pins[0]
-    make = re.search(r"^TORCH := (\S+)$", (ROOT / "Makefile").read_text(), re.M)
-    assert make is not None
-    assert pin == make.group(1) == "torch==2.13.0"
+    assert pins == ["torch==2.13.0"]
+    for name in LOCKS:
+        lock = _lock(name)
+        assert lock["torch"] == "2.13.0+cpu", name  # the CPU build
+        assert not [p for p in lock if p.startswith("nvidia")], name  # no CUDA packages
+    lock_script = (ROOT / "tools" / "lock.sh").read_text()
+    assert 'torch="torch==2.13.0"' in lock_script
+
+
+def test_every_makefile_install_comes_from_a_lock() -> None:
+    """Each ``pip install`` of the Makefile and the matrix script names a lock (or the
+    package itself without its dependencies), and each lock pins every line with ==."""
+    scripts = (ROOT / "Makefile").read_text() + (ROOT / "tools" / "test_pythons.sh").read_text()
+    installs = re.findall(r"pip install (.*)", scripts)
+    assert installs
+    for args in installs:
+        assert "requirements/" in args or "$(NO_DEPS)" in args or "--no-deps" in args, args
+    assert "NO_DEPS := --no-deps --no-build-isolation -e ." in scripts
+    for path in (ROOT / "requirements").glob("*.txt"):
+        _lock(path.stem)
+    assert (ROOT / "requirements" / "pip.txt").read_text().startswith("pip==")
+    dev, demo = _lock("dev"), _lock("demo")
+    assert {p: v for p, v in dev.items() if p in demo} == demo  # the demo's are dev's
 
 
 def test_readme_config_table_states_every_key_and_its_valid_range() -> None:

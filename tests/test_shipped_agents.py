@@ -25,6 +25,7 @@ def test_every_agent_ships_with_three_training_seeds() -> None:
         assert {(env, f"ppo-{agent}_seed{s}") for s in (0, 1, 2)} <= names
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("run_dir", SHIPPED, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_shipped_agent_reproduces_its_recorded_evaluation(run_dir: Path) -> None:
     """Median J on the recorded seeds within 1 % of the number written beside the agent."""

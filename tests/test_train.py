@@ -35,15 +35,23 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         "--seed",
         "3",
         "--smoke",
+        "--steps",
+        "1100",  # rounded up to whole rollouts of 2 envs x 128 steps: 1280
         "--no-progress",
         "--out",
         str(out),
         cwd=out,
     )
     assert proc.returncode == 0, proc.stderr
+    assert "1,280 env-steps (1,100 rounded up), whole rollouts of 2 envs x 128 steps" in (
+        proc.stderr
+    )
+    assert "final evaluation, paper scenario (seeds 20000-20002): median J " in proc.stdout
+    assert "{" not in proc.stdout  # a summary, not the raw JSON
     return out / "Rendezvous-v0" / "ppo-residual_seed3"
 
 
+@pytest.mark.slow
 def test_smoke_training_saves_model_config_and_evaluation(smoke_run: Path) -> None:
     for name in (
         "best_model.zip",
@@ -57,15 +65,16 @@ def test_smoke_training_saves_model_config_and_evaluation(smoke_run: Path) -> No
     ):
         assert (smoke_run / name).exists(), name
     config = json.loads((smoke_run / "config.json").read_text())
-    assert config["hyperparams"]["n_timesteps"] == 1024 and config["seed"] == 3
+    assert config["hyperparams"]["n_timesteps"] == 1100 and config["seed"] == 3
     meta = json.loads((smoke_run / "meta.json").read_text())
-    assert meta["timesteps"] >= 1024
+    assert meta["timesteps"] == 1280  # whole rollouts, as the command said
     final = json.loads((smoke_run / "final_eval.json").read_text())
     assert {"paper", "random", "version", "git_commit"} == set(final)
     assert np.isfinite(final["paper"]["median_cost"])
     assert "train" in (smoke_run / "command.txt").read_text()
 
 
+@pytest.mark.slow
 def test_save_load_round_trip_gives_identical_deterministic_actions(
     smoke_run: Path, tmp_path: Path
 ) -> None:
@@ -93,6 +102,7 @@ def test_save_load_round_trip_gives_identical_deterministic_actions(
     np.testing.assert_allclose(together, one_by_one, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_trained_agent_is_evaluated_beside_the_laws(smoke_run: Path, tmp_path: Path) -> None:
     proc = run_cli(
         "evaluate",
@@ -157,6 +167,7 @@ def test_hyperparams_resolve_and_reject_unknown_keys() -> None:
         (["train", "--env", "VisionGuidance/Nope-v0", "--smoke"], "unknown env id"),
         (["train", "--smoke", "--hyperparams", "nope=1"], "unknown hyperparameter 'nope'"),
         (["train", "--algo", "sac", "--smoke"], "unknown algo 'sac'"),
+        (["train", "--smoke", "--steps", "0"], "--steps must be at least 1, got 0"),
         (["evaluate", "--policy", "ppo:/no/such/run", "--episodes", "1"], "/no/such/run"),
     ],
 )
@@ -187,6 +198,7 @@ def test_cost_to_go_shaping_changes_the_return_by_a_policy_free_constant(env_id:
         assert unshaped == pytest.approx(-info["cost"], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_trained_residual_agent_takes_eo_from_the_env_it_acts_in(smoke_run: Path) -> None:
     env = gym.make(RDV, a_max=5.0)
     agent = TrainedAgent(smoke_run, env=env)
@@ -204,6 +216,7 @@ def test_shaping_requires_no_discount(tmp_path: Path) -> None:
         train(RDV, "plain", 0, hp, tmp_path, progress_bar=False)
 
 
+@pytest.mark.slow
 def test_subprocess_workers_train_too(tmp_path: Path) -> None:
     proc = run_cli(
         "train", "--env", OBS, "--agent", "residual", "--smoke", "--no-progress",
@@ -214,6 +227,7 @@ def test_subprocess_workers_train_too(tmp_path: Path) -> None:
     assert (tmp_path / "ObstacleAvoidance-v0" / "ppo-residual_seed0" / "best_model.zip").exists()
 
 
+@pytest.mark.slow
 def test_an_agent_trained_on_features_reloads_and_acts_on_raw_observations(
     tmp_path: Path,
 ) -> None:

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The core test suite on every supported Python (``make test-pythons``): for each version a
 # virtual environment .venv-pyX.Y with a core install (the package and its test extra, no
-# plot or train extra), then the whole suite, whose tests of a missing extra are skipped with
-# the reason (tests/extras.py). Versions: PYTHON_VERSIONS (default 3.10 3.11 3.12 3.13), each
-# found as a working pythonX.Y on PATH or in pyenv's versions; a version not found fails.
+# plot or train extra, from requirements/core-pyX.Y.txt), then the main suite (not the tests
+# marked slow), whose tests of a missing extra are skipped with the reason (tests/extras.py). Versions: PYTHON_VERSIONS
+# (default 3.10 3.11 3.12 3.13), each found as a working pythonX.Y on PATH or in pyenv's
+# versions; a version not found fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 versions=${PYTHON_VERSIONS:-"3.10 3.11 3.12 3.13"}
@@ -29,9 +30,13 @@ for v in $versions; do
     fi
     venv=".venv-py$v"
     [ -x "$venv/bin/python" ] || "$py" -m venv "$venv"
-    "$venv/bin/pip" install -q -e ".[test]"
+    # the version's lock (make lock), then the package itself without dependencies
+    "$venv/bin/python" -m pip install -q -r requirements/pip.txt
+    "$venv/bin/pip" install -q -r "requirements/core-py$v.txt"
+    "$venv/bin/pip" install -q --no-deps --no-build-isolation -e .
     echo "== Python $("$venv/bin/python" -c 'import platform; print(platform.python_version())'): core install"
     start=$SECONDS
-    "$venv/bin/python" -m pytest -n 2 tests  # -q from pyproject: the summary line stays
+    # the main suite (the slow end-to-end tests run once, on the main Python, in make test)
+    "$venv/bin/python" -m pytest -n 2 -m "not slow" tests  # -q from pyproject: the summary line
     echo "== Python $v: suite passed in $((SECONDS - start)) s"
 done

@@ -154,15 +154,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         return 2
     for env_id in args.env:
         t0 = time.perf_counter()
-        with _progress(args.episodes * len(args.policy), env_id) as update:
-            try:
+        try:
+            with _progress(args.episodes * len(args.policy), env_id) as update:
                 results = evaluate(
                     env_id, args.policy, args.episodes, args.seed, env_kwargs, update,
                     args.vectorized,
                 )  # fmt: skip
-            except (ValueError, gym.error.Error) as exc:
-                print(f"error: {exc}", file=sys.stderr)
-                return 2
+        except (ValueError, gym.error.Error) as exc:  # after the progress, the last line
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
         elapsed = time.perf_counter() - t0
         stem = _result_stem(env_id, env_kwargs)
         meta = _results_meta(
@@ -245,14 +245,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return 2
     total = grid.episodes * len(grid.policies) * len(grid.cells())
     t0 = time.perf_counter()
-    with _progress(total, f"sweep ({args.backend})") as update:
-        try:
+    try:
+        with _progress(total, f"sweep ({args.backend})") as update:
             results = run_sweep(grid, args.backend, args.num_cpus, args.address, update)
-        except Exception as exc:  # noqa: BLE001 - a task's failure (on Ray: RayTaskError)
-            cause = getattr(exc, "cause", None) or exc
-            text = " ".join(str(cause).split())[:300]
-            print(f"error: a sweep task failed ({type(cause).__name__}: {text})", file=sys.stderr)
-            return 2
+    except Exception as exc:  # noqa: BLE001 - a task's failure (on Ray: RayTaskError)
+        cause = getattr(exc, "cause", None) or exc
+        text = " ".join(str(cause).split())[:300]
+        print(f"error: a sweep task failed ({type(cause).__name__}: {text})", file=sys.stderr)
+        return 2
     elapsed = time.perf_counter() - t0
     address = args.address or os.environ.get("RAY_ADDRESS")
     where = f"Ray at {address}" if args.backend == "ray" and address else (
@@ -402,8 +402,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for title, header, rows in headline(cells):
         print(f"\n{title}: median [95 % CI]\n")
         print(text_table(header, rows))
-    report = out / "report.html"
-    print(f"\nwrote {len(paths)} files in {out}; the report: {report} (and report.md)")
+    print(f"\nwrote {len(paths)} files in {out}; the report (and report.md beside it):")
+    print(out / "report.html")
     return 0
 
 

@@ -92,8 +92,8 @@ class LogProgress:
 def progress(total: float, desc: str, stream: TextIO | None = None) -> Iterator[Any]:
     """A progress display of ``total`` units for the ``with`` block; yields its ``update(n)``.
 
-    On a terminal, a tqdm bar (rate and ETA) that disappears at the end; otherwise log lines
-    (``LogProgress``). Closed however the block ends."""
+    On a terminal, a tqdm bar (rate and ETA) that disappears however the block ends; otherwise
+    log lines (``LogProgress``), closed by a ``done`` line when the block ends normally."""
     stream = stream if stream is not None else sys.stderr
     if stream.isatty():
         from tqdm.auto import tqdm
@@ -105,7 +105,5 @@ def progress(total: float, desc: str, stream: TextIO | None = None) -> Iterator[
             bar.close()
         return
     log = LogProgress(total, desc, stream)
-    try:
-        yield log.update
-    finally:
-        log.close()
+    yield log.update  # no closing line when the block fails: its error is the last line
+    log.close()
