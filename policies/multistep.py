@@ -105,7 +105,8 @@ REFRESH_RATIO = 0.1
 less than this factor."""
 
 MAX_DAMPING = 6
-"""Raises of the damping mu (x 10, from at least 1) before the step falls back to H0's."""
+"""Raises of the damping mu (x 10, from at least 0.1) until H + mu H0 is positive definite,
+before the step falls back to H0's."""
 
 _TINY = 1e-300
 
@@ -272,6 +273,11 @@ def shift_maps(old: Plan, new: Plan, shift: float) -> tuple[Array, Array] | None
 
 
 _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # COV_INDEX order
+_I6, _J6 = np.array([i for i, _ in _PAIRS]), np.array([j for _, j in _PAIRS])
+_SYM = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])  # the 3 x 3 from the 6 entries
+# the adjugate of [[a, b, c], [b, d, e], [c, e, f]] (entries a d f b c e): cof = C1 C2 - C3 C4
+_C1, _C2 = np.array([1, 0, 0, 4, 3, 3]), np.array([2, 2, 1, 5, 5, 4])
+_C3, _C4 = np.array([5, 4, 3, 3, 4, 0]), np.array([5, 4, 3, 2, 1, 5])
 
 
 class Objective:
@@ -314,6 +320,12 @@ class Objective:
         self.depth_lo, self.depth_span = lo * mission.min_depth, (hi - lo) * mission.min_depth
         self.tan_fov = mission.tan_fov
         self.recorded: dict[str, Any] = {}
+        # stacked layouts of the evaluation: Y_0's entries (B, 6 or 21) and L_c by row, entry and
+        # node, (B, 3, 3, K) (None: the inertial camera)
+        self._y0: Array = np.stack(self.y0, axis=1)  # (B, 6) (the 6-state's: (B, 21))
+        self._Lc = (
+            None if attitude is None else np.ascontiguousarray(attitude.transpose(0, 2, 3, 1))
+        )
 
     def __call__(
         self,
@@ -349,24 +361,23 @@ class Objective:
         batch only (``theta`` then has ``len(rows)`` rows). ``record`` keeps the rollout in
         ``recorded``: ``position`` r at the nodes 0..K ``(B, 3, K + 1)`` [ft], ``covariance``
         P_n at the nodes 1..K (6 entries ``(B, K)`` [ft^2]; the 6-state problem's 21, its
-        ``COV6_INDEX``) and ``gate`` g_n ``(B, K)``."""
+        ``COV6_INDEX``) and ``gate`` g_n ``(B, K)``.
+
+        The nodes' quantities are stacked arrays (3-vectors ``(B, 3, K)``, the measurement
+        rows m_k ``(B, 2, 3, K)``, symmetric 3 x 3 as their 6 entries ``(B, 6, K)`` or full
+        ``(B, 3, 3, K)``), so one numpy call covers every entry (``bench_planners.py``)."""
         plan = self.plan
         d = plan.durations
-        rg, ag = plan.position[:, 2:], plan.accel[:, 2:]
-        r_free, a_free, v_free, y0, L = (
-            self.r_free,
-            self.a_free,
-            self.v_end_free,
-            self.y0,
-            self.attitude,
-        )
+        rg, ag, vg = plan.position[:, 2:], plan.accel[:, 2:], plan.velocity[-1, 2:]
+        r_free, a_free, v_free, Lc = self.r_free, self.a_free, self.v_end_free, self._Lc
+        y0 = self._y0
         if rows is not None:
             r_free, a_free, v_free = r_free[rows], a_free[rows], v_free[rows]
-            y0 = tuple(e[rows] for e in y0)
-            L = None if L is None else L[rows]
+            y0 = y0[rows]
+            Lc = None if Lc is None else Lc[rows]
         r = r_free + theta @ rg.T  # (B, 3, K+1) [ft]
         a = a_free + theta @ ag.T  # (B, 3, K) [ft/s^2]
-        v_end = v_free + theta @ plan.velocity[-1, 2:]  # (B, 3)
+        v_end = v_free + theta @ vg  # (B, 3)
         r_end = r[:, :, -1]
         # control + J* (eq. 7, 33) and the soft bound
         excess = np.maximum(np.abs(a) - self.a_max, 0.0)
@@ -374,94 +385,74 @@ class Objective:
         cost = cost + 0.5 * (self.sx * (r_end * r_end).sum(1) + self.sv * (v_end * v_end).sum(1))
         # the predicted information at the nodes 1..K
         x = r[:, :, 1:]  # (B, 3, K)
-        if L is None:
-            c0, c1, c2 = x[:, 0], x[:, 1], x[:, 2]
-        else:
-            c0, c1, c2 = (np.einsum("bki,bik->bk", L[:, :, row], x) for row in range(3))  # (eq. 4)
+        c = x if Lc is None else np.einsum("brik,bik->brk", Lc, x)  # (eq. 4)
+        c0 = c[:, 0]
         gate, dgate0 = smoothstep((c0 - self.depth_lo) / self.depth_span)
         dgate0 = dgate0 / self.depth_span
-        dgate1 = dgate2 = None
+        depth = np.maximum(c0, self.depth_lo)
+        inv_depth = 1.0 / depth
+        dgate12 = None
         if self.tan_fov is not None:
-            depth = np.maximum(c0, self.depth_lo)
-            rho2 = (c1 * c1 + c2 * c2) / (depth * depth * self.tan_fov**2)
-            rho = np.sqrt(rho2)
+            c12 = c[:, 1:]
+            k = self.tan_fov**2 * depth * depth
+            rho = np.sqrt((c12 * c12).sum(1) / k)
             fov, dfov = smoothstep((1.0 - rho) / (1.0 - GATE_FOV))
             dfov = -dfov / (1.0 - GATE_FOV)  # d fov / d rho
-            safe_rho = np.maximum(rho, _TINY)
-            k = self.tan_fov**2 * depth * depth
-            drho1, drho2 = c1 / (k * safe_rho), c2 / (k * safe_rho)
-            drho0 = np.where(c0 > self.depth_lo, -rho / depth, 0.0)
-            dgate0 = dgate0 * fov + gate * dfov * drho0
-            dgate1, dgate2 = gate * dfov * drho1, gate * dfov * drho2
+            drho0 = np.where(c0 > self.depth_lo, -rho * inv_depth, 0.0)
+            gd = gate * dfov
+            dgate0 = dgate0 * fov + gd * drho0
+            dgate12 = (gd / (k * np.maximum(rho, _TINY)))[:, None] * c12
             gate = gate * fov
-        depth = np.maximum(c0, self.depth_lo)
-        h1, h2 = c1 / depth, c2 / depth  # the image point (eq. 5)
-        if L is None:  # m_k = L_k - h_k L_0 in inertial coordinates
-            zero = np.zeros_like(h1)
-            one = np.ones_like(h1)
-            m1 = (-h1, one, zero)
-            m2 = (-h2, zero, one)
+        h = c[:, 1:] * inv_depth[:, None]  # the image point (eq. 5), (B, 2, K)
+        n_rows, K = c0.shape
+        if Lc is None:  # m_k = L_k - h_k L_0 in inertial coordinates
+            m = np.zeros((n_rows, 2, 3, K))
+            m[:, 0, 1] = 1.0
+            m[:, 1, 2] = 1.0
+            m[:, :, 0] = -h
         else:
-            m1 = tuple(L[:, :, 1, i] - h1 * L[:, :, 0, i] for i in range(3))
-            m2 = tuple(L[:, :, 2, i] - h2 * L[:, :, 0, i] for i in range(3))
+            m = Lc[:, 1:] - h[:, :, None] * Lc[:, None, 0]
         scale = gate / self.sigma2
-        inc = tuple(scale * (m1[i] * m1[j] + m2[i] * m2[j]) for i, j in _PAIRS)  # dY_n
+        inc = scale[:, None] * (m[:, :, _I6] * m[:, :, _J6]).sum(1)  # dY_n, (B, 6, K)
         if self.six:
-            info, covariance, G6 = self._information6(y0, inc, gradient, record)
+            info, covariance, G6 = self._information6(
+                tuple(y0.T), tuple(inc[:, e] for e in range(6)), gradient, record
+            )
             cost = cost + info
         else:
-            y = tuple(e0[:, None] + np.cumsum(e, axis=1) for e0, e in zip(y0, inc, strict=True))
-            covariance = p = guidance.sym3_inverse(y, ARRAY_OPS)[0]  # P_n = Y_n^-1 [ft^2]
-            m0_, m1_, m2_ = self.mask
-            trace = m0_ * p[0] + m1_ * p[1] + m2_ * p[2]  # tr[E P_n]
+            y = y0[:, :, None] + np.cumsum(inc, axis=2)
+            cof = y[:, _C1] * y[:, _C2] - y[:, _C3] * y[:, _C4]  # the adjugate's 6 entries
+            det = y[:, 0] * cof[:, 0] + y[:, 3] * cof[:, 3] + y[:, 4] * cof[:, 4]
+            p = cof / np.where(det > 0.0, det, 1.0)[:, None]  # P_n = Y_n^-1 [ft^2]
+            covariance = tuple(p[:, e] for e in range(6))
+            trace = np.einsum("bik,i->bk", p[:, :3], self.mask)  # tr[E P_n]
             cost = cost + trace @ plan.beta
         if record:
             self.recorded = {"position": r, "covariance": covariance, "gate": gate}
         if not gradient:
             return cost, None
         if self.six:
-            G = G6
+            G = np.stack([np.stack(row, axis=1) for row in G6], axis=1)  # (B, 3, 3, K)
         else:  # adjoint: dJ/dY_n = -beta_n P_n E P_n, dJ/d(dY_m) = sum_{n >= m} dJ/dY_n
-            P = guidance.sym3(p)
-            PE = [[P[i][k] * self.mask[k] for k in range(3)] for i in range(3)]
-            beta = plan.beta
-            G = [[None] * 3 for _ in range(3)]
-            for i in range(3):
-                for j in range(i, 3):
-                    pep = PE[i][0] * P[0][j] + PE[i][1] * P[1][j] + PE[i][2] * P[2][j]
-                    G[i][j] = G[j][i] = -_reverse_cumsum(pep * beta)
+            P = p[:, _SYM]  # (B, 3, 3, K)
+            pep = np.einsum("bikn,k,bkjn->bijn", P, self.mask, P) * plan.beta
+            G = -np.cumsum(pep[..., ::-1], axis=-1)[..., ::-1]
         # tr(G dY) with dY = (gate / sigma^2) (m1 m1^T + m2 m2^T), dm_k = -dh_k L_0
-        Gm1 = [G[i][0] * m1[0] + G[i][1] * m1[1] + G[i][2] * m1[2] for i in range(3)]
-        Gm2 = [G[i][0] * m2[0] + G[i][1] * m2[1] + G[i][2] * m2[2] for i in range(3)]
-        quad = (m1[0] * Gm1[0] + m1[1] * Gm1[1] + m1[2] * Gm1[2]) + (
-            m2[0] * Gm2[0] + m2[1] * Gm2[1] + m2[2] * Gm2[2]
-        )  # tr(G S)
-        if L is None:
-            q1, q2 = Gm1[0], Gm2[0]  # m_k^T G L_0 with L_0 = e_x
-        else:
-            q1 = Gm1[0] * L[:, :, 0, 0] + Gm1[1] * L[:, :, 0, 1] + Gm1[2] * L[:, :, 0, 2]
-            q2 = Gm2[0] * L[:, :, 0, 0] + Gm2[1] * L[:, :, 0, 1] + Gm2[2] * L[:, :, 0, 2]
-        dh1, dh2 = -2.0 * scale * q1, -2.0 * scale * q2  # dJ/dh_k
+        Gm = np.einsum("bijn,bkjn->bkin", G, m)  # G m_k, (B, 2, 3, K)
+        quad = np.einsum("bkin,bkin->bn", m, Gm)  # tr(G S)
+        q = Gm[:, :, 0] if Lc is None else np.einsum("bkin,bin->bkn", Gm, Lc[:, 0])
+        dh = (-2.0 * scale)[:, None] * q  # dJ/dh_k
         dquad = quad / self.sigma2  # dJ/dgate
-        deep = c0 > self.depth_lo
-        inv_depth = 1.0 / depth
-        dc1, dc2 = dh1 * inv_depth, dh2 * inv_depth
-        dc0 = np.where(deep, -(dh1 * h1 + dh2 * h2) * inv_depth, 0.0) + dquad * dgate0
-        if dgate1 is not None:
-            dc1 = dc1 + dquad * dgate1
-            dc2 = dc2 + dquad * dgate2
-        if L is None:
-            dx = np.stack((dc0, dc1, dc2), axis=1)  # (B, 3, K)
-        else:  # dJ/dx = L^T dJ/dc
-            dx = np.stack(
-                [dc0 * L[:, :, 0, i] + dc1 * L[:, :, 1, i] + dc2 * L[:, :, 2, i] for i in range(3)],
-                axis=1,
-            )
+        dc = np.empty_like(c)
+        dc[:, 1:] = dh * inv_depth[:, None]
+        dc[:, 0] = np.where(c0 > self.depth_lo, -(dh * h).sum(1) * inv_depth, 0.0)
+        dc[:, 0] += dquad * dgate0
+        if dgate12 is not None:
+            dc[:, 1:] += dquad[:, None] * dgate12
+        dx = dc if Lc is None else np.einsum("brik,brk->bik", Lc, dc)  # dJ/dx = L^T dJ/dc
         grad = dx @ rg[1:]  # (B, 3, nb)
-        da = d * (a + BOUND_PENALTY * excess * np.sign(a))
-        grad = grad + da @ ag
-        grad = grad + self.sx * r_end[:, :, None] * rg[-1]
-        grad = grad + self.sv * v_end[:, :, None] * plan.velocity[-1, 2:]
+        grad = grad + (d * (a + BOUND_PENALTY * excess * np.sign(a))) @ ag
+        grad = grad + self.sx * r_end[:, :, None] * rg[-1] + self.sv * v_end[:, :, None] * vg
         return cost, grad * self.mask[None, :, None]
 
     def _information6(
@@ -711,22 +702,20 @@ def minimise(
         m[m < 1e-6] = 0.0
         step = np.zeros_like(ga)
         pending = np.arange(active.size)
-        for _ in range(MAX_DAMPING):  # raise mu where H + mu H0 gives no descent direction
+        for _ in range(MAX_DAMPING):  # raise mu where H + mu H0 is not positive definite
             A = model[pending] + m[pending, None, None] * H0
-            with np.errstate(all="ignore"):
-                try:
-                    s = -np.linalg.solve(A, ga[pending][:, :, None])[:, :, 0]
-                except np.linalg.LinAlgError:  # a singular system somewhere: one by one
-                    s = np.stack(
-                        [_solve_or_nan(a, -b) for a, b in zip(A, ga[pending], strict=True)]
-                    )
+            pd = _positive_definite(A)
+            s = np.zeros((pending.size, n))
+            if pd.any():
+                with np.errstate(all="ignore"):
+                    s[pd] = -np.linalg.solve(A[pd], ga[pending[pd]][:, :, None])[:, :, 0]
             slope = np.einsum("bi,bi->b", s, ga[pending])
-            ok = np.isfinite(slope) & (slope < 0.0)
+            ok = pd & np.isfinite(slope) & (slope < 0.0)
             step[pending[ok]] = s[ok]
             pending = pending[~ok]
             if pending.size == 0:
                 break
-            m[pending] = np.maximum(10.0 * m[pending], 1.0)
+            m[pending] = np.maximum(10.0 * m[pending], 0.1)
         if pending.size:  # the control + J* part's Newton step: always a descent direction
             step[pending] = -np.linalg.solve(H0, ga[pending].T).T
         mu[active] = m
@@ -772,7 +761,8 @@ def minimise(
             g_norm = np.linalg.norm(ga[accept], axis=1)
             g_new_norm = np.linalg.norm(g_new[accept], axis=1)
             exact[rows_a] = False
-            refresh[rows_a] = g_new_norm > REFRESH_RATIO * g_norm
+            # a full step that cut |g| too little: the model is poor (a cut step may be slow)
+            refresh[rows_a] = (g_new_norm > REFRESH_RATIO * g_norm) & (cut[accept] >= 1.0)
             theta[rows_a] += s_a
             cost[rows_a] = new_cost[accept]
             g[rows_a] = g_new[accept]
@@ -783,11 +773,20 @@ def minimise(
     )  # fmt: skip
 
 
-def _solve_or_nan(a: Array, b: Array) -> Array:
+def _positive_definite(A: Array) -> NDArray[np.bool_]:
+    """Whether each of the symmetric ``A`` ``(B, n, n)`` is positive definite (Cholesky)."""
     try:
-        return np.asarray(np.linalg.solve(a, b))
-    except np.linalg.LinAlgError:
-        return np.full_like(b, np.nan)
+        np.linalg.cholesky(A)
+        return np.ones(A.shape[0], dtype=bool)
+    except np.linalg.LinAlgError:  # one by one
+        out = np.zeros(A.shape[0], dtype=bool)
+        for i, a in enumerate(A):
+            try:
+                np.linalg.cholesky(a)
+                out[i] = np.isfinite(a).all()
+            except np.linalg.LinAlgError:
+                pass
+        return out
 
 
 def check_plannable(name: str, mission: Any, moving_ok: bool = True) -> None:
