@@ -11,7 +11,8 @@ EPISODES ?= 200
 # unpinned enters. NO_DEPS installs the package itself into a venv whose lock is in.
 NO_DEPS := --no-deps --no-build-isolation -e .
 
-.PHONY: demo demo-full test test-pythons test-ray lint lock venv install-demo install-dev clean
+.PHONY: demo demo-full test test-pythons test-ray lint lock docs results venv install-demo \
+	install-dev clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -39,6 +40,16 @@ demo: install-demo
 
 demo-full: install-demo
 	$(BIN)/vision-guidance demo --full --episodes 1000 --out results/demo-full --overwrite
+
+# the docs' tables: compute the cells whose sources changed (docs/data/cells), render the
+# generated blocks of README.md and docs/ (train/results.py); commit both
+results: install-demo
+	$(BIN)/vision-guidance results
+
+# the docs site (mkdocs.yml, docs/): the mission pages current, then a strict build
+docs: install-dev
+	$(BIN)/python docs/_scripts/gen_envs.py --check
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 # lint, the main suite, then the slow end-to-end tests (marked slow) as a second step
 test: install-dev
@@ -71,4 +82,4 @@ lint: install-dev
 	$(BIN)/mypy
 
 clean:
-	rm -rf results .pytest_cache .ruff_cache
+	rm -rf results build .pytest_cache .ruff_cache

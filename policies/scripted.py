@@ -99,7 +99,8 @@ class ScriptedPolicy:
 
         Args:
             observation: ``(n,)`` or ``(B, n)`` raw env observation(s).
-            state, episode_start: unused (the laws are memoryless); ``state`` is returned.
+            state: unused (the laws are memoryless); returned unchanged.
+            episode_start: unused.
             deterministic: unused (the laws are deterministic).
 
         Returns:

@@ -51,11 +51,12 @@ def test_every_makefile_install_comes_from_a_lock() -> None:
 
 
 def test_readme_config_table_states_every_key_and_its_valid_range() -> None:
-    """One row per configuration key of every mission, its valid range as the code has it."""
+    """One row per configuration key of every mission in the docs' usage page, its valid range
+    as the code has it."""
     import vision_guidance_env as vg
 
     rows = {}
-    for line in (ROOT / "README.md").read_text().splitlines():
+    for line in (ROOT / "docs" / "usage.md").read_text().splitlines():
         m = re.match(r"^\| `(\w+)` \| [^|]* \| ([^|]*) \|", line)
         if m:
             rows[m.group(1)] = m.group(2)

@@ -407,6 +407,37 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_results(args: argparse.Namespace) -> int:
+    """``vision-guidance results``: compute the docs' missing or stale cells, then render the
+    generated tables into README.md and the docs (train/results.py); ``--check``: compute and
+    write nothing, exit 1 naming what is stale."""
+    from train import results
+
+    cells = results.docs_cells()
+    if args.check:
+        old = results.stale(cells)
+        changed = [] if old else results.render(check=True)
+        for cell in old:
+            print(f"stale cell: {cell.name}", file=sys.stderr)
+        for rel in changed:
+            print(f"stale table in {rel}", file=sys.stderr)
+        if old or changed:
+            print("run `make results` (vision-guidance results)", file=sys.stderr)
+            return 1
+        print(f"{len(cells)} cells current; every generated table current")
+        return 0
+    if not args.render_only:
+        t0 = time.perf_counter()
+        n = results.compute(cells, log=lambda line: print(line, file=sys.stderr))
+        print(f"computed {n} of {len(cells)} cells in {time.perf_counter() - t0:.1f} s")
+    elif results.stale(cells):
+        print("error: stale or missing cells; run without --render-only", file=sys.stderr)
+        return 2
+    changed = results.render()
+    print(f"rendered the tables; changed: {', '.join(changed) or 'nothing'}")
+    return 0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     """``vision-guidance train``: one PPO run; 2 on an unknown algo, env id or hyperparameter."""
     if args.algo != "ppo":
@@ -963,6 +994,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--decision", action="store_true", help="add the decision time [us per step and env]"
     )
     rep.set_defaults(func=cmd_report)
+
+    res = sub.add_parser("results", help="the docs' tables: compute stale cells, render tables")
+    res.add_argument("--check", action="store_true", help="exit 1 if a cell or table is stale")
+    res.add_argument("--render-only", action="store_true", help="render from the stored cells")
+    res.set_defaults(func=cmd_results)
 
     demo = sub.add_parser(
         "demo",
