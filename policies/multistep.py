@@ -415,15 +415,10 @@ class Objective:
         scale = gate / self.sigma2
         inc = scale[:, None] * (m[:, :, _I6] * m[:, :, _J6]).sum(1)  # dY_n, (B, 6, K)
         if self.six:
-            info, covariance, G6 = self._information6(
-                tuple(y0.T), tuple(inc[:, e] for e in range(6)), gradient, record
-            )
+            info, covariance, G6 = self._information6(y0, inc, gradient, record)
             cost = cost + info
         else:
-            y = y0[:, :, None] + np.cumsum(inc, axis=2)
-            cof = y[:, _C1] * y[:, _C2] - y[:, _C3] * y[:, _C4]  # the adjugate's 6 entries
-            det = y[:, 0] * cof[:, 0] + y[:, 3] * cof[:, 3] + y[:, 4] * cof[:, 4]
-            p = cof / np.where(det > 0.0, det, 1.0)[:, None]  # P_n = Y_n^-1 [ft^2]
+            p = _sym3_inverse(y0[:, :, None] + np.cumsum(inc, axis=2))  # P_n = Y_n^-1 [ft^2]
             covariance = tuple(p[:, e] for e in range(6))
             trace = np.einsum("bik,i->bk", p[:, :3], self.mask)  # tr[E P_n]
             cost = cost + trace @ plan.beta
@@ -432,7 +427,8 @@ class Objective:
         if not gradient:
             return cost, None
         if self.six:
-            G = np.stack([np.stack(row, axis=1) for row in G6], axis=1)  # (B, 3, 3, K)
+            assert G6 is not None
+            G = G6
         else:  # adjoint: dJ/dY_n = -beta_n P_n E P_n, dJ/d(dY_m) = sum_{n >= m} dJ/dY_n
             P = p[:, _SYM]  # (B, 3, 3, K)
             pep = np.einsum("bikn,k,bkjn->bijn", P, self.mask, P) * plan.beta
@@ -456,12 +452,13 @@ class Objective:
         return cost, grad * self.mask[None, :, None]
 
     def _information6(
-        self, y0: tuple, inc: tuple, gradient: bool, record: bool = False
-    ) -> tuple[Array, tuple, Any]:
+        self, y0: Array, inc: Array, gradient: bool, record: bool = False
+    ) -> tuple[Array, tuple, Array | None]:
         """The 6-state information term: ``(its cost (B,), P_n at the nodes 1..K (21 entries,
         ``COV6_INDEX``, each (B, K)) [ft^2, ft^2/s, ft^2/s^2] with ``record``, else (), G)``
-        with G the 3 x 3 (nested, each (B, K)) of dJ/dS_m, S_m = the measurement's position
-        information (``None`` without ``gradient``).
+        with G ``(B, 3, 3, K)`` the dJ/dS_m, S_m = the measurement's position information
+        (``None`` without ``gradient``), for Y_0's 21 entries ``y0`` ``(B, 21)`` (Y_XX 6,
+        Y_XV 9 row-major, Y_VV 6) and the S_m's 6 entries ``inc`` ``(B, 6, K)``.
 
         The information about the state now, x_0 = [X_0; V_0]: a measurement at node m sees
         X_m = X_0 + tau_m V_0 + (known control terms), so its rows are M_m [I, tau_m I] and
@@ -469,66 +466,70 @@ class Objective:
         of Phi = [[I, d I], [0, I]] without process noise, which msa requires); P0_n =
         Y0_n^-1 by blocks (the 3 x 3 adjugate and its Schur complement), J's term sum_n
         tr[B_n P0_n] (``Plan.beta*``), dJ/dY0_n = -P0_n B_n P0_n, and dJ/dS_m = [I, tau_m I]
-        (sum_{n >= m} dJ/dY0_n) [I; tau_m I].
+        (sum_{n >= m} dJ/dY0_n) [I; tau_m I]. The 3 x 3 blocks are stacked ``(B, 3, 3, K)``.
         """
         plan = self.plan
         tau = plan.elapsed  # (K,) [s]
-        yxx0, yxv0, yvv0 = y0[0:6], y0[6:15], y0[15:21]
-        A = tuple(e0[:, None] + np.cumsum(e, axis=1) for e0, e in zip(yxx0, inc, strict=True))
-        bs = guidance.sym3([np.cumsum(e * tau, axis=1) for e in inc])
-        Bm = [[yxv0[3 * i + j][:, None] + bs[i][j] for j in range(3)] for i in range(3)]
-        C = tuple(
-            e0[:, None] + np.cumsum(e * (tau * tau), axis=1)
-            for e0, e in zip(yvv0, inc, strict=True)
-        )
-        Ai = guidance.sym3(guidance.sym3_inverse(A, ARRAY_OPS)[0])  # Y_XX^-1
-        F = guidance.mul3(Ai, Bm)  # Y_XX^-1 Y_XV
-        BtF = guidance.mul3(_transpose(Bm), F)
-        S = tuple(C[k] - 0.5 * (BtF[i][j] + BtF[j][i]) for k, (i, j) in enumerate(_PAIRS))
-        Z = guidance.sym3(guidance.sym3_inverse(S, ARRAY_OPS)[0])  # P_VV = Schur^-1
-        Y = [[-v for v in row] for row in guidance.mul3(F, Z)]  # P_XV = -Y_XX^-1 Y_XV P_VV
-        YFt = guidance.mul3(Y, _transpose(F))
-        X = guidance.sym3(
-            tuple(Ai[i][j] - 0.5 * (YFt[i][j] + YFt[j][i]) for i, j in _PAIRS)
-        )  # P_XX = Y_XX^-1 + F P_VV F^T
+        n_rows = y0.shape[0]
+        moments = np.cumsum(inc[:, None] * np.stack((np.ones_like(tau), tau, tau * tau))[:, None],
+                            axis=-1)  # fmt: skip
+        A6 = y0[:, 0:6, None] + moments[:, 0]  # Y_XX, (B, 6, K)
+        Bm = y0[:, 6:15].reshape(n_rows, 3, 3)[..., None] + moments[:, 1][:, _SYM]  # Y_XV
+        C6 = y0[:, 15:21, None] + moments[:, 2]  # Y_VV
+        Ai6 = _sym3_inverse(A6)  # Y_XX^-1
+        Ai = Ai6[:, _SYM]
+        F = _mul3(Ai, Bm)  # Y_XX^-1 Y_XV
+        BtF = _mul3(Bm.transpose(0, 2, 1, 3), F)
+        S6 = C6 - 0.5 * (BtF[:, _I6, _J6] + BtF[:, _J6, _I6])
+        Z6 = _sym3_inverse(S6)  # P_VV = Schur^-1
+        Z = Z6[:, _SYM]
+        Y = -_mul3(F, Z)  # P_XV = -Y_XX^-1 Y_XV P_VV
+        YFt = _mul3(Y, F.transpose(0, 2, 1, 3))
+        X6 = Ai6 - 0.5 * (YFt[:, _I6, _J6] + YFt[:, _J6, _I6])  # P_XX = Y_XX^-1 + F P_VV F^T
+        X = X6[:, _SYM]
         e = self.mask
         b1, b2, b3 = plan.beta, plan.beta_pv, plan.beta_vv
-        info = np.asarray(
-            sum(e[i] * ((X[i][i] @ b1) + 2.0 * (Y[i][i] @ b2) + (Z[i][i] @ b3)) for i in range(3))
-        )
+        diag = np.arange(3)
+        info = (e @ X6[:, :3]) @ b1 + 2.0 * ((e @ Y[:, diag, diag]) @ b2) + (e @ Z6[:, :3]) @ b3
         covariance: tuple = ()
         if record:  # P_n at node n: Phi(tau_n) P0_n Phi(tau_n)^T
-            xv = [[Y[i][j] + tau * Z[i][j] for j in range(3)] for i in range(3)]
-            full: list[list[Any]] = [[None] * 6 for _ in range(6)]
-            for i in range(3):
-                for j in range(3):
-                    full[i][j] = X[i][j] + tau * (Y[i][j] + Y[j][i]) + (tau * tau) * Z[i][j]
-                    full[i][3 + j] = full[3 + j][i] = xv[i][j]
-                    full[3 + i][3 + j] = Z[i][j]
-            covariance = tuple(full[i][j] for i, j in COV6_INDEX)
+            full = np.empty((n_rows, 6, 6, tau.size))
+            full[:, :3, :3] = X + tau * (Y + Y.transpose(0, 2, 1, 3)) + (tau * tau) * Z
+            full[:, :3, 3:] = Y + tau * Z
+            full[:, 3:, :3] = full[:, :3, 3:].transpose(0, 2, 1, 3)
+            full[:, 3:, 3:] = Z
+            covariance = tuple(full[:, i, j] for i, j in COV6_INDEX)
         if not gradient:
             return info, covariance, None
         # P B P blocks with B = [[b1 E, b2 E], [b2 E, b3 E]]: the rows of P B are
         # [L1, L2] = [(b1 X + b2 Y) E, (b2 X + b3 Y) E] and [M1, M2] = [(b1 Yt + b2 Z) E, ...]
-        Yt = _transpose(Y)
-        L1 = [[(b1 * X[i][k] + b2 * Y[i][k]) * e[k] for k in range(3)] for i in range(3)]
-        L2 = [[(b2 * X[i][k] + b3 * Y[i][k]) * e[k] for k in range(3)] for i in range(3)]
-        M1 = [[(b1 * Yt[i][k] + b2 * Z[i][k]) * e[k] for k in range(3)] for i in range(3)]
-        M2 = [[(b2 * Yt[i][k] + b3 * Z[i][k]) * e[k] for k in range(3)] for i in range(3)]
-        dxx, dxv, dvv = (
-            _add(guidance.mul3(L1, X), guidance.mul3(L2, Yt)),
-            _add(guidance.mul3(L1, Y), guidance.mul3(L2, Z)),
-            _add(guidance.mul3(M1, Y), guidance.mul3(M2, Z)),
-        )
-        G: list[list[Any]] = [[None] * 3 for _ in range(3)]
-        for i, j in _PAIRS:
-            g = -(
-                _reverse_cumsum(dxx[i][j])
-                + tau * _reverse_cumsum(dxv[i][j] + dxv[j][i])
-                + (tau * tau) * _reverse_cumsum(dvv[i][j])
-            )
-            G[i][j] = G[j][i] = g
-        return info, covariance, G
+        Yt = Y.transpose(0, 2, 1, 3)
+        E = e[:, None]
+        L1, L2 = (b1 * X + b2 * Y) * E, (b2 * X + b3 * Y) * E
+        M1, M2 = (b1 * Yt + b2 * Z) * E, (b2 * Yt + b3 * Z) * E
+        dxx = _mul3(L1, X) + _mul3(L2, Yt)
+        dxv = _mul3(L1, Y) + _mul3(L2, Z)
+        dvv = _mul3(M1, Y) + _mul3(M2, Z)
+        parts = np.stack(
+            (dxx[:, _I6, _J6], dxv[:, _I6, _J6] + dxv[:, _J6, _I6], dvv[:, _I6, _J6]), axis=1
+        )  # (B, 3, 6, K)
+        rc = np.cumsum(parts[..., ::-1], axis=-1)[..., ::-1]  # sums from node m to the end
+        G6 = -(rc[:, 0] + tau * rc[:, 1] + (tau * tau) * rc[:, 2])
+        return info, covariance, G6[:, _SYM]
+
+
+def _sym3_inverse(y: Array) -> Array:
+    """The inverses of symmetric 3 x 3 given as their 6 entries (``COV_INDEX``) ``(B, 6, K)``,
+    the same layout, by the adjugate (``guidance.sym3_inverse``: where det <= 0 the adjugate
+    itself)."""
+    cof = y[:, _C1] * y[:, _C2] - y[:, _C3] * y[:, _C4]
+    det = y[:, 0] * cof[:, 0] + y[:, 3] * cof[:, 3] + y[:, 4] * cof[:, 4]
+    return np.asarray(cof / np.where(det > 0.0, det, 1.0)[:, None])
+
+
+def _mul3(a: Array, b: Array) -> Array:
+    """The 3 x 3 products a_n b_n of stacked ``(B, 3, 3, K)``."""
+    return np.asarray(np.einsum("bikn,bkjn->bijn", a, b))
 
 
 def _reverse_cumsum(x: Array) -> Array:
