@@ -100,9 +100,10 @@ ACCEPT = 0.1
 ROUNDING = 1e-13
 """Changes of J below this x (1 + |J|) are rounding: there a step is accepted if max |g| falls."""
 
-REFRESH_RATIO = 0.1
+REFRESH_RATIO = 0.5
 """A secant-updated Hessian is recomputed exactly after an accepted step that reduced |g| by
 less than this factor."""
+
 
 MAX_DAMPING = 6
 """Raises of the damping mu (x 10, from at least 0.1) until H + mu H0 is positive definite,
@@ -149,6 +150,8 @@ class Plan:
         hessian_inv: the inverse Hessian of the control + J* part in the nb maneuvers of one
             axis, shape ``(nb, nb)``; ``hessian`` itself.
         blocks: the maneuver block of each step (-1 past the maneuver horizon), ``(K,)``.
+        hessian3: ``hessian`` for the 3 axes, ``(3 nb, 3 nb)`` (axis-major, as
+            ``theta.reshape(B, 3 nb)``).
     """
 
     durations: Array
@@ -162,6 +165,7 @@ class Plan:
     hessian: Array
     hessian_inv: Array
     blocks: NDArray[np.int64]
+    hessian3: Array
 
     @property
     def n_blocks(self) -> int:
@@ -227,7 +231,7 @@ def make_plan(durations: list[float], T: float, sx: float, sv: float, horizon: i
     hessian = ag.T @ (d[:, None] * ag) + sx * np.outer(rg, rg) + sv * np.outer(vg, vg)
     return Plan(
         d, position, velocity, accel, beta, beta_pv, beta_vv, elapsed, hessian,
-        np.linalg.inv(hessian), blocks,
+        np.linalg.inv(hessian), blocks, np.kron(np.eye(3), hessian),
     )  # fmt: skip
 
 
@@ -657,7 +661,7 @@ def minimise(
     n = 3 * nb
     free = _free_directions(objective)
     fixed = np.flatnonzero(~free)
-    H0 = np.kron(np.eye(3), plan.hessian)
+    H0 = plan.hessian3.copy()
     H0[fixed, :] = 0.0
     H0[:, fixed] = 0.0
     H0[fixed, fixed] = 1.0
@@ -696,9 +700,10 @@ def minimise(
             refresh[todo] = False
         ga = g[active]
         model = H[active]
-        model[:, fixed, :] = 0.0
-        model[:, :, fixed] = 0.0
-        model[:, fixed, fixed] = 1.0
+        if fixed.size:  # the uncontrolled axes' maneuvers stay 0
+            model[:, fixed, :] = 0.0
+            model[:, :, fixed] = 0.0
+            model[:, fixed, fixed] = 1.0
         m = 0.1 * mu[active]  # the damping decays unless needed again
         m[m < 1e-6] = 0.0
         step = np.zeros_like(ga)
@@ -720,13 +725,16 @@ def minimise(
         if pending.size:  # the control + J* part's Newton step: always a descent direction
             step[pending] = -np.linalg.solve(H0, ga[pending].T).T
         mu[active] = m
-        length = np.sqrt(np.einsum("bi,ij,bj->b", step, H0, step))  # |s|_H0
+        length = np.sqrt(((step @ H0) * step).sum(axis=1))  # |s|_H0
         cut = np.minimum(1.0, radius[active] / np.maximum(length, _TINY))
         step *= cut[:, None]
         slope = np.einsum("bi,bi->b", step, ga)
         # the damped model's decrease along t s_N (s_N its minimiser): (t - t^2 / 2) g.s_N
         predicted = (1.0 - 0.5 * cut) * slope
-        new_cost, g3 = objective((theta[active] + step).reshape(-1, 3, nb), rows=active)
+        every = active.size == n_batch  # all rows: no gather
+        new_cost, g3 = objective(
+            (theta[active] + step).reshape(-1, 3, nb), rows=None if every else active
+        )
         assert g3 is not None
         rows_evaluated += active.size
         g_new = g3.reshape(active.size, n)
@@ -1009,7 +1017,7 @@ class MultiStepPolicy(ScriptedPolicy):
         n = 3 * nb
         theta0 = np.zeros((R, 3, nb))
         hessian0 = np.full((R, n, n), np.nan)
-        H0_new = np.kron(np.eye(3), plan.hessian)
+        H0_new = plan.hessian3
         previous = T_in[rows]
         for t_old in np.unique(previous[np.isfinite(previous)]):
             old = self.plan(float(t_old))
@@ -1029,7 +1037,7 @@ class MultiStepPolicy(ScriptedPolicy):
             src = rows[sel]
             theta0[sel] = theta_in[src, :, :nbo] @ M.T
             h_old = hessian_in[src].reshape(-1, 3, NB_MAX, 3, NB_MAX)[:, :, :nbo, :, :nbo]
-            info = h_old.reshape(-1, 3 * nbo, 3 * nbo) - np.kron(np.eye(3), old.hessian)
+            info = h_old.reshape(-1, 3 * nbo, 3 * nbo) - old.hessian3
             K = np.kron(np.eye(3), A)  # (3 nb_old, 3 nb_new)
             hessian0[sel] = H0_new + K.T @ info @ K
             warm[sel] = True
