@@ -362,6 +362,100 @@ def test_nees_is_chi2_on_average_for_consistent_errors() -> None:
     assert mean == pytest.approx(3.0, abs=0.1)  # std of the mean is sqrt(6/20000) = 0.017
 
 
+def _nees_reference(e: tuple, p: tuple) -> tuple[float, float]:
+    """``(e^T P^-1 e, cond(P))`` in 50-digit arithmetic from the float64 entries as given."""
+    import mpmath as mp
+
+    mp.mp.dps = 50
+    a, d, f, b, c, g = p
+    Pm = mp.matrix([[a, b, c], [b, d, g], [c, g, f]])
+    E = mp.matrix(list(e))
+    ev = mp.eigsy(Pm)[0]
+    return float((E.T * mp.inverse(Pm) * E)[0]), float(max(ev) / min(ev))
+
+
+def _adjugate_nees(e: tuple, p: tuple) -> float:
+    """The former NEES, e^T adj(P) e / det P (kept here to show the test's bound fails it)."""
+    x, y, z = e
+    a, d, f, b, c, g = p
+    i00, i01, i02 = d * f - g * g, c * g - b * f, b * g - c * d
+    i11, i12, i22 = a * f - c * c, b * c - a * g, a * d - b * b
+    det = a * i00 + b * i01 + c * i02
+    quad = i00 * x * x + i11 * y * y + i22 * z * z + 2.0 * (i01 * x * y + i02 * x * z + i12 * y * z)
+    return quad / det
+
+
+NEES_ERROR = 1e-14
+"""The NEES's relative error bound, times cond(P) (``ekf.nees_components``: a few u cond(P),
+u = 1.1e-16; measured at most 1.3 u cond(P) on 1200 random cases of condition 1 to 1e15)."""
+
+
+def test_nees_of_ill_conditioned_covariances_matches_the_extended_precision_value() -> None:
+    """e^T P^-1 e by the U D U^T factors against a 50-digit reference on covariances of
+    condition 1e5 to 1e14 (random rotations and scales, errors along the long and the short
+    axes): relative error <= 1e-14 cond(P), never negative; floats and arrays bit for bit
+    equal. The adjugate form breaks that bound on the same cases."""
+    from vision_guidance_env.ekf import nees_components
+    from vision_guidance_env.layout import COV_INDEX
+
+    rng = np.random.default_rng(31)
+    cases, adjugate_failures = [], 0
+    for exponent in np.linspace(5.0, 14.0, 19):
+        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        lam = np.array([1.0, 10.0 ** (exponent * rng.uniform()), 10.0**exponent])
+        lam *= 10.0 ** rng.uniform(-4.0, 4.0)  # ft^2 of any scale
+        P = (Q * lam) @ Q.T
+        p = tuple(float(P[i, j]) for i, j in COV_INDEX)
+        for e in (Q @ (rng.normal(size=3) * np.sqrt(lam)), rng.normal(size=3) * np.sqrt(lam[2])):
+            cases.append((tuple(float(v) for v in e), p))
+    for e, p in cases:
+        ref, cond = _nees_reference(e, p)
+        assert 1e4 < cond < 1e15
+        got = nees_components(e, p)
+        assert isinstance(got, float) and got > 0.0
+        assert abs(got - ref) <= NEES_ERROR * cond * ref, (got, ref, cond)
+        adjugate = _adjugate_nees(e, p)
+        adjugate_failures += not abs(adjugate - ref) <= NEES_ERROR * cond * ref
+    assert adjugate_failures >= 5  # the bound is tight enough to catch the old form
+    # the batched form: the same bits
+    es = tuple(np.array([c[0][k] for c in cases]) for k in range(3))
+    ps = tuple(np.array([c[1][k] for c in cases]) for k in range(6))
+    batched = nees_components(es, ps)
+    np.testing.assert_array_equal(batched, [nees_components(e, p) for e, p in cases])
+
+
+def test_env_nees_of_an_ill_conditioned_covariance_single_and_batched() -> None:
+    """The reproduction of issue 31: the obstacle mission at sigma = 1e-4 with the largest
+    prior (p0_std = 3.1591 ft), reset(seed=0): after the first steps info["nees"] equals
+    the 50-digit e^T P^-1 e of ``truth()`` (P of condition 1.1e9-1.2e9, where the adjugate gave
+    -1.59e5 against 5.89e4), and the batched env gives the same bits."""
+    import gymnasium as gym
+
+    import vision_guidance_env  # noqa: F401
+
+    env_id = "VisionGuidance/ObstacleAvoidance-v0"
+    kwargs = {"sigma": 1e-4, "p0_std": 3.1591, "diagnostics": True}
+    env = gym.make(env_id, **kwargs)
+    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+    env.reset(seed=0)
+    vec.reset(seed=0)
+    conds = []
+    for _ in range(5):
+        info = env.step(np.zeros(2, dtype=np.float32))[4]
+        vinfo = vec.step(np.zeros((2, 2), dtype=np.float32))[4]
+        t = env.unwrapped.truth()
+        for i in range(2):
+            assert t.detected[i]
+            e = tuple(float(v) for v in t.points[i] - t.position - t.estimates[i])
+            P = t.covariances[i]
+            p = (P[0, 0], P[1, 1], P[2, 2], P[0, 1], P[0, 2], P[1, 2])
+            ref, cond = _nees_reference(e, tuple(float(v) for v in p))
+            conds.append(cond)
+            assert abs(info["nees"][i] - ref) <= NEES_ERROR * cond * ref
+        np.testing.assert_array_equal(vinfo["nees"][0], info["nees"])
+    assert max(conds) > 1e9
+
+
 def test_expected_depth() -> None:
     L = attitude_from_boresight(np.array([1.0, 1.0, 0.0]))
     np.testing.assert_allclose(

@@ -28,9 +28,6 @@ estimate of the tracked point; ``velocity`` boresight along the vehicle velocity
 IDENTITY_ROWS = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 """L_c = I (the inertial camera) as a row-major 9-tuple, the layout of the float kernels."""
 
-_EZ = np.array([0.0, 0.0, 1.0])
-_EY = np.array([0.0, 1.0, 0.0])
-
 
 def attitude_from_boresight(boresight: Array) -> Array:
     """Rotation L_c whose first row is the unit boresight (optical axis).
@@ -39,6 +36,11 @@ def attitude_from_boresight(boresight: Array) -> Array:
     when the boresight is vertical), and Y completes a right-handed frame, so a boresight along
     inertial X gives L_c = I.
 
+    Computed entry by entry on the last axis (only + - * / and a correctly rounded square
+    root, no ``dot`` or BLAS call), so a boresight gives the same L_c bit for bit whatever the
+    shape of the batch it is in: the single env's (3,) and the batched env's (N, 3) attitudes
+    agree exactly, and with them every filter state.
+
     Args:
         boresight: optical axis in the inertial frame, shape ``(..., 3)``, any non-zero length.
 
@@ -46,15 +48,21 @@ def attitude_from_boresight(boresight: Array) -> Array:
         L_c, shape ``(..., 3, 3)``; rows are the camera axes in inertial coordinates.
     """
     b = np.asarray(boresight, dtype=float)
-    norm = np.linalg.norm(b, axis=-1, keepdims=True)
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    norm = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
     if np.any(norm == 0.0) or not np.all(np.isfinite(norm)):
         raise ValueError(f"camera boresight must be finite and non-zero, got {b!r}")
-    b = b / norm
-    ref = np.where(np.abs(b[..., 2:3]) > 1.0 - 1e-9, _EY, _EZ)
-    z = ref - np.sum(ref * b, axis=-1, keepdims=True) * b
-    z = z / np.linalg.norm(z, axis=-1, keepdims=True)
-    y = np.cross(z, b)
-    return np.stack([b, y, z], axis=-2)
+    b0, b1, b2 = b0 / norm, b1 / norm, b2 / norm
+    vertical = np.abs(b2) > 1.0 - 1e-9
+    r1 = np.where(vertical, 1.0, 0.0)  # the reference: inertial Y (vertical) or Z
+    r2 = 1.0 - r1
+    dot = r1 * b1 + r2 * b2  # ref . b (its X component is 0)
+    z0, z1, z2 = -dot * b0, r1 - dot * b1, r2 - dot * b2  # ref made perpendicular to b
+    zn = np.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
+    z0, z1, z2 = z0 / zn, z1 / zn, z2 / zn
+    y0, y1, y2 = z1 * b2 - z2 * b1, z2 * b0 - z0 * b2, z0 * b1 - z1 * b0  # y = z x b
+    rows = (b0, b1, b2, y0, y1, y2, z0, z1, z2)
+    return np.stack(rows, axis=-1).reshape(b.shape[:-1] + (3, 3))
 
 
 def to_camera(attitude: Array, rel_position: Array) -> Array:

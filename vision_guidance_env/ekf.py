@@ -258,18 +258,40 @@ def observed_covariance(p: Sequence, size: int) -> tuple:
 
 
 def nees_components(error: Sequence, p: Sequence) -> Any:
-    """NEES e^T P^-1 e from the error (ex, ey, ez) and P's 6 entries (``COV_INDEX``), by the
-    adjugate.
+    """NEES e^T P^-1 e from the error (ex, ey, ez) [ft] and P's 6 entries (``COV_INDEX``)
+    [ft^2], by P's U D U^T factorisation (the update's, ``ud_update2``: the same order and
+    pivot floor): with P = U D U^T (U unit upper triangular) and y = U^-1 e,
+    e^T P^-1 e = y0^2/d0 + y1^2/d1 + y2^2/d2 (equal to the quadratic form of the inverse in
+    exact arithmetic; a sum of non-negative terms, so never negative).
 
-    Works on floats and on arrays, like ``update_components``.
+    Accuracy: the factorisation is backward stable for a positive definite P (the computed
+    factors are those of P + dP, ||dP|| of a few u ||P||, u = 2^-53), so the relative error is
+    at most a few u cond(P) (|d(e^T P^-1 e)| <= ||dP|| ||P^-1|| e^T P^-1 e);
+    ``tests/test_ekf.py`` checks 1e-14 cond(P) against a 50-digit reference on covariances of
+    condition 1e5-1e14. The adjugate, P^-1 = adj(P) / det P, loses det P to cancellation
+    once cond(P) passes about 1e8 (a negative NEES at 1e9).
+
+    Only + - * / and ``abs``: floats (the single env) and arrays of one shape (the batched
+    env) give the same numbers bit for bit, like ``update_components``. A pivot that rounding
+    takes to 0 or below (P not numerically positive definite) is floored as in the update
+    (``_pivot``), so the result is finite.
+
+    Returns:
+        e^T P^-1 e (dimensionless), a float or an array.
     """
     x, y, z = error
     a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
-    i00, i01, i02 = d * f - e * e, c * e - b * f, b * e - c * d
-    i11, i12, i22 = a * f - c * c, b * c - a * e, a * d - b * b
-    det = a * i00 + b * i01 + c * i02
-    quad = i00 * x * x + i11 * y * y + i22 * z * z + 2.0 * (i01 * x * y + i02 * x * z + i12 * y * z)
-    return quad / det
+    # P = U D U^T (as ud_update2)
+    d2 = _pivot(f, f)
+    u12, u02 = e / d2, c / d2
+    d1 = _pivot(d - u12 * e, d)
+    u01 = (b - u02 * e) / d1
+    d0 = _pivot(a - u01 * u01 * d1 - u02 * c, a)
+    # y = U^-1 e (back substitution, U unit upper triangular)
+    y2 = z
+    y1 = y - u12 * y2
+    y0 = x - u01 * y1 - u02 * y2
+    return y0 * y0 / d0 + y1 * y1 / d1 + y2 * y2 / d2
 
 
 def nees(error: Array, covariance: Array) -> Array:
@@ -310,6 +332,12 @@ class PositionFilter:
         """``(x, p)`` at first sight: X_hat = ``position`` [ft], P0 = p0_std^2 I [ft^2]."""
         p0 = p0_std * p0_std
         return tuple(position), (p0, p0, p0, 0.0, 0.0, 0.0)
+
+    def placeholder(self, axis: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
+        """A state the update may run on where its result is discarded (the batched env's
+        rows not updated): ``initial``'s state at the point ``axis`` [ft] (the camera's unit
+        boresight: 1 ft deep, so every projection is finite), as a point already measured."""
+        return tuple(self.initial(axis, vehicle_velocity, p0_std)[0])
 
     def predict(
         self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
@@ -424,6 +452,10 @@ class PositionVelocityFilter:
         p0, v0 = p0_std * p0_std, self.v0_std * self.v0_std
         x = (*position, *(-v for v in vehicle_velocity))
         return x, (p0, p0, p0, v0, v0, v0) + (0.0,) * 15
+
+    def placeholder(self, axis: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
+        """``PositionFilter.placeholder``: ``initial``'s state at the point ``axis`` [ft]."""
+        return tuple(self.initial(axis, vehicle_velocity, p0_std)[0])
 
     def predict(
         self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any

@@ -279,6 +279,12 @@ class InverseDepthFilter(_PublishedFirst):
     first measurement, then 0)."""
     unseen_cov: tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0) * 2
 
+    def placeholder(self, axis: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
+        """``initial``'s state at the point ``axis`` [ft] with the not-yet-measured flag 0
+        (``PositionFilter.placeholder``: a harmless state, its update discarded)."""
+        x = self.initial(axis, vehicle_velocity, p0_std)[0]
+        return (*x[:-1], 0.0 * x[-1])
+
     def initial(self, position: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
         """``(x, p)`` at first sight: the prior X_hat_0 = ``position`` [ft], P0 = p0^2 I, to be
         replaced at the first measurement; the inverse-depth part holds a valid placeholder
@@ -503,6 +509,12 @@ class RangeBankFilter(_PublishedFirst):
     name = "bank"
     state_size = 3 + 4 * BANK_SIZE + 1
     unseen_cov: tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0) * (BANK_SIZE + 1)
+
+    def placeholder(self, axis: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
+        """``initial``'s state at the point ``axis`` [ft] with the not-yet-measured flag 0
+        (``PositionFilter.placeholder``: a harmless state, its update discarded)."""
+        x = self.initial(axis, vehicle_velocity, p0_std)[0]
+        return (*x[:-1], 0.0 * x[-1])
 
     def initial(self, position: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
         """The prior X_hat_0 = ``position`` [ft], P0 = p0^2 I, in the published slots and in
@@ -749,6 +761,12 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
     name = "idp"
     state_size = 29
     unseen_cov: tuple[float, ...] = ((1.0,) * 6 + (0.0,) * 15) * 2
+
+    def placeholder(self, axis: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
+        """``initial``'s state at the point ``axis`` [ft] with the not-yet-measured flag 0
+        (``PositionFilter.placeholder``: a harmless state, its update discarded)."""
+        x = self.initial(axis, vehicle_velocity, p0_std)[0]
+        return (*x[:-1], 0.0 * x[-1])
 
     def __init__(self, v0_std: float, q: float = 0.0) -> None:
         if q != 0.0:

@@ -54,6 +54,18 @@ from vision_guidance_env.missions.base import Mission, Scenario, initial_estimat
 Array = NDArray[np.float64]
 
 
+def _to_camera(att: Array, rel: Array) -> Array:
+    """X_c = L_c X (eq. 4) of the points ``rel`` (k, P, 3) [ft] with the attitudes ``att``
+    (k, 3, 3): shape (k, P, 3) [ft], each entry l_i0 x + l_i1 y + l_i2 z in that order, as the
+    single env's ``camera.to_camera_components`` (an ``einsum`` may sum in another order or
+    fuse the products, a last-bit difference the filters would carry on)."""
+    x, y, z = rel[..., 0], rel[..., 1], rel[..., 2]
+    rows = [
+        att[:, i, 0, None] * x + att[:, i, 1, None] * y + att[:, i, 2, None] * z for i in range(3)
+    ]
+    return np.stack(rows, axis=-1)
+
+
 class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     """Batched twin of a mission env (``mission_class``); see the module docstring."""
 
@@ -198,7 +210,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.los0[idx] = camera.attitude_from_boresight(np.stack(direction, axis=-1))
         self.attitude[idx] = np.eye(3)  # the axis a camera holds if it has none, as the single env
         att = self._attitude_rows(idx, None)
-        cam = camera.to_camera(att[:, None, :, :], rel)
+        cam = _to_camera(att, rel)
         visible = self._visible(cam)
         self._init_points(idx, visible & ~self.detected[idx], rel)
         self.attitude[idx] = self._attitude_rows(idx, None)
@@ -327,7 +339,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         else:
             self.attitude = att = self._attitude_rows(slice(None), predicted)
         rel = self.points - self.pos[:, None, :]
-        cam = rel if inertial else np.einsum("nij,npj->npi", att, rel)  # (eq. 4)
+        cam = rel if inertial else _to_camera(att, rel)  # (eq. 4)
         c0 = cam[..., 0]
         depth = np.where(c0 > 0.0, c0, 1.0)  # [ft], 1 where not in front (z discarded)
         draws: tuple[Array, ...] = ()
@@ -340,17 +352,29 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             depth_hat = predicted[0]
             att_c: tuple = _IDENTITY
         else:
-            depth_hat = np.einsum("nj,jnp->np", att[:, 0, :], predicted[:3])
+            depth_hat = (  # (L_c X_hat)_x, the single env's order of operations
+                att[:, 0, 0, None] * predicted[0]
+                + att[:, 0, 1, None] * predicted[1]
+                + att[:, 0, 2, None] * predicted[2]
+            )
             att_c = tuple(att[:, None, i, j] for i in range(3) for j in range(3))
         update = visible & self.detected & (depth_hat > 0.0)
         est, cov = predicted, cov_pred
         if update.any():
             # every row through the component kernel (cheaper than gathering the gated rows);
-            # rows not updated get a harmless point on the boresight and are discarded
+            # rows not updated get a harmless state (the filter's ``placeholder``: a point on
+            # the boresight, 1 ft deep) and are discarded: a point not seen yet holds zeros,
+            # whose projection would be 0/0
             x_c = predicted
             if not update.all():
-                x_c = predicted.copy()
-                x_c[:3] = np.where(update, predicted[:3], att[:, 0, :].T[:, :, None])
+                harmless = filt.placeholder(
+                    tuple(att[:, 0, c, None] for c in range(3)),
+                    tuple(self.vel[:, c, None] for c in range(3)),
+                    m.p0_std,
+                )
+                x_c = np.stack(
+                    [np.where(update, a, b) for a, b in zip(predicted, harmless, strict=True)]
+                )
             new_x, new_p = filt.update(
                 tuple(x_c), tuple(cov_pred), z, att_c, m.sigma
             )  # (eqs. 12-16)
@@ -440,8 +464,8 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         error = tuple(rel[..., c] - self.est[c] for c in range(3))
         err = np.sqrt(error[0] ** 2 + error[1] ** 2 + error[2] ** 2)
         err = np.where(self.detected, err, np.nan)  # NaN: unseen
-        with np.errstate(divide="ignore", invalid="ignore"):  # unseen points' placeholders
-            nees = ekf.nees_components(error, self.mission.filter.position_cov(tuple(self.cov)))
+        # (unseen points hold the filter's ``unseen_cov``: positive definite, a finite NEES)
+        nees = ekf.nees_components(error, self.mission.filter.position_cov(tuple(self.cov)))
         nees = np.where(self.detected, nees, np.nan)
         if every_env:
             info["measured"] = self.measured.copy()
