@@ -212,3 +212,50 @@ def test_outputs_are_written_whole_or_not_at_all(tmp_path: Path) -> None:
     with pytest.raises(OSError):
         atomic_save(tmp_path / "model.zip", failing_save)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["table.json"]  # no temporary left
+
+
+@pytest.mark.parametrize("seed", [2**64 - 1, 2**70, 2**63 - 1, -1])
+def test_evaluate_refuses_a_seed_out_of_range_before_any_work(tmp_path: Path, seed: int) -> None:
+    """Seeds past 2**63 (an OverflowError traceback before) or wrapping to a negative seed in
+    the CSV (2**63 - 1 with 2 episodes), or negative: one line naming the value and the range,
+    exit 2, nothing written; ``train.evaluate.evaluate`` and the sweep's grid refuse them too."""
+    from train.evaluate import evaluate
+    from train.sweep import Grid
+
+    out = tmp_path / "out"
+    proc = run_cli(
+        "evaluate", "--env", RDV, "--policy", "eo", "--episodes", "2", "--seed", str(seed),
+        "--out", str(out), cwd=tmp_path,
+    )  # fmt: skip
+    expected = (
+        "--seed must be in [0, 9223372036854775806] (with 2 episodes the seeds seed .. seed + 1 "
+        f"must be below 2**63), got {seed}"
+    )
+    _one_line_error(proc, expected)
+    assert not out.exists()
+    with pytest.raises(ValueError, match=r"seed must be in \[0, 9223372036854775806\]"):
+        evaluate(RDV, ["eo"], 2, seed)
+    with pytest.raises(ValueError, match=r"seed"):
+        Grid(RDV, ("eo",), 2, seed)
+
+
+def test_evaluate_writes_the_largest_seeds_exactly(tmp_path: Path) -> None:
+    """The last valid first seed, 2**63 - 2 with 2 episodes: the CSV holds the seeds 2**63 - 2
+    and 2**63 - 1 exactly (the batched path adds the env index as a Python int: a numpy int64
+    index wrapped 2**63 - 1 + 1 to a negative seed), and the episodes are the single env's of
+    those seeds."""
+    import csv
+
+    import gymnasium as gym
+
+    from policies import make_policy
+    from train.evaluate import evaluate, run_episode, write_results
+
+    first = 2**63 - 2
+    results = evaluate(RDV, ["eo"], 2, first)
+    paths = write_results(results, tmp_path, "rdv", {})
+    rows = list(csv.DictReader(next(p for p in paths if p.suffix == ".csv").open()))
+    assert [int(r["seed"]) for r in rows] == [first, first + 1]
+    env = gym.make(RDV)
+    single = [run_episode(env, make_policy("eo", env), s)["cost"] for s in (first, first + 1)]
+    assert [float(r["cost"]) for r in rows] == pytest.approx(single, rel=1e-9)

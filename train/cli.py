@@ -127,7 +127,7 @@ def _check_policies(env_id: str, env_kwargs: dict[str, Any], specs: list[str]) -
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """``vision-guidance evaluate``: table on stdout, CSV/JSON under ``--out``; 2 on bad input."""
-    from train.evaluate import evaluate, markdown_table, write_results
+    from train.evaluate import evaluate, markdown_table, seed_problem, write_results
 
     env_kwargs = _env_kwargs(args.env_kwargs)
     out_dir = Path(args.out)
@@ -143,6 +143,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             return 2
     if args.episodes < 1:
         print(f"error: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    problem = seed_problem(args.seed, args.episodes)
+    if problem:
+        print(f"error: --{problem}", file=sys.stderr)
         return 2
     stems = [_result_stem(env_id, env_kwargs) for env_id in args.env]
     problem = _refuse_existing(

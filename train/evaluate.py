@@ -244,6 +244,24 @@ def run_episode(env: gym.Env, policy: Any, seed: int) -> dict[str, float]:
 BATCH = 1000
 """Largest batch of the vectorised evaluation."""
 
+SEED_END = 2**63
+"""Seeds are below this: the episode seeds ``seed .. seed + episodes - 1`` fit a signed 64-bit
+integer (the CSV's and the tables' integer columns; the env itself takes any seed >= 0)."""
+
+
+def seed_problem(seed: Any, episodes: int) -> str | None:
+    """``None`` if the episode seeds ``seed .. seed + episodes - 1`` are integers in
+    [0, ``SEED_END``), else a one-line message naming the value and the valid range."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        return f"seed must be an integer in [0, 2**63 - episodes], got {seed!r}"
+    last = SEED_END - max(int(episodes), 1)
+    if not 0 <= int(seed) <= last:
+        return (
+            f"seed must be in [0, {last}] (with {episodes} episodes the seeds seed .. seed + "
+            f"{episodes - 1} must be below 2**63), got {seed}"
+        )
+    return None
+
 
 def run_batch(
     vec: gym.vector.VectorEnv,
@@ -292,7 +310,7 @@ def run_batch(
         ended = live & (terminated | truncated)
         for i in np.flatnonzero(ended):
             final = {k: v[i] for k, v in info.items() if not k.startswith("_")}
-            m = episode_metrics(final, seed + i, float(returns[i]), int(steps[i]), mission)
+            m = episode_metrics(final, seed + int(i), float(returns[i]), int(steps[i]), mission)
             m["index"] = int(i)
             if mission.diagnostics:
                 m.update(record.metrics(int(i)))
@@ -346,6 +364,9 @@ def evaluate(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    problem = seed_problem(seed, episodes)
+    if problem:
+        raise ValueError(problem)
     kwargs = env_kwargs or {}
     env = gym.make(env_id, **kwargs)
     mission = mission_of(env)

@@ -28,7 +28,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from train.evaluate import PolicyResult, _fmt, load_policy, run_batch
+from train.evaluate import PolicyResult, _fmt, load_policy, run_batch, seed_problem
 from train.files import atomic_open, atomic_write_text
 
 BACKENDS = ("serial", "ray")
@@ -91,6 +91,9 @@ class Grid:
                 f"episodes and chunk must be at least 1 and seed at least 0, got episodes = "
                 f"{self.episodes}, chunk = {self.chunk}, seed = {self.seed}"
             )
+        problem = seed_problem(self.seed, self.episodes)
+        if problem:
+            raise ValueError(problem)
         if not self.policies:
             raise ValueError("a sweep needs at least one policy")
         twice = sorted({p for p in self.policies if self.policies.count(p) > 1})
