@@ -3,8 +3,7 @@
 Ours, not the paper's (the paper names the multi-step stochastic optimum as future work). OSA
 (eq. 23, 32) weighs the information of the next measurement only; ``msa`` plans extra
 maneuvers Delta over blocks of steps from now to t_f and weighs the information of every
-measurement the rollout predicts. At each decision, memoryless (re-solved from Delta = 0; the
-SB3 ``state`` argument is returned unchanged):
+measurement the rollout predicts. At each decision:
 
 - blocks of ``MSA_BLOCKS`` = 1, 1, 2, 4, 8 steps, then the rest of the maneuver horizon (t_f
   for ``msa``; ``MSA_SHORT_HORIZON`` = 20 steps for ``msa20``, then Delta = 0: the EO tail),
@@ -26,18 +25,40 @@ SB3 ``state`` argument is returned unchanged):
   w = s / Lambda (eq. 35-37): the expected terminal-cost drop of each update under a
   certainty-equivalent tail (eq. 36's weight of OSA). The bound |a| <= a_max enters as
   1/2 rho sum_j d_j max(|a_j| - a_max, 0)^2 (rho = ``BOUND_PENALTY``), a soft form that keeps
-  the objective smooth; the env clips the applied action as for every policy;
-- minimised by BFGS (batched over envs, analytic gradient by an adjoint pass: reverse sums of
-  dJ/dY_n, then the chain rule through the image point and the linear rollout), from Delta = 0,
-  the inverse-Hessian preconditioned by the exact Hessian of the control + J* part (the same
-  for every env and axis of one time to go): for one block of one step, with the information
-  of the next measurement only, the first step is OSA's (that Hessian is OSA's B_{k+1} of
-  eq. 28, 36 up to the sampled EO tail; tested); ``msa`` itself counts every measurement. The
-  action is EO(T_0) + Delta_1.
+  the objective smooth; the env clips the applied action as for every policy. J and its
+  analytic gradient (an adjoint pass: reverse sums of dJ/dY_n, then the chain rule through
+  the image point and the linear rollout) are evaluated for a batch of envs at once, every
+  node quantity a stacked array (``Objective.evaluate``);
+- minimised by trust-region Newton, batched over envs (``minimise``): each iteration solves
+  (H + mu H0) s = -g per env (one dense (3 nb, 3 nb) solve), H0 the exact Hessian of the
+  control + J* part (the same for every env and axis of one time to go; for one block of one
+  step with the next measurement's information only, H0's step is OSA's: that Hessian is
+  OSA's B_{k+1} of eq. 28, 36 up to the sampled EO tail, tested), H the model Hessian of J:
+  exact (forward differences of the analytic gradient, ``fd_hessian``) at a cold start and
+  wherever a full step cut |g| by less than ``REFRESH_RATIO``, else BFGS-updated; mu > 0
+  only where H is not positive definite; the step is limited to a trust radius in H0's
+  metric (a cold start's begins at the length of H0's Newton step, so the first steps stay
+  in the basin the BFGS this replaced reached). An env's solve has converged when
+  max |dJ/dDelta| <= ``GRAD_TOL`` (1 + |J|). The action is EO(T_0) + Delta_1.
 
-``MAX_ITERATIONS`` = 10 BFGS iterations reach the optimum to 4 digits at the defaults; where
-a_max is small enough for the soft bound to dominate (a_max = 0.5 ft/s^2: the EO tail of the
-rollout is not clipped, so the penalty carries most of the cost) they can stop short of it.
+The receding-horizon warm start (SB3's ``predict(obs, state, episode_start)``): the state
+holds each env's plan (Delta per block, the model Hessian and the time to go it was made at).
+The next decision, one step later, starts from that plan one step on: the per-step maneuver
+profile less its first step, averaged over the new blocks (``shift_maps``), with the model
+Hessian's information part H - H0 carried by the same map (measured: within 1.4 % of the
+exact Hessian at the new optimum on the rendezvous). ``episode_start`` rows, ``state=None``
+(the memoryless call) and a state of another time to go start cold from Delta = 0. J is not
+convex: on the rendezvous the warm and the memoryless solves reach the same plan (to 1e-6
+ft/s^2, tested); on the moving target, where Delta = 0 can sit on a plateau with no predicted
+measurement (J about 5000 where a maneuvering plan costs 25-90), the warm start keeps the
+maneuvering minimum the memoryless solve (and the old BFGS from Delta = 0) cannot reach, and
+elsewhere can settle in a neighbouring minimum (within 1 % of J, tested).
+
+Measured (``benchmarks/bench_planners.py``, tests): ``GRAD_TOL`` / 100 moves no action by more
+than 9e-9 a_max (1e-6 tested); a warm decision takes a median 3-5 Newton iterations (about 6
+objective rows per env with the occasional exact Hessian), a cold one 5-15 on the rendezvous
+and up to about 70 on the moving target (``MAX_ITERATIONS`` = 200 bounds both); every decision
+of the benchmark's episodes met the gradient test.
 
 The moving target (a point at an unknown constant velocity, the 6-state [X; V] filter): the
 same rollout (r = X_hat, v = V_v - V_hat_t: the relative motion under a is the same), the
@@ -48,9 +69,8 @@ axis the 2 x 2 of ``guidance.osa_w_components``; its XX entry is the rendezvous'
 information term is -1/2 sum_n tr[Phi(tau_n)^T W(T_n) Phi(tau_n) (P0_{n-1} - P0_n)]
 (``Objective._information6``). Without process noise this is the EKF's recursion (tested); the
 filter's ``process_noise`` q must be 0 (its default): the prediction has none (refused
-otherwise). The
-predicted vehicle velocity (the velocity camera's axis) adds the target's estimated velocity.
-``MAX_ITERATIONS_MOVING`` BFGS iterations: the 6-state problem converges more slowly.
+otherwise). The predicted vehicle velocity (the velocity camera's axis) adds the target's
+estimated velocity.
 
 The obstacle mission's problem is refused.
 """
@@ -89,20 +109,24 @@ GRAD_TOL = 1e-8
 """An env's solve has converged when max |dJ/dDelta| <= GRAD_TOL x (1 + |J|) [J per ft/s^2]."""
 
 MAX_ITERATIONS = 200
-"""Newton iterations per decision at most (a cold start on the moving target takes the most)."""
+"""Newton iterations per decision at most (measured: warm decisions a median 3-5, max about 50;
+a cold start on the moving target up to about 70)."""
 
 FD_STEP = 1e-6
-"""Relative step of the finite-difference Hessian (of the analytic gradient)."""
+"""Relative step of the finite-difference Hessian (of the analytic gradient): within 1e-5 of
+central differences (measured on the rendezvous)."""
 
 ACCEPT = 0.1
 """A Newton step is accepted where J falls by at least this fraction of the predicted decrease."""
 
 ROUNDING = 1e-13
-"""Changes of J below this x (1 + |J|) are rounding: there a step is accepted if max |g| falls."""
+"""Changes of J below this x (1 + |J|) are rounding (measured: about 5e-12 at J = 48 on the
+moving target): there a step is accepted if max |g| falls."""
 
 REFRESH_RATIO = 0.5
-"""A secant-updated Hessian is recomputed exactly after an accepted step that reduced |g| by
-less than this factor."""
+"""The model Hessian is recomputed exactly after an accepted full step that reduced |g| by
+less than this factor (0.1: 11.3 objective rows per env and decision on a batch of the
+rendezvous, 0.5: 5.9, 1.0: some envs then take 200 iterations)."""
 
 
 MAX_DAMPING = 6
