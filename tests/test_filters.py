@@ -806,3 +806,108 @@ def test_the_moving_inverse_depth_floor() -> None:
     new_x, new_p = filt.update(x, (*pc, *ps), (0.3, 0.0), att, 1e-3)
     assert new_x[8] == pytest.approx(RHO_MIN_MOVING, rel=1e-2) and new_x[8] <= RHO_MIN_MOVING
     np.linalg.cholesky(_mat(new_p[:21]))
+
+
+# --------------------------------------------------------------------------------------------
+# the condition bound of the alternative filters (filters.condition_floor)
+# --------------------------------------------------------------------------------------------
+def _sym(p: tuple) -> np.ndarray:
+    """The 3 x 3 matrix of 6 entries (COV_INDEX)."""
+    P = np.zeros((3, 3))
+    for v, (i, j) in zip(p, COV_INDEX, strict=True):
+        P[i, j] = P[j, i] = float(v)
+    return P
+
+
+def _cond_mp(p: tuple) -> float:
+    """cond(P) of the 6 entries (COV_INDEX) in 50-digit arithmetic."""
+    import mpmath as mp
+
+    mp.mp.dps = 50
+    a, d, f, b, c, e = p
+    ev = mp.eigsy(mp.matrix([[a, b, c], [b, d, e], [c, e, f]]))[0]
+    assert min(ev) > 0
+    return float(max(ev) / min(ev))
+
+
+def test_condition_floor_bounds_the_condition_and_leaves_a_moderate_p_unchanged() -> None:
+    """Covariances of condition 1e3-1e16: after ``condition_floor`` the condition is at most
+    ``CONDITION_BOUND`` (50-digit eigenvalues of the float64 result, to a relative 1e-4: the
+    rounding of the added eps); those below CONDITION_BOUND / 100 come back bit for bit; floats
+    and arrays give the same bits."""
+    from vision_guidance_env.filters import CONDITION_BOUND, condition_floor
+
+    rng = np.random.default_rng(5)
+    cases = []
+    for exponent in np.linspace(3.0, 16.0, 27):
+        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        lam = np.array([1.0, 10.0 ** (exponent * rng.uniform()), 10.0**exponent])
+        P = (Q * lam * 10.0 ** rng.uniform(-4.0, 6.0)) @ Q.T
+        cases.append(tuple(float(P[i, j]) for i, j in COV_INDEX))
+    acted = 0
+    for p in cases:
+        before = np.linalg.cond(_sym(p))
+        out = condition_floor(p)
+        after = _cond_mp(out)
+        assert after <= CONDITION_BOUND * (1.0 + 1e-4), (before, after)
+        if before < CONDITION_BOUND / 100.0:
+            assert out == p
+        acted += out != p
+        if before > 10.0 * CONDITION_BOUND:
+            assert after > CONDITION_BOUND / 10.0  # a floor, not a reset to the identity
+    assert acted >= 8
+    arrays = condition_floor(tuple(np.array([p[k] for p in cases]) for k in range(6)))
+    for k in range(6):
+        np.testing.assert_array_equal(arrays[k], [condition_floor(p)[k] for p in cases])
+
+
+@pytest.mark.parametrize(
+    ("env_id", "config", "seed", "steps", "before"),
+    [
+        (  # the obstacle mission's iterated EKF: condition 3.3e12 at step 322 before the floor
+            OBS,
+            {"dt": 0.19487161663305896, "sigma": 1e-4, "min_depth": 0.026018904413236784,
+             "a_max": 0.04435607119200036, "sx": 5.583375890018992e-06,
+             "sv": 3.0270919475966247, "p0_std": 11.952286093331985, "u": 83.8506376197967,
+             "d_min": 37.834697042972806, "safety_weight": 358.4418005084104,
+             "sx_ap": 1000000.0, "sv_ap": 46.173750349302196, "scenario": "random",
+             "filter": "iekf"},
+            2086618954, 330, 3.3e12,
+        ),
+        (  # the moving target's iterated EKF, v0_std = 0 with process noise: 1.9e15 before
+            MT,
+            {"dt": 0.5993700569726815, "sigma": 1e-4, "min_depth": 0.001,
+             "a_max": 231.23171388245882, "sx": 5.773585979479617e-06, "sv": 0.0,
+             "p0_std": 0.22287267400803715, "t_f": 299.68502848634074, "v0_std": 0.0,
+             "process_noise": 0.1, "camera": "velocity", "fov_deg": 48.27833771227614,
+             "initial_velocity": [10.0, 0.0, 0.0],
+             "target_velocity": [3.0357660241986224, 61.183794964328285, 31.370762518955132],
+             "filter": "iekf"},
+            1154067710, 75, 1.9e15,
+        ),
+    ],
+)  # fmt: skip
+def test_alternative_filters_keep_the_condition_bound_where_they_passed_it(
+    env_id: str, config: dict, seed: int, steps: int, before: float
+) -> None:
+    """Runs (found by a fuzz over the valid ranges) where the position covariance passed the
+    documented bound of 1e11 (to ``before``): now at most ``CONDITION_BOUND`` (to 1e-4, the
+    eigenvalues' rounding), positive definite, and the floor did act."""
+    from policies import make_policy
+    from vision_guidance_env.filters import CONDITION_BOUND
+
+    env = gym.make(env_id, **config)
+    pol = make_policy("osa" if env_id == OBS else "eo", env)
+    obs, _ = env.reset(seed=seed)
+    worst = 0.0
+    for _ in range(steps):
+        obs, _, terminated, truncated, _ = env.step(pol.predict(obs)[0])
+        t = env.unwrapped.truth()
+        for P, seen in zip(t.covariances, t.detected, strict=True):
+            if seen:
+                ev = np.linalg.eigvalsh(P[:3, :3])
+                assert ev[0] > 0.0
+                worst = max(worst, ev[-1] / ev[0])
+        if terminated or truncated:  # the next episode of the stream, as the fuzz ran it
+            obs, _ = env.reset()
+    assert CONDITION_BOUND / 10.0 < worst <= CONDITION_BOUND * (1.0 + 1e-4)

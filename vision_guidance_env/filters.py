@@ -93,6 +93,49 @@ runs with the gimbal camera reached published covariances of condition 1e13 (a n
 NEES in the batched env's diagnostics, seed 3)."""
 
 
+CONDITION_BOUND = 1e11
+"""Largest condition number of the published position covariance of the alternative filters
+(``"idp"``, ``"iekf"``, ``"bank"``; of the position block P_XX on the moving target),
+enforced by ``condition_floor``: the valid configuration range's bound (``missions.base.
+MAX_CONDITION``). The paper's EKF is not floored (its equations stay the paper's)."""
+
+_FLOOR = 1.0 / (CONDITION_BOUND - 3.0)
+"""``condition_floor``'s c: (1 + 3 c) / c = ``CONDITION_BOUND`` exactly."""
+
+
+def condition_floor(p: Sequence) -> tuple:
+    """The 6 entries (``COV_INDEX``) [ft^2] of a positive definite P with eps I added, eps =
+    max(0, c tr(P) - 1 / tr(P^-1)), c = 1 / (``CONDITION_BOUND`` - 3): after it lambda_min >=
+    max(lambda_min(P), c tr(P)) (as lambda_min(P) >= 1 / tr(P^-1)) and lambda_max <=
+    lambda_max(P) (1 + 3 c), so cond <= (1 + 3 c) / c = ``CONDITION_BOUND`` (exact
+    arithmetic; in floats within the eigenvalues' rounding, a relative u cond). It acts only
+    where cond(P) is above about ``CONDITION_BOUND`` / 9 (lambda_min(P) < 3 c tr(P)); elsewhere
+    P is returned unchanged, bit for bit. tr(P^-1) comes from P's U D U^T factors (the
+    update's, ``ekf.ud_update2``): with W = U^-1, P^-1 = W^T D^-1 W. A covariance inflation,
+    not an identity: used on the alternative filters only. Floats or arrays, as the kernels.
+    """
+    a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
+    d2 = _pivot(f, f)  # P = U D U^T (as ud_update2)
+    u12, u02 = e / d2, c / d2
+    d1 = _pivot(d - u12 * e, d)
+    u01 = (b - u02 * e) / d1
+    d0 = _pivot(a - u01 * u01 * d1 - u02 * c, a)
+    w02 = u01 * u12 - u02  # W = U^-1 = [[1, -u01, w02], [0, 1, -u12], [0, 0, 1]]
+    trace_inv = (1.0 + u01 * u01 + w02 * w02) / d0 + (1.0 + u12 * u12) / d1 + 1.0 / d2
+    eps = _FLOOR * (a + d + f) - 1.0 / trace_inv
+    eps = 0.5 * (eps + abs(eps))  # max(eps, 0), no branch
+    return (a + eps, d + eps, f + eps, b, c, e)
+
+
+def _floor6(p: Sequence) -> tuple:
+    """``condition_floor`` of the position block P_XX of a 6-state covariance (21 entries,
+    ``COV6_INDEX``): eps added to P11, P22, P33 (a positive semidefinite addition, so the
+    whole matrix stays positive definite); the other entries unchanged."""
+    K = _K6
+    a, d, f, b, c, e = condition_floor((p[0], p[1], p[2], p[K[0][1]], p[K[0][2]], p[K[1][2]]))
+    return (a, d, f, *p[3:])
+
+
 def _ops(value: Any) -> Any:
     """The kernels' elementwise operations for ``value``: ``guidance.FLOAT_OPS`` for a float
     (the single env), ``guidance.ARRAY_OPS`` for an array (the batched env)."""
@@ -329,7 +372,7 @@ class InverseDepthFilter(_PublishedFirst):
         s, frame, ps = InverseDepthFilter._first_bearing_and_depth(x, p, z, att, sigma)
         anchor = (0.0 * s[2], 0.0 * s[2], 0.0 * s[2])  # the vehicle now
         xc, pc = idp_cartesian(s, anchor, frame, ps)
-        return (*xc, *s, *anchor, *frame), (*pc, *ps)
+        return (*xc, *s, *anchor, *frame), (*condition_floor(pc), *ps)
 
     @staticmethod
     def _first_bearing_and_depth(
@@ -415,7 +458,7 @@ class InverseDepthFilter(_PublishedFirst):
               ok * ps[3] + keep * q3, ok * ps[4] + keep * q4, ok * ps[5] + keep * q5)  # fmt: skip
         s, frame, ps = recentre(s, frame, ps)
         xc, pc = idp_cartesian(s, (b0, b1, b2), frame, ps)
-        return (*xc, *s, b0, b1, b2, *frame), (*pc, *ps)
+        return (*xc, *s, b0, b1, b2, *frame), (*condition_floor(pc), *ps)
 
 
 class IteratedFilter(PositionFilter):
@@ -428,7 +471,10 @@ class IteratedFilter(PositionFilter):
     name = "iekf"
 
     def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
-        return iterated_update(x, p, z, att, sigma)
+        """``(x, p)`` after the image point ``z`` (``iterated_update``), P floored to the
+        condition bound (``condition_floor``)."""
+        new_x, new_p = iterated_update(x, p, z, att, sigma)
+        return new_x, condition_floor(new_p)
 
 
 def iterated_update(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
@@ -602,6 +648,7 @@ class RangeBankFilter(_PublishedFirst):
             ps.append(new_p)
             lw.append(3.0 * ops.log(t) - 0.5 * (t - t_star) * (t - t_star) / s2)
         lw, m, cov = RangeBankFilter._mixture(xs, ps, lw, ops)
+        cov = condition_floor(cov)
         zero = 0.0 * m[0]
         return (*m, *(e for xk in xs for e in xk), *lw, zero), (*cov, *(e for pk in ps for e in pk))
 
@@ -627,6 +674,7 @@ class RangeBankFilter(_PublishedFirst):
             ps.append(ops.select(ok, new_p, pk))
             lw.append(x[3 + 3 * BANK_SIZE + k] + ops.where(ok, loglik, BANK_BEHIND))
         lw, m, cov = RangeBankFilter._mixture(xs, ps, lw, ops)
+        cov = condition_floor(cov)
         return (*m, *(e for xk in xs for e in xk), *lw, x[-1]), (
             *cov,
             *(e for pk in ps for e in pk),
@@ -666,7 +714,15 @@ class IteratedPositionVelocityFilter(PositionVelocityFilter):
             keep = 1.0 - ok
             xi = tuple(ok * a + keep * b for a, b in zip(new_x, xi, strict=True))
             pi = tuple(ok * a + keep * b for a, b in zip(new_p, pi, strict=True))
-        return xi, pi
+        return xi, _floor6(pi)
+
+    def predict(
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+    ) -> tuple:
+        """The EKF's prediction (``predict6_components``), P_XX floored to the condition bound
+        (``_floor6``: Phi P Phi^T + Q may raise it)."""
+        new_x, new_p = predict6_components(x, p, accel, d, self.q)
+        return new_x, _floor6(new_p)
 
 
 def idp6_cartesian(
@@ -800,6 +856,7 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
         """The published [X; V] and P as the EKF's (``predict6_components``); the anchor moves
         relative to the vehicle (eq. 10), W by -a d, tau by d; s and P_s are unchanged."""
         x_pub, p_pub = predict6_components(x[:6], p[:21], accel, d, 0.0)
+        p_pub = _floor6(p_pub)  # the condition bound (Phi P Phi^T may raise P_XX's)
         anchor = propagate_relative_components(x[12:15], vehicle_velocity, accel, d)
         w_off = (x[15] - accel[0] * d, x[16] - accel[1] * d, x[17] - accel[2] * d)
         return (*x_pub, *x[6:12], *anchor, *w_off, x[18] + d, *x[19:]), (*p_pub, *p[21:])
@@ -842,7 +899,7 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
         anchor = (zero, zero, zero)  # the vehicle now
         tau = zero
         xc, pc = idp6_cartesian(s, anchor, w_off, tau, frame, ps)
-        return (*xc, *s, *anchor, *w_off, tau, *frame), (*pc, *ps)
+        return (*xc, *s, *anchor, *w_off, tau, *frame), (*_floor6(pc), *ps)
 
     @staticmethod
     def _tracked(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
@@ -883,7 +940,7 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
         ps = tuple(ok * a + keep * b for a, b in zip(ps, ps_old, strict=True))
         s, frame, ps = recentre6(s, frame, ps)
         xc, pc = idp6_cartesian(s, (b0, b1, b2), w_off, tau, frame, ps)
-        return (*xc, *s, b0, b1, b2, *w_off, tau, *frame), (*pc, *ps)
+        return (*xc, *s, b0, b1, b2, *w_off, tau, *frame), (*_floor6(pc), *ps)
 
     def position_cov(self, p: Sequence) -> Sequence:
         """The 6 entries (``COV_INDEX``) of the published position block P_XX."""

@@ -173,9 +173,22 @@ COMMON_RANGES: dict[str, Range] = {
 MAX_CONDITION = 1e11
 """Largest (p0_std / sigma)^2 x steps of an episode, the order of the condition number the
 filter's covariance reaches (the prior's variance p0_std^2 along an unobserved depth against
-sigma^2 / steps across the line of sight): past about 1e12 the smallest variances are at the
-rounding level of the largest and the float64 covariance can lose definiteness (found by
-``benchmarks/fuzz.py``); 1e11 keeps a factor of 10 below that."""
+sigma^2 / steps across the line of sight). What holds per filter (position covariance):
+
+- ``"idp"``, ``"iekf"``, ``"bank"`` (and the moving target's ``"iekf"``, ``"idp"``): at most
+  1e11 by construction (``filters.condition_floor``, a floor on the smallest eigenvalue
+  relative to the trace; without it the fuzz found 3.3e12 and 1.9e15).
+- the paper's ``"ekf"`` (not floored: its equations stay the paper's): in exact arithmetic
+  P_k^-1 = P_0^-1 + sum_j M_j^T M_j / sigma^2 with ||M_j||^2 = 1 + |h_j|^2 (eq. 15; h_j the
+  image point predicted at the estimate), so cond(P_k) <= 1 + (p0_std / sigma)^2 x
+  sum_j (1 + |h_j|^2) <= 1 + 1e11 (1 + tan^2 theta), theta the largest angle between the
+  boresight and an estimate at its update: 1e11 only for estimates near the boresight (the
+  fuzz found 2.4e11 at a field of view of 89.9 deg). The moving target's prediction (Phi P
+  Phi^T + Q) has no such bound (measured up to 1.1e10).
+
+Past 1e11 nothing breaks: the U D U^T update keeps every covariance positive definite, the
+published one stays positive definite after the float32 cast (``ekf.observed_covariance``),
+and the NEES's relative error is a few u cond(P) (``ekf.nees_components``)."""
 
 MIN_CAMERA_SPEED = 1e-3
 """Smallest |V_v(0)| [ft/s] with ``camera="velocity"`` (the boresight is along V_v)."""
