@@ -70,3 +70,28 @@ def test_the_readme_is_a_front_page() -> None:
     assert len(lines) <= 300
     assert any(ln.startswith("make demo") for ln in lines[:40])
     assert any(ln.startswith("make test") for ln in lines[:40])
+
+
+def test_the_source_key_ignores_docstrings_comments_and_blank_lines_not_code(
+    tmp_path: Path,
+) -> None:
+    base = 'def f(x):\n    """Doc."""\n    return x + 1  # [ft]\n\nLIMIT = 3\n"""The limit."""\n'
+    variants = {
+        "docstring": base.replace("Doc.", "Another doc,\n    on two lines."),
+        "comment": base.replace("# [ft]", "# [m]"),
+        "blank lines": base.replace("\n\n", "\n\n\n\n"),
+        "attribute doc": base.replace("The limit.", "The largest."),
+    }
+    code = {
+        "code": base.replace("x + 1", "x + 2"),
+        "string value": base.replace("LIMIT = 3", 'LIMIT = "3"'),
+    }
+    path = tmp_path / "m.py"
+    path.write_text(base)
+    key = results._code(path)
+    for what, text in variants.items():
+        path.write_text(text)
+        assert results._code(path) == key, what
+    for what, text in code.items():
+        path.write_text(text)
+        assert results._code(path) != key, what

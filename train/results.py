@@ -21,10 +21,12 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import io
 import json
 import platform
 import re
 import time
+import tokenize
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -82,22 +84,38 @@ class Cell:
 
 
 def _code(path: Path) -> bytes:
-    """What of a file its results depend on: a Python file's syntax tree without its
-    docstrings (comments and docstrings change no number), any other file's bytes."""
+    """What of a file its results depend on: a Python file's lines without its docstrings
+    (every statement that is a bare string), comments, trailing spaces and blank lines, which
+    change no number (the same on every Python version); any other file's bytes."""
     if path.suffix != ".py":
         return path.read_bytes()
-    tree = ast.parse(path.read_text())
-    for node in ast.walk(tree):
-        body = getattr(node, "body", None)
+    source = path.read_text()
+    lines = source.splitlines()
+    for node in ast.walk(ast.parse(source)):
         if (
-            isinstance(body, list)
-            and body
-            and isinstance(body[0], ast.Expr)
-            and isinstance(body[0].value, ast.Constant)
-            and isinstance(body[0].value.value, str)
+            isinstance(node, ast.Expr)
+            and isinstance(node.value, ast.Constant)
+            and isinstance(node.value.value, str)
+            and node.end_lineno is not None
         ):
-            body[0] = ast.Pass()
-    return ast.dump(tree).encode()
+            first = lines[node.lineno - 1].encode()
+            last = lines[node.end_lineno - 1].encode()
+            alone = not first[: node.col_offset].strip() and not last[
+                node.end_col_offset or 0 :
+            ].strip(b" ;")
+            if alone:  # a statement of its own lines (not after code on its first line)
+                for i in range(node.lineno - 1, node.end_lineno):
+                    lines[i] = ""
+    comments = [
+        tok.start
+        for tok in tokenize.generate_tokens(io.StringIO(source).readline)
+        if tok.type == tokenize.COMMENT
+    ]
+    for row, col in comments:
+        if lines[row - 1]:  # not already blanked with a docstring
+            lines[row - 1] = lines[row - 1][:col]
+    kept = [line.rstrip() for line in lines if line.strip()]
+    return "\n".join(kept).encode()
 
 
 def _files_hash(paths: Iterable[Path]) -> str:
