@@ -16,7 +16,18 @@ random, saturated, out-of-range and scripted (EO, OSA) actions, and checks at ev
   stay above twice the update's floor (``ekf.PIVOT_FLOOR``): the floor never acts (except,
   by design, on the velocity states with ``v0_std = 0``, which are not checked);
 - at each episode's end, the return (sum of rewards) equals -J (``info["cost"]``) to 1e-9
-  relative.
+  relative;
+- every NEES in ``info`` (each step with ``diagnostics``, else at an episode's end) equals
+  e^T P^-1 e of ``truth()`` computed in extended precision (``np.longdouble``, a 64-bit
+  mantissa on x86-64) to 1e-12 cond(P) relative;
+- the alternative filters' position covariance stays within ``filters.CONDITION_BOUND``
+  (1e11, to the eigenvalues' rounding; the paper's EKF is not floored: its bound is in
+  ``missions.base.MAX_CONDITION``);
+- in a batch, env 0 equals a single env run on the same seed and actions, bit for bit
+  (observations and NEES), through its first episode;
+- no warning at all.
+
+Every ``filter`` of each mission is drawn (``Mission.filter_names``).
 
 Prints one summary line (and the first failures, each with its env id, config and seed, to
 reproduce it); exits 1 if anything failed. ``--refused`` prints instead the table of hostile
@@ -29,6 +40,7 @@ import argparse
 import math
 import sys
 import time
+import warnings
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
@@ -39,6 +51,7 @@ import numpy as np
 import vision_guidance_env
 from policies import make_policy
 from vision_guidance_env import camera, ekf
+from vision_guidance_env.filters import CONDITION_BOUND
 from vision_guidance_env.layout import unpack_covariance
 from vision_guidance_env.missions.base import MAX_CONDITION
 from vision_guidance_env.missions.moving_target import MIN_V0_STD
@@ -57,7 +70,14 @@ CHECKS = (
     "non-PD observed covariance",
     "pivot floor",
     "return != -J",
+    "NEES off",
+    "condition bound",
+    "batched != single",
+    "warning",
 )
+
+NEES_TOLERANCE = 1e-12
+"""The NEES's relative error allowed, times cond(P)."""
 
 
 @dataclass
@@ -69,6 +89,10 @@ class Tally:
     episodes: int = 0
     counts: Counter[str] = field(default_factory=Counter)
     first: list[str] = field(default_factory=list)
+    nees_checked: int = 0
+    """Steps whose NEES was checked."""
+    worst_nees: float = 0.0
+    """Largest NEES error, relative and divided by cond(P)."""
 
     def fail(self, check: str, where: str) -> None:
         self.counts[check] += 1
@@ -79,7 +103,8 @@ class Tally:
         parts = ", ".join(f"{self.counts[c]} {c}" for c in CHECKS)
         return (
             f"fuzz: {self.steps} steps in {self.configs} configs, {self.episodes} episodes "
-            f"ended: {parts}"
+            f"ended: {parts} (NEES checked on {self.nees_checked} steps, largest error "
+            f"{self.worst_nees:.2g} cond(P) relative)"
         )
 
 
@@ -135,7 +160,29 @@ def random_config(
     config["diagnostics"] = bool(rng.random() < 0.2)
     if 0.0 < config.get("v0_std", 0.0) < MIN_V0_STD:  # v0_std is 0 or at least MIN_V0_STD
         config["v0_std"] = MIN_V0_STD
+    config["filter"] = str(rng.choice(mission.filter_names()))
+    if config["filter"] == "idp" and "process_noise" in config:  # idp's V_t is constant
+        config["process_noise"] = 0.0
     return config
+
+
+def nees_reference(error: np.ndarray, P: np.ndarray) -> float:
+    """e^T P^-1 e in extended precision (``np.longdouble``): an LDL^T elimination of the 3 x 3
+    P, its rounding a relative 5e-20 cond(P) on x86-64 (an independent check of
+    ``ekf.nees_components``, which works in float64 on U D U^T factors)."""
+    L = np.longdouble
+    A = [[L(float(P[i, j])) for j in range(3)] for i in range(3)]
+    y = [L(float(v)) for v in error]
+    total = L(0.0)
+    for k in range(3):  # eliminate state k: its pivot, the update of the rest
+        piv = A[k][k]
+        total += y[k] * y[k] / piv
+        for i in range(k + 1, 3):
+            m = A[i][k] / piv
+            y[i] -= m * y[k]
+            for j in range(k + 1, 3):
+                A[i][j] -= m * A[k][j]
+    return float(total)
 
 
 def _pd(matrix: np.ndarray) -> bool:
@@ -175,6 +222,7 @@ class Checker:
         self.env_id, self.config, self.layout, self.space = env_id, config, layout, space
         self.cov_fields = [k for k in layout.slices if k.endswith("covariance")]
         self.velocity_known = config.get("v0_std", 1.0) == 0.0
+        self.floored = config.get("filter", "ekf") != "ekf"  # filters.condition_floor
 
     def observation(self, tally: Tally, obs: np.ndarray, where: str) -> None:
         if not np.all(np.isfinite(obs)):
@@ -201,6 +249,27 @@ class Checker:
                 tally.fail("non-PD state covariance", where)
             elif not self.velocity_known and not _pivots_ok(P):  # (v0_std = 0: by design)
                 tally.fail("pivot floor", where)
+            if self.floored:
+                ev = np.linalg.eigvalsh(P[:3, :3])
+                if not (ev[0] > 0.0 and ev[-1] <= CONDITION_BOUND * (1.0 + 1e-4) * ev[0]):
+                    tally.fail("condition bound", f"{where}: eigenvalues {ev.tolist()}")
+
+    def nees(self, tally: Tally, values: Any, truth: Any, where: str) -> None:
+        """The NEES of ``info`` (one per point, NaN: unseen) against ``nees_reference``."""
+        tally.nees_checked += 1
+        for i, value in enumerate(np.asarray(values, dtype=float)):
+            if not truth.detected[i]:
+                if not np.isnan(value):
+                    tally.fail("NEES off", f"{where}: point {i} unseen, NEES {value!r}")
+                continue
+            e = truth.points[i] - truth.position - truth.estimates[i][:3]
+            P = truth.covariances[i][:3, :3]
+            ref = nees_reference(e, P)
+            ev = np.linalg.eigvalsh(P)
+            cond = ev[-1] / ev[0]
+            tally.worst_nees = max(tally.worst_nees, abs(value - ref) / (cond * ref or 1.0))
+            if not (value >= 0.0 and abs(value - ref) <= NEES_TOLERANCE * cond * ref):
+                tally.fail("NEES off", f"{where}: point {i} NEES {value!r}, reference {ref!r}")
 
 
 def _actions(
@@ -236,7 +305,10 @@ def run_single(env_id: str, config: dict, seed: int, steps: int, tally: Tally) -
             tally.steps += 1
             ret += float(reward)
             check.observation(tally, obs, where)
-            check.state(tally, base.truth(), where)
+            truth = base.truth()
+            check.state(tally, truth, where)
+            if "nees" in info:
+                check.nees(tally, info["nees"], truth, where)
             if terminated or truncated:
                 tally.episodes += 1
                 if not math.isclose(ret, -info["cost"], rel_tol=1e-9, abs_tol=1e-12):
@@ -259,6 +331,10 @@ def run_batched(env_id: str, config: dict, seed: int, steps: int, tally: Tally) 
         policy = make_policy(kind, vec) if kind in ("eo", "osa") else None
         check = Checker(env_id, config, base.layout, base.single_observation_space)
         obs, _ = vec.reset(seed=seed)
+        shadow: Any = gym.make(env_id, **config)  # env 0's episode in the single env
+        shadow_obs, _ = shadow.reset(seed=seed)
+        if not np.array_equal(shadow_obs, obs[0]):
+            tally.fail("batched != single", f"{where} at reset")
         for i in range(n):
             check.observation(tally, obs[i], f"{where} env {i} at reset")
         ret = np.zeros(n)
@@ -270,7 +346,19 @@ def run_batched(env_id: str, config: dict, seed: int, steps: int, tally: Tally) 
             ret = np.where(starting, 0.0, ret + reward)
             for i in range(n):
                 check.observation(tally, obs[i], f"{where} env {i}")
-                check.state(tally, base.truth(i), f"{where} env {i}")
+                truth = base.truth(i)
+                check.state(tally, truth, f"{where} env {i}")
+                if "nees" in info and info["_nees"][i]:
+                    check.nees(tally, info["nees"][i], truth, f"{where} env {i}")
+            if shadow is not None:
+                s_obs, _, s_term, s_trunc, s_info = shadow.step(np.asarray(action)[0])
+                same = np.array_equal(s_obs, obs[0])
+                if "nees" in info and info["_nees"][0]:
+                    same &= np.array_equal(s_info["nees"], info["nees"][0], equal_nan=True)
+                if not same:
+                    tally.fail("batched != single", f"{where} env 0")
+                if s_term or s_trunc:
+                    shadow = None
             done = terminated | truncated
             for i in np.flatnonzero(done):
                 tally.episodes += 1
@@ -299,10 +387,16 @@ def fuzz(
         run_seed = int(rng.integers(2**31))
         budget = min(steps_per_config, steps - tally.steps)
         tally.configs += 1
-        if tally.configs % 2:
-            run_single(env_id, config, run_seed, budget, tally)
-        else:
-            run_batched(env_id, config, run_seed, budget, tally)
+        run = run_single if tally.configs % 2 else run_batched
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            run(env_id, config, run_seed, budget, tally)
+        for w in caught:
+            tally.fail(
+                "warning",
+                f"{env_id} {run.__name__} seed={run_seed} config={config}: "
+                f"{w.filename}:{w.lineno}: {w.message}",
+            )
     return tally
 
 

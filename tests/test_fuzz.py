@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import vision_guidance_env  # noqa: F401
+import vision_guidance_env
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import fuzz  # noqa: E402
@@ -109,3 +109,53 @@ def test_hostile_inputs_are_refused_alike_by_the_single_and_the_batched_env(
             make(env_id, **kwargs)
         messages.append(str(err.value))
     assert messages[0] == messages[1]
+
+
+def test_the_nees_condition_and_warning_checks_catch_what_they_check(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The NEES check against the extended-precision reference (a NEES 1e-9 off at condition
+    1.2e9 passes, the adjugate's -1.59e5 does not), the condition bound of the alternative
+    filters, and the warning count."""
+    env_id = "VisionGuidance/ObstacleAvoidance-v0"
+    config = {"sigma": 1e-4, "p0_std": 3.1591, "diagnostics": True}
+    env = gym.make(env_id, **config)
+    base = env.unwrapped
+    check = fuzz.Checker(env_id, config, base.layout, env.observation_space)
+    env.reset(seed=0)
+    info = env.step(np.zeros(2, dtype=np.float32))[4]
+    truth = base.truth()
+    tally = fuzz.Tally()
+    check.nees(tally, info["nees"], truth, "ok")
+    assert tally.counts["NEES off"] == 0 and tally.worst_nees < 1e-15
+    e = truth.points[1] - truth.position - truth.estimates[1]
+    assert fuzz.nees_reference(e, truth.covariances[1]) == pytest.approx(58867.3855, rel=1e-9)
+    check.nees(tally, [info["nees"][0], -1.59e5], truth, "adjugate")
+    check.nees(tally, [info["nees"][0] * (1.0 + 1e-2), info["nees"][1]], truth, "1 % off")
+    assert tally.counts["NEES off"] == 2
+    # the condition bound: checked for the alternative filters only
+    from types import SimpleNamespace
+
+    flat = SimpleNamespace(covariances=[np.diag([1e-9, 1.0, 1e3])], detected=[True])
+    fuzz.Checker(env_id, {"filter": "ekf"}, base.layout, None).state(tally, flat, "ekf")
+    assert tally.counts["condition bound"] == 0
+    fuzz.Checker(env_id, {"filter": "idp"}, base.layout, None).state(tally, flat, "idp")
+    assert tally.counts["condition bound"] == 1
+    # a warning raised inside a run is counted
+
+    def warn(*args: object) -> None:
+        import warnings
+
+        warnings.warn("invalid value encountered in divide", RuntimeWarning, stacklevel=1)
+
+    monkeypatch.setattr(fuzz, "run_single", warn)
+    tally = fuzz.fuzz(1, seed=0, env_ids=[env_id])
+    assert tally.counts["warning"] == 1
+
+
+def test_every_filter_of_every_mission_is_drawn() -> None:
+    rng = np.random.default_rng(0)
+    for env_id in vision_guidance_env.ENV_IDS:
+        names = vision_guidance_env.mission_class(env_id).filter_names()
+        drawn = {fuzz.random_config(env_id, rng)["filter"] for _ in range(60)}
+        assert drawn == set(names)
