@@ -346,3 +346,36 @@ def test_envs_out_of_step_read_their_own_noise_rows_and_seeds_must_be_integers()
     assert list(vec.noise_at) == [4, 6, 4]
     with pytest.raises(ValueError, match="seed of env 1 must be an integer or None, got 2.5"):
         vec.reset(seed=[1, 2.5, None])
+
+
+@pytest.mark.parametrize("camera", ["los0", "velocity", "inertial"])
+def test_batched_idp_with_a_narrow_field_of_view_warns_nothing_and_equals_the_single_env(
+    camera: str,
+) -> None:
+    """Issue 31: the batched obstacle env with ``filter="idp"`` and a narrow field of view warned
+    "invalid value encountered in divide" (the update run on a not-yet-seen point's zero state,
+    its result discarded); the single env did not. Now no warning (warnings are errors here),
+    and env 0 equals the single env of its seed bit for bit (observations, NEES)."""
+    import warnings
+
+    env_id = "VisionGuidance/ObstacleAvoidance-v0"
+    kwargs = {"filter": "idp", "camera": camera, "fov_deg": 0.77, "scenario": "random",
+              "diagnostics": True}  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        vec = make_vec(env_id, 6, **kwargs)
+        env = gym.make(env_id, **kwargs)
+        pol = make_policy("eo", vec.unwrapped)
+        obs, _ = vec.reset(seed=0)
+        single, _ = env.reset(seed=0)
+        unseen = 0
+        for _ in range(250):
+            action = pol.predict(obs)[0]
+            obs, _, terminated, _, info = vec.step(action)
+            single, _, done, _, sinfo = env.step(action[0])
+            unseen += int(np.count_nonzero(~vec.unwrapped.detected))
+            np.testing.assert_array_equal(obs[0], single)
+            np.testing.assert_array_equal(info["nees"][0], sinfo["nees"])
+            if done:
+                break
+    assert unseen > 0  # rows of points not seen yet were in the batch
