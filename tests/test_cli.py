@@ -125,7 +125,7 @@ def test_demo_scores_the_main_laws_and_one_agent_per_kind_then_writes_a_report(
         "obstacleavoidance-v0": ["ppo-plain_seed0", "ppo-residual-cc_seed0", "ppo-residual_seed0"],
         "movingtarget-v0": ["ppo-plain_seed0", "ppo-residual_seed0"],
     }
-    lq = ["oracle", "eo", "osa", "msa_net"]
+    lq = ["oracle", "eo", "osa", "msa", "msa_net"]
     laws_of = {"rendezvous-v0": lq, "obstacleavoidance-v0": ["eo", "osa", "eo-cc"],
                "movingtarget-v0": lq}  # fmt: skip
     for stem, runs in agents.items():

@@ -36,12 +36,12 @@ DEMO_EPISODES = 200
 """Episodes per mission, scenario and policy of the quick demo."""
 
 QUICK_LAWS = {
-    "lq": ("oracle", "eo", "osa", "msa_net"),
+    "lq": ("oracle", "eo", "osa", "msa", "msa_net"),
     "avoidance": ("eo", "osa", "eo-cc"),
 }
 """The quick demo's laws: on the missions with an LQ goal (the rendezvous, the moving target)
-the perfect-information bound, the paper's EO and OSA and msa's network (ours); on the obstacle
-mission EO, OSA and the chance-constrained cone eo-cc (ours)."""
+the perfect-information bound, the paper's EO and OSA, the multi-step law msa and its network
+msa_net (ours); on the obstacle mission EO, OSA and the chance-constrained cone eo-cc (ours)."""
 
 FULL_LAWS = {
     "lq": ("oracle", "eo", "osa", "aopt", "dopt", "perp", "msa", "msa20", "msa_net"),
