@@ -248,7 +248,7 @@ def test_warm_started_and_memoryless_plans_agree(env_id: str, name: str) -> None
     and the warm-started one (the previous plan one step on) both converge and reach the
     same plan, every block's Delta to 1e-6 ft/s^2; on the moving target, whose J has several
     local minima, at least 4 of the 11 checked decisions, the others another minimum whose J
-    is at most 1 % above the memoryless one (measured: 0.15 %, and as low as 1/80 of it)."""
+    is at most 1 % above the memoryless one (measured: from 0.15 % above it to 1/200 of it)."""
     env = gym.make(env_id, scenario="random")
     policy = make_policy(name, env)
     assert isinstance(policy, MultiStepPolicy)
