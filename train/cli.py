@@ -1023,6 +1023,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from train.heap import keep_heap
+
+    keep_heap()  # numpy's large temporaries reused, not mapped anew (train/heap.py)
     return int(args.func(args))
 
 
