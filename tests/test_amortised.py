@@ -149,6 +149,10 @@ def test_the_imitate_command_writes_a_network_the_policy_loads(tmp_path: Path) -
     )
     policy = make_policy("msa_net", gym.make(RDV), weights=out)
     assert policy.weights["w0"].shape == (18, 8)
+    weights = out.read_bytes()
+    again = run_cli("imitate", "--envs", "4", "--out", str(out), cwd=tmp_path, timeout=120)
+    assert again.returncode == 2 and "--overwrite" in again.stderr  # refused before any work
+    assert out.read_bytes() == weights
 
 
 @needs_train

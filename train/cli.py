@@ -540,7 +540,9 @@ def cmd_imitate(args: argparse.Namespace) -> int:
     except (ImportError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    problem = _writable_dir(out.parent, "--out's folder")
+    problem = _refuse_existing([out, out.with_suffix(".json")], args.overwrite) or _writable_dir(
+        out.parent, "--out's folder"
+    )
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -965,6 +967,7 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--validation", type=int, default=200, help="validation episodes")
     im.add_argument("--seed", type=int, default=0)
     im.add_argument("--out", required=True, help="the network file (.npz; a .json beside it)")
+    im.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     im.set_defaults(func=cmd_imitate)
 
     def study(name: str, what: str, episodes: int, per: str, func: Any) -> Any:
