@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import fuzz  # noqa: E402
 
 
+@pytest.mark.slow
 def test_twenty_thousand_random_steps_find_nothing() -> None:
     """About 20,000 env-steps over random valid configs of every mission, single and batched:
     no exception, finite observations in their space, PD covariances in state and observation,

@@ -267,6 +267,7 @@ def test_warm_started_and_memoryless_plans_agree(env_id: str, name: str) -> None
     assert same + other == 11 and same >= (11 if env_id == RDV else 4), (same, other)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", [RDV, MT])
 def test_tightening_the_tolerance_100x_moves_no_action(env_id: str) -> None:
     """``GRAD_TOL`` is tight enough: solved to GRAD_TOL / 100 from the same start, no action
@@ -383,6 +384,7 @@ def test_run_batch_passes_the_state_and_the_episode_starts() -> None:
     assert len(seen) == 10  # t_f / dt decisions, the envs ending together
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("scenario", "ratio"), [("paper", 0.6), ("random", 0.6)]
 )  # measured on 100 seeds: paper 5.46 / 12.1, random 6.73 / 18.5
@@ -414,6 +416,7 @@ def test_registered_and_refused_where_it_does_not_apply() -> None:
         make_policy("msa", gym.make(RDV), gradient="fd")
 
 
+@pytest.mark.slow
 @needs_plot
 def test_the_horizon_command_writes_its_table_and_figure(tmp_path) -> None:
     import csv
@@ -563,6 +566,7 @@ def test_moving_target_one_block_of_one_step_is_osa(seed: int) -> None:
         obs, *_ = env.step(osa.predict(obs)[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("scenario", "ratio"), [("paper", 0.2), ("random", 0.2)]
 )  # measured on 100 seeds 5000-5099: paper 23.5 / 553, random 31.7 / 508

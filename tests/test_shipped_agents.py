@@ -5,12 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
 import vision_guidance_env
-from policies.trained import TrainedAgent
 
 AGENTS = Path(__file__).resolve().parents[1] / "agents"
 SHIPPED = sorted(p for p in AGENTS.glob("*/ppo-*") if (p / "best_model.zip").exists())
@@ -25,17 +23,19 @@ def test_every_agent_ships_with_three_training_seeds() -> None:
         assert {(env, f"ppo-{agent}_seed{s}") for s in (0, 1, 2)} <= names
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("run_dir", SHIPPED, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_shipped_agent_reproduces_its_recorded_evaluation(run_dir: Path) -> None:
-    """Median J on the recorded seeds within 1 % of the number written beside the agent."""
-    from train.evaluate import run_episode
+    """Median J on the recorded seeds within 1 % of the number written beside the agent (the
+    evaluation harness's batched env: the single env's episodes of those seeds)."""
+    from train.evaluate import evaluate
 
     recorded = json.loads((run_dir / "final_eval.json").read_text())
     config = json.loads((run_dir / "config.json").read_text())
-    agent = TrainedAgent(run_dir)
     for scenario in ("paper", "random"):
         first, last = recorded[scenario]["seeds"]
-        env = gym.make(config["env_id"], scenario=scenario)
-        costs = [run_episode(env, agent, s)["cost"] for s in range(first, last + 1)]
+        (result,) = evaluate(
+            config["env_id"], [f"ppo:{run_dir}"], last - first + 1, first, {"scenario": scenario}
+        )
+        costs = [ep["cost"] for ep in result.episodes]
+        assert [ep["seed"] for ep in result.episodes] == list(range(first, last + 1))
         assert np.median(costs) == pytest.approx(recorded[scenario]["median_cost"], rel=0.01)
