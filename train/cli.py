@@ -413,8 +413,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_results(args: argparse.Namespace) -> int:
     """``vision-guidance results``: compute the docs' missing or stale cells, then render the
-    generated tables into README.md and the docs (train/results.py); ``--check``: compute and
-    write nothing, exit 1 naming what is stale."""
+    generated tables into README.md and the docs (train/results.py); ``--check``: compute
+    nothing, write nothing, exit 1 naming what is stale."""
     from train import results
 
     cells = results.docs_cells()
