@@ -27,9 +27,9 @@ def test_torch_is_pinned_the_same_in_pyproject_and_every_lock() -> None:
     pins = re.findall(r'^\s*"(torch[^"]*)",', (ROOT / "pyproject.toml").read_text(), re.M)
     assert pins == ["torch==2.13.0"]
     for name in LOCKS:
-        lock = _lock(name)
-        assert lock["torch"] == "2.13.0+cpu", name  # the CPU build
-        assert not [p for p in lock if p.startswith("nvidia")], name  # no CUDA packages
+        assert _lock(name)["torch"] == "2.13.0+cpu", name  # the CPU build
+    for path in (ROOT / "requirements").glob("*.txt"):  # no CUDA package in any lock
+        assert not [p for p in _lock(path.stem) if p.startswith("nvidia")], path.name
     lock_script = (ROOT / "tools" / "lock.sh").read_text()
     assert 'torch="torch==2.13.0"' in lock_script
 
