@@ -57,8 +57,10 @@ elsewhere can settle in a neighbouring minimum (within 1 % of J, tested).
 Measured (``benchmarks/bench_planners.py``, tests): ``GRAD_TOL`` / 100 moves no action by more
 than 9e-9 a_max (1e-6 tested); a warm decision takes a median 3-5 Newton iterations (about 6
 objective rows per env with the occasional exact Hessian), a cold one 5-15 on the rendezvous
-and up to about 70 on the moving target (``MAX_ITERATIONS`` = 200 bounds both); every decision
-of the benchmark's episodes met the gradient test.
+and up to about 70 on the moving target (``MAX_ITERATIONS`` = 200 bounds both). Every
+decision of the benchmark's single-observation episodes met the gradient test, and every one
+of the rendezvous' batched decisions; on the moving target's batches a few hit the iteration
+bound first (99.99 % of 204,800 decisions met it at N = 1024; msa20 99.98 % at N = 128).
 
 The moving target (a point at an unknown constant velocity, the 6-state [X; V] filter): the
 same rollout (r = X_hat, v = V_v - V_hat_t: the relative motion under a is the same), the
@@ -109,8 +111,9 @@ GRAD_TOL = 1e-8
 """An env's solve has converged when max |dJ/dDelta| <= GRAD_TOL x (1 + |J|) [J per ft/s^2]."""
 
 MAX_ITERATIONS = 200
-"""Newton iterations per decision at most (measured: warm decisions a median 3-5, max about 50;
-a cold start on the moving target up to about 70)."""
+"""Newton iterations per decision at most (measured: warm decisions a median 3-5, max about 50
+on one observation; a cold start on the moving target up to about 70; a few of the moving
+target's batched decisions reach this bound)."""
 
 FD_STEP = 1e-6
 """Relative step of the finite-difference Hessian (of the analytic gradient): within 1e-5 of
