@@ -18,15 +18,13 @@ setuptools="setuptools>=77"
 locks=${LOCKS:-"dev demo ray core-py3.10 core-py3.11 core-py3.12 core-py3.13"}
 main_python=${PYTHON:-python3}
 
-find_python() {  # a working interpreter of version $1
-    local v=$1 py full
-    if py=$(command -v "python$v") && "$py" -c "" 2>/dev/null; then echo "$py"; return; fi
-    if command -v pyenv >/dev/null 2>&1; then
-        full=$(pyenv versions --bare 2>/dev/null | grep -E "^${v//./\\.}\.[0-9]+$" | sort -V | tail -1)
-        if [ -n "$full" ]; then echo "$(pyenv root)/versions/$full/bin/python"; return; fi
-    fi
-    echo "lock: Python $v not found" >&2
-    exit 1
+source tools/find_python.sh
+
+python_of() {  # the interpreter of version $1, or fail naming it
+    local py
+    py=$(find_python "$1")
+    if [ -z "$py" ]; then echo "lock: Python $1 not found" >&2; exit 1; fi
+    echo "$py"
 }
 
 lock_env() {  # lock_env NAME PYTHON EXTRAS WITH_TORCH [CONSTRAINTS]
@@ -58,7 +56,7 @@ for name in $locks; do
         dev) lock_env dev "$main_python" dev 1 ;;
         demo) lock_env demo "$main_python" plot,train 1 requirements/dev.txt ;;
         ray) lock_env ray "$main_python" ray,rllib,zoo,test 1 ;;
-        core-py*) lock_env "$name" "$(find_python "${name#core-py}")" test 0 ;;
+        core-py*) lock_env "$name" "$(python_of "${name#core-py}")" test 0 ;;
         *) echo "lock: unknown lock $name" >&2; exit 1 ;;
     esac
 done

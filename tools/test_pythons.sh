@@ -8,20 +8,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 versions=${PYTHON_VERSIONS:-"3.10 3.11 3.12 3.13"}
-find_python() {  # a working interpreter of version $1, or nothing
-    local v=$1 py
-    if py=$(command -v "python$v") && "$py" -c "" 2>/dev/null; then
-        echo "$py"
-        return
-    fi
-    if command -v pyenv >/dev/null 2>&1; then
-        local full
-        full=$(pyenv versions --bare 2>/dev/null | grep -E "^${v//./\\.}\.[0-9]+$" | sort -V | tail -1)
-        if [ -n "$full" ] && [ -x "$(pyenv root)/versions/$full/bin/python" ]; then
-            echo "$(pyenv root)/versions/$full/bin/python"
-        fi
-    fi
-}
+source tools/find_python.sh
 for v in $versions; do
     py=$(find_python "$v")
     if [ -z "$py" ]; then
