@@ -299,7 +299,8 @@ def cmd_figures(args: argparse.Namespace) -> int:
     if missing:
         print(f"error: {missing}", file=sys.stderr)
         return 2
-    from train.figures import FIGURES, MISSIONS, make_figures
+    from train.demo import figure_paths, write_figures
+    from train.figures import MISSIONS
 
     env_kwargs = _env_kwargs(args.env_kwargs)
     for env_id in MISSIONS.values():  # the config of every mission drawn, before any work
@@ -309,36 +310,14 @@ def cmd_figures(args: argparse.Namespace) -> int:
             print(f"error: {env_id}: {exc}", file=sys.stderr)
             return 2
     out = Path(args.out)
-    names = [out / f"{m}_{f}.png" for m, figs in FIGURES.items() for f in figs]
-    names += [out / f"{_short(env_id)}_learning_curve.png" for env_id in DEMO_ENVS]
-    problem = _refuse_existing(names, args.overwrite) or _writable_dir(out, "--out")
+    problem = _refuse_existing(figure_paths(out), args.overwrite) or _writable_dir(out, "--out")
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    paths = make_figures(out, seed=args.seed, **env_kwargs)
-    from train.figures import learning_curve
-
-    for env_id in DEMO_ENVS:
-        runs = [Path(spec[4:]) for spec in shipped_agents(env_id)]
-        if runs:
-            name = _short(env_id)
-            title = f"{env_id.split('/')[-1]}: PPO learning curves"
-            paths.append(learning_curve(runs, Path(args.out) / f"{name}_learning_curve.png", title))
+    paths = write_figures(out, args.seed, **env_kwargs)
     for p in paths:
         print(p)
     return 0
-
-
-def _short(env_id: str) -> str:
-    """A mission's file prefix: ``rendezvous``, ``obstacleavoidance``, ``movingtarget``."""
-    return env_id.split("/")[-1].split("-")[0].lower()
-
-
-def shipped_agents(env_id: str) -> list[str]:
-    """``ppo:RUN_DIR`` specs of the agents shipped in ``agents/`` for ``env_id``."""
-    from train.demo import shipped_agents as agents
-
-    return agents(env_id)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -557,6 +536,18 @@ def cmd_imitate(args: argparse.Namespace) -> int:
     return 0
 
 
+STUDY_FILES = {
+    "horizon": ("horizon.csv", "horizon.json", "horizon.png"),
+    "pareto": ("pareto.csv", "pareto.json", "pareto.png"),
+    "consistency": ("consistency.csv", "consistency.json", "consistency.png", "consistency.md"),
+}
+"""The files each figure study writes in its --out."""
+
+
+def _study_files(args: argparse.Namespace) -> list[Path]:
+    return [Path(args.out) / name for name in STUDY_FILES[args.command]]
+
+
 def _study_checks(args: argparse.Namespace) -> str | None:
     """The checks of a figure study's command (``horizon``, ``pareto``) before any work: the
     message of the first that fails, or ``None``."""
@@ -565,14 +556,9 @@ def _study_checks(args: argparse.Namespace) -> str | None:
             f"--episodes must be at least 1 and --seed at least 0, got {args.episodes} and "
             f"{args.seed}"
         )
-    names = {
-        "horizon": ("horizon.csv", "horizon.json", "horizon.png"),
-        "pareto": ("pareto.csv", "pareto.json", "pareto.png"),
-        "consistency": ("consistency.csv", "consistency.json", "consistency.png", "consistency.md"),
-    }[args.command]
     return (
         _plot_extra_missing()
-        or _refuse_existing([Path(args.out) / n for n in names], args.overwrite)
+        or _refuse_existing(_study_files(args), args.overwrite)
         or _writable_dir(Path(args.out), "--out")
     )
 
@@ -595,8 +581,8 @@ def cmd_horizon(args: argparse.Namespace) -> int:
         Path(args.out), args.horizons, args.episodes, args.seed,
         log=lambda line: print(line, file=sys.stderr),
     )  # fmt: skip
-    for name in ("horizon.csv", "horizon.json", "horizon.png"):
-        print(Path(args.out) / name)
+    for path in _study_files(args):
+        print(path)
     return 0
 
 
@@ -623,8 +609,8 @@ def cmd_pareto(args: argparse.Namespace) -> int:
     for scenario in SCENARIOS:
         print(f"\n{scenario} scenario, filter {args.filter}:\n\n{markdown(rows, scenario)}")
     print()
-    for name in ("pareto.csv", "pareto.json", "pareto.png"):
-        print(Path(args.out) / name)
+    for path in _study_files(args):
+        print(path)
     return 0
 
 
@@ -642,8 +628,8 @@ def cmd_consistency(args: argparse.Namespace) -> int:
         Path(args.out), args.episodes, args.seed, log=lambda line: print(line, file=sys.stderr)
     )
     print(consistency_markdown(rows))
-    for name in ("consistency.csv", "consistency.json", "consistency.png", "consistency.md"):
-        print(Path(args.out) / name)
+    for path in _study_files(args):
+        print(path)
     return 0
 
 

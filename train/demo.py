@@ -109,18 +109,23 @@ def label(spec: str) -> str:
     return spec
 
 
-def g3(x: float) -> str:
-    """``x`` to 3 significant digits, without an exponent below 1e7: 0.0123, 5.45, 87.0,
-    48,200 (the headline's compact numbers)."""
+def significant(x: float, digits: int = 3) -> str:
+    """``x`` to ``digits`` significant digits, without an exponent below 1e7: 0.0123, 5.45,
+    87.0, 48,200 (the headline's compact numbers; the figures' cost tables with 4)."""
     if not math.isfinite(x):
         return "nan"
     if x == 0.0:
         return "0"
-    digits = 2 - math.floor(math.log10(abs(x)))
-    r = round(x, digits)
+    places = digits - 1 - math.floor(math.log10(abs(x)))
+    r = round(x, places)
     if abs(r) >= 1e7:
-        return f"{r:.3g}"
-    return f"{r:,.0f}" if digits <= 0 else f"{r:.{digits}f}"
+        return f"{r:.{digits}g}"
+    return f"{r:,.0f}" if places <= 0 else f"{r:.{places}f}"
+
+
+def g3(x: float) -> str:
+    """``significant(x, 3)``."""
+    return significant(x, 3)
 
 
 def _median_ci(summary: dict[str, Any], key: str) -> str:
@@ -262,10 +267,44 @@ def write_report(
     return [md_path, html_path]
 
 
+def learning_curve_path(fig_dir: Path, env_id: str) -> Path:
+    """The learning-curve figure of ``env_id``'s shipped agents in ``fig_dir``
+    (``rendezvous_learning_curve.png``, ``obstacleavoidance_...``, ``movingtarget_...``)."""
+    return fig_dir / f"{env_id.split('/')[-1].split('-')[0].lower()}_learning_curve.png"
+
+
+def figure_paths(fig_dir: Path) -> list[Path]:
+    """Every file ``write_figures`` may write in ``fig_dir``."""
+    from train.figures import FIGURES
+
+    paths = [fig_dir / f"{m}_{f}.png" for m, figs in FIGURES.items() for f in figs]
+    return paths + [learning_curve_path(fig_dir, env_id) for env_id in DEMO_ENVS]
+
+
+def write_figures(
+    fig_dir: Path, seed: int, update: Callable[[float], Any] | None = None, **env_kwargs: Any
+) -> list[Path]:
+    """The paper's figures (one seeded run per mission and law, ``train.figures``) and the
+    learning curves of every mission's shipped agents; the paths written. ``update(1)`` after
+    the paper's figures and after each mission's curves, if given."""
+    from train.figures import learning_curve, make_figures
+
+    figures = make_figures(fig_dir, seed=seed, **env_kwargs)
+    if update is not None:
+        update(1)
+    for env_id in DEMO_ENVS:
+        runs = [Path(s[4:]) for s in shipped_agents(env_id)]
+        if runs:
+            title = f"{env_id.split('/')[-1]}: PPO learning curves"
+            figures.append(learning_curve(runs, learning_curve_path(fig_dir, env_id), title))
+        if update is not None:
+            update(1)
+    return figures
+
+
 def planned_outputs(out: Path, env_ids: Sequence[str]) -> list[Path]:
     """Every file the demo writes in ``out`` (checked before any work)."""
-    from train.cli import _result_stem, _short
-    from train.figures import FIGURES
+    from train.cli import _result_stem
 
     paths = [
         out / f"{_result_stem(env_id, env_kwargs_of(s))}.{ext}"
@@ -273,10 +312,7 @@ def planned_outputs(out: Path, env_ids: Sequence[str]) -> list[Path]:
         for s in SCENARIOS
         for ext in ("csv", "json")
     ]
-    fig = out / "figures"
-    paths += [fig / f"{m}_{f}.png" for m, figs in FIGURES.items() for f in figs]
-    paths += [fig / f"{_short(env_id)}_learning_curve.png" for env_id in env_ids]
-    return [*paths, out / "report.md", out / "report.html"]
+    return [*paths, *figure_paths(out / "figures"), out / "report.md", out / "report.html"]
 
 
 def run_demo(
@@ -292,9 +328,8 @@ def run_demo(
     """Every cell's evaluation (results written as ``evaluate`` writes them), the figures and
     the report; ``(cells, paths written)``. ``progress(total, desc)`` is a context manager
     yielding ``update`` (``train.progress.progress``)."""
-    from train.cli import _result_stem, _results_meta, _short
+    from train.cli import _result_stem, _results_meta
     from train.evaluate import evaluate, write_results
-    from train.figures import learning_curve, make_figures
 
     t_start = time.perf_counter()
     cells: list[Cell] = []
@@ -317,16 +352,7 @@ def run_demo(
     fig_dir = out / "figures"
     t0 = time.perf_counter()
     with progress(len(DEMO_ENVS) + 1, "figures") as update:
-        figures = make_figures(fig_dir, seed=seed)
-        update(1)
-        for env_id in DEMO_ENVS:
-            runs = [Path(s[4:]) for s in shipped_agents(env_id)]
-            if runs:
-                title = f"{env_id.split('/')[-1]}: PPO learning curves"
-                figures.append(
-                    learning_curve(runs, fig_dir / f"{_short(env_id)}_learning_curve.png", title)
-                )
-            update(1)
+        figures = write_figures(fig_dir, seed, update)
     log(f"figures: {len(figures)} in {time.perf_counter() - t0:.0f} s")
     written += figures
     meta = {**meta, "wall_s": time.perf_counter() - t_start, "episodes": episodes, "seed": seed}

@@ -346,7 +346,7 @@ def _trajectory(runs: dict[str, Run], path: Path, title: str, obstacle: bool) ->
             ax.text(point[0], point[1], point[2] + radius + 2.0, f"Obstacle{i + 1}", fontsize=8)
         for name in POLICIES:  # where a path comes nearer an obstacle than d_min
             pos = runs[name]["position"]
-            dist = np.linalg.norm(pos[:, None, :] - points[None, :, :], axis=-1).min(axis=1)
+            dist = runs[name]["obstacle_distance"].min(axis=1)  # the env's, per row [ft]
             inside = dist < radius
             if inside.any():
                 ax.scatter(
@@ -378,6 +378,8 @@ def _control_cost(runs: dict[str, Run], path: Path, title: str, obstacle: bool) 
     """Figs. 7, 13: the control cost J_c(t) of each law, and a table of each law's episode
     costs (J_c, J_t, J_s on the obstacle mission, J) under the axes. A log axis when the
     laws' final J_c differ by more than ``LOG_RATIO`` (the moving target's EO and OSA)."""
+    from train.demo import significant
+
     fig = _new_figure((6.4, 5.4))
     ax = fig.add_axes((0.13, 0.32, 0.82, 0.6))
     finals = [float(runs[n]["control_cost"][-1]) for n in POLICIES]
@@ -400,7 +402,7 @@ def _control_cost(runs: dict[str, Run], path: Path, title: str, obstacle: bool) 
     cells = []
     for name, final in zip(POLICIES, finals, strict=True):
         values = {k: float(runs[name][k]) for k in keys[1:]}
-        cells.append([LABELS[name], *(_cost(v) for v in (final, *values.values()))])
+        cells.append([LABELS[name], *(significant(v, 4) for v in (final, *values.values()))])
     widths = [0.34] + [0.66 / len(columns)] * len(columns)
     table = ax.table(
         cellText=cells, colLabels=["", *columns], colWidths=widths, cellLoc="center",
@@ -410,15 +412,6 @@ def _control_cost(runs: dict[str, Run], path: Path, title: str, obstacle: bool) 
     table.set_fontsize(9)
     ax.set_title(title)
     return _save(fig, path)
-
-
-def _cost(x: float) -> str:
-    """A cost to 4 significant digits, without an exponent below 1e7 (41,580 not 4.158e+04)."""
-    if not np.isfinite(x) or x == 0.0 or abs(x) >= 1e7 or abs(x) < 1e-3:
-        return f"{x:.4g}"
-    digits = 3 - int(np.floor(np.log10(abs(x))))
-    r = round(x, digits)
-    return f"{r:,.0f}" if digits <= 0 else f"{r:.{digits}f}"
 
 
 LOG_RATIO = 30.0
