@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from collections.abc import Iterator
@@ -23,6 +22,7 @@ from train.demo import (
     DEMO_ENVS,  # noqa: E402 - the missions of the demo and the figures
     DEMO_EPISODES,
 )
+from train.files import machine, result_stem, results_meta
 from train.horizon import DEFAULT_HORIZONS
 from train.parsing import run_folder_parts
 from train.sweep import DEFAULT_CHUNK
@@ -53,10 +53,6 @@ def _writable_dir(path: Path, option: str) -> str | None:
     return None
 
 
-def _machine() -> str:
-    return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
-
-
 @contextmanager
 def _progress(total: float, desc: str) -> Iterator[Any]:
     """Progress of ``total`` units on stderr for the ``with`` block (``train.progress``: a bar
@@ -78,35 +74,6 @@ def _refuse_existing(paths: list[Path], overwrite: bool) -> str | None:
         f"{', '.join(existing[:3])}{more} exist(s); pass --overwrite to replace them, or choose "
         "another --out"
     )
-
-
-def _result_stem(env_id: str, env_kwargs: dict[str, Any]) -> str:
-    """The file stem of one env id and config's results (``evaluate``, ``sweep``)."""
-    stem = env_id.split("/")[-1].lower() + "".join(
-        f"_{k}-{str(v).replace(', ', '-')}" for k, v in sorted(env_kwargs.items())
-    )
-    return "".join(c if c.isalnum() or c in "-_." else "" for c in stem)
-
-
-def _results_meta(
-    env_id: str, env_kwargs: dict[str, Any], policies: Any, episodes: int, seed: int,
-    vectorized: bool, elapsed: float, **extra: Any,
-) -> dict[str, Any]:  # fmt: skip
-    """The record of one env id and config's results beside its table (``evaluate``,
-    ``sweep``): what ran, on which seeds, on which machine, by which command and version."""
-    return {
-        "env_id": env_id,
-        "env_kwargs": env_kwargs,
-        "policies": list(policies),
-        "episodes": episodes,
-        "seeds": [seed, seed + episodes - 1],
-        "vectorized": vectorized,
-        **extra,
-        "machine": _machine(),
-        "wall_time_s": elapsed,
-        "command": " ".join(sys.argv),
-        "version": vision_guidance_env.__version__,
-    }
 
 
 def _check_policies(env_id: str, env_kwargs: dict[str, Any], specs: list[str]) -> str | None:
@@ -148,7 +115,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if problem:
         print(f"error: --{problem}", file=sys.stderr)
         return 2
-    stems = [_result_stem(env_id, env_kwargs) for env_id in args.env]
+    stems = [result_stem(env_id, env_kwargs) for env_id in args.env]
     problem = _refuse_existing(
         [out_dir / f"{stem}.{ext}" for stem in stems for ext in ("csv", "json")],
         args.overwrite,
@@ -168,8 +135,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         elapsed = time.perf_counter() - t0
-        stem = _result_stem(env_id, env_kwargs)
-        meta = _results_meta(
+        stem = result_stem(env_id, env_kwargs)
+        meta = results_meta(
             env_id, env_kwargs, args.policy, args.episodes, args.seed, args.vectorized, elapsed
         )
         where = "batched env" if args.vectorized else "single env"
@@ -180,7 +147,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             f"{env_kwargs or 'default config'}; median [95 % CI] (5-95 %))\n"
         )
         print(markdown_table(results))
-        print(f"\n{elapsed:.1f} s on {_machine()}; wrote {', '.join(str(p) for p in paths)}")
+        print(f"\n{elapsed:.1f} s on {machine()}; wrote {', '.join(str(p) for p in paths)}")
     return 0
 
 
@@ -239,7 +206,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             return 2
     out_dir = Path(args.out)
     planned = [out_dir / "sweep.csv", out_dir / "sweep.md"] + [
-        out_dir / f"{_result_stem(grid.env_id, cell)}.{ext}"
+        out_dir / f"{result_stem(grid.env_id, cell)}.{ext}"
         for cell in grid.cells()
         for ext in ("csv", "json")
     ]
@@ -264,11 +231,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     )  # fmt: skip
     paths: list[Path] = []
     for cell, cell_results in zip(grid.cells(), results, strict=True):
-        meta = _results_meta(
+        meta = results_meta(
             grid.env_id, cell, grid.policies, grid.episodes, grid.seed, True, elapsed,
             sweep={"axes": grid.axes, "base": grid.base, "chunk": grid.chunk, "backend": where},
         )  # fmt: skip
-        paths += write_results(cell_results, out_dir, _result_stem(grid.env_id, cell), meta)
+        paths += write_results(cell_results, out_dir, result_stem(grid.env_id, cell), meta)
     rows = sweep_rows(grid, results)
     paths += write_sweep_table(out_dir, grid, rows)
     seeds = f"seeds {grid.seed}-{grid.seed + grid.episodes - 1}"
@@ -279,7 +246,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(sweep_markdown(grid, rows))
     print(
         f"\n{len(grid.tasks())} tasks of at most {grid.chunk} episodes, {where}: {elapsed:.1f} s "
-        f"on {_machine()}; wrote {len(paths)} files in {out_dir}"
+        f"on {machine()}; wrote {len(paths)} files in {out_dir}"
     )
     return 0
 
@@ -372,7 +339,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(f"error: {problem}", file=sys.stderr)
         return 2
     meta = {
-        "machine": _machine(),
+        "machine": machine(),
         "command": " ".join(["vision-guidance", *sys.argv[1:]]),
         "version": vision_guidance_env.__version__,
     }

@@ -98,15 +98,13 @@ class Cell:
 def label(spec: str) -> str:
     """A policy's row name in the demo's tables: ``PPO residual (seed 0)`` for a shipped
     agent, the oracle's label, or the law's name."""
-    from policies.oracle import ORACLE_LABEL, ORACLE_NAME
+    from train.evaluate import short_name
     from train.parsing import run_folder_parts
 
-    if spec == ORACLE_NAME:
-        return ORACLE_LABEL
     if spec.startswith("ppo:"):
         agent, seed = run_folder_parts(Path(spec[4:]).name)
         return f"PPO {agent} (seed {seed})"
-    return spec
+    return short_name(spec)
 
 
 def significant(x: float, digits: int = 3) -> str:
@@ -304,10 +302,10 @@ def write_figures(
 
 def planned_outputs(out: Path, env_ids: Sequence[str]) -> list[Path]:
     """Every file the demo writes in ``out`` (checked before any work)."""
-    from train.cli import _result_stem
+    from train.files import result_stem
 
     paths = [
-        out / f"{_result_stem(env_id, env_kwargs_of(s))}.{ext}"
+        out / f"{result_stem(env_id, env_kwargs_of(s))}.{ext}"
         for env_id in env_ids
         for s in SCENARIOS
         for ext in ("csv", "json")
@@ -328,8 +326,8 @@ def run_demo(
     """Every cell's evaluation (results written as ``evaluate`` writes them), the figures and
     the report; ``(cells, paths written)``. ``progress(total, desc)`` is a context manager
     yielding ``update`` (``train.progress.progress``)."""
-    from train.cli import _result_stem, _results_meta
     from train.evaluate import evaluate, write_results
+    from train.files import result_stem, results_meta
 
     t_start = time.perf_counter()
     cells: list[Cell] = []
@@ -344,8 +342,8 @@ def run_demo(
             with progress(episodes * len(specs), desc) as update:
                 cell.results = evaluate(env_id, specs, episodes, seed, kwargs, update)
             cell.wall_s = time.perf_counter() - t0
-            record = _results_meta(env_id, kwargs, specs, episodes, seed, True, cell.wall_s)
-            cell.paths = write_results(cell.results, out, _result_stem(env_id, kwargs), record)
+            record = results_meta(env_id, kwargs, specs, episodes, seed, True, cell.wall_s)
+            cell.paths = write_results(cell.results, out, result_stem(env_id, kwargs), record)
             written += cell.paths
             cells.append(cell)
             log(f"{desc}: {len(specs)} policies x {episodes} episodes in {cell.wall_s:.0f} s")

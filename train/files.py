@@ -5,6 +5,8 @@ command never leaves a half-written CSV, JSON, figure or model behind."""
 from __future__ import annotations
 
 import os
+import platform
+import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -64,3 +66,39 @@ def write_study(
         writer.writerows(rows)
     atomic_write_text(out / f"{name}.json", json.dumps({**meta, "rows": rows}, indent=2) + "\n")
     atomic_save(out / f"{name}.png", lambda tmp: fig.savefig(tmp))
+
+
+def machine() -> str:
+    """The machine a result ran on: architecture, cores, Python."""
+    return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def result_stem(env_id: str, env_kwargs: dict[str, Any]) -> str:
+    """The file stem of one env id and config's results (``evaluate``, ``sweep``)."""
+    stem = env_id.split("/")[-1].lower() + "".join(
+        f"_{k}-{str(v).replace(', ', '-')}" for k, v in sorted(env_kwargs.items())
+    )
+    return "".join(c if c.isalnum() or c in "-_." else "" for c in stem)
+
+
+def results_meta(
+    env_id: str, env_kwargs: dict[str, Any], policies: Any, episodes: int, seed: int,
+    vectorized: bool, elapsed: float, **extra: Any,
+) -> dict[str, Any]:  # fmt: skip
+    """The record of one env id and config's results beside its table (``evaluate``,
+    ``sweep``): what ran, on which seeds, on which machine, by which command and version."""
+    from vision_guidance_env import __version__
+
+    return {
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "policies": list(policies),
+        "episodes": episodes,
+        "seeds": [seed, seed + episodes - 1],
+        "vectorized": vectorized,
+        **extra,
+        "machine": machine(),
+        "wall_time_s": elapsed,
+        "command": " ".join(sys.argv),
+        "version": __version__,
+    }

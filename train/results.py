@@ -64,14 +64,14 @@ class Cell:
     @property
     def name(self) -> str:
         """The cell's file stem: mission, config and policy."""
-        from train.cli import _result_stem
+        from train.files import result_stem
 
         spec = self.policy
         if spec.startswith("ppo:"):
             path = Path(spec[4:])
             spec = f"ppo-{path.parent.name}-{path.name}"
         slug = "".join(c if c.isalnum() or c in "-_." else "-" for c in spec)
-        return f"{_result_stem(self.env_id, dict(self.config))}__{slug}"
+        return f"{result_stem(self.env_id, dict(self.config))}__{slug}"
 
     def key(self, sources: str) -> str:
         """The hash of everything the cell's numbers depend on (``sources``: ``source_hash``)."""
