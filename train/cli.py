@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 import vision_guidance_env
 from policies import POLICY_NAMES
@@ -24,7 +23,7 @@ from train.demo import (
 )
 from train.files import machine, result_stem, results_meta
 from train.horizon import DEFAULT_HORIZONS
-from train.parsing import run_folder_parts
+from train.report import report_lines
 from train.sweep import DEFAULT_CHUNK
 
 
@@ -624,22 +623,6 @@ def cmd_final_eval(args: argparse.Namespace) -> int:
     return 0
 
 
-REPORT_COLUMNS = {
-    "tracking": ["miss_distance", "terminal_cost", "control_cost", "cost"],
-    "avoidance": [
-        "cost_paper",
-        "safety_cost",
-        "cost",
-        "min_obstacle_distance",
-        "violation_rate",
-    ],
-}
-
-
-REPORT_EXTRA = ["final_velocity_error"]
-"""Columns a mission reports on top of its kind's (the moving target's velocity estimate)."""
-
-
 def cmd_report(args: argparse.Namespace) -> int:
     """Compact markdown tables (median [95 % CI]) from the JSON files ``evaluate`` wrote."""
 
@@ -651,167 +634,28 @@ def cmd_report(args: argparse.Namespace) -> int:
     for path in paths:  # every file read and checked before any table is printed
         try:
             meta = json.loads(path.read_text())
-            mission = vision_guidance_env.mission_class(meta["env_id"])
+            vision_guidance_env.mission_class(meta["env_id"])
             meta["summary"][0]["policy"]
         except (OSError, ValueError, KeyError, IndexError, TypeError) as exc:
             print(f"error: {path} is not a summary written by evaluate ({exc})", file=sys.stderr)
             return 2
-        metas.append((path, meta, mission))
+        metas.append((path, meta))
     lines: list[str] = []
-
-    def out(text: str = "", file: Any = None) -> None:
-        if file is not None:  # an error: straight to stderr
-            print(text, file=file)
-        else:
-            lines.append(text)
-
-    for path, meta, mission in metas:
+    for path, meta in metas:
         try:
-            rc = _report_file(path, meta, mission, out, args.decision)
-        except (KeyError, IndexError, TypeError, ValueError, AssertionError) as exc:
+            lines.append(
+                f"\n`{path.name}`: {meta['env_id']}, {meta['episodes']} episodes, "
+                f"{meta['env_kwargs'] or 'default config'}\n"
+            )
+            lines += report_lines(meta, args.decision)
+        except (KeyError, IndexError, TypeError) as exc:
             print(f"error: {path} is not a summary written by evaluate ({exc!r})", file=sys.stderr)
             return 2
-        if rc:
-            return rc
+        except ValueError as exc:
+            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
     print("\n".join(lines))
     return 0
-
-
-def _report_file(
-    path: Path, meta: dict[str, Any], mission: Any, out: Any, decision: bool = False
-) -> int:
-    """One results file's table, written with ``out``; 2 after an error line; ``decision``:
-    with the decision time [us per step and env]."""
-    from train.evaluate import METRICS, VIOLATION_HEADER, _fmt
-
-    cols = REPORT_COLUMNS["avoidance" if mission.avoids_points else "tracking"]
-    cols = cols + [c for c in REPORT_EXTRA if c in meta["summary"][0]]
-    if decision and all("decision_us" in m for m in meta["summary"]):
-        cols = cols + ["decision_us"]
-    names = [VIOLATION_HEADER if c == "violation_rate" else METRICS[c] for c in cols]
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
-    for j, summary in enumerate(meta["summary"]):  # a law: a row of its own
-        key = (
-            _agent_key(summary["policy"])
-            if summary["policy"].startswith("ppo:")
-            else ("", f"{summary['policy']}#{j}")
-        )
-        groups.setdefault(key, []).append(summary)
-    labels = [
-        f"PPO {agent}{_trained_steps(members)}" if folder else _law_label(agent.split("#")[0])
-        for (folder, agent), members in groups.items()
-    ]
-    for (folder, agent), members in groups.items():
-        seeds = [_seed_of(m["policy"]) for m in members]
-        if folder and len(set(seeds)) < len(seeds):
-            out(f"error: {folder}: seed listed twice for {agent}: {seeds}", file=sys.stderr)
-            return 2
-    row_names: dict[tuple[str, str], str] = {}
-    for key, label in zip(groups, labels, strict=True):
-        row_names[key] = label if labels.count(label) == 1 else f"{label} ({key[0]})"
-    out(
-        f"\n`{path.name}`: {meta['env_id']}, {meta['episodes']} episodes, "
-        f"{meta['env_kwargs'] or 'default config'}\n"
-    )
-    # with the oracle and EO: the normalised gap (J - J_oracle) / (J_EO - J_oracle) of medians
-    medians = {
-        s["policy"]: s["cost"]["median"] for s in meta["summary"] if "cost" in s
-    }  # fmt: skip
-    bounds: tuple[float, float] | None = None
-    if "oracle" in medians and "eo" in medians and medians["eo"] > medians["oracle"]:
-        bounds = (medians["oracle"], medians["eo"])
-    out("| policy | " + " | ".join(names) + " |" + (" gap to oracle |" if bounds else ""))
-    out("|---" * (len(cols) + 1 + (1 if bounds else 0)) + "|")
-    per_seed = []
-    for key, members in groups.items():
-        name = row_names[key]
-        gap = ""
-        if bounds:
-            j_med = float(np.median([m["cost"]["median"] for m in members]))
-            gap = f" {(j_med - bounds[0]) / (bounds[1] - bounds[0]):.3f} |"
-        if len(members) == 1:
-            row = " | ".join(_report_cell(members[0], c) for c in cols)
-            out(f"| {name} | {row} |{gap}")
-            continue
-        cells = [_seeds_cell([m.get(c) for m in members], c) for c in cols]
-        out(f"| {name}, {len(members)} seeds | " + " | ".join(cells) + f" |{gap}")
-        seeds = [_seed_of(m["policy"]) for m in members]
-        costs = [_fmt(m["cost"]["median"]) for m in members]
-        per_seed.append(f"{name} seeds {'/'.join(seeds)}: median J {' / '.join(costs)}")
-    if per_seed:
-        out(
-            "\nRows over seeds: the median over the training seeds of each seed's median, "
-            "(min-max across seeds). " + "; ".join(per_seed) + "."
-        )
-    return 0
-
-
-def _trained_steps(members: list[dict[str, Any]]) -> str:
-    """`` (2.0M steps)``: the env-steps the agents of a row trained for (their run folders'
-    ``meta.json``; a range when the seeds differ, nothing when no folder says)."""
-    steps = []
-    for m in members:
-        try:
-            meta = json.loads((Path(m["policy"][4:]) / "meta.json").read_text())
-            steps.append(int(meta["timesteps"]))
-        except (OSError, ValueError, KeyError, TypeError):
-            return ""
-    if not steps:
-        return ""
-
-    def short(n: int) -> str:
-        return f"{n / 1e6:.1f}M" if n >= 1e6 else f"{n / 1e3:.0f}k" if n >= 1e3 else str(n)
-
-    lo, hi = short(min(steps)), short(max(steps))
-    return f" ({lo} steps)" if lo == hi else f" ({lo}-{hi} steps)"
-
-
-def _law_label(name: str) -> str:
-    """A law's row name; the oracle's says it is a bound."""
-    from policies.oracle import ORACLE_LABEL, ORACLE_NAME
-
-    return ORACLE_LABEL if name == ORACLE_NAME else name
-
-
-def _agent_key(policy: str) -> tuple[str, str]:
-    """(run folder's parent, agent) of a ``ppo:DIR/ppo-<agent>_seed<S>`` policy: the seeds of
-    one agent share it (the same agent name in two folders does not)."""
-    run = Path(policy[4:])
-    return str(run.parent), run_folder_parts(run.name)[0]
-
-
-def _seed_of(policy: str) -> str:
-    """The training seed of a ``ppo:`` policy's run folder (its name's ``_seed<S>``)."""
-    return run_folder_parts(Path(policy[4:]).name)[1]
-
-
-def _report_cell(summary: dict[str, Any], column: str) -> str:
-    """One policy's cell: median [95 % CI] (the violation rate as a fraction)."""
-    from train.evaluate import _fmt, single_value
-
-    v = summary.get(column)
-    if column == "violation_rate":
-        from train.evaluate import _violation_cell
-
-        return _violation_cell(summary)
-    assert v is not None, f"no {column!r} in the summary of {summary['policy']}"
-    lo, hi = v["ci95"]
-    if single_value(v):  # one value over the episodes (a batch's decision time)
-        return _fmt(v["median"])
-    return f"{_fmt(v['median'])} [{_fmt(lo)}, {_fmt(hi)}]"
-
-
-def _seeds_cell(values: list[Any], column: str) -> str:
-    """Several training seeds' cell: the median over seeds of their medians (min-max)."""
-    from train.evaluate import _fmt
-
-    if column == "violation_rate":
-        if any(v is None for v in values):
-            return "-"
-        rates = [float(v) for v in values]
-        return f"{np.median(rates):.2f} ({min(rates):.2f}-{max(rates):.2f})"
-    medians = [float(v["median"]) for v in values]
-    return f"{_fmt(float(np.median(medians)))} ({_fmt(min(medians))}-{_fmt(max(medians))})"
 
 
 OVERWRITE_HELP = "replace the output files of an earlier run (refused otherwise)"
