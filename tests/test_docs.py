@@ -24,9 +24,9 @@ def test_the_mission_pages_are_what_their_docstrings_generate() -> None:
 
 def test_every_docs_cell_is_committed_under_its_current_key() -> None:
     cells = results.docs_cells()
-    assert len(cells) == 2 * (7 + 7 + 6)  # 2 scenarios; 7 policies on each LQ mission, 6
     stale = [c.name for c in results.stale(cells)]
     assert not stale, f"stale cells (run `make results`): {stale}"
+    assert not results.orphans(cells), "records of no cell (run `make results`)"
 
 
 def test_the_rendered_tables_equal_the_committed_text() -> None:

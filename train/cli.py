@@ -358,31 +358,62 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_results(args: argparse.Namespace) -> int:
     """``vision-guidance results``: compute the docs' missing or stale cells, then render the
-    generated tables into README.md and the docs (train/results.py); ``--check``: compute
-    nothing, write nothing, exit 1 naming what is stale."""
+    generated tables into README.md and the docs (train/results.py, train/tables.py);
+    ``--check``: compute nothing, write nothing, exit 1 naming what is stale."""
     from train import results
 
-    cells = results.docs_cells()
+    try:
+        cells = results.docs_cells()
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.check:
         old = results.stale(cells)
-        changed = [] if old else results.render(check=True)
+        extra = results.orphans(cells)
+        try:
+            changed = [] if old else results.render(check=True)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
         for cell in old:
             print(f"stale cell: {cell.name}", file=sys.stderr)
+        for path in extra:
+            print(f"record of no cell: {path}", file=sys.stderr)
         for rel in changed:
             print(f"stale table in {rel}", file=sys.stderr)
-        if old or changed:
+        if old or changed or extra:
             print("run `make results` (vision-guidance results)", file=sys.stderr)
             return 1
         print(f"{len(cells)} cells current; every generated table current")
         return 0
+    if args.backend == "ray" and args.render_only:
+        print("error: --backend applies to computing cells, not to --render-only", file=sys.stderr)
+        return 2
+    if args.num_cpus is not None and args.num_cpus < 1:
+        print(f"error: --num-cpus must be at least 1, got {args.num_cpus}", file=sys.stderr)
+        return 2
     if not args.render_only:
         t0 = time.perf_counter()
-        n = results.compute(cells, log=lambda line: print(line, file=sys.stderr))
+        try:
+            n = results.compute(
+                cells,
+                log=lambda line: print(line, file=sys.stderr),
+                backend=args.backend,
+                num_cpus=args.num_cpus,
+                address=args.address,
+            )
+        except ImportError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
         print(f"computed {n} of {len(cells)} cells in {time.perf_counter() - t0:.1f} s")
     elif results.stale(cells):
         print("error: stale or missing cells; run without --render-only", file=sys.stderr)
         return 2
-    changed = results.render()
+    try:
+        changed = results.render()
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(f"rendered the tables; changed: {', '.join(changed) or 'nothing'}")
     return 0
 
@@ -802,6 +833,12 @@ def build_parser() -> argparse.ArgumentParser:
     res = sub.add_parser("results", help="the docs' tables: compute stale cells, render tables")
     res.add_argument("--check", action="store_true", help="exit 1 if a cell or table is stale")
     res.add_argument("--render-only", action="store_true", help="render from the stored cells")
+    res.add_argument(
+        "--backend", choices=("serial", "ray"), default="serial",
+        help="where the cells' chunks run (ray: one task per chunk; the ray extra)",
+    )  # fmt: skip
+    res.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray")
+    res.add_argument("--address", default=None, help="address of a running Ray cluster")
     res.set_defaults(func=cmd_results)
 
     demo = sub.add_parser(

@@ -345,6 +345,12 @@ class _BatchProgress:
         self.done = float(self.n)
 
 
+def decisions_per_episode(env: gym.Env) -> int:
+    """The decisions of one full episode of ``env``'s mission (the progress' unit of work)."""
+    mission = mission_of(env)
+    return max(len(mission.step_durations(mission.episode_duration(mission.config))), 1)
+
+
 def evaluate(
     env_id: str,
     policy_specs: Sequence[str],
@@ -369,8 +375,7 @@ def evaluate(
         raise ValueError(problem)
     kwargs = env_kwargs or {}
     env = gym.make(env_id, **kwargs)
-    mission = mission_of(env)
-    n_steps = max(len(mission.step_durations(mission.episode_duration(mission.config))), 1)
+    n_steps = decisions_per_episode(env)
     results = []
     for spec in policy_specs:
         policy = load_policy(spec, env)

@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 from policies import make_policy
-from train.evaluate import bootstrap_median_ci, run_batch, wilson_interval
+from train.evaluate import PolicyResult, run_batch
 from train.files import write_study
 
 ENV_ID = "VisionGuidance/ObstacleAvoidance-v0"
@@ -62,32 +62,44 @@ def pareto_study(
         )  # fmt: skip
         for family, law, options in settings():
             eps = run_batch(vec, make_policy(law, vec, **options), seed)
-            paper_cost = np.array([e["cost_paper"] for e in eps])
-            closest = np.array([e["min_obstacle_distance"] for e in eps])
-            violations = int(sum(e["violation"] for e in eps))  # the mission's own rule
-            lo, hi = wilson_interval(violations, len(eps))
-            c_lo, c_hi = bootstrap_median_ci(paper_cost)
-            row = {
-                "scenario": scenario, "filter": filter_name, "family": family, "law": law,
-                "margin_ft": options.get("margin", 0.0), "k": options.get("confidence", 0.0),
-                "episodes": len(eps), "violations": violations,
-                "violation_rate": violations / len(eps), "violation_low": lo,
-                "violation_high": hi, "median_Jt_Jc": float(np.median(paper_cost)),
-                "Jt_Jc_low": c_lo, "Jt_Jc_high": c_hi,
-                "median_Js": float(np.median([e["safety_cost"] for e in eps])),
-                "closest_p05_ft": float(np.percentile(closest, 5)),
-                "closest_median_ft": float(np.median(closest)),
-            }  # fmt: skip
+            result = PolicyResult(law, eps)
+            row = row_of(result.summary(), scenario, filter_name, family, law, options)
             rows.append(row)
             log(
                 f"{scenario} {family} {law} g={row['margin_ft']:g} k={row['k']:g}: violations "
-                f"{violations}/{len(eps)}, median J_t+J_c {row['median_Jt_Jc']:.1f}"
+                f"{row['violations']}/{len(eps)}, median J_t+J_c {row['median_Jt_Jc']:.1f}"
             )
         vec.close()
     fig = figure(rows)  # drawn before anything is written: a failure leaves no partial set
     meta = {"env_id": ENV_ID, "filter": filter_name, "seeds": [seed, seed + episodes - 1]}
     write_study(out, "pareto", rows, meta, fig)
     return rows
+
+
+def row_of(
+    summary: dict[str, Any],
+    scenario: str,
+    filter_name: str,
+    family: str,
+    law: str,
+    options: dict[str, float],
+) -> dict[str, Any]:
+    """One cell's row of the study from its summary (``PolicyResult.summary``): the violations
+    (the mission's own rule) with their Wilson 95 % interval, the median J_t + J_c with its
+    bootstrap 95 % interval, the median J_s, the closest approach's 5 % quantile and median."""
+    n = int(summary["episodes"])
+    lo, hi = summary["violation_ci95"]
+    paper, closest = summary["cost_paper"], summary["min_obstacle_distance"]
+    return {
+        "scenario": scenario, "filter": filter_name, "family": family, "law": law,
+        "margin_ft": options.get("margin", 0.0), "k": options.get("confidence", 0.0),
+        "episodes": n, "violations": round(summary["violation_rate"] * n),
+        "violation_rate": summary["violation_rate"], "violation_low": lo,
+        "violation_high": hi, "median_Jt_Jc": paper["median"],
+        "Jt_Jc_low": paper["ci95"][0], "Jt_Jc_high": paper["ci95"][1],
+        "median_Js": summary["safety_cost"]["median"],
+        "closest_p05_ft": closest["p05"], "closest_median_ft": closest["median"],
+    }  # fmt: skip
 
 
 def markdown(rows: list[dict[str, Any]], scenario: str, law: str = "eo") -> str:

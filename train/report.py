@@ -50,25 +50,7 @@ def report_lines(meta: dict[str, Any], decision: bool = False) -> list[str]:
     if decision and all("decision_us" in m for m in meta["summary"]):
         cols = cols + ["decision_us"]
     names = [VIOLATION_HEADER if c == "violation_rate" else METRICS[c] for c in cols]
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
-    for j, summary in enumerate(meta["summary"]):  # a law: a row of its own
-        key = (
-            _agent_key(summary["policy"])
-            if summary["policy"].startswith("ppo:")
-            else ("", f"{summary['policy']}#{j}")
-        )
-        groups.setdefault(key, []).append(summary)
-    labels = [
-        f"PPO {agent}{_trained_steps(members)}" if folder else _law_label(agent.split("#")[0])
-        for (folder, agent), members in groups.items()
-    ]
-    for (folder, agent), members in groups.items():
-        seeds = [_seed_of(m["policy"]) for m in members]
-        if folder and len(set(seeds)) < len(seeds):
-            raise ValueError(f"{folder}: seed listed twice for {agent}: {seeds}")
-    row_names: dict[tuple[str, str], str] = {}
-    for key, label in zip(groups, labels, strict=True):
-        row_names[key] = label if labels.count(label) == 1 else f"{label} ({key[0]})"
+    grouped = rows(meta["summary"])
     # with the oracle and EO: the normalised gap (J - J_oracle) / (J_EO - J_oracle) of medians
     medians = {
         s["policy"]: s["cost"]["median"] for s in meta["summary"] if "cost" in s
@@ -79,8 +61,7 @@ def report_lines(meta: dict[str, Any], decision: bool = False) -> list[str]:
     out("| policy | " + " | ".join(names) + " |" + (" gap to oracle |" if bounds else ""))
     out("|---" * (len(cols) + 1 + (1 if bounds else 0)) + "|")
     per_seed = []
-    for key, members in groups.items():
-        name = row_names[key]
+    for name, members in grouped:
         gap = ""
         if bounds:
             j_med = float(np.median([m["cost"]["median"] for m in members]))
@@ -100,6 +81,37 @@ def report_lines(meta: dict[str, Any], decision: bool = False) -> list[str]:
             "(min-max across seeds). " + "; ".join(per_seed) + "."
         )
     return lines
+
+
+def rows(summaries: list[dict[str, Any]]) -> list[tuple[str, list[dict[str, Any]]]]:
+    """The table rows of ``summaries`` (``evaluate``'s, one per policy), in order: a law's
+    summary is a row of its own, the training seeds of one trained agent (``ppo:`` run folders
+    of one agent name in one parent folder) share a row; each row's label (``PPO <agent>
+    (<steps> steps)`` for an agent, the oracle labelled a bound) and its summaries.
+
+    Raises:
+        ValueError: an agent's training seed listed twice.
+    """
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for j, summary in enumerate(summaries):  # a law: a row of its own
+        key = (
+            _agent_key(summary["policy"])
+            if summary["policy"].startswith("ppo:")
+            else ("", f"{summary['policy']}#{j}")
+        )
+        groups.setdefault(key, []).append(summary)
+    labels = [
+        f"PPO {agent}{_trained_steps(members)}" if folder else _law_label(agent.split("#")[0])
+        for (folder, agent), members in groups.items()
+    ]
+    for (folder, agent), members in groups.items():
+        seeds = [_seed_of(m["policy"]) for m in members]
+        if folder and len(set(seeds)) < len(seeds):
+            raise ValueError(f"{folder}: seed listed twice for {agent}: {seeds}")
+    out = []
+    for (key, members), label in zip(groups.items(), labels, strict=True):
+        out.append((label if labels.count(label) == 1 else f"{label} ({key[0]})", members))
+    return out
 
 
 def _trained_steps(members: list[dict[str, Any]]) -> str:

@@ -1,20 +1,27 @@
 """``vision-guidance results`` (``make results``): the docs' tables from cached cells.
 
-A cell is one policy on one mission and config over a fixed block of seeds. Its summary
-(``PolicyResult.summary``: medians, CIs, ranges, rates) is stored in ``docs/data/cells/`` under a
-key that hashes what it depends on: the env id and config, the policy spec, the seeds and
-episodes, and the sources it runs (``source_hash``: the package's env, filter and law code and
-the evaluation harness, as syntax trees without docstrings, and a trained agent's run folder;
-not the docs, not the git commit, so a docs or docstring edit invalidates nothing). A run
-computes only the cells whose file is missing or whose key is stale; the cells are
-independent, so an interrupted run resumes at the next missing cell, with the same numbers
-(each cell is one fixed batch of its episodes).
+A cell is one policy (with its options) on one mission and config over a fixed block of seeds.
+Its summary (``PolicyResult.summary``: medians, CIs, ranges, rates) is stored in
+``docs/data/cells/`` under a key that hashes what it depends on: the env id and config, the
+policy and its options, the seeds and episodes, and the sources it runs (``source_hash``: the
+package's env, filter and law code and the evaluation harness, without docstrings, comments
+and blank lines, and a trained agent's run folder; not the docs, not the git commit, so a docs
+or docstring edit invalidates nothing). A run computes only the cells whose file is missing or
+whose key is stale.
 
-``render`` writes the tables the docs show from the committed cells, between markers in
-README.md and the docs pages; ``tests/test_docs.py`` fails when a rendered block differs from
-the committed text or when a committed cell's key is stale. Deterministic fields (costs,
+Each cell runs in chunks of ``CHUNK`` episodes (one native batch each: env ``j`` of the chunk
+starting at episode ``s`` is the single env's episode of seed ``seed + s + j``). A finished
+chunk's per-episode metrics are kept in ``results/cache/cells/`` (not committed) until its cell
+is whole, so an interrupted run resumes at the next missing chunk, and since the chunks are
+fixed, it stores the same numbers however it was interrupted. ``backend="ray"`` runs the
+chunks as Ray tasks (``train.sweep.ray_map``, the sweep's backend).
+
+The tables themselves are defined in ``train/tables.py`` (``BLOCKS``: each block's cells and
+its rendering). ``render`` writes each block between its markers wherever a page carries them
+(README.md and ``docs/**/*.md``); ``tests/test_docs.py`` fails when a rendered block differs
+from the committed text or when a committed cell's key is stale. Deterministic fields (costs,
 misses, rates, CIs) decide; the timing and provenance carried in each cell (decision time,
-wall time, machine, command) never enter the key or the tables' comparison.
+wall time, machine) never enter the key or the tables.
 """
 
 from __future__ import annotations
@@ -23,8 +30,8 @@ import ast
 import hashlib
 import io
 import json
-import platform
 import re
+import shutil
 import time
 import tokenize
 from collections.abc import Callable, Iterable, Sequence
@@ -36,6 +43,9 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "data" / "cells"
 """Where the cells' summaries are committed (one JSON file per cell)."""
 
+CACHE = ROOT / "results" / "cache" / "cells"
+"""Where the finished chunks of unfinished cells wait (git-ignored)."""
+
 SOURCES = (
     "vision_guidance_env",
     "policies",
@@ -45,42 +55,104 @@ SOURCES = (
 """What a cell runs: every file under these paths (relative to the repository) enters its
 ``source_hash`` (the laws' weights in ``policies/data`` too)."""
 
-EPISODES = 200
-"""Episodes of every docs cell (seeds ``SEED .. SEED + EPISODES - 1``)."""
+EPISODES = 1000
+"""Episodes of a docs cell unless it says otherwise (seeds ``seed .. seed + episodes - 1``)."""
 
-SEED = 0
+CHUNK = 250
+"""Episodes per chunk: the unit of work, of resumption and of a Ray task."""
+
+BACKENDS = ("serial", "ray")
+
+
+def _freeze(value: Any) -> Any:
+    """A config or option value as a hashable one (lists as tuples)."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+def _thaw(value: Any) -> Any:
+    """A frozen value as the env takes it (tuples as lists)."""
+    if isinstance(value, tuple):
+        return [_thaw(v) for v in value]
+    return value
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "-" for c in text)
 
 
 @dataclass(frozen=True)
 class Cell:
-    """One policy on one mission and config over ``episodes`` seeds from ``seed``."""
+    """One policy with its ``options`` on one mission and config over ``episodes`` seeds from
+    ``seed``. ``config`` and ``options`` are sorted ``(key, value)`` pairs (``Cell.of`` makes
+    them from dicts); ``policy`` is a law's name, ``oracle`` or ``ppo:RUN_DIR`` with the folder
+    relative to the repository."""
 
     env_id: str
     config: tuple[tuple[str, Any], ...]
     policy: str
+    options: tuple[tuple[str, Any], ...] = ()
     episodes: int = EPISODES
-    seed: int = SEED
+    seed: int = 0
+
+    @classmethod
+    def of(
+        cls,
+        env_id: str,
+        config: dict[str, Any] | None,
+        policy: str,
+        options: dict[str, Any] | None = None,
+        episodes: int = EPISODES,
+        seed: int = 0,
+    ) -> Cell:
+        """A cell from dicts (a ``ppo:`` folder made relative to the repository)."""
+        if policy.startswith("ppo:"):
+            path = Path(policy[4:])
+            if path.is_absolute():
+                path = path.resolve().relative_to(ROOT)
+            policy = f"ppo:{path}"
+        return cls(
+            env_id,
+            tuple(sorted((k, _freeze(v)) for k, v in (config or {}).items())),
+            policy,
+            tuple(sorted((k, _freeze(v)) for k, v in (options or {}).items())),
+            episodes,
+            seed,
+        )
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """The env config as ``gym.make`` takes it."""
+        return {k: _thaw(v) for k, v in self.config}
 
     @property
     def name(self) -> str:
-        """The cell's file stem: mission, config and policy."""
+        """The cell's file stem: mission, config, policy, options, and the seeds when they
+        are not the default block."""
         from train.files import result_stem
 
         spec = self.policy
         if spec.startswith("ppo:"):
             path = Path(spec[4:])
             spec = f"ppo-{path.parent.name}-{path.name}"
-        slug = "".join(c if c.isalnum() or c in "-_." else "-" for c in spec)
-        return f"{result_stem(self.env_id, dict(self.config))}__{slug}"
+        spec += "".join(f"_{k}-{_thaw(v)}" for k, v in self.options)
+        if (self.episodes, self.seed) != (EPISODES, 0):
+            spec += f"__seeds{self.seed}-{self.seed + self.episodes - 1}"
+        return f"{result_stem(self.env_id, self.env_kwargs)}__{_slug(spec)}"
 
     def key(self, sources: str) -> str:
         """The hash of everything the cell's numbers depend on (``sources``: ``source_hash``)."""
         h = hashlib.sha256()
-        h.update(json.dumps([self.env_id, list(self.config), self.policy]).encode())
-        h.update(f"{self.episodes}:{self.seed}:{sources}".encode())
+        h.update(json.dumps([self.env_id, self.config, self.policy, self.options]).encode())
+        h.update(f"{self.episodes}:{self.seed}:{CHUNK}:{sources}".encode())
         if self.policy.startswith("ppo:"):
             h.update(_files_hash([ROOT / self.policy[4:]]).encode())
         return h.hexdigest()[:16]
+
+    def chunks(self) -> list[tuple[int, int]]:
+        """``(first episode, episodes)`` of each chunk."""
+        return [(s, min(CHUNK, self.episodes - s)) for s in range(0, self.episodes, CHUNK)]
 
 
 def _code(path: Path) -> bytes:
@@ -134,21 +206,6 @@ def source_hash() -> str:
     return _files_hash(ROOT / s for s in SOURCES)[:16]
 
 
-def docs_cells() -> list[Cell]:
-    """Every cell the docs render: the demo's on each mission and scenario."""
-    from train.demo import DEMO_ENVS, SCENARIOS, demo_policies, env_kwargs_of
-
-    cells = []
-    for env_id in DEMO_ENVS:
-        for scenario in SCENARIOS:
-            config = tuple(sorted(env_kwargs_of(scenario).items()))
-            for spec in demo_policies(env_id, full=False):
-                if spec.startswith("ppo:"):  # a repository-relative folder: the same key anywhere
-                    spec = "ppo:" + str(Path(spec[4:]).resolve().relative_to(ROOT))
-                cells.append(Cell(env_id, config, spec))
-    return cells
-
-
 def load(cell: Cell) -> dict[str, Any] | None:
     """The committed record of ``cell`` (``None`` if it has none)."""
     path = DATA / f"{cell.name}.json"
@@ -156,6 +213,19 @@ def load(cell: Cell) -> dict[str, Any] | None:
         return None
     record: dict[str, Any] = json.loads(path.read_text())
     return record
+
+
+def summary_of(cell: Cell) -> dict[str, Any]:
+    """The committed summary of ``cell``.
+
+    Raises:
+        ValueError: the cell has no record (naming the command that makes it).
+    """
+    record = load(cell)
+    if record is None:
+        raise ValueError(f"no record of cell {cell.name}: run `make results`")
+    summary: dict[str, Any] = record["summary"]
+    return summary
 
 
 def stale(cells: Sequence[Cell], sources: str | None = None) -> list[Cell]:
@@ -169,49 +239,139 @@ def stale(cells: Sequence[Cell], sources: str | None = None) -> list[Cell]:
     return out
 
 
+def orphans(cells: Sequence[Cell]) -> list[Path]:
+    """The committed records that belong to no cell of ``cells``."""
+    names = {f"{c.name}.json" for c in cells}
+    return sorted(p for p in DATA.glob("*.json") if p.name not in names)
+
+
+def run_chunk(
+    cell: Cell, start: int, n: int, progress: Callable[[float], Any] | None = None
+) -> list[dict[str, float]]:
+    """Episodes ``start .. start + n - 1`` of ``cell`` in one native batch: per-episode
+    metrics in seed order (``index`` counted from the cell's first episode)."""
+    import gymnasium as gym
+
+    from policies import make_policy
+    from train.evaluate import _BatchProgress, decisions_per_episode, load_policy, run_batch
+
+    kwargs = cell.env_kwargs
+    env = gym.make(cell.env_id, **kwargs)
+    spec = cell.policy
+    if spec.startswith("ppo:"):
+        spec = "ppo:" + str(ROOT / spec[4:])
+    policy = (
+        make_policy(spec, env, **{k: _thaw(v) for k, v in cell.options})
+        if cell.options
+        else load_policy(spec, env)
+    )
+    vec = gym.make_vec(cell.env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    ticks = _BatchProgress(progress, n, decisions_per_episode(env))
+    try:
+        episodes = run_batch(vec, policy, cell.seed + start, ticks)
+    finally:
+        vec.close()
+        env.close()
+    ticks.finish()
+    for ep in episodes:
+        ep["index"] = ep.get("index", 0.0) + float(start)
+    return episodes
+
+
+def _chunk_path(cell: Cell, key: str, start: int) -> Path:
+    return CACHE / cell.name / f"{key}-{start:07d}.json"
+
+
 def compute(
     cells: Sequence[Cell],
     log: Callable[[str], None] = print,
     progress: Callable[[float, str], Any] | None = None,
+    backend: str = "serial",
+    num_cpus: int | None = None,
+    address: str | None = None,
 ) -> int:
-    """Compute and store every missing or stale cell of ``cells``; the number computed."""
-    from train.evaluate import evaluate
-    from train.files import atomic_write_text
+    """Compute and store every missing or stale cell of ``cells`` (chunks already in the
+    cache are reused) and remove the records of no cell; the number of cells computed.
 
+    Raises:
+        ValueError: an unknown backend.
+        ImportError: the ray backend without Ray installed.
+    """
+    from train.evaluate import PolicyResult
+    from train.files import atomic_write_text, machine
+
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     sources = source_hash()
     todo = stale(cells, sources)
-    log(f"{len(cells) - len(todo)} of {len(cells)} cells current; computing {len(todo)}")
+    keys = {cell: cell.key(sources) for cell in todo}
+    missing = [
+        (cell, start, n)
+        for cell in todo
+        for start, n in cell.chunks()
+        if not _chunk_path(cell, keys[cell], start).exists()
+    ]
+    cached = sum(len(c.chunks()) for c in todo) - len(missing)
+    log(
+        f"{len(cells) - len(todo)} of {len(cells)} cells current; computing {len(todo)} "
+        f"({len(missing)} chunks of {CHUNK} episodes to run, {cached} cached)"
+    )
+    for path in orphans(cells):
+        path.unlink()
+        log(f"removed {path.name} from {DATA}: no docs cell uses it")
     if not todo:
         return 0
     DATA.mkdir(parents=True, exist_ok=True)
-    total = float(sum(c.episodes for c in todo))
+    started = {cell: time.perf_counter() for cell in todo}
+
+    def store_chunk(cell: Cell, start: int, episodes: list[dict[str, float]]) -> None:
+        path = _chunk_path(cell, keys[cell], start)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps(episodes))
+        paths = [_chunk_path(cell, keys[cell], s) for s, _ in cell.chunks()]
+        if not all(p.exists() for p in paths):
+            return
+        result = PolicyResult(cell.policy)
+        for p in paths:
+            result.episodes += json.loads(p.read_text())
+        summary = dict(result.summary())
+        summary["policy"] = cell.policy
+        if cell.options:
+            summary["options"] = {k: _thaw(v) for k, v in cell.options}
+        record = {
+            "key": keys[cell],
+            "cell": {
+                "env_id": cell.env_id, "config": cell.env_kwargs, "policy": cell.policy,
+                "options": {k: _thaw(v) for k, v in cell.options}, "episodes": cell.episodes,
+                "seeds": [cell.seed, cell.seed + cell.episodes - 1],
+            },
+            "summary": summary,
+            "provenance": {  # carried, never compared
+                "wall_s": time.perf_counter() - started[cell], "machine": machine(),
+            },
+        }  # fmt: skip
+        atomic_write_text(DATA / f"{cell.name}.json", json.dumps(record, indent=1) + "\n")
+        shutil.rmtree(CACHE / cell.name, ignore_errors=True)
+
     from train.progress import progress as default_progress
 
-    bar = (progress or default_progress)(total, "results")
-    with bar as update:
-        for cell in todo:
-            t0 = time.perf_counter()
-            spec = cell.policy
-            if spec.startswith("ppo:"):
-                spec = "ppo:" + str(ROOT / spec[4:])
-            (result,) = evaluate(
-                cell.env_id, [spec], cell.episodes, cell.seed, dict(cell.config), update
-            )
-            summary = result.summary()
-            summary["policy"] = cell.policy
-            record = {
-                "key": cell.key(sources),
-                "cell": {
-                    "env_id": cell.env_id, "config": dict(cell.config), "policy": cell.policy,
-                    "episodes": cell.episodes, "seeds": [cell.seed, cell.seed + cell.episodes - 1],
-                },
-                "summary": summary,
-                "provenance": {  # carried, never compared
-                    "wall_s": time.perf_counter() - t0,
-                    "machine": f"{platform.machine()}, Python {platform.python_version()}",
-                },
-            }  # fmt: skip
-            atomic_write_text(DATA / f"{cell.name}.json", json.dumps(record, indent=1) + "\n")
+    total = float(sum(n for _, _, n in missing))
+    for cell in todo:  # cells whose chunks are all cached: stored now
+        if all(_chunk_path(cell, keys[cell], s).exists() for s, _ in cell.chunks()):
+            store_chunk(cell, 0, json.loads(_chunk_path(cell, keys[cell], 0).read_text()))
+    with (progress or default_progress)(total, "results") as update:
+        if backend == "ray":
+            from train.sweep import ray_map
+
+            def on_result(i: int, episodes: Any) -> None:
+                cell, start, n = missing[i]
+                store_chunk(cell, start, episodes)
+                update(float(n))
+
+            ray_map(run_chunk, missing, None, num_cpus, address, on_result)
+        else:
+            for cell, start, n in missing:
+                store_chunk(cell, start, run_chunk(cell, start, n, update))
     return len(todo)
 
 
@@ -220,52 +380,23 @@ def compute(
 # --------------------------------------------------------------------------------------------
 MARK = "<!-- generated: {name} (vision-guidance results --render) -->"
 END = "<!-- end: {name} -->"
+_MARK_RE = re.compile(r"<!-- generated: (\S+) \(vision-guidance results --render\) -->")
 
 
-def headline_tables(cells: Sequence[Cell]) -> str:
-    """The headline tables (markdown) of the docs cells: per mission, each policy's median J
-    [95 % CI] per scenario (the obstacle mission: J_t + J_c and the share of runs nearer an
-    obstacle than d_min)."""
-    from train.demo import Cell as DemoCell
-    from train.demo import headline, markdown_rows
-
-    groups: dict[tuple[str, tuple[tuple[str, Any], ...]], list[Any]] = {}
-    for cell in cells:
-        record = load(cell)
-        if record is None:
-            raise ValueError(f"no record of cell {cell.name}: run `make results`")
-        groups.setdefault((cell.env_id, cell.config), []).append(_Stored(record["summary"]))
-    demo_cells = []
-    for (env_id, config), results in groups.items():
-        scenario = dict(config).get("scenario", "paper")
-        demo_cells.append(DemoCell(env_id, scenario, results))
-    parts = []
-    for title, header, rows in headline(demo_cells):
-        first = cells[0]
-        seeds = f"seeds {first.seed}-{first.seed + first.episodes - 1}"
-        parts.append(f"**{title.split(' (')[0]}** ({seeds}): median [95 % CI]\n")
-        parts.append(markdown_rows(header, rows) + "\n")
-    return "\n".join(parts).rstrip() + "\n"
+def pages() -> list[Path]:
+    """The files that may carry generated blocks: README.md and the docs' pages."""
+    return [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 
 
-class _Stored:
-    """A stored summary in the place of a ``PolicyResult`` (``name``, ``summary()``)."""
+def docs_cells() -> list[Cell]:
+    """Every cell of every block of ``train.tables.BLOCKS``, once each, in block order."""
+    from train.tables import BLOCKS
 
-    def __init__(self, summary: dict[str, Any]) -> None:
-        self.name = summary["policy"]
-        self._summary = summary
-
-    def summary(self) -> dict[str, Any]:
-        return self._summary
-
-
-RENDERED = {"README.md": ("headline",), "docs/index.md": ("headline",)}
-"""The generated blocks of each file (relative to the repository)."""
-
-
-def blocks() -> dict[str, str]:
-    """Each generated block's text by name."""
-    return {"headline": headline_tables(docs_cells())}
+    seen: dict[Cell, None] = {}
+    for block in BLOCKS.values():
+        for cell in block.cells():
+            seen.setdefault(cell, None)
+    return list(seen)
 
 
 def render_text(text: str, names: Sequence[str], rendered: dict[str, str]) -> str:
@@ -281,16 +412,36 @@ def render_text(text: str, names: Sequence[str], rendered: dict[str, str]) -> st
 
 
 def render(check: bool = False) -> list[str]:
-    """Write the generated blocks into ``RENDERED``'s files (``check``: write nothing); the
-    files that differ(ed) from their rendering."""
-    rendered = blocks()
+    """Write every generated block into the pages that carry its markers (``check``: write
+    nothing); the files (relative to the repository) that differ(ed) from their rendering.
+
+    Raises:
+        ValueError: a page names a block ``train.tables.BLOCKS`` does not define, or a block
+            needs a cell that has no record.
+    """
+    from train.tables import BLOCKS
+
+    wanted: dict[Path, list[str]] = {}
+    for path in pages():
+        names = list(dict.fromkeys(_MARK_RE.findall(path.read_text())))
+        unknown = [n for n in names if n not in BLOCKS]
+        if unknown:
+            raise ValueError(
+                f"{path.relative_to(ROOT)}: unknown generated block(s) {unknown}; "
+                f"defined: {sorted(BLOCKS)}"
+            )
+        if names:
+            wanted[path] = names
+    rendered: dict[str, str] = {}
     changed = []
-    for rel, names in RENDERED.items():
-        path = ROOT / rel
+    for path, names in wanted.items():
+        for name in names:
+            if name not in rendered:
+                rendered[name] = BLOCKS[name].render()
         text = path.read_text()
         new = render_text(text, names, rendered)
         if new != text:
-            changed.append(rel)
+            changed.append(str(path.relative_to(ROOT)))
             if not check:
                 path.write_text(new)
     return changed

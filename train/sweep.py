@@ -162,29 +162,53 @@ def _run_ray(
     num_cpus: int | None,
     address: str | None,
 ) -> list[list[dict[str, float]]]:
+    cells = grid.cells()
+    args = [(grid.env_id, cells[t.cell], t) for t in tasks]
+    return ray_map(run_task, args, lambda i: done(tasks[i]), num_cpus, address)
+
+
+def ray_map(
+    fn: Callable[..., Any],
+    args: Sequence[tuple[Any, ...]],
+    done: Callable[[int], None] | None = None,
+    num_cpus: int | None = None,
+    address: str | None = None,
+    on_result: Callable[[int, Any], None] | None = None,
+) -> list[Any]:
+    """``[fn(*a) for a in args]``, each call a Ray task of one CPU, on a local Ray of
+    ``num_cpus`` CPUs or the cluster at ``address`` (a Ray the caller started is used as it
+    is and left running). ``on_result(i, value)`` and then ``done(i)`` are called as each
+    call ``i`` finishes, in the order they finish; the results are returned in ``args`` order.
+
+    Raises:
+        ImportError: Ray is not installed (naming the extra).
+    """
     if not have_module("ray"):
         raise ImportError(RAY_EXTRA)
     import ray
 
-    started = not ray.is_initialized()  # a Ray the caller started is used as it is
+    started = not ray.is_initialized()
     if started:
         if address:
             ray.init(address=address, log_to_driver=False)
         else:
             ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
     try:
-        remote = ray.remote(num_cpus=1)(run_task)
-        cells = grid.cells()
-        refs = [remote.remote(grid.env_id, cells[t.cell], t) for t in tasks]
+        remote = ray.remote(num_cpus=1)(fn)
+        refs = [remote.remote(*a) for a in args]
         index = {ref: i for i, ref in enumerate(refs)}
-        out: list[list[dict[str, float]] | None] = [None] * len(refs)
+        out: list[Any] = [None] * len(refs)
         pending = list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
-                out[index[ref]] = ray.get(ref)
-                done(tasks[index[ref]])
-        return [chunk for chunk in out if chunk is not None]
+                i = index[ref]
+                out[i] = ray.get(ref)
+                if on_result is not None:
+                    on_result(i, out[i])
+                if done is not None:
+                    done(i)
+        return out
     finally:
         if started:
             ray.shutdown()

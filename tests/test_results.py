@@ -1,0 +1,169 @@
+"""The results cache (train/results.py): chunked cells give evaluate's numbers, an interrupted
+run resumes to the same record, the Pareto tables read the study's rows from cells, and pages
+naming an unknown block are refused."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.extras import needs_ray
+from train import results
+from train.evaluate import evaluate
+
+OBSTACLES = "VisionGuidance/ObstacleAvoidance-v0"
+
+
+@pytest.fixture
+def store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """An empty cell store in ``tmp_path`` with chunks of 4 episodes."""
+    monkeypatch.setattr(results, "DATA", tmp_path / "data")
+    monkeypatch.setattr(results, "CACHE", tmp_path / "cache")
+    monkeypatch.setattr(results, "CHUNK", 4)
+    return tmp_path
+
+
+def _deterministic(summary: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in summary.items() if k not in ("decision_us", "policy", "options")}
+
+
+def _quiet(line: str) -> None:
+    pass
+
+
+def test_a_chunked_cell_equals_evaluate(store: Path) -> None:
+    """10 episodes in chunks of 4, 4, 2: evaluate's summary (one batch of 10), field for field."""
+    config = {"scenario": "random"}
+    cell = results.Cell.of(OBSTACLES, config, "eo-cc", episodes=10, seed=3)
+    assert cell.chunks() == [(0, 4), (4, 4), (8, 2)]
+    assert results.compute([cell], log=_quiet) == 1
+    (expected,) = evaluate(OBSTACLES, ["eo-cc"], 10, 3, config)
+    assert _deterministic(results.summary_of(cell)) == _deterministic(expected.summary())
+    assert results.compute([cell], log=_quiet) == 0  # current: nothing recomputed
+    assert not (store / "cache" / cell.name).exists()  # its chunks removed once it is whole
+
+
+def test_options_reach_the_law(store: Path) -> None:
+    """The cone's confidence k is an option of the cell: k = 0 is the paper's EO, k = 3 not."""
+    paper = results.Cell.of(OBSTACLES, {}, "eo", episodes=4)
+    zero = results.Cell.of(OBSTACLES, {}, "eo", {"confidence": 0.0}, episodes=4)
+    wide = results.Cell.of(OBSTACLES, {}, "eo", {"confidence": 3.0}, episodes=4)
+    assert len({paper.name, zero.name, wide.name}) == 3
+    results.compute([paper, zero, wide], log=_quiet)
+    costs = [results.summary_of(c)["cost"]["median"] for c in (paper, zero, wide)]
+    assert costs[0] == costs[1] != costs[2]
+
+
+def test_an_interrupted_run_resumes_to_the_same_record(
+    store: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run killed after its second chunk keeps the finished chunks; the rerun runs only the
+    rest and stores the record an uninterrupted run stores (the timings and provenance
+    apart)."""
+    cell = results.Cell.of("VisionGuidance/Rendezvous-v0", {"scenario": "random"}, "osa",
+                           episodes=11, seed=7)  # fmt: skip
+    results.compute([cell], log=_quiet)
+    whole = results.load(cell)
+    assert whole is not None
+    (store / "data" / f"{cell.name}.json").unlink()
+
+    real = results.run_chunk
+    ran: list[int] = []
+
+    def dies_after_two(c: results.Cell, start: int, n: int, progress: Any = None) -> Any:
+        if len(ran) == 2:
+            raise KeyboardInterrupt
+        ran.append(start)
+        return real(c, start, n, progress)
+
+    monkeypatch.setattr(results, "run_chunk", dies_after_two)
+    with pytest.raises(KeyboardInterrupt):
+        results.compute([cell], log=_quiet)
+    assert results.load(cell) is None
+    assert len(list((store / "cache" / cell.name).glob("*.json"))) == 2
+    ran.clear()
+
+    def counted(c: results.Cell, start: int, n: int, progress: Any = None) -> Any:
+        ran.append(start)
+        return real(c, start, n, progress)
+
+    monkeypatch.setattr(results, "run_chunk", counted)
+    results.compute([cell], log=_quiet)
+    assert ran == [8]  # the third chunk only
+    resumed = results.load(cell)
+    assert resumed is not None
+    assert resumed["key"] == whole["key"] and resumed["cell"] == whole["cell"]
+    assert _deterministic(resumed["summary"]) == _deterministic(whole["summary"])
+    assert set(resumed["summary"]) == set(whole["summary"])  # the timing carried too
+
+
+def test_a_record_of_no_cell_is_removed(store: Path) -> None:
+    cell = results.Cell.of("VisionGuidance/Rendezvous-v0", {}, "eo", episodes=2)
+    (store / "data").mkdir()
+    (store / "data" / "gone.json").write_text("{}")
+    assert [p.name for p in results.orphans([cell])] == ["gone.json"]
+    results.compute([cell], log=_quiet)
+    assert sorted(p.name for p in (store / "data").iterdir()) == [f"{cell.name}.json"]
+
+
+def test_the_pareto_rows_from_cells_equal_the_study(store: Path, tmp_path: Path) -> None:
+    """The docs' Pareto rows (each setting a cell, run in chunks) are the study's rows."""
+    from train import pareto, tables
+
+    study = pareto.pareto_study(tmp_path / "p", episodes=6, seed=2, log=_quiet)
+    for scenario in pareto.SCENARIOS:
+        config = {} if scenario == "paper" else {"scenario": scenario}
+        mine = [r for r in study if r["scenario"] == scenario and r["law"] == "eo"]
+        families = [s for s in pareto.settings() if s[1] == "eo"]
+        for row, (family, law, options) in zip(mine, families, strict=True):
+            cell = results.Cell.of(pareto.ENV_ID, config, law, options, episodes=6, seed=2)
+            results.compute([cell], log=_quiet)
+            got = pareto.row_of(results.summary_of(cell), scenario, "ekf", family, law, options)
+            assert got == row, (scenario, family, options)
+    assert [c.policy for c in tables.pareto_cells("ekf", "paper")] == ["eo"] * len(families)
+
+
+def test_a_page_naming_an_unknown_block_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    page = tmp_path / "page.md"
+    page.write_text(results.MARK.format(name="no-such-block") + "\n" + results.END.format(
+        name="no-such-block") + "\n")  # fmt: skip
+    monkeypatch.setattr(results, "pages", lambda: [page])
+    monkeypatch.setattr(results, "ROOT", tmp_path)
+    with pytest.raises(ValueError, match="unknown generated block.*no-such-block"):
+        results.render(check=True)
+
+
+def test_every_block_reads_only_docs_cells_and_names_are_unique() -> None:
+    from train.tables import BLOCKS
+
+    cells = results.docs_cells()
+    assert len({c.name for c in cells}) == len(cells)
+    known = set(cells)
+    for name, block in BLOCKS.items():
+        assert set(block.cells()) <= known, name
+    assert all(c.episodes == results.EPISODES for c in cells)
+
+
+@needs_ray
+def test_the_ray_backend_stores_the_serial_records(store: Path, tmp_path: Path) -> None:
+    import ray
+
+    cells = [results.Cell.of(OBSTACLES, {}, p, episodes=6) for p in ("eo", "eo-cc")]
+    results.compute(cells, log=_quiet)
+    serial = {c.name: results.load(c) for c in cells}
+    for c in cells:
+        (store / "data" / f"{c.name}.json").unlink()
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        results.compute(cells, log=_quiet, backend="ray")
+    finally:
+        ray.shutdown()
+    for c in cells:
+        got, want = results.load(c), serial[c.name]
+        assert got is not None and want is not None
+        assert _deterministic(got["summary"]) == _deterministic(want["summary"])
+        assert got["key"] == want["key"]

@@ -1,0 +1,280 @@
+"""The tables the docs show, each from committed cells (``train/results.py``).
+
+``BLOCKS`` maps a block's name to its cells and its rendering. A page shows a block by
+carrying its markers::
+
+    <!-- generated: NAME (vision-guidance results --render) -->
+    <!-- end: NAME -->
+
+and ``vision-guidance results`` writes the rendering between them. Every cell is 1000
+episodes, seeds 0-999 (the held-out blocks say their seeds). The blocks:
+
+- ``headline``: the demo's policies on each mission and scenario (the README and home page);
+- ``results/<Mission>/<scenario>``: every law and every shipped agent (all training seeds);
+- ``straight-in``: EO and OSA on the rendezvous with V_v(0) = [10, 2, 2];
+- ``pareto/<filter>/<scenario>``: EO's family on the obstacle mission (its paper law, the fixed
+  margins, the chance-constrained cone; ``train.pareto.settings``) with one filter;
+- ``cone-held-out``: the cone's chosen settings on held-out seeds;
+- ``who-wins/<Mission>``: each scenario's policies ranked by median J.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from train.results import ROOT, Cell, summary_of
+
+
+@dataclass(frozen=True)
+class Block:
+    """A generated table: the cells it reads and its markdown (ending in a newline)."""
+
+    cells: Callable[[], list[Cell]]
+    render: Callable[[], str]
+
+
+def _mission(env_id: str) -> str:
+    return env_id.split("/")[-1]
+
+
+def _seeds(cell: Cell) -> str:
+    return f"seeds {cell.seed}-{cell.seed + cell.episodes - 1}"
+
+
+def _summaries(cells: list[Cell]) -> list[dict[str, Any]]:
+    """The cells' summaries with each agent's folder as a path the report can open."""
+    out = []
+    for cell in cells:
+        summary = dict(summary_of(cell))
+        if cell.policy.startswith("ppo:"):
+            summary["policy"] = "ppo:" + str(ROOT / cell.policy[4:])
+        out.append(summary)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# the demo's and every law's tables
+# --------------------------------------------------------------------------------------------
+def policy_cells(env_id: str, scenario: str, full: bool) -> list[Cell]:
+    """The demo's policies (``full``: every law and every shipped agent) on one mission and
+    scenario."""
+    from train.demo import demo_policies, env_kwargs_of
+
+    config = env_kwargs_of(scenario)
+    return [Cell.of(env_id, config, spec) for spec in demo_policies(env_id, full=full)]
+
+
+def _headline_cells() -> list[Cell]:
+    from train.demo import DEMO_ENVS, SCENARIOS
+
+    return [c for e in DEMO_ENVS for s in SCENARIOS for c in policy_cells(e, s, full=False)]
+
+
+def _headline() -> str:
+    """Per mission, each demo policy's median J [95 % CI] per scenario (the obstacle mission:
+    J_t + J_c and the share of runs nearer an obstacle than d_min)."""
+    from train.demo import DEMO_ENVS, SCENARIOS, headline, markdown_rows
+    from train.demo import Cell as DemoCell
+
+    demo_cells = []
+    for env_id in DEMO_ENVS:
+        for scenario in SCENARIOS:
+            cells = policy_cells(env_id, scenario, full=False)
+            stored = [_Stored(s) for s in _summaries(cells)]
+            demo_cells.append(DemoCell(env_id, scenario, stored))
+    first = _headline_cells()[0]
+    parts = []
+    for title, header, rows in headline(demo_cells):
+        parts.append(f"**{title.split(' (')[0]}** ({_seeds(first)}): median [95 % CI]\n")
+        parts.append(markdown_rows(header, rows) + "\n")
+    return "\n".join(parts).rstrip() + "\n"
+
+
+class _Stored:
+    """A stored summary in the place of a ``PolicyResult`` (``name``, ``summary()``)."""
+
+    def __init__(self, summary: dict[str, Any]) -> None:
+        self.name = summary["policy"]
+        self._summary = summary
+
+    def summary(self) -> dict[str, Any]:
+        return self._summary
+
+
+def _report(cells: list[Cell]) -> str:
+    """``vision-guidance report``'s table of ``cells`` (one mission and config)."""
+    from train.report import report_lines
+
+    meta = {"env_id": cells[0].env_id, "summary": _summaries(cells)}
+    return (
+        f"{cells[0].episodes} episodes, {_seeds(cells[0])}:\n\n"
+        + "\n".join(report_lines(meta)).strip("\n")
+        + "\n"
+    )
+
+
+def _straight_in_cells() -> list[Cell]:
+    config = {"initial_velocity": [10.0, 2.0, 2.0]}
+    return [Cell.of("VisionGuidance/Rendezvous-v0", config, p) for p in ("eo", "osa")]
+
+
+# --------------------------------------------------------------------------------------------
+# the obstacle mission's safety against cost
+# --------------------------------------------------------------------------------------------
+PARETO_FILTERS = ("ekf", "iekf", "bank")
+"""The filters of the Pareto tables (the paper's EKF, the iterated EKF, the range bank)."""
+
+
+def _config(scenario: str, filter_name: str) -> dict[str, Any]:
+    from train.demo import env_kwargs_of
+
+    config = env_kwargs_of(scenario)
+    return config if filter_name == "ekf" else {**config, "filter": filter_name}
+
+
+def pareto_cells(filter_name: str, scenario: str, law: str = "eo") -> list[Cell]:
+    """``law``'s family of the Pareto study (``train.pareto.settings``) with one filter."""
+    from train.pareto import ENV_ID, settings
+
+    return [
+        Cell.of(ENV_ID, _config(scenario, filter_name), name, options)
+        for _, name, options in settings()
+        if name == law
+    ]
+
+
+def _pareto(filter_name: str, scenario: str) -> str:
+    from train.pareto import markdown, row_of, settings
+
+    cells = pareto_cells(filter_name, scenario)
+    families = [(f, n, o) for f, n, o in settings() if n == "eo"]
+    rows = [
+        row_of(s, scenario, filter_name, f, n, o)
+        for s, (f, n, o) in zip(_summaries(cells), families, strict=True)
+    ]
+    return f"{_seeds(cells[0])}:\n\n{markdown(rows, scenario)}\n"
+
+
+HELD_OUT = 5000
+"""The first of the held-out seeds of the cone's chosen settings (chosen on seeds 0-999)."""
+
+
+def _held_out_cells() -> list[Cell]:
+    from train.pareto import ENV_ID
+
+    cells = []
+    for seed in (0, HELD_OUT):
+        for scenario in ("paper", "random"):
+            cells += [Cell.of(ENV_ID, _config(scenario, "ekf"), p, seed=seed)
+                      for p in ("eo-cc", "osa-cc")]  # fmt: skip
+        for filter_name in ("iekf", "idp"):
+            cells.append(
+                Cell.of(ENV_ID, _config("random", filter_name), "eo", {"confidence": 10.0},
+                        seed=seed)
+            )  # fmt: skip
+    return cells
+
+
+def _held_out() -> str:
+    from train.demo import significant
+
+    lines = [
+        "| law | k | filter | scenario | seeds | violations [Wilson 95 %, %] | "
+        "median J_t+J_c [95 %] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for cell, s in zip(_held_out_cells(), _summaries(_held_out_cells()), strict=True):
+        config = cell.env_kwargs
+        k = dict(cell.options).get("confidence", 3.0)
+        law = "eo-cc" if cell.policy == "eo" else cell.policy
+        lo, hi = s["violation_ci95"]
+        n = round(s["violation_rate"] * s["episodes"])
+        paper = s["cost_paper"]
+        lines.append(
+            f"| {law} | {k:g} | {config.get('filter', 'ekf')} | "
+            f"{config.get('scenario', 'paper')} | {cell.seed}-{cell.seed + cell.episodes - 1} | "
+            f"{n} in {s['episodes']} [{100 * lo:.2f}, {100 * hi:.2f}] | "
+            f"{significant(paper['median'])} [{significant(paper['ci95'][0])}, "
+            f"{significant(paper['ci95'][1])}] |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------------
+# who wins where
+# --------------------------------------------------------------------------------------------
+def _who_wins(env_id: str) -> str:
+    """Each scenario's policies (every law, every agent over its seeds) ranked by median J;
+    an agent's J is the median over its seeds with the lowest and highest seed's; on the
+    obstacle mission the share of runs violating d_min beside it."""
+    import numpy as np
+
+    from train.demo import SCENARIOS, significant
+    from train.report import rows
+
+    columns = []
+    for scenario in SCENARIOS:
+        ranked = []
+        for label, members in rows(_summaries(policy_cells(env_id, scenario, full=True))):
+            costs = [m["cost"]["median"] for m in members]
+            text = f"{label} {significant(float(np.median(costs)))}"
+            if len(members) > 1:
+                text += f" ({significant(min(costs))}-{significant(max(costs))})"
+            if "violation_rate" in members[0]:
+                rate = float(np.median([m["violation_rate"] for m in members]))
+                text += f", {100 * rate:.0f} %"
+            ranked.append((float(np.median(costs)), text))
+        columns.append([t for _, t in sorted(ranked, key=lambda r: r[0])])
+    header = (
+        "| rank | "
+        + " | ".join("paper scenario" if s == "paper" else "random distribution" for s in SCENARIOS)
+        + " |"
+    )
+    lines = [header, "|---" * (len(SCENARIOS) + 1) + "|"]
+    for i in range(max(len(c) for c in columns)):
+        cells = [c[i] if i < len(c) else "" for c in columns]
+        lines.append(f"| {i + 1} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _mission_cells(env_id: str) -> list[Cell]:
+    from train.demo import SCENARIOS
+
+    return [c for s in SCENARIOS for c in policy_cells(env_id, s, full=True)]
+
+
+def _full_report(env_id: str, scenario: str) -> str:
+    return _report(policy_cells(env_id, scenario, full=True))
+
+
+def _blocks() -> dict[str, Block]:
+    from functools import partial
+
+    from train.demo import DEMO_ENVS, SCENARIOS
+
+    blocks = {"headline": Block(_headline_cells, _headline)}
+    for env_id in DEMO_ENVS:
+        for scenario in SCENARIOS:
+            blocks[f"results/{_mission(env_id)}/{scenario}"] = Block(
+                partial(policy_cells, env_id, scenario, True),
+                partial(_full_report, env_id, scenario),
+            )
+    blocks["straight-in"] = Block(_straight_in_cells, lambda: _report(_straight_in_cells()))
+    for filter_name in PARETO_FILTERS:
+        for scenario in SCENARIOS:
+            blocks[f"pareto/{filter_name}/{scenario}"] = Block(
+                partial(pareto_cells, filter_name, scenario),
+                partial(_pareto, filter_name, scenario),
+            )
+    blocks["cone-held-out"] = Block(_held_out_cells, _held_out)
+    for env_id in DEMO_ENVS:
+        blocks[f"who-wins/{_mission(env_id)}"] = Block(
+            partial(_mission_cells, env_id), partial(_who_wins, env_id)
+        )
+    return blocks
+
+
+BLOCKS: dict[str, Block] = _blocks()
+"""Every generated block by name."""
