@@ -38,8 +38,9 @@ def _overrides(variant: dict[str, Any]) -> list[str]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """Train every variant x seed (skipping runs whose final_eval.json exists)."""
-    from train.ppo import load_hyperparams, train
+    """Train every variant x seed (skipping runs whose final_eval.json exists; an unfinished
+    run with a checkpoint is resumed)."""
+    from train.ppo import load_hyperparams, resumable, train
 
     variants = load_variants()
     unknown = [v for v in args.variants if v not in variants]
@@ -63,7 +64,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             if (run / "final_eval.json").exists() and (run / "meta.json").exists():
                 print(f"{run}: done already", flush=True)
                 continue
-            train(args.env, args.agent, seed, dict(hp), out, progress_bar=False)
+            train(args.env, args.agent, seed, dict(hp), out, False, resume=resumable(run))
             final = json.loads((run / "final_eval.json").read_text())
             print(
                 f"{run}: paper {final['paper']['median_cost']:.4g}, "

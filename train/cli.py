@@ -427,10 +427,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         known = list(vision_guidance_env.ENV_IDS)
         print(f"error: unknown env id {args.env!r}; choose from {known}", file=sys.stderr)
         return 2
+    from train.files import OutputLocked, output_lock
+    from train.parsing import run_folder
     from train.ppo import (
         check_hyperparams,
+        checkpoint_every,
         load_hyperparams,
+        read_checkpoint,
         require_train_extra,
+        resume_problem,
         train,
         whole_rollouts,
     )
@@ -448,21 +453,38 @@ def cmd_train(args: argparse.Namespace) -> int:
     except (ImportError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    problem = _writable_dir(Path(args.out), "--out")
+    run_dir = run_folder(args.out, args.env, args.agent, args.seed)
+    try:
+        problem = _writable_dir(Path(args.out), "--out") or resume_problem(run_dir, hp, args.resume)
+    except ValueError as exc:  # an unreadable checkpoint
+        problem = str(exc)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
     total = whole_rollouts(hp)
     rollout = f"{hp.get('n_envs', 1)} envs x {hp.get('n_steps', 2048)} steps"
     rounded = "" if total == hp["n_timesteps"] else f" ({hp['n_timesteps']:,} rounded up)"
+    every = checkpoint_every(hp)
+    saves = (
+        "no checkpoints (vec_env=subproc)"
+        if hp.get("vec_env") == "subproc"
+        else f"a checkpoint every {every:,} env-steps"
+    )
     print(
         f"training PPO {args.agent} on {args.env}, seed {args.seed}: {total:,} env-steps"
-        f"{rounded}, whole rollouts of {rollout}",
+        f"{rounded}, whole rollouts of {rollout}, {saves}",
         file=sys.stderr,
     )
     try:
-        run_dir = train(args.env, args.agent, args.seed, hp, args.out, progress_bar=args.progress)
-    except (ValueError, TypeError) as exc:  # a bad setting, refused before any folder exists
+        with output_lock(run_dir, " ".join(["vision-guidance", *sys.argv[1:]])):
+            if args.resume:
+                step = read_checkpoint(run_dir / "checkpoint.pkl", state=False)["timesteps"]
+                print(f"resuming {run_dir} from env-step {step:,}", file=sys.stderr)
+            run_dir = train(
+                args.env, args.agent, args.seed, hp, args.out, progress_bar=args.progress,
+                resume=args.resume,
+            )  # fmt: skip
+    except (ValueError, TypeError, OutputLocked) as exc:  # refused before any training
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     print(final_eval_summary(json.loads((run_dir / "final_eval.json").read_text())))
@@ -784,6 +806,11 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--smoke", action="store_true", help="the tiny test configuration")
     tr.add_argument("--no-progress", dest="progress", action="store_false")
     tr.add_argument("--out", default="runs")
+    tr.add_argument(
+        "--resume", action="store_true",
+        help="continue the unfinished run of the same arguments from its last checkpoint "
+        "(checkpoint.pkl; the run ends as if never interrupted)",
+    )  # fmt: skip
     tr.set_defaults(func=cmd_train)
 
     im = sub.add_parser("imitate", help="the amortised planner msa_net: DAgger on msa's decisions")

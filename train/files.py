@@ -213,7 +213,8 @@ def output_lock(folder: str | Path, command: str | None = None) -> Iterator[Path
     second ``output_lock`` on the folder while the holder runs raises ``OutputLocked``
     naming the holder's pid and command line; the lock of a process that no longer runs
     (killed, crashed) is taken over. The folder is created if missing; the lock file goes
-    when the block ends (also on an exception). Yields the lock file's path.
+    when the block ends (also on an exception), and the folder too if this call made it and
+    it is empty. Yields the lock file's path.
 
     Raises:
         OutputLocked: another live process holds the folder.
@@ -221,6 +222,7 @@ def output_lock(folder: str | Path, command: str | None = None) -> Iterator[Path
     import json
 
     folder = Path(folder)
+    made = not folder.is_dir()
     folder.mkdir(parents=True, exist_ok=True)
     lock = folder / LOCK_NAME
     pid = os.getpid()
@@ -250,3 +252,8 @@ def output_lock(folder: str | Path, command: str | None = None) -> Iterator[Path
     finally:
         if _read_holder(lock) == record:  # ours still (never another's)
             lock.unlink(missing_ok=True)
+        if made:  # a folder made for the lock and left empty goes with it
+            try:
+                folder.rmdir()
+            except OSError:
+                pass

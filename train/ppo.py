@@ -6,15 +6,20 @@ A run folder holds everything needed to reproduce and reuse it: ``config.yml`` (
 hyperparameters), ``command.txt``, ``meta.json`` (package version, git commit, machine, wall
 time), ``best_model.zip`` + ``best_vecnormalize.pkl`` (the checkpoint with the best evaluation
 median J), ``evaluations.csv`` (the learning curve, with EO and OSA on the same seeds) and
-``final_eval.json``.
+``final_eval.json``; while it trains, also ``checkpoint.pkl`` (``train(..., resume=True)``
+continues from it: see ``write_checkpoint``).
 """
 
 from __future__ import annotations
 
 import csv
+import inspect
+import io
 import json
 import math
+import pickle
 import platform
+import random
 import subprocess
 import sys
 import time
@@ -72,6 +77,7 @@ TRAIN_KEYS = PPO_KEYS | {
     "vec_env",
     "final_episodes",
     "features",
+    "checkpoint_freq",
 }
 """Every key a hyperparameter block may set."""
 
@@ -293,7 +299,7 @@ def check_hyperparams(hp: dict[str, Any]) -> None:
     for key, least in (
         ("n_timesteps", 1), ("n_envs", 1), ("eval_freq", 1), ("eval_episodes", 1),
         ("final_episodes", 1), ("n_steps", 1), ("batch_size", 2), ("n_epochs", 1),
-        ("sde_sample_freq", -1),
+        ("sde_sample_freq", -1), ("checkpoint_freq", 1),
     ):  # fmt: skip
         if key not in hp and key not in ("n_timesteps", "n_envs", "eval_freq", "eval_episodes"):
             continue
@@ -338,6 +344,149 @@ def check_hyperparams(hp: dict[str, Any]) -> None:
         )
 
 
+CHECKPOINT = "checkpoint.pkl"
+"""A run's checkpoint while it trains (``write_checkpoint``); removed when the run ends."""
+CHECKPOINT_SHARE = 20
+"""The default ``checkpoint_freq``: a twentieth of the budget (a resume redoes at most 5 % of
+it, or one rollout when a rollout is more)."""
+
+
+def checkpoint_every(hp: dict[str, Any]) -> int:
+    """Env-steps between two checkpoints: ``checkpoint_freq`` (default: the budget over
+    ``CHECKPOINT_SHARE``) rounded down to whole rollouts of ``n_envs`` x ``n_steps``, at
+    least one rollout (checkpoints are taken between rollouts)."""
+    rollout = int(hp.get("n_envs", 1)) * int(hp.get("n_steps", 2048))
+    freq = int(hp.get("checkpoint_freq", whole_rollouts(hp) // CHECKPOINT_SHARE))
+    return max(rollout, freq // rollout * rollout)
+
+
+def _rebuild_vec_wrapper(cls: type[Any], state: dict[str, Any]) -> Any:
+    """A ``VecEnvWrapper`` of class ``cls`` from its instance dict (``_StatePickler``)."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(state)
+    obj.class_attributes = dict(inspect.getmembers(cls))
+    return obj
+
+
+class _StatePickler(pickle.Pickler):
+    """Pickles a VecEnv chain whole: a ``VecEnvWrapper`` by its full instance dict (its
+    ``class_attributes``, a dict of class members, do not pickle and are rebuilt), so
+    ``VecNormalize`` keeps its running return and the wrapped env that its own pickling
+    drops; ``VecMonitor`` its episodes in progress; the batched env its state and RNGs."""
+
+    def reducer_override(self, obj: Any) -> Any:
+        from stable_baselines3.common.vec_env import VecEnvWrapper
+
+        if isinstance(obj, VecEnvWrapper):
+            state = {k: v for k, v in vars(obj).items() if k != "class_attributes"}
+            return _rebuild_vec_wrapper, (type(obj), state)
+        return NotImplemented
+
+
+def _dumps(obj: Any) -> bytes:
+    buf = io.BytesIO()
+    _StatePickler(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(obj)
+    return buf.getvalue()
+
+
+def write_checkpoint(path: Path, header: dict[str, Any], state: dict[str, Any]) -> None:
+    """Write a checkpoint, whole or not at all: a pickle of ``{"header": header, "state":
+    bytes}``; the header (JSON-like: the step counter, the budget) reads without building
+    anything, the state is the pickle of ``state`` by ``_StatePickler``."""
+    blob = {"header": header, "state": _dumps(state)}
+    with atomic_open(path, "wb") as fh:
+        pickle.dump(blob, fh, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def read_checkpoint(path: Path, state: bool = True) -> dict[str, Any]:
+    """A checkpoint's header, with its unpickled state under ``"state"`` if asked.
+
+    Raises:
+        ValueError: the file is not a checkpoint written by ``write_checkpoint``.
+    """
+    try:
+        with open(path, "rb") as fh:
+            blob = pickle.load(fh)
+        header = dict(blob["header"])
+        if state:
+            header["state"] = pickle.loads(blob["state"])
+    except (OSError, pickle.UnpicklingError, EOFError, KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path} is not a readable training checkpoint ({exc})") from None
+    return header
+
+
+def random_states(model: Any) -> dict[str, Any]:
+    """Every random state PPO's training draws from outside its VecEnv: torch's (the
+    actions), numpy's (SB3's minibatch permutation), Python's, and with ``use_sde`` the
+    exploration noise drawn at a rollout's start."""
+    import torch
+
+    states: dict[str, Any] = {
+        "torch": torch.get_rng_state(),
+        "numpy": np.random.get_state(),  # noqa: NPY002 - SB3 draws from the legacy global RNG
+        "random": random.getstate(),
+    }
+    if model.use_sde:
+        dist = model.policy.action_dist
+        states["sde"] = {k: getattr(dist, k) for k in ("exploration_mat", "exploration_matrices")}
+    return states
+
+
+def restore_random_states(model: Any, states: dict[str, Any]) -> None:
+    """Set the random states ``random_states`` took."""
+    import torch
+
+    torch.set_rng_state(states["torch"])
+    np.random.set_state(states["numpy"])  # noqa: NPY002 - SB3's legacy global RNG
+    random.setstate(states["random"])
+    for key, value in states.get("sde", {}).items():
+        setattr(model.policy.action_dist, key, value)
+
+
+def resume_problem(run_dir: Path, hp: dict[str, Any], resume: bool) -> str | None:
+    """Why ``train`` with ``resume`` cannot write ``run_dir`` with the hyperparameters
+    ``hp`` (``None`` when it can): a resume needs an unfinished run of the same settings
+    with a checkpoint; a new run is refused where an unfinished one waits for ``--resume``."""
+    checkpoint = run_dir / CHECKPOINT
+    meta = run_dir / "meta.json"
+    if not resume:
+        if checkpoint.is_file() and not meta.is_file():
+            step = read_checkpoint(checkpoint, state=False)
+            return (
+                f"{run_dir} holds an unfinished run (its checkpoint is at env-step "
+                f"{step['timesteps']:,} of {step['total']:,}); pass --resume to continue it, "
+                "or choose another --out or --seed"
+            )
+        return None
+    if meta.is_file():
+        done = json.loads(meta.read_text()).get("timesteps", "?")
+        return f"{run_dir} holds a finished run ({done:,} env-steps): nothing to resume"
+    if hp.get("vec_env") == "subproc":
+        return (
+            "vec_env=subproc runs keep no checkpoint (their envs live in worker processes): "
+            "--resume needs vec_env batched or dummy"
+        )
+    if not checkpoint.is_file():
+        return f"{run_dir} has no checkpoint ({CHECKPOINT}) to resume; start it without --resume"
+    config = json.loads((run_dir / "config.json").read_text())
+    before = config.get("hyperparams", {})
+    now = json.loads(json.dumps(hp))  # as config.json holds them (tuples as lists)
+    for key in sorted(set(before) | set(now)):
+        if before.get(key) != now.get(key):
+            return (
+                f"--resume continues the run as it was set up: hyperparameter {key} is "
+                f"{before.get(key)!r} in {run_dir / 'config.json'}, {now.get(key)!r} here"
+            )
+    return None
+
+
+def resumable(run_dir: str | Path) -> bool:
+    """Whether ``run_dir`` holds an unfinished run with a checkpoint (``train(...,
+    resume=True)`` continues it)."""
+    run_dir = Path(run_dir)
+    return (run_dir / CHECKPOINT).is_file() and not (run_dir / "meta.json").is_file()
+
+
 FAILED_MARK = "failed.txt"
 """File a run folder gets when its training did not finish (the error's one line)."""
 
@@ -349,8 +498,23 @@ def train(
     hyperparams: dict[str, Any] | None = None,
     out_dir: str | Path = "runs",
     progress_bar: bool = True,
+    resume: bool = False,
 ) -> Path:
-    """Train one PPO agent; returns its run folder. See the module docstring for its contents."""
+    """Train one PPO agent; returns its run folder. See the module docstring for its contents.
+
+    Every ``checkpoint_every(hp)`` env-steps, between two rollouts, the run writes
+    ``checkpoint.pkl`` (atomically): the model with its optimizer state, the whole training
+    VecEnv (``VecNormalize`` statistics, the episodes in progress, the envs' RNGs), the last
+    observation, the step counter, the best checkpoint so far, the learning curve and the
+    global random states. ``resume=True`` continues an unfinished run from it to the same
+    end as the run that was not interrupted (the same parameters and learning curve, bit for
+    bit: tested). ``vec_env="subproc"`` runs write no checkpoint.
+
+    Raises:
+        ValueError: a bad setting, or a run folder that cannot be written (``resume_problem``:
+            an unfinished run without ``resume``; with it, a finished run, no checkpoint or
+            other settings).
+    """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecEnv, VecNormalize
@@ -363,6 +527,9 @@ def train(
         )
     check_hyperparams(hp)
     run_dir = run_folder(out_dir, env_id, agent, seed)
+    problem = resume_problem(run_dir, hp, resume)
+    if problem:
+        raise ValueError(problem)
 
     scenario, scale = hp.get("scenario", "random"), float(hp.get("residual_scale", 0.25))
     shaping = bool(hp.get("shaping", False))
@@ -371,28 +538,36 @@ def train(
             "shaping=True needs gamma=1 (the shaping term is undiscounted), "
             f"got gamma={hp['gamma']}"
         )
-    venv: VecEnv = make_vec_env(
-        env_id, agent, int(hp["n_envs"]), seed, scenario, scale, shaping,
-        hp.get("vec_env", "batched"), bool(hp.get("features", False)),
-    )  # fmt: skip
-    if hp.get("normalize", True):
-        venv = VecNormalize(
+    venv: VecEnv
+    checkpoint = read_checkpoint(run_dir / CHECKPOINT)["state"] if resume else None
+    if checkpoint is not None:  # the VecEnv as it was, the model with its last observation
+        venv = checkpoint["venv"]
+        model = PPO.load(io.BytesIO(checkpoint["model"]), device="cpu")
+        model.set_env(venv, force_reset=False)
+        model.tensorboard_log = str(run_dir / "tb")
+    else:
+        venv = make_vec_env(
+            env_id, agent, int(hp["n_envs"]), seed, scenario, scale, shaping,
+            hp.get("vec_env", "batched"), bool(hp.get("features", False)),
+        )  # fmt: skip
+        if hp.get("normalize", True):
+            venv = VecNormalize(
+                venv,
+                norm_obs=True,
+                norm_reward=True,
+                clip_reward=float(hp.get("clip_reward", 1e5)),
+                gamma=hp["gamma"],
+            )
+        ppo_kwargs = {k: v for k, v in hp.items() if k in PPO_KEYS}
+        model = PPO(
+            hp.get("policy", "MlpPolicy"),
             venv,
-            norm_obs=True,
-            norm_reward=True,
-            clip_reward=float(hp.get("clip_reward", 1e5)),
-            gamma=hp["gamma"],
+            seed=seed,
+            device="cpu",
+            verbose=0,
+            tensorboard_log=str(run_dir / "tb"),
+            **ppo_kwargs,
         )
-    ppo_kwargs = {k: v for k, v in hp.items() if k in PPO_KEYS}
-    model = PPO(
-        hp.get("policy", "MlpPolicy"),
-        venv,
-        seed=seed,
-        device="cpu",
-        verbose=0,
-        tensorboard_log=str(run_dir / "tb"),
-        **ppo_kwargs,
-    )
 
     eval_vec = _batch(env_id, int(hp["eval_episodes"]), scenario)  # seeds EVAL_SEED + i
     # everything is built: only now the run folder (a bad setting leaves no half folder)
@@ -401,7 +576,9 @@ def train(
     for stale in (FAILED_MARK, "meta.json"):
         (run_dir / stale).unlink(missing_ok=True)
     try:
-        return _train_in(run_dir, env_id, agent, seed, hp, venv, model, eval_vec, progress_bar)
+        return _train_in(
+            run_dir, env_id, agent, seed, hp, venv, model, eval_vec, progress_bar, checkpoint
+        )
     except BaseException as exc:  # mark the folder of a run that did not finish, then re-raise
         atomic_write_text(
             run_dir / FAILED_MARK,
@@ -413,44 +590,93 @@ def train(
 
 def _train_in(
     run_dir: Path, env_id: str, agent: str, seed: int, hp: dict[str, Any], venv: Any,
-    model: Any, eval_vec: Any, progress_bar: bool,
+    model: Any, eval_vec: Any, progress_bar: bool, checkpoint: dict[str, Any] | None,
 ) -> Path:  # fmt: skip
-    """The part of ``train`` that writes into the run folder."""
+    """The part of ``train`` that writes into the run folder; ``checkpoint``: the state of
+    ``checkpoint.pkl`` to continue from (``None``: a new run)."""
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
     config = {"env_id": env_id, "algo": "ppo", "agent": agent, "seed": seed, "hyperparams": hp}
-    atomic_write_text(run_dir / "config.json", json.dumps(config, indent=2))
-    import yaml
+    command = " ".join(sys.argv) + "\n"
+    if checkpoint is None:
+        atomic_write_text(run_dir / "config.json", json.dumps(config, indent=2))
+        import yaml
 
-    atomic_write_text(run_dir / "config.yml", yaml.safe_dump(config, sort_keys=False))
-    atomic_write_text(run_dir / "command.txt", " ".join(sys.argv) + "\n")
-    baselines = {
-        name: _median_cost(make_policy(name, eval_vec), eval_vec, EVAL_SEED)
-        for name in ("eo", "osa")
-    }
+        atomic_write_text(run_dir / "config.yml", yaml.safe_dump(config, sort_keys=False))
+        atomic_write_text(run_dir / "command.txt", command)
+        baselines = {
+            name: _median_cost(make_policy(name, eval_vec), eval_vec, EVAL_SEED)
+            for name in ("eo", "osa")
+        }
+        curve: list[list[Any]] = [["timesteps", "median_cost", "eo_median_cost", "osa_median_cost"]]
+    else:  # the resumed run's command below the first; the curve and the best as they were
+        atomic_write_text(run_dir / "command.txt", (run_dir / "command.txt").read_text() + command)
+        baselines, curve = checkpoint["baselines"], checkpoint["curve"]
     curve_path = run_dir / "evaluations.csv"
-    curve: list[list[Any]] = [["timesteps", "median_cost", "eo_median_cost", "osa_median_cost"]]
+    best_names = ["best_model.zip"] + (
+        ["best_vecnormalize.pkl"] if isinstance(venv, VecNormalize) else []
+    )
+    total = whole_rollouts(hp)
+    every = checkpoint_every(hp)
+    keeps_checkpoints = hp.get("vec_env", "batched") != "subproc"
 
     def write_curve() -> None:  # the whole file each time, whole or not at all
         with atomic_open(curve_path, "w", newline="") as fh:
             csv.writer(fh).writerows(curve)
 
     write_curve()
+    t0 = time.perf_counter()
+    wall_before = 0.0 if checkpoint is None else float(checkpoint["wall_time_s"])
+    resumes: list[int] = [] if checkpoint is None else [*checkpoint["resumes"], model.num_timesteps]
 
     class EvalAgainstLaws(BaseCallback):
-        """Every ``eval_freq`` env steps: median J on fixed seeds; keep the best checkpoint."""
+        """Every ``eval_freq`` env steps: median J on fixed seeds; keep the best checkpoint.
+        Every ``checkpoint_every(hp)`` env-steps, at the start of a rollout (the model
+        updated, the VecEnv between two steps): the run's ``checkpoint.pkl``."""
 
         def __init__(self) -> None:
             super().__init__()
             self.best = np.inf
             self.next_eval = int(hp["eval_freq"])
+            self.next_checkpoint = every
+            self.best_files: dict[str, bytes] = {}  # the best checkpoint's files so far
+            self.restore: dict[str, Any] | None = None  # random states of a resumed run
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
                 self.next_eval += int(hp["eval_freq"])
                 self.evaluate()
             return True
+
+        def _on_rollout_start(self) -> None:
+            if self.restore is not None:  # a resumed run: the random states of its checkpoint
+                restore_random_states(model, self.restore)
+                self.restore = None
+            elif keeps_checkpoints and self.num_timesteps >= self.next_checkpoint:
+                self.next_checkpoint = (self.num_timesteps // every + 1) * every
+                self.checkpoint()
+
+        def checkpoint(self) -> None:
+            model_bytes = io.BytesIO()
+            model.save(model_bytes)  # with the optimizer, the last observation, the counter
+            state = {
+                "model": model_bytes.getvalue(),
+                "venv": venv,
+                "random": random_states(model),
+                "callback": {
+                    "best": self.best,
+                    "next_eval": self.next_eval,
+                    "next_checkpoint": self.next_checkpoint,
+                },
+                "best_files": self.best_files,
+                "baselines": baselines,
+                "curve": curve,
+                "wall_time_s": wall_before + time.perf_counter() - t0,
+                "resumes": resumes,
+            }
+            header = {"timesteps": int(model.num_timesteps), "total": total}
+            write_checkpoint(run_dir / CHECKPOINT, header, state)
 
         def evaluate(self) -> None:
             atomic_save(run_dir / "final_model.zip", model.save)
@@ -466,12 +692,35 @@ def _train_in(
                 atomic_save(run_dir / "best_model.zip", model.save)
                 if isinstance(venv, VecNormalize):
                     atomic_save(run_dir / "best_vecnormalize.pkl", lambda tmp: venv.save(str(tmp)))
+                if keeps_checkpoints:
+                    self.best_files = {name: (run_dir / name).read_bytes() for name in best_names}
 
     callback = EvalAgainstLaws()
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=whole_rollouts(hp), callback=callback, progress_bar=progress_bar)
+    if checkpoint is not None:
+        for name, value in checkpoint["callback"].items():
+            setattr(callback, name, value)
+        callback.best_files = checkpoint["best_files"]
+        for name in best_names:  # the best files of the checkpoint (not of the redone steps)
+            if name in callback.best_files:
+                with atomic_open(run_dir / name, "wb") as fh:
+                    fh.write(callback.best_files[name])
+            else:
+                (run_dir / name).unlink(missing_ok=True)
+        callback.restore = checkpoint["random"]
+    remaining = total - int(model.num_timesteps)
+    if remaining > 0:
+        model.learn(
+            total_timesteps=remaining if checkpoint is not None else total,
+            callback=callback,
+            progress_bar=progress_bar,
+            reset_num_timesteps=checkpoint is None,
+        )
+    elif callback.restore is not None:
+        restore_random_states(model, callback.restore)
+    if keeps_checkpoints:  # learning done: a kill in the final evaluation redoes none of it
+        callback.checkpoint()
     callback.evaluate()
-    wall = time.perf_counter() - t0
+    wall = wall_before + time.perf_counter() - t0
     final_evaluation(run_dir, int(hp.get("final_episodes", FINAL_EPISODES)), finished=False)
     meta = {
         "version": vision_guidance_env.__version__,
@@ -480,8 +729,10 @@ def _train_in(
         "wall_time_s": wall,
         "timesteps": int(model.num_timesteps),
         "best_eval_median_cost": callback.best,
+        "resumed_from": resumes,
     }
     atomic_write_text(run_dir / "meta.json", json.dumps(meta, indent=2))
+    (run_dir / CHECKPOINT).unlink(missing_ok=True)
     venv.close()
     eval_vec.close()
     return run_dir
