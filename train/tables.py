@@ -273,6 +273,9 @@ def _blocks() -> dict[str, Block]:
         blocks[f"who-wins/{_mission(env_id)}"] = Block(
             partial(_mission_cells, env_id), partial(_who_wins, env_id)
         )
+    from train.agent_tables import blocks as agent_blocks
+
+    blocks.update(agent_blocks())
     return blocks
 
 
