@@ -167,3 +167,75 @@ def test_the_ray_backend_stores_the_serial_records(store: Path, tmp_path: Path) 
         assert got is not None and want is not None
         assert _deterministic(got["summary"]) == _deterministic(want["summary"])
         assert got["key"] == want["key"]
+
+
+def test_a_law_s_own_sources_enter_only_its_cells(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A change to the multi-step planner's file changes msa's and the agents' keys, not EO's."""
+    sources = results.Sources()
+    eo = results.Cell.of("VisionGuidance/Rendezvous-v0", {}, "eo")
+    msa = results.Cell.of("VisionGuidance/Rendezvous-v0", {}, "msa")
+    agent = results.Cell.of("VisionGuidance/Rendezvous-v0", {}, "ppo:agents/Rendezvous-v0/x")
+    before = [eo.key(sources), msa.key(sources), agent.key(sources)]
+    real = results._code
+
+    def edited(path: Path) -> bytes:
+        code = real(path)
+        return code + b"\nX = 1" if path.name == "multistep.py" else code
+
+    monkeypatch.setattr(results, "_code", edited)
+    after = results.Sources()
+    assert eo.key(after) == before[0]
+    assert msa.key(after) != before[1]
+    assert agent.key(after) != before[2]
+
+
+def _files_run(env_id: str, law: str) -> set[str]:
+    """The source files whose code runs while ``law`` is built and decides on ``env_id``."""
+    import sys
+
+    import gymnasium as gym
+
+    from policies import make_policy
+
+    seen: set[str] = set()
+
+    def profile(frame: Any, event: str, arg: Any) -> None:
+        if event == "call":
+            seen.add(frame.f_code.co_filename)
+
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=0)
+    sys.setprofile(profile)
+    try:
+        policy = make_policy(law, env)
+        for _ in range(3):
+            action, _ = policy.predict(obs, deterministic=True)
+            obs, *_ = env.step(action)
+    finally:
+        sys.setprofile(None)
+    return seen
+
+
+def test_no_other_law_runs_a_law_s_own_sources() -> None:
+    """No law runs code of another law's ``OWN_SOURCES`` file (so leaving the file out of its
+    cells' keys cannot keep a stale cell current)."""
+    from policies import POLICY_NAMES
+    from train.demo import DEMO_ENVS
+
+    owned = {name: laws for name, laws in results.OWN_SOURCES.items() if name.endswith(".py")}
+    checked = 0
+    for env_id in DEMO_ENVS:
+        for law in POLICY_NAMES:
+            others = [name for name, laws in owned.items() if law not in laws]
+            if not others:
+                continue
+            try:
+                files = _files_run(env_id, law)
+            except ValueError:  # a law that does not plan on this mission
+                continue
+            checked += 1
+            for name in others:
+                assert not any(f.endswith(name) for f in files), (env_id, law, name)
+    assert checked >= 2 * len(POLICY_NAMES)

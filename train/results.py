@@ -6,8 +6,9 @@ Its summary (``PolicyResult.summary``: medians, CIs, ranges, rates) is stored in
 policy and its options, the seeds and episodes, and the sources it runs (``source_hash``: the
 package's env, filter and law code and the evaluation harness, without docstrings, comments
 and blank lines, and a trained agent's run folder; not the docs, not the git commit, so a docs
-or docstring edit invalidates nothing). A run computes only the cells whose file is missing or
-whose key is stale.
+or docstring edit invalidates nothing; a file only some laws run, ``OWN_SOURCES``, enters only
+their cells' keys). A run computes only the cells whose file is missing or whose key is
+stale.
 
 Each cell runs in chunks of ``CHUNK`` episodes (one native batch each: env ``j`` of the chunk
 starting at episode ``s`` is the single env's episode of seed ``seed + s + j``). A finished
@@ -53,7 +54,17 @@ SOURCES = (
     "train/rollout.py",
 )
 """What a cell runs: every file under these paths (relative to the repository) enters its
-``source_hash`` (the laws' weights in ``policies/data`` too)."""
+``source_hash`` (the laws' weights in ``policies/data`` too), but ``OWN_SOURCES``."""
+
+_MSA = ("msa", "msa20", "msa_net", "msa-margin", "msa20-margin", "msa_net-margin")
+OWN_SOURCES = {
+    "policies/multistep.py": _MSA,
+    "policies/amortised.py": ("msa_net", "msa_net-margin"),
+    "policies/data": ("msa_net", "msa_net-margin"),
+}
+"""Files that only some laws run: they enter the keys of those laws' cells (and of every
+trained agent's) and no other's, so a change to the multi-step planner leaves the other laws'
+cells current. Shared code belongs here only if no other law can reach it."""
 
 EPISODES = 1000
 """Episodes of a docs cell unless it says otherwise (seeds ``seed .. seed + episodes - 1``)."""
@@ -141,11 +152,12 @@ class Cell:
             spec += f"__seeds{self.seed}-{self.seed + self.episodes - 1}"
         return f"{result_stem(self.env_id, self.env_kwargs)}__{_slug(spec)}"
 
-    def key(self, sources: str) -> str:
-        """The hash of everything the cell's numbers depend on (``sources``: ``source_hash``)."""
+    def key(self, sources: Callable[[str], str]) -> str:
+        """The hash of everything the cell's numbers depend on (``sources``: the policy's
+        ``source_hash``, e.g. a ``Sources``)."""
         h = hashlib.sha256()
         h.update(json.dumps([self.env_id, self.config, self.policy, self.options]).encode())
-        h.update(f"{self.episodes}:{self.seed}:{CHUNK}:{sources}".encode())
+        h.update(f"{self.episodes}:{self.seed}:{CHUNK}:{sources(self.policy)}".encode())
         if self.policy.startswith("ppo:"):
             h.update(_files_hash([ROOT / self.policy[4:]]).encode())
         return h.hexdigest()[:16]
@@ -201,9 +213,38 @@ def _files_hash(paths: Iterable[Path]) -> str:
     return h.hexdigest()
 
 
-def source_hash() -> str:
-    """The hash of the sources every cell runs (``SOURCES``)."""
-    return _files_hash(ROOT / s for s in SOURCES)[:16]
+def _own(path: Path) -> tuple[str, ...] | None:
+    """The laws that alone run ``path`` (``OWN_SOURCES``), ``None`` for a shared file."""
+    rel = path.relative_to(ROOT).as_posix()
+    for own, laws in OWN_SOURCES.items():
+        if rel == own or rel.startswith(own + "/"):
+            return laws
+    return None
+
+
+def source_hash(policy: str | None = None) -> str:
+    """The hash of the sources a cell of ``policy`` runs: every file of ``SOURCES`` but the
+    ``OWN_SOURCES`` of other laws (``None`` or a trained agent: every file)."""
+    files = []
+    for s in SOURCES:
+        root = ROOT / s
+        for f in sorted(root.rglob("*")) if root.is_dir() else [root]:
+            laws = _own(f)
+            if laws is None or policy is None or policy.startswith("ppo:") or policy in laws:
+                files.append(f)
+    return _files_hash(files)[:16]
+
+
+class Sources:
+    """``source_hash`` of each policy, computed once per policy."""
+
+    def __init__(self) -> None:
+        self._memo: dict[str, str] = {}
+
+    def __call__(self, policy: str) -> str:
+        if policy not in self._memo:
+            self._memo[policy] = source_hash(policy)
+        return self._memo[policy]
 
 
 def load(cell: Cell) -> dict[str, Any] | None:
@@ -228,9 +269,9 @@ def summary_of(cell: Cell) -> dict[str, Any]:
     return summary
 
 
-def stale(cells: Sequence[Cell], sources: str | None = None) -> list[Cell]:
+def stale(cells: Sequence[Cell], sources: Sources | None = None) -> list[Cell]:
     """The cells whose record is missing or was computed under another key."""
-    sources = source_hash() if sources is None else sources
+    sources = Sources() if sources is None else sources
     out = []
     for cell in cells:
         record = load(cell)
@@ -302,9 +343,13 @@ def compute(
 
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-    sources = source_hash()
+    sources = Sources()
     todo = stale(cells, sources)
     keys = {cell: cell.key(sources) for cell in todo}
+    for cell in todo:  # chunks of an earlier key can never be used again
+        for path in (CACHE / cell.name).glob("*.json"):
+            if not path.name.startswith(keys[cell] + "-"):
+                path.unlink()
     missing = [
         (cell, start, n)
         for cell in todo
