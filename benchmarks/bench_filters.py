@@ -1,6 +1,7 @@
 """Step cost of each filter (``filter`` config key) against the paper's EKF, in one process.
 
-Usage: ``python benchmarks/bench_filters.py [--steps 20000] [--repeats 5] [--n 1024]``
+Usage: ``python benchmarks/bench_filters.py [--steps 20000] [--repeats 5] [--n 1024]
+[--record PATH]``
 
 Prints a markdown table: microseconds per single-env step (``gymnasium.make``, pre-drawn random
 actions) and per env-step of the native batched env of ``--n`` envs (EO deciding, batched),
@@ -24,6 +25,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_step import env_step_us, interleaved_best, vector_step_us  # noqa: E402
 
 import vision_guidance_env  # noqa: E402
+from train.bench_tables import Recorder, Table  # noqa: E402
 
 ENVS = (
     "VisionGuidance/Rendezvous-v0",
@@ -42,7 +44,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--n", type=int, default=1024, help="batched env size")
+    parser.add_argument("--record", metavar="PATH", help="also write the results as JSON")
     args = parser.parse_args(argv)
+    recorder = Recorder("bench_filters.py", argv)
     vec_steps = max(2, args.steps // args.n) * 10  # a few hundred batched steps
     cases: dict[str, Callable[[], float]] = {}
     for env_id in ENVS:
@@ -54,21 +58,27 @@ def main(argv: list[str] | None = None) -> None:
                 e, args.n, "vector_entry_point", vec_steps, "eo", filter=f, scenario="random"
             )
     best = interleaved_best(cases, args.repeats)
-    print(
-        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}, numpy {np.__version__}; best of {args.repeats} runs\n"
-    )
-    head = f"| env | filter | single step [us] | x EKF | batched N={args.n}, EO [us/env-step] |"
-    print(head + " x EKF |")
-    print("|---|---|---|---|---|---|")
+    rows = []
     for env_id in ENVS:
         s0, b0 = best[f"{env_id}|single|ekf"], best[f"{env_id}|batched|ekf"]
         for name in filter_names(env_id):
             s, b = best[f"{env_id}|single|{name}"], best[f"{env_id}|batched|{name}"]
-            print(
-                f"| {env_id.split('/')[1]} | {name} | {s:.1f} | {s / s0:.2f} | {b:.3f} | "
-                f"{b / b0:.2f} |"
-            )
+            rows.append([env_id.split("/")[1], name, f"{s:.1f}", f"{s / s0:.2f}", f"{b:.3f}",
+                         f"{b / b0:.2f}"])  # fmt: skip
+    columns = ["env", "filter", "single step [us]", "x EKF",
+               f"batched N={args.n}, EO [us/env-step]", "x EKF"]  # fmt: skip
+    table = Table("filters", columns, rows)
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, numpy {np.__version__}; best of {args.repeats} runs\n"
+    )
+    print(table.markdown())
+    if args.record:
+        setup = (
+            f"best of {args.repeats} interleaved runs: {args.steps} single-env steps (random "
+            f"actions, random distribution), {vec_steps} steps of the batched env of {args.n}"
+        )
+        recorder.write(args.record, setup, [table])
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 heap thresholds raised and with glibc's defaults, in one run (wall, user and system seconds).
 
     python benchmarks/bench_heap.py [--episodes 50] [--env VisionGuidance/MovingTarget-v0]
+        [--record PATH]
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ import resource
 import subprocess
 import sys
 import time
+
+from train.bench_tables import Recorder, Table
 
 WORKER = """
 import sys, time
@@ -37,14 +40,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--env", default="VisionGuidance/MovingTarget-v0")
     parser.add_argument("--policy", default="msa")
     parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--record", metavar="PATH", help="also write the results as JSON")
     args = parser.parse_args(argv)
+    recorder = Recorder("bench_heap.py", argv)
     rows = {m: run(m, args.env, args.episodes, args.policy) for m in ("default", "keep")}
-    print(f"{args.policy} on {args.env}, {args.episodes} episodes (batched), one run\n")
-    print("| heap | wall [s] | user [s] | system [s] |\n|---|---|---|---|")
-    for mode, (wall, user, system) in rows.items():
-        name = "glibc defaults" if mode == "default" else "keep_heap"
-        print(f"| {name} | {wall:.1f} | {user:.1f} | {system:.1f} |")
-    print(f"\nkeep_heap: {rows['default'][0] / rows['keep'][0]:.2f}x faster (wall)")
+    setup = f"{args.policy} on {args.env}, {args.episodes} episodes (batched), one run"
+    table = Table(
+        "heap", ["heap", "wall [s]", "user [s]", "system [s]"],
+        [["glibc defaults" if mode == "default" else "keep_heap", f"{wall:.1f}", f"{user:.1f}",
+          f"{system:.1f}"] for mode, (wall, user, system) in rows.items()],
+        notes=[f"keep_heap: {rows['default'][0] / rows['keep'][0]:.2f}x faster (wall)"],
+    )  # fmt: skip
+    print(setup + "\n")
+    print(table.markdown())
+    print("\n" + table.notes[0])
+    if args.record:
+        recorder.write(args.record, setup, [table])
 
 
 if __name__ == "__main__":

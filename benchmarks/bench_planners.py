@@ -3,7 +3,8 @@ in an episode, and cold) and per env of a batch; with ``--old``, the multi-step 
 commit beside them in the same run.
 
 Usage: ``python benchmarks/bench_planners.py [--observations 400] [--n 1024] [--n-moving 128]
-[--n-moving-large 1024] [--repeats 1] [--old /tmp/old-vg]``
+[--n-moving-large 1024] [--repeats 1] [--old /tmp/old-vg]
+[--record PATH]``
 
 For each law (EO, the yardstick; OSA, the information laws, the planning laws ``msa``,
 ``msa20``, ``msa_net`` and the oracle bound, which reads the env's truth), on each mission's
@@ -49,6 +50,7 @@ import numpy as np
 import vision_guidance_env  # noqa: F401
 from policies import make_policy
 from policies.oracle import OracleBound
+from train.bench_tables import Recorder, Table
 
 RDV, MT = "VisionGuidance/Rendezvous-v0", "VisionGuidance/MovingTarget-v0"
 MISSIONS = {
@@ -207,45 +209,58 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--old", default=None, help="a git worktree of the older code")
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--record", metavar="PATH", help="also write the results as JSON")
     args = parser.parse_args(argv)
     if args.worker is not None:
         _worker(json.loads(args.worker))
         return
+    recorder = Recorder("bench_planners.py", argv)
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, numpy {np.__version__}"
     )
-    print(f"one observation: median over the decisions of the law's own episode (random "
-          f"distribution, seed 0, at most {args.observations}); one episode of N envs; best "
-          f"of {args.repeats}")  # fmt: skip
+    setup = (f"one observation: median over the decisions of the law's own episode (random "
+             f"distribution, seed 0, at most {args.observations}); one episode of N envs; best "
+             f"of {args.repeats}")  # fmt: skip
+    print(setup)
+    tables = []
     for env_id, laws in MISSIONS.items():
         n = args.n_moving if env_id == MT else args.n
         old = old_rows(args.old, env_id, args.observations, n, args.repeats) if args.old else {}
-        print(f"\n{env_id}\n")
-        print(f"| law | one observation, warm [us] | one observation, cold [us] | "
-              f"per env at N = {n} [us] | aims |")  # fmt: skip
-        print("|---|---|---|---|---|")
+        columns = ["law", "one observation, warm [us]", "one observation, cold [us]",
+                   f"per env at N = {n} [us]", "aims"]  # fmt: skip
+        rows = []
         notes = []
         for law in laws:
             row = measure(env_id, law, args.observations, n, args.repeats)
-            print(f"| {law} | {row['warm']:.1f} | {row['cold']:.1f} | {row['batched']:.1f} | "
-                  f"{_verdicts(env_id, law, row)} |")  # fmt: skip
+            rows.append([law, f"{row['warm']:.1f}", f"{row['cold']:.1f}",
+                         f"{row['batched']:.1f}", _verdicts(env_id, law, row)])  # fmt: skip
             if law in old:
                 o = old[law]
-                print(f"| {law} (old) | {o['warm']:.1f} | {o['cold']:.1f} | {o['batched']:.1f} "
-                      f"| |")  # fmt: skip
+                rows.append([f"{law} (old)", f"{o['warm']:.1f}", f"{o['cold']:.1f}",
+                             f"{o['batched']:.1f}", ""])  # fmt: skip
             for name, key in (("one observation", "single_stats"), (f"N = {n}", "batched_stats")):
                 text = _describe(f"{law}, {name}", row[key])
                 if text:
                     notes.append(text)
+        large = ""
         if env_id == MT and args.n_moving_large:
             big = batched_us(env_id, "msa", args.n_moving_large)
-            print(f"\nmsa per env at N = {args.n_moving_large}: {big['batched']:.1f} us")
+            large = f"msa per env at N = {args.n_moving_large}: {big['batched']:.1f} us"
             notes.append(_describe(f"msa, N = {args.n_moving_large}",
                                    (big["iterations"], big["converged"])))  # fmt: skip
         if old:
             notes.append(f"(old) = the code at {old['policies']}")
+        table = Table(env_id.split("/")[1], columns, rows, env_id, notes)
+        tables.append(table)
+        print(f"\n{env_id}\n")
+        print(table.markdown())
+        if large:
+            print("\n" + large)
+            table.notes.insert(0, large)
         print("\n" + "\n".join(f"- {t}" for t in notes))
+    if args.record:
+        recorder.write(args.record, setup, tables)
 
 
 if __name__ == "__main__":

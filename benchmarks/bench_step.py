@@ -1,6 +1,7 @@
 """Per-step cost of the envs and the policies, against CartPole-v1, in one process.
 
-Usage: ``python benchmarks/bench_step.py [--steps 20000] [--repeats 5] [--sizes 1 64 1024]``
+Usage: ``python benchmarks/bench_step.py [--steps 20000] [--repeats 5] [--sizes 1 64 1024]
+[--record PATH]``
 
 Prints markdown tables: microseconds per env step (single env through ``gymnasium.make``,
 with pre-generated actions) and per policy decision, with the ratios against CartPole-v1;
@@ -25,6 +26,7 @@ import numpy as np
 import vision_guidance_env  # noqa: F401
 from policies import make_policy
 from policies.oracle import OracleBound
+from train.bench_tables import Recorder, Table
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # numpy_reference.py
 
@@ -138,7 +140,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--sizes", type=int, nargs="+", default=[1, 64, 1024], help="vector env sizes N"
     )
+    parser.add_argument("--record", metavar="PATH", help="also write the results as JSON")
     args = parser.parse_args(argv)
+    recorder = Recorder("bench_step.py", argv)
     n, r = args.steps, args.repeats
     sizes = sorted(args.sizes)
     big = sizes[-1]  # the size of the batched-vs-sync comparison and of the 0.5 us target
@@ -181,22 +185,7 @@ def main(argv: list[str] | None = None) -> None:
     sync = vector[sync_name]
     ref = single[REFERENCE]
 
-    print(
-        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}"
-    )
-    print(f"best of {r} interleaved runs of {n} steps (vector envs: whole episodes)\n")
-    print("| what | us per call | x CartPole-v1 step |")
-    print("|---|---|---|")
-    for name, us, ratio in rows:
-        print(f"| {name} | {us:.1f} | {ratio:.2f} |")
-    print("\n| vector env | us per env-step | x CartPole-v1 vector, same N |")
-    print("|---|---|---|")
-    for name, us, base_us in vector_rows:
-        print(f"| {name} | {us:.3f} | {'' if base_us is None else f'{us / base_us:.2f}'} |")
-    print(f"\nnative batched vs sync at N={big} (EO): {sync / native:.0f}x the throughput")
     env_us = single[f"{rdv} step"]
-    print(f"Rendezvous-v0 step vs the straightforward numpy step: {env_us / ref:.2f}x the time")
     eo, osa = single[f"{rdv} eo predict"], single[f"{rdv} osa predict"]
     obs_step = single[f"{obs_id} step"]
     obs_eo, obs_osa = single[f"{obs_id} eo predict"], single[f"{obs_id} osa predict"]
@@ -218,11 +207,39 @@ def main(argv: list[str] | None = None) -> None:
         (f"N={big} rendezvous + EO, us per env-step <= 0.5", native, 0.5),
         (f"native vs sync throughput at N={big} >= 20x", sync / native, 20.0),
     ]
-    print("\n| target | measured | bound | met |")
-    print("|---|---|---|---|")
+    target_rows = []
     for name, value, bound in targets:
         met = value >= bound if name.endswith(">= 20x") else value <= bound
-        print(f"| {name} | {value:.2f} | {bound:g} | {'yes' if met else 'no'} |")
+        target_rows.append([name, f"{value:.2f}", f"{bound:g}", "yes" if met else "no"])
+    tables = [
+        Table("single", ["what", "us per call", "x CartPole-v1 step"],
+              [[name, f"{us:.1f}", f"{ratio:.2f}"] for name, us, ratio in rows]),
+        Table(
+            "vector", ["vector env", "us per env-step", "x CartPole-v1 vector, same N"],
+            [[name, f"{us:.3f}", "" if base_us is None else f"{us / base_us:.2f}"]
+             for name, us, base_us in vector_rows],
+            notes=[
+                f"native batched vs sync at N={big} (EO): {sync / native:.0f}x the throughput",
+                f"Rendezvous-v0 step vs the straightforward numpy step: {env_us / ref:.2f}x "
+                "the time",
+            ],
+        ),
+        Table("targets", ["target", "measured", "bound", "met"], target_rows),
+    ]  # fmt: skip
+    setup = f"best of {r} interleaved runs of {n} steps (vector envs: whole episodes)"
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}"
+    )
+    print(setup + "\n")
+    for table in tables:
+        print(table.markdown())
+        if table.notes:
+            print("\n" + "\n".join(table.notes))
+        if table is not tables[-1]:
+            print()
+    if args.record:
+        recorder.write(args.record, setup, tables)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """SB3 PPO end-to-end training throughput: DummyVecEnv of single envs vs the batched VecEnv.
 
 Usage: ``python benchmarks/bench_training.py [--timesteps 65536] [--repeats 2]
-[--env VisionGuidance/Rendezvous-v0] [--agent plain]``
+[--env VisionGuidance/Rendezvous-v0] [--agent plain]
+[--record PATH]``
 
 Each case trains PPO from scratch (MlpPolicy, VecNormalize, the agent's wrappers as
 ``train.ppo.make_vec_env`` builds them: the plain agent's shaping, the residual agent's EO; one
@@ -20,6 +21,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+
+from train.bench_tables import Recorder, Table
 
 
 @dataclass(frozen=True)
@@ -108,7 +111,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--env", default="VisionGuidance/Rendezvous-v0")
     parser.add_argument("--agent", default="plain", choices=["plain", "residual"])
+    parser.add_argument("--record", metavar="PATH", help="also write the results as JSON")
     args = parser.parse_args(argv)
+    recorder = Recorder("bench_training.py", argv)
     if args.timesteps < 1 or args.repeats < 1:
         parser.error("--timesteps and --repeats must be >= 1")
     torch.set_num_threads(1)
@@ -119,20 +124,23 @@ def main(argv: list[str] | None = None) -> None:
             rates[case].append(train_rate(args.env, args.agent, case, args.timesteps))
             envs[case].append(env_rate(args.env, args.agent, case, args.timesteps))
     base = max(rates[CASES[0]])
-    print(
+    setup = (
         f"SB3 PPO training throughput, {args.env} ({args.agent} agent), {args.timesteps} env "
         f"steps per run, best of {args.repeats}; {platform.machine()}, "
-        f"{platform.python_version()}, {torch.get_num_threads()} torch thread\n"
+        f"{platform.python_version()}, {torch.get_num_threads()} torch thread"
     )
-    print("| VecEnv and PPO settings | env-steps/s | vs DummyVecEnv x 8 | env alone, steps/s |"
-          " env share of training |")  # fmt: skip
-    print("|---|---|---|---|---|")
+    columns = ["VecEnv and PPO settings", "env-steps/s", "vs DummyVecEnv x 8",
+               "env alone, steps/s", "env share of training"]  # fmt: skip
+    rows = []
     for case in CASES:
         rate, env = max(rates[case]), max(envs[case])
-        print(
-            f"| {case.label} | {rate:,.0f} | {rate / base:.2f}x | {env:,.0f} | "
-            f"{100 * rate / env:.0f} % |"
-        )
+        rows.append([case.label, f"{rate:,.0f}", f"{rate / base:.2f}x", f"{env:,.0f}",
+                     f"{100 * rate / env:.0f} %"])  # fmt: skip
+    table = Table("training", columns, rows)
+    print(setup + "\n")
+    print(table.markdown())
+    if args.record:
+        recorder.write(args.record, setup, [table])
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 ``python benchmarks/bench_tricks.py`` times, in one process and interleaved (best of
 ``--repeats``), each trick kept in the code beside the straightforward code it replaces, on
 the inputs the env or the law meets, and prints the saving per call in us. The comments at the
-tricks quote these numbers; a trick that saves nothing measurable is removed.
+tricks quote these numbers; a trick that saves nothing measurable is removed. ``--record PATH``
+also writes the table as JSON (``train.bench_tables``).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 
 import vision_guidance_env  # noqa: F401  (registers the ids)
 from policies import make_policy
+from train.bench_tables import Recorder, Table
 from vision_guidance_env import camera, ekf, guidance
 from vision_guidance_env.camera import IDENTITY_ROWS
 from vision_guidance_env.dynamics import propagate_relative_components, propagate_vehicle
@@ -189,11 +191,13 @@ def cases() -> list[tuple[str, Callable[[], object], Callable[[], object]]]:
     ]
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--number", type=int, default=20000, help="calls per timing")
     parser.add_argument("--repeats", type=int, default=7, help="timings per case (best kept)")
-    args = parser.parse_args()
+    parser.add_argument("--record", metavar="PATH", help="also write the results as JSON")
+    args = parser.parse_args(argv)
+    recorder = Recorder("bench_tricks.py", argv)
     print(
         f"machine: {platform.machine()}, Python {platform.python_version()}, "
         f"numpy {np.__version__}; best of {args.repeats} x {args.number} calls, interleaved\n"
@@ -204,10 +208,15 @@ def main() -> None:
         for name, fast, plain in rows:
             best[name][0] = min(best[name][0], _best(fast, args.number, 1))
             best[name][1] = min(best[name][1], _best(plain, args.number, 1))
-    print("| trick | with it [us] | without [us] | saves [us per call] |")
-    print("|---|---|---|---|")
-    for name, (fast, plain) in best.items():
-        print(f"| {name} | {fast:.3f} | {plain:.3f} | {plain - fast:.3f} |")
+    table = Table(
+        "tricks", ["trick", "with it [us]", "without [us]", "saves [us per call]"],
+        [[name, f"{fast:.3f}", f"{plain:.3f}", f"{plain - fast:.3f}"]
+         for name, (fast, plain) in best.items()],
+    )  # fmt: skip
+    print(table.markdown())
+    if args.record:
+        setup = f"best of {args.repeats} x {args.number} calls, interleaved"
+        recorder.write(args.record, setup, [table])
 
 
 if __name__ == "__main__":

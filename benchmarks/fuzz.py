@@ -31,7 +31,8 @@ Every ``filter`` of each mission is drawn (``Mission.filter_names``).
 
 Prints one summary line (and the first failures, each with its env id, config and seed, to
 reproduce it); exits 1 if anything failed. ``--refused`` prints instead the table of hostile
-inputs and the error each gets.
+inputs and the error each gets. ``--record PATH`` also writes the summary's counts (or that
+table) as JSON (``train.bench_tables``).
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ import numpy as np
 
 import vision_guidance_env
 from policies import make_policy
+from train.bench_tables import Recorder, Table
 from vision_guidance_env import camera, ekf
 from vision_guidance_env.filters import CONDITION_BOUND
 from vision_guidance_env.layout import unpack_covariance
@@ -446,14 +448,14 @@ def _error(call: Any) -> str:
     return "accepted"
 
 
-def refused_table() -> str:
-    """Markdown table: each hostile input and the error it gets now, in the single env and
-    (the same, or shown) in the batched env."""
-    rows = ["| env | input | error | batched env |", "|---|---|---|---|"]
+def refused_table() -> Table:
+    """Each hostile input and the error it gets now, in the single env and (the same, or
+    shown) in the batched env."""
+    rows: list[list[str]] = []
 
     def row(env: str, shown: str, single: str, batched: str) -> None:
         same = "the same" if batched == single else f"`{batched}`"
-        rows.append(f"| {env} | `{shown}` | `{single}` | {same} |")
+        rows.append([env, f"`{shown}`", f"`{single}`", same])
 
     for env_id, kwargs in HOSTILE:
         shown = ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
@@ -469,7 +471,20 @@ def refused_table() -> str:
         single = _error(lambda: env.step(action))  # noqa: B023
         batched = _error(lambda: vec.step(batch))  # noqa: B023
         row("Rendezvous-v0", f"step({shown})", single, batched)
-    return "\n".join(rows)
+    return Table("refused", ["env", "input", "error", "batched env"], rows)
+
+
+def tally_table(tally: Tally) -> Table:
+    """The run's counts: steps, configs, episodes ended, each check's failures and the NEES
+    checks, with the first failures as notes."""
+    rows = [["steps", str(tally.steps)], ["configs", str(tally.configs)],
+            ["episodes ended", str(tally.episodes)]]  # fmt: skip
+    rows += [[f"failures: {c}", str(tally.counts[c])] for c in CHECKS]
+    rows += [
+        ["steps whose NEES was checked", str(tally.nees_checked)],
+        ["largest NEES error [cond(P) relative]", f"{tally.worst_nees:.2g}"],
+    ]
+    return Table("summary", ["what", "count"], rows, notes=list(tally.first))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -485,9 +500,14 @@ def main(argv: list[str] | None = None) -> int:
         help="steps run in one configuration",
     )  # fmt: skip
     parser.add_argument("--refused", action="store_true", help="print the refused-input table")
+    parser.add_argument("--record", metavar="PATH", help="also write the results as JSON")
     args = parser.parse_args(argv)
+    recorder = Recorder("fuzz.py", argv)
     if args.refused:
-        print(refused_table())
+        table = refused_table()
+        print(table.markdown())
+        if args.record:
+            recorder.write(args.record, "hostile inputs and the errors they get", [table])
         return 0
     for name in ("steps", "max_episode_steps", "steps_per_config"):
         if getattr(args, name) < 1:
@@ -500,6 +520,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     for line in tally.first:
         print("  " + line)
+    if args.record:
+        setup = (
+            f"seed {args.seed}, episodes of at most "
+            f"{args.max_episode_steps} steps, {args.steps_per_config} steps a config"
+        )
+        recorder.write(args.record, setup, [tally_table(tally)])
     return 1 if sum(tally.counts.values()) else 0
 
 
