@@ -276,6 +276,9 @@ def _blocks() -> dict[str, Block]:
     from train.agent_tables import blocks as agent_blocks
 
     blocks.update(agent_blocks())
+    from train.bench_tables import blocks as bench_blocks
+
+    blocks.update(bench_blocks())
     return blocks
 
 
