@@ -237,21 +237,25 @@ def _hyperparameter(run: Run, key: str) -> Any:
 
 
 def render_hyperparameters(root: Path = AGENTS_DIR) -> str:
-    """The hyperparameters of ``HYPERPARAMETERS`` each mission's agent kind trained with, one
-    column per mission, agent kind and distinct setting (naming its seeds), as a markdown
-    table."""
-    groups: dict[tuple[str, str, tuple[str, ...]], list[int]] = {}
+    """The hyperparameters of ``HYPERPARAMETERS`` the agents trained with, as a markdown table:
+    one column per agent kind and distinct setting, naming the missions and seeds that share
+    it."""
+    runs: dict[tuple[str, str, tuple[str, ...]], list[int]] = {}
     for run in shipped_runs(root):
         values = tuple(_value(_hyperparameter(run, key)) for key, _ in HYPERPARAMETERS)
-        groups.setdefault((run.mission, _label(run), values), []).append(run.seed)
-    columns = list(groups.items())
-    lines = [
-        "| | " + " | ".join(f"{m}, {a}, seeds {_seeds(s)}" for (m, a, _), s in columns) + " |",
-        "|---" * (1 + len(columns)) + "|",
+        runs.setdefault((run.mission, _label(run), values), []).append(run.seed)
+    columns: dict[tuple[str, tuple[str, ...], tuple[int, ...]], list[str]] = {}
+    for (mission, label, values), seeds in runs.items():
+        columns.setdefault((label, values, tuple(seeds)), []).append(mission)
+    header = [
+        f"{label}: {', '.join(missions)}; seeds {_seeds(list(seeds))}"
+        for (label, _, seeds), missions in columns.items()
     ]
+    lines = ["| | " + " | ".join(header) + " |", "|---" * (1 + len(header)) + "|"]
     for i, (_, title) in enumerate(HYPERPARAMETERS):
-        lines.append(f"| {title} | " + " | ".join(v[i] for (_, _, v), _ in columns) + " |")
-    return "\n".join(lines) + "\n"
+        lines.append(f"| {title} | " + " | ".join(v[i] for (_, v, _) in columns) + " |")
+    head = "Per agent kind, as `config.json` resolved them (the missions that share a setting):\n\n"
+    return head + "\n".join(lines) + "\n"
 
 
 def render_training(root: Path = AGENTS_DIR) -> str:
