@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from typing import Any
 
 from train.bench_tables import Recorder, Table
 from train.sweep import Grid, have_module, run_sweep, sweep_markdown, sweep_rows
@@ -31,6 +32,31 @@ AXES = {
 
 ENV_ID = "VisionGuidance/Rendezvous-v0"
 POLICIES = ("eo", "osa")
+
+
+def comparisons(rows: list[dict[str, Any]]) -> list[str]:
+    """What the grid's table shows, counted from its rows (each a cell and policy, as
+    ``train.sweep.sweep_rows`` makes them): where OSA's median J is below EO's and by what
+    factor, and where the gimballed camera costs more than the inertial one."""
+    cost = {(r["dt"], r["sigma"], r["camera"], r["policy"]): r["cost_median"] for r in rows}
+    cells = sorted({k[:3] for k in cost}, key=str)
+    ratio = {c: cost[(*c, "eo")] / cost[(*c, "osa")] for c in cells}
+    lo, hi = min(ratio, key=ratio.__getitem__), max(ratio, key=ratio.__getitem__)
+
+    def name(c: tuple[Any, ...]) -> str:
+        return f"dt = {c[0]}, sigma = {c[1]}, {c[2]}"
+
+    better = sum(r > 1 for r in ratio.values())
+    pairs = [(dt, sg, p) for dt, sg, cam, p in cost if cam == "inertial"]
+    gimbal = [cost[(dt, sg, "gimbal", p)] / cost[(dt, sg, "inertial", p)] for dt, sg, p in pairs]
+    costlier = sum(g > 1 for g in gimbal)
+    return [
+        f"OSA's median J is below EO's in {better} of {len(cells)} cells; EO's over OSA's "
+        f"from {ratio[lo]:.2g} ({name(lo)}) to {ratio[hi]:.2g} ({name(hi)})",
+        f"the gimballed camera's median J over the inertial camera's: above 1 in {costlier} "
+        f"of {len(gimbal)} (dt, sigma, policy) pairs, from {min(gimbal):.2f} to "
+        f"{max(gimbal):.2f}",
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -53,13 +79,16 @@ def main(argv: list[str] | None = None) -> int:
     runs += [("ray", c) for c in args.chunks] if "ray" in args.backends else []
     timings: list[tuple[str, int, int, float]] = []
     tables: dict[tuple[str, int], str] = {}
+    rows_of_first: list[dict[str, Any]] = []
     for backend, chunk in runs:
         grid = Grid(ENV_ID, POLICIES, args.episodes, 0, {}, AXES, chunk)
         t0 = time.perf_counter()
         results = run_sweep(grid, backend, args.num_cpus if backend == "ray" else None)
         wall = time.perf_counter() - t0
         timings.append((backend, chunk, len(grid.tasks()), wall))
-        tables[backend, chunk] = sweep_markdown(grid, sweep_rows(grid, results))
+        grid_rows = sweep_rows(grid, results)
+        tables[backend, chunk] = sweep_markdown(grid, grid_rows)
+        rows_of_first = rows_of_first or grid_rows
     first = tables[runs[0]]
     serial = timings[0][3] if runs[0][0] == "serial" else None
     rows = []
@@ -82,9 +111,11 @@ def main(argv: list[str] | None = None) -> int:
         rows,
     )  # fmt: skip
     grid_table = Table.from_markdown("grid", first)
+    grid_table.notes.extend(comparisons(rows_of_first))
     print(setup + "\n")
     print(timing.markdown() + "\n")
     print(grid_table.markdown())
+    print("\n" + "\n".join(f"- {n}" for n in grid_table.notes))
     if args.record:
         recorder.write(args.record, setup, [timing, grid_table])
     return 0 if all(r[-1] == "yes" for r in rows) else 1
