@@ -111,3 +111,23 @@ def test_filter_benchmark_runs_and_prints_its_table(capsys) -> None:
     assert out.count("| bank |") == 2  # the 3-state missions only
     assert "| Rendezvous-v0 | ekf |" in out and "| MovingTarget-v0 | idp |" in out
     assert "| 1.00 |" in out
+
+
+@pytest.mark.slow
+def test_sweep_benchmark_runs_records_and_counts_the_grid(tmp_path: Path, capsys) -> None:
+    """A tiny serial run of bench_sweep.py (no timing asserted): the timings row, the grid's
+    rows, the counts of the grid, and its record."""
+    from bench_sweep import AXES, POLICIES, main
+
+    from train.bench_tables import load_record
+
+    path = tmp_path / "sweep.json"
+    assert main(["--episodes", "2", "--chunks", "2", "--backends", "serial",
+                 "--record", str(path)]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "| serial | 2 | 36 |" in out
+    record = load_record(path)
+    timings, grid = record["tables"]
+    assert [r[-1] for r in timings["rows"]] == ["yes"]
+    assert len(grid["rows"]) == len(POLICIES) * len(AXES["dt"]) * len(AXES["sigma"]) * 2
+    assert any(n.startswith("OSA's median J is below EO's in ") for n in grid["notes"])
