@@ -9,8 +9,9 @@ reference), then ``--kills`` times: starts the same run in a fresh folder, kills
 (SIGKILL) at a moment drawn uniformly from 10-95 % of the reference's wall time (the draws
 seeded by ``--seed``), and resumes it with ``--resume`` (or starts it anew when it died before
 its first checkpoint). Prints a markdown table: the moment [s], the checkpoint step it
-resumed from, the env-steps redone (estimated: the reference's step at that moment, from the
-times its checkpoints were written, minus the checkpoint's step), the final median J on the
+resumed from, the env-steps redone (estimated: the killed run's pace between its own
+checkpoints times the time from its last checkpoint to the kill, at most one checkpoint
+interval; before the first checkpoint, from the reference's pace), the final median J on the
 random scenario (final_eval.json), and whether the run equals the reference bit for bit
 (evaluations.csv, the final and best models' parameters and optimizer state, the
 normalisation statistics). Timings depend on the machine and load.
@@ -73,6 +74,35 @@ def _watch(
     return seen
 
 
+def _pace(seen: list[tuple[float, int]], every: int) -> tuple[float, float] | None:
+    """(env-steps per second between checkpoints, the time learning began [s]) of a run's
+    checkpoint timeline; ``None`` before its second checkpoint."""
+    if len(seen) < 3:
+        return None
+    t = np.array([x for x, _ in seen[1:]])
+    s = np.array([x for _, x in seen[1:]])
+    rate = float((s[-1] - s[0]) / (t[-1] - t[0]))
+    return rate, float(t[0] - s[0] / rate)
+
+
+def _redone(
+    seen: list[tuple[float, int]],
+    moment: float,
+    ref: tuple[float, float] | None,
+    every: int,
+    total: int,
+) -> float:
+    """The env-steps a run killed at ``moment`` [s] had trained past its last checkpoint
+    (estimated, at most ``every``): its own pace (else the reference's) times the time since
+    that checkpoint (or since learning began)."""
+    rate, began = _pace(seen, every) or ref or (0.0, 0.0)
+    last_t, last = seen[-1]
+    if last >= total:  # learning was done: the final evaluation is redone, no step
+        return 0.0
+    since = moment - (last_t if last > 0 else began)
+    return float(np.clip(since * rate, 0.0, every))
+
+
 def _state(run: Path) -> dict[str, np.ndarray | str]:
     """What must be equal: the learning curve, every parameter and optimizer entry of the
     final and the best model, the normalisation statistics."""
@@ -126,11 +156,13 @@ def main(argv: list[str] | None = None) -> int:
         print(proc.stderr.read().decode() if proc.stderr else "", file=sys.stderr)
         return 1
     reference = _state(ref)
-    times, steps = np.array([t for t, _ in timeline]), np.array([s for _, s in timeline])
+    steps = np.array([s for _, s in timeline])
     ref_j = json.loads((ref / "final_eval.json").read_text())["random"]["median_cost"]
     print(f"reference: {args.steps:,} env-steps, {wall:.1f} s, final median J {ref_j:.6g}; "
           f"checkpoints at {', '.join(str(s) for s in steps[1:])}", file=sys.stderr)  # fmt: skip
 
+    every = int(steps[1]) if len(steps) > 1 else args.steps
+    pace = _pace(timeline, every)
     rng = np.random.default_rng(args.seed)
     moments = np.sort(rng.uniform(0.10 * wall, 0.95 * wall, size=args.kills))
     rows = ["| moment [s] | resumed from step | steps redone (est.) | final median J | equal |",
@@ -142,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
         proc = subprocess.Popen(
             _command(args, out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
         )
-        _watch(proc, run, float(moment))
+        seen = _watch(proc, run, float(moment))
         finished = (run / "meta.json").exists()
         start = _checkpoint_step(run)
         if not finished:
@@ -151,8 +183,7 @@ def main(argv: list[str] | None = None) -> int:
             if done.returncode != 0:
                 print(done.stderr, file=sys.stderr)
                 return 1
-        at_kill = float(np.interp(moment, times, steps)) if not finished else float(args.steps)
-        redone = max(0.0, at_kill - (start or 0))
+        redone = 0.0 if finished else _redone(seen, float(moment), pace, every, args.steps)
         final_j = json.loads((run / "final_eval.json").read_text())["random"]["median_cost"]
         equal = _equal(_state(run), reference)
         same += equal

@@ -139,3 +139,47 @@ def test_processes_racing_for_a_stale_lock_hold_it_one_at_a_time(tmp_path: Path)
     held = [x for x in lines if x != "refused"]
     assert held and held == ["enter", "exit"] * (len(held) // 2)
     assert not (tmp_path / "out" / LOCK_NAME).exists()
+
+
+def test_a_command_on_a_folder_in_use_is_refused_before_any_work(tmp_path: Path) -> None:
+    """``evaluate`` into a folder another process holds: exit 2, one line naming the holder's
+    pid and command line, nothing written."""
+    from tests.cli_runner import run_cli
+
+    folder, flag = tmp_path / "results", tmp_path / "held"
+    folder.mkdir()
+    holder = _start_holder(folder, flag)
+    try:
+        proc = run_cli(
+            "evaluate", "--policy", "eo", "--episodes", "2", "--out", str(folder), cwd=tmp_path
+        )
+    finally:
+        flag.unlink()
+        holder.wait(timeout=60)
+    assert proc.returncode == 2
+    (line,) = proc.stderr.strip().splitlines()
+    assert line.startswith(f"error: {folder} is in use by pid {holder.pid} ")
+    assert "holder command --out" in line
+    assert sorted(p.name for p in folder.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_two_trainings_of_one_run_folder_the_second_is_refused(tmp_path: Path) -> None:
+    """Two ``train`` commands of the same run at once: the second is refused naming the
+    first's pid and command line; the first finishes its run."""
+    from tests.cli_runner import run_cli
+
+    args = ["-m", "train", "train", "--smoke", "--no-progress", "--out", str(tmp_path)]
+    first = subprocess.Popen([sys.executable, *args], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)  # fmt: skip
+    lock = tmp_path / "Rendezvous-v0" / "ppo-plain_seed0" / LOCK_NAME
+    deadline = time.monotonic() + 120
+    while not lock.exists():
+        assert first.poll() is None and time.monotonic() < deadline
+        time.sleep(0.01)
+    second = run_cli(*args[2:], cwd=tmp_path)
+    assert first.wait(timeout=600) == 0
+    assert second.returncode == 2
+    assert f"is in use by pid {first.pid} ('vision-guidance train --smoke" in second.stderr
+    assert (tmp_path / "Rendezvous-v0" / "ppo-plain_seed0" / "meta.json").exists()
+    assert not lock.exists()

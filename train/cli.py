@@ -9,7 +9,7 @@ import os
 import sys
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -38,10 +38,24 @@ def _env_kwargs(pairs: list[str]) -> dict[str, Any]:
         raise SystemExit(2) from None
 
 
-def _writable_dir(path: Path, option: str) -> str | None:
+_HELD = ExitStack()
+"""The output locks of the running command (``_writable_dir``), released when ``main`` ends."""
+_COMMAND: list[str] = []
+"""The running command's line (``main``), recorded in its output locks."""
+
+
+def _command_line() -> str:
+    return " ".join(["vision-guidance", *(_COMMAND or sys.argv[1:])])
+
+
+def _writable_dir(path: Path, option: str, lock: bool = True) -> str | None:
     """Make the output folder ``path`` and check that a file can be written in it, before any
-    work; the error message if not (``None`` when it is fine)."""
+    work, then (``lock``) hold its lock until the command ends (``train.files.output_lock``:
+    a folder another running command writes is refused, naming it); the error message if not
+    (``None`` when it is fine)."""
     import tempfile
+
+    from train.files import OutputLocked, output_lock
 
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -49,6 +63,11 @@ def _writable_dir(path: Path, option: str) -> str | None:
             pass
     except OSError as exc:
         return f"{option} {str(path)!r} is not a writable folder ({exc.strerror or exc})"
+    if lock:
+        try:
+            _HELD.enter_context(output_lock(path, _command_line()))
+        except OutputLocked as exc:
+            return str(exc)
     return None
 
 
@@ -392,6 +411,10 @@ def cmd_results(args: argparse.Namespace) -> int:
     if args.num_cpus is not None and args.num_cpus < 1:
         print(f"error: --num-cpus must be at least 1, got {args.num_cpus}", file=sys.stderr)
         return 2
+    problem = _writable_dir(results.DATA, "the cells' folder")  # one writer of the docs
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     if not args.render_only:
         t0 = time.perf_counter()
         try:
@@ -455,7 +478,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         return 2
     run_dir = run_folder(args.out, args.env, args.agent, args.seed)
     try:
-        problem = _writable_dir(Path(args.out), "--out") or resume_problem(run_dir, hp, args.resume)
+        problem = _writable_dir(Path(args.out), "--out", lock=False) or resume_problem(
+            run_dir, hp, args.resume
+        )
     except ValueError as exc:  # an unreadable checkpoint
         problem = str(exc)
     if problem:
@@ -476,7 +501,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     try:
-        with output_lock(run_dir, " ".join(["vision-guidance", *sys.argv[1:]])):
+        with output_lock(run_dir, _command_line()):  # the run folder: other seeds may run
             if args.resume:
                 step = read_checkpoint(run_dir / "checkpoint.pkl", state=False)["timesteps"]
                 print(f"resuming {run_dir} from env-step {step:,}", file=sys.stderr)
@@ -890,7 +915,9 @@ def main(argv: list[str] | None = None) -> int:
     from train.heap import keep_heap
 
     keep_heap()  # numpy's large temporaries reused, not mapped anew (train/heap.py)
-    return int(args.func(args))
+    _COMMAND[:] = sys.argv[1:] if argv is None else argv
+    with _HELD:  # the output locks the command took, released however it ends
+        return int(args.func(args))
 
 
 if __name__ == "__main__":
