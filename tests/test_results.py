@@ -239,3 +239,25 @@ def test_no_other_law_runs_a_law_s_own_sources() -> None:
             for name in others:
                 assert not any(f.endswith(name) for f in files), (env_id, law, name)
     assert checked >= 2 * len(POLICY_NAMES)
+
+
+def test_the_consistency_rows_from_cells_equal_the_study(store: Path) -> None:
+    """A diagnostics cell run in chunks of 4 (10 runs) keeps the per-step NEES sums; its row
+    of the consistency test is the study's row from one batch of the same runs."""
+    from train import consistency
+
+    config = {"scenario": "random", "filter": "iekf"}
+    cell = results.Cell.of("VisionGuidance/Rendezvous-v0", {**config, "diagnostics": True},
+                           "osa", episodes=10, seed=4)  # fmt: skip
+    results.compute([cell], log=_quiet)
+    summary = results.summary_of(cell)
+    got = consistency.row_of(summary, summary["nees_steps"], cell.env_id, "random", "iekf", "osa")
+    result, steps = consistency.nees_run(cell.env_id, "osa", config, 10, 4)
+    want = consistency.row_of(result.summary(), steps, cell.env_id, "random", "iekf", "osa")
+    assert got.keys() == want.keys()
+    for key, value in want.items():
+        if isinstance(value, float):
+            assert got[key] == pytest.approx(value, rel=1e-12, abs=0.0, nan_ok=True), key
+        else:
+            assert got[key] == value, key
+    assert want["steps"] > 100  # a whole episode's steps, not an empty trace

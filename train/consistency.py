@@ -96,66 +96,122 @@ def average_nees_band(samples: int, dof: int = 3, level: float = LEVEL) -> tuple
     return chi2_quantile(tail, k) / samples, chi2_quantile(1.0 - tail, k) / samples
 
 
-def nees_trace(
+class NeesSteps:
+    """``run_batch``'s ``on_step`` that keeps, per step, the time [s] and the sum and count of
+    the finite NEES of the points seen by the live envs; ``record()`` as lists, which add up
+    over batches of the same episodes' steps (``merge``)."""
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.sums: list[float] = []
+        self.counts: list[int] = []
+
+    def __call__(self, info: dict[str, Any], live: np.ndarray) -> None:
+        values = np.asarray(info["nees"], dtype=float)[live]
+        seen = np.isfinite(values)
+        self.times.append(float(np.asarray(info["time"])[live].max()))
+        self.counts.append(int(seen.sum()))
+        self.sums.append(float(values[seen].sum()) if seen.any() else 0.0)
+
+    def record(self) -> dict[str, list[Any]]:
+        return {"time": self.times, "sum": self.sums, "count": self.counts}
+
+
+def merge(records: Sequence[dict[str, list[Any]]]) -> dict[str, list[Any]]:
+    """``NeesSteps.record``s of batches of one policy's episodes as one: per step index the
+    latest time, the sums and the counts added."""
+    n = max(len(r["time"]) for r in records)
+    out: dict[str, list[Any]] = {"time": [], "sum": [], "count": []}
+    for k in range(n):
+        mine = [r for r in records if k < len(r["time"])]
+        out["time"].append(max(r["time"][k] for r in mine))
+        out["sum"].append(float(sum(r["sum"][k] for r in mine)))
+        out["count"].append(int(sum(r["count"][k] for r in mine)))
+    return out
+
+
+def trace(steps: dict[str, list[Any]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Time [s], average NEES and sample count per step of a ``NeesSteps.record``."""
+    count = np.asarray(steps["count"], dtype=int)
+    sums = np.asarray(steps["sum"], dtype=float)
+    mean = np.full(count.shape, np.nan)
+    np.divide(sums, count, out=mean, where=count > 0)
+    return np.asarray(steps["time"], dtype=float), mean, count
+
+
+def nees_run(
     env_id: str, policy_name: str, env_kwargs: dict[str, Any], episodes: int, seed: int
-) -> tuple[PolicyResult, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[PolicyResult, dict[str, list[Any]]]:
     """``episodes`` runs of ``policy_name`` (seeds ``seed ..``, the native batched env with
-    ``diagnostics``): the episodes' metrics and, per step, the time [s], the average NEES of
-    the points seen and its sample count, shapes ``(steps,)``."""
+    ``diagnostics``): the episodes' metrics and their ``NeesSteps.record``."""
     kwargs = {**env_kwargs, "diagnostics": True}
     vec = gym.make_vec(env_id, num_envs=episodes, vectorization_mode="vector_entry_point", **kwargs)
     policy = make_policy(policy_name, gym.make(env_id, **kwargs))
-    times: list[float] = []
-    means: list[float] = []
-    counts: list[int] = []
-
-    def on_step(info: dict[str, Any], live: np.ndarray) -> None:
-        values = np.asarray(info["nees"], dtype=float)[live]
-        seen = np.isfinite(values)
-        times.append(float(np.asarray(info["time"])[live].max()))
-        counts.append(int(seen.sum()))
-        means.append(float(values[seen].mean()) if seen.any() else float("nan"))
-
-    result = PolicyResult(policy_name, run_batch(vec, policy, seed, on_step))
+    steps = NeesSteps()
+    result = PolicyResult(policy_name, run_batch(vec, policy, seed, steps))
     vec.close()
-    return result, np.array(times), np.array(means), np.array(counts)
+    return result, steps.record()
+
+
+def nees_trace(
+    env_id: str, policy_name: str, env_kwargs: dict[str, Any], episodes: int, seed: int
+) -> tuple[PolicyResult, np.ndarray, np.ndarray, np.ndarray]:
+    """``nees_run``'s metrics and, per step, the time [s], the average NEES of the points seen
+    and its sample count, shapes ``(steps,)``."""
+    result, steps = nees_run(env_id, policy_name, env_kwargs, episodes, seed)
+    return (result, *trace(steps))
+
+
+def row_of(
+    summary: dict[str, Any],
+    steps: dict[str, list[Any]],
+    env_id: str,
+    scenario: str,
+    filter_name: str,
+    policy_name: str,
+) -> dict[str, Any]:
+    """One row of the consistency test from a policy's summary (``PolicyResult.summary``)
+    and its ``NeesSteps.record``: the steps with the average NEES inside its band, the median
+    and largest average NEES over the steps, beside the policy's median miss, J and violation
+    rate."""
+    _, mean, count = trace(steps)
+    ok = count > 0
+    bands = np.array([average_nees_band(int(c)) for c in count[ok]])
+    inside = (mean[ok] >= bands[:, 0]) & (mean[ok] <= bands[:, 1])
+    return {
+        "env_id": env_id, "scenario": scenario, "filter": filter_name,
+        "policy": policy_name, "episodes": summary["episodes"],
+        "steps": int(ok.sum()), "steps_in_band": int(inside.sum()),
+        "avg_nees_median": float(np.median(mean[ok])),
+        "avg_nees_max": float(np.max(mean[ok])),
+        "nees_in_band_median": summary["nees_in_band"]["median"],
+        "miss_median": summary["miss_distance"]["median"],
+        "cost_median": summary["cost"]["median"],
+        "cost_ci95_lo": summary["cost"]["ci95"][0],
+        "cost_ci95_hi": summary["cost"]["ci95"][1],
+        "violation_rate": summary.get("violation_rate", float("nan")),
+    }  # fmt: skip
 
 
 def consistency_rows(
     episodes: int, seed: int, log: Callable[[str], None] = lambda line: None
 ) -> tuple[list[dict[str, Any]], dict[tuple[str, str, str], tuple]]:
-    """Every mission x scenario x filter x policy: a row of the consistency test (steps with
-    the average NEES inside its band, the median and largest average NEES over the steps)
-    beside the policy's median miss, J and violation rate; and the EO traces for the figure."""
+    """Every mission x scenario x filter x policy: a row of the consistency test (``row_of``);
+    and the EO traces for the figure."""
     rows: list[dict[str, Any]] = []
     traces: dict[tuple[str, str, str], tuple] = {}
     for env_id in MISSIONS:
         for scenario in SCENARIOS:
             for name in mission_filters(env_id):
                 for policy_name in POLICIES:
-                    result, t, mean, count = nees_trace(
-                        env_id, policy_name, {"scenario": scenario, "filter": name},
-                        episodes, seed,
-                    )  # fmt: skip
-                    ok = count > 0
-                    bands = np.array([average_nees_band(int(c)) for c in count[ok]])
-                    inside = (mean[ok] >= bands[:, 0]) & (mean[ok] <= bands[:, 1])
-                    s = result.summary()
-                    row = {
-                        "env_id": env_id, "scenario": scenario, "filter": name,
-                        "policy": policy_name, "episodes": episodes,
-                        "steps": int(ok.sum()), "steps_in_band": int(inside.sum()),
-                        "avg_nees_median": float(np.median(mean[ok])),
-                        "avg_nees_max": float(np.max(mean[ok])),
-                        "nees_in_band_median": s["nees_in_band"]["median"],
-                        "miss_median": s["miss_distance"]["median"],
-                        "cost_median": s["cost"]["median"],
-                        "cost_ci95_lo": s["cost"]["ci95"][0],
-                        "cost_ci95_hi": s["cost"]["ci95"][1],
-                        "violation_rate": s.get("violation_rate", float("nan")),
-                    }  # fmt: skip
+                    kwargs = {"scenario": scenario, "filter": name}
+                    result, steps = nees_run(env_id, policy_name, kwargs, episodes, seed)
+                    row = row_of(result.summary(), steps, env_id, scenario, name, policy_name)
                     rows.append(row)
                     if policy_name == "eo":
+                        t, mean, count = trace(steps)
+                        ok = count > 0
+                        bands = np.array([average_nees_band(int(c)) for c in count[ok]])
                         traces[(env_id, scenario, name)] = (t[ok], mean[ok], bands)
                     log(
                         f"{env_id.split('/')[1]} {scenario} {name} {policy_name}: "

@@ -286,14 +286,21 @@ def orphans(cells: Sequence[Cell]) -> list[Path]:
     return sorted(p for p in DATA.glob("*.json") if p.name not in names)
 
 
+Chunk = list[dict[str, float]] | dict[str, Any]
+"""A finished chunk: its per-episode metrics, or, for a cell of a ``diagnostics`` config,
+``{"episodes": [...], "nees_steps": NeesSteps.record()}``."""
+
+
 def run_chunk(
     cell: Cell, start: int, n: int, progress: Callable[[float], Any] | None = None
-) -> list[dict[str, float]]:
+) -> Chunk:
     """Episodes ``start .. start + n - 1`` of ``cell`` in one native batch: per-episode
-    metrics in seed order (``index`` counted from the cell's first episode)."""
+    metrics in seed order (``index`` counted from the cell's first episode); with the env's
+    ``diagnostics``, the per-step NEES sums beside them (``train.consistency.NeesSteps``)."""
     import gymnasium as gym
 
     from policies import make_policy
+    from train.consistency import NeesSteps
     from train.evaluate import _BatchProgress, decisions_per_episode, load_policy, run_batch
 
     kwargs = cell.env_kwargs
@@ -308,15 +315,28 @@ def run_chunk(
     )
     vec = gym.make_vec(cell.env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
     ticks = _BatchProgress(progress, n, decisions_per_episode(env))
+    steps = NeesSteps() if kwargs.get("diagnostics") else None
+
+    def on_step(info: dict[str, Any], live: Any) -> None:
+        ticks(info, live)
+        if steps is not None:
+            steps(info, live)
+
     try:
-        episodes = run_batch(vec, policy, cell.seed + start, ticks)
+        episodes = run_batch(vec, policy, cell.seed + start, on_step)
     finally:
         vec.close()
         env.close()
     ticks.finish()
     for ep in episodes:
         ep["index"] = ep.get("index", 0.0) + float(start)
+    if steps is not None:
+        return {"episodes": episodes, "nees_steps": steps.record()}
     return episodes
+
+
+def _episodes(chunk: Chunk) -> list[dict[str, float]]:
+    return chunk["episodes"] if isinstance(chunk, dict) else chunk
 
 
 def _chunk_path(cell: Cell, key: str, start: int) -> Path:
@@ -369,18 +389,23 @@ def compute(
     DATA.mkdir(parents=True, exist_ok=True)
     started = {cell: time.perf_counter() for cell in todo}
 
-    def store_chunk(cell: Cell, start: int, episodes: list[dict[str, float]]) -> None:
+    def store_chunk(cell: Cell, start: int, chunk: Chunk) -> None:
+        from train.consistency import merge
+
         path = _chunk_path(cell, keys[cell], start)
         path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(path, json.dumps(episodes))
+        atomic_write_text(path, json.dumps(chunk))
         paths = [_chunk_path(cell, keys[cell], s) for s, _ in cell.chunks()]
         if not all(p.exists() for p in paths):
             return
+        chunks = [json.loads(p.read_text()) for p in paths]
         result = PolicyResult(cell.policy)
-        for p in paths:
-            result.episodes += json.loads(p.read_text())
+        for part in chunks:
+            result.episodes += _episodes(part)
         summary = dict(result.summary())
         summary["policy"] = cell.policy
+        if all(isinstance(part, dict) for part in chunks):
+            summary["nees_steps"] = merge([part["nees_steps"] for part in chunks])
         if cell.options:
             summary["options"] = {k: _thaw(v) for k, v in cell.options}
         record = {

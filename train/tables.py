@@ -15,6 +15,8 @@ episodes, seeds 0-999 (the held-out blocks say their seeds). The blocks:
 - ``pareto/<filter>/<scenario>``: EO's family on the obstacle mission (its paper law, the fixed
   margins, the chance-constrained cone; ``train.pareto.settings``) with one filter;
 - ``cone-held-out``: the cone's chosen settings on held-out seeds;
+- ``consistency/<Mission>``: the filters' consistency test (``train.consistency``);
+- ``horizon/<scenario>``: msa's maneuver horizon on the rendezvous (``train.horizon``);
 - ``who-wins/<Mission>``: each scenario's policies ranked by median J.
 """
 
@@ -239,6 +241,66 @@ def _who_wins(env_id: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+# --------------------------------------------------------------------------------------------
+# the filters' consistency and msa's horizon
+# --------------------------------------------------------------------------------------------
+def consistency_cells(env_id: str) -> list[Cell]:
+    """The consistency test's runs on one mission (``train.consistency``): every scenario,
+    filter and policy, with the env's diagnostics (the NEES) on."""
+    from train import consistency
+
+    return [
+        Cell.of(env_id, {"scenario": s, "filter": f, "diagnostics": True}, p)
+        for s in consistency.SCENARIOS
+        for f in consistency.mission_filters(env_id)
+        for p in consistency.POLICIES
+    ]
+
+
+def _consistency(env_id: str) -> str:
+    from train import consistency
+
+    rows = []
+    for cell, summary in zip(consistency_cells(env_id), _summaries(consistency_cells(env_id)),
+                             strict=True):  # fmt: skip
+        config = cell.env_kwargs
+        steps = summary["nees_steps"]
+        rows.append(
+            consistency.row_of(
+                summary, steps, env_id, config["scenario"], config["filter"], cell.policy
+            )
+        )
+    first = consistency_cells(env_id)[0]
+    return f"{_seeds(first)}:\n\n{consistency.consistency_markdown(rows)}\n"
+
+
+def horizon_cells(scenario: str) -> list[Cell]:
+    """msa's maneuver horizons on the rendezvous (``train.horizon``) beside the oracle, EO and
+    OSA."""
+    from train.demo import env_kwargs_of
+    from train.horizon import DEFAULT_HORIZONS, ENV_ID
+
+    config = env_kwargs_of(scenario)
+    cells = [Cell.of(ENV_ID, config, p) for p in ("oracle", "eo", "osa")]
+    return cells + [Cell.of(ENV_ID, config, "msa", {"horizon": h}) for h in DEFAULT_HORIZONS]
+
+
+def _horizon(scenario: str) -> str:
+    from train.demo import label, significant
+
+    lines = ["| policy | maneuver horizon H [steps] | median J [95 % CI] |", "|---|---|---|"]
+    cells = horizon_cells(scenario)
+    for cell, s in zip(cells, _summaries(cells), strict=True):
+        h = dict(cell.options).get("horizon")
+        lo, hi = s["cost"]["ci95"]
+        median = significant(s["cost"]["median"])
+        lines.append(
+            f"| {label(cell.policy)} | {'' if h is None else h} | {median} "
+            f"[{significant(lo)}, {significant(hi)}] |"
+        )
+    return f"{_seeds(cells[0])}:\n\n" + "\n".join(lines) + "\n"
+
+
 def _mission_cells(env_id: str) -> list[Cell]:
     from train.demo import SCENARIOS
 
@@ -269,6 +331,14 @@ def _blocks() -> dict[str, Block]:
                 partial(_pareto, filter_name, scenario),
             )
     blocks["cone-held-out"] = Block(_held_out_cells, _held_out)
+    for env_id in DEMO_ENVS:
+        blocks[f"consistency/{_mission(env_id)}"] = Block(
+            partial(consistency_cells, env_id), partial(_consistency, env_id)
+        )
+    for scenario in SCENARIOS:
+        blocks[f"horizon/{scenario}"] = Block(
+            partial(horizon_cells, scenario), partial(_horizon, scenario)
+        )
     for env_id in DEMO_ENVS:
         blocks[f"who-wins/{_mission(env_id)}"] = Block(
             partial(_mission_cells, env_id), partial(_who_wins, env_id)
