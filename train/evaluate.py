@@ -58,7 +58,8 @@ class PolicyResult:
         return np.array([ep[key] for ep in self.episodes if key in ep], dtype=float)
 
     def summary(self) -> dict[str, Any]:
-        """Median with its bootstrap 95 % confidence interval and the 5-95 % range of each
+        """Median with its bootstrap 95 % confidence interval, the 5-95 % range and the extremes
+        (the worst episode's value: ``max`` of a cost or miss, ``min`` of a clearance) of each
         metric, and the safety violation rate (computed once per number of episodes: the
         bootstraps are most of a summary's cost)."""
         if self._summary is not None and self._summary[0] == len(self.episodes):
@@ -73,6 +74,8 @@ class PolicyResult:
                     "ci95": [lo, hi],
                     "p05": float(np.percentile(values, 5)),
                     "p95": float(np.percentile(values, 95)),
+                    "min": float(values.min()),
+                    "max": float(values.max()),
                 }
         violations = self.column("violation")
         if violations.size:
