@@ -11,6 +11,7 @@ episodes, seeds 0-999 (the held-out blocks say their seeds). The blocks:
 
 - ``headline``: the demo's policies on each mission and scenario (the README and home page);
 - ``results/<Mission>/<scenario>``: every law and every shipped agent (all training seeds);
+- ``tails/<Mission>/<scenario>``: the same policies' 95th percentile and worst episode;
 - ``straight-in``: EO and OSA on the rendezvous with V_v(0) = [10, 2, 2];
 - ``pareto/<filter>/<scenario>``: EO's family on the obstacle mission (its paper law, the fixed
   margins, the chance-constrained cone; ``train.pareto.settings``) with one filter;
@@ -115,6 +116,30 @@ def _report(cells: list[Cell]) -> str:
         + "\n".join(report_lines(meta)).strip("\n")
         + "\n"
     )
+
+
+def _tails(env_id: str, scenario: str) -> str:
+    """Each policy's median, 95th percentile and worst episode of J and of the miss (the
+    obstacle mission: of J_t + J_c and of the closest approach, whose worst is its least);
+    an agent's row per training seed."""
+    from train.demo import label, significant
+    from train.evaluate import METRICS
+
+    cells = policy_cells(env_id, scenario, full=True)
+    avoids = "violation_rate" in summary_of(cells[0])
+    metrics = ("cost_paper", "min_obstacle_distance") if avoids else ("cost", "miss_distance")
+    head = " | ".join(f"{METRICS[m]}: median / {'5' if m.startswith('min') else '95'} % / worst"
+                      for m in metrics)  # fmt: skip
+    lines = [f"| policy | {head} |", "|---|---|---|"]
+    for cell, s in zip(cells, _summaries(cells), strict=True):
+        parts = []
+        for m in metrics:
+            low = m.startswith("min")  # a clearance: its bad tail is its low end
+            v = s[m]
+            tail, worst = (v["p05"], v["min"]) if low else (v["p95"], v["max"])
+            parts.append(f"{significant(v['median'])} / {significant(tail)} / {significant(worst)}")
+        lines.append(f"| {label(cell.policy)} | " + " | ".join(parts) + " |")
+    return f"{_seeds(cells[0])}:\n\n" + "\n".join(lines) + "\n"
 
 
 def _straight_in_cells() -> list[Cell]:
@@ -322,6 +347,10 @@ def _blocks() -> dict[str, Block]:
             blocks[f"results/{_mission(env_id)}/{scenario}"] = Block(
                 partial(policy_cells, env_id, scenario, True),
                 partial(_full_report, env_id, scenario),
+            )
+            blocks[f"tails/{_mission(env_id)}/{scenario}"] = Block(
+                partial(policy_cells, env_id, scenario, True),
+                partial(_tails, env_id, scenario),
             )
     blocks["straight-in"] = Block(_straight_in_cells, lambda: _report(_straight_in_cells()))
     for filter_name in PARETO_FILTERS:
