@@ -95,7 +95,7 @@ def _commit() -> dict[str, Any]:
     def git(*args: str) -> str:
         return subprocess.run(
             ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True
-        ).stdout.strip()
+        ).stdout.rstrip()  # not the first status line's leading space
 
     try:
         head = git("rev-parse", "--short=12", "HEAD")
