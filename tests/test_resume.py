@@ -153,3 +153,35 @@ def test_checkpoints_redo_at_most_a_twentieth_of_the_budget_or_one_rollout() -> 
     assert every % (64 * 256) == 0 and 0.04 * 3_000_000 < every <= 0.05 * 3_000_000
     assert checkpoint_every({"n_timesteps": 1024, "n_envs": 2, "n_steps": 128}) == 256
     assert checkpoint_every({**big, "checkpoint_freq": 40_000}) == 2 * 64 * 256
+
+
+@pytest.mark.slow
+def test_a_run_that_died_in_its_final_evaluation_resumes_to_the_same_end(
+    uninterrupted: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A crash after learning ended (in the final evaluation) leaves the checkpoint of the
+    last step: the resume trains nothing more and ends as the uninterrupted run."""
+    import train.ppo as ppo
+
+    hp = ppo.load_hyperparams(
+        "VisionGuidance/Rendezvous-v0", "residual", smoke=True, overrides=["checkpoint_freq=256"]
+    )
+    hp["n_timesteps"] = 2048
+
+    def crash(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("died in the final evaluation")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(ppo, "final_evaluation", crash)
+        with pytest.raises(RuntimeError, match="died in the final evaluation"):
+            ppo.train("VisionGuidance/Rendezvous-v0", "residual", 4, hp, tmp_path, False)
+    run = tmp_path.joinpath(*RUN)
+    assert _checkpoint_step(run) == 2048 and (run / "failed.txt").exists()
+    ppo.train("VisionGuidance/Rendezvous-v0", "residual", 4, hp, tmp_path, False, resume=True)
+    assert not (run / "failed.txt").exists()
+    assert json.loads((run / "meta.json").read_text())["resumed_from"] == [2048]
+    assert (run / "evaluations.csv").read_text() == (uninterrupted / "evaluations.csv").read_text()
+    mine, theirs = _params(run / "final_model.zip"), _params(uninterrupted / "final_model.zip")
+    assert all(np.array_equal(mine[k], theirs[k]) for k in theirs)
+    final = json.loads((run / "final_eval.json").read_text())
+    assert final["random"] == json.loads((uninterrupted / "final_eval.json").read_text())["random"]

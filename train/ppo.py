@@ -685,7 +685,7 @@ def _train_in(
             agent_now = TrainedAgent(run_dir, "final", eval_vec.unwrapped, finished=False)
             cost = _median_cost(agent_now, eval_vec, EVAL_SEED)
             self.logger.record("eval/median_cost", cost)
-            curve.append([self.num_timesteps, cost, baselines["eo"], baselines["osa"]])
+            curve.append([model.num_timesteps, cost, baselines["eo"], baselines["osa"]])
             write_curve()
             if cost < self.best:
                 self.best = cost
@@ -715,8 +715,9 @@ def _train_in(
             progress_bar=progress_bar,
             reset_num_timesteps=checkpoint is None,
         )
-    elif callback.restore is not None:
-        restore_random_states(model, callback.restore)
+    else:  # resumed after learning ended (in the final evaluation): the logger, the callback
+        model._setup_learn(0, callback, reset_num_timesteps=False)
+        restore_random_states(model, callback.restore or random_states(model))
     if keeps_checkpoints:  # learning done: a kill in the final evaluation redoes none of it
         callback.checkpoint()
     callback.evaluate()
