@@ -32,13 +32,14 @@ import hashlib
 import io
 import json
 import re
-import shutil
 import time
 import tokenize
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from train.chunks import ChunkStore
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "data" / "cells"
@@ -339,8 +340,9 @@ def _episodes(chunk: Chunk) -> list[dict[str, float]]:
     return chunk["episodes"] if isinstance(chunk, dict) else chunk
 
 
-def _chunk_path(cell: Cell, key: str, start: int) -> Path:
-    return CACHE / cell.name / f"{key}-{start:07d}.json"
+def _store(cell: Cell, key: str) -> ChunkStore:
+    """The finished chunks of ``cell`` under ``key`` (named by their first episode)."""
+    return ChunkStore(CACHE / cell.name, key)
 
 
 def compute(
@@ -365,16 +367,14 @@ def compute(
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     sources = Sources()
     todo = stale(cells, sources)
-    keys = {cell: cell.key(sources) for cell in todo}
-    for cell in todo:  # chunks of an earlier key can never be used again
-        for path in (CACHE / cell.name).glob("*.json"):
-            if not path.name.startswith(keys[cell] + "-"):
-                path.unlink()
+    stores = {cell: _store(cell, cell.key(sources)) for cell in todo}
+    for store in stores.values():  # chunks of an earlier key can never be used again
+        store.discard_others()
     missing = [
         (cell, start, n)
         for cell in todo
         for start, n in cell.chunks()
-        if not _chunk_path(cell, keys[cell], start).exists()
+        if not stores[cell].has(f"{start:07d}")
     ]
     cached = sum(len(c.chunks()) for c in todo) - len(missing)
     log(
@@ -392,13 +392,12 @@ def compute(
     def store_chunk(cell: Cell, start: int, chunk: Chunk) -> None:
         from train.consistency import merge
 
-        path = _chunk_path(cell, keys[cell], start)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(path, json.dumps(chunk))
-        paths = [_chunk_path(cell, keys[cell], s) for s, _ in cell.chunks()]
-        if not all(p.exists() for p in paths):
+        store = stores[cell]
+        store.save(f"{start:07d}", chunk)
+        names = [f"{s:07d}" for s, _ in cell.chunks()]
+        if not all(store.has(name) for name in names):
             return
-        chunks = [json.loads(p.read_text()) for p in paths]
+        chunks = [store.load(name) for name in names]
         result = PolicyResult(cell.policy)
         for part in chunks:
             result.episodes += _episodes(part)
@@ -409,7 +408,7 @@ def compute(
         if cell.options:
             summary["options"] = {k: _thaw(v) for k, v in cell.options}
         record = {
-            "key": keys[cell],
+            "key": store.key,
             "cell": {
                 "env_id": cell.env_id, "config": cell.env_kwargs, "policy": cell.policy,
                 "options": {k: _thaw(v) for k, v in cell.options}, "episodes": cell.episodes,
@@ -421,14 +420,14 @@ def compute(
             },
         }  # fmt: skip
         atomic_write_text(DATA / f"{cell.name}.json", json.dumps(record, indent=1) + "\n")
-        shutil.rmtree(CACHE / cell.name, ignore_errors=True)
+        store.clear()
 
     from train.progress import progress as default_progress
 
     total = float(sum(n for _, _, n in missing))
     for cell in todo:  # cells whose chunks are all cached: stored now
-        if all(_chunk_path(cell, keys[cell], s).exists() for s, _ in cell.chunks()):
-            store_chunk(cell, 0, json.loads(_chunk_path(cell, keys[cell], 0).read_text()))
+        if all(stores[cell].has(f"{s:07d}") for s, _ in cell.chunks()):
+            store_chunk(cell, 0, stores[cell].load(f"{0:07d}"))
     with (progress or default_progress)(total, "results") as update:
         if backend == "ray":
             from train.sweep import ray_map

@@ -28,6 +28,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from train.chunks import ChunkStore
 from train.evaluate import PolicyResult, _fmt, load_policy, run_batch, seed_problem
 from train.files import atomic_open, atomic_write_text
 
@@ -145,26 +146,20 @@ def run_task(env_id: str, env_kwargs: dict[str, Any], task: Task) -> list[dict[s
 
 
 def _run_serial(
-    grid: Grid, tasks: Sequence[Task], done: Callable[[Task], None]
+    grid: Grid,
+    tasks: Sequence[Task],
+    done: Callable[[Task], None],
+    finished: Callable[[Task, list[dict[str, float]]], None] | None = None,
 ) -> list[list[dict[str, float]]]:
     cells = grid.cells()
     out = []
     for task in tasks:
         out.append(run_task(grid.env_id, cells[task.cell], task))
-        done(task)
+        if finished is not None:
+            finished(task, out[-1])
+        else:
+            done(task)
     return out
-
-
-def _run_ray(
-    grid: Grid,
-    tasks: Sequence[Task],
-    done: Callable[[Task], None],
-    num_cpus: int | None,
-    address: str | None,
-) -> list[list[dict[str, float]]]:
-    cells = grid.cells()
-    args = [(grid.env_id, cells[t.cell], t) for t in tasks]
-    return ray_map(run_task, args, lambda i: done(tasks[i]), num_cpus, address)
 
 
 def ray_map(
@@ -214,18 +209,27 @@ def ray_map(
             ray.shutdown()
 
 
+def task_name(grid: Grid, task: Task) -> str:
+    """A task's name in a ``ChunkStore``: its cell, policy and first seed."""
+    return f"{task.cell:04d}-{grid.policies.index(task.policy):03d}-{task.seed}"
+
+
 def run_sweep(
     grid: Grid,
     backend: str = "serial",
     num_cpus: int | None = None,
     address: str | None = None,
     progress: Callable[[int], None] | None = None,
+    store: ChunkStore | None = None,
 ) -> list[list[PolicyResult]]:
     """Run every task of ``grid`` on ``backend`` and merge them: for each cell, one
     ``PolicyResult`` per policy (in ``grid.policies`` order) with its episodes in seed order.
 
-    With Ray already initialised by the caller, that session is used (``num_cpus`` and
-    ``address`` then do not apply) and left running.
+    With a ``store`` (``train.chunks``), each finished task is saved there as it ends and the
+    tasks already stored are read instead of run (``progress`` counts only the tasks run), so
+    a run that was interrupted continues with the same numbers. With Ray already initialised
+    by the caller, that session is used (``num_cpus`` and ``address`` then do not apply) and
+    left running.
 
     Raises:
         ValueError: an unknown backend.
@@ -234,15 +238,28 @@ def run_sweep(
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     tasks = grid.tasks()
+    stored = {t: store.load(task_name(grid, t)) for t in tasks} if store is not None else {}
+    todo = [t for t in tasks if stored.get(t) is None]
 
     def done(task: Task) -> None:
         if progress is not None:
             progress(task.episodes)
 
+    def finished(task: Task, episodes: list[dict[str, float]]) -> None:
+        if store is not None:
+            store.save(task_name(grid, task), episodes)
+        done(task)
+
     if backend == "ray":
-        chunks = _run_ray(grid, tasks, done, num_cpus, address)
+        cells = grid.cells()
+        args = [(grid.env_id, cells[t.cell], t) for t in todo]
+        ran = ray_map(
+            run_task, args, None, num_cpus, address, lambda i, eps: finished(todo[i], eps)
+        )
     else:
-        chunks = _run_serial(grid, tasks, done)
+        ran = _run_serial(grid, todo, done, finished)
+    by_task = dict(zip(todo, ran, strict=True))
+    chunks = [by_task[t] if t in by_task else stored[t] for t in tasks]
     merged = [[PolicyResult(p) for p in grid.policies] for _ in grid.cells()]
     for task, episodes in sorted(
         zip(tasks, chunks, strict=True), key=lambda tc: (tc[0].cell, tc[0].seed)
