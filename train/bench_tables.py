@@ -135,6 +135,7 @@ class Recorder:
         self.load_start = list(os.getloadavg())
         self.started = time.perf_counter()
         self.date = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+        self.code = _commit()  # the code as the run starts
 
     def write(self, path: str | Path, setup: str, tables: Sequence[Table]) -> None:
         """Write the record of the run to ``path`` (JSON, whole or not at all): ``setup``,
@@ -155,7 +156,7 @@ class Recorder:
                 "date": self.date,
                 "wall_s": time.perf_counter() - self.started,
                 "versions": _versions(),
-                **_commit(),
+                **self.code,
             },
             "tables": [
                 {"key": t.key, "title": t.title, "columns": t.columns, "rows": t.rows,
