@@ -254,9 +254,23 @@ def render(path: Path, key: str | None = None) -> str:
     return "\n".join(parts)
 
 
+MARKERS = ("format", "script", "provenance")
+"""A JSON file in ``BENCH`` with none of these top-level fields is another tool's (a study's
+own record, e.g. ``benchmarks/soak.py``'s), not a benchmark record; one with some of them is
+a record, checked in full."""
+
+
+def _is_record(path: Path) -> bool:
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return True  # refused when rendered, naming the file
+    return not isinstance(data, dict) or any(k in data for k in MARKERS)
+
+
 def records(folder: Path | None = None) -> list[Path]:
-    """The committed records, by name."""
-    return sorted((folder or BENCH).glob("*.json"))
+    """The committed benchmark records (``MARKERS``), by name."""
+    return sorted(p for p in (folder or BENCH).glob("*.json") if _is_record(p))
 
 
 def blocks(folder: Path | None = None) -> dict[str, Block]:
