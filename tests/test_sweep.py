@@ -60,9 +60,10 @@ def test_sweep_equals_evaluate_of_each_cell() -> None:
     of ``evaluate`` of the cell (one batch of 7), the decision time apart."""
     grid = Grid(ENV, ("eo", "osa"), 7, seed=11, base={"scenario": "random"},
                 axes={"sigma": [0.5, 2.0]}, chunk=3)  # fmt: skip
-    done: list[int] = []
+    done: list[float] = []
     results = run_sweep(grid, progress=done.append)
-    assert sum(done) == 2 * 2 * 7
+    assert sum(done) == pytest.approx(2 * 2 * 7)  # fed per step, as fractions of episodes
+    assert len(done) > 2 * 2 * 3  # more often than once per task
     for cell, cell_results in zip(grid.cells(), results, strict=True):
         reference = evaluate(ENV, ["eo", "osa"], 7, seed=11, env_kwargs=cell)
         for got, want in zip(cell_results, reference, strict=True):

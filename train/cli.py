@@ -21,6 +21,7 @@ from train.demo import (
     DEMO_ENVS,  # noqa: E402 - the missions of the demo and the figures
     DEMO_EPISODES,
 )
+from train.evaluate import BATCH
 from train.files import machine, result_stem, results_meta
 from train.horizon import DEFAULT_HORIZONS
 from train.report import report_lines
@@ -110,6 +111,56 @@ def _check_policies(env_id: str, env_kwargs: dict[str, Any], specs: list[str]) -
     return None
 
 
+RESUME_HELP = (
+    "continue an interrupted run into the same --out from its finished chunks (the chunks are "
+    "fixed, so the numbers are those of an uninterrupted run)"
+)
+
+
+def _resume_store(grid: Any, folder: Path, resume: bool, overwrite: bool) -> tuple[Any, str | None]:
+    """The ``ChunkStore`` of ``grid``'s chunks in ``folder`` (``train.chunks``) and the error
+    of a run that would ignore an interrupted one's chunks (``None`` when fine): chunks of this
+    run are continued with ``resume``, dropped with ``overwrite``, refused otherwise."""
+    from train.chunks import ChunkStore
+    from train.sweep import grid_key
+
+    store = ChunkStore(folder, grid_key(grid))
+    stored = store.stored()
+    if stored and not resume and not overwrite:
+        return store, (
+            f"an interrupted run left {len(stored)} of {len(grid.tasks())} chunks in "
+            f"{str(folder)!r}: pass --resume to continue it, or --overwrite to start over"
+        )
+    return store, None
+
+
+def _open_store(store: Any, overwrite: bool) -> None:
+    """Prepare ``store`` for the run: emptied with ``overwrite``, else rid of the chunks of
+    other code or settings (said on stderr)."""
+    if overwrite:
+        store.clear()
+        return
+    dropped = store.discard_others()
+    if dropped:
+        print(
+            f"note: {dropped} chunks of another run (other code or settings) in "
+            f"{store.folder} discarded",
+            file=sys.stderr,
+        )
+    if store.stored():
+        print(f"resuming from {len(store.stored())} finished chunks in {store.folder}",
+              file=sys.stderr)  # fmt: skip
+
+
+def _close_store(store: Any) -> None:
+    """The run's output is written: its chunks go (and their folder if empty)."""
+    store.clear()
+    try:
+        store.folder.parent.rmdir()
+    except OSError:  # other runs' chunks are still there
+        pass
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """``vision-guidance evaluate``: table on stdout, CSV/JSON under ``--out``; 2 on bad input."""
     from train.evaluate import evaluate, markdown_table, seed_problem, write_results
@@ -133,10 +184,40 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if problem:
         print(f"error: --{problem}", file=sys.stderr)
         return 2
+    if args.chunk < 1:
+        print(f"error: --chunk must be at least 1, got {args.chunk}", file=sys.stderr)
+        return 2
+    if args.resume and not args.vectorized:
+        print("error: --resume continues batched runs (chunks); not with --no-vectorized",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    from train.sweep import Grid, run_sweep, task_name
+
     stems = [result_stem(env_id, env_kwargs) for env_id in args.env]
+    outputs = [out_dir / f"{stem}.{ext}" for stem in stems for ext in ("csv", "json")]
+    if args.resume and all(p.exists() for p in outputs) and not args.overwrite:
+        print(f"error: {outputs[0]} and the rest exist: that run finished, nothing to resume",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    grids: dict[str, Any] = {}
+    stores: dict[str, Any] = {}
+    if args.vectorized:
+        try:
+            for env_id in args.env:
+                grids[env_id] = Grid(env_id, tuple(args.policy), args.episodes, args.seed,
+                                     env_kwargs, {}, args.chunk)  # fmt: skip
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        for env_id, stem in zip(args.env, stems, strict=True):
+            stores[env_id], problem = _resume_store(
+                grids[env_id], out_dir / ".chunks" / stem, args.resume, args.overwrite
+            )
+            if problem:
+                print(f"error: {problem}", file=sys.stderr)
+                return 2
     problem = _refuse_existing(
-        [out_dir / f"{stem}.{ext}" for stem in stems for ext in ("csv", "json")],
-        args.overwrite,
+        [p for p in outputs if p.exists() and not args.resume], args.overwrite
     ) or _writable_dir(out_dir, "--out")
     if problem:
         print(f"error: {problem}", file=sys.stderr)
@@ -144,11 +225,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     for env_id in args.env:
         t0 = time.perf_counter()
         try:
-            with _progress(args.episodes * len(args.policy), env_id) as update:
-                results = evaluate(
-                    env_id, args.policy, args.episodes, args.seed, env_kwargs, update,
-                    args.vectorized,
-                )  # fmt: skip
+            if args.vectorized:  # chunk by chunk, each kept until the output is written
+                grid, store = grids[env_id], stores[env_id]
+                _open_store(store, args.overwrite)
+                left = sum(t.episodes for t in grid.tasks() if not store.has(task_name(grid, t)))
+                with _progress(left, env_id) as update:
+                    (results,) = run_sweep(grid, progress=update, store=store)
+            else:
+                with _progress(args.episodes * len(args.policy), env_id) as update:
+                    results = evaluate(
+                        env_id, args.policy, args.episodes, args.seed, env_kwargs, update, False
+                    )
         except (ValueError, gym.error.Error) as exc:  # after the progress, the last line
             print(f"error: {exc}", file=sys.stderr)
             return 2
@@ -160,6 +247,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         where = "batched env" if args.vectorized else "single env"
         seeds = f"{where}, seeds {args.seed}-{args.seed + args.episodes - 1}"
         paths = write_results(results, out_dir, stem, meta)
+        if args.vectorized:
+            _close_store(stores[env_id])
         print(
             f"\n### {env_id}  ({args.episodes} episodes, {seeds}, "
             f"{env_kwargs or 'default config'}; median [95 % CI] (5-95 %))\n"
@@ -182,6 +271,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         run_sweep,
         sweep_markdown,
         sweep_rows,
+        task_name,
         write_sweep_table,
     )
 
@@ -228,15 +318,26 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         for cell in grid.cells()
         for ext in ("csv", "json")
     ]
-    problem = _refuse_existing(planned, args.overwrite) or _writable_dir(out_dir, "--out")
+    if args.resume and all(p.exists() for p in planned) and not args.overwrite:
+        print(f"error: {planned[0]} and the rest exist: that sweep finished, nothing to resume",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    store, problem = _resume_store(grid, out_dir / ".chunks" / "sweep", args.resume,
+                                   args.overwrite)  # fmt: skip
+    problem = (
+        problem
+        or _refuse_existing([p for p in planned if p.exists() and not args.resume], args.overwrite)
+        or _writable_dir(out_dir, "--out")
+    )
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    total = grid.episodes * len(grid.policies) * len(grid.cells())
+    _open_store(store, args.overwrite)
+    total = sum(t.episodes for t in grid.tasks() if not store.has(task_name(grid, t)))
     t0 = time.perf_counter()
     try:
         with _progress(total, f"sweep ({args.backend})") as update:
-            results = run_sweep(grid, args.backend, args.num_cpus, args.address, update)
+            results = run_sweep(grid, args.backend, args.num_cpus, args.address, update, store)
     except Exception as exc:  # noqa: BLE001 - a task's failure (on Ray: RayTaskError)
         cause = getattr(exc, "cause", None) or exc
         text = " ".join(str(cause).split())[:300]
@@ -256,6 +357,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         paths += write_results(cell_results, out_dir, result_stem(grid.env_id, cell), meta)
     rows = sweep_rows(grid, results)
     paths += write_sweep_table(out_dir, grid, rows)
+    _close_store(store)
     seeds = f"seeds {grid.seed}-{grid.seed + grid.episodes - 1}"
     print(
         f"\n### {grid.env_id}  ({grid.episodes} episodes per cell and policy, {seeds}, "
@@ -770,6 +872,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the episodes in the batched env (default) or in single envs (the same "
         "episodes: seeds seed..seed+N-1)",
     )
+    ev.add_argument(
+        "--chunk", type=int, default=BATCH,
+        help="episodes per batch of the native env (the unit a --resume continues from)",
+    )  # fmt: skip
+    ev.add_argument("--resume", action="store_true", help=RESUME_HELP)
     ev.set_defaults(func=cmd_evaluate)
 
     sw = sub.add_parser(
@@ -803,6 +910,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--address", default=None, help="an existing Ray cluster (ray.init address)")
     sw.add_argument("--out", default="results/sweep", help="output folder")
     sw.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
+    sw.add_argument("--resume", action="store_true", help=RESUME_HELP)
     sw.set_defaults(func=cmd_sweep)
 
     fig = sub.add_parser("figures", help="the paper's figures from one seeded run of each mission")

@@ -214,6 +214,17 @@ def _files_hash(paths: Iterable[Path]) -> str:
     return h.hexdigest()
 
 
+def folder_hash(folder: Path) -> str:
+    """The hash of a folder's files (their names relative to it and their ``_code``), wherever
+    it is: a trained agent's run folder."""
+    h = hashlib.sha256()
+    for f in sorted(Path(folder).rglob("*")):
+        if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
+            h.update(str(f.relative_to(folder)).encode())
+            h.update(_code(f))
+    return h.hexdigest()
+
+
 def _own(path: Path) -> tuple[str, ...] | None:
     """The laws that alone run ``path`` (``OWN_SOURCES``), ``None`` for a shared file."""
     rel = path.relative_to(ROOT).as_posix()

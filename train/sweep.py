@@ -28,8 +28,16 @@ from typing import Any
 
 import gymnasium as gym
 
-from train.chunks import ChunkStore
-from train.evaluate import PolicyResult, _fmt, load_policy, run_batch, seed_problem
+from train.chunks import ChunkStore, key_of
+from train.evaluate import (
+    PolicyResult,
+    _BatchProgress,
+    _fmt,
+    decisions_per_episode,
+    load_policy,
+    run_batch,
+    seed_problem,
+)
 from train.files import atomic_open, atomic_write_text
 
 BACKENDS = ("serial", "ray")
@@ -130,35 +138,55 @@ class Grid:
         ]
 
 
-def run_task(env_id: str, env_kwargs: dict[str, Any], task: Task) -> list[dict[str, float]]:
+def run_task(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    task: Task,
+    progress: Callable[[float], Any] | None = None,
+) -> list[dict[str, float]]:
     """The episodes of one task in the native batched env: per-episode metrics in seed order
-    (``run_batch``; ``seed`` of each is its episode's seed)."""
+    (``run_batch``; ``seed`` of each is its episode's seed); ``progress`` is fed the episodes
+    done as fractions while the batch runs (``task.episodes`` in all)."""
     env = gym.make(env_id, **env_kwargs)
     policy = load_policy(task.policy, env)
     vec = gym.make_vec(
         env_id, num_envs=task.episodes, vectorization_mode="vector_entry_point", **env_kwargs
     )
+    ticks = _BatchProgress(progress, task.episodes, decisions_per_episode(env))
     try:
-        return run_batch(vec, policy, task.seed)
+        episodes = run_batch(vec, policy, task.seed, ticks)
     finally:
         vec.close()
         env.close()
+    ticks.finish()
+    return episodes
+
+
+def grid_key(grid: Grid) -> str:
+    """The key of a grid's chunks in a ``ChunkStore``: the grid (env, policies, seeds,
+    configs, chunk size) and the sources its episodes run, a trained agent's folder too
+    (``train.results.source_hash``), so no chunk of other code or settings is reused."""
+    from train.results import folder_hash, source_hash
+
+    agents = [folder_hash(Path(p[4:])) for p in grid.policies if p.startswith("ppo:")]
+    return key_of(
+        grid.env_id, grid.policies, grid.episodes, grid.seed, grid.base, grid.axes, grid.chunk,
+        source_hash(), agents,
+    )  # fmt: skip
 
 
 def _run_serial(
     grid: Grid,
     tasks: Sequence[Task],
-    done: Callable[[Task], None],
+    progress: Callable[[float], Any] | None = None,
     finished: Callable[[Task, list[dict[str, float]]], None] | None = None,
 ) -> list[list[dict[str, float]]]:
     cells = grid.cells()
     out = []
     for task in tasks:
-        out.append(run_task(grid.env_id, cells[task.cell], task))
+        out.append(run_task(grid.env_id, cells[task.cell], task, progress))
         if finished is not None:
             finished(task, out[-1])
-        else:
-            done(task)
     return out
 
 
@@ -219,7 +247,7 @@ def run_sweep(
     backend: str = "serial",
     num_cpus: int | None = None,
     address: str | None = None,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[float], Any] | None = None,
     store: ChunkStore | None = None,
 ) -> list[list[PolicyResult]]:
     """Run every task of ``grid`` on ``backend`` and merge them: for each cell, one
@@ -241,23 +269,21 @@ def run_sweep(
     stored = {t: store.load(task_name(grid, t)) for t in tasks} if store is not None else {}
     todo = [t for t in tasks if stored.get(t) is None]
 
-    def done(task: Task) -> None:
-        if progress is not None:
-            progress(task.episodes)
-
     def finished(task: Task, episodes: list[dict[str, float]]) -> None:
         if store is not None:
             store.save(task_name(grid, task), episodes)
-        done(task)
+
+    def finished_on_ray(i: int, episodes: list[dict[str, float]]) -> None:
+        finished(todo[i], episodes)
+        if progress is not None:  # a Ray task's progress: whole when it ends
+            progress(todo[i].episodes)
 
     if backend == "ray":
         cells = grid.cells()
         args = [(grid.env_id, cells[t.cell], t) for t in todo]
-        ran = ray_map(
-            run_task, args, None, num_cpus, address, lambda i, eps: finished(todo[i], eps)
-        )
+        ran = ray_map(run_task, args, None, num_cpus, address, finished_on_ray)
     else:
-        ran = _run_serial(grid, todo, done, finished)
+        ran = _run_serial(grid, todo, progress, finished)
     by_task = dict(zip(todo, ran, strict=True))
     chunks = [by_task[t] if t in by_task else stored[t] for t in tasks]
     merged = [[PolicyResult(p) for p in grid.policies] for _ in grid.cells()]
