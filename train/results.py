@@ -299,8 +299,9 @@ def orphans(cells: Sequence[Cell]) -> list[Path]:
 
 
 Chunk = list[dict[str, float]] | dict[str, Any]
-"""A finished chunk: its per-episode metrics, or, for a cell of a ``diagnostics`` config,
-``{"episodes": [...], "nees_steps": NeesSteps.record()}``."""
+"""A finished chunk: ``{"episodes": [...], "wall_s": its wall time [s]}`` and, for a cell of
+a ``diagnostics`` config, ``"nees_steps": NeesSteps.record()``; or (as stored by earlier
+versions) the per-episode metrics alone."""
 
 
 def run_chunk(
@@ -334,6 +335,7 @@ def run_chunk(
         if steps is not None:
             steps(info, live)
 
+    t0 = time.perf_counter()
     try:
         episodes = run_batch(vec, policy, cell.seed + start, on_step)
     finally:
@@ -342,9 +344,10 @@ def run_chunk(
     ticks.finish()
     for ep in episodes:
         ep["index"] = ep.get("index", 0.0) + float(start)
+    chunk: dict[str, Any] = {"episodes": episodes, "wall_s": time.perf_counter() - t0}
     if steps is not None:
-        return {"episodes": episodes, "nees_steps": steps.record()}
-    return episodes
+        chunk["nees_steps"] = steps.record()
+    return chunk
 
 
 def _episodes(chunk: Chunk) -> list[dict[str, float]]:
@@ -398,7 +401,6 @@ def compute(
     if not todo:
         return 0
     DATA.mkdir(parents=True, exist_ok=True)
-    started = {cell: time.perf_counter() for cell in todo}
 
     def store_chunk(cell: Cell, start: int, chunk: Chunk) -> None:
         from train.consistency import merge
@@ -414,8 +416,9 @@ def compute(
             result.episodes += _episodes(part)
         summary = dict(result.summary())
         summary["policy"] = cell.policy
-        if all(isinstance(part, dict) for part in chunks):
+        if all(isinstance(part, dict) and "nees_steps" in part for part in chunks):
             summary["nees_steps"] = merge([part["nees_steps"] for part in chunks])
+        walls = [float(p["wall_s"]) for p in chunks if isinstance(p, dict) and "wall_s" in p]
         if cell.options:
             summary["options"] = {k: _thaw(v) for k, v in cell.options}
         record = {
@@ -426,8 +429,9 @@ def compute(
                 "seeds": [cell.seed, cell.seed + cell.episodes - 1],
             },
             "summary": summary,
-            "provenance": {  # carried, never compared
-                "wall_s": time.perf_counter() - started[cell], "machine": machine(),
+            "provenance": {  # carried, never compared: the chunks' wall time, where known
+                "wall_s": sum(walls) if len(walls) == len(chunks) else None,
+                "machine": machine(),
             },
         }  # fmt: skip
         atomic_write_text(DATA / f"{cell.name}.json", json.dumps(record, indent=1) + "\n")
