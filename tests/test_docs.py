@@ -95,3 +95,12 @@ def test_the_source_key_ignores_docstrings_comments_and_blank_lines_not_code(
     for what, text in code.items():
         path.write_text(text)
         assert results._code(path) != key, what
+    # a string's contents count, blank lines and trailing spaces in it too
+    for a, b in [
+        ('X = """a\n\nb"""\n', 'X = """a\nb"""\n'),
+        ('X = """a  \nb"""\n', 'X = """a\nb"""\n'),
+    ]:
+        path.write_text(a)
+        first = results._code(path)
+        path.write_text(b)
+        assert results._code(path) != first, a

@@ -26,7 +26,7 @@ import numpy as np
 
 import vision_guidance_env
 from policies import make_policy
-from train.evaluate import PolicyResult, run_batch
+from train.evaluate import NeesSteps, PolicyResult, run_batch
 
 MISSIONS = (
     "VisionGuidance/Rendezvous-v0",
@@ -94,27 +94,6 @@ def average_nees_band(samples: int, dof: int = 3, level: float = LEVEL) -> tuple
     k = dof * samples
     tail = (1.0 - level) / 2.0
     return chi2_quantile(tail, k) / samples, chi2_quantile(1.0 - tail, k) / samples
-
-
-class NeesSteps:
-    """``run_batch``'s ``on_step`` that keeps, per step, the time [s] and the sum and count of
-    the finite NEES of the points seen by the live envs; ``record()`` as lists, which add up
-    over batches of the same episodes' steps (``merge``)."""
-
-    def __init__(self) -> None:
-        self.times: list[float] = []
-        self.sums: list[float] = []
-        self.counts: list[int] = []
-
-    def __call__(self, info: dict[str, Any], live: np.ndarray) -> None:
-        values = np.asarray(info["nees"], dtype=float)[live]
-        seen = np.isfinite(values)
-        self.times.append(float(np.asarray(info["time"])[live].max()))
-        self.counts.append(int(seen.sum()))
-        self.sums.append(float(values[seen].sum()) if seen.any() else 0.0)
-
-    def record(self) -> dict[str, list[Any]]:
-        return {"time": self.times, "sum": self.sums, "count": self.counts}
 
 
 def merge(records: Sequence[dict[str, list[Any]]]) -> dict[str, list[Any]]:

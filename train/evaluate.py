@@ -354,6 +354,61 @@ def decisions_per_episode(env: gym.Env) -> int:
     return max(len(mission.step_durations(mission.episode_duration(mission.config))), 1)
 
 
+class NeesSteps:
+    """``run_batch``'s ``on_step`` that keeps, per step, the time [s] and the sum and count of
+    the finite NEES of the points seen by the live envs (the env's ``diagnostics``);
+    ``record()`` as lists, which add up over batches of the same episodes' steps
+    (``train.consistency.merge``)."""
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.sums: list[float] = []
+        self.counts: list[int] = []
+
+    def __call__(self, info: dict[str, Any], live: np.ndarray) -> None:
+        values = np.asarray(info["nees"], dtype=float)[live]
+        seen = np.isfinite(values)
+        self.times.append(float(np.asarray(info["time"])[live].max()))
+        self.counts.append(int(seen.sum()))
+        self.sums.append(float(values[seen].sum()) if seen.any() else 0.0)
+
+    def record(self) -> dict[str, list[Any]]:
+        return {"time": self.times, "sum": self.sums, "count": self.counts}
+
+
+def run_chunk(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    spec: str,
+    seed: int,
+    n: int,
+    progress: Callable[[float], Any] | None = None,
+    options: dict[str, Any] | None = None,
+    on_step: Callable[[dict[str, Any], np.ndarray], None] | None = None,
+) -> list[dict[str, float]]:
+    """One chunk of a long run: the single env's episodes of seeds ``seed .. seed + n - 1`` of
+    policy ``spec`` (with the law's ``options``, if any) in one native batch of ``n`` envs;
+    per-episode metrics in seed order (``run_batch``). ``progress`` is fed the episodes done as
+    fractions while the batch runs (``n`` in all); ``on_step`` sees every step's info."""
+    env = gym.make(env_id, **env_kwargs)
+    policy = make_policy(spec, env, **options) if options else load_policy(spec, env)
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
+    ticks = _BatchProgress(progress, n, decisions_per_episode(env))
+
+    def step(info: dict[str, Any], live: np.ndarray) -> None:
+        ticks(info, live)
+        if on_step is not None:
+            on_step(info, live)
+
+    try:
+        episodes = run_batch(vec, policy, seed, step)
+    finally:
+        vec.close()
+        env.close()
+    ticks.finish()
+    return episodes
+
+
 def evaluate(
     env_id: str,
     policy_specs: Sequence[str],

@@ -160,7 +160,7 @@ class Cell:
         h.update(json.dumps([self.env_id, self.config, self.policy, self.options]).encode())
         h.update(f"{self.episodes}:{self.seed}:{CHUNK}:{sources(self.policy)}".encode())
         if self.policy.startswith("ppo:"):
-            h.update(_files_hash([ROOT / self.policy[4:]]).encode())
+            h.update(folder_hash(ROOT / self.policy[4:]).encode())
         return h.hexdigest()[:16]
 
     def chunks(self) -> list[tuple[int, int]]:
@@ -171,7 +171,8 @@ class Cell:
 def _code(path: Path) -> bytes:
     """What of a file its results depend on: a Python file's lines without its docstrings
     (every statement that is a bare string), comments, trailing spaces and blank lines, which
-    change no number (the same on every Python version); any other file's bytes."""
+    change no number (the same on every Python version), a string's contents kept whole; any
+    other file's bytes."""
     if path.suffix != ".py":
         return path.read_bytes()
     source = path.read_text()
@@ -191,38 +192,47 @@ def _code(path: Path) -> bytes:
             if alone:  # a statement of its own lines (not after code on its first line)
                 for i in range(node.lineno - 1, node.end_lineno):
                     lines[i] = ""
-    comments = [
-        tok.start
-        for tok in tokenize.generate_tokens(io.StringIO(source).readline)
-        if tok.type == tokenize.COMMENT
-    ]
-    for row, col in comments:
-        if lines[row - 1]:  # not already blanked with a docstring
+    verbatim: set[int] = set()  # the lines a string value continues on: kept as they are
+    for tok in tokenize.generate_tokens(io.StringIO(source).readline):
+        if tok.type == tokenize.COMMENT and lines[tok.start[0] - 1]:
+            row, col = tok.start
             lines[row - 1] = lines[row - 1][:col]
-    kept = [line.rstrip() for line in lines if line.strip()]
+        elif tok.type == tokenize.STRING and tok.end[0] > tok.start[0]:
+            if lines[tok.start[0] - 1]:  # not a docstring blanked above
+                verbatim.update(range(tok.start[0] - 1, tok.end[0] - 1))  # all but its last
+    kept = [
+        line if i in verbatim else line.rstrip()
+        for i, line in enumerate(lines)
+        if i in verbatim or line.strip()
+    ]
     return "\n".join(kept).encode()
 
 
-def _files_hash(paths: Iterable[Path]) -> str:
+def _files_hash(paths: Iterable[Path], base: Path = ROOT) -> str:
+    """The hash of the files under ``paths`` (each a file or a folder): their names relative to
+    ``base`` and their ``_code``."""
     h = hashlib.sha256()
     for root in paths:
         files = sorted(root.rglob("*")) if root.is_dir() else [root]
         for f in files:
             if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
-                h.update(str(f.relative_to(ROOT)).encode())
+                h.update(str(f.relative_to(base)).encode())
                 h.update(_code(f))
     return h.hexdigest()
 
 
+AGENT_FILES = ("config.json", "best_model.zip", "best_vecnormalize.pkl")
+"""What a trained agent's decisions depend on in its run folder (``policies.trained``): its
+config, its model and its normalisation statistics; not its logs, curve or final evaluation."""
+
+
 def folder_hash(folder: Path) -> str:
-    """The hash of a folder's files (their names relative to it and their ``_code``), wherever
-    it is: a trained agent's run folder."""
-    h = hashlib.sha256()
-    for f in sorted(Path(folder).rglob("*")):
-        if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
-            h.update(str(f.relative_to(folder)).encode())
-            h.update(_code(f))
-    return h.hexdigest()
+    """The hash of a trained agent's run folder, wherever it is: its ``AGENT_FILES`` (names
+    relative to the folder), or every file of a folder that has none of them (another
+    layout, e.g. an rl-baselines3-zoo run)."""
+    folder = Path(folder)
+    files = [folder / name for name in AGENT_FILES if (folder / name).is_file()]
+    return _files_hash(files or [folder], base=folder)
 
 
 def _own(path: Path) -> tuple[str, ...] | None:
@@ -307,41 +317,21 @@ versions) the per-episode metrics alone."""
 def run_chunk(
     cell: Cell, start: int, n: int, progress: Callable[[float], Any] | None = None
 ) -> Chunk:
-    """Episodes ``start .. start + n - 1`` of ``cell`` in one native batch: per-episode
-    metrics in seed order (``index`` counted from the cell's first episode); with the env's
-    ``diagnostics``, the per-step NEES sums beside them (``train.consistency.NeesSteps``)."""
-    import gymnasium as gym
-
-    from policies import make_policy
-    from train.consistency import NeesSteps
-    from train.evaluate import _BatchProgress, decisions_per_episode, load_policy, run_batch
+    """Episodes ``start .. start + n - 1`` of ``cell`` in one native batch
+    (``train.evaluate.run_chunk``): per-episode metrics in seed order (``index`` counted from
+    the cell's first episode) and the chunk's wall time; with the env's ``diagnostics``, the
+    per-step NEES sums beside them (``train.evaluate.NeesSteps``)."""
+    from train.evaluate import NeesSteps
+    from train.evaluate import run_chunk as run
 
     kwargs = cell.env_kwargs
-    env = gym.make(cell.env_id, **kwargs)
     spec = cell.policy
     if spec.startswith("ppo:"):
         spec = "ppo:" + str(ROOT / spec[4:])
-    policy = (
-        make_policy(spec, env, **{k: _thaw(v) for k, v in cell.options})
-        if cell.options
-        else load_policy(spec, env)
-    )
-    vec = gym.make_vec(cell.env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
-    ticks = _BatchProgress(progress, n, decisions_per_episode(env))
     steps = NeesSteps() if kwargs.get("diagnostics") else None
-
-    def on_step(info: dict[str, Any], live: Any) -> None:
-        ticks(info, live)
-        if steps is not None:
-            steps(info, live)
-
+    options = {k: _thaw(v) for k, v in cell.options}
     t0 = time.perf_counter()
-    try:
-        episodes = run_batch(vec, policy, cell.seed + start, on_step)
-    finally:
-        vec.close()
-        env.close()
-    ticks.finish()
+    episodes = run(cell.env_id, kwargs, spec, cell.seed + start, n, progress, options, steps)
     for ep in episodes:
         ep["index"] = ep.get("index", 0.0) + float(start)
     chunk: dict[str, Any] = {"episodes": episodes, "wall_s": time.perf_counter() - t0}

@@ -26,18 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-
 from train.chunks import ChunkStore, key_of
-from train.evaluate import (
-    PolicyResult,
-    _BatchProgress,
-    _fmt,
-    decisions_per_episode,
-    load_policy,
-    run_batch,
-    seed_problem,
-)
+from train.evaluate import PolicyResult, _fmt, run_chunk, seed_problem
 from train.files import atomic_open, atomic_write_text
 
 BACKENDS = ("serial", "ray")
@@ -144,33 +134,20 @@ def run_task(
     task: Task,
     progress: Callable[[float], Any] | None = None,
 ) -> list[dict[str, float]]:
-    """The episodes of one task in the native batched env: per-episode metrics in seed order
-    (``run_batch``; ``seed`` of each is its episode's seed); ``progress`` is fed the episodes
-    done as fractions while the batch runs (``task.episodes`` in all)."""
-    env = gym.make(env_id, **env_kwargs)
-    policy = load_policy(task.policy, env)
-    vec = gym.make_vec(
-        env_id, num_envs=task.episodes, vectorization_mode="vector_entry_point", **env_kwargs
-    )
-    ticks = _BatchProgress(progress, task.episodes, decisions_per_episode(env))
-    try:
-        episodes = run_batch(vec, policy, task.seed, ticks)
-    finally:
-        vec.close()
-        env.close()
-    ticks.finish()
-    return episodes
+    """The episodes of one task (``train.evaluate.run_chunk``): per-episode metrics in seed
+    order; ``progress`` is fed the episodes done as fractions while the batch runs."""
+    return run_chunk(env_id, env_kwargs, task.policy, task.seed, task.episodes, progress)
 
 
 def grid_key(grid: Grid) -> str:
-    """The key of a grid's chunks in a ``ChunkStore``: the grid (env, policies, seeds,
-    configs, chunk size) and the sources its episodes run, a trained agent's folder too
-    (``train.results.source_hash``), so no chunk of other code or settings is reused."""
+    """The key of a grid's chunks in a ``ChunkStore``: the grid (env, policies, seeds, its
+    cells' configs in order, chunk size) and the sources its episodes run, a trained agent's
+    files too (``train.results``), so no chunk of other code or settings is reused."""
     from train.results import folder_hash, source_hash
 
     agents = [folder_hash(Path(p[4:])) for p in grid.policies if p.startswith("ppo:")]
     return key_of(
-        grid.env_id, grid.policies, grid.episodes, grid.seed, grid.base, grid.axes, grid.chunk,
+        grid.env_id, grid.policies, grid.episodes, grid.seed, grid.cells(), grid.chunk,
         source_hash(), agents,
     )  # fmt: skip
 
