@@ -197,7 +197,7 @@ def _files_run(env_id: str, law: str) -> set[str]:
 
     import gymnasium as gym
 
-    from policies import make_policy
+    from train.evaluate import load_policy
 
     seen: set[str] = set()
 
@@ -209,7 +209,7 @@ def _files_run(env_id: str, law: str) -> set[str]:
     obs, _ = env.reset(seed=0)
     sys.setprofile(profile)
     try:
-        policy = make_policy(law, env)
+        policy = load_policy(law, env)
         for _ in range(3):
             action, _ = policy.predict(obs, deterministic=True)
             obs, *_ = env.step(action)
@@ -222,12 +222,13 @@ def test_no_other_law_runs_a_law_s_own_sources() -> None:
     """No law runs code of another law's ``OWN_SOURCES`` file (so leaving the file out of its
     cells' keys cannot keep a stale cell current)."""
     from policies import POLICY_NAMES
+    from policies.oracle import ORACLE_NAME
     from train.demo import DEMO_ENVS
 
     owned = {name: laws for name, laws in results.OWN_SOURCES.items() if name.endswith(".py")}
     checked = 0
     for env_id in DEMO_ENVS:
-        for law in POLICY_NAMES:
+        for law in (*POLICY_NAMES, ORACLE_NAME):
             others = [name for name, laws in owned.items() if law not in laws]
             if not others:
                 continue
@@ -261,3 +262,26 @@ def test_the_consistency_rows_from_cells_equal_the_study(store: Path) -> None:
         else:
             assert got[key] == value, key
     assert want["steps"] > 100  # a whole episode's steps, not an empty trace
+
+
+def test_no_shared_source_imports_a_law_s_own_sources() -> None:
+    """No file of ``SOURCES`` outside ``OWN_SOURCES`` imports one of them (the package's
+    ``__init__``, which registers the laws, apart): their code and constants reach no other
+    law."""
+    import ast
+
+    owned = {name[:-3].replace("/", ".") for name in results.OWN_SOURCES if name.endswith(".py")}
+    for source in results.SOURCES:
+        root = results.ROOT / source
+        for path in sorted(root.rglob("*.py")) if root.is_dir() else [root]:
+            rel = path.relative_to(results.ROOT).as_posix()
+            if results._own(path) is not None or rel == "policies/__init__.py":
+                continue
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.ImportFrom) and node.module:
+                    names = {node.module} | {f"{node.module}.{a.name}" for a in node.names}
+                elif isinstance(node, ast.Import):
+                    names = {a.name for a in node.names}
+                else:
+                    continue
+                assert not names & owned, (rel, sorted(names & owned))

@@ -29,6 +29,11 @@ def _summary(path: Path) -> list[dict[str, Any]]:
     return [{k: v for k, v in s.items() if k not in TIMING} for s in meta["summary"]]
 
 
+def _chunks(folder: Path) -> list[Path]:
+    """The finished chunk files under ``folder`` (not a write in progress, a dot file)."""
+    return [p for p in folder.rglob("*.json") if not p.name.startswith(".")]
+
+
 def _kill_after_chunks(args: list[str], chunks: Path, n: int, cwd: Path) -> None:
     """Start ``vision-guidance ARGS``; SIGKILL it once ``n`` chunk files exist under ``chunks``."""
     proc = subprocess.Popen([sys.executable, "-m", "train", *args], cwd=cwd,
@@ -36,7 +41,7 @@ def _kill_after_chunks(args: list[str], chunks: Path, n: int, cwd: Path) -> None
     deadline = time.monotonic() + 300
     try:
         while time.monotonic() < deadline and proc.poll() is None:
-            if len(list(chunks.rglob("*.json"))) >= n:
+            if len(_chunks(chunks)) >= n:
                 proc.send_signal(signal.SIGKILL)
                 break
             time.sleep(0.02)
@@ -52,7 +57,7 @@ def test_evaluate_resumes_after_a_kill(tmp_path: Path) -> None:
     done = run_cli(*common, "--out", str(whole), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     _kill_after_chunks([*common, "--out", str(cut)], cut / ".chunks", 3, tmp_path)
-    kept = len(list((cut / ".chunks").rglob("*.json")))
+    kept = len(_chunks(cut / ".chunks"))
     assert 3 <= kept < 20
     again = run_cli(*common, "--out", str(cut), cwd=tmp_path)  # no --resume: refused
     assert again.returncode == 2
@@ -75,9 +80,14 @@ def test_sweep_resumes_after_a_kill(tmp_path: Path) -> None:
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     assert run_cli(*common, "--out", str(whole), cwd=tmp_path).returncode == 0
     _kill_after_chunks([*common, "--out", str(cut)], cut / ".chunks", 2, tmp_path)
+    kept = len(_chunks(cut / ".chunks"))
+    assert 2 <= kept < 12
+    reordered = [*common[:-1], "camera=['gimbal','inertial']"]  # other cells in that order
+    other = run_cli(*reordered, "--out", str(cut), "--resume", cwd=tmp_path)
+    assert other.returncode == 2 and "other settings" in other.stderr
     resumed = run_cli(*common, "--out", str(cut), "--resume", cwd=tmp_path)
     assert resumed.returncode == 0, resumed.stderr
-    assert "resuming from" in resumed.stderr
+    assert f"resuming from {kept} finished chunks" in resumed.stderr
     for path in sorted(whole.glob("*.csv")):
         if path.name != "sweep.csv":
             assert _csv(cut / path.name) == _csv(path), path.name
@@ -86,10 +96,40 @@ def test_sweep_resumes_after_a_kill(tmp_path: Path) -> None:
 
 def test_chunks_of_other_settings_are_not_used(tmp_path: Path) -> None:
     """Chunks left by a run of other settings (here another first seed) are not a resume of
-    this run: it starts afresh, and --resume says it discarded them."""
+    this run: --resume is refused (they are not deleted unasked); a plain rerun discards them
+    and gives the numbers of a fresh run."""
     first = ["evaluate", "--policy", "eo", "--episodes", "40", "--chunk", "4"]
-    out = tmp_path / "out"
+    out, fresh = tmp_path / "out", tmp_path / "fresh"
     _kill_after_chunks([*first, "--seed", "1", "--out", str(out)], out / ".chunks", 2, tmp_path)
-    other = run_cli(*first, "--seed", "2", "--out", str(out), "--resume", cwd=tmp_path)
+    refused = run_cli(*first, "--seed", "2", "--out", str(out), "--resume", cwd=tmp_path)
+    assert refused.returncode == 2 and "other settings" in refused.stderr
+    assert _chunks(out / ".chunks")  # still there
+    other = run_cli(*first, "--seed", "2", "--out", str(out), cwd=tmp_path)
     assert other.returncode == 0, other.stderr
     assert "of another run" in other.stderr and "discarded" in other.stderr
+    assert run_cli(*first, "--seed", "2", "--out", str(fresh), cwd=tmp_path).returncode == 0
+    assert _csv(out / "rendezvous-v0.csv") == _csv(fresh / "rendezvous-v0.csv")
+
+
+def test_resume_and_overwrite_are_refused_together(tmp_path: Path) -> None:
+    done = run_cli("evaluate", "--episodes", "2", "--resume", "--overwrite", "--out",
+                   str(tmp_path / "o"), cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 2 and "pass one" in done.stderr
+
+
+def test_a_resumed_run_keeps_the_envs_it_finished(tmp_path: Path) -> None:
+    """With several --env, a resume keeps the outputs the interrupted run already wrote (the
+    same settings) and runs the rest."""
+    out = tmp_path / "out"
+    args = ["evaluate", "--policy", "eo", "--episodes", "3", "--out", str(out)]
+    assert run_cli(*args, "--env", "VisionGuidance/Rendezvous-v0", cwd=tmp_path).returncode == 0
+    first = (out / "rendezvous-v0.csv").read_bytes()
+    both = ["--env", "VisionGuidance/Rendezvous-v0", "VisionGuidance/MovingTarget-v0"]
+    resumed = run_cli(*args, *both, "--resume", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "VisionGuidance/Rendezvous-v0: written by the run being resumed; kept" in resumed.stderr
+    assert (out / "rendezvous-v0.csv").read_bytes() == first
+    assert (out / "movingtarget-v0.csv").exists()
+    other = run_cli(*args[:-2], "--episodes", "4", "--out", str(out), *both, "--resume",
+                    cwd=tmp_path)  # fmt: skip
+    assert other.returncode == 2 and "exist" in other.stderr  # another run's outputs: refused

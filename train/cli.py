@@ -119,37 +119,56 @@ RESUME_HELP = (
 
 def _resume_store(grid: Any, folder: Path, resume: bool, overwrite: bool) -> tuple[Any, str | None]:
     """The ``ChunkStore`` of ``grid``'s chunks in ``folder`` (``train.chunks``) and the error
-    of a run that would ignore an interrupted one's chunks (``None`` when fine): chunks of this
-    run are continued with ``resume``, dropped with ``overwrite``, refused otherwise."""
+    of a run that would lose or ignore an interrupted one's chunks (``None`` when fine): this
+    run's chunks are continued with ``resume`` and dropped with ``overwrite`` (refused
+    otherwise); with ``resume``, chunks of other settings or code alone are refused (nothing
+    of this run to continue, and they are not deleted unasked)."""
     from train.chunks import ChunkStore
     from train.sweep import grid_key
 
     store = ChunkStore(folder, grid_key(grid))
-    stored = store.stored()
+    stored, others = store.stored(), store.others()
     if stored and not resume and not overwrite:
         return store, (
             f"an interrupted run left {len(stored)} of {len(grid.tasks())} chunks in "
             f"{str(folder)!r}: pass --resume to continue it, or --overwrite to start over"
+        )
+    if resume and others and not stored:
+        return store, (
+            f"the {len(others)} chunks in {str(folder)!r} are of a run with other settings or "
+            "other code: resume with the interrupted run's arguments, or pass --overwrite "
+            "(without --resume) to start over"
         )
     return store, None
 
 
 def _open_store(store: Any, overwrite: bool) -> None:
     """Prepare ``store`` for the run: emptied with ``overwrite``, else rid of the chunks of
-    other code or settings (said on stderr)."""
+    other settings or code (an earlier interrupted run not resumed; said on stderr)."""
     if overwrite:
         store.clear()
         return
     dropped = store.discard_others()
     if dropped:
         print(
-            f"note: {dropped} chunks of another run (other code or settings) in "
+            f"note: {dropped} chunks of another run (other settings or code) in "
             f"{store.folder} discarded",
             file=sys.stderr,
         )
     if store.stored():
         print(f"resuming from {len(store.stored())} finished chunks in {store.folder}",
               file=sys.stderr)  # fmt: skip
+
+
+def _finished_as(path: Path, meta: dict[str, Any]) -> bool:
+    """Whether the summary JSON at ``path`` records the run ``meta`` describes (the same env,
+    config, policies, seeds and mode): a finished part of the run being resumed."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    keys = ("env_id", "env_kwargs", "policies", "episodes", "seeds", "vectorized")
+    return isinstance(old, dict) and all(old.get(k) == meta.get(k) for k in keys)
 
 
 def _close_store(store: Any) -> None:
@@ -191,16 +210,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print("error: --resume continues batched runs (chunks); not with --no-vectorized",
               file=sys.stderr)  # fmt: skip
         return 2
-    from train.sweep import Grid, run_sweep, task_name
-
-    stems = [result_stem(env_id, env_kwargs) for env_id in args.env]
-    outputs = [out_dir / f"{stem}.{ext}" for stem in stems for ext in ("csv", "json")]
-    if args.resume and all(p.exists() for p in outputs) and not args.overwrite:
-        print(f"error: {outputs[0]} and the rest exist: that run finished, nothing to resume",
+    if args.resume and args.overwrite:
+        print("error: --resume continues a run and --overwrite starts it over: pass one",
               file=sys.stderr)  # fmt: skip
         return 2
+    from train.sweep import Grid, run_sweep, task_name
+
     grids: dict[str, Any] = {}
-    stores: dict[str, Any] = {}
     if args.vectorized:
         try:
             for env_id in args.env:
@@ -209,20 +225,42 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         except ValueError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        for env_id, stem in zip(args.env, stems, strict=True):
-            stores[env_id], problem = _resume_store(
-                grids[env_id], out_dir / ".chunks" / stem, args.resume, args.overwrite
-            )
-            if problem:
-                print(f"error: {problem}", file=sys.stderr)
-                return 2
+    problem = _writable_dir(out_dir, "--out")  # the lock first: a live run is named as such
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    stems = {env_id: result_stem(env_id, env_kwargs) for env_id in args.env}
+    done: set[str] = set()  # with --resume: the envs whose output this run already wrote
+    for env_id, stem in stems.items():
+        paths = [out_dir / f"{stem}.{ext}" for ext in ("csv", "json")]
+        meta = results_meta(env_id, env_kwargs, args.policy, args.episodes, args.seed,
+                            args.vectorized, 0.0)  # fmt: skip
+        if args.resume and all(p.exists() for p in paths) and _finished_as(paths[1], meta):
+            done.add(env_id)
+    if done == set(args.env):
+        print(f"error: the outputs of every env exist in {out_dir}: that run finished, nothing "
+              "to resume", file=sys.stderr)  # fmt: skip
+        return 2
+    stores: dict[str, Any] = {}
+    for env_id in grids:
+        stores[env_id], problem = _resume_store(
+            grids[env_id], out_dir / ".chunks" / stems[env_id], args.resume, args.overwrite
+        )
+        if problem:
+            print(f"error: {problem}", file=sys.stderr)
+            return 2
     problem = _refuse_existing(
-        [p for p in outputs if p.exists() and not args.resume], args.overwrite
-    ) or _writable_dir(out_dir, "--out")
+        [out_dir / f"{stems[e]}.{ext}" for e in args.env if e not in done
+         for ext in ("csv", "json")],
+        args.overwrite,
+    )  # fmt: skip
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
     for env_id in args.env:
+        if env_id in done:
+            print(f"{env_id}: written by the run being resumed; kept", file=sys.stderr)
+            continue
         t0 = time.perf_counter()
         try:
             if args.vectorized:  # chunk by chunk, each kept until the output is written
@@ -258,6 +296,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ray_options_problem(args: argparse.Namespace) -> str | None:
+    """The error of ``--backend``/``--address``/``--num-cpus`` that do not go together."""
+    if args.backend != "ray" and (args.address or args.num_cpus is not None):
+        return "--address and --num-cpus are options of --backend ray"
+    if args.address and args.num_cpus is not None:
+        return "--num-cpus is for a local Ray, not with --address"
+    if args.num_cpus is not None and args.num_cpus < 1:
+        return f"--num-cpus must be at least 1, got {args.num_cpus}"
+    return None
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``vision-guidance sweep``: ``evaluate`` over a grid of configs, as tasks of episode
     chunks run serially or on Ray (train/sweep.py); every check before any work, 2 if one
@@ -288,14 +337,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if args.backend != "ray" and (args.address or args.num_cpus is not None):
-        print("error: --address and --num-cpus are options of --backend ray", file=sys.stderr)
-        return 2
-    if args.address and args.num_cpus is not None:
-        print("error: --num-cpus is for a local Ray, not with --address", file=sys.stderr)
-        return 2
-    if args.num_cpus is not None and args.num_cpus < 1:
-        print(f"error: --num-cpus must be at least 1, got {args.num_cpus}", file=sys.stderr)
+    problem = _ray_options_problem(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     if args.backend == "ray" and not have_module("ray"):
         print(f"error: {RAY_EXTRA}", file=sys.stderr)
@@ -318,17 +362,21 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         for cell in grid.cells()
         for ext in ("csv", "json")
     ]
-    if args.resume and all(p.exists() for p in planned) and not args.overwrite:
+    if args.resume and args.overwrite:
+        print("error: --resume continues a run and --overwrite starts it over: pass one",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    problem = _writable_dir(out_dir, "--out")  # the lock first: a live run is named as such
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    if args.resume and all(p.exists() for p in planned):
         print(f"error: {planned[0]} and the rest exist: that sweep finished, nothing to resume",
               file=sys.stderr)  # fmt: skip
         return 2
     store, problem = _resume_store(grid, out_dir / ".chunks" / "sweep", args.resume,
                                    args.overwrite)  # fmt: skip
-    problem = (
-        problem
-        or _refuse_existing([p for p in planned if p.exists() and not args.resume], args.overwrite)
-        or _writable_dir(out_dir, "--out")
-    )
+    problem = problem or _refuse_existing(planned, args.overwrite)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -510,8 +558,9 @@ def cmd_results(args: argparse.Namespace) -> int:
     if args.backend == "ray" and args.render_only:
         print("error: --backend applies to computing cells, not to --render-only", file=sys.stderr)
         return 2
-    if args.num_cpus is not None and args.num_cpus < 1:
-        print(f"error: --num-cpus must be at least 1, got {args.num_cpus}", file=sys.stderr)
+    problem = _ray_options_problem(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     problem = _writable_dir(results.DATA, "the cells' folder")  # one writer of the docs
     if problem:
@@ -579,12 +628,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     run_dir = run_folder(args.out, args.env, args.agent, args.seed)
-    try:
-        problem = _writable_dir(Path(args.out), "--out", lock=False) or resume_problem(
-            run_dir, hp, args.resume
-        )
-    except ValueError as exc:  # an unreadable checkpoint
-        problem = str(exc)
+    problem = _writable_dir(Path(args.out), "--out", lock=False)
+    if not problem:  # the run folder's lock first: a live run is named as such, not as resumable
+        try:  # held until the command ends; other seeds may train into the same --out
+            _HELD.enter_context(output_lock(run_dir, _command_line()))
+            problem = resume_problem(run_dir, hp, args.resume)
+        except OutputLocked as exc:
+            problem = str(exc)
+        except ValueError as exc:  # an unreadable checkpoint
+            problem = str(exc)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -603,15 +655,14 @@ def cmd_train(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     try:
-        with output_lock(run_dir, _command_line()):  # the run folder: other seeds may run
-            if args.resume:
-                step = read_checkpoint(run_dir / "checkpoint.pkl", state=False)["timesteps"]
-                print(f"resuming {run_dir} from env-step {step:,}", file=sys.stderr)
-            run_dir = train(
-                args.env, args.agent, args.seed, hp, args.out, progress_bar=args.progress,
-                resume=args.resume,
-            )  # fmt: skip
-    except (ValueError, TypeError, OutputLocked) as exc:  # refused before any training
+        if args.resume:
+            step = read_checkpoint(run_dir / "checkpoint.pkl", state=False)["timesteps"]
+            print(f"resuming {run_dir} from env-step {step:,}", file=sys.stderr)
+        run_dir = train(
+            args.env, args.agent, args.seed, hp, args.out, progress_bar=args.progress,
+            resume=args.resume,
+        )  # fmt: skip
+    except (ValueError, TypeError) as exc:  # refused before any training
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     print(final_eval_summary(json.loads((run_dir / "final_eval.json").read_text())))

@@ -459,8 +459,11 @@ def resume_problem(run_dir: Path, hp: dict[str, Any], resume: bool) -> str | Non
             )
         return None
     if meta.is_file():
-        done = json.loads(meta.read_text()).get("timesteps", "?")
-        return f"{run_dir} holds a finished run ({done:,} env-steps): nothing to resume"
+        try:
+            done = f"{int(json.loads(meta.read_text())['timesteps']):,} env-steps"
+        except (OSError, ValueError, KeyError, TypeError):
+            done = "its meta.json written"
+        return f"{run_dir} holds a finished run ({done}): nothing to resume"
     if hp.get("vec_env") == "subproc":
         return (
             "vec_env=subproc runs keep no checkpoint (their envs live in worker processes): "
@@ -468,7 +471,10 @@ def resume_problem(run_dir: Path, hp: dict[str, Any], resume: bool) -> str | Non
         )
     if not checkpoint.is_file():
         return f"{run_dir} has no checkpoint ({CHECKPOINT}) to resume; start it without --resume"
-    config = json.loads((run_dir / "config.json").read_text())
+    try:
+        config = json.loads((run_dir / "config.json").read_text())
+    except (OSError, ValueError) as exc:
+        return f"{run_dir / 'config.json'}: not readable ({exc}); the run cannot be resumed"
     before = config.get("hyperparams", {})
     now = json.loads(json.dumps(hp))  # as config.json holds them (tuples as lists)
     for key in sorted(set(before) | set(now)):
@@ -573,7 +579,8 @@ def train(
     # everything is built: only now the run folder (a bad setting leaves no half folder)
     run_dir.mkdir(parents=True, exist_ok=True)
     # a run into the folder of an earlier one: its marks go (the new run writes its own)
-    for stale in (FAILED_MARK, "meta.json"):
+    stale_files = (FAILED_MARK, "meta.json") if resume else (FAILED_MARK, "meta.json", CHECKPOINT)
+    for stale in stale_files:  # a new run never continues an earlier run's checkpoint
         (run_dir / stale).unlink(missing_ok=True)
     try:
         return _train_in(

@@ -32,6 +32,7 @@ import hashlib
 import io
 import json
 import re
+import shutil
 import time
 import tokenize
 from collections.abc import Callable, Iterable, Sequence
@@ -374,6 +375,10 @@ def compute(
     stores = {cell: _store(cell, cell.key(sources)) for cell in todo}
     for store in stores.values():  # chunks of an earlier key can never be used again
         store.discard_others()
+    if CACHE.is_dir():  # and the chunks of a cell that is current or no docs cell
+        for folder in CACHE.iterdir():
+            if folder.is_dir() and folder.name not in {c.name for c in todo}:
+                shutil.rmtree(folder, ignore_errors=True)
     missing = [
         (cell, start, n)
         for cell in todo
@@ -493,6 +498,7 @@ def render(check: bool = False) -> list[str]:
         ValueError: a page names a block ``train.tables.BLOCKS`` does not define, or a block
             needs a cell that has no record.
     """
+    from train.files import atomic_write_text
     from train.tables import BLOCKS
 
     wanted: dict[Path, list[str]] = {}
@@ -506,16 +512,13 @@ def render(check: bool = False) -> list[str]:
             )
         if names:
             wanted[path] = names
-    rendered: dict[str, str] = {}
+    rendered = {name: BLOCKS[name].render() for names in wanted.values() for name in names}
+    new_texts = {path: render_text(path.read_text(), names, rendered)
+                 for path, names in wanted.items()}  # fmt: skip
     changed = []
-    for path, names in wanted.items():
-        for name in names:
-            if name not in rendered:
-                rendered[name] = BLOCKS[name].render()
-        text = path.read_text()
-        new = render_text(text, names, rendered)
-        if new != text:
+    for path, new in new_texts.items():  # every block rendered before any page is written
+        if new != path.read_text():
             changed.append(str(path.relative_to(ROOT)))
             if not check:
-                path.write_text(new)
+                atomic_write_text(path, new)
     return changed

@@ -205,6 +205,7 @@ def _held_out_cells() -> list[Cell]:
 
 
 def _held_out() -> str:
+    from policies.scripted import CC_CONFIDENCE
     from train.demo import significant
 
     lines = [
@@ -214,7 +215,7 @@ def _held_out() -> str:
     ]
     for cell, s in zip(_held_out_cells(), _summaries(_held_out_cells()), strict=True):
         config = cell.env_kwargs
-        k = dict(cell.options).get("confidence", 3.0)
+        k = dict(cell.options).get("confidence", CC_CONFIDENCE)
         law = "eo-cc" if cell.policy == "eo" else cell.policy
         lo, hi = s["violation_ci95"]
         n = round(s["violation_rate"] * s["episodes"])
