@@ -112,8 +112,9 @@ def _check_policies(env_id: str, env_kwargs: dict[str, Any], specs: list[str]) -
 
 
 RESUME_HELP = (
-    "continue an interrupted run into the same --out from its finished chunks (the chunks are "
-    "fixed, so the numbers are those of an uninterrupted run)"
+    "continue an interrupted run from its finished chunks in --out/.chunks: give the same "
+    "arguments (chunks of other settings are refused); the numbers are those of an "
+    "uninterrupted run"
 )
 
 
@@ -925,7 +926,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument(
         "--chunk", type=int, default=BATCH,
-        help="episodes per batch of the native env (the unit a --resume continues from)",
+        help="episodes per batch of the native env, the unit a --resume continues from "
+        "(default: %(default)s; batched runs only)",
     )  # fmt: skip
     ev.add_argument("--resume", action="store_true", help=RESUME_HELP)
     ev.set_defaults(func=cmd_evaluate)
@@ -954,7 +956,10 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_CHUNK,
         help="episodes per task (a batch of the native env)",
     )
-    sw.add_argument("--backend", choices=["serial", "ray"], default="serial")
+    sw.add_argument(
+        "--backend", choices=["serial", "ray"], default="serial",
+        help="run the tasks in this process or as Ray tasks (the ray extra)",
+    )  # fmt: skip
     sw.add_argument(
         "--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all)"
     )
@@ -972,24 +977,30 @@ def build_parser() -> argparse.ArgumentParser:
     fig.set_defaults(func=cmd_figures)
 
     tr = sub.add_parser("train", help="train a PPO agent (plain or residual on EO)")
-    tr.add_argument("--env", default=DEMO_ENVS[0])
-    tr.add_argument("--algo", default="ppo")
+    tr.add_argument("--env", default=DEMO_ENVS[0], help="env id (default: %(default)s)")
+    tr.add_argument("--algo", default="ppo", help="the algorithm: ppo (SB3's)")
     tr.add_argument(
         "--agent",
         default="plain",
         choices=["plain", "residual", "residual-cc"],
         help="plain PPO, residual on EO, or residual on eo-cc (the chance-constrained cone)",
     )
-    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--seed", type=int, default=0, help="training seed (default: 0)")
     tr.add_argument(
         "--steps", type=int, default=None,
         help="env-steps to train (n_timesteps; default: train/hyperparams/ppo.yml's), rounded "
         "up to whole rollouts",
     )  # fmt: skip
-    tr.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
+    tr.add_argument(
+        "--hyperparams", nargs="*", default=[], metavar="KEY=VALUE",
+        help="override train/hyperparams/ppo.yml, e.g. learning_rate=1e-4 n_envs=64",
+    )  # fmt: skip
     tr.add_argument("--smoke", action="store_true", help="the tiny test configuration")
-    tr.add_argument("--no-progress", dest="progress", action="store_false")
-    tr.add_argument("--out", default="runs")
+    tr.add_argument("--no-progress", dest="progress", action="store_false",
+                    help="no progress bar")  # fmt: skip
+    tr.add_argument("--out", default="runs",
+                    help="parent of the run folder <out>/<Mission>/ppo-<agent>_seed<S> "
+                    "(default: %(default)s)")  # fmt: skip
     tr.add_argument(
         "--resume", action="store_true",
         help="continue the unfinished run of the same arguments from its last checkpoint "
@@ -1048,8 +1059,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend", choices=("serial", "ray"), default="serial",
         help="where the cells' chunks run (ray: one task per chunk; the ray extra)",
     )  # fmt: skip
-    res.add_argument("--num-cpus", type=int, default=None, help="CPUs of a local Ray")
-    res.add_argument("--address", default=None, help="address of a running Ray cluster")
+    res.add_argument("--num-cpus", type=int, default=None,
+                     help="CPUs of a local Ray (with --backend ray)")  # fmt: skip
+    res.add_argument("--address", default=None,
+                     help="address of a running Ray cluster (with --backend ray)")  # fmt: skip
     res.set_defaults(func=cmd_results)
 
     demo = sub.add_parser(
