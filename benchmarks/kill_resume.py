@@ -139,7 +139,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--agent", default="residual")
     parser.add_argument("--train-seed", type=int, default=0, help="the runs' training seed")
     parser.add_argument("--out", default=None, help="folder of the runs (default: a temporary one)")
+    parser.add_argument("--record", metavar="PATH", help="also write the results as JSON")
     args = parser.parse_args(argv)
+    from train.bench_tables import Recorder, Table
+
+    recorder = Recorder("kill_resume.py", argv)
     if args.kills < 1 or args.steps < 1:
         parser.error(f"--kills and --steps must be >= 1, got {args.kills} and {args.steps}")
     root = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="kill-resume-"))
@@ -165,8 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     pace = _pace(timeline, every)
     rng = np.random.default_rng(args.seed)
     moments = np.sort(rng.uniform(0.10 * wall, 0.95 * wall, size=args.kills))
-    rows = ["| moment [s] | resumed from step | steps redone (est.) | final median J | equal |",
-            "|---:|---:|---:|---:|:---:|"]  # fmt: skip
+    header = ["moment [s]", "resumed from step", "steps redone (est.)", "final median J", "equal"]
+    cells: list[list[str]] = []
     same = 0
     for k, moment in enumerate(moments):
         out = root / f"kill{k}"
@@ -188,11 +192,17 @@ def main(argv: list[str] | None = None) -> int:
         equal = _equal(_state(run), reference)
         same += equal
         origin = "finished" if finished else ("none: anew" if start is None else f"{start:,}")
-        rows.append(f"| {moment:.2f} | {origin} | {redone:,.0f} | {final_j:.6g} | "
-                    f"{'yes' if equal else 'no'} |")  # fmt: skip
-    print("\n".join(rows))
-    print(f"\n{same} of {args.kills} resumed runs equal the uninterrupted run bit for bit; "
-          f"runs in {root}")  # fmt: skip
+        cells.append([f"{moment:.2f}", origin, f"{redone:,.0f}", f"{final_j:.6g}",
+                      "yes" if equal else "no"])  # fmt: skip
+    note = f"{same} of {args.kills} resumed runs equal the uninterrupted run bit for bit"
+    table = Table("kills", header, cells, notes=[note])
+    print(table.markdown())
+    print(f"\n{note}; runs in {root}")
+    if args.record:
+        setup = (f"{args.agent} agent on {args.env}, --smoke, {args.steps:,} env-steps, a "
+                 f"checkpoint every {every:,}; reference {wall:.1f} s, final median J "
+                 f"{ref_j:.6g}; kill moments seeded {args.seed}")  # fmt: skip
+        recorder.write(args.record, setup, [table])
     return 0 if same == args.kills else 1
 
 
