@@ -285,3 +285,18 @@ def test_no_shared_source_imports_a_law_s_own_sources() -> None:
                 else:
                     continue
                 assert not names & owned, (rel, sorted(names & owned))
+
+
+def test_the_process_backend_stores_the_serial_records(store: Path) -> None:
+    """Chunks run in a pool of two local processes: the records of the serial run."""
+    cells = [results.Cell.of(OBSTACLES, {}, p, episodes=6) for p in ("eo", "eo-cc")]
+    results.compute(cells, log=_quiet)
+    serial = {c.name: results.load(c) for c in cells}
+    for c in cells:
+        (store / "data" / f"{c.name}.json").unlink()
+    results.compute(cells, log=_quiet, backend="processes", num_cpus=2)
+    for c in cells:
+        got, want = results.load(c), serial[c.name]
+        assert got is not None and want is not None
+        assert _deterministic(got["summary"]) == _deterministic(want["summary"])
+        assert got["key"] == want["key"]

@@ -124,7 +124,8 @@ def test_cli_sweep_writes_cells_and_table(tmp_path: Path) -> None:
         (["--grid", "sigma=[1,-2]"], "sigma"),  # the env's range check, naming the cell
         (["--grid", "sigma=[1]", "--policy", "nope"], "unknown policy 'nope'"),
         (["--env", "VisionGuidance/Nope-v0"], "unknown env id"),
-        (["--address", "auto"], "--address and --num-cpus are options of --backend ray"),
+        (["--address", "auto"], "--address is an option of --backend ray"),
+        (["--num-cpus", "2"], "--num-cpus is an option of the parallel backends"),
         (["--chunk", "0"], "chunk = 0"),
         (["--policy", "eo", "eo"], "policy listed twice"),
         (["--grid", "dt=[0.1,0.1]"], "lists a value twice"),

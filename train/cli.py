@@ -299,8 +299,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def _ray_options_problem(args: argparse.Namespace) -> str | None:
     """The error of ``--backend``/``--address``/``--num-cpus`` that do not go together."""
-    if args.backend != "ray" and (args.address or args.num_cpus is not None):
-        return "--address and --num-cpus are options of --backend ray"
+    if args.backend != "ray" and args.address:
+        return "--address is an option of --backend ray"
+    if args.backend == "serial" and args.num_cpus is not None:
+        return "--num-cpus is an option of the parallel backends, not of --backend serial"
     if args.address and args.num_cpus is not None:
         return "--num-cpus is for a local Ray, not with --address"
     if args.num_cpus is not None and args.num_cpus < 1:
@@ -1056,11 +1058,13 @@ def build_parser() -> argparse.ArgumentParser:
     res.add_argument("--check", action="store_true", help="exit 1 if a cell or table is stale")
     res.add_argument("--render-only", action="store_true", help="render from the stored cells")
     res.add_argument(
-        "--backend", choices=("serial", "ray"), default="serial",
-        help="where the cells' chunks run (ray: one task per chunk; the ray extra)",
+        "--backend", choices=("serial", "processes", "ray"), default="serial",
+        help="where the cells' chunks run: this process, a pool of local processes, or Ray "
+        "tasks (the ray extra)",
     )  # fmt: skip
     res.add_argument("--num-cpus", type=int, default=None,
-                     help="CPUs of a local Ray (with --backend ray)")  # fmt: skip
+                     help="processes of --backend processes, or CPUs of a local Ray "
+                     "(default: every core)")  # fmt: skip
     res.add_argument("--address", default=None,
                      help="address of a running Ray cluster (with --backend ray)")  # fmt: skip
     res.set_defaults(func=cmd_results)

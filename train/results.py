@@ -14,8 +14,9 @@ Each cell runs in chunks of ``CHUNK`` episodes (one native batch each: env ``j``
 starting at episode ``s`` is the single env's episode of seed ``seed + s + j``). A finished
 chunk's per-episode metrics are kept in ``results/cache/cells/`` (not committed) until its cell
 is whole, so an interrupted run resumes at the next missing chunk, and since the chunks are
-fixed, it stores the same numbers however it was interrupted. ``backend="ray"`` runs the
-chunks as Ray tasks (``train.sweep.ray_map``, the sweep's backend).
+fixed, it stores the same numbers however it was interrupted. ``backend="processes"`` runs
+the chunks in a pool of local processes, ``backend="ray"`` as Ray tasks
+(``train.sweep.ray_map``, the sweep's backend).
 
 The tables themselves are defined in ``train/tables.py`` (``BLOCKS``: each block's cells and
 its rendering). ``render`` writes each block between its markers wherever a page carries them
@@ -74,7 +75,9 @@ EPISODES = 1000
 CHUNK = 250
 """Episodes per chunk: the unit of work, of resumption and of a Ray task."""
 
-BACKENDS = ("serial", "ray")
+BACKENDS = ("serial", "processes", "ray")
+"""Where the chunks run: one after the other in this process, in a pool of local processes
+(``num_cpus`` of them, default every core), or as Ray tasks (``train.sweep.ray_map``)."""
 
 
 def _freeze(value: Any) -> Any:
@@ -448,6 +451,20 @@ def compute(
                 update(float(n))
 
             ray_map(run_chunk, missing, None, num_cpus, address, on_result)
+        elif backend == "processes":  # this machine's cores, no cluster
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            from train.heap import keep_heap
+
+            workers = num_cpus or multiprocessing.cpu_count()
+            context = multiprocessing.get_context("spawn")  # a fresh interpreter, as Ray's
+            with ProcessPoolExecutor(workers, mp_context=context, initializer=keep_heap) as pool:
+                futures = {pool.submit(run_chunk, *task): task for task in missing}
+                for future in as_completed(futures):
+                    cell, start, n = futures[future]
+                    store_chunk(cell, start, future.result())
+                    update(float(n))
         else:
             for cell, start, n in missing:
                 store_chunk(cell, start, run_chunk(cell, start, n, update))
