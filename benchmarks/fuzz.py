@@ -4,7 +4,9 @@ Draws configurations of every registered mission from the documented valid range
 (``Mission.config_ranges``: each numeric key log-uniform over its range, often at an end of
 it; every camera mode, a field of view or none, noise on and off, both scenarios, an initial
 velocity or the scenario's), runs them in the single env and in the native batched env with
-random, saturated, out-of-range and scripted (EO, OSA) actions, and checks at every step:
+random, saturated or out-of-range actions or those of a policy (``ACTION_KINDS``: EO, OSA, perp,
+msa, msa_net, eo-cc, a shipped agent; a policy that does not plan on a config runs random
+actions instead, counted as such), and checks at every step:
 
 - no exception;
 - the observation is finite and in the observation space;
@@ -50,7 +52,6 @@ import gymnasium as gym
 import numpy as np
 
 import vision_guidance_env
-from policies import make_policy
 from train.bench_tables import Recorder, Table
 from vision_guidance_env import camera, ekf
 from vision_guidance_env.filters import CONDITION_BOUND
@@ -93,6 +94,8 @@ class Tally:
     first: list[str] = field(default_factory=list)
     nees_checked: int = 0
     """Steps whose NEES was checked."""
+    kinds: Counter[str] = field(default_factory=Counter)
+    """Configs run per action kind (``ACTION_KINDS``)."""
     worst_nees: float = 0.0
     """Largest NEES error, relative and divided by cond(P)."""
 
@@ -286,7 +289,33 @@ def _actions(
     return np.asarray(policy.predict(obs)[0])
 
 
-ACTION_KINDS = ("random", "saturated", "out of range", "eo", "osa")
+ACTION_KINDS = (
+    "random", "saturated", "out of range", "eo", "osa", "perp", "msa", "msa_net", "eo-cc",
+    "agent",
+)  # fmt: skip
+"""How a config's actions are chosen: drawn, or a policy's: the paper's laws, an information
+law, the multi-step law and its network, the chance-constrained cone, a shipped agent."""
+
+AGENT = "ppo:agents/{mission}/ppo-plain_seed0"
+"""The shipped agent a config of ``kind = "agent"`` runs (of the config's mission)."""
+
+
+def _policy(kind: str, env_id: str, env: Any, tally: Tally) -> tuple[str, Any]:
+    """The policy of action kind ``kind`` on ``env`` (``None`` for drawn actions) and the kind
+    that runs: a law that does not plan on this mission or config (a ``ValueError``) falls back
+    to random actions, counted as such."""
+    from train.evaluate import load_policy
+
+    if kind in ("random", "saturated", "out of range"):
+        policy = None
+    else:
+        spec = AGENT.format(mission=env_id.split("/")[-1]) if kind == "agent" else kind
+        try:
+            policy = load_policy(spec, env)
+        except ValueError:
+            kind, policy = "random", None
+    tally.kinds[kind] += 1
+    return kind, policy
 
 
 def run_single(env_id: str, config: dict, seed: int, steps: int, tally: Tally) -> None:
@@ -296,7 +325,7 @@ def run_single(env_id: str, config: dict, seed: int, steps: int, tally: Tally) -
     try:
         env = gym.make(env_id, **config)
         base = env.unwrapped
-        policy = make_policy(kind, env) if kind in ("eo", "osa") else None
+        kind, policy = _policy(kind, env_id, env, tally)
         check = Checker(env_id, config, base.layout, env.observation_space)
         obs, _ = env.reset(seed=seed)
         check.observation(tally, obs, where + " at reset")
@@ -330,7 +359,7 @@ def run_batched(env_id: str, config: dict, seed: int, steps: int, tally: Tally) 
     try:
         vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **config)
         base = vec.unwrapped
-        policy = make_policy(kind, vec) if kind in ("eo", "osa") else None
+        kind, policy = _policy(kind, env_id, vec, tally)
         check = Checker(env_id, config, base.layout, base.single_observation_space)
         obs, _ = vec.reset(seed=seed)
         shadow: Any = gym.make(env_id, **config)  # env 0's episode in the single env
@@ -484,6 +513,7 @@ def tally_table(tally: Tally) -> Table:
         ["steps whose NEES was checked", str(tally.nees_checked)],
         ["largest NEES error [cond(P) relative]", f"{tally.worst_nees:.2g}"],
     ]
+    rows += [[f"configs run with {k} actions", str(tally.kinds[k])] for k in ACTION_KINDS]
     return Table("summary", ["what", "count"], rows, notes=list(tally.first))
 
 

@@ -21,9 +21,7 @@ and on its load.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -32,9 +30,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import vision_guidance_env
 from train.evaluate import load_policy
-from train.files import atomic_save, atomic_write_text, machine
+from train.files import atomic_save, machine
 
 GROWTH_AIM = 1.0  # % RSS growth after warm-up
 SPEED_AIM = 5.0  # % speed change of the last tenth against the first
@@ -152,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
         )
     import torch
 
+    from train.bench_tables import Recorder
+
+    recorder = Recorder("soak.py", argv)
     torch.set_num_threads(1)
     records = []
     for spec in args.policy:
@@ -160,18 +160,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{spec}: {rec['env_steps']:,} env-steps in {rec['wall_time_s']:.1f} s", file=sys.stderr
         )
-    print(
-        "| policy | env-steps | RSS after warm-up [MB] | RSS growth (final / peak) | "
-        "env-steps/s first tenth | last tenth | last / first |"
-    )
-    print("|---|---:|---:|---:|---:|---:|---:|")
-    for r in records:
-        print(
-            f"| {r['policy']} | {r['env_steps']:,} | {r['rss_mb_after_warmup']:.1f} | "
-            f"{r['rss_growth_pct']:+.2f} % / {r['rss_peak_growth_pct']:+.2f} % | "
-            f"{r['steps_per_s_first_tenth']:,.0f} | {r['steps_per_s_last_tenth']:,.0f} | "
-            f"{r['speed_ratio_last_first']:.3f} |"
-        )
+    from train.bench_tables import Table
+
     aims = {
         r["policy"]: {
             "rss_growth": abs(r["rss_growth_pct"]) <= GROWTH_AIM
@@ -180,26 +170,27 @@ def main(argv: list[str] | None = None) -> int:
         }
         for r in records
     }
-    for name, met in aims.items():
-        print(
+    table = Table(
+        "soak",
+        ["policy", "env-steps", "RSS after warm-up [MB]", "RSS growth (final / peak)",
+         "env-steps/s first tenth", "last tenth", "last / first"],
+        [[r["policy"], f"{r['env_steps']:,}", f"{r['rss_mb_after_warmup']:.1f}",
+          f"{r['rss_growth_pct']:+.2f} % / {r['rss_peak_growth_pct']:+.2f} %",
+          f"{r['steps_per_s_first_tenth']:,.0f}", f"{r['steps_per_s_last_tenth']:,.0f}",
+          f"{r['speed_ratio_last_first']:.3f}"] for r in records],
+        notes=[
             f"{name}: RSS growth <= {GROWTH_AIM} % {'met' if met['rss_growth'] else 'NOT met'}; "
             f"speed within {SPEED_AIM} % {'met' if met['speed'] else 'NOT met'}"
-        )
+            for name, met in aims.items()
+        ],
+    )  # fmt: skip
+    print(table.markdown())
+    print("\n".join(table.notes))
     title = f"{args.env}, {args.envs} envs, {args.steps:,} env-steps per policy\n{machine()}"
     if args.record:
-        record = {
-            "env_id": args.env,
-            "envs": args.envs,
-            "steps": args.steps,
-            "aims": {"rss_growth_pct": GROWTH_AIM, "speed_change_pct": SPEED_AIM, "met": aims},
-            "runs": records,
-            "machine": machine(),
-            "platform": platform.platform(),
-            "command": " ".join(["python", *sys.argv]),
-            "version": vision_guidance_env.__version__,
-        }
-        Path(args.record).parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(args.record, json.dumps(record, indent=1) + "\n")
+        setup = (f"{args.env}, {args.envs} batched envs, {args.steps:,} env-steps per policy, "
+                 f"{args.samples} samples along each run; warm-up: the first tenth")  # fmt: skip
+        recorder.write(args.record, setup, [table])
     if args.figure:
         fig = figure(records, title)
         Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
