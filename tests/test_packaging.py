@@ -5,6 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -23,15 +25,52 @@ def _lock(name: str) -> dict[str, str]:
     return pins
 
 
-def test_torch_is_pinned_the_same_in_pyproject_and_every_lock() -> None:
+def _torch_pin() -> str:
+    """The torch version pyproject.toml's train extra pins (``torch==X``: its only torch
+    requirement)."""
     pins = re.findall(r'^\s*"(torch[^"]*)",', (ROOT / "pyproject.toml").read_text(), re.M)
-    assert pins == ["torch==2.13.0"]
+    assert len(pins) == 1 and pins[0].startswith("torch=="), pins
+    return pins[0].removeprefix("torch==")
+
+
+def test_torch_is_pinned_the_same_in_pyproject_and_every_lock() -> None:
+    """Every lock that installs torch pins pyproject's version, as the CPU build; no lock
+    holds a CUDA package; tools/lock.sh resolves the locks with pyproject's pin."""
+    pin = _torch_pin()
+    assert re.fullmatch(r"\d+\.\d+\.\d+", pin), pin  # an exact release, not a range
     for name in LOCKS:
-        assert _lock(name)["torch"] == "2.13.0+cpu", name  # the CPU build
+        assert _lock(name)["torch"] == f"{pin}+cpu", name  # the CPU build
     for path in (ROOT / "requirements").glob("*.txt"):  # no CUDA package in any lock
         assert not [p for p in _lock(path.stem) if p.startswith("nvidia")], path.name
     lock_script = (ROOT / "tools" / "lock.sh").read_text()
-    assert 'torch="torch==2.13.0"' in lock_script
+    assert re.findall(r'^torch="([^"]*)"', lock_script, re.M) == [f"torch=={pin}"]
+
+
+def test_every_stated_torch_version_is_the_pin() -> None:
+    """The Makefile, the README, the lock script and every install hint the code prints
+    (``pip install "torch==X" ...``) name pyproject's torch version, and nothing else."""
+    pin = _torch_pin()
+    sources = [ROOT / "Makefile", ROOT / "README.md", ROOT / "tools" / "lock.sh"]
+    for package in ("vision_guidance_env", "policies", "train"):
+        sources += sorted((ROOT / package).rglob("*.py"))
+    stated: dict[str, set[str]] = {}
+    for path in sources:
+        for version in re.findall(r"torch(?:==| )(\d+\.\d+\.\d+)", path.read_text()):
+            stated.setdefault(version, set()).add(path.name)
+    assert set(stated) == {pin}, stated
+    assert {"Makefile", "ppo.py", "zoo.py", "trained.py"} <= stated[pin]  # the hints kept
+
+
+def test_the_installed_torch_is_the_locked_one() -> None:
+    """Where torch is installed (the dev, demo and ray environments), it is the version their
+    locks pin."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        installed = version("torch")
+    except PackageNotFoundError:
+        pytest.skip("torch is not installed here (the core environment)")
+    assert {_lock(name)["torch"] for name in LOCKS} == {installed}
 
 
 def test_every_makefile_install_comes_from_a_lock() -> None:
