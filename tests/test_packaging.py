@@ -25,7 +25,7 @@ def _lock(name: str) -> dict[str, str]:
     return pins
 
 
-def _torch_pin() -> str:
+def torch_pin() -> str:
     """The torch version pyproject.toml's train extra pins (``torch==X``: its only torch
     requirement)."""
     pins = re.findall(r'^\s*"(torch[^"]*)",', (ROOT / "pyproject.toml").read_text(), re.M)
@@ -36,7 +36,7 @@ def _torch_pin() -> str:
 def test_torch_is_pinned_the_same_in_pyproject_and_every_lock() -> None:
     """Every lock that installs torch pins pyproject's version, as the CPU build; no lock
     holds a CUDA package; tools/lock.sh resolves the locks with pyproject's pin."""
-    pin = _torch_pin()
+    pin = torch_pin()
     assert re.fullmatch(r"\d+\.\d+\.\d+", pin), pin  # an exact release, not a range
     for name in LOCKS:
         assert _lock(name)["torch"] == f"{pin}+cpu", name  # the CPU build
@@ -49,7 +49,7 @@ def test_torch_is_pinned_the_same_in_pyproject_and_every_lock() -> None:
 def test_every_stated_torch_version_is_the_pin() -> None:
     """The Makefile, the README, the lock script and every install hint the code prints
     (``pip install "torch==X" ...``) name pyproject's torch version, and nothing else."""
-    pin = _torch_pin()
+    pin = torch_pin()
     sources = [ROOT / "Makefile", ROOT / "README.md", ROOT / "tools" / "lock.sh"]
     for package in ("vision_guidance_env", "policies", "train"):
         sources += sorted((ROOT / package).rglob("*.py"))

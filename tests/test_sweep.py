@@ -11,6 +11,7 @@ import pytest
 
 from tests.cli_runner import run_cli
 from tests.extras import HAVE_RLLIB, HAVE_TRAIN
+from tests.test_packaging import torch_pin
 from train.evaluate import evaluate
 from train.sweep import Grid, Task, run_sweep, sweep_rows
 
@@ -114,7 +115,29 @@ def test_cli_sweep_writes_cells_and_table(tmp_path: Path) -> None:
     assert [s["episodes"] for s in meta["summary"]] == [5, 5]
     report = run_cli("report", str(out), cwd=ROOT, timeout=120)  # evaluate's reader reads them
     assert report.returncode == 0, report.stderr
-    assert report.stdout.count("| eo |") == 2
+    # every cell's file reported, with the medians the sweep's own table printed for the cell
+    swept = {(row[0], row[1]): (row[2], row[3]) for row in _table_rows(proc.stdout, "| dt |")}
+    assert set(swept) == {(dt, p) for dt in ("0.1", "0.2") for p in ("eo", "osa")}
+    sections = report.stdout.split("\n`")[1:]
+    for dt in ("0.1", "0.2"):
+        name = f"rendezvous-v0_dt-{dt}_scenario-random.json"
+        (section,) = [s for s in sections if s.startswith(f"{name}`: ")]
+        assert f"{{'scenario': 'random', 'dt': {dt}}}" in section.splitlines()[0]
+        rows = {row[0]: (row[1], row[-1]) for row in _table_rows(section, "| policy |")}
+        assert rows == {p: swept[dt, p] for p in ("eo", "osa")}, (name, rows)
+
+
+def _table_rows(text: str, header: str) -> list[list[str]]:
+    """The cells of every row of the first markdown table in ``text`` whose header line starts
+    with ``header``."""
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(header))
+    rows = []
+    for line in lines[start + 2 :]:
+        if not line.startswith("|"):
+            break
+        rows.append([cell.strip() for cell in line.strip().strip("|").split("|")])
+    return rows
 
 
 @pytest.mark.parametrize(
@@ -173,7 +196,8 @@ def test_zoo_module_names_the_extra_when_missing() -> None:
     proc = subprocess.run([sys.executable, "-m", "train.zoo", "hyperparams"], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 1
-    assert proc.stderr.count("\n") == 1 and 'pip install "torch==2.13.0"' in proc.stderr
+    (line,) = proc.stderr.splitlines()  # one line, naming pyproject's torch pin
+    assert line.startswith("error: ") and f'pip install "torch=={torch_pin()}"' in line, line
 
 
 def test_cli_sweep_reports_a_failing_task_in_one_line(
