@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import base64
 import csv
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -117,6 +119,8 @@ def test_vectorized_evaluation_runs_the_single_env_episodes_of_its_seeds(tmp_pat
 def test_demo_scores_the_main_laws_and_one_agent_per_kind_then_writes_a_report(
     tmp_path: Path,
 ) -> None:
+    from train.demo import DEMO_ENVS, figure_paths, planned_outputs
+
     out = tmp_path / "demo"
     proc = run_cli("demo", "--episodes", "3", "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -136,13 +140,21 @@ def test_demo_scores_the_main_laws_and_one_agent_per_kind_then_writes_a_report(
             assert all(n.startswith("ppo:") for n in names[len(laws_of[stem]) :])
             assert [Path(n[4:]).name for n in names[len(laws_of[stem]) :]] == runs
             assert meta["seeds"] == [0, 2]
-    figures = out / "figures"
-    assert len(list(figures.glob("*.png"))) == 17 + len(agents)  # the figures, the curves
+    # every file the demo plans (checked before its work) written, and nothing else
+    written = sorted(p for p in out.rglob("*") if p.is_file())
+    assert written == sorted(planned_outputs(out, DEMO_ENVS))
+    figures = sorted(figure_paths(out / "figures"))  # the paper's figures, the curves
+    for path in figures:
+        data = path.read_bytes()
+        assert data.startswith(b"\x89PNG\r\n\x1a\n") and len(data) > 10_000, path
     report = (out / "report.md").read_text()
     assert "## Headline" in report and "### Rendezvous-v0 (3 episodes per cell)" in report
-    assert report.count("![") == 17 + len(agents)
+    links = re.findall(r"^!\[([^]]*)\]\(([^)]*)\)$", report, re.M)  # each figure, once
+    assert sorted(links) == sorted((p.stem, p.relative_to(out).as_posix()) for p in figures)
     page = (out / "report.html").read_text()
-    assert page.count('<img src="data:image/png;base64,') == 17 + len(agents)
+    inline = re.findall(r'<img src="data:image/png;base64,([^"]*)" alt="([^"]*)">', page)
+    assert sorted(inline) == sorted((base64.b64encode(p.read_bytes()).decode(), p.stem)
+                                    for p in figures)  # fmt: skip
     # the headline on stdout: every law of every mission, no line over 100 columns
     assert "PPO residual-cc (seed 0)" in proc.stdout and "msa_net" in proc.stdout
     lines = proc.stdout.splitlines()

@@ -1,4 +1,4 @@
-"""Tests of train.figures: the paper's 13 figures, the moving target's 4, and the recording."""
+"""Tests of train.figures: the paper's figures, the moving target's, and the recording."""
 
 from __future__ import annotations
 
@@ -25,11 +25,15 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path]]
     return out, make_figures(out, seed=0)
 
 
-def test_make_figures_writes_the_13_paper_pngs_and_the_moving_targets_4(
+def test_make_figures_writes_every_listed_png_and_nothing_else(
     written: tuple[Path, list[Path]],
 ) -> None:
+    """Each mission ``make_figures`` runs has its figure list, whose paper figures keep the
+    paper's numbers (each once, in its order); the PNGs written are that list, drawn."""
     out, paths = written
-    assert len(EXPECTED) == 13 + 4
+    assert set(FIGURES) == set(figures.MISSIONS) and all(FIGURES.values())
+    numbers = [int(n[3:5]) for names in FIGURES.values() for n in names if n.startswith("fig")]
+    assert numbers and numbers == sorted(set(numbers))
     assert sorted(p.name for p in paths) == EXPECTED
     assert sorted(p.name for p in out.glob("*.png")) == EXPECTED
     for path in paths:
