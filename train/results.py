@@ -262,15 +262,19 @@ def source_hash(policy: str | None = None) -> str:
 
 
 class Sources:
-    """``source_hash`` of each policy, computed once per policy."""
+    """``source_hash`` of each policy, computed once per set of sources (the policies that run
+    the same ``OWN_SOURCES`` share it)."""
 
     def __init__(self) -> None:
-        self._memo: dict[str, str] = {}
+        self._memo: dict[tuple[str, ...], str] = {}
 
     def __call__(self, policy: str) -> str:
-        if policy not in self._memo:
-            self._memo[policy] = source_hash(policy)
-        return self._memo[policy]
+        group = tuple(
+            own for own, laws in OWN_SOURCES.items() if policy.startswith("ppo:") or policy in laws
+        )
+        if group not in self._memo:
+            self._memo[group] = source_hash(policy)
+        return self._memo[group]
 
 
 def load(cell: Cell) -> dict[str, Any] | None:
