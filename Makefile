@@ -74,7 +74,7 @@ test-ray:
 	$(RAY_VENV)/bin/pip install -q -r requirements/ray.txt
 	$(RAY_VENV)/bin/pip install -q $(NO_DEPS)
 	$(RAY_VENV)/bin/python -m pytest -p no:cacheprovider tests/test_ray.py tests/test_zoo.py \
-		tests/test_sweep.py
+		tests/test_sweep.py "tests/test_results.py::test_the_ray_backend_stores_the_serial_records"
 
 lint: install-dev
 	$(BIN)/ruff check .
