@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from tests.extras import needs_ray
+from tests.extras import needs_plot, needs_ray
 from train import results
 from train.evaluate import evaluate
 
@@ -108,6 +108,7 @@ def test_a_record_of_no_cell_is_removed(store: Path) -> None:
     assert sorted(p.name for p in (store / "data").iterdir()) == [f"{cell.name}.json"]
 
 
+@needs_plot  # the study draws its figure
 def test_the_pareto_rows_from_cells_equal_the_study(store: Path, tmp_path: Path) -> None:
     """The docs' Pareto rows (each setting a cell, run in chunks) are the study's rows."""
     from train import pareto, tables
