@@ -79,12 +79,13 @@ The obstacle mission's problem is refused.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from policies import multistep_jit
 from policies.scripted import ScriptedPolicy, estimated_optimal, register_policy
 from vision_guidance_env import camera, guidance
 from vision_guidance_env.guidance import ARRAY_OPS
@@ -179,6 +180,7 @@ class Plan:
         blocks: the maneuver block of each step (-1 past the maneuver horizon), ``(K,)``.
         hessian3: ``hessian`` for the 3 axes, ``(3 nb, 3 nb)`` (axis-major, as
             ``theta.reshape(B, 3 nb)``).
+        derived: arrays derived from these once, by name (``minimise_compiled``'s).
     """
 
     durations: Array
@@ -193,6 +195,7 @@ class Plan:
     hessian_inv: Array
     blocks: NDArray[np.int64]
     hessian3: Array
+    derived: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def n_blocks(self) -> int:
@@ -809,6 +812,79 @@ def minimise(
     )  # fmt: skip
 
 
+def compiled_problem(objective: Objective) -> tuple[tuple, tuple]:
+    """The 3-state problem's arrays as ``multistep_jit`` takes them: ``(per env, shared)``.
+
+    Per env (leading axis B): r_free ``(B, 3, K + 1)``, a_free ``(B, 3, K)``, v_end_free
+    ``(B, 3)``, Y_0's 6 entries ``(B, 6)``, L_c ``(B, 3, 3, K)`` (``(1, 3, 3, 1)`` zeros for the
+    inertial camera) and whether it is given; shared: the plan's maps rg ``(K + 1, nb)``, ag
+    ``(K, nb)``, vg ``(nb,)``, the steps ``(K,)`` [s], beta ``(K,)``, the mask ``(3,)``, the
+    scalars (``multistep_jit.PARAMETERS``), H0 ``(n, n)`` with the uncontrolled maneuvers'
+    rows I, its inverse, the controlled and the uncontrolled maneuvers' indices."""
+    plan = objective.plan
+    free = _free_directions(objective)
+    key = ("compiled", free.tobytes())
+    maps = plan.derived.get(key)
+    if maps is None:  # per plan and set of controlled axes, once
+        fixed = np.flatnonzero(~free)
+        H0 = plan.hessian3.copy()
+        H0[fixed, :] = 0.0
+        H0[:, fixed] = 0.0
+        H0[fixed, fixed] = 1.0
+        maps = (
+            np.ascontiguousarray(plan.position[:, 2:]), np.ascontiguousarray(plan.accel[:, 2:]),
+            np.ascontiguousarray(plan.velocity[-1, 2:]), H0, np.linalg.inv(H0),
+            np.flatnonzero(free), fixed,
+        )  # fmt: skip
+        plan.derived[key] = maps
+    rg, ag, vg, H0, H0_inv, free_index, fixed = maps
+    m = objective
+    par = np.array([
+        m.a_max, m.sx, m.sv, m.sigma2, m.depth_lo, m.depth_span,
+        -1.0 if m.tan_fov is None else m.tan_fov, BOUND_PENALTY, GATE_FOV,
+    ])  # fmt: skip  # multistep_jit.PARAMETERS
+    Lc = m._Lc
+    per_env = (
+        np.ascontiguousarray(m.r_free), np.ascontiguousarray(m.a_free),
+        np.ascontiguousarray(m.v_end_free), np.ascontiguousarray(m._y0),
+        np.zeros((1, 3, 3, 1)) if Lc is None else Lc, Lc is not None,
+    )  # fmt: skip
+    shared = (rg, ag, vg, plan.durations, plan.beta, m.mask, par, H0, H0_inv, free_index, fixed)
+    return per_env, shared
+
+
+def minimise_compiled(
+    objective: Objective,
+    n_batch: int,
+    iterations: int = MAX_ITERATIONS,
+    theta0: Array | None = None,
+    hessian0: Array | None = None,
+    tol: float = GRAD_TOL,
+) -> Solution:
+    """``minimise`` compiled (``policies.multistep_jit``) for the 3-state problem: the same
+    iteration one env at a time, so a batched decision is the single decisions' arithmetic.
+    The 6-state problem runs ``minimise``."""
+    if objective.six:
+        return minimise(objective, n_batch, iterations, theta0, hessian0, tol)
+    n = 3 * objective.plan.n_blocks
+    theta = np.zeros((n_batch, n)) if theta0 is None else theta0.reshape(n_batch, n).copy()
+    H = np.full((n_batch, n, n), np.nan) if hessian0 is None else hessian0.copy()
+    cost = np.empty(n_batch)
+    count = np.zeros(n_batch, dtype=np.int64)
+    converged = np.zeros(n_batch, dtype=bool)
+    stats = np.zeros(2, dtype=np.int64)
+    per_env, shared = compiled_problem(objective)
+    sol = np.array([tol, ACCEPT, ROUNDING, REFRESH_RATIO, FD_STEP])  # multistep_jit.SOLVER
+    multistep_jit.solve_batch(  # type: ignore[call-arg]  # (numba's stub: no star-arguments)
+        theta, H, cost, count, converged, stats, *per_env, *shared, sol, int(iterations),
+        MAX_DAMPING,
+    )  # fmt: skip
+    return Solution(
+        theta.reshape(n_batch, 3, n // 3), cost, H, count, converged,
+        float(stats[0]) / max(n_batch, 1), float(stats[1]) / max(n_batch, 1),
+    )  # fmt: skip
+
+
 def _positive_definite(A: Array) -> NDArray[np.bool_]:
     """Whether each of the symmetric ``A`` ``(B, n, n)`` is positive definite (Cholesky)."""
     try:
@@ -1015,7 +1091,7 @@ class MultiStepPolicy(ScriptedPolicy):
                 part,
             )  # fmt: skip
             theta0, hessian0, warm = self._warm_start(plan, float(t), rows, incoming)
-            solution = minimise(objective, len(rows), MAX_ITERATIONS, theta0, hessian0)
+            solution = minimise_compiled(objective, len(rows), MAX_ITERATIONS, theta0, hessian0)
             self.evaluations += solution.evaluations * len(rows) / n
             self.iterations[rows] = solution.iterations
             self.converged[rows] = solution.converged
@@ -1065,7 +1141,9 @@ class MultiStepPolicy(ScriptedPolicy):
             theta0[sel] = theta_in[src, :, :nbo] @ M.T
             h_old = hessian_in[src].reshape(-1, 3, NB_MAX, 3, NB_MAX)[:, :, :nbo, :, :nbo]
             info = h_old.reshape(-1, 3 * nbo, 3 * nbo) - old.hessian3
-            K = np.kron(np.eye(3), A)  # (3 nb_old, 3 nb_new)
+            K = old.derived.get(("kron", T))
+            if K is None:
+                K = old.derived[("kron", T)] = np.kron(np.eye(3), A)  # (3 nb_old, 3 nb_new)
             hessian0[sel] = H0_new + K.T @ info @ K
             warm[sel] = True
         if not warm.any():

@@ -281,7 +281,7 @@ def test_tightening_the_tolerance_100x_moves_no_action(env_id: str) -> None:
     assert isinstance(policy, MultiStepPolicy)
     a_max = policy.mission.a_max
     built: list[Objective] = []
-    original = multistep.minimise
+    original = multistep.minimise_compiled
 
     def capture(objective: Objective, *args: Any) -> Any:
         built.append(objective)
@@ -292,14 +292,14 @@ def test_tightening_the_tolerance_100x_moves_no_action(env_id: str) -> None:
     for k in range(120):
         if k % 30 == 10:
             built.clear()
-            multistep.minimise = capture  # type: ignore[assignment]
+            multistep.minimise_compiled = capture  # type: ignore[assignment]
             try:
                 policy.predict(obs)
             finally:
-                multistep.minimise = original
+                multistep.minimise_compiled = original
             (objective,) = built
-            loose = minimise(objective, 6)
-            tight = minimise(objective, 6, tol=GRAD_TOL / 100)
+            loose = original(objective, 6)
+            tight = original(objective, 6, tol=GRAD_TOL / 100)
             assert loose.converged.all() and tight.converged.all()
             moved.append(np.abs(loose.theta[:, :, 0] - tight.theta[:, :, 0]).max() / a_max)
         action, state = policy.predict(obs, state)
@@ -596,17 +596,17 @@ def test_the_chunked_objective_is_the_whole_batch_objective(env_id: str) -> None
         obs, *_ = vec.step(osa.predict(obs)[0])
     policy = make_policy("msa", vec)
     built: list[Objective] = []
-    original = multistep.minimise
+    original = multistep.minimise_compiled
 
     def capture(objective: Objective, *args: object) -> object:
         built.append(objective)
         return original(objective, *args)
 
-    multistep.minimise = capture  # type: ignore[assignment]
+    multistep.minimise_compiled = capture  # type: ignore[assignment]
     try:
         policy.predict(obs)
     finally:
-        multistep.minimise = original
+        multistep.minimise_compiled = original
     objective = built[0]
     rows = np.arange(objective.r_free.shape[0])
     theta = np.random.default_rng(3).normal(0.0, 0.4, (rows.size, 3, objective.plan.n_blocks))

@@ -62,6 +62,7 @@ SOURCES = (
 _MSA = ("msa", "msa20", "msa_net", "msa-margin", "msa20-margin", "msa_net-margin")
 OWN_SOURCES = {
     "policies/multistep.py": _MSA,
+    "policies/multistep_jit.py": _MSA,
     "policies/amortised.py": ("msa_net", "msa_net-margin"),
     "policies/data": ("msa_net", "msa_net-margin"),
 }

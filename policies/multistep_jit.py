@@ -1,0 +1,512 @@
+"""msa's solve compiled (numba): the 3-state problem's objective and trust-region Newton, one
+env at a time.
+
+The same problem and the same iteration as ``policies.multistep`` (``Objective.evaluate`` and
+``minimise``, its reference form, which tests compare this against), written as loops over one
+env's nodes with scalar 3 x 3 algebra: no temporaries, no Python between iterations. A batch is
+a loop over its envs, so a batched decision is the single decisions' arithmetic, bit for bit.
+Compiled on first use and cached on disk (``cache=True``); one thread.
+
+Only the 3-state filter's problem (a stationary point: the rendezvous); the 6-state [X; V]
+problem (the moving target) runs the reference form.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+# the 6 entries of a symmetric 3 x 3 (COV_INDEX): 00 11 22 01 02 12
+
+PARAMETERS = (
+    "a_max", "sx", "sv", "sigma2", "depth_lo", "depth_span", "tan_fov", "bound_penalty",
+    "gate_fov",
+)  # fmt: skip
+"""The objective's scalars, in the order of its ``par`` array: a_max [ft/s^2], the terminal
+weights sx, sv, sigma^2 (the image noise's variance), the depth gate's lower end and span [ft],
+tan(FOV) (< 0: no field of view), ``BOUND_PENALTY`` and ``GATE_FOV``."""
+
+
+@njit(cache=True)
+def _smoothstep(x: float) -> tuple[float, float]:  # pragma: no cover - compiled
+    """(s, ds/dx) of s = 3x^2 - 2x^3 on [0, 1], 0 below, 1 above."""
+    if x < 0.0:
+        x = 0.0
+    elif x > 1.0:
+        x = 1.0
+    return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
+
+
+@njit(cache=True)
+def _objective(
+    theta: Array,  # (3, nb) [ft/s^2]
+    grad: Array,  # (3, nb) out
+    rf: Array,  # (3, K + 1) free rollout r [ft]
+    af: Array,  # (3, K) free a [ft/s^2]
+    vf: Array,  # (3,) free v(t_f) [ft/s]
+    y0: Array,  # (6,) Y_0 [1/ft^2]
+    Lc: Array,  # (3, 3, K) L_c by row, entry and node (unused without has_lc)
+    has_lc: bool,
+    rg: Array,  # (K + 1, nb)
+    ag: Array,  # (K, nb)
+    vg: Array,  # (nb,)
+    d: Array,  # (K,) [s]
+    beta: Array,  # (K,)
+    mask: Array,  # (3,)
+    par: Array,  # PARAMETERS' values
+    work: Array,  # (K, 6) P_n, then G_n
+    gradient: bool,
+) -> float:  # pragma: no cover - compiled
+    """J(theta); with ``gradient``, dJ/dtheta into ``grad`` (``Objective.evaluate``)."""
+    a_max, sx, sv, sigma2 = par[0], par[1], par[2], par[3]
+    depth_lo, depth_span, tan_fov, rho_b, fov_in = par[4], par[5], par[6], par[7], par[8]
+    nb = theta.shape[1]
+    K = d.shape[0]
+    cost = 0.0
+    if gradient:
+        for i in range(3):
+            for b in range(nb):
+                grad[i, b] = 0.0
+    # control and the soft bound (eq. 7)
+    for j in range(K):
+        for i in range(3):
+            a = af[i, j]
+            for b in range(nb):
+                a += theta[i, b] * ag[j, b]
+            ex = abs(a) - a_max
+            if ex < 0.0:
+                ex = 0.0
+            cost += 0.5 * d[j] * (a * a + rho_b * ex * ex)
+            if gradient:
+                sgn = 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
+                f = d[j] * (a + rho_b * ex * sgn)
+                for b in range(nb):
+                    grad[i, b] += f * ag[j, b]
+    # J* at t_f (eq. 33)
+    for i in range(3):
+        re = rf[i, K]
+        ve = vf[i]
+        for b in range(nb):
+            re += theta[i, b] * rg[K, b]
+            ve += theta[i, b] * vg[b]
+        cost += 0.5 * (sx * re * re + sv * ve * ve)
+        if gradient:
+            for b in range(nb):
+                grad[i, b] += sx * re * rg[K, b] + sv * ve * vg[b]
+    # the predicted information along the nodes 1..K: Y_n = Y_{n-1} + dY_n, P_n = Y_n^-1
+    y00, y11, y22, y01, y02, y12 = y0[0], y0[1], y0[2], y0[3], y0[4], y0[5]
+    e0, e1, e2 = mask[0], mask[1], mask[2]
+    x = np.empty(3)
+    c = np.empty(3)
+    m = np.empty((2, 3))
+    for k in range(K):
+        _node(theta, rf, rg, Lc, has_lc, k, x, c)
+        gate, _, _, _, h1, h2 = _gate(c, depth_lo, depth_span, tan_fov, fov_in)
+        _rows(Lc, has_lc, k, h1, h2, m)
+        s = gate / sigma2
+        y00 += s * (m[0, 0] * m[0, 0] + m[1, 0] * m[1, 0])
+        y11 += s * (m[0, 1] * m[0, 1] + m[1, 1] * m[1, 1])
+        y22 += s * (m[0, 2] * m[0, 2] + m[1, 2] * m[1, 2])
+        y01 += s * (m[0, 0] * m[0, 1] + m[1, 0] * m[1, 1])
+        y02 += s * (m[0, 0] * m[0, 2] + m[1, 0] * m[1, 2])
+        y12 += s * (m[0, 1] * m[0, 2] + m[1, 1] * m[1, 2])
+        # the adjugate (guidance.sym3_inverse: where det <= 0 the adjugate itself)
+        c00 = y11 * y22 - y12 * y12
+        c11 = y00 * y22 - y02 * y02
+        c22 = y00 * y11 - y01 * y01
+        c01 = y02 * y12 - y01 * y22
+        c02 = y01 * y12 - y02 * y11
+        c12 = y01 * y02 - y00 * y12
+        det = y00 * c00 + y01 * c01 + y02 * c02
+        if not det > 0.0:
+            det = 1.0
+        p00, p11, p22 = c00 / det, c11 / det, c22 / det
+        p01, p02, p12 = c01 / det, c02 / det, c12 / det
+        cost += beta[k] * (e0 * p00 + e1 * p11 + e2 * p22)  # tr[E P_n]
+        if gradient:
+            work[k, 0], work[k, 1], work[k, 2] = p00, p11, p22
+            work[k, 3], work[k, 4], work[k, 5] = p01, p02, p12
+    if not gradient:
+        return cost
+    # adjoint: G_n = dJ/d(dY_n) = -sum_{m >= n} beta_m P_m E P_m, from the last node back
+    g00 = g11 = g22 = g01 = g02 = g12 = 0.0
+    for k in range(K - 1, -1, -1):
+        p00, p11, p22 = work[k, 0], work[k, 1], work[k, 2]
+        p01, p02, p12 = work[k, 3], work[k, 4], work[k, 5]
+        bk = beta[k]
+        # (P E P)_ij = sum_l P_il e_l P_lj
+        g00 -= bk * (e0 * p00 * p00 + e1 * p01 * p01 + e2 * p02 * p02)
+        g11 -= bk * (e0 * p01 * p01 + e1 * p11 * p11 + e2 * p12 * p12)
+        g22 -= bk * (e0 * p02 * p02 + e1 * p12 * p12 + e2 * p22 * p22)
+        g01 -= bk * (e0 * p00 * p01 + e1 * p01 * p11 + e2 * p02 * p12)
+        g02 -= bk * (e0 * p00 * p02 + e1 * p01 * p12 + e2 * p02 * p22)
+        g12 -= bk * (e0 * p01 * p02 + e1 * p11 * p12 + e2 * p12 * p22)
+        work[k, 0], work[k, 1], work[k, 2] = g00, g11, g22
+        work[k, 3], work[k, 4], work[k, 5] = g01, g02, g12
+    dc = np.empty(3)
+    for k in range(K):
+        _node(theta, rf, rg, Lc, has_lc, k, x, c)
+        gate, dgate0, dg1, dg2, h1, h2 = _gate(c, depth_lo, depth_span, tan_fov, fov_in)
+        _rows(Lc, has_lc, k, h1, h2, m)
+        s = gate / sigma2
+        g00, g11, g22 = work[k, 0], work[k, 1], work[k, 2]
+        g01, g02, g12 = work[k, 3], work[k, 4], work[k, 5]
+        quad = 0.0
+        q = np.empty(2)
+        for r in range(2):
+            m0, m1, m2 = m[r, 0], m[r, 1], m[r, 2]
+            gm0 = g00 * m0 + g01 * m1 + g02 * m2
+            gm1 = g01 * m0 + g11 * m1 + g12 * m2
+            gm2 = g02 * m0 + g12 * m1 + g22 * m2
+            quad += m0 * gm0 + m1 * gm1 + m2 * gm2  # tr(G S)
+            if has_lc:
+                q[r] = gm0 * Lc[0, 0, k] + gm1 * Lc[0, 1, k] + gm2 * Lc[0, 2, k]
+            else:
+                q[r] = gm0
+        dh1 = -2.0 * s * q[0]  # dJ/dh_k
+        dh2 = -2.0 * s * q[1]
+        dquad = quad / sigma2  # dJ/dgate
+        c0 = c[0]
+        depth = c0 if c0 > depth_lo else depth_lo
+        inv_depth = 1.0 / depth
+        dc[1] = dh1 * inv_depth + dquad * dg1
+        dc[2] = dh2 * inv_depth + dquad * dg2
+        dc[0] = -(dh1 * h1 + dh2 * h2) * inv_depth if c0 > depth_lo else 0.0
+        dc[0] += dquad * dgate0
+        for i in range(3):
+            if has_lc:  # dJ/dx = L^T dJ/dc
+                dxi = Lc[0, i, k] * dc[0] + Lc[1, i, k] * dc[1] + Lc[2, i, k] * dc[2]
+            else:
+                dxi = dc[i]
+            for b in range(nb):
+                grad[i, b] += dxi * rg[k + 1, b]
+    for i in range(3):
+        for b in range(nb):
+            grad[i, b] *= mask[i]
+    return cost
+
+
+@njit(cache=True)
+def _node(
+    theta: Array, rf: Array, rg: Array, Lc: Array, has_lc: bool, k: int, x: Array, c: Array
+) -> None:  # pragma: no cover - compiled
+    """x = r at node k + 1 [ft] and c = L_c x (eq. 4), into ``x`` and ``c``."""
+    nb = theta.shape[1]
+    for i in range(3):
+        v = rf[i, k + 1]
+        for b in range(nb):
+            v += theta[i, b] * rg[k + 1, b]
+        x[i] = v
+    if has_lc:
+        for r in range(3):
+            c[r] = Lc[r, 0, k] * x[0] + Lc[r, 1, k] * x[1] + Lc[r, 2, k] * x[2]
+    else:
+        c[0], c[1], c[2] = x[0], x[1], x[2]
+
+
+@njit(cache=True)
+def _gate(
+    c: Array, depth_lo: float, depth_span: float, tan_fov: float, fov_in: float
+) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
+    """(g, dg/dc0, dg/dc1, dg/dc2, h1, h2): the smooth gate and the image point (eq. 5)."""
+    c0 = c[0]
+    gate, dgate0 = _smoothstep((c0 - depth_lo) / depth_span)
+    dgate0 = dgate0 / depth_span
+    depth = c0 if c0 > depth_lo else depth_lo
+    inv_depth = 1.0 / depth
+    dg1 = 0.0
+    dg2 = 0.0
+    if tan_fov >= 0.0:
+        kk = tan_fov * tan_fov * depth * depth
+        rho = math.sqrt((c[1] * c[1] + c[2] * c[2]) / kk)
+        fov, dfov = _smoothstep((1.0 - rho) / (1.0 - fov_in))
+        dfov = -dfov / (1.0 - fov_in)
+        drho0 = -rho * inv_depth if c0 > depth_lo else 0.0
+        gd = gate * dfov
+        dgate0 = dgate0 * fov + gd * drho0
+        f = gd / (kk * max(rho, 1e-300))
+        dg1 = f * c[1]
+        dg2 = f * c[2]
+        gate = gate * fov
+    return gate, dgate0, dg1, dg2, c[1] * inv_depth, c[2] * inv_depth
+
+
+@njit(cache=True)
+def _rows(
+    Lc: Array, has_lc: bool, k: int, h1: float, h2: float, m: Array
+) -> None:  # pragma: no cover - compiled
+    """The measurement rows m_r = L_{r+1} - h_r L_0 of node k + 1, into ``m`` (2, 3)."""
+    if has_lc:
+        for i in range(3):
+            l0 = Lc[0, i, k]
+            m[0, i] = Lc[1, i, k] - h1 * l0
+            m[1, i] = Lc[2, i, k] - h2 * l0
+    else:
+        m[0, 0], m[0, 1], m[0, 2] = -h1, 1.0, 0.0
+        m[1, 0], m[1, 1], m[1, 2] = -h2, 0.0, 1.0
+
+
+SOLVER = ("tol", "accept", "rounding", "refresh_ratio", "fd_step")
+"""The solver's scalars, in the order of its ``sol`` array (``multistep``'s ``GRAD_TOL``,
+``ACCEPT``, ``ROUNDING``, ``REFRESH_RATIO``, ``FD_STEP``)."""
+
+
+@njit(cache=True)
+def _cholesky_solve(A: Array, g: Array, L: Array, s: Array) -> bool:  # pragma: no cover
+    """s = -A^-1 g by Cholesky (``L`` its workspace); False where A is not positive definite
+    or not finite."""
+    n = A.shape[0]
+    for j in range(n):
+        v = A[j, j]
+        for k in range(j):
+            v -= L[j, k] * L[j, k]
+        if not v > 0.0 or not math.isfinite(v):
+            return False
+        ljj = math.sqrt(v)
+        L[j, j] = ljj
+        for i in range(j + 1, n):
+            w = A[i, j]
+            for k in range(j):
+                w -= L[i, k] * L[j, k]
+            L[i, j] = w / ljj
+    for i in range(n):  # L z = -g
+        w = -g[i]
+        for k in range(i):
+            w -= L[i, k] * s[k]
+        s[i] = w / L[i, i]
+    for i in range(n - 1, -1, -1):  # L^T s = z
+        w = s[i]
+        for k in range(i + 1, n):
+            w -= L[k, i] * s[k]
+        s[i] = w / L[i, i]
+    return True
+
+
+@njit(cache=True)
+def _fd_hessian(
+    theta: Array,
+    g: Array,
+    H: Array,
+    free: NDArray[np.int64],
+    fd_step: float,
+    args: tuple[Any, ...],
+) -> None:  # pragma: no cover - compiled
+    """H = the symmetrised forward differences of the gradient along each free maneuver
+    (``multistep.fd_hessian``); the other rows and columns 0."""
+    n = theta.size
+    nb = n // 3
+    trial = theta.copy()
+    gt = np.empty(n)
+    H[:, :] = 0.0
+    for kf in range(free.size):
+        col = free[kf]
+        h = fd_step * (1.0 + abs(theta[col]))
+        trial[col] = theta[col] + h
+        _evaluate(trial, gt, nb, args)
+        trial[col] = theta[col]
+        for i in range(n):
+            H[col, i] = (gt[i] - g[i]) / h
+    for i in range(n):
+        for j in range(i + 1, n):
+            v = 0.5 * (H[i, j] + H[j, i])
+            H[i, j] = v
+            H[j, i] = v
+
+
+@njit(cache=True)
+def _evaluate(
+    theta: Array, g: Array, nb: int, args: tuple[Any, ...]
+) -> float:  # pragma: no cover - compiled
+    """J and g (into ``g``, ``(3 nb,)``) at ``theta`` ``(3 nb,)``; ``args`` ``_objective``'s
+    arrays after ``grad``."""
+    # numba's Dispatcher stub takes no star-arguments
+    return _objective(theta.reshape(3, nb), g.reshape(3, nb), *args, True)  # type: ignore[call-arg]
+
+
+@njit(cache=True)
+def solve_batch(
+    theta: Array,  # (B, n) in: the start, out: the plan [ft/s^2]
+    H: Array,  # (B, n, n) in: the model Hessian (NaN rows: cold), out: the model there
+    cost: Array,  # (B,) out
+    count: NDArray[np.int64],  # (B,) out: iterations
+    converged: NDArray[np.bool_],  # (B,) out
+    stats: NDArray[np.int64],  # (2,) out: objective rows, finite-difference Hessians
+    rf: Array,
+    af: Array,
+    vf: Array,
+    y0: Array,
+    Lc: Array,
+    has_lc: bool,
+    rg: Array,
+    ag: Array,
+    vg: Array,
+    d: Array,
+    beta: Array,
+    mask: Array,
+    par: Array,
+    H0: Array,  # (n, n) the control + J* part's Hessian, fixed directions' rows I
+    H0_inv: Array,  # (n, n)
+    free: NDArray[np.int64],  # the controlled axes' maneuvers
+    fixed: NDArray[np.int64],  # the others
+    sol: Array,  # SOLVER's values
+    max_iterations: int,
+    max_damping: int,
+) -> None:  # pragma: no cover - compiled
+    """Trust-region Newton per env (``multistep.minimise``, step for step)."""
+    tol, accept_ratio, rounding, refresh_ratio, fd_step = sol[0], sol[1], sol[2], sol[3], sol[4]
+    B, n = theta.shape
+    nb = n // 3
+    K = d.shape[0]
+    work = np.empty((K, 6))
+    g = np.empty(n)
+    g_new = np.empty(n)
+    trial = np.empty(n)
+    s = np.empty(n)
+    A = np.empty((n, n))
+    L = np.empty((n, n))
+    Hs = np.empty(n)
+    for e in range(B):
+        Lce = Lc[e] if has_lc else Lc[0]
+        args = (rf[e], af[e], vf[e], y0[e], Lce, has_lc, rg, ag, vg, d, beta, mask, par, work)
+        th = theta[e]
+        He = H[e]
+        c = _evaluate(th, g, nb, args)
+        stats[0] += 1
+        cold = False
+        for i in range(n):
+            for j in range(n):
+                if not math.isfinite(He[i, j]):
+                    cold = True
+        exact = cold
+        radius = math.inf
+        if cold:
+            _fd_hessian(th, g, He, free, fd_step, args)
+            stats[0] += free.size
+            stats[1] += 1
+            r2 = 0.0  # the length of H0's Newton step in H0's metric: sqrt(g^T H0^-1 g)
+            for i in range(n):
+                w = 0.0
+                for j in range(n):
+                    w += H0_inv[i, j] * g[j]
+                r2 += w * g[i]
+            radius = math.sqrt(r2)
+        mu = 0.0
+        it = 0
+        refresh = False
+        done = _max_abs(g) <= tol * (1.0 + abs(c))
+        for _ in range(max_iterations):
+            if done:
+                break
+            if refresh and not exact:  # the exact Hessian where the model's steps were poor
+                _fd_hessian(th, g, He, free, fd_step, args)
+                stats[0] += free.size
+                stats[1] += 1
+                exact = True
+                refresh = False
+            m = 0.1 * mu  # the damping decays unless needed again
+            if m < 1e-6:
+                m = 0.0
+            found = False
+            for _k in range(max_damping):  # raise mu where H + mu H0 is not positive definite
+                for i in range(n):
+                    for j in range(n):
+                        A[i, j] = He[i, j] + m * H0[i, j]
+                for f in fixed:  # the uncontrolled axes' maneuvers stay 0
+                    for j in range(n):
+                        A[f, j] = 0.0
+                        A[j, f] = 0.0
+                    A[f, f] = 1.0 + m * H0[f, f]
+                if _cholesky_solve(A, g, L, s):
+                    slope = 0.0
+                    for i in range(n):
+                        slope += s[i] * g[i]
+                    if math.isfinite(slope) and slope < 0.0:
+                        found = True
+                        break
+                m = max(10.0 * m, 0.1)
+            if not found:  # the control + J* part's Newton step: always a descent direction
+                for i in range(n):
+                    w = 0.0
+                    for j in range(n):
+                        w -= H0_inv[i, j] * g[j]
+                    s[i] = w
+            mu = m
+            length2 = 0.0  # |s|_H0^2
+            for i in range(n):
+                w = 0.0
+                for j in range(n):
+                    w += H0[i, j] * s[j]
+                length2 += w * s[i]
+            length = math.sqrt(length2)
+            cut = min(1.0, radius / max(length, 1e-300))
+            slope = 0.0
+            for i in range(n):
+                s[i] *= cut
+                slope += s[i] * g[i]
+                trial[i] = th[i] + s[i]
+            predicted = (1.0 - 0.5 * cut) * slope
+            c_new = _evaluate(trial, g_new, nb, args)
+            stats[0] += 1
+            change = c_new - c
+            flat = abs(change) <= rounding * (1.0 + abs(c))
+            better_g = _max_abs(g_new) < _max_abs(g)
+            ratio = change / min(predicted, -1e-300)
+            accept = math.isfinite(c_new) and (ratio >= accept_ratio or (flat and better_g))
+            it += 1
+            if accept and ratio > 0.75 and cut < 1.0:
+                radius = 2.0 * radius
+            if not accept:
+                radius = 0.25 * length * cut
+                if not exact:  # refused on an updated model
+                    refresh = True
+                continue
+            sHs = 0.0
+            sy = 0.0
+            ss = 0.0
+            for i in range(n):
+                w = 0.0
+                for j in range(n):
+                    w += He[i, j] * s[j]
+                Hs[i] = w
+                sHs += s[i] * w
+                y = g_new[i] - g[i]
+                sy += s[i] * y
+                ss += s[i] * s[i]
+            if sy > 1e-12 * ss and sHs > 1e-12 * ss:  # BFGS on the Hessian: H s = y after
+                for i in range(n):
+                    yi = g_new[i] - g[i]
+                    for j in range(n):
+                        yj = g_new[j] - g[j]
+                        He[i, j] += yi * yj / sy - Hs[i] * Hs[j] / sHs
+            g_norm = 0.0
+            g_new_norm = 0.0
+            for i in range(n):
+                g_norm += g[i] * g[i]
+                g_new_norm += g_new[i] * g_new[i]
+            exact = False
+            # a full step that cut |g| too little: the model is poor (a cut step may be slow)
+            refresh = math.sqrt(g_new_norm) > refresh_ratio * math.sqrt(g_norm) and cut >= 1.0
+            for i in range(n):
+                th[i] = trial[i]
+                g[i] = g_new[i]
+            c = c_new
+            done = _max_abs(g) <= tol * (1.0 + abs(c))
+        cost[e] = c
+        count[e] = it
+        converged[e] = done
+
+
+@njit(cache=True)
+def _max_abs(v: Array) -> float:  # pragma: no cover - compiled
+    out = 0.0
+    for x in v:
+        a = abs(x)
+        if a > out or not math.isfinite(a):
+            out = a if math.isfinite(a) else math.inf
+    return out
