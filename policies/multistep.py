@@ -813,13 +813,14 @@ def minimise(
 
 
 def compiled_problem(objective: Objective) -> tuple[tuple, tuple]:
-    """The 3-state problem's arrays as ``multistep_jit`` takes them: ``(per env, shared)``.
+    """The problem's arrays as ``multistep_jit`` takes them: ``(per env, shared)``.
 
     Per env (leading axis B): r_free ``(B, 3, K + 1)``, a_free ``(B, 3, K)``, v_end_free
-    ``(B, 3)``, Y_0's 6 entries ``(B, 6)``, L_c ``(B, 3, 3, K)`` (``(1, 3, 3, 1)`` zeros for the
+    ``(B, 3)``, Y_0's entries ``(B, 6)`` (the 6-state's ``(B, 21)``), L_c ``(B, 3, 3, K)`` (``(1, 3, 3, 1)`` zeros for the
     inertial camera) and whether it is given; shared: the plan's maps rg ``(K + 1, nb)``, ag
     ``(K, nb)``, vg ``(nb,)``, the steps ``(K,)`` [s], beta ``(K,)``, the mask ``(3,)``, the
-    scalars (``multistep_jit.PARAMETERS``), H0 ``(n, n)`` with the uncontrolled maneuvers'
+    scalars (``multistep_jit.PARAMETERS``), whether it is the 6-state problem, tau ``(K,)``
+    [s], beta_pv and beta_vv ``(K,)``, H0 ``(n, n)`` with the uncontrolled maneuvers'
     rows I, its inverse, the controlled and the uncontrolled maneuvers' indices."""
     plan = objective.plan
     free = _free_directions(objective)
@@ -849,7 +850,10 @@ def compiled_problem(objective: Objective) -> tuple[tuple, tuple]:
         np.ascontiguousarray(m.v_end_free), np.ascontiguousarray(m._y0),
         np.zeros((1, 3, 3, 1)) if Lc is None else Lc, Lc is not None,
     )  # fmt: skip
-    shared = (rg, ag, vg, plan.durations, plan.beta, m.mask, par, H0, H0_inv, free_index, fixed)
+    shared = (
+        rg, ag, vg, plan.durations, plan.beta, m.mask, par, m.six, plan.elapsed, plan.beta_pv,
+        plan.beta_vv, H0, H0_inv, free_index, fixed,
+    )  # fmt: skip
     return per_env, shared
 
 
@@ -861,11 +865,8 @@ def minimise_compiled(
     hessian0: Array | None = None,
     tol: float = GRAD_TOL,
 ) -> Solution:
-    """``minimise`` compiled (``policies.multistep_jit``) for the 3-state problem: the same
-    iteration one env at a time, so a batched decision is the single decisions' arithmetic.
-    The 6-state problem runs ``minimise``."""
-    if objective.six:
-        return minimise(objective, n_batch, iterations, theta0, hessian0, tol)
+    """``minimise`` compiled (``policies.multistep_jit``): the same iteration one env at a
+    time, so a batched decision is the single decisions' arithmetic."""
     n = 3 * objective.plan.n_blocks
     theta = np.zeros((n_batch, n)) if theta0 is None else theta0.reshape(n_batch, n).copy()
     H = np.full((n_batch, n, n), np.nan) if hessian0 is None else hessian0.copy()

@@ -1,5 +1,4 @@
-"""msa's solve compiled (numba): the 3-state problem's objective and trust-region Newton, one
-env at a time.
+"""msa's solve compiled (numba): the objective and the trust-region Newton, one env at a time.
 
 The same problem and the same iteration as ``policies.multistep`` (``Objective.evaluate`` and
 ``minimise``, its reference form, which tests compare this against), written as loops over one
@@ -7,8 +6,8 @@ env's nodes with scalar 3 x 3 algebra: no temporaries, no Python between iterati
 a loop over its envs, so a batched decision is the single decisions' arithmetic, bit for bit.
 Compiled on first use and cached on disk (``cache=True``); one thread.
 
-Only the 3-state filter's problem (a stationary point: the rendezvous); the 6-state [X; V]
-problem (the moving target) runs the reference form.
+Both problems: the 3-state filter's (a stationary point: the rendezvous) and the 6-state
+[X; V] filter's (a moving point: the moving target).
 """
 
 from __future__ import annotations
@@ -23,6 +22,8 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 # the 6 entries of a symmetric 3 x 3 (COV_INDEX): 00 11 22 01 02 12
+_PI = (0, 1, 2, 0, 0, 1)
+_PJ = (0, 1, 2, 1, 2, 2)
 
 PARAMETERS = (
     "a_max", "sx", "sv", "sigma2", "depth_lo", "depth_span", "tan_fov", "bound_penalty",
@@ -50,7 +51,7 @@ def _objective(
     rf: Array,  # (3, K + 1) free rollout r [ft]
     af: Array,  # (3, K) free a [ft/s^2]
     vf: Array,  # (3,) free v(t_f) [ft/s]
-    y0: Array,  # (6,) Y_0 [1/ft^2]
+    y0: Array,  # (6,) Y_0 [1/ft^2]; the 6-state's (21,): Y_XX 6, Y_XV 9 row-major, Y_VV 6
     Lc: Array,  # (3, 3, K) L_c by row, entry and node (unused without has_lc)
     has_lc: bool,
     rg: Array,  # (K + 1, nb)
@@ -60,7 +61,11 @@ def _objective(
     beta: Array,  # (K,)
     mask: Array,  # (3,)
     par: Array,  # PARAMETERS' values
-    work: Array,  # (K, 6) P_n, then G_n
+    six: bool,  # the 6-state [X; V] problem (a moving point)
+    tau: Array,  # (K,) the time from now to the nodes [s] (the 6-state's)
+    beta_pv: Array,  # (K,) (the 6-state's)
+    beta_vv: Array,  # (K,) (the 6-state's)
+    work: Array,  # (K, 27) workspace
     gradient: bool,
 ) -> float:  # pragma: no cover - compiled
     """J(theta); with ``gradient``, dJ/dtheta into ``grad`` (``Objective.evaluate``)."""
@@ -99,9 +104,7 @@ def _objective(
         if gradient:
             for b in range(nb):
                 grad[i, b] += sx * re * rg[K, b] + sv * ve * vg[b]
-    # the predicted information along the nodes 1..K: Y_n = Y_{n-1} + dY_n, P_n = Y_n^-1
-    y00, y11, y22, y01, y02, y12 = y0[0], y0[1], y0[2], y0[3], y0[4], y0[5]
-    e0, e1, e2 = mask[0], mask[1], mask[2]
+    # the predicted information at the nodes 1..K: dY_n (its 6 entries) into work[:, 0:6]
     x = np.empty(3)
     c = np.empty(3)
     m = np.empty((2, 3))
@@ -110,45 +113,16 @@ def _objective(
         gate, _, _, _, h1, h2 = _gate(c, depth_lo, depth_span, tan_fov, fov_in)
         _rows(Lc, has_lc, k, h1, h2, m)
         s = gate / sigma2
-        y00 += s * (m[0, 0] * m[0, 0] + m[1, 0] * m[1, 0])
-        y11 += s * (m[0, 1] * m[0, 1] + m[1, 1] * m[1, 1])
-        y22 += s * (m[0, 2] * m[0, 2] + m[1, 2] * m[1, 2])
-        y01 += s * (m[0, 0] * m[0, 1] + m[1, 0] * m[1, 1])
-        y02 += s * (m[0, 0] * m[0, 2] + m[1, 0] * m[1, 2])
-        y12 += s * (m[0, 1] * m[0, 2] + m[1, 1] * m[1, 2])
-        # the adjugate (guidance.sym3_inverse: where det <= 0 the adjugate itself)
-        c00 = y11 * y22 - y12 * y12
-        c11 = y00 * y22 - y02 * y02
-        c22 = y00 * y11 - y01 * y01
-        c01 = y02 * y12 - y01 * y22
-        c02 = y01 * y12 - y02 * y11
-        c12 = y01 * y02 - y00 * y12
-        det = y00 * c00 + y01 * c01 + y02 * c02
-        if not det > 0.0:
-            det = 1.0
-        p00, p11, p22 = c00 / det, c11 / det, c22 / det
-        p01, p02, p12 = c01 / det, c02 / det, c12 / det
-        cost += beta[k] * (e0 * p00 + e1 * p11 + e2 * p22)  # tr[E P_n]
-        if gradient:
-            work[k, 0], work[k, 1], work[k, 2] = p00, p11, p22
-            work[k, 3], work[k, 4], work[k, 5] = p01, p02, p12
+        for e in range(6):
+            i, j = _PI[e], _PJ[e]
+            work[k, e] = s * (m[0, i] * m[0, j] + m[1, i] * m[1, j])
+    # its cost term, and dJ/d(dY_n) into work[:, 0:6] with the gradient
+    if six:
+        cost += _information6(y0, tau, beta, beta_pv, beta_vv, mask, work, gradient)
+    else:
+        cost += _information3(y0, beta, mask, work, gradient)
     if not gradient:
         return cost
-    # adjoint: G_n = dJ/d(dY_n) = -sum_{m >= n} beta_m P_m E P_m, from the last node back
-    g00 = g11 = g22 = g01 = g02 = g12 = 0.0
-    for k in range(K - 1, -1, -1):
-        p00, p11, p22 = work[k, 0], work[k, 1], work[k, 2]
-        p01, p02, p12 = work[k, 3], work[k, 4], work[k, 5]
-        bk = beta[k]
-        # (P E P)_ij = sum_l P_il e_l P_lj
-        g00 -= bk * (e0 * p00 * p00 + e1 * p01 * p01 + e2 * p02 * p02)
-        g11 -= bk * (e0 * p01 * p01 + e1 * p11 * p11 + e2 * p12 * p12)
-        g22 -= bk * (e0 * p02 * p02 + e1 * p12 * p12 + e2 * p22 * p22)
-        g01 -= bk * (e0 * p00 * p01 + e1 * p01 * p11 + e2 * p02 * p12)
-        g02 -= bk * (e0 * p00 * p02 + e1 * p01 * p12 + e2 * p02 * p22)
-        g12 -= bk * (e0 * p01 * p02 + e1 * p11 * p12 + e2 * p12 * p22)
-        work[k, 0], work[k, 1], work[k, 2] = g00, g11, g22
-        work[k, 3], work[k, 4], work[k, 5] = g01, g02, g12
     dc = np.empty(3)
     for k in range(K):
         _node(theta, rf, rg, Lc, has_lc, k, x, c)
@@ -189,6 +163,170 @@ def _objective(
     for i in range(3):
         for b in range(nb):
             grad[i, b] *= mask[i]
+    return cost
+
+
+@njit(cache=True)
+def _sym_inverse(a: Array, out: Array) -> None:  # pragma: no cover - compiled
+    """The inverse of the symmetric 3 x 3 with the 6 entries ``a`` into ``out`` by the
+    adjugate (``guidance.sym3_inverse``: where det <= 0 the adjugate itself)."""
+    a00, a11, a22, a01, a02, a12 = a[0], a[1], a[2], a[3], a[4], a[5]
+    c00 = a11 * a22 - a12 * a12
+    c11 = a00 * a22 - a02 * a02
+    c22 = a00 * a11 - a01 * a01
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c12 = a01 * a02 - a00 * a12
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if not det > 0.0:
+        det = 1.0
+    out[0], out[1], out[2] = c00 / det, c11 / det, c22 / det
+    out[3], out[4], out[5] = c01 / det, c02 / det, c12 / det
+
+
+@njit(cache=True)
+def _full(a: Array, out: Array) -> None:  # pragma: no cover - compiled
+    """The symmetric 3 x 3 of the 6 entries ``a`` into ``out`` (3, 3)."""
+    for e in range(6):
+        out[_PI[e], _PJ[e]] = a[e]
+        out[_PJ[e], _PI[e]] = a[e]
+
+
+@njit(cache=True)
+def _information3(
+    y0: Array, beta: Array, mask: Array, work: Array, gradient: bool
+) -> float:  # pragma: no cover - compiled
+    """sum_n beta_n tr[E P_n], P_n = (Y_0 + sum_{m <= n} dY_m)^-1, for dY_n in
+    ``work[n, 0:6]``; with ``gradient``, G_n = dJ/d(dY_n) = -sum_{m >= n} beta_m P_m E P_m
+    into ``work[n, 0:6]`` (``Objective.evaluate``)."""
+    K = beta.shape[0]
+    y = y0[:6].copy()
+    p = np.empty(6)
+    cost = 0.0
+    for k in range(K):
+        for e in range(6):
+            y[e] += work[k, e]
+        _sym_inverse(y, p)
+        cost += beta[k] * (mask[0] * p[0] + mask[1] * p[1] + mask[2] * p[2])  # tr[E P_n]
+        for e in range(6):
+            work[k, 6 + e] = p[e]
+    if not gradient:
+        return cost
+    P = np.empty((3, 3))
+    G = np.zeros(6)
+    for k in range(K - 1, -1, -1):  # from the last node back
+        _full(work[k, 6:12], P)
+        for e in range(6):
+            i, j = _PI[e], _PJ[e]
+            pep = 0.0  # (P E P)_ij
+            for ll in range(3):
+                pep += P[i, ll] * mask[ll] * P[ll, j]
+            G[e] -= beta[k] * pep
+            work[k, e] = G[e]
+    return cost
+
+
+@njit(cache=True)
+def _information6(
+    y0: Array, tau: Array, b1: Array, b2: Array, b3: Array, mask: Array, work: Array,
+    gradient: bool,
+) -> float:  # pragma: no cover - compiled
+    """The 6-state information term (``Objective._information6``): sum_n tr[B_n P0_n] with
+    P0_n = Y0_n^-1 by blocks, Y0_n = Y_0 + sum_{m <= n} [I; tau_m I] S_m [I, tau_m I], S_n in
+    ``work[n, 0:6]``; with ``gradient``, dJ/dS_m = [I, tau_m I] (sum_{n >= m} -P0_n B_n P0_n)
+    [I; tau_m I] into ``work[m, 0:6]``."""
+    K = tau.shape[0]
+    A6 = y0[0:6].copy()  # Y_XX
+    Bf = np.empty((3, 3))  # Y_XV
+    for i in range(3):
+        for j in range(3):
+            Bf[i, j] = y0[6 + 3 * i + j]
+    C6 = y0[15:21].copy()  # Y_VV
+    Ai6 = np.empty(6)
+    Ai = np.empty((3, 3))
+    F = np.empty((3, 3))
+    S6 = np.empty(6)
+    Z6 = np.empty(6)
+    Z = np.empty((3, 3))
+    Y = np.empty((3, 3))
+    X6 = np.empty(6)
+    cost = 0.0
+    for k in range(K):
+        t = tau[k]
+        for e in range(6):
+            inc = work[k, e]
+            A6[e] += inc
+            C6[e] += t * t * inc
+            i, j = _PI[e], _PJ[e]
+            Bf[i, j] += t * inc
+            if i != j:
+                Bf[j, i] += t * inc
+        _sym_inverse(A6, Ai6)  # Y_XX^-1
+        _full(Ai6, Ai)
+        for i in range(3):  # F = Y_XX^-1 Y_XV
+            for j in range(3):
+                F[i, j] = Ai[i, 0] * Bf[0, j] + Ai[i, 1] * Bf[1, j] + Ai[i, 2] * Bf[2, j]
+        for e in range(6):  # the Schur complement Y_VV - Y_XV^T F, symmetrised
+            i, j = _PI[e], _PJ[e]
+            bij = Bf[0, i] * F[0, j] + Bf[1, i] * F[1, j] + Bf[2, i] * F[2, j]
+            bji = Bf[0, j] * F[0, i] + Bf[1, j] * F[1, i] + Bf[2, j] * F[2, i]
+            S6[e] = C6[e] - 0.5 * (bij + bji)
+        _sym_inverse(S6, Z6)  # P_VV
+        _full(Z6, Z)
+        for i in range(3):  # P_XV = -F P_VV
+            for j in range(3):
+                Y[i, j] = -(F[i, 0] * Z[0, j] + F[i, 1] * Z[1, j] + F[i, 2] * Z[2, j])
+        for e in range(6):  # P_XX = Y_XX^-1 + F P_VV F^T = Y_XX^-1 - sym(P_XV F^T)
+            i, j = _PI[e], _PJ[e]
+            yij = Y[i, 0] * F[j, 0] + Y[i, 1] * F[j, 1] + Y[i, 2] * F[j, 2]
+            yji = Y[j, 0] * F[i, 0] + Y[j, 1] * F[i, 1] + Y[j, 2] * F[i, 2]
+            X6[e] = Ai6[e] - 0.5 * (yij + yji)
+        for i in range(3):
+            cost += mask[i] * (b1[k] * X6[i] + 2.0 * b2[k] * Y[i, i] + b3[k] * Z6[i])
+        for e in range(6):
+            work[k, 6 + e] = X6[e]
+            work[k, 12 + e] = Z6[e]
+        for i in range(3):
+            for j in range(3):
+                work[k, 18 + 3 * i + j] = Y[i, j]
+    if not gradient:
+        return cost
+    X = np.empty((3, 3))
+    L1 = np.empty((3, 3))
+    L2 = np.empty((3, 3))
+    M1 = np.empty((3, 3))
+    M2 = np.empty((3, 3))
+    rc = np.zeros((3, 6))  # the sums from node m to the end of the blocks XX, XV + VX, VV
+    for k in range(K - 1, -1, -1):
+        _full(work[k, 6:12], X)
+        _full(work[k, 12:18], Z)
+        for i in range(3):
+            for j in range(3):
+                Y[i, j] = work[k, 18 + 3 * i + j]
+        for i in range(3):  # the rows of P B, B = [[b1 E, b2 E], [b2 E, b3 E]]
+            for j in range(3):
+                ej = mask[j]
+                L1[i, j] = (b1[k] * X[i, j] + b2[k] * Y[i, j]) * ej
+                L2[i, j] = (b2[k] * X[i, j] + b3[k] * Y[i, j]) * ej
+                M1[i, j] = (b1[k] * Y[j, i] + b2[k] * Z[i, j]) * ej
+                M2[i, j] = (b2[k] * Y[j, i] + b3[k] * Z[i, j]) * ej
+        for e in range(6):
+            i, j = _PI[e], _PJ[e]
+            dxx = 0.0
+            dxv_ij = 0.0
+            dxv_ji = 0.0
+            dvv = 0.0
+            for ll in range(3):
+                dxx += L1[i, ll] * X[ll, j] + L2[i, ll] * Y[j, ll]
+                dxv_ij += L1[i, ll] * Y[ll, j] + L2[i, ll] * Z[ll, j]
+                dxv_ji += L1[j, ll] * Y[ll, i] + L2[j, ll] * Z[ll, i]
+                dvv += M1[i, ll] * Y[ll, j] + M2[i, ll] * Z[ll, j]
+            rc[0, e] += dxx
+            rc[1, e] += dxv_ij + dxv_ji
+            rc[2, e] += dvv
+        t = tau[k]
+        for e in range(6):
+            work[k, e] = -(rc[0, e] + t * rc[1, e] + t * t * rc[2, e])
     return cost
 
 
@@ -337,6 +475,7 @@ def solve_batch(
     count: NDArray[np.int64],  # (B,) out: iterations
     converged: NDArray[np.bool_],  # (B,) out
     stats: NDArray[np.int64],  # (2,) out: objective rows, finite-difference Hessians
+    # the problem (multistep.compiled_problem): per env (leading axis B), then shared
     rf: Array,
     af: Array,
     vf: Array,
@@ -350,6 +489,10 @@ def solve_batch(
     beta: Array,
     mask: Array,
     par: Array,
+    six: bool,
+    tau: Array,
+    beta_pv: Array,
+    beta_vv: Array,
     H0: Array,  # (n, n) the control + J* part's Hessian, fixed directions' rows I
     H0_inv: Array,  # (n, n)
     free: NDArray[np.int64],  # the controlled axes' maneuvers
@@ -363,7 +506,7 @@ def solve_batch(
     B, n = theta.shape
     nb = n // 3
     K = d.shape[0]
-    work = np.empty((K, 6))
+    work = np.empty((K, 27))
     g = np.empty(n)
     g_new = np.empty(n)
     trial = np.empty(n)
@@ -373,7 +516,10 @@ def solve_batch(
     Hs = np.empty(n)
     for e in range(B):
         Lce = Lc[e] if has_lc else Lc[0]
-        args = (rf[e], af[e], vf[e], y0[e], Lce, has_lc, rg, ag, vg, d, beta, mask, par, work)
+        args = (
+            rf[e], af[e], vf[e], y0[e], Lce, has_lc, rg, ag, vg, d, beta, mask, par, six, tau,
+            beta_pv, beta_vv, work,
+        )  # fmt: skip
         th = theta[e]
         He = H[e]
         c = _evaluate(th, g, nb, args)
