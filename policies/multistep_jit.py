@@ -228,7 +228,13 @@ def _information3(
 
 @njit(cache=True)
 def _information6(
-    y0: Array, tau: Array, b1: Array, b2: Array, b3: Array, mask: Array, work: Array,
+    y0: Array,
+    tau: Array,
+    b1: Array,
+    b2: Array,
+    b3: Array,
+    mask: Array,
+    work: Array,
     gradient: bool,
 ) -> float:  # pragma: no cover - compiled
     """The 6-state information term (``Objective._information6``): sum_n tr[B_n P0_n] with

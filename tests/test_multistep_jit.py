@@ -29,9 +29,7 @@ part); the rendezvous' velocity camera. The 3-state problem on the rendezvous, t
 on the moving target."""
 
 
-def _objectives(
-    env_id: str, kwargs: dict[str, Any], every: int = 7, seed: int = 5
-) -> list[tuple]:
+def _objectives(env_id: str, kwargs: dict[str, Any], every: int = 7, seed: int = 5) -> list[tuple]:
     """``(objective, n, theta0, hessian0)`` of every ``every``-th decision of a warm-started
     msa episode (random scenario), as ``maneuver`` builds them."""
     env = gym.make(env_id, scenario="random", **kwargs)
