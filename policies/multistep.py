@@ -817,11 +817,12 @@ def compiled_problem(objective: Objective) -> tuple[tuple, tuple]:
 
     Per env (leading axis B): r_free ``(B, 3, K + 1)``, a_free ``(B, 3, K)``, v_end_free
     ``(B, 3)``, Y_0's entries ``(B, 6)`` (the 6-state's ``(B, 21)``), L_c ``(B, 3, 3, K)``
-    (``(1, 3, 3, 1)`` zeros for the inertial camera) and whether it is given; shared: the
-    plan's maps rg ``(K + 1, nb)``, ag ``(K, nb)``, vg ``(nb,)``, the steps ``(K,)`` [s], beta ``(K,)``, the mask ``(3,)``, the
-    scalars (``multistep_jit.PARAMETERS``), whether it is the 6-state problem, tau ``(K,)``
-    [s], beta_pv and beta_vv ``(K,)``, H0 ``(n, n)`` with the uncontrolled maneuvers'
-    rows I, its inverse, the controlled and the uncontrolled maneuvers' indices."""
+    (``(1, 3, 3, 1)`` zeros for the inertial camera) and whether it is given. Shared: the
+    plan's maps rg ``(K + 1, nb)``, ag ``(K, nb)`` and vg ``(nb,)``, the steps ``(K,)`` [s],
+    beta ``(K,)``, the mask ``(3,)``, the scalars (``multistep_jit.PARAMETERS``), whether it
+    is the 6-state problem, tau ``(K,)`` [s], beta_pv and beta_vv ``(K,)``, H0 ``(n, n)``
+    with the uncontrolled maneuvers' rows I, its inverse, and the controlled and the
+    uncontrolled maneuvers' indices."""
     plan = objective.plan
     free = _free_directions(objective)
     key = ("compiled", free.tobytes())
