@@ -29,7 +29,9 @@ measurement the rollout predicts. At each decision:
   analytic gradient (an adjoint pass: reverse sums of dJ/dY_n, then the chain rule through
   the image point and the linear rollout) are evaluated for a batch of envs at once, every
   node quantity a stacked array (``Objective.evaluate``);
-- minimised by trust-region Newton, batched over envs (``minimise``): each iteration solves
+- minimised by trust-region Newton per env (``minimise``, batched in numpy, is the reference
+  form; the policy runs ``minimise_compiled``, the same iteration compiled with numba one env
+  at a time in ``policies.multistep_jit``, tested against it): each iteration solves
   (H + mu H0) s = -g per env (one dense (3 nb, 3 nb) solve), H0 the exact Hessian of the
   control + J* part (the same for every env and axis of one time to go; for one block of one
   step with the next measurement's information only, H0's step is OSA's: that Hessian is

@@ -16,10 +16,22 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit as _njit
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
+
+
+def njit(function: Any) -> Any:
+    """numba's ``njit``, cached on disk, with numpy's float semantics (a division by 0 gives
+    inf or NaN, as in the reference form, not an exception)."""
+    return _njit(cache=True, error_model="numpy")(function)
+
+
+def njit_inline(function: Any) -> Any:
+    """``njit`` for a small helper, inlined where it is called."""
+    return _njit(cache=True, error_model="numpy", inline="always")(function)
+
 
 # the 6 entries of a symmetric 3 x 3 (COV_INDEX): 00 11 22 01 02 12
 _PI = (0, 1, 2, 0, 0, 1)
@@ -34,7 +46,7 @@ weights sx, sv, sigma^2 (the image noise's variance), the depth gate's lower end
 tan(FOV) (< 0: no field of view), ``BOUND_PENALTY`` and ``GATE_FOV``."""
 
 
-@njit(cache=True)
+@njit_inline
 def _smoothstep(x: float) -> tuple[float, float]:  # pragma: no cover - compiled
     """(s, ds/dx) of s = 3x^2 - 2x^3 on [0, 1], 0 below, 1 above."""
     if x < 0.0:
@@ -44,7 +56,7 @@ def _smoothstep(x: float) -> tuple[float, float]:  # pragma: no cover - compiled
     return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
 
 
-@njit(cache=True)
+@njit
 def _objective(
     theta: Array,  # (3, nb) [ft/s^2]
     grad: Array,  # (3, nb) out
@@ -113,9 +125,12 @@ def _objective(
         gate, _, _, _, h1, h2 = _gate(c, depth_lo, depth_span, tan_fov, fov_in)
         _rows(Lc, has_lc, k, h1, h2, m)
         s = gate / sigma2
-        for e in range(6):
-            i, j = _PI[e], _PJ[e]
-            work[k, e] = s * (m[0, i] * m[0, j] + m[1, i] * m[1, j])
+        work[k, 0] = s * (m[0, 0] * m[0, 0] + m[1, 0] * m[1, 0])
+        work[k, 1] = s * (m[0, 1] * m[0, 1] + m[1, 1] * m[1, 1])
+        work[k, 2] = s * (m[0, 2] * m[0, 2] + m[1, 2] * m[1, 2])
+        work[k, 3] = s * (m[0, 0] * m[0, 1] + m[1, 0] * m[1, 1])
+        work[k, 4] = s * (m[0, 0] * m[0, 2] + m[1, 0] * m[1, 2])
+        work[k, 5] = s * (m[0, 1] * m[0, 2] + m[1, 1] * m[1, 2])
     # its cost term, and dJ/d(dY_n) into work[:, 0:6] with the gradient
     if six:
         cost += _information6(y0, tau, beta, beta_pv, beta_vv, mask, work, gradient)
@@ -124,6 +139,7 @@ def _objective(
     if not gradient:
         return cost
     dc = np.empty(3)
+    q = np.empty(2)
     for k in range(K):
         _node(theta, rf, rg, Lc, has_lc, k, x, c)
         gate, dgate0, dg1, dg2, h1, h2 = _gate(c, depth_lo, depth_span, tan_fov, fov_in)
@@ -132,7 +148,6 @@ def _objective(
         g00, g11, g22 = work[k, 0], work[k, 1], work[k, 2]
         g01, g02, g12 = work[k, 3], work[k, 4], work[k, 5]
         quad = 0.0
-        q = np.empty(2)
         for r in range(2):
             m0, m1, m2 = m[r, 0], m[r, 1], m[r, 2]
             gm0 = g00 * m0 + g01 * m1 + g02 * m2
@@ -166,7 +181,7 @@ def _objective(
     return cost
 
 
-@njit(cache=True)
+@njit_inline
 def _sym_inverse(a: Array, out: Array) -> None:  # pragma: no cover - compiled
     """The inverse of the symmetric 3 x 3 with the 6 entries ``a`` into ``out`` by the
     adjugate (``guidance.sym3_inverse``: where det <= 0 the adjugate itself)."""
@@ -184,7 +199,7 @@ def _sym_inverse(a: Array, out: Array) -> None:  # pragma: no cover - compiled
     out[3], out[4], out[5] = c01 / det, c02 / det, c12 / det
 
 
-@njit(cache=True)
+@njit_inline
 def _full(a: Array, out: Array) -> None:  # pragma: no cover - compiled
     """The symmetric 3 x 3 of the 6 entries ``a`` into ``out`` (3, 3)."""
     for e in range(6):
@@ -192,7 +207,7 @@ def _full(a: Array, out: Array) -> None:  # pragma: no cover - compiled
         out[_PJ[e], _PI[e]] = a[e]
 
 
-@njit(cache=True)
+@njit
 def _information3(
     y0: Array, beta: Array, mask: Array, work: Array, gradient: bool
 ) -> float:  # pragma: no cover - compiled
@@ -201,32 +216,33 @@ def _information3(
     into ``work[n, 0:6]`` (``Objective.evaluate``)."""
     K = beta.shape[0]
     y = y0[:6].copy()
-    p = np.empty(6)
     cost = 0.0
     for k in range(K):
         for e in range(6):
             y[e] += work[k, e]
-        _sym_inverse(y, p)
-        cost += beta[k] * (mask[0] * p[0] + mask[1] * p[1] + mask[2] * p[2])  # tr[E P_n]
-        for e in range(6):
-            work[k, 6 + e] = p[e]
+        _sym_inverse(y, work[k, 6:12])
+        cost += beta[k] * (mask[0] * work[k, 6] + mask[1] * work[k, 7] + mask[2] * work[k, 8])
     if not gradient:
         return cost
-    P = np.empty((3, 3))
-    G = np.zeros(6)
+    e0, e1, e2 = mask[0], mask[1], mask[2]
+    g00 = g11 = g22 = g01 = g02 = g12 = 0.0
     for k in range(K - 1, -1, -1):  # from the last node back
-        _full(work[k, 6:12], P)
-        for e in range(6):
-            i, j = _PI[e], _PJ[e]
-            pep = 0.0  # (P E P)_ij
-            for ll in range(3):
-                pep += P[i, ll] * mask[ll] * P[ll, j]
-            G[e] -= beta[k] * pep
-            work[k, e] = G[e]
+        p00, p11, p22 = work[k, 6], work[k, 7], work[k, 8]
+        p01, p02, p12 = work[k, 9], work[k, 10], work[k, 11]
+        bk = beta[k]
+        # (P E P)_ij = sum_l P_il e_l P_lj
+        g00 -= bk * (e0 * p00 * p00 + e1 * p01 * p01 + e2 * p02 * p02)
+        g11 -= bk * (e0 * p01 * p01 + e1 * p11 * p11 + e2 * p12 * p12)
+        g22 -= bk * (e0 * p02 * p02 + e1 * p12 * p12 + e2 * p22 * p22)
+        g01 -= bk * (e0 * p00 * p01 + e1 * p01 * p11 + e2 * p02 * p12)
+        g02 -= bk * (e0 * p00 * p02 + e1 * p01 * p12 + e2 * p02 * p22)
+        g12 -= bk * (e0 * p01 * p02 + e1 * p11 * p12 + e2 * p12 * p22)
+        work[k, 0], work[k, 1], work[k, 2] = g00, g11, g22
+        work[k, 3], work[k, 4], work[k, 5] = g01, g02, g12
     return cost
 
 
-@njit(cache=True)
+@njit
 def _information6(
     y0: Array,
     tau: Array,
@@ -336,7 +352,7 @@ def _information6(
     return cost
 
 
-@njit(cache=True)
+@njit_inline
 def _node(
     theta: Array, rf: Array, rg: Array, Lc: Array, has_lc: bool, k: int, x: Array, c: Array
 ) -> None:  # pragma: no cover - compiled
@@ -354,7 +370,7 @@ def _node(
         c[0], c[1], c[2] = x[0], x[1], x[2]
 
 
-@njit(cache=True)
+@njit_inline
 def _gate(
     c: Array, depth_lo: float, depth_span: float, tan_fov: float, fov_in: float
 ) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
@@ -381,7 +397,7 @@ def _gate(
     return gate, dgate0, dg1, dg2, c[1] * inv_depth, c[2] * inv_depth
 
 
-@njit(cache=True)
+@njit_inline
 def _rows(
     Lc: Array, has_lc: bool, k: int, h1: float, h2: float, m: Array
 ) -> None:  # pragma: no cover - compiled
@@ -401,7 +417,7 @@ SOLVER = ("tol", "accept", "rounding", "refresh_ratio", "fd_step")
 ``ACCEPT``, ``ROUNDING``, ``REFRESH_RATIO``, ``FD_STEP``)."""
 
 
-@njit(cache=True)
+@njit
 def _cholesky_solve(A: Array, g: Array, L: Array, s: Array) -> bool:  # pragma: no cover
     """s = -A^-1 g by Cholesky (``L`` its workspace); False where A is not positive definite
     or not finite."""
@@ -432,7 +448,7 @@ def _cholesky_solve(A: Array, g: Array, L: Array, s: Array) -> bool:  # pragma: 
     return True
 
 
-@njit(cache=True)
+@njit
 def _fd_hessian(
     theta: Array,
     g: Array,
@@ -463,7 +479,7 @@ def _fd_hessian(
             H[j, i] = v
 
 
-@njit(cache=True)
+@njit
 def _evaluate(
     theta: Array, g: Array, nb: int, args: tuple[Any, ...]
 ) -> float:  # pragma: no cover - compiled
@@ -473,7 +489,7 @@ def _evaluate(
     return _objective(theta.reshape(3, nb), g.reshape(3, nb), *args, True)  # type: ignore[call-arg]
 
 
-@njit(cache=True)
+@njit
 def solve_batch(
     theta: Array,  # (B, n) in: the start, out: the plan [ft/s^2]
     H: Array,  # (B, n, n) in: the model Hessian (NaN rows: cold), out: the model there
@@ -654,7 +670,7 @@ def solve_batch(
         converged[e] = done
 
 
-@njit(cache=True)
+@njit
 def _max_abs(v: Array) -> float:  # pragma: no cover - compiled
     out = 0.0
     for x in v:
