@@ -324,7 +324,8 @@ class Objective:
         plan: the rollout maps (``make_plan``).
         rel, vel: r_0 = X_hat and v_0 = V_v - V_point (the rendezvous: V_v; the moving
             target: -V_hat), shape ``(B, 3)`` [ft, ft/s].
-        cov: the observed covariance P_0 (of X), 6 entries each ``(B,)`` [ft^2].
+        cov: the observed covariance P_0 (of X), 6 entries each ``(B,)``, or their
+            ``(B, 6)`` array [ft^2].
         attitude: L_c at the nodes 1..K, shape ``(B, K, 3, 3)``, or ``None`` (inertial: I).
         mission: the static parameters (sigma, a_max, sx, sv, min_depth, tan_fov, mask3).
         cross: for the 6-state [X; V] (a moving point), the observed P_XV (9 entries,
@@ -333,7 +334,7 @@ class Objective:
     """
 
     def __init__(
-        self, plan: Plan, rel: Array, vel: Array, cov: tuple, attitude: Array | None,
+        self, plan: Plan, rel: Array, vel: Array, cov: tuple | Array, attitude: Array | None,
         mission: Any, cross: tuple[tuple, tuple] | None = None,
     ) -> None:  # fmt: skip
         self.plan = plan
@@ -342,10 +343,14 @@ class Objective:
         self.a_free = rel[:, :, None] * plan.accel[:, 0] + vel[:, :, None] * plan.accel[:, 1]
         ve = plan.velocity[-1]
         self.v_end_free = rel * ve[0] + vel * ve[1]  # (B, 3)
-        if cross is None:
-            self.y0 = guidance.sym3_inverse(cov, ARRAY_OPS)[0]  # Y_0 = P_0^-1 [1/ft^2]
+        if cross is None:  # Y_0 = P_0^-1 [1/ft^2], (B, 6)
+            rows = cov if isinstance(cov, np.ndarray) else np.stack(cov, axis=1).astype(float)
+            self._y0: Array = multistep_jit.inverse3_rows(np.ascontiguousarray(rows))
+            self.y0 = tuple(self._y0.T)
         else:
-            self.y0 = information6(cov, *cross)
+            pxx = tuple(cov.T) if isinstance(cov, np.ndarray) else cov
+            self._y0 = information6(pxx, *cross)  # (B, 21)
+            self.y0 = tuple(self._y0.T)
         self.six = cross is not None
         self.attitude = attitude
         self.mask = np.asarray(mission.mask3, dtype=float)
@@ -356,9 +361,8 @@ class Objective:
         self.depth_lo, self.depth_span = lo * mission.min_depth, (hi - lo) * mission.min_depth
         self.tan_fov = mission.tan_fov
         self.recorded: dict[str, Any] = {}
-        # stacked layouts of the evaluation: Y_0's entries (B, 6 or 21) and L_c by row, entry and
-        # node, (B, 3, 3, K) (None: the inertial camera)
-        self._y0: Array = np.stack(self.y0, axis=1)  # (B, 6) (the 6-state's: (B, 21))
+        # stacked layouts of the evaluation: Y_0's entries (B, 6 or 21) above, and L_c by row,
+        # entry and node, (B, 3, 3, K) (None: the inertial camera)
         self._Lc = (
             None if attitude is None else np.ascontiguousarray(attitude.transpose(0, 2, 3, 1))
         )
@@ -554,6 +558,14 @@ class Objective:
         return info, covariance, G6[:, _SYM]
 
 
+def _columns(entries: tuple, n: int) -> Array:
+    """The entries (floats or ``(n,)`` arrays) as the columns of an ``(n, len)`` float array."""
+    out = np.empty((n, len(entries)))
+    for i, e in enumerate(entries):
+        out[:, i] = e
+    return out
+
+
 def _sym3_inverse(y: Array) -> Array:
     """The inverses of symmetric 3 x 3 given as their 6 entries (``COV_INDEX``) ``(B, 6, K)``,
     the same layout, by the adjugate (``guidance.sym3_inverse``: where det <= 0 the adjugate
@@ -586,31 +598,37 @@ EIGEN_FLOOR = 1e-12
 known target velocity (``v0_std`` = 0, P_VV = 0) and float32 rounding give a finite Y_0."""
 
 
-def information6(pxx: tuple, pxv: tuple, pvv: tuple) -> tuple[Array, ...]:
+# the 6 x 6 [[P_XX, P_XV], [P_XV^T, P_VV]] row-major from its 21 entries (P_XX 6 (COV_INDEX),
+# P_XV 9 row-major, P_VV 6), and those 21 entries' places in the 6 x 6
+_SYM_OF = {(i, j): k for k, (i, j) in enumerate(_PAIRS)} | {(j, i): k for k, (i, j) in
+                                                          enumerate(_PAIRS)}  # fmt: skip
+_FROM21 = np.array(
+    [_SYM_OF[i, j] if i < 3 and j < 3 else 6 + 3 * i + (j - 3) if i < 3
+     else 6 + 3 * j + (i - 3) if j < 3 else 15 + _SYM_OF[i - 3, j - 3]
+     for i in range(6) for j in range(6)]
+)  # fmt: skip
+_TO21 = np.array(
+    [6 * i + j for i, j in _PAIRS] + [6 * i + 3 + j for i in range(3) for j in range(3)]
+    + [6 * (3 + i) + 3 + j for i, j in _PAIRS]
+)  # fmt: skip
+
+
+def information6(pxx: tuple, pxv: tuple, pvv: tuple) -> Array:
     """Y_0 = P_0^-1 of the observed 6 x 6 covariance, its eigenvalues floored at
-    ``EIGEN_FLOOR`` x the largest: 21 entries, (Y_XX 6 (``COV_INDEX``), Y_XV 9 row-major,
-    Y_VV 6), each ``(B,)``.
+    ``EIGEN_FLOOR`` x the largest: its 21 entries ``(B, 21)`` (Y_XX 6 (``COV_INDEX``), Y_XV 9
+    row-major, Y_VV 6).
 
     Args:
         pxx: P_XX, 6 entries (``COV_INDEX``) [ft^2]; pxv: P_XV, 9 entries row-major [ft^2/s];
             pvv: P_VV, 6 entries [ft^2/s^2]; each ``(B,)``.
     """
-    n = np.broadcast(*pxx).shape[0]
-    P = np.empty((n, 6, 6))
-    for k, (i, j) in enumerate(_PAIRS):
-        P[:, i, j] = P[:, j, i] = pxx[k]
-        P[:, 3 + i, 3 + j] = P[:, 3 + j, 3 + i] = pvv[k]
-    for i in range(3):
-        for j in range(3):
-            P[:, i, 3 + j] = P[:, 3 + j, i] = pxv[3 * i + j]
+    flat = np.stack(np.broadcast_arrays(*pxx, *pxv, *pvv), axis=1).astype(float)  # (B, 21)
+    n = flat.shape[0]
+    P = flat[:, _FROM21].reshape(n, 6, 6)
     lam, vec = np.linalg.eigh(P)
     lam = np.maximum(lam, EIGEN_FLOOR * np.maximum(lam[:, -1:], _TINY))
     Y = (vec / lam[:, None, :]) @ vec.transpose(0, 2, 1)
-    return (
-        *(Y[:, i, j] for i, j in _PAIRS),
-        *(Y[:, i, 3 + j] for i in range(3) for j in range(3)),
-        *(Y[:, 3 + i, 3 + j] for i, j in _PAIRS),
-    )
+    return np.asarray(Y.reshape(n, 36)[:, _TO21])
 
 
 @dataclass
@@ -879,7 +897,7 @@ def minimise_compiled(
     stats = np.zeros(2, dtype=np.int64)
     per_env, shared = compiled_problem(objective)
     sol = np.array([tol, ACCEPT, ROUNDING, REFRESH_RATIO, FD_STEP])  # multistep_jit.SOLVER
-    multistep_jit.solve_batch(  # type: ignore[call-arg]  # (numba's stub: no star-arguments)
+    multistep_jit.solve_batch(
         theta, H, cost, count, converged, stats, *per_env, *shared, sol, int(iterations),
         MAX_DAMPING,
     )  # fmt: skip
@@ -1036,37 +1054,25 @@ class MultiStepPolicy(ScriptedPolicy):
         p = self._problem(o, ops, self.margin)
         a_eo = estimated_optimal(p)
         single = isinstance(p.T, float)
-        if single:
-
-            def column(v: tuple) -> tuple:
-                return tuple(np.array([e]) for e in v)
-
-            p = p._replace(
-                rel=column(p.rel), dvel=column(p.dvel), T=np.array([p.T]),
-                covariance=column(p.covariance), boresight=column(p.boresight),
-                velocity=column(p.velocity),
-                cross=None if p.cross is None else tuple(column(c) for c in p.cross),
-            )  # fmt: skip
-        delta = self.maneuver(p)
+        delta = self.maneuver(p, 1 if single else None)
         if single:
             return tuple(a + float(dl[0]) for a, dl in zip(a_eo, delta, strict=True))
         return tuple(a + dl for a, dl in zip(a_eo, delta, strict=True))
 
-    def maneuver(self, p: Any) -> tuple[Array, Array, Array]:
-        """The first block's Delta [ft/s^2] for a batch's terminal problems (columns)."""
-        rel = np.stack(np.broadcast_arrays(*p.rel), axis=1).astype(float)
-        vel = np.stack(np.broadcast_arrays(*p.dvel), axis=1).astype(float)
-        n = rel.shape[0]
-
-        def columns(entries: tuple) -> tuple:  # each entry as an (n,) float array
-            return tuple(np.broadcast_to(np.asarray(c, dtype=float), (n,)) for c in entries)
-
-        T = columns((p.T,))[0]
-        cov = columns(p.covariance)
-        bore = np.stack(np.broadcast_arrays(*p.boresight), axis=1).astype(float)
+    def maneuver(self, p: Any, n: int | None = None) -> tuple[Array, Array, Array]:
+        """The first block's Delta [ft/s^2] for a batch's terminal problems (columns: floats
+        or ``(n,)`` arrays; ``n`` ``None``: the entries' broadcast length)."""
+        if n is None:
+            n = int(np.broadcast(*p.rel, *p.dvel, p.T).shape[0])
+        rel, vel = _columns(p.rel, n), _columns(p.dvel, n)  # (n, 3) [ft, ft/s]
+        T = _columns((p.T,), n)[:, 0]
+        cov = _columns(p.covariance, n)  # (n, 6) [ft^2]
+        bore = _columns(p.boresight, n)
         # V_v - (V_v - V_point): the point's estimated velocity (0 for a stationary one) [ft/s]
-        offset = np.stack(np.broadcast_arrays(*p.velocity), axis=1).astype(float) - vel
-        cross = None if p.cross is None else (columns(p.cross[0]), columns(p.cross[1]))
+        offset = _columns(p.velocity, n) - vel
+        cross = None
+        if p.cross is not None:
+            cross = (tuple(_columns(p.cross[0], n).T), tuple(_columns(p.cross[1], n).T))
         out = np.zeros((n, 3))
         nh = 3 * NB_MAX
         theta_out = np.zeros((n, 3, NB_MAX))
@@ -1080,31 +1086,36 @@ class MultiStepPolicy(ScriptedPolicy):
         incoming = self._state_in
         if incoming is not None and incoming[0].shape[0] != n:
             incoming = None  # not this batch's state (e.g. acceleration() inside predict)
-        for t in np.unique(T):
-            rows = np.nonzero(T == t)[0]
+        times = np.unique(T)
+        for t in times:
+            if times.size == 1:  # every row (one time to go): no gathers
+                rows, sel = np.arange(n), slice(None)
+            else:
+                rows = np.nonzero(T == t)[0]
+                sel = rows  # type: ignore[assignment]
             plan = self.plan(float(t))
             nb = plan.n_blocks
             if nb == 0:
                 continue
-            attitude = self._attitudes(plan, rel[rows], vel[rows], bore[rows], offset[rows])
+            attitude = self._attitudes(plan, rel[sel], vel[sel], bore[sel], offset[sel])
             part = None
             if cross is not None:
-                part = (tuple(c[rows] for c in cross[0]), tuple(c[rows] for c in cross[1]))
+                part = (tuple(c[sel] for c in cross[0]), tuple(c[sel] for c in cross[1]))
             objective = Objective(
-                plan, rel[rows], vel[rows], tuple(c[rows] for c in cov), attitude, self.mission,
-                part,
+                plan, rel[sel], vel[sel], cov[sel] if part is None else tuple(cov[sel].T),
+                attitude, self.mission, part,
             )  # fmt: skip
             theta0, hessian0, warm = self._warm_start(plan, float(t), rows, incoming)
             solution = minimise_compiled(objective, len(rows), MAX_ITERATIONS, theta0, hessian0)
             self.evaluations += solution.evaluations * len(rows) / n
-            self.iterations[rows] = solution.iterations
-            self.converged[rows] = solution.converged
-            self.warm[rows] = warm
-            self.cost[rows] = solution.cost
-            out[rows] = solution.theta[:, :, 0]
-            theta_out[rows, :, :nb] = solution.theta
-            hessian_out[rows, :, :nb, :, :nb] = solution.hessian.reshape(-1, 3, nb, 3, nb)
-            T_out[rows] = t
+            self.iterations[sel] = solution.iterations
+            self.converged[sel] = solution.converged
+            self.warm[sel] = warm
+            self.cost[sel] = solution.cost
+            out[sel] = solution.theta[:, :, 0]
+            theta_out[sel, :, :nb] = solution.theta
+            hessian_out[sel, :, :nb, :, :nb] = solution.hessian.reshape(-1, 3, nb, 3, nb)
+            T_out[sel] = t
         self._state_out = (theta_out, hessian_out.reshape(n, nh, nh), T_out)
         return out[:, 0], out[:, 1], out[:, 2]
 

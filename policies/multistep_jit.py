@@ -199,6 +199,16 @@ def _sym_inverse(a: Array, out: Array) -> None:  # pragma: no cover - compiled
     out[3], out[4], out[5] = c01 / det, c02 / det, c12 / det
 
 
+@njit
+def inverse3_rows(y: Array) -> Array:  # pragma: no cover - compiled
+    """The inverses of symmetric 3 x 3, one per row of ``y`` ``(B, 6)`` (their 6 entries,
+    ``COV_INDEX``), the same layout (``guidance.sym3_inverse``'s arithmetic)."""
+    out = np.empty_like(y)
+    for b in range(y.shape[0]):
+        _sym_inverse(y[b], out[b])
+    return out
+
+
 @njit_inline
 def _full(a: Array, out: Array) -> None:  # pragma: no cover - compiled
     """The symmetric 3 x 3 of the 6 entries ``a`` into ``out`` (3, 3)."""
@@ -485,8 +495,7 @@ def _evaluate(
 ) -> float:  # pragma: no cover - compiled
     """J and g (into ``g``, ``(3 nb,)``) at ``theta`` ``(3 nb,)``; ``args`` ``_objective``'s
     arrays after ``grad``."""
-    # numba's Dispatcher stub takes no star-arguments
-    return _objective(theta.reshape(3, nb), g.reshape(3, nb), *args, True)  # type: ignore[call-arg]
+    return _objective(theta.reshape(3, nb), g.reshape(3, nb), *args, True)
 
 
 @njit

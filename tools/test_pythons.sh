@@ -2,13 +2,20 @@
 # The core test suite on every supported Python (``make test-pythons``): for each version a
 # virtual environment .venv-pyX.Y with a core install (the package and its test extra, no
 # plot or train extra, from requirements/core-pyX.Y.txt), then the main suite (not the tests
-# marked slow), whose tests of a missing extra are skipped with the reason (tests/extras.py). Versions: PYTHON_VERSIONS
-# (default 3.10 3.11 3.12 3.13), each found as a working pythonX.Y on PATH or in pyenv's
-# versions; a version not found fails.
+# marked slow), whose tests of a missing extra are skipped with the reason (tests/extras.py).
+# Versions: PYTHON_VERSIONS (default 3.10 3.11 3.12 3.13), each found as a working pythonX.Y
+# on PATH or in pyenv's versions; a version not found fails. SHARDED=1 (CI, where the main
+# Python runs the whole suite in make test): the K versions share the suite's test files, the
+# i-th version the files i, i + K, i + 2K, ... of the sorted list, so every core test runs on
+# one of them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 versions=${PYTHON_VERSIONS:-"3.10 3.11 3.12 3.13"}
+sharded=${SHARDED:-0}
 source tools/find_python.sh
+read -r -a all_versions <<< "$versions"
+count=${#all_versions[@]}
+index=0
 for v in $versions; do
     py=$(find_python "$v")
     if [ -z "$py" ]; then
@@ -24,6 +31,14 @@ for v in $versions; do
     echo "== Python $("$venv/bin/python" -c 'import platform; print(platform.python_version())'): core install"
     start=$SECONDS
     # the main suite (the slow end-to-end tests run once, on the main Python, in make test)
-    "$venv/bin/python" -m pytest -n 2 -m "not slow" tests  # -q from pyproject: the summary line
+    targets=(tests)
+    if [ "$sharded" = 1 ]; then
+        mapfile -t files < <(ls tests/test_*.py | sort)
+        targets=()
+        for ((k = index; k < ${#files[@]}; k += count)); do targets+=("${files[k]}"); done
+        echo "== Python $v: shard $((index + 1)) of $count (${#targets[@]} test files)"
+    fi
+    "$venv/bin/python" -m pytest -n 2 -m "not slow" "${targets[@]}"  # -q: the summary line
     echo "== Python $v: suite passed in $((SECONDS - start)) s"
+    index=$((index + 1))
 done
