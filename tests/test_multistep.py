@@ -198,8 +198,9 @@ def test_newton_converges_from_delta_zero() -> None:
 
 @pytest.mark.parametrize(("env_id", "name"), [(RDV, "msa"), (RDV, "msa20"), (MT, "msa")])
 def test_batched_equals_single(env_id: str, name: str) -> None:
-    """The batched decision equals the single ones to 1e-6 in every action (a_max units),
-    memoryless and warm-started (each row with its own state): each converges."""
+    """The batched decision equals the single ones in every action, bit for bit (the compiled
+    solve runs each env alone), memoryless and warm-started (each row with its own state):
+    each converges."""
     vec = gym.make_vec(
         env_id, num_envs=4, vectorization_mode="vector_entry_point", scenario="random"
     )
@@ -219,7 +220,7 @@ def test_batched_equals_single(env_id: str, name: str) -> None:
             one = None if rows_state is None else tuple(a[i : i + 1] for a in rows_state)
             single.append(policy.predict(o, one)[0])
             assert policy.converged[0] and policy.warm[0] == (rows_state is not None)
-        np.testing.assert_allclose(batched, np.stack(single), rtol=0.0, atol=1e-6)
+        np.testing.assert_array_equal(batched, np.stack(single))
 
 
 def _episode_decisions(
