@@ -2,9 +2,10 @@
 
 The same problem and the same iteration as ``policies.multistep`` (``Objective.evaluate`` and
 ``minimise``, its reference form, which tests compare this against), written as loops over one
-env's nodes with scalar 3 x 3 algebra: no temporaries, no Python between iterations. A batch is
-a loop over its envs, so a batched decision is the single decisions' arithmetic, bit for bit.
-Compiled on first use and cached on disk (``cache=True``); one thread.
+env's nodes with scalar 3 x 3 algebra (a few small workspaces per call, no array per node) and
+no Python between iterations. A batch is a loop over its envs, so a batched decision is the
+single decisions' arithmetic, bit for bit. Compiled on first use (about 20-30 s here) and cached
+on disk beside this file (``cache=True``), so later processes load it; one thread.
 
 Both problems: the 3-state filter's (a stationary point: the rendezvous) and the 6-state
 [X; V] filter's (a moving point: the moving target).
