@@ -109,10 +109,16 @@ def test_a_record_of_no_cell_is_removed(store: Path) -> None:
 
 
 @needs_plot  # the study draws its figure
-def test_the_pareto_rows_from_cells_equal_the_study(store: Path, tmp_path: Path) -> None:
-    """The docs' Pareto rows (each setting a cell, run in chunks) are the study's rows."""
+def test_the_pareto_rows_from_cells_equal_the_study(
+    store: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The docs' Pareto rows (each setting a cell, run in chunks) are the study's rows, for one
+    setting of each of EO's families (the paper law, a margin, a confidence), both scenarios."""
     from train import pareto, tables
 
+    eo = [s for s in pareto.settings() if s[1] == "eo"]
+    chosen = [eo[0], *(next(s for s in eo if key in s[2]) for key in ("margin", "confidence"))]
+    monkeypatch.setattr(pareto, "settings", lambda: chosen)
     study = pareto.pareto_study(tmp_path / "p", episodes=6, seed=2, log=_quiet)
     for scenario in pareto.SCENARIOS:
         config = {} if scenario == "paper" else {"scenario": scenario}

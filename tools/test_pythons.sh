@@ -31,14 +31,17 @@ for v in $versions; do
     echo "== Python $("$venv/bin/python" -c 'import platform; print(platform.python_version())'): core install"
     start=$SECONDS
     # the main suite (the slow end-to-end tests run once, on the main Python, in make test)
-    targets=(tests)
+    # (the other shards' files left out with --ignore, so tests/conftest.py still leaves out
+    # the modules of a missing extra)
+    ignores=()
     if [ "$sharded" = 1 ]; then
         mapfile -t files < <(ls tests/test_*.py | sort)
-        targets=()
-        for ((k = index; k < ${#files[@]}; k += count)); do targets+=("${files[k]}"); done
-        echo "== Python $v: shard $((index + 1)) of $count (${#targets[@]} test files)"
+        for ((k = 0; k < ${#files[@]}; k++)); do
+            if (( k % count != index )); then ignores+=("--ignore=${files[k]}"); fi
+        done
+        echo "== Python $v: shard $((index + 1)) of $count"
     fi
-    "$venv/bin/python" -m pytest -n 2 -m "not slow" "${targets[@]}"  # -q: the summary line
+    "$venv/bin/python" -m pytest -n 2 -m "not slow" "${ignores[@]}" tests  # -q: the summary
     echo "== Python $v: suite passed in $((SECONDS - start)) s"
     index=$((index + 1))
 done
