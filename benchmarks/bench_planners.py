@@ -250,7 +250,11 @@ def main(argv: list[str] | None = None) -> None:
             notes.append(_describe(f"msa, N = {args.n_moving_large}",
                                    (big["iterations"], big["converged"])))  # fmt: skip
         if old:
-            notes.append(f"(old) = the code at {old['policies']}")
+            commit = subprocess.run(
+                ["git", "-C", args.old, "rev-parse", "--short=12", "HEAD"],
+                capture_output=True, text=True, check=False,
+            ).stdout.strip() or "unknown"  # fmt: skip
+            notes.append(f"(old) = the code at {old['policies']} (commit {commit})")
         table = Table(env_id.split("/")[1], columns, rows, env_id, notes)
         tables.append(table)
         print(f"\n{env_id}\n")
