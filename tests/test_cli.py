@@ -11,15 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.cli_runner import run_cli
+from tests.cli_runner import run_cli, run_cli_process
 from tests.extras import HAVE_PLOT, needs_plot, needs_train
 
 RDV = "VisionGuidance/Rendezvous-v0"
 
 
 def test_evaluate_writes_table_csv_and_json(tmp_path: Path) -> None:
+    """The command as a subprocess (the entry point ``python -m train``)."""
     out = tmp_path / "res"
-    proc = run_cli(
+    proc = run_cli_process(
         "evaluate",
         "--env",
         "VisionGuidance/Rendezvous-v0",

@@ -511,7 +511,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         return 2
     meta = {
         "machine": machine(),
-        "command": " ".join(["vision-guidance", *sys.argv[1:]]),
+        "command": _command_line(),
         "version": vision_guidance_env.__version__,
     }
     from train.progress import progress
