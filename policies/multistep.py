@@ -661,6 +661,16 @@ def _free_directions(objective: Objective) -> NDArray[np.bool_]:
     return np.repeat(objective.mask > 0.0, objective.plan.n_blocks)
 
 
+def _control_hessian(plan: Plan, fixed: NDArray[np.intp]) -> Array:
+    """H0: the control + J* part's Hessian ``(3 nb, 3 nb)`` with the ``fixed`` maneuvers' rows
+    and columns those of I (they stay 0)."""
+    H0 = plan.hessian3.copy()
+    H0[fixed, :] = 0.0
+    H0[:, fixed] = 0.0
+    H0[fixed, fixed] = 1.0
+    return H0
+
+
 def fd_hessian(objective: Objective, theta: Array, grad: Array, rows: NDArray[np.intp]) -> Array:
     """The Hessian of J by forward differences of the analytic gradient along each controlled
     maneuver (steps ``FD_STEP`` x (1 + |Delta|)), symmetrised: ``(R, n, n)`` for ``theta`` and
@@ -711,10 +721,7 @@ def minimise(
     n = 3 * nb
     free = _free_directions(objective)
     fixed = np.flatnonzero(~free)
-    H0 = plan.hessian3.copy()
-    H0[fixed, :] = 0.0
-    H0[:, fixed] = 0.0
-    H0[fixed, fixed] = 1.0
+    H0 = _control_hessian(plan, fixed)
     all_rows = np.arange(n_batch)
     theta = np.zeros((n_batch, n)) if theta0 is None else theta0.reshape(n_batch, n).copy()
     cost, g3 = objective(theta.reshape(n_batch, 3, nb))
@@ -849,10 +856,7 @@ def compiled_problem(objective: Objective) -> tuple[tuple, tuple]:
     maps = plan.derived.get(key)
     if maps is None:  # per plan and set of controlled axes, once
         fixed = np.flatnonzero(~free)
-        H0 = plan.hessian3.copy()
-        H0[fixed, :] = 0.0
-        H0[:, fixed] = 0.0
-        H0[fixed, fixed] = 1.0
+        H0 = _control_hessian(plan, fixed)
         maps = (
             np.ascontiguousarray(plan.position[:, 2:]), np.ascontiguousarray(plan.accel[:, 2:]),
             np.ascontiguousarray(plan.velocity[-1, 2:]), H0, np.linalg.inv(H0),
@@ -1086,7 +1090,7 @@ class MultiStepPolicy(ScriptedPolicy):
         incoming = self._state_in
         if incoming is not None and incoming[0].shape[0] != n:
             incoming = None  # not this batch's state (e.g. acceleration() inside predict)
-        times = np.unique(T)
+        times = T[:1] if (T == T[0]).all() else np.unique(T)  # one time to go: no sort
         for t in times:
             if times.size == 1:  # every row (one time to go): no gathers
                 rows, sel = np.arange(n), slice(None)
@@ -1137,7 +1141,12 @@ class MultiStepPolicy(ScriptedPolicy):
         hessian0 = np.full((R, n, n), np.nan)
         H0_new = plan.hessian3
         previous = T_in[rows]
-        for t_old in np.unique(previous[np.isfinite(previous)]):
+        known = previous[np.isfinite(previous)]
+        if known.size == 0:
+            return None, None, warm
+        # one earlier time to go (a single observation, a batch in step): no sort
+        olds = known[:1] if (known == known[0]).all() else np.unique(known)
+        for t_old in olds:
             old = self.plan(float(t_old))
             if abs(float(t_old) - float(old.durations[0]) - T) > SHIFT_TOL * max(1.0, T):
                 continue  # not the decision one step before this one
@@ -1150,16 +1159,14 @@ class MultiStepPolicy(ScriptedPolicy):
             if maps is None:
                 continue
             M, A = maps
-            nbo = old.n_blocks
-            sel = np.nonzero(previous == t_old)[0]
-            src = rows[sel]
-            theta0[sel] = theta_in[src, :, :nbo] @ M.T
-            h_old = hessian_in[src].reshape(-1, 3, NB_MAX, 3, NB_MAX)[:, :, :nbo, :, :nbo]
-            info = h_old.reshape(-1, 3 * nbo, 3 * nbo) - old.hessian3
-            K = old.derived.get(("kron", T))
-            if K is None:
-                K = old.derived[("kron", T)] = np.kron(np.eye(3), A)  # (3 nb_old, 3 nb_new)
-            hessian0[sel] = H0_new + K.T @ info @ K
+            if olds.size == 1 and known.size == R:  # every row: no gathers
+                sel = np.arange(R)
+            else:
+                sel = np.nonzero(previous == t_old)[0]
+            multistep_jit.shift_start(
+                theta_in, hessian_in, rows[sel], sel, M, A, old.hessian3, H0_new, theta0,
+                hessian0,
+            )  # fmt: skip
             warm[sel] = True
         if not warm.any():
             return None, None, warm

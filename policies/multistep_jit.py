@@ -78,7 +78,7 @@ def _objective(
     tau: Array,  # (K,) the time from now to the nodes [s] (the 6-state's)
     beta_pv: Array,  # (K,) (the 6-state's)
     beta_vv: Array,  # (K,) (the 6-state's)
-    work: Array,  # (K, 27) workspace
+    work: Array,  # (K, WORK_COLUMNS) workspace
     gradient: bool,
 ) -> float:  # pragma: no cover - compiled
     """J(theta); with ``gradient``, dJ/dtheta into ``grad`` (``Objective.evaluate``)."""
@@ -117,14 +117,21 @@ def _objective(
         if gradient:
             for b in range(nb):
                 grad[i, b] += sx * re * rg[K, b] + sv * ve * vg[b]
-    # the predicted information at the nodes 1..K: dY_n (its 6 entries) into work[:, 0:6]
+    # the predicted information at the nodes 1..K: dY_n (its 6 entries) into work[:, 0:6];
+    # the node's geometry for the gradient pass into work[:, 27:40]: c_0 [ft], the gate and
+    # its derivatives, h_1, h_2 and the measurement rows m (2, 3)
     x = np.empty(3)
     c = np.empty(3)
     m = np.empty((2, 3))
     for k in range(K):
         _node(theta, rf, rg, Lc, has_lc, k, x, c)
-        gate, _, _, _, h1, h2 = _gate(c, depth_lo, depth_span, tan_fov, fov_in)
+        gate, dgate0, dg1, dg2, h1, h2 = _gate(c, depth_lo, depth_span, tan_fov, fov_in)
         _rows(Lc, has_lc, k, h1, h2, m)
+        if gradient:
+            work[k, 27], work[k, 28], work[k, 29] = c[0], gate, dgate0
+            work[k, 30], work[k, 31], work[k, 32], work[k, 33] = dg1, dg2, h1, h2
+            work[k, 34], work[k, 35], work[k, 36] = m[0, 0], m[0, 1], m[0, 2]
+            work[k, 37], work[k, 38], work[k, 39] = m[1, 0], m[1, 1], m[1, 2]
         s = gate / sigma2
         work[k, 0] = s * (m[0, 0] * m[0, 0] + m[1, 0] * m[1, 0])
         work[k, 1] = s * (m[0, 1] * m[0, 1] + m[1, 1] * m[1, 1])
@@ -142,15 +149,14 @@ def _objective(
     dc = np.empty(3)
     q = np.empty(2)
     for k in range(K):
-        _node(theta, rf, rg, Lc, has_lc, k, x, c)
-        gate, dgate0, dg1, dg2, h1, h2 = _gate(c, depth_lo, depth_span, tan_fov, fov_in)
-        _rows(Lc, has_lc, k, h1, h2, m)
+        c0, gate, dgate0 = work[k, 27], work[k, 28], work[k, 29]
+        dg1, dg2, h1, h2 = work[k, 30], work[k, 31], work[k, 32], work[k, 33]
         s = gate / sigma2
         g00, g11, g22 = work[k, 0], work[k, 1], work[k, 2]
         g01, g02, g12 = work[k, 3], work[k, 4], work[k, 5]
         quad = 0.0
         for r in range(2):
-            m0, m1, m2 = m[r, 0], m[r, 1], m[r, 2]
+            m0, m1, m2 = work[k, 34 + 3 * r], work[k, 35 + 3 * r], work[k, 36 + 3 * r]
             gm0 = g00 * m0 + g01 * m1 + g02 * m2
             gm1 = g01 * m0 + g11 * m1 + g12 * m2
             gm2 = g02 * m0 + g12 * m1 + g22 * m2
@@ -162,7 +168,6 @@ def _objective(
         dh1 = -2.0 * s * q[0]  # dJ/dh_k
         dh2 = -2.0 * s * q[1]
         dquad = quad / sigma2  # dJ/dgate
-        c0 = c[0]
         depth = c0 if c0 > depth_lo else depth_lo
         inv_depth = 1.0 / depth
         dc[1] = dh1 * inv_depth + dquad * dg1
@@ -423,6 +428,10 @@ def _rows(
         m[1, 0], m[1, 1], m[1, 2] = -h2, 0.0, 1.0
 
 
+WORK_COLUMNS = 40
+"""The width of ``_objective``'s workspace ``(K, WORK_COLUMNS)``: dY_n and then G_n in 0:6,
+the 6-state's P_n blocks (the 3-state's P_n in 6:12) in 6:27, the node's geometry in 27:40."""
+
 SOLVER = ("tol", "accept", "rounding", "refresh_ratio", "fd_step")
 """The solver's scalars, in the order of its ``sol`` array (``multistep``'s ``GRAD_TOL``,
 ``ACCEPT``, ``ROUNDING``, ``REFRESH_RATIO``, ``FD_STEP``)."""
@@ -538,7 +547,7 @@ def solve_batch(
     B, n = theta.shape
     nb = n // 3
     K = d.shape[0]
-    work = np.empty((K, 27))
+    work = np.empty((K, WORK_COLUMNS))
     g = np.empty(n)
     g_new = np.empty(n)
     trial = np.empty(n)
@@ -678,6 +687,57 @@ def solve_batch(
         cost[e] = c
         count[e] = it
         converged[e] = done
+
+
+@njit
+def shift_start(
+    theta_in: Array,  # (R_in, 3, NB_MAX) the previous decision's plans [ft/s^2]
+    hessian_in: Array,  # (R_in, 3 NB_MAX, 3 NB_MAX) their model Hessians
+    src: NDArray[np.int64],  # (S,) the rows of the inputs to shift
+    sel: NDArray[np.int64],  # (S,) the rows of the outputs they start
+    M: Array,  # (nb_new, nb_old) ``multistep.shift_maps``
+    A: Array,  # (nb_old, nb_new)
+    H3_old: Array,  # (3 nb_old, 3 nb_old) the old plan's control + J* Hessian
+    H0_new: Array,  # (3 nb_new, 3 nb_new) the new plan's
+    theta0: Array,  # (R, 3, nb_new) out
+    hessian0: Array,  # (R, 3 nb_new, 3 nb_new) out
+) -> None:  # pragma: no cover - compiled
+    """The receding-horizon warm start (``MultiStepPolicy._warm_start``): Delta_new =
+    M Delta_old per axis, and H_new = H0_new + A^T (H_old - H0_old) A per axis pair."""
+    nb_new, nb_old = M.shape
+    nb_max = theta_in.shape[2]
+    info = np.empty((3 * nb_old, 3 * nb_old))
+    half = np.empty((3 * nb_old, 3 * nb_new))
+    for q in range(src.size):
+        r_in, r_out = src[q], sel[q]
+        for i in range(3):
+            for b in range(nb_new):
+                v = 0.0
+                for p in range(nb_old):
+                    v += M[b, p] * theta_in[r_in, i, p]
+                theta0[r_out, i, b] = v
+        for a in range(3):
+            for p in range(nb_old):
+                for c in range(3):
+                    for r in range(nb_old):
+                        info[a * nb_old + p, c * nb_old + r] = (
+                            hessian_in[r_in, a * nb_max + p, c * nb_max + r]
+                            - H3_old[a * nb_old + p, c * nb_old + r]
+                        )
+        for row in range(3 * nb_old):  # (H_old - H0_old) A, per axis block of the columns
+            for c in range(3):
+                for t in range(nb_new):
+                    v = 0.0
+                    for r in range(nb_old):
+                        v += info[row, c * nb_old + r] * A[r, t]
+                    half[row, c * nb_new + t] = v
+        for a in range(3):  # A^T of that, per axis block of the rows
+            for u in range(nb_new):
+                for col in range(3 * nb_new):
+                    v = 0.0
+                    for p in range(nb_old):
+                        v += A[p, u] * half[a * nb_old + p, col]
+                    hessian0[r_out, a * nb_new + u, col] = H0_new[a * nb_new + u, col] + v
 
 
 @njit

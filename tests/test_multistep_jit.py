@@ -69,7 +69,7 @@ def test_the_compiled_objective_is_the_reference_objective(env_id: str, kwargs: 
         rf, af, vf, y0, Lc, has_lc = per_env
         rg, ag, vg, d, beta, mask, par, six, tau, beta_pv, beta_vv = shared[:11]
         g = np.empty((3, nb))
-        work = np.empty((d.size, 27))
+        work = np.empty((d.size, multistep_jit.WORK_COLUMNS))
         c = multistep_jit._objective(
             theta[0], g, rf[0], af[0], vf[0], y0[0], Lc[0], has_lc, rg, ag, vg, d, beta, mask,
             par, six, tau, beta_pv, beta_vv, work, True,
