@@ -10,23 +10,26 @@ EPISODES ?= 200
 # (torch 2.13.0, the CPU build, among them), then this package with --no-deps, so nothing
 # unpinned enters. NO_DEPS installs the package itself into a venv whose lock is in.
 NO_DEPS := --no-deps --no-build-isolation -e .
+# The locks install with --no-compile: the modules a run imports are byte-compiled on first
+# import instead of every installed file at install time (torch's and Ray's thousands; about
+# half of a fresh venv's install time).
 
 .PHONY: demo demo-full test test-pythons test-ray lint lock docs results venv install-demo \
 	install-dev clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q -r requirements/pip.txt
+	$(BIN)/python -m pip install -q --no-compile -r requirements/pip.txt
 
 venv: $(BIN)/python
 
 # the demo scores the shipped PPO agents too: its lock has the plot and train extras
 install-demo: venv
-	$(BIN)/pip install -q -r requirements/demo.txt
+	$(BIN)/pip install -q --no-compile -r requirements/demo.txt
 	$(BIN)/pip install -q $(NO_DEPS)
 
 install-dev: venv
-	$(BIN)/pip install -q -r requirements/dev.txt
+	$(BIN)/pip install -q --no-compile -r requirements/dev.txt
 	$(BIN)/pip install -q $(NO_DEPS)
 
 # refresh every lock from pyproject.toml's extras (LOCKS="dev demo" for some of them), then
@@ -51,13 +54,13 @@ docs: install-dev
 	$(BIN)/python docs/_scripts/gen_envs.py --check
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
-# lint, the main suite, then the slow end-to-end tests (marked slow) as a second step
+# lint, then the whole suite with the slow end-to-end tests (marked slow) in one run on 2
+# workers (-m "not slow" for the main suite alone)
 test: install-dev
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest -n 2 -m "not slow" tests
-	$(BIN)/python -m pytest -n 2 -m slow tests
+	$(BIN)/python -m pytest -n 2 tests
 
 # the core suite on Python 3.10-3.13, each with a core install (tools/test_pythons.sh;
 # PYTHON_VERSIONS="3.12" for one)
@@ -70,8 +73,8 @@ test-pythons:
 RAY_VENV ?= .venv-ray
 test-ray:
 	$(PYTHON) -m venv $(RAY_VENV)
-	$(RAY_VENV)/bin/python -m pip install -q -r requirements/pip.txt
-	$(RAY_VENV)/bin/pip install -q -r requirements/ray.txt
+	$(RAY_VENV)/bin/python -m pip install -q --no-compile -r requirements/pip.txt
+	$(RAY_VENV)/bin/pip install -q --no-compile -r requirements/ray.txt
 	$(RAY_VENV)/bin/pip install -q $(NO_DEPS)
 	$(RAY_VENV)/bin/python -m pytest -p no:cacheprovider tests/test_ray.py tests/test_zoo.py \
 		tests/test_sweep.py "tests/test_results.py::test_the_ray_backend_stores_the_serial_records"

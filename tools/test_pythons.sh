@@ -24,9 +24,10 @@ for v in $versions; do
     fi
     venv=".venv-py$v"
     [ -x "$venv/bin/python" ] || "$py" -m venv "$venv"
-    # the version's lock (make lock), then the package itself without dependencies
-    "$venv/bin/python" -m pip install -q -r requirements/pip.txt
-    "$venv/bin/pip" install -q -r "requirements/core-py$v.txt"
+    # the version's lock (make lock; --no-compile as in the Makefile), then the package
+    # itself without dependencies
+    "$venv/bin/python" -m pip install -q --no-compile -r requirements/pip.txt
+    "$venv/bin/pip" install -q --no-compile -r "requirements/core-py$v.txt"
     "$venv/bin/pip" install -q --no-deps --no-build-isolation -e .
     echo "== Python $("$venv/bin/python" -c 'import platform; print(platform.python_version())'): core install"
     start=$SECONDS
