@@ -87,21 +87,29 @@ def test_the_compiled_objective_is_the_reference_objective(env_id: str, kwargs: 
 
 @pytest.mark.parametrize(("env_id", "kwargs"), CASES)
 def test_the_compiled_solve_reaches_the_reference_plan(env_id: str, kwargs: dict) -> None:
-    """From the same start (warm or cold) both solves converge to the same plan, every Delta to
-    1e-7 ft/s^2 and J to 1e-12 relative; where the reference took at most 20 iterations, the
-    compiled one takes as many give or take one (a long path, as a cold start on the moving
-    target's plateau, goes its own way in rounding: measured 74 against 63 iterations to the
-    same plan)."""
+    """From the same start (warm or cold) both solves converge, to J within 1e-12 relative;
+    where the reference took at most 20 iterations, the compiled one takes as many give or
+    take one (a long path, as a cold start on the moving target's plateau, goes its own way in
+    rounding: measured 74 against 63 iterations to the same plan). Both then solved on to
+    GRAD_TOL / 100 from where they stopped reach the same plan, every Delta to 1e-7 ft/s^2 (at
+    GRAD_TOL itself the stopping rule leaves the plans up to about 2e-7 apart on the moving
+    target's flat minima: measured 2.2e-7 with numpy 2.5)."""
     short_ones = 0
+    tight = multistep.GRAD_TOL / 100.0
     for objective, n, theta0, hessian0 in _objectives(env_id, kwargs):
         ref = minimise(objective, n, multistep.MAX_ITERATIONS, theta0, hessian0)
         out = minimise_compiled(objective, n, multistep.MAX_ITERATIONS, theta0, hessian0)
         assert ref.converged.all() and out.converged.all()
-        np.testing.assert_allclose(out.theta, ref.theta, rtol=0.0, atol=1e-7)
         np.testing.assert_allclose(out.cost, ref.cost, rtol=1e-12)
         short = ref.iterations <= 20
         assert np.abs(out.iterations - ref.iterations)[short].max(initial=0) <= 1
         short_ones += int(short.sum())
+        ref_on = minimise(objective, n, multistep.MAX_ITERATIONS, ref.theta, ref.hessian, tight)
+        out_on = minimise_compiled(
+            objective, n, multistep.MAX_ITERATIONS, out.theta, out.hessian, tight
+        )
+        assert ref_on.converged.all() and out_on.converged.all()
+        np.testing.assert_allclose(out_on.theta, ref_on.theta, rtol=0.0, atol=1e-7)
     assert short_ones >= 3
 
 
