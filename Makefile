@@ -60,7 +60,7 @@ test: install-dev
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest -n 2 tests
+	$(BIN)/python -m pytest -n 2 --dist worksteal tests
 
 # the core suite on Python 3.10-3.13, each with a core install (tools/test_pythons.sh;
 # PYTHON_VERSIONS="3.12" for one)
@@ -77,7 +77,7 @@ test-ray:
 	$(RAY_VENV)/bin/pip install -q --no-compile -r requirements/ray.txt
 	$(RAY_VENV)/bin/pip install -q $(NO_DEPS)
 	$(RAY_VENV)/bin/python -m pytest -p no:cacheprovider tests/test_ray.py tests/test_zoo.py \
-		tests/test_sweep.py "tests/test_results.py::test_the_ray_backend_stores_the_serial_records"
+		"tests/test_results.py::test_the_ray_backend_stores_the_serial_records"
 
 lint: install-dev
 	$(BIN)/ruff check .

@@ -42,7 +42,7 @@ for v in $versions; do
         done
         echo "== Python $v: shard $((index + 1)) of $count"
     fi
-    "$venv/bin/python" -m pytest -n 2 -m "not slow" "${ignores[@]}" tests  # -q: the summary
+    "$venv/bin/python" -m pytest -n 2 --dist worksteal -m "not slow" "${ignores[@]}" tests
     echo "== Python $v: suite passed in $((SECONDS - start)) s"
     index=$((index + 1))
 done
