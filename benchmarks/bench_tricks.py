@@ -21,10 +21,12 @@ import numpy as np
 import vision_guidance_env  # noqa: F401  (registers the ids)
 from policies import make_policy
 from train.bench_tables import Recorder, Table
-from vision_guidance_env import camera, ekf, guidance
+from vision_guidance_env import camera, guidance
 from vision_guidance_env.camera import IDENTITY_ROWS
 from vision_guidance_env.dynamics import propagate_relative_components, propagate_vehicle
+from vision_guidance_env.filters import ekf
 from vision_guidance_env.layout import BOUND_VELOCITY
+from vision_guidance_env.ops import FLOAT_OPS
 
 
 def _best(fn: Callable[[], object], number: int, repeats: int) -> float:
@@ -62,7 +64,7 @@ def cases() -> list[tuple[str, Callable[[], object], Callable[[], object]]]:
 
     values = base.mission.observe(
         [est], [cov], [True], [True], truth.position.tolist(), truth.velocity.tolist(), None,
-        5.0, truth.attitude[0].tolist(), guidance.FLOAT_OPS,
+        5.0, truth.attitude[0].tolist(), FLOAT_OPS,
     )  # fmt: skip
     low, high = base.layout.bounds()
 

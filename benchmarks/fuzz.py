@@ -53,8 +53,8 @@ import numpy as np
 
 import vision_guidance_env
 from train.bench_tables import Recorder, Table
-from vision_guidance_env import camera, ekf
-from vision_guidance_env.filters import CONDITION_BOUND
+from vision_guidance_env import camera
+from vision_guidance_env.filters import CONDITION_BOUND, ekf
 from vision_guidance_env.layout import unpack_covariance
 from vision_guidance_env.missions.base import MAX_CONDITION
 from vision_guidance_env.missions.moving_target import MIN_V0_STD

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from policies.features import feature_size, observation_features, observation_features_floats
 from policies.multistep import check_plannable
 from policies.scripted import ScriptedPolicy, estimated_optimal, register_policy
-from vision_guidance_env.guidance import FLOAT_OPS
+from vision_guidance_env.ops import FLOAT_OPS, Ops
 
 Array = NDArray[np.float64]
 
@@ -164,7 +164,7 @@ class AmortisedPlanner(ScriptedPolicy):
                 f"env's observations give {feature_size(self.layout)}"
             )
 
-    def law(self, o: Any, ops: Any) -> tuple:
+    def law(self, o: Any, ops: Ops) -> tuple:
         """EO plus the network's maneuver [ft/s^2] (x, y, z) of one observation's entries
         (floats: the features in Python floats, ``observation_features_floats``) or a batch's
         columns (arrays)."""

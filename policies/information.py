@@ -30,11 +30,12 @@ from __future__ import annotations
 
 from typing import Any
 
+from policies.problems import TerminalProblem
 from policies.scripted import OSASuboptimalPolicy, ScriptedPolicy, register_policy
-from vision_guidance_env import ekf
 from vision_guidance_env.camera import measurement_rows
-from vision_guidance_env.guidance import mul3, sym3, sym3_inverse
-from vision_guidance_env.missions.base import TerminalProblem
+from vision_guidance_env.filters import ekf
+from vision_guidance_env.linalg3 import mul3, sym3, sym3_inverse
+from vision_guidance_env.ops import Ops
 
 PERP_GAIN = 0.1
 """The ``perp`` heuristic's maneuver, a fraction of a_max."""
@@ -63,7 +64,7 @@ class _InformationPolicy(OSASuboptimalPolicy):
             )
 
     def _values(
-        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any, s_osa: tuple | None
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Ops, s_osa: tuple | None
     ) -> tuple:
         """``(P^+, P^- - P^+, f_OSA)`` at Delta = 0: the update of P^- by a measurement at the
         predicted estimate (no innovation: only the covariance is used) and OSA's value
@@ -89,7 +90,7 @@ class AOptimalPolicy(_InformationPolicy):
     name = "aopt"
 
     def information_weight(
-        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any,
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Ops,
         s_osa: tuple | None = None,
     ) -> tuple | None:  # fmt: skip
         _, drop, f_osa = self._values(pred, cov, att, coeff, ops, s_osa)
@@ -105,7 +106,7 @@ class DOptimalPolicy(_InformationPolicy):
     name = "dopt"
 
     def information_weight(
-        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any,
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Ops,
         s_osa: tuple | None = None,
     ) -> tuple | None:  # fmt: skip
         updated, _, f_osa = self._values(pred, cov, att, coeff, ops, s_osa)
@@ -125,7 +126,7 @@ class PerpendicularPolicy(ScriptedPolicy):
     name = "perp"
     osa = True
 
-    def _with_delta(self, p: TerminalProblem, a_eo: tuple, ops: Any) -> tuple:
+    def _with_delta(self, p: TerminalProblem, a_eo: tuple, ops: Ops) -> tuple:
         if not ops.any(p.active):
             return a_eo
         expected = self._next_measurement(p, a_eo, ops)[3]  # OSA's gating

@@ -90,8 +90,8 @@ from numpy.typing import NDArray
 from policies import multistep_jit
 from policies.scripted import ScriptedPolicy, estimated_optimal, register_policy
 from vision_guidance_env import camera, guidance
-from vision_guidance_env.guidance import ARRAY_OPS
 from vision_guidance_env.layout import COV6_INDEX
+from vision_guidance_env.ops import ARRAY_OPS, Ops
 
 Array = NDArray[np.float64]
 
@@ -568,7 +568,7 @@ def _columns(entries: tuple, n: int) -> Array:
 
 def _sym3_inverse(y: Array) -> Array:
     """The inverses of symmetric 3 x 3 given as their 6 entries (``COV_INDEX``) ``(B, 6, K)``,
-    the same layout, by the adjugate (``guidance.sym3_inverse``: where det <= 0 the adjugate
+    the same layout, by the adjugate (``linalg3.sym3_inverse``: where det <= 0 the adjugate
     itself)."""
     cof = y[:, _C1] * y[:, _C2] - y[:, _C3] * y[:, _C4]
     det = y[:, 0] * cof[:, 0] + y[:, 3] * cof[:, 3] + y[:, 4] * cof[:, 4]
@@ -1054,7 +1054,7 @@ class MultiStepPolicy(ScriptedPolicy):
             self._plans[T] = plan
         return plan
 
-    def law(self, o: Any, ops: Any) -> tuple:
+    def law(self, o: Any, ops: Ops) -> tuple:
         p = self._problem(o, ops, self.margin)
         a_eo = estimated_optimal(p)
         single = isinstance(p.T, float)

@@ -190,7 +190,7 @@ def _objective(
 @njit_inline
 def _sym_inverse(a: Array, out: Array) -> None:  # pragma: no cover - compiled
     """The inverse of the symmetric 3 x 3 with the 6 entries ``a`` into ``out`` by the
-    adjugate (``guidance.sym3_inverse``: where det <= 0 the adjugate itself)."""
+    adjugate (``linalg3.sym3_inverse``: where det <= 0 the adjugate itself)."""
     a00, a11, a22, a01, a02, a12 = a[0], a[1], a[2], a[3], a[4], a[5]
     c00 = a11 * a22 - a12 * a12
     c11 = a00 * a22 - a02 * a02
@@ -208,7 +208,7 @@ def _sym_inverse(a: Array, out: Array) -> None:  # pragma: no cover - compiled
 @njit
 def inverse3_rows(y: Array) -> Array:  # pragma: no cover - compiled
     """The inverses of symmetric 3 x 3, one per row of ``y`` ``(B, 6)`` (their 6 entries,
-    ``COV_INDEX``), the same layout (``guidance.sym3_inverse``'s arithmetic)."""
+    ``COV_INDEX``), the same layout (``linalg3.sym3_inverse``'s arithmetic)."""
     out = np.empty_like(y)
     for b in range(y.shape[0]):
         _sym_inverse(y[b], out[b])

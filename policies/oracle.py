@@ -6,14 +6,14 @@ takes the env whose truth it reads (a vision-guidance single env or its native b
 gymnasium wrappers allowed; SB3 VecEnvs, whose observations may be normalised, are refused);
 ``attach(env)`` re-targets it (the evaluation harness does so for each env it runs).
 
-Its ``predict(obs)`` ignores the observation's estimates and applies, to the true relative
-state, the optimal feedback of the problem the env poses (``Mission.lq_oracle_accel``:
-piecewise-constant accelerations over the env's steps, the control cost integrated over each
-step, the terminal cost of eq. 7; ``guidance.zoh_lq_gain``). Where a_max does not bind it
-attains ``Mission.lq_bound``, the smallest cost any policy can reach from the episode's true
-initial state. The paper's LQ law (EO) fed the truth is its continuous-time counterpart: at
-the default step it costs within 1e-4 of the bound, more at coarse steps (1.18x at d = 0.3 s,
-t_f = 1 s), which is why the bound is the sampled law.
+Its ``predict(obs)`` ignores the observation's estimates and applies, to the true relative state,
+the optimal feedback of the problem the env poses (``Problem.lq_oracle_accel``: piecewise-constant
+accelerations over the env's steps, the control cost integrated over each step, the terminal cost of
+eq. 7; ``guidance.zoh_lq_gain``). Where a_max does not bind it attains ``Problem.lq_bound``
+(``policies.problems``), the smallest cost any policy can reach from the episode's true initial
+state. The paper's LQ law (EO) fed the truth is its continuous-time counterpart: at the default step
+it costs within 1e-4 of the bound, more at coarse steps (1.18x at d = 0.3 s, t_f = 1 s), which is
+why the bound is the sampled law.
 
 The missions with an LQ terminal goal have it (the rendezvous, the moving target); the obstacle
 mission's collision cone is no LQ problem, so there is no bound to read there.
@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from policies.problems import problem_of
 from policies.scripted import mission_of
 
 ORACLE_NAME = "oracle"
@@ -47,9 +48,10 @@ class OracleBound:
 
     def __init__(self, env: Any) -> None:
         self.mission = mission_of(env)
+        self.problem = problem_of(self.mission)
         n = self.mission.n_points
         try:
-            self.mission.lq_bound(
+            self.problem.lq_bound(
                 0.0, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, n, 3)),
                 np.zeros((1, n, 3)) if self.mission.moving_points else None,
             )  # fmt: skip
@@ -99,6 +101,6 @@ class OracleBound:
         one observation ``(n,)``, ``(B, n_act)`` for a batch (B = the env's batch); the
         observation itself is not read."""
         single = np.ndim(observation) == 1
-        accel = self.mission.lq_oracle_accel(*self._truth())
+        accel = self.problem.lq_oracle_accel(*self._truth())
         action = np.clip(accel[:, self._axes] / self.mission.a_max, -1.0, 1.0).astype(np.float32)
         return (action[0] if single else action), state

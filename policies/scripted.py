@@ -1,12 +1,12 @@
 """The paper's guidance laws as policies with Stable-Baselines3's ``predict()``.
 
-A policy asks the env's mission object for the LQ terminal problem an observation poses
-(``Mission.terminal_problem``: the aim point, the time to go and weights, and the EKF of the
-point the next measurement informs), applies the law to it and returns the action in units of
-``a_max``. It reads only the observation and the mission's static parameters (weights, step,
-noise scale, camera mode, speed, separation), never the true state. Every law is written once
-for one observation (Python floats) and a batch ``(B, n)`` (the observation's columns as
-arrays), with the elementwise operations of ``guidance.FLOAT_OPS`` / ``guidance.ARRAY_OPS``.
+A policy asks the mission's problem (``policies.problems``) for the LQ terminal problem an
+observation poses (``Problem.terminal_problem``: the aim point, the time to go and weights, and the
+EKF of the point the next measurement informs), applies the law to it and returns the action in
+units of ``a_max``. It reads only the observation and the mission's static parameters (weights,
+step, noise scale, camera mode, speed, separation), never the true state. Every law is written once
+for one observation (Python floats) and a batch ``(B, n)`` (the observation's columns as arrays),
+with the elementwise operations of ``ops.FLOAT_OPS`` / ``ops.ARRAY_OPS``.
 """
 
 from __future__ import annotations
@@ -17,15 +17,17 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from policies.problems import TerminalProblem, problem_of
 from vision_guidance_env import camera, guidance
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_relative_components
 from vision_guidance_env.layout import unpack_covariance
-from vision_guidance_env.missions.base import Mission, Range, TerminalProblem
+from vision_guidance_env.missions.base import Mission, Range
+from vision_guidance_env.ops import ARRAY_OPS, FLOAT_OPS, Ops
 
 Array = NDArray[np.float64]
 
-_FLOAT, _ARRAY = guidance.FLOAT_OPS, guidance.ARRAY_OPS
+_FLOAT, _ARRAY = FLOAT_OPS, ARRAY_OPS
 _MEMO_SIZE = 4096  # most memoised time terms kept
 
 
@@ -84,7 +86,7 @@ class ScriptedPolicy:
         self.controlled_axes = list(m.controlled_axes)
         self._axes = tuple(m.controlled_axes)
         self._a_max = m.a_max  # [ft/s^2] (static: read once)
-        self._problem = m.terminal_problem
+        self._problem = problem_of(m).terminal_problem
         self._time_cache: dict[tuple, tuple] = {}
 
     # ----------------------------------------------------------------------------------------
@@ -142,7 +144,7 @@ class ScriptedPolicy:
     # ----------------------------------------------------------------------------------------
     # the laws
     # ----------------------------------------------------------------------------------------
-    def law(self, o: Any, ops: Any) -> tuple:
+    def law(self, o: Any, ops: Ops) -> tuple:
         """The commanded acceleration (x, y, z) [ft/s^2] of one observation's entries (floats,
         ``ops = FLOAT_OPS``) or of a batch's columns (arrays, ``ARRAY_OPS``)."""
         p = self._problem(o, ops, self.margin, self.confidence)  # k = 0: the paper's problem
@@ -151,12 +153,12 @@ class ScriptedPolicy:
             return a_eo
         return self._with_delta(p, a_eo, ops)
 
-    def _next_measurement(self, p: TerminalProblem, a_eo: tuple, ops: Any) -> tuple:
+    def _next_measurement(self, p: TerminalProblem, a_eo: tuple, ops: Ops) -> tuple:
         """``(d, X*^-_{k+1}, L_c(t_{k+1}), expected)``: the env's next step [s], the predicted
         estimate after it under EO's (clipped) action (eq. 31), the camera attitude then and
         where the env will measure the predicted point."""
         m = self.mission
-        d = ops.minimum(m.dt, p.T_episode)  # the env's next step [s]
+        d = m.step_length(p.T_episode)  # the env's next step [s]
         a_max = m.a_max
         clip = ops.clip
         a0, a1, a2 = a_eo
@@ -176,7 +178,7 @@ class ScriptedPolicy:
         expected = camera.visible_components(c0, c1, c2, m.min_depth, m.tan_fov) & p.active
         return d, pred, att, expected
 
-    def _with_delta(self, p: TerminalProblem, a_eo: tuple, ops: Any) -> tuple:
+    def _with_delta(self, p: TerminalProblem, a_eo: tuple, ops: Ops) -> tuple:
         """EO plus the OSA maneuver where a measurement is expected (eq. 23, 32)."""
         if not ops.any(p.active):  # e.g. the obstacle mission's waypoint leg
             return a_eo
@@ -220,7 +222,7 @@ class ScriptedPolicy:
         )
 
     def information_weight(
-        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Any,
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Ops,
         s_osa: tuple | None = None,
     ) -> tuple | None:  # fmt: skip
         """The weight S of the information term tr[S H^T Gamma^-1 H] the maneuver climbs (eq.
@@ -275,7 +277,7 @@ class ScriptedPolicy:
         return tuple(out[:, i] for i in range(3))
 
     def _next_attitude(
-        self, ops: Any, boresight: tuple, gimbal: Any, gimbal_ok: Any, velocity_next: tuple
+        self, ops: Ops, boresight: tuple, gimbal: Any, gimbal_ok: Any, velocity_next: tuple
     ) -> tuple:
         """L_c(t_{k+1}) row-major (9 entries), held fixed in the OSA gradient (at Delta_a = 0).
 

@@ -34,6 +34,11 @@ class AgentFolderError(ValueError):
     and what is wrong with it."""
 
 
+FAILED_MARK = "failed.txt"
+"""File a run folder gets when its training did not finish (the error's one line; written by
+``train.ppo.train``)."""
+
+
 def read_run_config(run_dir: str | Path, finished: bool = True) -> dict[str, Any]:
     """A run folder's ``config.json``, checked for the keys an agent needs; ``finished``: and
     that its training finished (``meta.json``, written last, and no ``failed.txt``).
@@ -42,7 +47,7 @@ def read_run_config(run_dir: str | Path, finished: bool = True) -> dict[str, Any
         AgentFolderError: the file is missing, not JSON, or lacks a key; the run did not
             finish.
     """
-    failed = Path(run_dir) / "failed.txt"  # train.ppo.FAILED_MARK
+    failed = Path(run_dir) / FAILED_MARK
     if failed.is_file():
         first = failed.read_text().splitlines()[:1] or ["?"]
         raise AgentFolderError(f"{run_dir}: its training did not finish ({failed}: {first[0]})")

@@ -227,7 +227,7 @@ def test_visible_components_is_in_fov_and_deep_enough_on_floats_and_arrays(
 def test_gimbal_axis_floats_equal_arrays_and_the_plain_rule() -> None:
     """The target where usable and not at the origin, else V_v; the same on floats and arrays."""
     from vision_guidance_env.camera import gimbal_axis
-    from vision_guidance_env.guidance import ARRAY_OPS, FLOAT_OPS
+    from vision_guidance_env.ops import ARRAY_OPS, FLOAT_OPS
 
     rng = np.random.default_rng(5)
     target = rng.normal(size=(40, 3))

@@ -18,6 +18,7 @@ from tests.cli_runner import run_cli
 from tests.extras import needs_plot
 from train.evaluate import run_batch
 from vision_guidance_env import guidance
+from vision_guidance_env.ops import ARRAY_OPS, FLOAT_OPS
 
 OBS = "VisionGuidance/ObstacleAvoidance-v0"
 
@@ -43,7 +44,7 @@ def test_the_line_of_sight_std_equals_a_monte_carlo_spread(seed: int) -> None:
     spread = float(np.std(draws @ e))
     k = 0.5
     assert np.linalg.norm(r) - k * spread > 2.0  # the floor (radius / 0.9) does not bind
-    near = np.array(guidance.near_point(tuple(r), _entries(P), 1.0, k, guidance.FLOAT_OPS))
+    near = np.array(guidance.near_point(tuple(r), _entries(P), 1.0, k, FLOAT_OPS))
     np.testing.assert_allclose(near / np.linalg.norm(near), e, rtol=1e-12)  # on the LOS
     moved = np.linalg.norm(r) - np.linalg.norm(near)
     assert moved == pytest.approx(k * spread, rel=0.01)
@@ -55,7 +56,7 @@ def test_the_near_point_is_monotone_in_k_and_never_swallowed() -> None:
     P = _entries(_spd(rng) * 20.0)
     radius = 10.0
     dist = [
-        math.hypot(*guidance.near_point(r, P, radius, k, guidance.FLOAT_OPS))
+        math.hypot(*guidance.near_point(r, P, radius, k, FLOAT_OPS))
         for k in np.linspace(0.0, 20.0, 41)
     ]
     assert dist[0] == math.hypot(*r)  # k = 0: the estimate itself
@@ -67,10 +68,10 @@ def test_the_near_point_is_monotone_in_k_and_never_swallowed() -> None:
     # arrays give the floats' values
     arr = guidance.near_point(
         tuple(np.full(3, v) for v in r), tuple(np.full(3, v) for v in P), radius,
-        2.0, guidance.ARRAY_OPS,
+        2.0, ARRAY_OPS,
     )  # fmt: skip
     np.testing.assert_allclose(
-        [a[0] for a in arr], guidance.near_point(r, P, radius, 2.0, guidance.FLOAT_OPS)
+        [a[0] for a in arr], guidance.near_point(r, P, radius, 2.0, FLOAT_OPS)
     )
 
 

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+from tests.ekf_arrays import expected_depth, nees, predict, update
 from tests.profiles import examples
 from vision_guidance_env.camera import attitude_from_boresight, in_fov, measure, to_camera
-from vision_guidance_env.ekf import expected_depth, nees, predict, update
 
 MIN_TRUE_DEPTH = 1.0  # ft, the env's min_depth gate
 
@@ -395,7 +395,7 @@ def test_nees_of_ill_conditioned_covariances_matches_the_extended_precision_valu
     condition 1e5 to 1e14 (random rotations and scales, errors along the long and the short
     axes): relative error <= 1e-14 cond(P), never negative; floats and arrays bit for bit
     equal. The adjugate form breaks that bound on the same cases."""
-    from vision_guidance_env.ekf import nees_components
+    from vision_guidance_env.filters.ekf import nees_components
     from vision_guidance_env.layout import COV_INDEX
 
     rng = np.random.default_rng(31)
@@ -495,7 +495,7 @@ def test_update_of_a_flat_covariance_matches_the_exact_update() -> None:
     the second update of obstacle 1 (its inputs copied from that run), a covariance already
     flattened across the first line of sight (eigenvalues 370, ~sigma^2). The U D U^T update
     matches the exact update's eigenvalues to 1e-6."""
-    from vision_guidance_env.ekf import update_components
+    from vision_guidance_env.filters.ekf import update_components
 
     x = (43.000189816885594, 8.599118521415086, 8.599932394156964)
     p = (370.3703703765432, 14.814814898395065, 14.814814898395062,
@@ -547,7 +547,7 @@ def test_observed_covariance_is_positive_definite_after_the_float32_cast(
     """Any positive definite P (condition number up to 1e14, entries 1e-6..1e8), published by
     ``observed_covariance`` and cast to float32, has a Cholesky factor; the plain cast of the
     same P often has not (checked on the worst conditions)."""
-    from vision_guidance_env.ekf import observed_covariance
+    from vision_guidance_env.filters.ekf import observed_covariance
     from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
 
     rng = np.random.default_rng(seed)
@@ -567,7 +567,7 @@ def test_observed_covariance_is_positive_definite_after_the_float32_cast(
 def test_plain_float32_cast_of_a_flat_covariance_is_not_positive_definite() -> None:
     """Why the published covariance is inflated: the float32 cast of an observed covariance
     of condition 4e8 (the obstacle mission at sigma = 1e-3) is indefinite."""
-    from vision_guidance_env.ekf import observed_covariance, update_components
+    from vision_guidance_env.filters.ekf import observed_covariance, update_components
 
     L = attitude_from_boresight(np.array([1.0, 0.3, 0.2]))
     x = np.array([45.0, 13.5, 9.0])
@@ -581,16 +581,10 @@ def test_plain_float32_cast_of_a_flat_covariance_is_not_positive_definite() -> N
 
 
 def test_generated_6_state_kernel_is_up_to_date() -> None:
-    """``vision_guidance_env/_ud6.py`` is exactly what ``tools/gen_ud6.py`` writes."""
-    import importlib.util
-    from pathlib import Path
+    """``vision_guidance_env/filters/_ud6.py`` is exactly what its generator writes."""
+    from vision_guidance_env.filters import gen_ud6
 
-    root = Path(__file__).resolve().parents[1]
-    spec = importlib.util.spec_from_file_location("gen_ud6", root / "tools" / "gen_ud6.py")
-    assert spec is not None and spec.loader is not None
-    gen = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(gen)
-    assert (root / "vision_guidance_env" / "_ud6.py").read_text() == gen.source()
+    assert gen_ud6.OUT.read_text() == gen_ud6.source()
 
 
 @pytest.mark.parametrize("sigma", [1.0, 1e-2, 2.6e-4, 1e-4])
@@ -601,7 +595,7 @@ def test_6_state_update_stays_positive_definite_and_equals_the_joint_update(sigm
     definiteness is in ``tests/test_fuzz.py``)."""
     import mpmath as mp
 
-    from vision_guidance_env.ekf import PositionVelocityFilter, predict6_components
+    from vision_guidance_env.filters.ekf import PositionVelocityFilter, predict6_components
     from vision_guidance_env.layout import COV6_INDEX
 
     mp.mp.dps = 50
@@ -628,7 +622,7 @@ def update6_components_checked(x: tuple, p: tuple, z: np.ndarray, L: np.ndarray,
     """``update6_components`` and the joint Joseph update in 50 digits: the same x' and P'."""
     import mpmath as mp
 
-    from vision_guidance_env.ekf import update6_components
+    from vision_guidance_env.filters.ekf import update6_components
     from vision_guidance_env.layout import COV6_INDEX
 
     new_x, new_p = update6_components(x, p, tuple(z), tuple(float(v) for v in L.ravel()), sigma)

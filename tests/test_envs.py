@@ -252,8 +252,7 @@ def test_noise_free_filter_converges_and_nees_is_consistent_with_noise() -> None
 
 
 def test_observation_layout_matches_docstring_tables() -> None:
-    from vision_guidance_env.envs import ObstacleAvoidanceEnv, RendezvousEnv
-    from vision_guidance_env.missions.moving_target import MovingTargetEnv
+    from vision_guidance_env.envs import MovingTargetEnv, ObstacleAvoidanceEnv, RendezvousEnv
 
     for cls in (RendezvousEnv, ObstacleAvoidanceEnv, MovingTargetEnv):
         doc = re.sub(r"\s+", " ", cls.__doc__ or "")

@@ -1,4 +1,4 @@
-"""The alternative filters (vision_guidance_env/filters.py, ``filter`` config key): each
+"""The alternative filters (vision_guidance_env/filters/, ``filter`` config key): each
 against an independent covariance-form implementation, the inverse-depth covariance transform
 against a Monte Carlo of the filter's own Gaussian, agreement with the paper's EKF where the
 problem is near linear, positive definite covariances, the batched env equal to the single env,
@@ -17,22 +17,18 @@ from hypothesis import strategies as st
 import vision_guidance_env  # noqa: F401
 from tests.extras import needs_plot
 from tests.profiles import examples
-from vision_guidance_env.ekf import PositionFilter
 from vision_guidance_env.filters import (
-    BANK_SIZE,
     FILTERS,
-    FILTERS6,
-    ITERATIONS,
     InverseDepthFilter,
     InverseDepthPositionVelocityFilter,
     IteratedFilter,
     IteratedPositionVelocityFilter,
+    PositionFilter,
     RangeBankFilter,
-    anchor_frame,
-    idp6_cartesian,
-    idp_cartesian,
-    recentre6,
 )
+from vision_guidance_env.filters.bank import BANK_SIZE
+from vision_guidance_env.filters.idp import anchor_frame, idp6_cartesian, idp_cartesian, recentre6
+from vision_guidance_env.filters.iekf import ITERATIONS
 from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
 
 RDV, OBS = "VisionGuidance/Rendezvous-v0", "VisionGuidance/ObstacleAvoidance-v0"
@@ -444,17 +440,17 @@ def test_batched_env_equals_single_envs(env_id: str, name: str) -> None:
 
 def test_filter_key_is_validated_and_the_ekf_is_the_default() -> None:
     assert isinstance(gym.make(RDV).unwrapped.mission.filter, PositionFilter)
-    assert type(gym.make(RDV).unwrapped.mission.filter) is FILTERS["ekf"]
+    assert type(gym.make(RDV).unwrapped.mission.filter) is FILTERS["ekf"][3]
     with pytest.raises(
         ValueError, match="config 'filter' must be one of \\['ekf', 'idp', 'iekf', 'bank'\\]"
     ):
         gym.make(RDV, filter="ukf")
     with pytest.raises(
-        ValueError, match="must be one of \\['ekf', 'iekf', 'idp'\\] for the moving_target"
+        ValueError, match="must be one of \\['ekf', 'idp', 'iekf'\\] for the moving_target"
     ):
         gym.make(MT, filter="bank")
-    assert type(gym.make(MT, filter="iekf").unwrapped.mission.filter) is FILTERS6["iekf"]
-    assert type(gym.make(MT, filter="idp").unwrapped.mission.filter) is FILTERS6["idp"]
+    assert type(gym.make(MT, filter="iekf").unwrapped.mission.filter) is FILTERS["iekf"][6]
+    assert type(gym.make(MT, filter="idp").unwrapped.mission.filter) is FILTERS["idp"][6]
     with pytest.raises(ValueError, match="'process_noise' must be 0 with filter 'idp'.*got 0.01"):
         gym.make(MT, filter="idp", process_noise=0.01)
     with pytest.raises(ValueError, match="config 'filter'"):
@@ -481,11 +477,11 @@ def test_the_first_measurement_initialises_the_inverse_depth_state() -> None:
 
 def test_chi_square_quantiles_against_mpmath() -> None:
     """consistency.chi2_quantile (Wilson-Hilferty) against mpmath's exact quantile to 1e-3
-    from 30 degrees of freedom on, and evaluate.NEES_BAND_3 exact to 1e-9."""
+    from 30 degrees of freedom on, and metrics.NEES_BAND_3 exact to 1e-9."""
     import mpmath
 
     from train.consistency import average_nees_band, chi2_quantile
-    from train.evaluate import NEES_BAND_3
+    from train.metrics import NEES_BAND_3
 
     def exact(p: float, k: float) -> float:
         def cdf(x: float) -> mpmath.mpf:
@@ -521,7 +517,7 @@ def test_recentre_keeps_the_point_and_its_covariance() -> None:
     """filters.recentre turns the frame onto the bearing (alpha = beta = 0, u0 along it) and
     leaves the published X and J P_s J^T unchanged (to 1e-12 and 1e-9), for bearings up to 60
     degrees off u0."""
-    from vision_guidance_env.filters import recentre
+    from vision_guidance_env.filters.idp import recentre
 
     rng = np.random.default_rng(5)
     for _ in range(200):
@@ -569,7 +565,7 @@ def test_inverse_depth_floor_at_a_point_beyond_infinity() -> None:
     """An image point that says "farther than infinity" (on the anchor's own bearing, seen
     from 5 ft aside of the anchor, with the depth barely known) floors rho at RHO_MIN; the
     point is then published at 1000 ft (RHO_PUBLISHED), its covariance positive definite."""
-    from vision_guidance_env.filters import RHO_MIN, RHO_PUBLISHED
+    from vision_guidance_env.filters.idp import RHO_MIN, RHO_PUBLISHED
 
     filt = InverseDepthFilter()
     att = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # looking along X
@@ -793,7 +789,7 @@ def test_the_moving_first_measurement_covariance_is_the_first_order_one() -> Non
 def test_the_moving_inverse_depth_floor() -> None:
     """An image point that pulls the depth beyond 1000 ft floors rho at RHO_MIN_MOVING (to
     the re-centring's factor), the published covariance positive definite."""
-    from vision_guidance_env.filters import RHO_MIN_MOVING, anchor_frame
+    from vision_guidance_env.filters.idp import RHO_MIN_MOVING, anchor_frame
 
     filt = InverseDepthPositionVelocityFilter(2.0)
     att = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # looking along X

@@ -14,19 +14,22 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from tests.profiles import examples
-from vision_guidance_env.camera import attitude_from_boresight, measurement_jacobian, to_camera
-from vision_guidance_env.guidance import (
-    ARRAY_OPS,
-    FLOAT_OPS,
+from tests.guidance_reference import (
     collision_cone,
-    collision_cone_components,
     gramian,
     lq_accel,
     lq_accel_matrix,
+    osa_b_matrix,
+    osa_s_matrix,
+    osa_weight_components,
+    state_transition,
+)
+from tests.profiles import examples
+from vision_guidance_env.camera import attitude_from_boresight, measurement_jacobian, to_camera
+from vision_guidance_env.guidance import (
+    collision_cone_components,
     lq_gains,
     lq_lambda,
-    osa_b_matrix,
     osa_beta,
     osa_delta_a,
     osa_gradient,
@@ -34,11 +37,9 @@ from vision_guidance_env.guidance import (
     osa_gradient_fd,
     osa_objective,
     osa_s,
-    osa_s_matrix,
     osa_weight,
-    osa_weight_components,
-    state_transition,
 )
+from vision_guidance_env.ops import ARRAY_OPS, FLOAT_OPS
 
 SX, SV = 100.0, 10.0  # paper weights
 MASKS = [(1.0, 1.0, 1.0), (0.0, 1.0, 1.0)]

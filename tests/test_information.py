@@ -12,10 +12,11 @@ import pytest
 import vision_guidance_env  # noqa: F401
 from policies import POLICY_NAMES, make_policy
 from policies.information import PERP_GAIN, _sandwich
-from vision_guidance_env import ekf, guidance
+from vision_guidance_env import guidance
 from vision_guidance_env.camera import IDENTITY_ROWS, attitude_from_boresight, measurement_rows
-from vision_guidance_env.guidance import FLOAT_OPS
-from vision_guidance_env.guidance import sym3_inverse as _inverse
+from vision_guidance_env.filters import ekf
+from vision_guidance_env.linalg3 import sym3_inverse as _inverse
+from vision_guidance_env.ops import FLOAT_OPS
 
 RDV, OBS, MT = (
     "VisionGuidance/Rendezvous-v0",

@@ -10,16 +10,16 @@ import pytest
 
 import vision_guidance_env
 from policies import make_policy
+from policies.problems import problem_of
 from policies.scripted import estimated_optimal, mission_of
+from tests import guidance_reference as reference
 from vision_guidance_env import ObstacleAvoidance, Rendezvous, guidance
 from vision_guidance_env.dynamics import CLOSEST_APPROACH_FRACTIONS, propagate_vehicle
+from vision_guidance_env.envs import ObstacleAvoidanceEnv, ObstacleAvoidanceVectorEnv
 from vision_guidance_env.layout import COV_INDEX, pack_covariance, unpack_covariance
-from vision_guidance_env.missions.obstacle_avoidance import (
-    ObstacleAvoidanceEnv,
-    ObstacleAvoidanceVectorEnv,
-)
+from vision_guidance_env.ops import ARRAY_OPS, FLOAT_OPS
 
-F, A = guidance.FLOAT_OPS, guidance.ARRAY_OPS
+F, A = FLOAT_OPS, ARRAY_OPS
 MISSIONS = [Rendezvous, ObstacleAvoidance]
 N = 64
 
@@ -256,10 +256,10 @@ def test_terminal_problem_floats_equal_arrays_and_eo_equals_the_matrix_law(
     for _ in range(30):
         obs, *_ = vec.step(pol.predict(obs)[0])
     cols = list(np.ascontiguousarray(obs.T, dtype=np.float64))
-    batch = m.terminal_problem(cols, A)
+    batch = problem_of(m).terminal_problem(cols, A)
     eo_batch = estimated_optimal(batch)
     for n in range(N):
-        one = m.terminal_problem(obs[n].tolist(), F)
+        one = problem_of(m).terminal_problem(obs[n].tolist(), F)
         for name, value in one._asdict().items():
             np.testing.assert_array_equal(
                 _flat(value), _flat(_row(getattr(batch, name), n)), err_msg=name
@@ -273,7 +273,7 @@ def test_terminal_problem_floats_equal_arrays_and_eo_equals_the_matrix_law(
             vf = obs[n, lay["velocity_estimate"]].astype(float) + obs[n, lay["velocity"]]
         else:
             vf = np.zeros(3)  # a stationary target
-        ref = guidance.lq_accel(
+        ref = reference.lq_accel(
             np.array(one.rel), np.array(one.velocity) * m.axis_mask, vf * m.axis_mask, one.T,
             one.sx, one.sv,
         )  # fmt: skip
@@ -298,8 +298,8 @@ def test_cost_to_go_is_the_lq_cost_to_go_of_the_observation(cls: type) -> None:
             obs[lay["waypoint"]].astype(float), np.array([m.u, 0, 0]) - vel, T, m.sx, m.sv,
             (0.0, 1.0, 1.0),
         )  # fmt: skip
-    assert float(m.cost_to_go(obs)) == pytest.approx(float(ref), rel=1e-12)
-    assert m.cost_to_go(np.stack([obs, obs])).shape == (2,)
+    assert float(problem_of(m).cost_to_go(obs)) == pytest.approx(float(ref), rel=1e-12)
+    assert problem_of(m).cost_to_go(np.stack([obs, obs])).shape == (2,)
 
 
 @pytest.mark.parametrize("env_id", list(vision_guidance_env.ENV_IDS))

@@ -10,10 +10,11 @@ from hypothesis import strategies as st
 
 import vision_guidance_env  # noqa: F401
 from policies import make_policy
+from tests import guidance_reference as reference
 from tests.profiles import examples
 from vision_guidance_env import guidance
 from vision_guidance_env.camera import attitude_from_boresight
-from vision_guidance_env.ekf import predict6_components, update6_components
+from vision_guidance_env.filters.ekf import predict6_components, update6_components
 from vision_guidance_env.layout import pack_covariance, unpack_covariance
 
 RDV = "VisionGuidance/Rendezvous-v0"
@@ -114,8 +115,8 @@ def test_six_state_covariance_stays_symmetric_positive_definite(
 @pytest.mark.parametrize("T1", [0.3, 4.0, 15.0])
 def test_w_closed_form_equals_the_matrix_form_eq29_and_s_xx_its_position_block(T1: float) -> None:
     sx, sv, d = 100.0, 10.0, 0.1
-    phi = guidance.state_transition(T1)
-    gram = guidance.gramian(T1, np.eye(3))
+    phi = reference.state_transition(T1)
+    gram = reference.gramian(T1, np.eye(3))
     s_f = np.diag([sx] * 3 + [sv] * 3)
     W = phi.T @ s_f @ gram @ s_f @ np.linalg.inv(np.eye(6) + gram @ s_f) @ phi  # (eq. 29)
     wpp, wpv, wvv = guidance.osa_w_components(T1, sx, sv)
@@ -221,9 +222,9 @@ def test_osa_maneuver_from_an_observation_equals_the_matrix_forms(steps: int) ->
     G = np.concatenate([-0.5 * d * d * np.eye(3), -d * np.eye(3)])  # (eq. 9)
     x_pred, P_pred = Phi @ x + G @ a_next, Phi @ P @ Phi.T
     s_f = np.diag([m.sx] * 3 + [m.sv] * 3)
-    B = guidance.osa_b_matrix(T1, d, s_f, np.eye(3))  # (eq. 28)
-    phi = guidance.state_transition(T1)
-    gram = guidance.gramian(T1, np.eye(3))
+    B = reference.osa_b_matrix(T1, d, s_f, np.eye(3))  # (eq. 28)
+    phi = reference.state_transition(T1)
+    gram = reference.gramian(T1, np.eye(3))
     W = phi.T @ s_f @ gram @ s_f @ np.linalg.inv(np.eye(6) + gram @ s_f) @ phi  # (eq. 29)
     S_xx = (P_pred @ W @ P_pred)[:3, :3]
     grad = guidance.osa_gradient_fd(x_pred[:3], P_pred[:3, :3], S_xx, np.eye(3), m.sigma, d)

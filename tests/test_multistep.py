@@ -24,10 +24,12 @@ from policies.multistep import (
     minimise,
     shift_maps,
 )
+from policies.problems import problem_of
 from tests.cli_runner import run_cli
 from tests.extras import needs_plot
 from train.evaluate import run_batch
-from vision_guidance_env import camera, ekf, guidance
+from vision_guidance_env import camera, guidance
+from vision_guidance_env.filters import ekf
 
 RDV = "VisionGuidance/Rendezvous-v0"
 MT = "VisionGuidance/MovingTarget-v0"
@@ -460,7 +462,8 @@ def _objective6(env: gym.Env, obs: np.ndarray, horizon: int | None = None) -> Ob
     the mission's terminal problem as ``MultiStepPolicy.maneuver`` does."""
     policy = make_policy("msa", env, horizon=horizon)
     assert isinstance(policy, MultiStepPolicy)
-    p = policy.mission.terminal_problem(list(np.asarray(obs, dtype=float)[:, None]), None)
+    columns = list(np.asarray(obs, dtype=float)[:, None])
+    p = problem_of(policy.mission).terminal_problem(columns, None)
 
     def stack(v: tuple) -> np.ndarray:
         return np.stack([np.asarray(e, dtype=float) for e in v], axis=1)

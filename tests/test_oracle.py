@@ -13,6 +13,7 @@ import pytest
 import vision_guidance_env  # noqa: F401
 from policies import POLICY_NAMES, make_policy
 from policies.oracle import ORACLE_LABEL, OracleBound
+from policies.problems import problem_of
 from tests.cli_runner import run_cli
 from tests.extras import HAVE_TRAIN, needs_train
 from train.evaluate import run_batch
@@ -52,7 +53,7 @@ def _bound_and_costs(env_id: str, n: int, policy_of: Any, **kwargs: Any) -> tupl
     base = vec.unwrapped
     base.reset(seed=0)
     _, pos, vel, pts, pv = base.vehicle_and_points()
-    bound = base.mission.lq_bound(0.0, pos, vel, pts, pv)
+    bound = problem_of(base.mission).lq_bound(0.0, pos, vel, pts, pv)
     cost = np.array([ep["cost"] for ep in run_batch(vec, policy_of(vec), 0)])
     return bound, cost
 
@@ -84,7 +85,7 @@ def test_eo_fed_the_truth_is_the_bound_to_1e_4_at_the_default_step(env_id: str) 
 
         def predict(self, observation: Any, state: Any = None, **_: Any) -> tuple:
             _, pos, vel, pts, pv = self._truth()
-            true = self.mission.truth_observation(observation, pos, vel, pts, pv)
+            true = self.problem.truth_observation(observation, pos, vel, pts, pv)
             assert not np.array_equal(true, observation)  # the estimate is not the truth
             return self.eo.predict(true)[0], state
 
@@ -115,7 +116,7 @@ def test_no_policy_goes_below_the_bound_on_any_seed(env_id: str, scenario: str) 
     base = vec.unwrapped
     base.reset(seed=0)
     _, pos, vel, pts, pv = base.vehicle_and_points()
-    bound = base.mission.lq_bound(0.0, pos, vel, pts, pv)
+    bound = problem_of(base.mission).lq_bound(0.0, pos, vel, pts, pv)
     assert np.all(bound > 0.0)
     # each policy's maker and its number of seeds (msa on the moving target, the slowest law:
     # its first 12)

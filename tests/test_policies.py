@@ -8,6 +8,7 @@ import pytest
 
 import vision_guidance_env  # noqa: F401
 from policies import EstimatedOptimalPolicy, OSASuboptimalPolicy, make_policy
+from tests import guidance_reference as reference
 from tests.extras import needs_train
 from vision_guidance_env import guidance
 from vision_guidance_env.layout import unpack_covariance
@@ -93,7 +94,7 @@ def test_eo_rendezvous_equals_matrix_form_eq18() -> None:
     for o, a in zip(obs, accel, strict=True):
         x = np.concatenate([o[lay["estimate"]], -o[lay["velocity"]]])
         T = o[lay["time_to_go"].start]
-        ref = guidance.lq_accel_matrix(x, np.zeros(6), T, s_f, np.eye(3))
+        ref = reference.lq_accel_matrix(x, np.zeros(6), T, s_f, np.eye(3))
         np.testing.assert_allclose(a, ref, rtol=1e-9, atol=1e-9)
 
 
@@ -111,7 +112,7 @@ def test_eo_obstacle_without_critical_obstacle_is_the_waypoint_law_eq43() -> Non
     # relative state to the (stationary) waypoint: x = [X_wp - X_v; -V_v], x_f = [0; -V_f]
     x = np.concatenate([obs[lay["waypoint"]], -obs[lay["velocity"]]])
     x_f = np.concatenate([np.zeros(3), [-10.0, 0.0, 0.0]])
-    ref = guidance.lq_accel_matrix(x, x_f, 5.0, s_f, np.diag([0.0, 1.0, 1.0]))  # (eq. 18)
+    ref = reference.lq_accel_matrix(x, x_f, 5.0, s_f, np.diag([0.0, 1.0, 1.0]))  # (eq. 18)
     assert a[0] == 0.0
     np.testing.assert_allclose(a[1:], ref[1:], rtol=1e-9)
 
@@ -148,8 +149,8 @@ def test_osa_delta_a_matches_eq32_by_hand() -> None:
         est, vel = o[lay["estimate"]], o[lay["velocity"]]
         P = unpack_covariance(o[lay["covariance"]])
         pred = est - vel * d - 0.5 * d * d * a_eo
-        S = guidance.osa_s_matrix(P, T - d, np.diag([100.0] * 3 + [10.0] * 3), np.eye(3))
-        B = guidance.osa_b_matrix(T - d, d, np.diag([100.0] * 3 + [10.0] * 3), np.eye(3))
+        S = reference.osa_s_matrix(P, T - d, np.diag([100.0] * 3 + [10.0] * 3), np.eye(3))
+        B = reference.osa_b_matrix(T - d, d, np.diag([100.0] * 3 + [10.0] * 3), np.eye(3))
         grad = guidance.osa_gradient_fd(pred, P, S, np.eye(3), 1.0, d, step=1e-5)
         np.testing.assert_allclose(a_osa - a_eo, 0.5 * np.linalg.solve(B, grad), rtol=1e-4)
 

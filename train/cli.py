@@ -790,11 +790,10 @@ def cmd_pareto(args: argparse.Namespace) -> int:
     """``vision-guidance pareto``: violation rate against cost on the obstacle mission
     (train/pareto.py); 2 on a bad setting, a missing plot extra or an unwritable --out, before
     any work."""
-    from vision_guidance_env.filters import FILTERS
-
+    names = vision_guidance_env.ObstacleAvoidance.filter_names()
     problem = (
-        f"--filter must be one of {list(FILTERS)}, got {args.filter!r}"
-        if args.filter not in FILTERS
+        f"--filter must be one of {list(names)}, got {args.filter!r}"
+        if args.filter not in names
         else _study_checks(args)
     )
     if problem:

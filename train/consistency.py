@@ -80,7 +80,7 @@ def _normal_quantile(p: float) -> float:
 def chi2_quantile(p: float, dof: float) -> float:
     """The chi-square quantile of probability ``p`` with ``dof`` degrees of freedom, by the
     Wilson-Hilferty transform (relative error below 1e-3 from 30 degrees of freedom on,
-    tested against mpmath; the band of a single 3-dof value is ``evaluate.NEES_BAND_3``)."""
+    tested against mpmath; the band of a single 3-dof value is ``metrics.NEES_BAND_3``)."""
     z = _normal_quantile(p)
     h = 2.0 / (9.0 * dof)
     return float(dof * (1.0 - h + z * math.sqrt(h)) ** 3)

@@ -24,25 +24,7 @@ from policies.oracle import ORACLE_LABEL, ORACLE_NAME, OracleBound
 from policies.scripted import mission_of
 from train import rollout
 from train.files import atomic_open, atomic_write_text
-from vision_guidance_env.missions.base import Mission
-
-METRICS: dict[str, str] = {
-    "miss_distance": "miss [ft]",
-    "terminal_cost": "J_t",
-    "control_cost": "J_c",
-    "safety_cost": "J_s",
-    "cost": "J",
-    "cost_paper": "J_t+J_c",
-    "min_obstacle_distance": "min obstacle dist [ft]",
-    "final_estimation_error": "final est. error [ft]",
-    "final_velocity_error": "final vel. error [ft/s]",
-    "decision_us": "decision [us/step]",
-    "nees_time_avg": "time-avg NEES",
-    "nees_in_band": "NEES in 95 % band",
-}
-"""Per-episode metrics and their table headers."""
-
-VIOLATION_HEADER = "violation rate [Wilson 95 %] (per obstacle)"
+from train.metrics import METRICS, NEES_BAND_3, VIOLATION_HEADER, episode_metrics
 
 
 @dataclass
@@ -165,33 +147,6 @@ def check_policy_spec(spec: str, env_id: str) -> None:
             raise ValueError(f"no trained run in {str(run)!r}: {run / 'best_model.zip'} missing")
     if trained_on != env_id:
         raise ValueError(f"{spec} was trained on {trained_on}, not {env_id}")
-
-
-def episode_metrics(
-    final: dict[str, Any], seed: int, total_reward: float, steps: int, mission: Mission
-) -> dict[str, float]:
-    """Metrics of one finished episode from its last ``info`` (single env, or one env's slice
-    of a batched env's info); the mission adds its own (``Mission.metrics``)."""
-    err = np.asarray(final["estimation_error_norm"], dtype=float)
-    err = err[np.isfinite(err)]  # NaN while a point is undetected
-    metrics = {
-        "seed": int(seed),
-        "return": float(total_reward),
-        "miss_distance": float(final["miss_distance"]),
-        "terminal_cost": float(final["terminal_cost"]),
-        "control_cost": float(final["control_cost"]),
-        "cost": float(final["cost"]),
-        "final_estimation_error": float(np.mean(err)) if err.size else float("nan"),
-        "steps": int(steps),
-    }
-    metrics.update(mission.metrics(final))
-    return metrics
-
-
-NEES_BAND_3 = (0.2157952826238, 9.348403604496)
-"""The 95 % band of one 3-dof NEES value: the chi-square(3) 2.5 % and 97.5 % quantiles
-(``consistency.chi2_quantile`` gives them to 1e-3; these are the exact values, tested against
-mpmath)."""
 
 
 class NeesRecord:

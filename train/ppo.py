@@ -35,7 +35,7 @@ import numpy as np
 import vision_guidance_env
 from policies import make_policy
 from policies.residual import RESIDUAL_LAWS, ResidualEOWrapper
-from policies.trained import TrainedAgent
+from policies.trained import FAILED_MARK, TrainedAgent
 from train.evaluate import run_batch
 from train.files import atomic_open, atomic_save, atomic_write_text
 from train.parsing import parse_assignments, run_folder
@@ -491,10 +491,6 @@ def resumable(run_dir: str | Path) -> bool:
     resume=True)`` continues it)."""
     run_dir = Path(run_dir)
     return (run_dir / CHECKPOINT).is_file() and not (run_dir / "meta.json").is_file()
-
-
-FAILED_MARK = "failed.txt"
-"""File a run folder gets when its training did not finish (the error's one line)."""
 
 
 def train(

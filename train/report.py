@@ -39,7 +39,8 @@ def report_lines(meta: dict[str, Any], decision: bool = False) -> list[str]:
         ValueError: an agent's training seed listed twice, or a summary without a column the
             mission reports.
     """
-    from train.evaluate import METRICS, VIOLATION_HEADER, _fmt
+    from train.evaluate import _fmt
+    from train.metrics import METRICS, VIOLATION_HEADER
 
     mission = vision_guidance_env.mission_class(meta["env_id"])
     lines: list[str] = []

@@ -299,7 +299,8 @@ def sweep_rows(grid: Grid, results: Sequence[Sequence[PolicyResult]]) -> list[di
 
 def sweep_markdown(grid: Grid, rows: Sequence[dict[str, Any]]) -> str:
     """The sweep table: a row per cell and policy, median [95 % CI] of miss and J."""
-    from train.evaluate import METRICS, short_name
+    from train.evaluate import short_name
+    from train.metrics import METRICS
 
     has_violation = any("violation_rate" in r for r in rows)
     header = [*grid.axes, "policy", *(METRICS[k] for k in SWEEP_COLUMNS)]

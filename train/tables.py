@@ -123,7 +123,7 @@ def _tails(env_id: str, scenario: str) -> str:
     obstacle mission: of J_t + J_c and of the closest approach, whose worst is its least);
     an agent's row per training seed."""
     from train.demo import label, significant
-    from train.evaluate import METRICS
+    from train.metrics import METRICS
 
     cells = policy_cells(env_id, scenario, full=True)
     avoids = "violation_rate" in summary_of(cells[0])

@@ -17,6 +17,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from policies.features import feature_space, observation_features
+from policies.problems import problem_of
 from policies.residual import residual_action
 from policies.scripted import make_policy, mission_of
 
@@ -36,12 +37,12 @@ class CostToGoShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env) -> None:
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.Wrapper.__init__(self, env)
-        self._mission = mission_of(env)
+        self._problem = problem_of(mission_of(env))
         self._phi = 0.0
 
     def potential(self, obs: np.ndarray) -> float:
-        """Phi(s) = -J* of one observation (eq. 19): the mission's ``cost_to_go``."""
-        return -float(self._mission.cost_to_go(np.asarray(obs, dtype=np.float64)))
+        """Phi(s) = -J* of one observation (eq. 19): the mission's ``Problem.cost_to_go``."""
+        return -float(self._problem.cost_to_go(np.asarray(obs, dtype=np.float64)))
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the env and remember Phi(s_0)."""
@@ -70,22 +71,22 @@ def vec_mission(venv: VecEnv) -> Any:
 
 class VecCostToGoShaping(VecEnvWrapper):
     """``CostToGoShaping`` for a whole SB3 ``VecEnv`` (e.g. ``train.vec_env.BatchedVecEnv``):
-    r' = r + Phi(s') - Phi(s) per env, Phi = -J* of the observation batch (one array call of
-    the mission's ``cost_to_go``), Phi = 0 when an episode ends by termination (by truncation:
-    Phi of ``terminal_observation``); after an episode, Phi(s) is that of the new episode's
-    first observation. The same rewards as ``CostToGoShaping`` on each single env (tested);
-    the env's reward is not copied into the infos (put a ``VecMonitor`` below this wrapper
-    for the true returns).
+    r' = r + Phi(s') - Phi(s) per env, Phi = -J* of the observation batch (one array call of the
+    mission's ``Problem.cost_to_go``), Phi = 0 when an episode ends by termination (by truncation:
+    Phi of ``terminal_observation``); after an episode, Phi(s) is that of the new episode's first
+    observation. The same rewards as ``CostToGoShaping`` on each single env (tested); the env's
+    reward is not copied into the infos (put a ``VecMonitor`` below this wrapper for the true
+    returns).
     """
 
     def __init__(self, venv: VecEnv) -> None:
         super().__init__(venv)
-        self._mission = vec_mission(venv)
+        self._problem = problem_of(vec_mission(venv))
         self._phi = np.zeros(self.num_envs)
 
     def potential(self, obs: np.ndarray) -> np.ndarray:
         """Phi = -J* (eq. 19) of observations ``(N, n)``: shape ``(N,)``."""
-        return -np.asarray(self._mission.cost_to_go(np.asarray(obs, dtype=np.float64)))
+        return -np.asarray(self._problem.cost_to_go(np.asarray(obs, dtype=np.float64)))
 
     def reset(self) -> VecEnvObs:
         """Reset and remember Phi of the first observations."""

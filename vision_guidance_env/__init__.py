@@ -12,25 +12,32 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from vision_guidance_env.envs import (
+    ENVS,
+    MovingTargetEnv,
+    MovingTargetVectorEnv,
+    ObstacleAvoidanceEnv,
+    ObstacleAvoidanceVectorEnv,
+    RendezvousEnv,
+    RendezvousVectorEnv,
+    Truth,
+    VisionGuidanceEnv,
+    VisionGuidanceVectorEnv,
+)
+from vision_guidance_env.missions import (
+    Mission,
+    MovingTarget,
+    ObstacleAvoidance,
+    Rendezvous,
+)
+
 __version__ = "0.1.0"
 
-MISSION_MODULES = {
-    "VisionGuidance/Rendezvous-v0": ("rendezvous", "Rendezvous"),
-    "VisionGuidance/ObstacleAvoidance-v0": ("obstacle_avoidance", "ObstacleAvoidance"),
-    "VisionGuidance/MovingTarget-v0": ("moving_target", "MovingTarget"),
-}
-"""Env id -> (module of ``vision_guidance_env.missions``, mission env class prefix): the
-registration of a mission."""
-
-ENV_IDS = {
-    env_id: f"vision_guidance_env.missions.{module}:{prefix}Env"
-    for env_id, (module, prefix) in MISSION_MODULES.items()
-}
-"""Env id -> entry point of its single env."""
+ENV_IDS = {env_id: f"{single.__module__}:{single.__name__}" for env_id, (single, _) in ENVS.items()}
+"""Env id -> entry point of its single env (``vision_guidance_env.envs.ENVS``)."""
 
 VECTOR_ENTRY_POINTS = {
-    env_id: f"vision_guidance_env.missions.{module}:{prefix}VectorEnv"
-    for env_id, (module, prefix) in MISSION_MODULES.items()
+    env_id: f"{vector.__module__}:{vector.__name__}" for env_id, (_, vector) in ENVS.items()
 }
 """Env id -> entry point of its native batched env."""
 
@@ -52,23 +59,6 @@ def register() -> None:
 
 
 register()
-
-# the missions first: their files define the mission envs on top of ``envs``
-from vision_guidance_env.missions import (  # noqa: E402, I001
-    Mission,
-    MovingTarget,
-    ObstacleAvoidance,
-    Rendezvous,
-)
-from vision_guidance_env.envs import Truth, VisionGuidanceEnv, VisionGuidanceVectorEnv  # noqa: E402
-from vision_guidance_env.missions.obstacle_avoidance import (  # noqa: E402
-    ObstacleAvoidanceEnv,
-    ObstacleAvoidanceVectorEnv,
-)
-from vision_guidance_env.missions.rendezvous import (  # noqa: E402
-    RendezvousEnv,
-    RendezvousVectorEnv,
-)
 
 
 def mission_class(env_id: str) -> type[Mission]:
@@ -97,11 +87,13 @@ def _load(entry_point: str) -> object:
 
 
 __all__ = [
+    "ENVS",
     "ENV_IDS",
-    "MISSION_MODULES",
     "VECTOR_ENTRY_POINTS",
     "Mission",
     "MovingTarget",
+    "MovingTargetEnv",
+    "MovingTargetVectorEnv",
     "ObstacleAvoidance",
     "ObstacleAvoidanceEnv",
     "ObstacleAvoidanceVectorEnv",

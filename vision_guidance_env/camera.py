@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vision_guidance_env.ops import Ops
+
 Array = NDArray[np.float64]
 
 CAMERA_MODES = ("inertial", "los0", "gimbal", "velocity")
@@ -140,10 +142,10 @@ def to_camera_components(att: Sequence, x: Sequence) -> tuple:
     )
 
 
-def gimbal_axis(target: Sequence, ok: Any, velocity: Sequence, ops: Any) -> tuple:
+def gimbal_axis(target: Sequence, ok: Any, velocity: Sequence, ops: Ops) -> tuple:
     """The gimbal camera's boresight, (x, y, z): the ``target`` it follows where ``ok`` and the
     target is not at the origin, else along ``velocity`` (V_v). Floats (``ops`` =
-    ``guidance.FLOAT_OPS``) or arrays of one shape (``ARRAY_OPS``); the single env, the batched
+    ``ops.FLOAT_OPS``) or arrays of one shape (``ARRAY_OPS``); the single env, the batched
     env and the OSA law's prediction of L_c(t_{k+1}) all use this one rule."""
     t0, t1, t2 = target[0], target[1], target[2]
     ok = ok & ((t0 != 0.0) | (t1 != 0.0) | (t2 != 0.0))
@@ -155,7 +157,7 @@ MIN_AXIS = 1e-12
 the velocity camera) the camera holds its previous axis."""
 
 
-def held_axis(axis: Sequence, previous: Sequence, ops: Any) -> tuple:
+def held_axis(axis: Sequence, previous: Sequence, ops: Ops) -> tuple:
     """``axis`` where it has a length of at least ``MIN_AXIS``, else ``previous`` (the
     boresight the camera had): the velocity camera of a vehicle that comes to rest, or the
     gimbal's fallback along such a V_v, keeps looking where it looked. Floats or arrays, as

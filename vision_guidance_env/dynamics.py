@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vision_guidance_env.ops import Ops
+
 Array = NDArray[np.float64]
 
 
@@ -119,7 +121,7 @@ CLOSEST_APPROACH_FRACTIONS = tuple(k / 8.0 for k in range(9))
 
 def closest_approach_components(
     start: Sequence, velocity: Sequence, accel: Sequence, dt: Any, points: Sequence,
-    best: Sequence, ops: Any,
+    best: Sequence, ops: Ops,
 ) -> list:  # fmt: skip
     """Squared closest approach to each point along one step's exact path (eq. 9), sampled at
     ``CLOSEST_APPROACH_FRACTIONS`` of the step, folded into the running minima ``best``.
@@ -132,8 +134,8 @@ def closest_approach_components(
         dt: step d [s] (a float, or an array for a batch).
         points: per point, its (x, y, z) [ft].
         best: per point, the squared closest approach so far [ft^2].
-        ops: elementwise operations for the components (``guidance.FLOAT_OPS`` or
-            ``guidance.ARRAY_OPS``).
+        ops: elementwise operations for the components (``ops.FLOAT_OPS`` or
+            ``ops.ARRAY_OPS``).
 
     Returns:
         The updated squared minima, a list with one entry per point [ft^2].

@@ -1,9 +1,10 @@
-"""Pure math of the paper's guidance laws (eqs. 18-44).
+"""The kernels of the paper's guidance laws (eqs. 18-44), float-or-array (``ops``).
 
-Finite-horizon LQ terminal law (estimated optimal, EO) in matrix and closed form, the
-one-step-ahead (OSA) suboptimal extra maneuver with its analytic gradient, and the 3-D
-collision cone with its aiming point. Every function broadcasts over leading batch axes; a time
-to go ``T`` [s] may be a float or an array of the batch shape.
+The finite-horizon LQ terminal law (estimated optimal, EO) in closed form and its sampled
+(zero-order-hold) bound, the one-step-ahead (OSA) suboptimal extra maneuver with its analytic
+gradient, and the 3-D collision cone with its aiming point; the matrix forms the tests check
+them against are in ``tests/guidance_reference.py``. A time to go ``T`` [s] may be a float or
+an array of the batch shape.
 
 Notation follows the paper: terminal weight S_f = diag(sx I, sv I), control weight B (I
 for the rendezvous; diag(inf, 1, 1) in the obstacle mission, i.e. an axis mask E = diag(0,1,1)),
@@ -12,7 +13,6 @@ step d, time to go T, T1 = T - d.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -27,10 +27,10 @@ from vision_guidance_env.camera import (
     to_camera,
 )
 from vision_guidance_env.layout import COV_INDEX
+from vision_guidance_env.linalg3 import mul3, sym3
+from vision_guidance_env.ops import Ops, Real
 
 Array = NDArray[np.float64]
-Real = float | NDArray[np.float64]
-"""A float (one filter) or an array of a batch: the type of the float-or-array kernels."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -61,78 +61,6 @@ def lq_gains(T: Real, sx: Real, sv: Real) -> tuple[Real, Real]:
     k1 = sx * T * (1.0 + (0.5 * sv) * T) / lam  # (eq. 34) [1/s^2]
     k2 = (sv + sx * T * T * (1.0 + (sv / 3.0) * T)) / lam  # (eq. 34, corrected) [1/s]
     return k1, k2
-
-
-def lq_accel(
-    rel_aim: Array,
-    vehicle_velocity: Array,
-    final_velocity: ArrayLike,
-    T: ArrayLike,
-    sx: float,
-    sv: float,
-) -> Array:
-    """Closed-form LQ terminal acceleration a = k1 (X_aim - X_v) - k2 (V_v - V_f) (eq. 34, 43).
-
-    With the estimate in place of the truth this is the estimated optimal law (eq. 20).
-
-    Args:
-        rel_aim: X_aim - X_v (for the rendezvous the estimated relative position X_hat),
-            shape ``(..., 3)`` [ft].
-        vehicle_velocity: V_v, shape ``(..., 3)`` [ft/s].
-        final_velocity: desired terminal vehicle velocity V_f, broadcastable to ``(..., 3)``
-            [ft/s] (0 for the rendezvous).
-        T: time to go, shape ``(...)`` or scalar [s].
-        sx, sv: terminal weights.
-
-    Returns:
-        a_v, shape ``(..., 3)`` [ft/s^2], on every axis (mask uncontrolled axes yourself).
-    """
-    k1, k2 = (np.asarray(k) for k in lq_gains(np.asarray(T, dtype=float), sx, sv))
-    dv = vehicle_velocity - np.asarray(final_velocity, dtype=float)
-    return np.asarray(k1[..., None] * rel_aim - k2[..., None] * dv)
-
-
-def state_transition(T: float) -> Array:
-    """e^{F T} = [[I, T I], [0, I]] for F = [[0, I], [0, 0]], shape ``(6, 6)`` (eq. 8)."""
-    eye = np.eye(3)
-    return np.block([[eye, float(T) * eye], [np.zeros((3, 3)), eye]])
-
-
-def gramian(T: float, b_inv: ArrayLike) -> Array:
-    """Gram(T) = int_0^T e^{F s} G B^-1 G^T e^{F^T s} ds (eq. 18), shape ``(6, 6)``.
-
-    For G = [0; -I] this is [[T^3/3, T^2/2], [T^2/2, T]] (x) B^-1.
-
-    Args:
-        T: horizon [s].
-        b_inv: B^-1, shape ``(3, 3)`` (use diag(0, 1, 1) for B = diag(inf, 1, 1)).
-    """
-    block = np.array([[T**3 / 3.0, T**2 / 2.0], [T**2 / 2.0, T]])
-    return np.kron(block, np.asarray(b_inv, dtype=float))
-
-
-_G = np.vstack([np.zeros((3, 3)), -np.eye(3)])  # (eq. 8)
-
-
-def lq_accel_matrix(x: Array, x_f: Array, T: float, s_f: Array, b_inv: Array) -> Array:
-    """Matrix form of the LQ terminal law (eq. 18 / 20), one state at a time.
-
-    a = -B^-1 G^T e^{F^T T} S_f (I + Gram(T) S_f)^-1 (e^{F T} x - x_f).
-
-    Args:
-        x: relative state [X; V], shape ``(6,)`` [ft, ft/s].
-        x_f: desired terminal relative state, shape ``(6,)``.
-        T: time to go [s].
-        s_f: terminal weight, shape ``(6, 6)``.
-        b_inv: B^-1, shape ``(3, 3)``.
-
-    Returns:
-        a_v, shape ``(3,)`` [ft/s^2].
-    """
-    phi = state_transition(T)
-    gram = gramian(T, b_inv)
-    inner = np.linalg.solve(np.eye(6) + gram @ s_f, phi @ x - x_f)
-    return -b_inv @ _G.T @ phi.T @ s_f @ inner  # (eq. 18)
 
 
 # --------------------------------------------------------------------------------------------
@@ -175,29 +103,6 @@ def osa_scale(T1: Real, d: Real, sx: Real, sv: Real, lam: Any = None) -> Real:
         safe = np.where(beta > 0.0, beta, 1.0)
         return np.where(beta > 0.0, lam / (2.0 * safe), 0.0)
     return lam / (2.0 * beta) if beta > 0.0 else 0.0
-
-
-def osa_b_matrix(T1: float, d: float, s_f: Array, b: Array) -> Array:
-    """Matrix form of B_{k+1} (eq. 28), for B invertible (the rendezvous), shape ``(3, 3)``.
-
-    B_{k+1} = G_k^T e^{F^T T1} (I + Gram(T1) S_f)^-T S_f e^{F T1} G_k + B d.
-    """
-    phi = state_transition(T1)
-    gram = gramian(T1, np.linalg.inv(b))
-    g_k = -np.vstack([0.5 * d * d * np.eye(3), d * np.eye(3)])  # (eq. 9)
-    core = np.linalg.inv(np.eye(6) + gram @ s_f).T @ s_f
-    return g_k.T @ phi.T @ core @ phi @ g_k + b * d  # (eq. 28)
-
-
-def osa_s_matrix(P: Array, T1: float, s_f: Array, b_inv: Array) -> Array:
-    """Matrix form of S_{k+1} = P^- W P^- (eq. 29), position block, shape ``(3, 3)``.
-
-    W = [e^{F^T T1} S_f Gram(T1) S_f (I + Gram(T1) S_f)^-1 e^{F T1}]_{XX}.
-    """
-    phi = state_transition(T1)
-    gram = gramian(T1, b_inv)
-    w = phi.T @ s_f @ gram @ s_f @ np.linalg.inv(np.eye(6) + gram @ s_f) @ phi  # (eq. 29)
-    return P @ w[:3, :3] @ P
 
 
 def osa_weight(P: Array, T1: ArrayLike, sx: float, sv: float, axis_mask: ArrayLike) -> Array:
@@ -327,21 +232,6 @@ def osa_gradient_components(
     return (k * (m10 * u1 + m20 * u2), k * (m11 * u1 + m21 * u2), k * (m12 * u1 + m22 * u2))
 
 
-def osa_weight_components(p: Sequence, coeff: Any, mask: Sequence) -> tuple:
-    """S_{k+1} = coeff P E P (eq. 36) from P's 6 entries (``layout.COV_INDEX`` order, as the
-    result); E = diag(mask)."""
-    a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
-    e0, e1, e2 = mask
-    return (
-        coeff * (a * e0 * a + b * e1 * b + c * e2 * c),
-        coeff * (b * e0 * b + d * e1 * d + e * e2 * e),
-        coeff * (c * e0 * c + e * e1 * e + f * e2 * f),
-        coeff * (a * e0 * b + b * e1 * d + c * e2 * e),
-        coeff * (a * e0 * c + b * e1 * e + c * e2 * f),
-        coeff * (b * e0 * c + d * e1 * e + e * e2 * f),
-    )
-
-
 def _entries(M: Array) -> tuple:
     """The 6 entries of symmetric ``(..., 3, 3)`` matrices in ``COV_INDEX`` order."""
     return tuple(M[..., i, j] for i, j in COV_INDEX)
@@ -454,65 +344,6 @@ def osa_delta_a(
 
 
 # --------------------------------------------------------------------------------------------
-# Elementwise operations on floats or on arrays, for the entry-by-entry kernels
-# --------------------------------------------------------------------------------------------
-class FloatOps:
-    """sqrt / log / exp / any / all / min / max / clip / where / select on Python floats (no
-    numpy call).
-
-    Like numpy's, ``minimum``, ``maximum`` and ``clip`` keep a NaN (Python's min/max do not).
-    """
-
-    sqrt = staticmethod(math.sqrt)
-    log = staticmethod(math.log)
-    exp = staticmethod(math.exp)
-    any = staticmethod(bool)  # whether any entry is true: a bool is its own
-    all = staticmethod(bool)
-
-    @staticmethod
-    def minimum(a: float, b: float) -> float:
-        return a if a <= b or a != a else b
-
-    @staticmethod
-    def maximum(a: float, b: float) -> float:
-        return a if a >= b or a != a else b
-
-    @staticmethod
-    def clip(v: float, lo: float, hi: float) -> float:
-        return lo if v < lo else hi if v > hi else v
-
-    @staticmethod
-    def where(c: bool, a: float, b: float) -> float:
-        return a if c else b
-
-    @staticmethod
-    def select(c: bool, a: tuple, b: tuple) -> tuple:
-        """``a`` where ``c`` else ``b``, for tuples of components."""
-        return a if c else b
-
-
-class ArrayOps:
-    """The same operations on numpy arrays of a batch (elementwise)."""
-
-    sqrt = staticmethod(np.sqrt)
-    log = staticmethod(np.log)
-    exp = staticmethod(np.exp)
-    any = staticmethod(np.any)
-    all = staticmethod(np.all)
-    minimum = staticmethod(np.minimum)
-    maximum = staticmethod(np.maximum)
-    clip = staticmethod(np.clip)
-    where = staticmethod(np.where)
-
-    @staticmethod
-    def select(c: Array, a: tuple, b: tuple) -> tuple:
-        return tuple(np.where(c, x, y) for x, y in zip(a, b, strict=True))
-
-
-FLOAT_OPS, ARRAY_OPS = FloatOps(), ArrayOps()
-
-
-# --------------------------------------------------------------------------------------------
 # Collision cone (eq. 44 and Fig. 8)
 # --------------------------------------------------------------------------------------------
 def _normal_part(a: Sequence, e: Sequence) -> tuple:
@@ -521,12 +352,12 @@ def _normal_part(a: Sequence, e: Sequence) -> tuple:
     return a[0] - s * e[0], a[1] - s * e[1], a[2] - s * e[2]
 
 
-def _norm(a: Sequence, ops: Any) -> Any:
+def _norm(a: Sequence, ops: Ops) -> Any:
     return ops.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
 
 def collision_cone_components(
-    r: Sequence, v: Sequence, radius: float, side_hint: Sequence | None, ops: Any
+    r: Sequence, v: Sequence, radius: float, side_hint: Sequence | None, ops: Ops
 ) -> tuple:
     """``collision_cone`` entry by entry: the fast kernel, on floats or arrays.
 
@@ -580,7 +411,7 @@ NEAR_POINT_CAP = 0.9
 """The safety circle's radius is at most this fraction of the near point's distance."""
 
 
-def near_point(r: Sequence, p: Sequence, radius: Any, confidence: float, ops: Any) -> tuple:
+def near_point(r: Sequence, p: Sequence, radius: Any, confidence: float, ops: Ops) -> tuple:
     """The chance-constrained cone's point: the estimate moved along its line of sight to the
     near end of its k-sigma range interval (ours, not the paper's). Floats or arrays.
 
@@ -606,62 +437,6 @@ def near_point(r: Sequence, p: Sequence, radius: Any, confidence: float, ops: An
     rho = ops.maximum(dist - confidence * sigma_los, radius / NEAR_POINT_CAP)
     scale = ops.minimum(rho, dist) / n
     return (rx * scale, ry * scale, rz * scale)
-
-
-def collision_cone(
-    rel_obstacle: Array,
-    vehicle_velocity: Array,
-    d_min: float,
-    side_hint: Array | None = None,
-    margin: float = 0.0,
-) -> tuple[Array, Array]:
-    """3-D collision cone test and aiming point (paper V.B.2, Fig. 8).
-
-    In the plane of r = X_obs - X_v and V_v, the obstacle is critical when it is ahead
-    (r . V_v > 0) and the angle between V_v and r is below the cone half angle
-    alpha = asin(d / |r|), d = d_min + margin. The aiming point is the tangent point of the cone
-    with the safety circle on the side V_v already leans to:
-    X_ap - X_v = r + d (-sin(alpha) e_r + cos(alpha) e_perp).
-
-    Choices the paper leaves open (documented in the obstacle env):
-    * side when V_v is parallel to r: the side of ``side_hint`` (e.g. the waypoint), then the
-      inertial +Z axis, then +Y, each made perpendicular to r;
-    * estimate inside the safety circle (|r| <= d): not critical (the cone is undefined; the
-      caller falls back to its nominal law), which reproduces the paper's behaviour of
-      cutting slightly inside the circle with perfect estimates;
-    * recomputed at every step from the current estimate and velocity (no memory).
-
-    Computed by ``collision_cone_components`` on the components of the arrays.
-
-    Args:
-        rel_obstacle: estimated r, shape ``(..., 3)`` [ft].
-        vehicle_velocity: V_v, shape ``(..., 3)`` [ft/s].
-        d_min: minimum separation [ft].
-        side_hint: vector whose perpendicular part picks the side when V_v is parallel to r,
-            shape ``(..., 3)``, optional.
-        margin: extra radius added to d_min for the aiming point [ft] (0 = the paper).
-
-    Returns:
-        ``(critical, rel_aim)``: boolean ``(...)`` and X_ap - X_v of shape ``(..., 3)`` [ft]
-        (meaningful where critical; where |r| <= d it is r - d e_r).
-    """
-    r = np.asarray(rel_obstacle, dtype=float)
-    v = np.asarray(vehicle_velocity, dtype=float)
-    shape = np.broadcast_shapes(r.shape, v.shape)
-    r, v = np.broadcast_to(r, shape), np.broadcast_to(v, shape)
-    hint = None
-    if side_hint is not None:
-        hint = tuple(
-            np.broadcast_to(np.asarray(side_hint, dtype=float), shape)[..., i] for i in range(3)
-        )
-    critical, aim = collision_cone_components(
-        tuple(r[..., i] for i in range(3)),
-        tuple(v[..., i] for i in range(3)),
-        d_min + margin,
-        hint,
-        ARRAY_OPS,
-    )
-    return np.asarray(critical), np.stack(np.broadcast_arrays(*aim), axis=-1)
 
 
 def lq_cost_to_go(
@@ -799,31 +574,6 @@ def osa_w_components(T1: Real, sx: Real, sv: Real) -> tuple[Real, Real, Real]:
     y11, y12 = m11 * n11 + m12 * n21, m11 * n12 + m12 * n22
     y22 = m12 * n12 + m22 * n22
     return y11, T * y11 + y12, T * (T * y11 + y12) + T * y12 + y22  # Phi^T Y Phi
-
-
-def sym3(e: Sequence) -> list[list[Any]]:
-    """3 x 3 symmetric matrix (nested lists) from its 6 entries in ``COV_INDEX`` order."""
-    a, d, f, b, c, g = e
-    return [[a, b, c], [b, d, g], [c, g, f]]
-
-
-def sym3_inverse(p: Sequence, ops: Any) -> tuple[tuple, Any]:
-    """``(P^-1, det P)`` of a symmetric 3 x 3 matrix given as its 6 entries (``COV_INDEX``),
-    floats or arrays, by the adjugate (no LAPACK call). Where det P is not positive (a zero
-    covariance of an obstacle not seen yet, a row whose result is discarded) the adjugate
-    itself and 1."""
-    a, d, f, b, c, e = p
-    i00, i01, i02 = d * f - e * e, c * e - b * f, b * e - c * d
-    i11, i12, i22 = a * f - c * c, b * c - a * e, a * d - b * b
-    det = a * i00 + b * i01 + c * i02
-    det = ops.where(det > 0.0, det, 1.0)
-    return (i00 / det, i11 / det, i22 / det, i01 / det, i02 / det, i12 / det), det
-
-
-def mul3(a: Sequence, b: Sequence) -> list[list[Any]]:
-    """The 3 x 3 product of nested lists (entries floats or arrays)."""
-    return [[a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for j in range(3)]
-            for i in range(3)]  # fmt: skip
 
 
 def osa_moving_weights(

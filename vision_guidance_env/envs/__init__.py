@@ -1,28 +1,65 @@
 """The envs: ``single.VisionGuidanceEnv`` (one episode, Python floats) and
-``vector.VisionGuidanceVectorEnv`` (a batch, arrays). The mission envs are these with their
-mission; they live in the mission files and are re-exported here on first use (the mission
-files import this package, so it cannot import them eagerly)."""
+``vector.VisionGuidanceVectorEnv`` (a batch, arrays), each run by its mission
+(``mission_class``, ``vision_guidance_env.missions``); and the registered envs, one pair per
+mission, made by ``mission_envs`` below (the registration: one line per mission)."""
 
-from typing import Any
+from __future__ import annotations
 
 from vision_guidance_env.envs.single import Truth, VisionGuidanceEnv
 from vision_guidance_env.envs.vector import VisionGuidanceVectorEnv
+from vision_guidance_env.missions import Mission, MovingTarget, ObstacleAvoidance, Rendezvous
 
-_MISSION_ENVS = {
-    "RendezvousEnv": "rendezvous",
-    "RendezvousVectorEnv": "rendezvous",
-    "ObstacleAvoidanceEnv": "obstacle_avoidance",
-    "ObstacleAvoidanceVectorEnv": "obstacle_avoidance",
-}
+ENVS: dict[str, tuple[type[VisionGuidanceEnv], type[VisionGuidanceVectorEnv]]] = {}
+"""Env id -> its single and its batched env class (``mission_envs``), in registration order."""
 
 
-def __getattr__(name: str) -> Any:
-    if name in _MISSION_ENVS:
-        import importlib
+def mission_envs(
+    env_id: str, mission: type[Mission]
+) -> tuple[type[VisionGuidanceEnv], type[VisionGuidanceVectorEnv]]:
+    """The single and the batched env of ``mission``, recorded under ``env_id`` in ``ENVS``
+    (``vision_guidance_env.register`` registers them with gymnasium).
 
-        module = importlib.import_module(f"vision_guidance_env.missions.{_MISSION_ENVS[name]}")
-        return getattr(module, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    The classes are named ``<Mission>Env`` and ``<Mission>VectorEnv`` and live in this module
+    (assign them to those names here, so they pickle); the single env's docstring is the
+    mission's (its Gymnasium-style description: the docs' mission pages are written from it).
+    """
+    name = mission.__name__
+    single = type(
+        f"{name}Env",
+        (VisionGuidanceEnv,),
+        {"mission_class": mission, "__doc__": mission.__doc__, "__module__": __name__},
+    )
+    vector = type(
+        f"{name}VectorEnv",
+        (VisionGuidanceVectorEnv,),
+        {
+            "mission_class": mission,
+            "__doc__": f"Batched ``{name}Env`` (same config keys, observation and reward).",
+            "__module__": __name__,
+        },
+    )
+    ENVS[env_id] = (single, vector)
+    return single, vector
 
 
-__all__ = ["Truth", "VisionGuidanceEnv", "VisionGuidanceVectorEnv", *_MISSION_ENVS]
+RendezvousEnv, RendezvousVectorEnv = mission_envs("VisionGuidance/Rendezvous-v0", Rendezvous)
+ObstacleAvoidanceEnv, ObstacleAvoidanceVectorEnv = mission_envs(
+    "VisionGuidance/ObstacleAvoidance-v0", ObstacleAvoidance
+)
+MovingTargetEnv, MovingTargetVectorEnv = mission_envs(
+    "VisionGuidance/MovingTarget-v0", MovingTarget
+)
+
+__all__ = [
+    "ENVS",
+    "MovingTargetEnv",
+    "MovingTargetVectorEnv",
+    "ObstacleAvoidanceEnv",
+    "ObstacleAvoidanceVectorEnv",
+    "RendezvousEnv",
+    "RendezvousVectorEnv",
+    "Truth",
+    "VisionGuidanceEnv",
+    "VisionGuidanceVectorEnv",
+    "mission_envs",
+]

@@ -3,8 +3,8 @@
 Every mission rule (configuration, scenario, time to go, observation, costs, end info, camera
 targets) comes from the env's mission object (``vision_guidance_env.missions``); this module
 keeps only what is the single env's own: storing the state, stepping it, the noise stream,
-rendering. The mission files define the concrete envs (``RendezvousEnv``,
-``ObstacleAvoidanceEnv``) as this class with their mission.
+rendering. ``vision_guidance_env.envs.mission_envs`` makes each mission's env
+(``RendezvousEnv``, ...) as this class with its mission.
 """
 
 from __future__ import annotations
@@ -18,14 +18,15 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env import camera, ekf
+from vision_guidance_env import camera
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import (
     propagate_vehicle_components,
 )
-from vision_guidance_env.guidance import FLOAT_OPS
+from vision_guidance_env.filters import ekf
 from vision_guidance_env.layout import BOUND_VELOCITY, ObservationLayout, unpack_covariance
 from vision_guidance_env.missions.base import TIME_EPS, Mission, Scenario, initial_estimate
+from vision_guidance_env.ops import FLOAT_OPS
 
 Array = NDArray[np.float64]
 
@@ -239,7 +240,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise RuntimeError("episode has ended: call reset() before step()")
         # 1. action -> acceleration [ft/s^2]
         accel, clipped = self._action_to_accel(action)
-        d = m.dt if m.dt < T else T  # the last step may be shorter [s]
+        d = m.step_length(T)  # [s]
         # 2. simulate (eq. 9)
         old_pos, old_vel = self._pos, self._vel
         self._pos, self._vel = propagate_vehicle_components(old_pos, old_vel, accel, d)
@@ -257,8 +258,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs = self._checked_observation(T)
         # 5-6. reward terms, terminated
         terminated = T <= TIME_EPS
-        ax, ay, az = accel
-        control = 0.5 * (ax * ax + ay * ay + az * az) * d  # 1/2 a^T B a d (B = I on axes)
+        control = m.control_cost(accel, d)
         safety = 0.0
         if self._avoids:
             safety, self._min_d2 = m.safety_cost(

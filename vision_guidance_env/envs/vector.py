@@ -43,13 +43,14 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from vision_guidance_env import camera, ekf
+from vision_guidance_env import camera
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_vehicle
 from vision_guidance_env.envs.single import _NOISE_BLOCK, TIME_EPS, Truth, action_array
-from vision_guidance_env.guidance import ARRAY_OPS
+from vision_guidance_env.filters import ekf
 from vision_guidance_env.layout import BOUND_VELOCITY, unpack_covariance
 from vision_guidance_env.missions.base import Mission, Scenario, initial_estimate
+from vision_guidance_env.ops import ARRAY_OPS
 
 Array = NDArray[np.float64]
 
@@ -314,7 +315,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             d: Any = m.dt
             d_rows = d
         else:  # some envs take a last, shorter step
-            d = np.minimum(m.dt, np.maximum(T, 0.0))
+            d = m.step_length(T)
             d_rows = d[:, None]
         # simulate
         old_pos, old_vel = self.pos, self.vel
@@ -394,8 +395,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         if not math.isfinite(float(self.est.sum()) + float(self.cov.sum())):  # NaN/inf anywhere
             raise FloatingPointError("EKF produced a non-finite state in the batched env")
         # rewards and termination
-        ax, ay, az = accel[:, 0], accel[:, 1], accel[:, 2]
-        control = 0.5 * (ax * ax + ay * ay + az * az) * d  # 1/2 a^T B a d, as the single env
+        control = m.control_cost((accel[:, 0], accel[:, 1], accel[:, 2]), d)
         self.control += control
         safety: Any = 0.0
         if m.avoids_points:

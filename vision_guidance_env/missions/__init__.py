@@ -1,11 +1,11 @@
 """The missions: one object per mission, read by the single env, the batched env and the
-policies (see ``base.Mission``). Each mission file also defines its single and batched envs."""
+policies (see ``base.Mission``). Each mission's envs are made and registered in
+``vision_guidance_env.envs``; a mission imports nothing from there."""
 
 from vision_guidance_env.missions.base import (
     COMMON_CONFIG,
     Mission,
     Scenario,
-    TerminalProblem,
     initial_estimate,
 )
 from vision_guidance_env.missions.moving_target import MovingTarget
@@ -19,6 +19,5 @@ __all__ = [
     "ObstacleAvoidance",
     "Rendezvous",
     "Scenario",
-    "TerminalProblem",
     "initial_estimate",
 ]

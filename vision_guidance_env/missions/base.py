@@ -3,14 +3,13 @@
 A mission object (``Rendezvous``, ``ObstacleAvoidance``) owns its configuration keys (defaults
 and units), the scenario draws, the time to go, the observation layout and writer, the
 terminal and safety costs, the end-of-episode info, the camera rules (the ``los0`` direction,
-the point the gimbal follows) and which points are known at the start, and, for the policies,
-the LQ terminal problem an observation poses. The single env (Python floats), the batched env
-(arrays over a batch axis) and the scripted policies all read it; none of them restates a
-mission rule.
+the point the gimbal follows) and which points are known at the start: the env's rules only.
+The single env (Python floats), the batched env (arrays over a batch axis) and the laws'
+problems (``policies.problems``) all read it; none of them restates a mission rule.
 
 The rules are written once for floats and for arrays, like the kernels: every component
 argument is a Python float (one env) or a numpy array of one common shape (a batch), and
-``ops`` is ``guidance.FLOAT_OPS`` or ``guidance.ARRAY_OPS``. Per-point arguments are sequences
+``ops`` is ``ops.FLOAT_OPS`` or ``ops.ARRAY_OPS``. Per-point arguments are sequences
 with one entry per point; a point's vector is its ``(x, y, z)`` components and its covariance
 its 6 entries in ``layout.COV_INDEX`` order (P11, P22, P33, P12, P13, P23), the one order used
 end to end (observation, filter kernels, policies).
@@ -23,16 +22,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces as gym_spaces
 from numpy.typing import NDArray
 
-from vision_guidance_env import camera, guidance
-from vision_guidance_env.ekf import Filter
-from vision_guidance_env.filters import FILTERS
+from vision_guidance_env import camera
+from vision_guidance_env.filters import Filter, filter_model, filter_names
 from vision_guidance_env.layout import ObservationLayout
+from vision_guidance_env.ops import Ops
 
 Array = NDArray[np.float64]
 
@@ -213,51 +212,6 @@ COMMON_CONFIG: dict[str, Any] = {
 """Configuration keys of every mission, with their defaults (units in the comments)."""
 
 
-class TerminalProblem(NamedTuple):
-    """The LQ terminal problem an observation poses, and the point whose next measurement the
-    one-step-ahead law reasons about; the laws of ``policies`` act on it alone.
-
-    Components are floats (one observation) or arrays (a batch). Vectors are inertial
-    ``(x, y, z)`` triples; an axis the action does not control has 0 in ``rel`` and ``dvel``.
-
-    Attributes:
-        rel: X_aim - X_v, the estimated aim point relative to the vehicle [ft].
-        dvel: V_v - V_f, the vehicle velocity minus the desired final velocity [ft/s] (the
-            sign of the law a = k1 rel - k2 dvel, eq. 34).
-        T: time to go to the aim point [s]; sx, sv: its terminal weights.
-        T_episode: time to go of the episode [s] (the next step is min(d, T_episode)).
-        velocity: V_v [ft/s].
-        estimate, covariance: the EKF estimate X_hat - X_v [ft] and covariance (6 entries,
-            ``COV_INDEX`` order) [ft^2] of the point the next measurement informs.
-        active: where the one-step-ahead maneuver applies (a bool or a bool array).
-        gimbal, gimbal_ok: the current estimate of the point the gimbal camera follows [ft],
-            and where there is one.
-        boresight: the camera's optical axis at t (unit).
-        closing_velocity: V_v - V_point, the vehicle's velocity relative to the informed
-            point [ft/s] (its estimate for a moving point); ``None``: ``velocity`` (the point
-            is stationary).
-        cross: for a point with an estimated velocity (6-state filter), its covariance
-            blocks ``(P_XV row-major (9) [ft^2/s], P_VV (6, COV_INDEX) [ft^2/s^2])``;
-            ``None`` for the 3-state filter.
-    """
-
-    rel: tuple
-    dvel: tuple
-    T: Any
-    sx: Any
-    sv: Any
-    T_episode: Any
-    velocity: tuple
-    estimate: tuple
-    covariance: tuple
-    active: Any
-    gimbal: tuple
-    gimbal_ok: Any
-    boresight: tuple
-    closing_velocity: tuple | None = None
-    cross: tuple | None = None
-
-
 class Mission:
     """One mission: its configuration and every rule that differs between missions.
 
@@ -289,6 +243,9 @@ class Mission:
     moving_points: ClassVar[bool] = False
     """Whether the points move (the scenario's ``point_velocities``; the batched env then
     moves them every step)."""
+    filter_states: ClassVar[int] = 3
+    """The state size of a point's filter (3: its relative position X; 6: [X; V], a moving
+    point): the ``filters.FILTERS`` models the ``filter`` key chooses from."""
     repeating_times: ClassVar[bool] = False
     """Whether the laws' times to go repeat from step to step (t_f - k d): a policy may then
     memoise terms of the times."""
@@ -321,17 +278,18 @@ class Mission:
     @property
     def filter_q(self) -> float:
         """The filter's white acceleration density of the points [ft^2/s^3] (0: none)."""
-        return float(getattr(self.filter, "q", 0.0))
+        return float(self.filter.q)
 
     @classmethod
     def filter_names(cls) -> tuple[str, ...]:
-        """The ``filter`` values of the mission (``filters.FILTERS``: the 3-state filters)."""
-        return tuple(FILTERS)
+        """The ``filter`` values of the mission: the registered filters of its points'
+        ``filter_states`` (``filters.FILTERS``)."""
+        return filter_names(cls.filter_states)
 
     def make_filter(self) -> Filter:
         """The filter model of the points (``filter`` config key): the paper's 3-state
-        position EKF by default, or one of ``filters.FILTERS``."""
-        return FILTERS[self.config["filter"]]()
+        position EKF by default, or another of ``filters.FILTERS``."""
+        return filter_model(self.config["filter"], self.filter_states)()
 
     def spaces(self) -> tuple[gym_spaces.Box[np.float32], gym_spaces.Box[np.float32]]:
         """``(observation space, action space)`` of one env: the layout's bounds (float32)
@@ -462,7 +420,7 @@ class Mission:
         raise NotImplementedError
 
     def gimbal_target(
-        self, estimates: Sequence, detected: Sequence, candidates: Sequence, ops: Any
+        self, estimates: Sequence, detected: Sequence, candidates: Sequence, ops: Ops
     ) -> tuple[tuple, Any]:
         """The point the gimbal camera follows, chosen by the current ``estimates`` and
         ``detected`` flags: ``(candidates[chosen][:3], ok)``; ``ok`` False where there is
@@ -481,7 +439,7 @@ class Mission:
         waypoint: Sequence | None,
         T: Any,
         boresight: Sequence,
-        ops: Any,
+        ops: Ops,
     ) -> list:
         """The observation's entries in layout order (floats or arrays; bools for flags),
         before the clip to the layout's bounds."""
@@ -489,15 +447,22 @@ class Mission:
 
     def terminal_cost(
         self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
-        ops: Any, point_velocities: Sequence | None = None,
+        ops: Ops, point_velocities: Sequence | None = None,
     ) -> tuple[Any, Any]:  # fmt: skip
         """``(J_t, miss_distance [ft])`` on the TRUE state at the end of the episode
         (``point_velocities``: the points' [ft/s], ``None`` when they are stationary)."""
         raise NotImplementedError
 
+    def control_cost(self, accel: Sequence, d: Any) -> Any:
+        """The control cost of a step, 1/2 a^T B a d (eq. 7; B = I on the controlled axes, the
+        others' a = 0), from a_v's 3 components (floats, or ``(B,)`` arrays) [ft/s^2] and the
+        step ``d`` [s]."""
+        ax, ay, az = accel
+        return 0.5 * (ax * ax + ay * ay + az * az) * d
+
     def safety_cost(
         self, start: Sequence, velocity: Sequence, accel: Sequence, d: Any, position: Sequence,
-        points: Sequence, min_d2: Sequence, ops: Any,
+        points: Sequence, min_d2: Sequence, ops: Ops,
     ) -> tuple[Any, list]:  # fmt: skip
         """``(cost of the step, updated squared closest approaches [ft^2])`` of a step of
         ``d`` [s] from ``start`` with ``velocity`` and ``accel`` to ``position``; the base
@@ -514,35 +479,22 @@ class Mission:
         ``(..., P, 3)`` [ft/s] (``None`` for stationary points)."""
         return {}
 
-    def metrics(self, final: dict[str, Any]) -> dict[str, float]:
-        """The mission's own per-episode metrics (evaluation tables) from one episode's last
-        ``info`` (``train.evaluate.METRICS`` names them)."""
-        return {}
-
     def step_info(self, position: Sequence, points: Sequence) -> dict[str, Any]:
         """Per-step truth diagnostics of the mission from X_v (3 floats) and the points (P
         triples) [ft] (single env, with ``diagnostics``)."""
         return {}
 
     # ----------------------------------------------------------------------------------------
-    # what the policies read
+    # the steps (the env's rule; the laws predict with it)
     # ----------------------------------------------------------------------------------------
-    def terminal_problem(
-        self, o: Sequence, ops: Any, margin: float = 0.0, confidence: float = 0.0
-    ) -> TerminalProblem:
-        """The LQ terminal problem of observation ``o`` (its entries as floats, or the columns
-        of a batch as arrays). ``margin`` [ft]: extra radius for an avoidance geometry;
-        ``confidence`` k: the chance-constrained avoidance geometry reasons about each point
-        k sigma nearer along its line of sight (``guidance.near_point``); 0 and 0 are the
-        paper."""
-        raise NotImplementedError
-
-    def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
-        """The mission's nominal terminal condition read from observations ``(..., n)``:
-        ``(X_goal - X_v (..., 3) [ft], V_f - V_v (..., 3) [ft/s], T (...) [s])`` (relative
-        velocity, as ``guidance.lq_cost_to_go`` takes it: the opposite sign of
-        ``TerminalProblem.dvel``)."""
-        raise NotImplementedError
+    def step_length(self, T: Any) -> Any:
+        """The env's next step d = min(dt, T) [s] from the time to go ``T`` [s], 0 past the
+        end (T <= 0): a float for a float, an array for a batch's ``(B,)``. The last step of
+        an episode is the shorter one."""
+        dt = self.dt
+        if isinstance(T, float):
+            return dt if dt < T else (T if T > 0.0 else 0.0)
+        return np.minimum(dt, np.maximum(T, 0.0))
 
     def step_durations(self, T: float) -> list[float]:
         """The steps d_k [s] the env takes from a time to go ``T`` [s] to the episode's end:
@@ -551,57 +503,10 @@ class Mission:
         durations = []
         t = 0.0
         while T - t > TIME_EPS:
-            d = self.dt if self.dt < T - t else T - t
+            d = self.step_length(T - t)
             durations.append(d)
             t += d
         return durations
-
-    # ----------------------------------------------------------------------------------------
-    # perfect information: the oracle bound (reads the truth; never a policy's input)
-    # ----------------------------------------------------------------------------------------
-    def truth_observation(
-        self, obs: NDArray[np.floating], position: Array, velocity: Array, points: Array,
-        point_velocities: Array | None,
-    ) -> NDArray[np.float64]:  # fmt: skip
-        """Observations ``(B, n)`` with the estimates replaced by the true relative states (the
-        oracle's input: the paper's law on perfect information), from X_v, V_v ``(B, 3)`` and
-        the points' positions and velocities ``(B, P, 3)`` [ft, ft/s].
-
-        Raises:
-            NotImplementedError: the mission has no LQ bound (the base mission).
-        """
-        raise NotImplementedError(f"the {self.name} mission has no perfect-information bound")
-
-    def lq_bound(
-        self, time: float, position: Array, velocity: Array, points: Array,
-        point_velocities: Array | None,
-    ) -> NDArray[np.float64]:  # fmt: skip
-        """The smallest cost to go any policy can reach from the true state at ``time`` [s]
-        (``guidance.zoh_lq_bound``), shape ``(B,)``; arguments as ``truth_observation``.
-
-        Raises:
-            NotImplementedError: the mission has no LQ bound.
-        """
-        raise NotImplementedError(f"the {self.name} mission has no perfect-information bound")
-
-    def lq_oracle_accel(
-        self, time: Any, position: Array, velocity: Array, points: Array,
-        point_velocities: Array | None,
-    ) -> NDArray[np.float64]:  # fmt: skip
-        """The optimal acceleration [ft/s^2] ``(B, 3)`` of the sampled LQ problem from the true
-        state (``guidance.zoh_lq_gain``): the control that attains ``lq_bound`` when a_max
-        does not bind; ``time`` [s] ``(B,)``, the rest as ``truth_observation``.
-
-        Raises:
-            NotImplementedError: the mission has no LQ bound.
-        """
-        raise NotImplementedError(f"the {self.name} mission has no perfect-information bound")
-
-    def cost_to_go(self, obs: NDArray[np.floating]) -> NDArray[np.float64]:
-        """The LQ cost to go J* (eq. 19) of the mission's goal as the observations ``(..., n)``
-        estimate it, on the controlled axes (the potential of ``train.wrappers``' shaping)."""
-        rel, vel_error, T = self.goal(np.asarray(obs, dtype=np.float64))
-        return guidance.lq_cost_to_go(rel, vel_error, T, self.sx, self.sv, self.axis_mask)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(camera={self.camera_mode!r}, dt={self.dt})"

@@ -1,4 +1,4 @@
-"""Rendezvous with a target moving at an unknown constant velocity: the mission and its envs.
+"""Rendezvous with a target moving at an unknown constant velocity: the mission.
 
 The paper's general relative state x = [X; V], X = X_t - X_v, V = V_t - V_v (eqs. 3, 8-15),
 before its specialisation to a stationary target: a 6-state EKF estimates both from the same
@@ -7,16 +7,12 @@ image points, so range and target velocity must both be learned by maneuvering.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env.ekf import PositionVelocityFilter
-from vision_guidance_env.envs.single import VisionGuidanceEnv
-from vision_guidance_env.envs.vector import VisionGuidanceVectorEnv
-from vision_guidance_env.filters import FILTERS6
+from vision_guidance_env.filters import Filter, filter_model
 from vision_guidance_env.layout import (
     BORESIGHT_FIELD,
     BOUND_COVARIANCE,
@@ -27,7 +23,7 @@ from vision_guidance_env.layout import (
     Field,
     ObservationLayout,
 )
-from vision_guidance_env.missions.base import Range, Scenario, TerminalProblem, check_vector
+from vision_guidance_env.missions.base import Range, Scenario, check_vector
 from vision_guidance_env.missions.rendezvous import Rendezvous, rendezvous_scenario
 
 PAPER_TARGET_VELOCITY = (2.0, -1.0, 0.5)  # V_t of the paper-geometry scenario [ft/s]
@@ -67,132 +63,6 @@ _VV = [COV6_INDEX.index(ij) for ij in ((3, 3), (4, 4), (5, 5), (3, 4), (3, 5), (
 
 
 class MovingTarget(Rendezvous):
-    """Rendezvous (docking) with a target moving at an unknown constant velocity V_t.
-
-    The rendezvous (its time to go, camera rules, observation writer and terminal cost are
-    inherited) with a moving target: one point, known from t = 0 with a prior on its position
-    (as the rendezvous) and on its velocity (mean 0, std ``v0_std``), a 6-state EKF
-    (``ekf.PositionVelocityFilter``). Terminal cost (eq. 7): 1/2 (sx |X(t_f)|^2 +
-    sv |V(t_f)|^2) on the true relative state, so the vehicle must match the target's velocity
-    at t_f; ``sv = 0`` asks for an interception (position only).
-    """
-
-    name = "moving_target"
-    layout = MOVING_TARGET_LAYOUT
-    moving_points = True
-
-    @classmethod
-    def mission_config(cls) -> dict[str, Any]:
-        return {
-            **super().mission_config(),
-            "target_velocity": PAPER_TARGET_VELOCITY,  # V_t of the paper scenario [ft/s]
-            "v0_std": TARGET_VELOCITY_STD,  # prior std of V_t (and the random draw's) [ft/s]
-            "process_noise": 0.0,  # the filter's white acceleration density q [ft^2/s^3]
-        }
-
-    @classmethod
-    def mission_ranges(cls) -> dict[str, Range]:
-        # the position covariance grows to at most p0_std^2 + (v0_std t_f)^2 + q t_f^3 / 3
-        # = 1e6 + 9e8 + 3.3e7 ft^2, within the observation's bound (layout.BOUND_COVARIANCE)
-        return {
-            **super().mission_ranges(),
-            "target_velocity": Range(-100.0, 100.0, "ft/s"),
-            "v0_std": Range(0.0, 30.0, "ft/s"),  # 0 or >= MIN_V0_STD (validate_mission)
-            "process_noise": Range(0.0, 0.1, "ft^2/s^3"),
-        }
-
-    def validate_mission(self, config: dict[str, Any]) -> None:
-        super().validate_mission(config)
-        if 0.0 < config["v0_std"] < MIN_V0_STD:
-            raise ValueError(
-                f"config 'v0_std' must be 0 (V_t known) or in [{MIN_V0_STD:g}, 30] [ft/s], got "
-                f"{config['v0_std']!r} (a smaller variance is lost in the float32 observation)"
-            )
-        config["target_velocity"] = tuple(
-            check_vector(
-                "target_velocity",
-                config["target_velocity"],
-                self.config_ranges()["target_velocity"],
-            ).tolist()
-        )
-
-    def __init__(self, **config: Any) -> None:
-        super().__init__(**config)
-        self.v0_std: float = self.config["v0_std"]  # [ft/s]
-        lay = self.layout.slices
-        self._starts = tuple(
-            lay[k].start
-            for k in ("estimate", "velocity_estimate", "covariance", "velocity", "time_to_go")
-        ) + (lay["boresight"].start,)
-
-    @classmethod
-    def filter_names(cls) -> tuple[str, ...]:
-        """The 6-state filters (``filters.FILTERS6``): the paper's EKF, the iterated EKF and the
-        moving point's inverse depth."""
-        return tuple(FILTERS6)
-
-    def make_filter(self) -> PositionVelocityFilter:
-        model = FILTERS6[self.config["filter"]]
-        return model(self.config["v0_std"], self.config["process_noise"])
-
-    def draw_scenario(self, rng: np.random.Generator) -> Scenario:
-        """The rendezvous draw (paper geometry or random, ``rendezvous_scenario``) plus V_t:
-        ``target_velocity`` in the paper scenario; in the random one V_t ~ N(0, v0_std^2 I),
-        the filter's prior (drawn after the rest, and not at all when v0_std = 0)."""
-        c = self.config
-        sc = rendezvous_scenario(c["scenario"], rng, c["initial_velocity"])
-        if c["scenario"] == "paper":
-            v_t = np.asarray(c["target_velocity"], dtype=float)
-        elif self.v0_std > 0.0:
-            v_t = self.v0_std * rng.standard_normal(3)
-        else:
-            v_t = np.zeros(3)
-        return Scenario(
-            vehicle_velocity=sc.vehicle_velocity, points=sc.points,
-            point_velocities=v_t[None, :], estimate_rule=sc.estimate_rule,
-            estimate_offset=sc.estimate_offset,
-        )  # fmt: skip
-
-    def end_info(
-        self, min_d2: NDArray[np.float64], estimates: NDArray[np.float64] | None = None,
-        velocity: NDArray[np.float64] | None = None,
-        point_velocities: NDArray[np.float64] | None = None,
-    ) -> dict[str, Any]:  # fmt: skip
-        assert estimates is not None and velocity is not None and point_velocities is not None
-        true_rel = point_velocities - velocity[..., None, :]  # V = V_t - V_v (..., P, 3)
-        error = np.linalg.norm(estimates[..., 3:] - true_rel, axis=-1)  # [ft/s]
-        return {"velocity_estimation_error_norm": error}
-
-    def metrics(self, final: dict[str, Any]) -> dict[str, float]:
-        error = np.asarray(final["velocity_estimation_error_norm"], dtype=float)
-        return {"final_velocity_error": float(np.mean(error))}
-
-    def terminal_problem(
-        self, o: Sequence, ops: Any, margin: float = 0.0, confidence: float = 0.0
-    ) -> TerminalProblem:
-        i, w, c, v, t, b = self._starts
-        est = (o[i], o[i + 1], o[i + 2])  # X_hat [ft]
-        closing = (-o[w], -o[w + 1], -o[w + 2])  # V_v - V_t estimated: -V_hat [ft/s]
-        vel = (o[v], o[v + 1], o[v + 2])  # V_v [ft/s]
-        T = o[t]  # [s]
-        pxx = (o[c], o[c + 1], o[c + 2], o[c + 6], o[c + 7], o[c + 11])  # P_XX (COV_INDEX)
-        cross = (tuple(o[c + k] for k in _XV), tuple(o[c + k] for k in _VV))
-        # positional: rel, dvel (V_v - V_t), T, sx, sv, T_episode, velocity, estimate,
-        # covariance, active, gimbal, gimbal_ok, boresight, closing_velocity, cross
-        return TerminalProblem(
-            est, closing, T, self.sx, self.sv, T, vel, est, pxx, True, est, True,
-            (o[b], o[b + 1], o[b + 2]), closing, cross,
-        )  # fmt: skip
-
-    def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
-        lay = self.layout
-        return (
-            o[..., lay["estimate"]], o[..., lay["velocity_estimate"]],
-            o[..., lay["time_to_go"].start],
-        )  # fmt: skip
-
-
-class MovingTargetEnv(VisionGuidanceEnv):
     """Rendezvous (docking) with a target moving at an unknown constant velocity.
 
     ## Description
@@ -203,6 +73,10 @@ class MovingTargetEnv(VisionGuidanceEnv):
     know, at the terminal time t_f, with the target's velocity. The camera sees the target as
     a 2-D image point (R = sigma^2/Xc^2 I); a 6-state EKF estimates the relative position and
     velocity. The agent sees the EKF output, never the true target.
+
+    The rendezvous with a moving target: one point, known from t = 0 with a prior on its
+    position (as the rendezvous) and on its velocity (mean 0, std ``v0_std``), a 6-state EKF
+    (``filters.ekf.PositionVelocityFilter``).
 
     ## Mission
 
@@ -271,10 +145,85 @@ class MovingTargetEnv(VisionGuidanceEnv):
     * v0: initial version.
     """
 
-    mission_class = MovingTarget
+    name = "moving_target"
+    layout = MOVING_TARGET_LAYOUT
+    moving_points = True
+    filter_states = 6
 
+    @classmethod
+    def mission_config(cls) -> dict[str, Any]:
+        return {
+            **super().mission_config(),
+            "target_velocity": PAPER_TARGET_VELOCITY,  # V_t of the paper scenario [ft/s]
+            "v0_std": TARGET_VELOCITY_STD,  # prior std of V_t (and the random draw's) [ft/s]
+            "process_noise": 0.0,  # the filter's white acceleration density q [ft^2/s^3]
+        }
 
-class MovingTargetVectorEnv(VisionGuidanceVectorEnv):
-    """Batched ``MovingTargetEnv`` (same config keys, observation and reward)."""
+    @classmethod
+    def mission_ranges(cls) -> dict[str, Range]:
+        # the position covariance grows to at most p0_std^2 + (v0_std t_f)^2 + q t_f^3 / 3
+        # = 1e6 + 9e8 + 3.3e7 ft^2, within the observation's bound (layout.BOUND_COVARIANCE)
+        return {
+            **super().mission_ranges(),
+            "target_velocity": Range(-100.0, 100.0, "ft/s"),
+            "v0_std": Range(0.0, 30.0, "ft/s"),  # 0 or >= MIN_V0_STD (validate_mission)
+            "process_noise": Range(0.0, 0.1, "ft^2/s^3"),
+        }
 
-    mission_class = MovingTarget
+    def validate_mission(self, config: dict[str, Any]) -> None:
+        super().validate_mission(config)
+        if 0.0 < config["v0_std"] < MIN_V0_STD:
+            raise ValueError(
+                f"config 'v0_std' must be 0 (V_t known) or in [{MIN_V0_STD:g}, 30] [ft/s], got "
+                f"{config['v0_std']!r} (a smaller variance is lost in the float32 observation)"
+            )
+        config["target_velocity"] = tuple(
+            check_vector(
+                "target_velocity",
+                config["target_velocity"],
+                self.config_ranges()["target_velocity"],
+            ).tolist()
+        )
+
+    def __init__(self, **config: Any) -> None:
+        super().__init__(**config)
+        self.v0_std: float = self.config["v0_std"]  # [ft/s]
+        lay = self.layout.slices
+        self._starts = tuple(
+            lay[k].start
+            for k in ("estimate", "velocity_estimate", "covariance", "velocity", "time_to_go")
+        ) + (lay["boresight"].start,)
+
+    def make_filter(self) -> Filter:
+        """The 6-state model of the ``filter`` key (the paper's EKF, the iterated EKF or the
+        moving point's inverse depth) with the prior's ``v0_std`` and ``process_noise``."""
+        model = filter_model(self.config["filter"], 6)
+        return model(self.config["v0_std"], self.config["process_noise"])  # type: ignore[call-arg]
+
+    def draw_scenario(self, rng: np.random.Generator) -> Scenario:
+        """The rendezvous draw (paper geometry or random, ``rendezvous_scenario``) plus V_t:
+        ``target_velocity`` in the paper scenario; in the random one V_t ~ N(0, v0_std^2 I),
+        the filter's prior (drawn after the rest, and not at all when v0_std = 0)."""
+        c = self.config
+        sc = rendezvous_scenario(c["scenario"], rng, c["initial_velocity"])
+        if c["scenario"] == "paper":
+            v_t = np.asarray(c["target_velocity"], dtype=float)
+        elif self.v0_std > 0.0:
+            v_t = self.v0_std * rng.standard_normal(3)
+        else:
+            v_t = np.zeros(3)
+        return Scenario(
+            vehicle_velocity=sc.vehicle_velocity, points=sc.points,
+            point_velocities=v_t[None, :], estimate_rule=sc.estimate_rule,
+            estimate_offset=sc.estimate_offset,
+        )  # fmt: skip
+
+    def end_info(
+        self, min_d2: NDArray[np.float64], estimates: NDArray[np.float64] | None = None,
+        velocity: NDArray[np.float64] | None = None,
+        point_velocities: NDArray[np.float64] | None = None,
+    ) -> dict[str, Any]:  # fmt: skip
+        assert estimates is not None and velocity is not None and point_velocities is not None
+        true_rel = point_velocities - velocity[..., None, :]  # V = V_t - V_v (..., P, 3)
+        error = np.linalg.norm(estimates[..., 3:] - true_rel, axis=-1)  # [ft/s]
+        return {"velocity_estimation_error_norm": error}

@@ -1,4 +1,4 @@
-"""Waypoint tracking with vision-based obstacle avoidance (paper V.B): the mission and its envs."""
+"""Waypoint tracking with vision-based obstacle avoidance (paper V.B): the mission."""
 
 from __future__ import annotations
 
@@ -8,10 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env import guidance
 from vision_guidance_env.dynamics import closest_approach_components
-from vision_guidance_env.envs.single import VisionGuidanceEnv
-from vision_guidance_env.envs.vector import VisionGuidanceVectorEnv
 from vision_guidance_env.layout import (
     BORESIGHT_FIELD,
     BOUND_COVARIANCE,
@@ -20,7 +17,8 @@ from vision_guidance_env.layout import (
     Field,
     ObservationLayout,
 )
-from vision_guidance_env.missions.base import Mission, Range, Scenario, TerminalProblem
+from vision_guidance_env.missions.base import Mission, Range, Scenario
+from vision_guidance_env.ops import Ops
 
 N_OBSTACLES = 2
 _UNSEEN = (0.0,) * 9  # an unseen obstacle's estimate and covariance entries
@@ -108,7 +106,7 @@ def obstacle_scenario(
 
 
 def safety_cost_components(
-    position: Sequence, points: Sequence, d_min: float, weight: float, dt: Any, ops: Any
+    position: Sequence, points: Sequence, d_min: float, weight: float, dt: Any, ops: Ops
 ) -> Any:
     """Safety cost of one step of the obstacle mission (not in the paper, which only reports
     violations): 1/2 w sum_i max(0, d_min - |X_obs,i - X_v|)^2 d, on the true positions.
@@ -119,7 +117,7 @@ def safety_cost_components(
         d_min: minimum separation [ft].
         weight: w [1/(ft^2 s)].
         dt: step d [s].
-        ops: ``guidance.FLOAT_OPS`` or ``guidance.ARRAY_OPS``.
+        ops: ``ops.FLOAT_OPS`` or ``ops.ARRAY_OPS``.
 
     Returns:
         The cost of the step (a float, or an array for a batch).
@@ -134,231 +132,6 @@ def safety_cost_components(
 
 
 class ObstacleAvoidance(Mission):
-    """Waypoint tracking at constant speed u with collision-cone avoidance (paper V.B).
-
-    Two obstacles, each unknown until the camera first sees it; the gimbal camera follows the
-    nearest detected obstacle estimate ahead (else V_v); the ``los0`` camera looks along the
-    initial line of sight to the waypoint. Only Y and Z are controlled. Terminal cost (eq. 42)
-    on Y and Z; the safety cost 1/2 w int max(0, d_min - |X_obs - X_v|)^2 dt is ours.
-    """
-
-    name = "obstacle_avoidance"
-    n_points = N_OBSTACLES
-    point_names = tuple(f"obstacle {i + 1}" for i in range(N_OBSTACLES))
-    controlled_axes = (1, 2)
-    layout = OBSTACLE_LAYOUT
-    known_at_start = False
-    has_waypoint = True
-    avoids_points = True
-
-    @classmethod
-    def mission_config(cls) -> dict[str, Any]:
-        return {
-            "a_max": 30.0,  # acceleration bound on Y and Z [ft/s^2]
-            "u": 10.0,  # constant speed along inertial X [ft/s]
-            "d_min": 10.0,  # minimum separation from an obstacle [ft]
-            "safety_weight": 100.0,  # w of the safety cost [1/(ft^2 s)]
-            "sx_ap": 100.0,  # aiming-point terminal position weight (eq. 44)
-            "sv_ap": 10.0,  # aiming-point terminal velocity weight (eq. 44)
-        }
-
-    @classmethod
-    def mission_ranges(cls) -> dict[str, Range]:
-        return {
-            "u": Range(0.1, 1e3, "ft/s"),
-            "d_min": Range(1e-2, 1e3, "ft"),
-            "safety_weight": Range(0.0, 1e6, "1/(ft^2 s)"),
-            "sx_ap": Range(1e-6, 1e6),
-            "sv_ap": Range(0.0, 1e6),
-        }
-
-    @classmethod
-    def start_velocity(cls, config: dict[str, Any]) -> NDArray[np.float64]:
-        velocity = np.array(config["initial_velocity"], dtype=float)
-        velocity[0] = float(config["u"])  # the X component is the constant speed u
-        return velocity
-
-    @classmethod
-    def episode_duration(cls, config: dict[str, Any]) -> float:
-        return float(PAPER_WAYPOINT[0]) / config["u"]  # X_wp,x - X_v,x(0) = 100 ft at u [s]
-
-    def __init__(self, **config: Any) -> None:
-        super().__init__(**config)
-        c = self.config
-        self.u: float = c["u"]  # [ft/s]
-        self.d_min: float = c["d_min"]  # [ft]
-        self.safety_radius = self.d_min
-        self.safety_weight: float = c["safety_weight"]  # [1/(ft^2 s)]
-        self.sx_ap: float = c["sx_ap"]
-        self.sv_ap: float = c["sv_ap"]
-        self.final_velocity = (self.u, 0.0, 0.0)  # V_f [ft/s]
-        lay = self.layout.slices
-        self._starts = tuple(
-            lay[k].start for k in ("velocity", "waypoint", "time_to_go", "boresight")
-        )
-        self._obstacle_starts = tuple(
-            tuple(lay[f"obstacle{i}_{k}"].start for k in ("detected", "estimate", "covariance"))
-            for i in range(self.n_points)
-        )  # observation indices the laws read (looked up once: a lookup costs ~0.1 us)
-
-    def draw_scenario(self, rng: np.random.Generator) -> Scenario:
-        c = self.config
-        return obstacle_scenario(c["scenario"], rng, c["initial_velocity"], self.u)
-
-    def time_to_go(self, t: Any, position: Sequence, waypoint: Sequence | None) -> Any:
-        assert waypoint is not None
-        return (waypoint[0] - position[0]) / self.u  # (eq. 41) [s]
-
-    def los0_direction(
-        self, estimates: Sequence, position: Sequence, waypoint: Sequence | None
-    ) -> tuple:
-        assert waypoint is not None
-        return tuple(w - p for w, p in zip(waypoint, position, strict=True))
-
-    def gimbal_target(
-        self, estimates: Sequence, detected: Sequence, candidates: Sequence, ops: Any
-    ) -> tuple[tuple, Any]:
-        # the nearest detected obstacle estimate ahead (the first on ties), in obstacle order
-        target = tuple(candidates[0])
-        best, ok = np.inf, False
-        for est, det, cand in zip(estimates, detected, candidates, strict=True):
-            ex, ey, ez = est
-            dist = ops.sqrt(ex * ex + ey * ey + ez * ez)  # [ft]
-            nearer = det & (ex > 0.0) & (dist < best)
-            best = ops.where(nearer, dist, best)
-            target = ops.select(nearer, tuple(cand), target)
-            ok = ok | nearer
-        return target, ok
-
-    def observe(
-        self, estimates: Sequence, covariances: Sequence, detected: Sequence, measured: Sequence,
-        position: Sequence, velocity: Sequence, waypoint: Sequence | None, T: Any,
-        boresight: Sequence, ops: Any,
-    ) -> list:  # fmt: skip
-        assert waypoint is not None
-        px, py, pz = position
-        out = [*velocity, waypoint[0] - px, waypoint[1] - py, waypoint[2] - pz,
-               ops.maximum(T, 0.0), *boresight]  # fmt: skip
-        for est, cov, det, meas in zip(estimates, covariances, detected, measured, strict=True):
-            # an obstacle's entries are 0 until it is first seen (the masks only where some
-            # but not all envs have seen it: they cost ~1.5 us of a 22 us step)
-            if ops.all(det):
-                out += [det, meas, *est, *cov]
-            elif not ops.any(det):
-                out += [det, meas, *_UNSEEN]
-            else:
-                out += [det, meas, *[ops.where(det, v, 0.0) for v in (*est, *cov)]]
-        return out
-
-    def terminal_cost(
-        self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
-        ops: Any, point_velocities: Sequence | None = None,
-    ) -> tuple[Any, Any]:  # fmt: skip
-        assert waypoint is not None
-        dx, dy, dz = (p - w for p, w in zip(position, waypoint, strict=True))  # [ft]
-        dvy, dvz = velocity[1], velocity[2]  # V_v - V_f on Y and Z, V_f = [u, 0, 0] [ft/s]
-        j_t = 0.5 * (self.sx * (dy * dy + dz * dz) + self.sv * (dvy * dvy + dvz * dvz))  # (eq. 42)
-        return j_t, ops.sqrt(dx * dx + dy * dy + dz * dz)
-
-    def safety_cost(
-        self, start: Sequence, velocity: Sequence, accel: Sequence, d: Any, position: Sequence,
-        points: Sequence, min_d2: Sequence, ops: Any,
-    ) -> tuple[Any, list]:  # fmt: skip
-        min_d2 = closest_approach_components(start, velocity, accel, d, points, min_d2, ops)
-        cost = safety_cost_components(position, points, self.d_min, self.safety_weight, d, ops)
-        return cost, min_d2
-
-    def metrics(self, final: dict[str, Any]) -> dict[str, float]:
-        return {
-            "safety_cost": float(final["safety_cost"]),
-            "cost_paper": float(final["terminal_cost"]) + float(final["control_cost"]),  # eq. 42
-            "min_obstacle_distance": float(np.min(final["min_obstacle_distance"])),
-            "violation": int(bool(final["safety_violation"])),
-            **{
-                f"violation_point{i}": int(d < self.d_min)  # each obstacle's own violation
-                for i, d in enumerate(np.asarray(final["min_obstacle_distance"]).reshape(-1))
-            },
-        }
-
-    def end_info(
-        self, min_d2: NDArray[np.float64], estimates: NDArray[np.float64] | None = None,
-        velocity: NDArray[np.float64] | None = None,
-        point_velocities: NDArray[np.float64] | None = None,
-    ) -> dict[str, Any]:  # fmt: skip
-        min_distance = np.sqrt(min_d2)  # [ft], along the path (8 samples per step)
-        return {
-            "min_obstacle_distance": min_distance,
-            "safety_violation": np.any(min_distance < self.d_min, axis=-1),
-        }
-
-    def step_info(self, position: Sequence, points: Sequence) -> dict[str, Any]:
-        rel = np.asarray(points, dtype=float) - np.asarray(position, dtype=float)
-        return {"obstacle_distance": np.linalg.norm(rel, axis=-1)}  # [ft]
-
-    def terminal_problem(
-        self, o: Sequence, ops: Any, margin: float = 0.0, confidence: float = 0.0
-    ) -> TerminalProblem:
-        """The waypoint law's problem (eq. 43) or, when a detected obstacle's estimate is
-        critical by the collision cone, the aiming point's (eq. 44) for the closest critical
-        one, whose EKF the one-step-ahead maneuver then uses. With ``confidence`` k > 0 each
-        obstacle's cone is that of its near point, the estimate moved k sigma nearer along its
-        line of sight (``guidance.near_point``; ours)."""
-        v, w, t, b = self._starts
-        vel = (o[v], o[v + 1], o[v + 2])  # V_v [ft/s]
-        wp = (o[w], o[w + 1], o[w + 2])  # X_wp - X_v [ft]
-        T_wp = o[t]  # [s]
-        radius = self.d_min + margin  # [ft]
-        avoid = False
-        best = np.inf
-        aim = (0.0, 0.0, 0.0)
-        avoided_est = (0.0, 0.0, 0.0)  # X_hat_obs - X_v [ft]
-        avoided_cov = (0.0,) * 6
-        for i_det, e, c in self._obstacle_starts:
-            det = o[i_det] > 0.5
-            if not ops.any(det):
-                continue
-            est = (o[e], o[e + 1], o[e + 2])
-            dist = ops.sqrt(est[0] * est[0] + est[1] * est[1] + est[2] * est[2])
-            cone_point = est
-            if confidence > 0.0:  # the chance-constrained cone (ours)
-                cone_point = guidance.near_point(est, tuple(o[c : c + 6]), radius, confidence, ops)
-            critical, aim_i = guidance.collision_cone_components(cone_point, vel, radius, wp, ops)
-            critical = critical & det & (aim_i[0] > 0.0)
-            closer = critical & (dist < best)  # the closest critical one (the first on ties)
-            best = ops.where(closer, dist, best)
-            aim = ops.select(closer, aim_i, aim)
-            avoided_est = ops.select(closer, est, avoided_est)
-            avoided_cov = ops.select(closer, tuple(o[c : c + 6]), avoided_cov)
-            avoid = avoid | critical
-        gimbal: tuple = (0.0, 0.0, 0.0)
-        gimbal_ok: Any = False
-        if self.camera_mode == "gimbal":  # the point the gimbal follows (the env's rule)
-            estimates, detected = [], []
-            for i_det, e, _ in self._obstacle_starts:
-                estimates.append((o[e], o[e + 1], o[e + 2]))
-                detected.append(o[i_det] > 0.5)
-            gimbal, gimbal_ok = self.gimbal_target(estimates, detected, estimates, ops)
-        # aim point reached when X_v,x = X_ap,x (eq. 44): T_ap = t_ap - t_k [s]
-        T_ap = ops.where(avoid, aim[0], 0.0) / self.u
-        where = ops.where
-        # positional (keywords cost ~0.5 us more): rel, dvel (V_v - V_f on Y and Z, V_f =
-        # [u, 0, 0], eq. 43), T, sx, sv, T_episode, velocity, estimate, covariance, active,
-        # gimbal, gimbal_ok, boresight
-        return TerminalProblem(
-            (0.0, where(avoid, aim[1], wp[1]), where(avoid, aim[2], wp[2])),
-            (0.0, vel[1], vel[2]),
-            where(avoid, T_ap, T_wp), where(avoid, self.sx_ap, self.sx),
-            where(avoid, self.sv_ap, self.sv), T_wp, vel, avoided_est, avoided_cov, avoid,
-            gimbal, gimbal_ok, (o[b], o[b + 1], o[b + 2]),
-        )  # fmt: skip
-
-    def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
-        lay = self.layout
-        vel_error = np.asarray(self.final_velocity) - o[..., lay["velocity"]]  # V_f - V_v
-        return o[..., lay["waypoint"]], vel_error, o[..., lay["time_to_go"].start]
-
-
-class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     """Waypoint tracking with avoidance of obstacles seen only by a monocular camera.
 
     ## Description
@@ -368,6 +141,11 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     stationary point obstacles it does not know until its camera sees them. Each obstacle has
     its own 3-state EKF fed by the pinhole image point (R = sigma^2/Xc^2 I). The vehicle must
     keep ``d_min`` from every obstacle.
+
+    Two obstacles, each unknown until the camera first sees it; the gimbal camera follows the
+    nearest detected obstacle estimate ahead (else V_v); the ``los0`` camera looks along the
+    initial line of sight to the waypoint. Only Y and Z are controlled. Terminal cost (eq. 42)
+    on Y and Z; the safety cost 1/2 w int max(0, d_min - |X_obs - X_v|)^2 dt is ours.
 
     ## Mission
 
@@ -452,10 +230,143 @@ class ObstacleAvoidanceEnv(VisionGuidanceEnv):
     * v0: initial version.
     """
 
-    mission_class = ObstacleAvoidance
+    name = "obstacle_avoidance"
+    n_points = N_OBSTACLES
+    point_names = tuple(f"obstacle {i + 1}" for i in range(N_OBSTACLES))
+    controlled_axes = (1, 2)
+    layout = OBSTACLE_LAYOUT
+    known_at_start = False
+    has_waypoint = True
+    avoids_points = True
 
+    @classmethod
+    def mission_config(cls) -> dict[str, Any]:
+        return {
+            "a_max": 30.0,  # acceleration bound on Y and Z [ft/s^2]
+            "u": 10.0,  # constant speed along inertial X [ft/s]
+            "d_min": 10.0,  # minimum separation from an obstacle [ft]
+            "safety_weight": 100.0,  # w of the safety cost [1/(ft^2 s)]
+            "sx_ap": 100.0,  # aiming-point terminal position weight (eq. 44)
+            "sv_ap": 10.0,  # aiming-point terminal velocity weight (eq. 44)
+        }
 
-class ObstacleAvoidanceVectorEnv(VisionGuidanceVectorEnv):
-    """Batched ``ObstacleAvoidanceEnv`` (same config keys, observation and reward)."""
+    @classmethod
+    def mission_ranges(cls) -> dict[str, Range]:
+        return {
+            "u": Range(0.1, 1e3, "ft/s"),
+            "d_min": Range(1e-2, 1e3, "ft"),
+            "safety_weight": Range(0.0, 1e6, "1/(ft^2 s)"),
+            "sx_ap": Range(1e-6, 1e6),
+            "sv_ap": Range(0.0, 1e6),
+        }
 
-    mission_class = ObstacleAvoidance
+    @classmethod
+    def start_velocity(cls, config: dict[str, Any]) -> NDArray[np.float64]:
+        velocity = np.array(config["initial_velocity"], dtype=float)
+        velocity[0] = float(config["u"])  # the X component is the constant speed u
+        return velocity
+
+    @classmethod
+    def episode_duration(cls, config: dict[str, Any]) -> float:
+        return float(PAPER_WAYPOINT[0]) / config["u"]  # X_wp,x - X_v,x(0) = 100 ft at u [s]
+
+    def __init__(self, **config: Any) -> None:
+        super().__init__(**config)
+        c = self.config
+        self.u: float = c["u"]  # [ft/s]
+        self.d_min: float = c["d_min"]  # [ft]
+        self.safety_radius = self.d_min
+        self.safety_weight: float = c["safety_weight"]  # [1/(ft^2 s)]
+        self.sx_ap: float = c["sx_ap"]
+        self.sv_ap: float = c["sv_ap"]
+        self.final_velocity = (self.u, 0.0, 0.0)  # V_f [ft/s]
+        lay = self.layout.slices
+        self._starts = tuple(
+            lay[k].start for k in ("velocity", "waypoint", "time_to_go", "boresight")
+        )
+        self._obstacle_starts = tuple(
+            tuple(lay[f"obstacle{i}_{k}"].start for k in ("detected", "estimate", "covariance"))
+            for i in range(self.n_points)
+        )  # observation indices the laws read (looked up once: a lookup costs ~0.1 us)
+
+    def draw_scenario(self, rng: np.random.Generator) -> Scenario:
+        c = self.config
+        return obstacle_scenario(c["scenario"], rng, c["initial_velocity"], self.u)
+
+    def time_to_go(self, t: Any, position: Sequence, waypoint: Sequence | None) -> Any:
+        assert waypoint is not None
+        return (waypoint[0] - position[0]) / self.u  # (eq. 41) [s]
+
+    def los0_direction(
+        self, estimates: Sequence, position: Sequence, waypoint: Sequence | None
+    ) -> tuple:
+        assert waypoint is not None
+        return tuple(w - p for w, p in zip(waypoint, position, strict=True))
+
+    def gimbal_target(
+        self, estimates: Sequence, detected: Sequence, candidates: Sequence, ops: Ops
+    ) -> tuple[tuple, Any]:
+        # the nearest detected obstacle estimate ahead (the first on ties), in obstacle order
+        target = tuple(candidates[0])
+        best, ok = np.inf, False
+        for est, det, cand in zip(estimates, detected, candidates, strict=True):
+            ex, ey, ez = est
+            dist = ops.sqrt(ex * ex + ey * ey + ez * ez)  # [ft]
+            nearer = det & (ex > 0.0) & (dist < best)
+            best = ops.where(nearer, dist, best)
+            target = ops.select(nearer, tuple(cand), target)
+            ok = ok | nearer
+        return target, ok
+
+    def observe(
+        self, estimates: Sequence, covariances: Sequence, detected: Sequence, measured: Sequence,
+        position: Sequence, velocity: Sequence, waypoint: Sequence | None, T: Any,
+        boresight: Sequence, ops: Ops,
+    ) -> list:  # fmt: skip
+        assert waypoint is not None
+        px, py, pz = position
+        out = [*velocity, waypoint[0] - px, waypoint[1] - py, waypoint[2] - pz,
+               ops.maximum(T, 0.0), *boresight]  # fmt: skip
+        for est, cov, det, meas in zip(estimates, covariances, detected, measured, strict=True):
+            # an obstacle's entries are 0 until it is first seen (the masks only where some
+            # but not all envs have seen it: they cost ~1.5 us of a 22 us step)
+            if ops.all(det):
+                out += [det, meas, *est, *cov]
+            elif not ops.any(det):
+                out += [det, meas, *_UNSEEN]
+            else:
+                out += [det, meas, *[ops.where(det, v, 0.0) for v in (*est, *cov)]]
+        return out
+
+    def terminal_cost(
+        self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
+        ops: Ops, point_velocities: Sequence | None = None,
+    ) -> tuple[Any, Any]:  # fmt: skip
+        assert waypoint is not None
+        dx, dy, dz = (p - w for p, w in zip(position, waypoint, strict=True))  # [ft]
+        dvy, dvz = velocity[1], velocity[2]  # V_v - V_f on Y and Z, V_f = [u, 0, 0] [ft/s]
+        j_t = 0.5 * (self.sx * (dy * dy + dz * dz) + self.sv * (dvy * dvy + dvz * dvz))  # (eq. 42)
+        return j_t, ops.sqrt(dx * dx + dy * dy + dz * dz)
+
+    def safety_cost(
+        self, start: Sequence, velocity: Sequence, accel: Sequence, d: Any, position: Sequence,
+        points: Sequence, min_d2: Sequence, ops: Ops,
+    ) -> tuple[Any, list]:  # fmt: skip
+        min_d2 = closest_approach_components(start, velocity, accel, d, points, min_d2, ops)
+        cost = safety_cost_components(position, points, self.d_min, self.safety_weight, d, ops)
+        return cost, min_d2
+
+    def end_info(
+        self, min_d2: NDArray[np.float64], estimates: NDArray[np.float64] | None = None,
+        velocity: NDArray[np.float64] | None = None,
+        point_velocities: NDArray[np.float64] | None = None,
+    ) -> dict[str, Any]:  # fmt: skip
+        min_distance = np.sqrt(min_d2)  # [ft], along the path (8 samples per step)
+        return {
+            "min_obstacle_distance": min_distance,
+            "safety_violation": np.any(min_distance < self.d_min, axis=-1),
+        }
+
+    def step_info(self, position: Sequence, points: Sequence) -> dict[str, Any]:
+        rel = np.asarray(points, dtype=float) - np.asarray(position, dtype=float)
+        return {"obstacle_distance": np.linalg.norm(rel, axis=-1)}  # [ft]

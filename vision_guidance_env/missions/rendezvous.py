@@ -1,4 +1,4 @@
-"""Vision-based rendezvous with a stationary target (paper V.A): the mission and its envs."""
+"""Vision-based rendezvous with a stationary target (paper V.A): the mission."""
 
 from __future__ import annotations
 
@@ -8,9 +8,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env import guidance
-from vision_guidance_env.envs.single import VisionGuidanceEnv
-from vision_guidance_env.envs.vector import VisionGuidanceVectorEnv
 from vision_guidance_env.layout import (
     BORESIGHT_FIELD,
     BOUND_COVARIANCE,
@@ -19,7 +16,8 @@ from vision_guidance_env.layout import (
     Field,
     ObservationLayout,
 )
-from vision_guidance_env.missions.base import Array, Mission, Range, Scenario, TerminalProblem
+from vision_guidance_env.missions.base import Mission, Range, Scenario
+from vision_guidance_env.ops import Ops
 
 # Paper V.A: rendezvous with a stationary target.
 PAPER_RENDEZVOUS_TARGET = np.array([100.0, 20.0, 20.0])  # [ft]
@@ -79,149 +77,6 @@ def rendezvous_scenario(
 
 
 class Rendezvous(Mission):
-    """Rendezvous with a stationary target at t_f with zero relative velocity (paper V.A).
-
-    One point (the target), known from t = 0 (a prior estimate); the gimbal camera follows
-    it; the ``los0`` camera looks along its initial estimate. Terminal cost (eq. 7, 33 with
-    A = 0, B = I, x_f = 0): 1/2 (sx |X(t_f)|^2 + sv |V(t_f)|^2) on the true relative state.
-    """
-
-    name = "rendezvous"
-    n_points = 1
-    point_names = ("target",)
-    controlled_axes = (0, 1, 2)
-    layout = RENDEZVOUS_LAYOUT
-    known_at_start = True
-    repeating_times = True
-
-    @classmethod
-    def mission_config(cls) -> dict[str, Any]:
-        return {"t_f": PAPER_RENDEZVOUS_TF}  # terminal time t_f [s]
-
-    @classmethod
-    def mission_ranges(cls) -> dict[str, Range]:
-        return {"t_f": Range(1e-2, 1e3, "s")}
-
-    @classmethod
-    def episode_duration(cls, config: dict[str, Any]) -> float:
-        return float(config["t_f"])  # [s]
-
-    def validate_mission(self, config: dict[str, Any]) -> None:
-        if config["t_f"] < config["dt"]:
-            raise ValueError(
-                f"config 't_f' must be at least one step dt = {config['dt']!r} s, "
-                f"got {config['t_f']!r}"
-            )
-
-    def __init__(self, **config: Any) -> None:
-        super().__init__(**config)
-        self.t_f: float = self.config["t_f"]  # [s]
-        self._oracle_gains: dict[float, tuple[float, float]] = {}  # time [s] -> (k_e, k_w)
-        lay = self.layout.slices
-        self._starts = tuple(
-            lay[k].start for k in ("estimate", "covariance", "velocity", "time_to_go", "boresight")
-        )  # observation indices the laws read (looked up once: a lookup costs ~0.1 us)
-
-    def draw_scenario(self, rng: np.random.Generator) -> Scenario:
-        c = self.config
-        return rendezvous_scenario(c["scenario"], rng, c["initial_velocity"])
-
-    def time_to_go(self, t: Any, position: Sequence, waypoint: Sequence | None) -> Any:
-        return self.t_f - t  # [s]
-
-    def los0_direction(
-        self, estimates: Sequence, position: Sequence, waypoint: Sequence | None
-    ) -> tuple:
-        return tuple(estimates[0][:3])  # the initial ESTIMATED line of sight to the target
-
-    def observe(
-        self, estimates: Sequence, covariances: Sequence, detected: Sequence, measured: Sequence,
-        position: Sequence, velocity: Sequence, waypoint: Sequence | None, T: Any,
-        boresight: Sequence, ops: Any,
-    ) -> list:  # fmt: skip
-        return [*estimates[0], *covariances[0], *velocity, ops.maximum(T, 0.0), measured[0],
-                *boresight]  # fmt: skip
-
-    def terminal_cost(
-        self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
-        ops: Any, point_velocities: Sequence | None = None,
-    ) -> tuple[Any, Any]:  # fmt: skip
-        (qx, qy, qz), (px, py, pz) = points[0], position
-        x, y, z = qx - px, qy - py, qz - pz  # true X(t_f) [ft]
-        vx, vy, vz = velocity  # true V(t_f) = -V_v [ft/s] (its sign does not matter here)
-        if point_velocities is not None:  # a moving target: V(t_f) = V_t - V_v
-            (ux, uy, uz) = point_velocities[0]
-            vx, vy, vz = ux - vx, uy - vy, uz - vz
-        r2 = x * x + y * y + z * z
-        j_t = 0.5 * (self.sx * r2 + self.sv * (vx * vx + vy * vy + vz * vz))  # (eq. 7, 33)
-        return j_t, ops.sqrt(r2)
-
-    def truth_observation(
-        self, obs: NDArray[np.floating], position: Array, velocity: Array, points: Array,
-        point_velocities: Array | None,
-    ) -> NDArray[np.float64]:  # fmt: skip
-        out = np.array(obs, dtype=np.float64)
-        out[:, self.layout.slices["estimate"]] = points[:, 0, :] - position  # X = X_t - X_v
-        if "velocity_estimate" in self.layout.slices:  # the moving target: V = V_t - V_v
-            assert point_velocities is not None
-            out[:, self.layout.slices["velocity_estimate"]] = point_velocities[:, 0, :] - velocity
-        return out
-
-    def _true_errors(
-        self, position: Array, velocity: Array, points: Array, point_velocities: Array | None
-    ) -> tuple[Array, Array]:
-        """X_v - X_t and V_v - V_t ``(B, 3)`` [ft, ft/s] (V_t = 0 for a stationary target)."""
-        target_velocity = 0.0 if point_velocities is None else point_velocities[:, 0, :]
-        return position - points[:, 0, :], velocity - target_velocity
-
-    def lq_bound(
-        self, time: float, position: Array, velocity: Array, points: Array,
-        point_velocities: Array | None,
-    ) -> NDArray[np.float64]:  # fmt: skip
-        e, w = self._true_errors(position, velocity, points, point_velocities)
-        return guidance.zoh_lq_bound(
-            e, w, self.step_durations(self.t_f - time), self.sx, self.sv, self.axis_mask
-        )
-
-    def lq_oracle_accel(
-        self, time: Any, position: Array, velocity: Array, points: Array,
-        point_velocities: Array | None,
-    ) -> NDArray[np.float64]:  # fmt: skip
-        e, w = self._true_errors(position, velocity, points, point_velocities)
-        times = np.asarray(time, dtype=float).reshape(-1)
-        gains = np.empty((len(times), 2))
-        for t in np.unique(times):  # the envs of a batch share their times (one gain each)
-            key = float(t)
-            if key not in self._oracle_gains:  # the times repeat from episode to episode
-                durations = self.step_durations(self.t_f - key)
-                self._oracle_gains[key] = (
-                    guidance.zoh_lq_gain(durations, self.sx, self.sv) if durations else (0.0, 0.0)
-                )
-            gains[times == t] = self._oracle_gains[key]
-        return -(gains[:, :1] * e + gains[:, 1:] * w) * self.axis_mask
-
-    def terminal_problem(
-        self, o: Sequence, ops: Any, margin: float = 0.0, confidence: float = 0.0
-    ) -> TerminalProblem:
-        i, c, v, t, b = self._starts
-        est = (o[i], o[i + 1], o[i + 2])  # X_hat [ft]
-        vel = (o[v], o[v + 1], o[v + 2])  # V_v [ft/s]
-        T = o[t]  # [s]
-        cov = (o[c], o[c + 1], o[c + 2], o[c + 3], o[c + 4], o[c + 5])  # [ft^2]
-        # positional: rel, dvel, T, sx, sv, T_episode, velocity, estimate, covariance, active,
-        # gimbal, gimbal_ok, boresight (keywords cost ~0.5 us more)
-        return TerminalProblem(
-            est, vel, T, self.sx, self.sv, T, vel, est, cov, True, est, True,
-            (o[b], o[b + 1], o[b + 2]),
-        )  # fmt: skip
-
-    def goal(self, o: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
-        lay = self.layout
-        vel = o[..., lay["velocity"]]
-        return o[..., lay["estimate"]], -vel, o[..., lay["time_to_go"].start]  # V = -V_v
-
-
-class RendezvousEnv(VisionGuidanceEnv):
     """Rendezvous with a stationary target seen only by a monocular camera.
 
     ## Description
@@ -231,6 +86,10 @@ class RendezvousEnv(VisionGuidanceEnv):
     A body-fixed pinhole camera sees the target only as a 2-D image point whose noise grows as
     the range falls (R = sigma^2/Xc^2 I); a 3-state EKF estimates the relative position. The
     agent sees the EKF output, never the true target.
+
+    One point (the target), known from t = 0 (a prior estimate); the gimbal camera follows
+    it; the ``los0`` camera looks along its initial estimate. Terminal cost (eq. 7, 33 with
+    A = 0, B = I, x_f = 0): 1/2 (sx |X(t_f)|^2 + sv |V(t_f)|^2) on the true relative state.
 
     ## Mission
 
@@ -296,10 +155,72 @@ class RendezvousEnv(VisionGuidanceEnv):
     * v0: initial version.
     """
 
-    mission_class = Rendezvous
+    name = "rendezvous"
+    n_points = 1
+    point_names = ("target",)
+    controlled_axes = (0, 1, 2)
+    layout = RENDEZVOUS_LAYOUT
+    known_at_start = True
+    repeating_times = True
 
+    @classmethod
+    def mission_config(cls) -> dict[str, Any]:
+        return {"t_f": PAPER_RENDEZVOUS_TF}  # terminal time t_f [s]
 
-class RendezvousVectorEnv(VisionGuidanceVectorEnv):
-    """Batched ``RendezvousEnv`` (same config keys, observation and reward)."""
+    @classmethod
+    def mission_ranges(cls) -> dict[str, Range]:
+        return {"t_f": Range(1e-2, 1e3, "s")}
 
-    mission_class = Rendezvous
+    @classmethod
+    def episode_duration(cls, config: dict[str, Any]) -> float:
+        return float(config["t_f"])  # [s]
+
+    def validate_mission(self, config: dict[str, Any]) -> None:
+        if config["t_f"] < config["dt"]:
+            raise ValueError(
+                f"config 't_f' must be at least one step dt = {config['dt']!r} s, "
+                f"got {config['t_f']!r}"
+            )
+
+    def __init__(self, **config: Any) -> None:
+        super().__init__(**config)
+        self.t_f: float = self.config["t_f"]  # [s]
+        self._oracle_gains: dict[float, tuple[float, float]] = {}  # time [s] -> (k_e, k_w)
+        lay = self.layout.slices
+        self._starts = tuple(
+            lay[k].start for k in ("estimate", "covariance", "velocity", "time_to_go", "boresight")
+        )  # observation indices the laws read (looked up once: a lookup costs ~0.1 us)
+
+    def draw_scenario(self, rng: np.random.Generator) -> Scenario:
+        c = self.config
+        return rendezvous_scenario(c["scenario"], rng, c["initial_velocity"])
+
+    def time_to_go(self, t: Any, position: Sequence, waypoint: Sequence | None) -> Any:
+        return self.t_f - t  # [s]
+
+    def los0_direction(
+        self, estimates: Sequence, position: Sequence, waypoint: Sequence | None
+    ) -> tuple:
+        return tuple(estimates[0][:3])  # the initial ESTIMATED line of sight to the target
+
+    def observe(
+        self, estimates: Sequence, covariances: Sequence, detected: Sequence, measured: Sequence,
+        position: Sequence, velocity: Sequence, waypoint: Sequence | None, T: Any,
+        boresight: Sequence, ops: Ops,
+    ) -> list:  # fmt: skip
+        return [*estimates[0], *covariances[0], *velocity, ops.maximum(T, 0.0), measured[0],
+                *boresight]  # fmt: skip
+
+    def terminal_cost(
+        self, position: Sequence, velocity: Sequence, points: Sequence, waypoint: Sequence | None,
+        ops: Ops, point_velocities: Sequence | None = None,
+    ) -> tuple[Any, Any]:  # fmt: skip
+        (qx, qy, qz), (px, py, pz) = points[0], position
+        x, y, z = qx - px, qy - py, qz - pz  # true X(t_f) [ft]
+        vx, vy, vz = velocity  # true V(t_f) = -V_v [ft/s] (its sign does not matter here)
+        if point_velocities is not None:  # a moving target: V(t_f) = V_t - V_v
+            (ux, uy, uz) = point_velocities[0]
+            vx, vy, vz = ux - vx, uy - vy, uz - vz
+        r2 = x * x + y * y + z * z
+        j_t = 0.5 * (self.sx * r2 + self.sv * (vx * vx + vy * vy + vz * vz))  # (eq. 7, 33)
+        return j_t, ops.sqrt(r2)

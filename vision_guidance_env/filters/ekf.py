@@ -1,12 +1,15 @@
-"""Position-only extended Kalman filter of a stationary point seen by a pinhole camera.
+"""The paper's extended Kalman filters of a point seen by a pinhole camera (``filter="ekf"``).
 
-The state is the relative position X = X_t - X_v [ft] (3 states); the relative velocity is
--V_v, known from the vehicle's own navigation, so the prediction is exact and adds no process
-noise (paper V.A: "the EKF is formulated to estimate only the relative position").
+``PositionFilter``: the 3-state EKF of a stationary point's relative position X = X_t - X_v
+[ft]; the relative velocity is -V_v, known from the vehicle's own navigation, so the
+prediction is exact and adds no process noise (paper V.A: "the EKF is formulated to estimate
+only the relative position"). ``PositionVelocityFilter``: the 6-state EKF of a point moving at
+an unknown constant velocity, x = [X; V] (the paper's general relative state).
 
-Structure follows the usual predict / update split. Both steps broadcast over leading batch
-axes: an estimate has shape ``(..., 3)`` [ft], a covariance ``(..., 3, 3)`` [ft^2], an image
-point ``(..., 2)``, a camera attitude ``(..., 3, 3)``.
+The kernels work on a state's and a covariance's entries (``layout.COV_INDEX`` /
+``COV6_INDEX`` order), each a float (the single env) or an array of one shape (the batched
+env): ``update_components`` (eqs. 12-16 in U D U^T form), ``predict6_components``,
+``update6_components``; the models (``base.Filter``) wrap them.
 """
 
 from __future__ import annotations
@@ -14,33 +17,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
-from vision_guidance_env._ud6 import update6_ud
-from vision_guidance_env.camera import measurement_rows, to_camera
-from vision_guidance_env.dynamics import propagate_relative_components, propagate_relative_position
-from vision_guidance_env.layout import COV6_INDEX, COV_INDEX
-
-Array = NDArray[np.float64]
-
-
-def predict(estimate: Array, vehicle_velocity: Array, accel: Array, dt: float) -> Array:
-    """EKF prediction of the relative position (eq. 10): X^- = X + V d - a d^2/2, V = -V_v.
-
-    The position covariance is unchanged (eq. 11 with the position-only state: P^- = P).
-
-    Args:
-        estimate: updated estimate X_hat_k, shape ``(..., 3)`` [ft].
-        vehicle_velocity: V_v(t_k), shape ``(..., 3)`` [ft/s].
-        accel: a_v(t_k) held over the step, shape ``(..., 3)`` [ft/s^2].
-        dt: step d [s].
-
-    Returns:
-        X_hat^-_{k+1}, shape ``(..., 3)`` [ft].
-    """
-    return propagate_relative_position(estimate, vehicle_velocity, accel, dt)
-
+from vision_guidance_env.camera import measurement_rows
+from vision_guidance_env.dynamics import propagate_relative_components
+from vision_guidance_env.filters._ud6 import update6_ud
+from vision_guidance_env.layout import COV6_INDEX
 
 PIVOT_FLOOR = 2.0**-52
 """Floor of the pivots of P's U D U^T factorisation, relative to P's diagonal entry (plus
@@ -185,50 +165,6 @@ def ud_update2(
     return new_x, new_p
 
 
-def update(
-    estimate: Array,
-    covariance: Array,
-    measurement: Array,
-    attitude: Array,
-    sigma: float,
-) -> tuple[Array, Array]:
-    """EKF measurement update with the pinhole model (eqs. 12-16) on arrays.
-
-    H = (1/Xc_hat) [-h, I] L_c (eq. 15) and R = sigma^2/Xc_hat^2 I (eq. 16) use the predicted
-    depth Xc_hat. K = P H^T (H P H^T + R)^-1 (eq. 14), X_hat = X_hat^- + K (z - h(X_c_hat))
-    (eq. 12), P = (I - K H) P (eq. 13), computed in U D U^T form, which keeps P symmetric
-    positive definite; the result is exactly symmetric. Computed by ``update_components`` on
-    the entries of the arrays.
-
-    The caller gates the update: it must only be applied where the predicted depth is positive
-    (and the point was seen); elsewhere keep the prediction.
-
-    Args:
-        estimate: predicted estimate X_hat^-, shape ``(..., 3)`` [ft].
-        covariance: predicted covariance P^-, shape ``(..., 3, 3)`` [ft^2].
-        measurement: image point z, shape ``(..., 2)``.
-        attitude: camera attitude L_c at the measurement time, shape ``(..., 3, 3)``.
-        sigma: image noise scale (R = sigma^2/Xc^2 I).
-
-    Returns:
-        ``(estimate, covariance)`` after the update, shapes ``(..., 3)`` and ``(..., 3, 3)``.
-    """
-    x = np.moveaxis(np.asarray(estimate, dtype=float), -1, 0)
-    P = np.asarray(covariance, dtype=float)
-    p = tuple(P[..., i, j] for i, j in COV_INDEX)
-    z = np.moveaxis(np.asarray(measurement, dtype=float), -1, 0)
-    L = np.asarray(attitude, dtype=float)
-    att = tuple(L[..., i, j] for i in range(3) for j in range(3))
-    new_x, new_p = update_components(tuple(x), p, tuple(z), att, sigma)
-    shape = np.broadcast_shapes(*(np.shape(v) for v in new_p))
-    out_x = np.stack(np.broadcast_arrays(*new_x), axis=-1)
-    out_p = np.empty(shape + (3, 3))
-    for (i, j), v in zip(COV_INDEX, new_p, strict=True):
-        out_p[..., i, j] = v
-        out_p[..., j, i] = v
-    return out_x, out_p
-
-
 OBSERVED_INFLATION = 1.0 + 2.0**-20
 """Factor on the diagonal of the covariance the observation publishes (``observed_covariance``)."""
 
@@ -294,19 +230,6 @@ def nees_components(error: Sequence, p: Sequence) -> Any:
     return y0 * y0 / d0 + y1 * y1 / d1 + y2 * y2 / d2
 
 
-def nees(error: Array, covariance: Array) -> Array:
-    """Normalised estimation error squared e^T P^-1 e, shapes ``(..., 3)``, ``(..., 3, 3)``."""
-    e = np.moveaxis(np.asarray(error, dtype=float), -1, 0)
-    P = np.asarray(covariance, dtype=float)
-    p = tuple(P[..., i, j] for i, j in COV_INDEX)
-    return np.asarray(nees_components(tuple(e), p))
-
-
-def expected_depth(attitude: Array, estimate: Array) -> Array:
-    """Predicted depth Xc_hat = (L_c X_hat)_x [ft], shape ``(...)``."""
-    return to_camera(attitude, estimate)[..., 0]
-
-
 # --------------------------------------------------------------------------------------------
 # Filter models: what the envs run for each tracked point (the mission chooses)
 # --------------------------------------------------------------------------------------------
@@ -327,6 +250,8 @@ class PositionFilter:
     """Entries of the covariance the observation publishes (the first of the stored ones)."""
     unseen_cov: tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
     """Placeholder covariance of a point not yet seen (never used, keeps the kernels finite)."""
+    q = 0.0
+    """No process noise: a stationary point's relative motion is the vehicle's, known."""
 
     def initial(self, position: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
         """``(x, p)`` at first sight: X_hat = ``position`` [ft], P0 = p0_std^2 I [ft^2]."""
@@ -413,7 +338,7 @@ def update6_components(
     Bierman's update, pivots floored at ``PIVOT_FLOOR``), P factored with the velocity states
     first so that the rows [M, 0] leave them out of the update's sums. Symmetric positive
     definite by construction, where the covariance form P - K H P loses definiteness at small
-    sigma. Written out entry by entry in ``_ud6`` (generated by ``tools/gen_ud6.py``); floats
+    sigma. Written out entry by entry in ``_ud6`` (generated by ``gen_ud6.py``); floats
     or arrays, as ``update_components``.
 
     Args:

@@ -1,89 +1,45 @@
-"""Alternative filters beside the paper's EKF (``filter`` config key).
-
-The paper's EKF (``"ekf"``, ``ekf.PositionFilter``) is Cartesian and linearised at the
-estimate; with a large range error and little parallax it becomes overconfident (its average
-NEES far above the chi-square band). Three alternatives for the 3-state missions
-(``Rendezvous``, ``ObstacleAvoidance``), each written once in the kernels' float-or-array style
-(floats for the single env, arrays of one shape for the batched env):
-
-- ``"idp"``, ``InverseDepthFilter``: the inverse-depth parametrisation of monocular SLAM
-  (Civera, Davison and Montiel, IEEE T-RO 2008), anchored at the vehicle's position at the
-  point's first measurement. The point is X = B + (u0 + alpha v1 + beta v2) / rho, with B the
-  anchor relative to the vehicle [ft], (u0, v1, v2) an orthonormal frame, alpha, beta the
-  point's bearing in that frame's tangent plane and rho the inverse depth along u0 [1/ft];
-  the filter state is s = (alpha, beta, rho). rho X = rho B + u0 + alpha v1 + beta v2 is
-  linear in s and the pinhole projection is scale-free, so the measurement is smooth down to
-  rho = 0 (a point at infinity): with c = L_c (rho X) the depth-scaled measurement
-  c0 (z - h) = M G (s - s_hat) + noise, M = Hbar L_c (eq. 15), G = [v1, v2, B], of variance
-  sigma^2 rho^2 (eq. 16's R = sigma^2/Xc^2 I times c0^2, c0 = rho Xc). After each update the
-  frame is turned onto the new bearing (``recentre``: alpha = beta = 0, the same point and
-  first-order covariance). Initialised at the first measurement from the image point and the
-  prior (``InverseDepthFilter``'s docstring); until then it publishes the prior.
-- ``"iekf"``, ``IteratedFilter``: the iterated EKF (Gauss-Newton on the measurement), the
-  paper's Cartesian state and prediction, the update relinearised ``ITERATIONS`` times at the
-  new estimate (an iterate behind the camera is not taken).
-- ``"bank"``, ``RangeBankFilter``: a range-parameterised bank of ``BANK_SIZE`` iterated EKFs
-  (a Gaussian sum; Peach 1995), placed at the first measurement along the measured line of
-  sight at geometrically spaced depths over the prior's, weighted by each one's likelihood of
-  the image points; it publishes the mixture's mean and covariance.
-
-The moving target's 6-state [X; V] filter has two alternatives: ``"iekf"``
-(``IteratedPositionVelocityFilter``, the same iteration on the 6-state update) and ``"idp"``
-(``InverseDepthPositionVelocityFilter``: the anchored inverse depth of the target's position
-at its first measurement and its velocity scaled by that inverse depth, w = rho V_t, so that
-rho X stays linear in the state; ``_ud6.update6_full``).
-
-The observation keeps its meaning with any filter: the Cartesian relative estimate X_hat and
-its covariance. For ``"idp"`` they are the first-order transform of (s, P_s): X_hat = B +
-(u0 + alpha v1 + beta v2) / rho, P = J P_s J^T, J = dX/ds = [v1 / rho, v2 / rho,
--(X_hat - B) / rho] (tested against a Monte Carlo of the filter's own Gaussian).
-
-State layout (what the envs store per point, ``size`` observable entries first): ``"idp"``
-x = (X_hat (3) [ft], alpha, beta, rho [1/ft], B (3) [ft], u0 (3), v1 (3), v2 (3), the
-not-yet-measured flag), 19 entries; its covariance (P (6) [ft^2], P_s (6)), both in
-``layout.COV_INDEX`` order, 12 entries.
-"""
+"""The anchored inverse-depth filter (``filter="idp"``; Civera, Davison and Montiel, IEEE
+T-RO 2008): ``InverseDepthFilter`` (3-state) and ``InverseDepthPositionVelocityFilter`` (the
+moving target's [X; V], its velocity scaled by the inverse depth); the package docstring
+gives the parametrisation."""
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
-from vision_guidance_env._ud6 import (
-    idp6_congruence,
-    recentre6_congruence,
-    update6_full,
-    update6_rows,
-)
-from vision_guidance_env.camera import innovation_terms, measurement_rows
+from vision_guidance_env.camera import measurement_rows
 from vision_guidance_env.dynamics import propagate_relative_components
-from vision_guidance_env.ekf import (
+from vision_guidance_env.filters._ud6 import idp6_congruence, recentre6_congruence, update6_full
+from vision_guidance_env.filters.ekf import (
     _K6,
-    OBSERVED_INFLATION,
-    PositionFilter,
     PositionVelocityFilter,
     _pivot,
     predict6_components,
     ud_update2,
-    update_components,
 )
-from vision_guidance_env.guidance import ARRAY_OPS, FLOAT_OPS, sym3_inverse
-from vision_guidance_env.layout import COV_INDEX
+from vision_guidance_env.filters.published import (
+    DEPTH_FLOOR,
+    _first_or_tracked,
+    _floor6,
+    _PublishedFirst,
+    _sqrt,
+    condition_floor,
+)
 
 RHO_MIN = 1e-5
 """Smallest inverse depth the ``"idp"`` filter keeps [1/ft] (100,000 ft): an update that
 would take rho to 0 or below (the point at or beyond infinity) is floored here; its covariance
 is not changed."""
 
+
 RHO_PUBLISHED = 1e-3
 """Smallest inverse depth the ``"idp"`` filter publishes [1/ft] (1000 ft; ``idp_cartesian``)."""
+
 
 SPREAD_PUBLISHED = 0.1
 """The published inverse depth is at least this times its std (``idp_cartesian``)."""
 
-ITERATIONS = 3
-"""Linearisations of the ``"iekf"`` update (1 would be the EKF)."""
 
 RHO_MIN_MOVING = RHO_PUBLISHED
 """Smallest inverse depth the moving target's ``"idp"`` filter keeps [1/ft] (1000 ft; the
@@ -91,62 +47,6 @@ missions' points are within about 200 ft). Its depth-scaled noise sigma^2 rho^2 
 the filter puts far away look nearly noiseless: with this set to ``RHO_MIN`` (1e5 ft), EO's
 runs with the gimbal camera reached published covariances of condition 1e13 (a negative
 NEES in the batched env's diagnostics, seed 3)."""
-
-
-CONDITION_BOUND = 1e11
-"""Largest condition number of the published position covariance of the alternative filters
-(``"idp"``, ``"iekf"``, ``"bank"``; of the position block P_XX on the moving target),
-enforced by ``condition_floor``: the valid configuration range's bound (``missions.base.
-MAX_CONDITION``). The paper's EKF is not floored (its equations stay the paper's)."""
-
-_FLOOR = 1.0 / (CONDITION_BOUND - 3.0)
-"""``condition_floor``'s c: (1 + 3 c) / c = ``CONDITION_BOUND`` exactly."""
-
-
-def condition_floor(p: Sequence) -> tuple:
-    """The 6 entries (``COV_INDEX``) [ft^2] of a positive definite P with eps I added, eps =
-    max(0, c tr(P) - 1 / tr(P^-1)), c = 1 / (``CONDITION_BOUND`` - 3): after it lambda_min >=
-    max(lambda_min(P), c tr(P)) (as lambda_min(P) >= 1 / tr(P^-1)) and lambda_max <=
-    lambda_max(P) (1 + 3 c), so cond <= (1 + 3 c) / c = ``CONDITION_BOUND`` (exact
-    arithmetic; in floats within the eigenvalues' rounding, a relative u cond). It acts only
-    where cond(P) is above about ``CONDITION_BOUND`` / 9 (lambda_min(P) < 3 c tr(P)); elsewhere
-    P is returned unchanged, bit for bit. tr(P^-1) comes from P's U D U^T factors (the
-    update's, ``ekf.ud_update2``): with W = U^-1, P^-1 = W^T D^-1 W. A covariance inflation,
-    not an identity: used on the alternative filters only. Floats or arrays, as the kernels.
-    """
-    a, d, f, b, c, e = p  # P11, P22, P33, P12, P13, P23
-    d2 = _pivot(f, f)  # P = U D U^T (as ud_update2)
-    u12, u02 = e / d2, c / d2
-    d1 = _pivot(d - u12 * e, d)
-    u01 = (b - u02 * e) / d1
-    d0 = _pivot(a - u01 * u01 * d1 - u02 * c, a)
-    w02 = u01 * u12 - u02  # W = U^-1 = [[1, -u01, w02], [0, 1, -u12], [0, 0, 1]]
-    trace_inv = (1.0 + u01 * u01 + w02 * w02) / d0 + (1.0 + u12 * u12) / d1 + 1.0 / d2
-    eps = _FLOOR * (a + d + f) - 1.0 / trace_inv
-    eps = 0.5 * (eps + abs(eps))  # max(eps, 0), no branch
-    return (a + eps, d + eps, f + eps, b, c, e)
-
-
-def _floor6(p: Sequence) -> tuple:
-    """``condition_floor`` of the position block P_XX of a 6-state covariance (21 entries,
-    ``COV6_INDEX``): eps added to P11, P22, P33 (a positive semidefinite addition, so the
-    whole matrix stays positive definite); the other entries unchanged."""
-    K = _K6
-    a, d, f, b, c, e = condition_floor((p[0], p[1], p[2], p[K[0][1]], p[K[0][2]], p[K[1][2]]))
-    return (a, d, f, *p[3:])
-
-
-def _ops(value: Any) -> Any:
-    """The kernels' elementwise operations for ``value``: ``guidance.FLOAT_OPS`` for a float
-    (the single env), ``guidance.ARRAY_OPS`` for an array (the batched env)."""
-    return FLOAT_OPS if isinstance(value, float) else ARRAY_OPS
-
-
-def _sqrt(x: Any) -> Any:
-    """The square root of a float or an array (``_ops``): both correctly rounded, so the
-    single and the batched env agree bit for bit (numpy's ``x ** 0.5`` and ``x ** 4`` on
-    arrays may take vectorised power routines a few ulp off Python's)."""
-    return _ops(x).sqrt(x)
 
 
 def _congruence(j: Sequence, p: Sequence) -> tuple:
@@ -260,47 +160,6 @@ def _turned_frame(al: Any, be: Any, frame: Sequence) -> tuple:
         v1x * ux + v1y * uy + v1z * uz, v2x * ux + v2y * uy + v2z * uz,
     )  # fmt: skip
     return new, 1.0 / n, dots
-
-
-DEPTH_FLOOR = 1.0
-"""Smallest depth [ft] the ``"idp"`` filter's first measurement starts from (the prior
-projected on the measured line of sight, where that is nearer or behind)."""
-
-
-def _first_or_tracked(
-    pending: Any, first: Callable[[], tuple], tracked: Callable[[], tuple]
-) -> tuple:
-    """``(x, p)`` of an inverse-depth update: ``tracked()`` where the point was measured
-    before (its not-yet-measured flag ``pending`` 0), ``first()`` where this is its first
-    measurement (1), each giving the state without the flag and the covariance; where a batch
-    holds both, both are computed and each point's kept (no branch per point). The flag of the
-    result is 0."""
-    ops = _ops(pending)
-    if not ops.any(pending):  # every point measured before (the common case)
-        new_x, new_p = tracked()
-        return (*new_x, pending), new_p
-    one = first()
-    if ops.all(pending):
-        return (*one[0], 0.0 * pending), one[1]
-    other = tracked()
-    keep = 1.0 - pending
-    new_x = tuple(keep * a + pending * b for a, b in zip(other[0], one[0], strict=True))
-    new_p = tuple(keep * a + pending * b for a, b in zip(other[1], one[1], strict=True))
-    return (*new_x, 0.0 * pending), new_p
-
-
-class _PublishedFirst(PositionFilter):
-    """A 3-state filter that stores more than it publishes: the published Cartesian covariance
-    is the first 6 of its stored entries."""
-
-    def position_cov(self, p: Sequence) -> Sequence:
-        """The published covariance's 6 entries: the Cartesian P."""
-        return p[:6]
-
-    def observed_cov(self, p: Sequence) -> tuple:
-        """The Cartesian P as the observation publishes it (``ekf.observed_covariance``)."""
-        g = OBSERVED_INFLATION
-        return (p[0] * g, p[1] * g, p[2] * g, p[3], p[4], p[5])
 
 
 class InverseDepthFilter(_PublishedFirst):
@@ -459,270 +318,6 @@ class InverseDepthFilter(_PublishedFirst):
         s, frame, ps = recentre(s, frame, ps)
         xc, pc = idp_cartesian(s, (b0, b1, b2), frame, ps)
         return (*xc, *s, b0, b1, b2, *frame), (*condition_floor(pc), *ps)
-
-
-class IteratedFilter(PositionFilter):
-    """The iterated EKF (``filter="iekf"``): the paper's state, covariance and prediction; the
-    update relinearised ``ITERATIONS`` times. Iterate i+1 is x^- + K_i (Xc_i (z - h(x_i)) -
-    M_i (x^- - x_i)) with K_i and P_i of the rows M_i at x_i (the depth-scaled form of
-    the EKF's update, ``ekf.ud_update2`` from x^-, P^-); an iterate with a depth <= 0 is not
-    taken (the previous one is kept). The first iterate is the EKF's update."""
-
-    name = "iekf"
-
-    def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
-        """``(x, p)`` after the image point ``z`` (``iterated_update``), P floored to the
-        condition bound (``condition_floor``)."""
-        new_x, new_p = iterated_update(x, p, z, att, sigma)
-        return new_x, condition_floor(new_p)
-
-
-def iterated_update(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
-    """``(x, p)`` of the 3-state iterated EKF's update (``IteratedFilter``)."""
-    r = sigma * sigma
-    xi, pi = x, p
-    for _ in range(ITERATIONS):
-        c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(xi, att)
-        dx = (x[0] - xi[0], x[1] - xi[1], x[2] - xi[2])  # x^- - x_i
-        n1 = (z[0] - h1) * c0 - (m10 * dx[0] + m11 * dx[1] + m12 * dx[2])
-        n2 = (z[1] - h2) * c0 - (m20 * dx[0] + m21 * dx[1] + m22 * dx[2])
-        new_x, new_p = ud_update2(x, p, (m10, m11, m12), (m20, m21, m22), n1, n2, r)
-        depth = att[0] * new_x[0] + att[1] * new_x[1] + att[2] * new_x[2]
-        ok = (depth > 0.0) * 1.0  # 1: take the iterate, 0: keep the last (no branch)
-        keep = 1.0 - ok
-        xi = (ok * new_x[0] + keep * xi[0], ok * new_x[1] + keep * xi[1],
-              ok * new_x[2] + keep * xi[2])  # fmt: skip
-        pi = (ok * new_p[0] + keep * pi[0], ok * new_p[1] + keep * pi[1],
-              ok * new_p[2] + keep * pi[2], ok * new_p[3] + keep * pi[3],
-              ok * new_p[4] + keep * pi[4], ok * new_p[5] + keep * pi[5])  # fmt: skip
-    return xi, pi
-
-
-BANK_SIZE = 12
-"""Components of the ``"bank"`` filter (on EO's random obstacle runs, seeds 0-299, with EKF
-components and a spread of 1: the median over the steps of the average NEES 8.5 at 5, 3.4 at
-8, 3.19 at 12, 3.14 at 16 components; with iterated components, spread 0.6, seeds 0-999:
-3.03 at 12)."""
-
-BANK_SPAN = 3.0
-"""The bank's depths span the prior's depth on the first line of sight +- this many of its
-std (nearer than ``DEPTH_FLOOR`` left out)."""
-
-BANK_SPREAD = 0.4
-"""A component's depth std, as a fraction of half the gap to its neighbours' depths (chosen on
-EO's random runs, seeds 0-999: the steps in the band of the obstacle mission / the
-rendezvous were 57/104 at 0.2, 95/160 at 0.3, 88/188 at 0.4, 88/158 at 0.5, 88/176 at 0.6,
-81/172 at 0.8, of 100/200)."""
-
-BANK_LOG_FLOOR = -700.0
-"""Smallest log-weight of a component relative to the largest (exp stays a normal float)."""
-
-BANK_BEHIND = -1.0e3
-"""Log-likelihood given to a component behind the camera when the point is measured."""
-
-
-class RangeBankFilter(_PublishedFirst):
-    """A range-parameterised bank of iterated EKFs (``filter="bank"``; module docstring): a
-    Gaussian sum whose ``BANK_SIZE`` components are placed at the point's first measurement
-    along the measured line of sight, at depths geometrically spaced over the prior's
-    (Peach, IEE Proc. Radar Sonar Navig. 1995; the Gaussian sum of Alspach and Sorenson, IEEE
-    TAC 1972). Until then the published estimate and covariance are the prior's, as the EKF's.
-
-    At the first image point z: with w the unit line of sight L_c^T (1, z1, z2) / |.|, the prior
-    N(X_hat^-, P^-) on the line X = t w has the depth t* = w^T Y X_hat^- / w^T Y w and variance
-    s^2 = 1 / w^T Y w (Y = P^-^-1); the components' depths t_k run geometrically from t_min =
-    max(t* - ``BANK_SPAN`` s, ``DEPTH_FLOOR``) to max(t*, t_min) + ``BANK_SPAN`` s (a prior
-    whose depth on the line is nearer than the floor still gets a span), ratio rho; component k
-    starts at t_k w with the prior's covariance across w and the depth std ``BANK_SPREAD`` x
-    (rho - 1/rho) / 2 x t_k along it, updated by z (the EKF's update, its innovation 0 on the
-    line), and its log-weight 3 log t_k - (t_k - t*)^2 / (2 s^2) (the prior density on the line;
-    t^2 from the image noise: z's density has the factor t^2 / sigma^2 of its std sigma / t,
-    while the points near the line that z admits have a cross-section of sigma^2 at every depth;
-    and t for the geometric spacing). Each later image point updates every component by the
-    iterated EKF (``iterated_update``) and adds to its log-weight the log-likelihood of z under
-    its prediction: the density of Xc (z - h) ~ N(0, M P M^T + sigma^2 I) (the depth-scaled form
-    of eq. 15-16), times Xc^2 for the change of variable; a component behind the camera keeps
-    its state and gets ``BANK_BEHIND``. The log-weights are normalised (floored at
-    ``BANK_LOG_FLOOR`` below the largest). Published: the mixture's mean and covariance, X_hat =
-    sum w_k X_k, P = sum w_k (P_k + (X_k - X_hat)(X_k - X_hat)^T).
-
-    State: X_hat (3), X_1 .. X_K (3 each), the log-weights (K), the not-yet-measured flag;
-    covariance: P (6), P_1 .. P_K (6 each), ``COV_INDEX`` order. Floats or arrays, as the
-    other kernels; where a batch holds both measured and unmeasured points both updates are
-    computed and each point's kept.
-    """
-
-    name = "bank"
-    state_size = 3 + 4 * BANK_SIZE + 1
-    unseen_cov: tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0) * (BANK_SIZE + 1)
-
-    def placeholder(self, axis: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
-        """``initial``'s state at the point ``axis`` [ft] with the not-yet-measured flag 0
-        (``PositionFilter.placeholder``: a harmless state, its update discarded)."""
-        x = self.initial(axis, vehicle_velocity, p0_std)[0]
-        return (*x[:-1], 0.0 * x[-1])
-
-    def initial(self, position: Sequence, vehicle_velocity: Sequence, p0_std: float) -> tuple:
-        """The prior X_hat_0 = ``position`` [ft], P0 = p0^2 I, in the published slots and in
-        every component (equal weights) until the first measurement."""
-        p0 = p0_std * p0_std
-        zero = 0.0 * position[0]
-        lw = zero - math.log(BANK_SIZE)
-        prior = (p0 + zero, p0 + zero, p0 + zero, zero, zero, zero)
-        x = (*position, *(tuple(position) * BANK_SIZE), *((lw,) * BANK_SIZE), zero + 1.0)
-        return x, prior * (BANK_SIZE + 1)
-
-    def predict(
-        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
-    ) -> tuple:
-        """Every component and the published estimate move relative to the vehicle (eq. 10);
-        the covariances and weights are unchanged (the point is stationary)."""
-        out: list[Any] = []
-        for k in range(BANK_SIZE + 1):
-            out += propagate_relative_components(x[3 * k : 3 * k + 3], vehicle_velocity, accel, d)
-        return (*out, *x[3 * BANK_SIZE + 3 :]), p
-
-    def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
-        """``(x, p)`` after the image point ``z`` (class docstring)."""
-        pending = x[-1]
-        ops = _ops(pending)
-        if not ops.any(pending):
-            return self._tracked(x, p, z, att, sigma)
-        first = self._first(p, x, z, att, sigma)
-        if ops.all(pending):
-            return first
-        tracked = self._tracked(x, p, z, att, sigma)
-        on = pending > 0.0
-        return ops.select(on, first[0], tracked[0]), ops.select(on, first[1], tracked[1])
-
-    @staticmethod
-    def _mixture(xs: list, ps: list, lw: list, ops: Any) -> tuple:
-        """The normalised log-weights and the mixture's mean and covariance (6 entries)."""
-        top = lw[0]
-        for v in lw[1:]:
-            top = ops.maximum(top, v)
-        lw = [ops.maximum(v - top, BANK_LOG_FLOOR) for v in lw]
-        w = [ops.exp(v) for v in lw]
-        total = sum(w[1:], w[0])
-        lw = [v - ops.log(total) for v in lw]
-        w = [v / total for v in w]
-        m = tuple(sum(w[k] * xs[k][i] for k in range(BANK_SIZE)) for i in range(3))
-        cov = tuple(
-            sum(w[k] * (ps[k][e] + (xs[k][i] - m[i]) * (xs[k][j] - m[j])) for k in range(BANK_SIZE))
-            for e, (i, j) in enumerate(COV_INDEX)
-        )
-        return lw, m, cov
-
-    @staticmethod
-    def _first(p: Sequence, x: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
-        lx = att[0] + att[3] * z[0] + att[6] * z[1]  # the measured line of sight L_c^T (1, z)
-        ly = att[1] + att[4] * z[0] + att[7] * z[1]
-        lz = att[2] + att[5] * z[0] + att[8] * z[1]
-        ops = _ops(lx)
-        norm = ops.sqrt(lx * lx + ly * ly + lz * lz)
-        w = (lx / norm, ly / norm, lz / norm)
-        P = [[p[0], p[3], p[4]], [p[3], p[1], p[5]], [p[4], p[5], p[2]]]  # the prior's P^-
-        (ya, yd, yf, yb, yc, ye), _ = sym3_inverse(p[:6], ops)
-        yw = (ya * w[0] + yb * w[1] + yc * w[2], yb * w[0] + yd * w[1] + ye * w[2],
-              yc * w[0] + ye * w[1] + yf * w[2])  # fmt: skip
-        s2 = 1.0 / (w[0] * yw[0] + w[1] * yw[1] + w[2] * yw[2])  # [ft^2]
-        t_star = s2 * (yw[0] * x[0] + yw[1] * x[1] + yw[2] * x[2])  # [ft]
-        s = ops.sqrt(s2)
-        t_min = ops.maximum(t_star - BANK_SPAN * s, DEPTH_FLOOR)
-        t_max = ops.maximum(t_star + BANK_SPAN * s, t_min + BANK_SPAN * s)
-        log_ratio = ops.maximum(ops.log(t_max / t_min), 1e-12) / (BANK_SIZE - 1)
-        rho = ops.exp(log_ratio)
-        half_gap = 0.5 * BANK_SPREAD * (rho - 1.0 / rho)
-        pw = [P[i][0] * w[0] + P[i][1] * w[1] + P[i][2] * w[2] for i in range(3)]
-        wpw = w[0] * pw[0] + w[1] * pw[1] + w[2] * pw[2]
-        across = [[P[i][j] - w[i] * pw[j] - pw[i] * w[j] + w[i] * w[j] * wpw for j in range(3)]
-                  for i in range(3)]  # (I - w w^T) P^- (I - w w^T)  # fmt: skip
-        xs, ps, lw = [], [], []
-        for k in range(BANK_SIZE):
-            t = t_min * ops.exp(log_ratio * k)  # [ft]
-            sd = half_gap * t
-            xk = (t * w[0], t * w[1], t * w[2])
-            pk = tuple(across[i][j] + sd * sd * w[i] * w[j] for i, j in COV_INDEX)
-            new_x, new_p = update_components(xk, pk, z, att, sigma)
-            xs.append(new_x)
-            ps.append(new_p)
-            lw.append(3.0 * ops.log(t) - 0.5 * (t - t_star) * (t - t_star) / s2)
-        lw, m, cov = RangeBankFilter._mixture(xs, ps, lw, ops)
-        cov = condition_floor(cov)
-        zero = 0.0 * m[0]
-        return (*m, *(e for xk in xs for e in xk), *lw, zero), (*cov, *(e for pk in ps for e in pk))
-
-    @staticmethod
-    def _tracked(x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
-        r = sigma * sigma
-        ops = _ops(x[0])
-        xs, ps, lw = [], [], []
-        for k in range(BANK_SIZE):
-            xk = tuple(x[3 + 3 * k : 6 + 3 * k])
-            pk = tuple(p[6 + 6 * k : 12 + 6 * k])
-            terms = innovation_terms(xk, pk, att, r)  # (eqs. 4-5, 15)
-            c0, h1, h2 = terms[0], terms[1], terms[2]
-            s11, s12, s22 = terms[15], terms[16], terms[17]  # M P M^T + sigma^2 I
-            ok = c0 > DEPTH_FLOOR * 1e-3
-            depth = ops.where(ok, c0, 1.0)
-            n1, n2 = (z[0] - h1) * c0, (z[1] - h2) * c0  # Xc (z - h) (eq. 15)
-            det = s11 * s22 - s12 * s12
-            quad = (s22 * n1 * n1 - 2.0 * s12 * n1 * n2 + s11 * n2 * n2) / det
-            loglik = -0.5 * quad - 0.5 * ops.log(det) + 2.0 * ops.log(depth)
-            new_x, new_p = iterated_update(xk, pk, z, att, sigma)
-            xs.append(ops.select(ok, new_x, xk))
-            ps.append(ops.select(ok, new_p, pk))
-            lw.append(x[3 + 3 * BANK_SIZE + k] + ops.where(ok, loglik, BANK_BEHIND))
-        lw, m, cov = RangeBankFilter._mixture(xs, ps, lw, ops)
-        cov = condition_floor(cov)
-        return (*m, *(e for xk in xs for e in xk), *lw, x[-1]), (
-            *cov,
-            *(e for pk in ps for e in pk),
-        )
-
-
-FILTERS: dict[str, type[PositionFilter]] = {
-    "ekf": PositionFilter,
-    "idp": InverseDepthFilter,
-    "iekf": IteratedFilter,
-    "bank": RangeBankFilter,
-}
-"""The ``filter`` config values of the 3-state missions and their models."""
-
-
-class IteratedPositionVelocityFilter(PositionVelocityFilter):
-    """The iterated EKF of a moving point (``filter="iekf"`` on the moving target): the
-    6-state [X; V] EKF's state, covariance and prediction (``ekf.PositionVelocityFilter``),
-    the update relinearised ``ITERATIONS`` times as ``IteratedFilter``'s: iterate i+1 is
-    x^- + K_i (Xc_i (z - h(x_i)) - M_i (X^- - X_i)) with K_i and P_i of the rows [M_i, 0]
-    at x_i (``_ud6.update6_rows`` from x^-, P^-, the U D U^T update of the EKF); an iterate
-    with a depth <= 0 is not taken. The first iterate is the EKF's update."""
-
-    name = "iekf"
-
-    def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
-        r = sigma * sigma
-        xi, pi = tuple(x), tuple(p)
-        for _ in range(ITERATIONS):
-            c0, h1, h2, m10, m11, m12, m20, m21, m22 = measurement_rows(xi[:3], att)
-            dx = (x[0] - xi[0], x[1] - xi[1], x[2] - xi[2])  # X^- - X_i
-            n1 = (z[0] - h1) * c0 - (m10 * dx[0] + m11 * dx[1] + m12 * dx[2])
-            n2 = (z[1] - h2) * c0 - (m20 * dx[0] + m21 * dx[1] + m22 * dx[2])
-            new_x, new_p = update6_rows(x, p, (m10, m11, m12), (m20, m21, m22), n1, n2, r, _pivot)
-            depth = att[0] * new_x[0] + att[1] * new_x[1] + att[2] * new_x[2]
-            ok = (depth > 0.0) * 1.0  # 1: take the iterate, 0: keep the last (no branch)
-            keep = 1.0 - ok
-            xi = tuple(ok * a + keep * b for a, b in zip(new_x, xi, strict=True))
-            pi = tuple(ok * a + keep * b for a, b in zip(new_p, pi, strict=True))
-        return xi, _floor6(pi)
-
-    def predict(
-        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
-    ) -> tuple:
-        """The EKF's prediction (``predict6_components``), P_XX floored to the condition bound
-        (``_floor6``: Phi P Phi^T + Q may raise it)."""
-        new_x, new_p = predict6_components(x, p, accel, d, self.q)
-        return new_x, _floor6(new_p)
 
 
 def idp6_cartesian(
@@ -949,11 +544,3 @@ class InverseDepthPositionVelocityFilter(PositionVelocityFilter):
     def observed_cov(self, p: Sequence) -> tuple:
         """The published P as the observation publishes it (``observed_covariance``)."""
         return super().observed_cov(p[:21])
-
-
-FILTERS6: dict[str, type[PositionVelocityFilter]] = {
-    "ekf": PositionVelocityFilter,
-    "iekf": IteratedPositionVelocityFilter,
-    "idp": InverseDepthPositionVelocityFilter,
-}
-"""The ``filter`` config values of the 6-state [X; V] mission (the moving target)."""
