@@ -22,7 +22,7 @@ class MovingTargetProblem(RendezvousProblem):
     """The moving target's terminal problem (eq. 7 on [X; V]: the aim point X_hat, the
     closing velocity -V_hat) and the rendezvous' LQ bound on the true relative state."""
 
-    mission: MovingTarget  # type: ignore[assignment]
+    mission: MovingTarget
 
     def __init__(self, mission: MovingTarget) -> None:
         super().__init__(mission)

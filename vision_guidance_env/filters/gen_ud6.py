@@ -216,8 +216,8 @@ def full_rows(slot: dict[tuple[int, int], int], index: list[tuple[int, int]]) ->
     for row, h, gain in ((1, "h1", "k"), (2, "h2", "g")):
         lines.append(f"    # measurement row {row}")
         for j in range(N):
-            terms = "".join(f" + u{i}{j} * {h}[{i}]" for i in range(j))
-            lines.append(f"    f{j} = {h}[{j}]{terms}")
+            sums = "".join(f" + u{i}{j} * {h}[{i}]" for i in range(j))
+            lines.append(f"    f{j} = {h}[{j}]{sums}")
         lines.append(
             "    "
             + ", ".join(f"v{j}" for j in range(N))
