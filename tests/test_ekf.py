@@ -1,4 +1,4 @@
-"""Tests of vision_guidance_env.ekf against an independent textbook EKF written here."""
+"""Tests of vision_guidance_env.filters.ekf against an independent textbook EKF written here."""
 
 from __future__ import annotations
 
@@ -111,7 +111,8 @@ def camera_attitude(
 def run_filter(
     sc: Scenario, seed: int, check: bool = False, sync: bool = False
 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[tuple[np.ndarray, np.ndarray]], int, int]:
-    """Fly the vehicle, gate the update like an env, run ekf.update and the reference side by side.
+    """Fly the vehicle, gate the update like an env, run the EKF (tests.ekf_arrays.update) and the
+    reference side by side.
 
     With ``sync`` the reference restarts every step from the module's predicted state, so the
     comparison is of each update, not of rounding differences compounded over hundreds of

@@ -440,17 +440,17 @@ def test_batched_env_equals_single_envs(env_id: str, name: str) -> None:
 
 def test_filter_key_is_validated_and_the_ekf_is_the_default() -> None:
     assert isinstance(gym.make(RDV).unwrapped.mission.filter, PositionFilter)
-    assert type(gym.make(RDV).unwrapped.mission.filter) is FILTERS["ekf"][3]
+    assert type(gym.make(RDV).unwrapped.mission.filter) is FILTERS[3]["ekf"]
     with pytest.raises(
         ValueError, match="config 'filter' must be one of \\['ekf', 'idp', 'iekf', 'bank'\\]"
     ):
         gym.make(RDV, filter="ukf")
     with pytest.raises(
-        ValueError, match="must be one of \\['ekf', 'idp', 'iekf'\\] for the moving_target"
+        ValueError, match="must be one of \\['ekf', 'iekf', 'idp'\\] for the moving_target"
     ):
         gym.make(MT, filter="bank")
-    assert type(gym.make(MT, filter="iekf").unwrapped.mission.filter) is FILTERS["iekf"][6]
-    assert type(gym.make(MT, filter="idp").unwrapped.mission.filter) is FILTERS["idp"][6]
+    assert type(gym.make(MT, filter="iekf").unwrapped.mission.filter) is FILTERS[6]["iekf"]
+    assert type(gym.make(MT, filter="idp").unwrapped.mission.filter) is FILTERS[6]["idp"]
     with pytest.raises(ValueError, match="'process_noise' must be 0 with filter 'idp'.*got 0.01"):
         gym.make(MT, filter="idp", process_noise=0.01)
     with pytest.raises(ValueError, match="config 'filter'"):

@@ -359,7 +359,8 @@ def _norm(a: Sequence, ops: Ops) -> Any:
 def collision_cone_components(
     r: Sequence, v: Sequence, radius: float, side_hint: Sequence | None, ops: Ops
 ) -> tuple:
-    """``collision_cone`` entry by entry: the fast kernel, on floats or arrays.
+    """The collision cone test and aiming point (paper V.B.2, Fig. 8) entry by entry, on floats
+    or arrays (its array form, ``collision_cone``, is in ``tests/guidance_reference.py``).
 
     Args:
         r: (x, y, z) of the estimated X_obs - X_v [ft].
@@ -369,7 +370,7 @@ def collision_cone_components(
         ops: ``FLOAT_OPS`` for floats, ``ARRAY_OPS`` for arrays of one common shape.
 
     Returns:
-        ``(critical, (ax, ay, az))``: as in ``collision_cone``, the aim point X_ap - X_v [ft]
+        ``(critical, (ax, ay, az))``: as in the array form, the aim point X_ap - X_v [ft]
         (on floats it is not computed when the obstacle is not critical: it is then r).
     """
     rx, ry, rz = r

@@ -20,12 +20,17 @@ PROBLEMS: dict[str, type[Problem]] = {
 
 
 def problem_of(mission: Mission) -> Problem:
-    """The laws' problem of ``mission`` (a new one per call: it caches per mission object).
+    """The laws' problem of ``mission`` (a new one per call: it caches per mission object):
+    the registered problem of its class's name, or of the nearest base class that has one.
 
     Raises:
         ValueError: no problem is registered for the mission, naming the ones that are.
     """
-    model = PROBLEMS.get(mission.name)
+    model = None
+    for cls in type(mission).__mro__:  # a mission's subclass has its parent's problem
+        model = PROBLEMS.get(getattr(cls, "name", ""))
+        if model is not None:
+            break
     if model is None:
         raise ValueError(
             f"no laws' problem for the {mission.name!r} mission (policies.problems.PROBLEMS "

@@ -1,6 +1,6 @@
 """The filters: the paper's EKF and the alternatives beside it (``filter`` config key), each a
-model of the ``Filter`` protocol (``base``), registered once in ``FILTERS`` by its config name
-and state size (3: a stationary point's relative position X; 6: a moving point's [X; V]).
+model of the ``Filter`` protocol (``base``), registered once in ``FILTERS`` by its state size
+(3: a stationary point's relative position X; 6: a moving point's [X; V]) and config name.
 
 The paper's EKF (``"ekf"``, ``ekf.PositionFilter``) is Cartesian and linearised at the
 estimate; with a large range error and little parallax it becomes overconfident (its average
@@ -58,18 +58,27 @@ from vision_guidance_env.filters.idp import InverseDepthFilter, InverseDepthPosi
 from vision_guidance_env.filters.iekf import IteratedFilter, IteratedPositionVelocityFilter
 from vision_guidance_env.filters.published import CONDITION_BOUND, condition_floor
 
-FILTERS: dict[str, dict[int, type[Filter]]] = {
-    "ekf": {3: PositionFilter, 6: PositionVelocityFilter},
-    "idp": {3: InverseDepthFilter, 6: InverseDepthPositionVelocityFilter},
-    "iekf": {3: IteratedFilter, 6: IteratedPositionVelocityFilter},
-    "bank": {3: RangeBankFilter},
+FILTERS: dict[int, dict[str, type[Filter]]] = {
+    3: {
+        "ekf": PositionFilter,
+        "idp": InverseDepthFilter,
+        "iekf": IteratedFilter,
+        "bank": RangeBankFilter,
+    },
+    6: {
+        "ekf": PositionVelocityFilter,
+        "iekf": IteratedPositionVelocityFilter,
+        "idp": InverseDepthPositionVelocityFilter,
+    },
 }
-"""The registry: ``filter`` config value -> state size (3: X; 6: [X; V]) -> its model."""
+"""The registry: state size (3: a stationary point's X; 6: a moving point's [X; V]) ->
+``filter`` config value -> its model (the config values in the order the errors and the
+drawn configurations use)."""
 
 
 def filter_names(size: int) -> tuple[str, ...]:
     """The ``filter`` values with a model of ``size`` states (3 or 6), in registry order."""
-    return tuple(name for name, models in FILTERS.items() if size in models)
+    return tuple(FILTERS.get(size, {}))
 
 
 def filter_model(name: str, size: int) -> type[Filter]:
@@ -78,13 +87,12 @@ def filter_model(name: str, size: int) -> type[Filter]:
     Raises:
         ValueError: no such filter for that size, naming the valid ones.
     """
-    models = FILTERS.get(name, {})
-    if size not in models:
+    models = FILTERS.get(size, {})
+    if name not in models:
         raise ValueError(
-            f"filter must be one of {list(filter_names(size))} for a {size}-state filter, "
-            f"got {name!r}"
+            f"filter must be one of {list(models)} for a {size}-state filter, got {name!r}"
         )
-    return models[size]
+    return models[name]
 
 
 __all__ = [

@@ -317,7 +317,7 @@ def update6_full(
 
 
 def idp6_congruence(j: Sequence, p: Sequence) -> tuple:
-    """J P J^T with J = d[X; V]/ds of ``filters.idp6_cartesian`` (18 nonzero entries, row by row), ``p`` and the
+    """J P J^T with J = d[X; V]/ds of ``idp.idp6_cartesian`` (18 nonzero entries, row by row), ``p`` and the
     result in ``COV6_INDEX`` order."""
     p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16, p17, p18, p19, p20 = p
     j00, j01, j02, j03, j10, j11, j12, j14, j20, j21, j22, j25, j32, j33, j42, j44, j52, j55 = j
@@ -374,7 +374,7 @@ def idp6_congruence(j: Sequence, p: Sequence) -> tuple:
 
 
 def recentre6_congruence(j: Sequence, p: Sequence) -> tuple:
-    """J P J^T with J = ds'/ds of ``filters.recentre6`` (16 nonzero entries, row by row), ``p`` and the
+    """J P J^T with J = ds'/ds of ``idp.recentre6`` (16 nonzero entries, row by row), ``p`` and the
     result in ``COV6_INDEX`` order."""
     p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16, p17, p18, p19, p20 = p
     j00, j01, j10, j11, j20, j21, j22, j30, j31, j33, j40, j41, j44, j50, j51, j55 = j

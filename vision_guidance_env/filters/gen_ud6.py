@@ -137,12 +137,12 @@ CONGRUENCES = (
     (
         "idp6_congruence",
         ((0, 1, 2, 3), (0, 1, 2, 4), (0, 1, 2, 5), (2, 3), (2, 4), (2, 5)),
-        "d[X; V]/ds of ``filters.idp6_cartesian``",
+        "d[X; V]/ds of ``idp.idp6_cartesian``",
     ),
     (
         "recentre6_congruence",
         ((0, 1), (0, 1), (0, 1, 2), (0, 1, 3), (0, 1, 4), (0, 1, 5)),
-        "ds'/ds of ``filters.recentre6``",
+        "ds'/ds of ``idp.recentre6``",
     ),
 )
 """The sparse J P J^T kernels: name, the nonzero columns of each row of J, what J is."""

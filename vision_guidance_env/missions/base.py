@@ -489,11 +489,11 @@ class Mission:
     # ----------------------------------------------------------------------------------------
     def step_length(self, T: Any) -> Any:
         """The env's next step d = min(dt, T) [s] from the time to go ``T`` [s], 0 past the
-        end (T <= 0): a float for a float, an array for a batch's ``(B,)``. The last step of
-        an episode is the shorter one."""
+        end (T <= 0; NaN for NaN): a float for a float, an array for a batch's ``(B,)``. The
+        last step of an episode is the shorter one."""
         dt = self.dt
-        if isinstance(T, float):
-            return dt if dt < T else (T if T > 0.0 else 0.0)
+        if isinstance(T, (float, np.floating)):  # a NaN stays NaN, as in the array form
+            return dt if dt < T else (T if T > 0.0 or T != T else 0.0)
         return np.minimum(dt, np.maximum(T, 0.0))
 
     def step_durations(self, T: float) -> list[float]:

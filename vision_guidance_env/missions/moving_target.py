@@ -18,7 +18,6 @@ from vision_guidance_env.layout import (
     BOUND_COVARIANCE,
     BOUND_TIME,
     BOUND_VELOCITY,
-    COV6_INDEX,
     VELOCITY_FIELD,
     Field,
     ObservationLayout,
@@ -57,9 +56,6 @@ MOVING_TARGET_LAYOUT = ObservationLayout(
         BORESIGHT_FIELD,
     ]
 )
-
-_XV = [COV6_INDEX.index((i, 3 + j)) for i in range(3) for j in range(3)]  # P_XV row-major
-_VV = [COV6_INDEX.index(ij) for ij in ((3, 3), (4, 4), (5, 5), (3, 4), (3, 5), (4, 5))]
 
 
 class MovingTarget(Rendezvous):
@@ -188,11 +184,6 @@ class MovingTarget(Rendezvous):
     def __init__(self, **config: Any) -> None:
         super().__init__(**config)
         self.v0_std: float = self.config["v0_std"]  # [ft/s]
-        lay = self.layout.slices
-        self._starts = tuple(
-            lay[k].start
-            for k in ("estimate", "velocity_estimate", "covariance", "velocity", "time_to_go")
-        ) + (lay["boresight"].start,)
 
     def make_filter(self) -> Filter:
         """The 6-state model of the ``filter`` key (the paper's EKF, the iterated EKF or the

@@ -280,14 +280,6 @@ class ObstacleAvoidance(Mission):
         self.sx_ap: float = c["sx_ap"]
         self.sv_ap: float = c["sv_ap"]
         self.final_velocity = (self.u, 0.0, 0.0)  # V_f [ft/s]
-        lay = self.layout.slices
-        self._starts = tuple(
-            lay[k].start for k in ("velocity", "waypoint", "time_to_go", "boresight")
-        )
-        self._obstacle_starts = tuple(
-            tuple(lay[f"obstacle{i}_{k}"].start for k in ("detected", "estimate", "covariance"))
-            for i in range(self.n_points)
-        )  # observation indices the laws read (looked up once: a lookup costs ~0.1 us)
 
     def draw_scenario(self, rng: np.random.Generator) -> Scenario:
         c = self.config

@@ -185,11 +185,6 @@ class Rendezvous(Mission):
     def __init__(self, **config: Any) -> None:
         super().__init__(**config)
         self.t_f: float = self.config["t_f"]  # [s]
-        self._oracle_gains: dict[float, tuple[float, float]] = {}  # time [s] -> (k_e, k_w)
-        lay = self.layout.slices
-        self._starts = tuple(
-            lay[k].start for k in ("estimate", "covariance", "velocity", "time_to_go", "boresight")
-        )  # observation indices the laws read (looked up once: a lookup costs ~0.1 us)
 
     def draw_scenario(self, rng: np.random.Generator) -> Scenario:
         c = self.config
