@@ -1,21 +1,27 @@
 """Per-step cost of the envs and the policies, against CartPole-v1, in one process.
 
 Usage: ``python benchmarks/bench_step.py [--steps 20000] [--repeats 5] [--sizes 1 64 1024]
-[--record PATH]``
+[--old PATH] [--record PATH]``
 
 Prints markdown tables: microseconds per env step (single env through ``gymnasium.make``,
 with pre-generated actions) and per policy decision, with the ratios against CartPole-v1;
 the vector envs' cost per env-step; and the speed targets, met or not. Each figure is the best
 of ``--repeats`` interleaved runs (the least disturbed by the rest of the machine). The
 suite only checks that the script runs: timings depend on the machine and are never tested.
+
+``--old PATH`` (a git worktree of an older commit, ``git worktree add /tmp/old-vg 479bc34``)
+also times the missions' steps, EO's and OSA's decisions and the largest batch with that code,
+in a subprocess once per round of the same interleaved runs; its rows are marked ``(old)``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import platform
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -133,21 +139,9 @@ def vector_step_us(
     return 1e6 * elapsed / (steps * n)
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument(
-        "--sizes", type=int, nargs="+", default=[1, 64, 1024], help="vector env sizes N"
-    )
-    parser.add_argument("--record", metavar="PATH", help="also write the results as JSON")
-    args = parser.parse_args(argv)
-    recorder = Recorder("bench_step.py", argv)
-    n, r = args.steps, args.repeats
-    sizes = sorted(args.sizes)
-    big = sizes[-1]  # the size of the batched-vs-sync comparison and of the 0.5 us target
-
-    rdv, obs_id, mt = ENVS
+def single_cases(n: int) -> dict[str, Callable[[], float]]:
+    """The single env's cases [us per call] of ``n`` steps, by row name."""
+    rdv = ENVS[0]
     cases: dict[str, Callable[[], float]] = {
         "CartPole-v1 step": lambda: env_step_us("CartPole-v1", n)
     }
@@ -160,26 +154,109 @@ def main(argv: list[str] | None = None) -> None:
             cases[f"{env_id} {policy} predict"] = lambda e=env_id, p=policy: decision_us(e, p, n)
     for policy in ("aopt", "dopt", "perp", "oracle"):  # the information laws and the bound
         cases[f"{rdv} {policy} predict"] = lambda p=policy: decision_us(rdv, p, n)
-    single = interleaved_best(cases, r)
-    cart = single["CartPole-v1 step"]
-    rows = [(name, us, us / cart) for name, us in single.items()]
+    return cases
 
-    vector_cases: dict[str, Callable[[], float]] = {}
+
+def vector_cases(
+    n: int, sizes: list[int]
+) -> tuple[dict[str, Callable[[], float]], dict[str, str], str]:
+    """The vector envs' cases [us per env-step] by row name, each batched row's CartPole
+    baseline, and the name of the sync-vs-native row (at the largest size)."""
+    rdv, big = ENVS[0], sizes[-1]
+    cases: dict[str, Callable[[], float]] = {}
     baselines: dict[str, str] = {}
     for n_envs in sizes:
         k = max(EPISODE_STEPS + 2, n // n_envs)  # whole episodes, autoresets included
         cp = f"CartPole-v1 vector N={n_envs}, random actions"
-        vector_cases[cp] = lambda n=n_envs, k=k: vector_step_us("CartPole-v1", n, VEC, k, None)
+        cases[cp] = lambda n=n_envs, k=k: vector_step_us("CartPole-v1", n, VEC, k, None)
         for pol in ("eo", "osa"):
             name = f"{rdv} vector N={n_envs}, {pol} batched"
-            vector_cases[name] = lambda n=n_envs, k=k, p=pol: vector_step_us(rdv, n, VEC, k, p)
+            cases[name] = lambda n=n_envs, k=k, p=pol: vector_step_us(rdv, n, VEC, k, p)
             baselines[name] = cp
     sync_name = f"{rdv} sync N={big}, eo batched"
-    vector_cases[sync_name] = lambda: vector_step_us(rdv, big, "sync", EPISODE_STEPS + 2, "eo")
-    vector = interleaved_best(vector_cases, r)
+    cases[sync_name] = lambda: vector_step_us(rdv, big, "sync", EPISODE_STEPS + 2, "eo")
+    return cases, baselines, sync_name
+
+
+def old_names(sizes: list[int]) -> list[str]:
+    """The rows ``--old`` times with the older code: the missions' steps, EO's and OSA's
+    decisions, and the batched EO and OSA at the largest size."""
+    rdv = ENVS[0]
+    names = [f"{e} step" for e in ENVS]
+    names += [f"{e} {p} predict" for e in ENVS for p in ("eo", "osa")]
+    names += [f"{rdv} vector N={sizes[-1]}, {p} batched" for p in ("eo", "osa")]
+    return names
+
+
+def old_round(path: str, job: dict) -> dict[str, float]:
+    """One run of ``job["names"]``'s cases by the code at ``path`` (a subprocess)."""
+    env = dict(os.environ, PYTHONPATH=os.path.abspath(path))
+    done = subprocess.run(
+        [sys.executable, os.path.abspath(__file__), "--worker", json.dumps(job)],
+        env=env, capture_output=True, text=True, check=True, cwd=path,
+    )  # fmt: skip
+    return dict(json.loads(done.stdout.strip().splitlines()[-1]))
+
+
+def _worker(job: dict) -> None:
+    import policies
+
+    cases = {**single_cases(job["steps"]), **vector_cases(job["steps"], job["sizes"])[0]}
+    out: dict[str, object] = {name: cases[name]() for name in job["names"]}
+    out["(code)"] = os.path.dirname(os.path.dirname(policies.__file__))
+    print(json.dumps(out))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--sizes", type=int, nargs="+", default=[1, 64, 1024], help="vector env sizes N"
+    )
+    parser.add_argument("--old", default=None, help="a git worktree of the older code")
+    parser.add_argument("--record", metavar="PATH", help="also write the results as JSON")
+    parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker is not None:
+        _worker(json.loads(args.worker))
+        return
+    recorder = Recorder("bench_step.py", argv)
+    n, r = args.steps, args.repeats
+    sizes = sorted(args.sizes)
+    big = sizes[-1]  # the size of the batched-vs-sync comparison and of the 0.5 us target
+
+    rdv, obs_id, mt = ENVS
+    cases = single_cases(n)
+    vcases, baselines, sync_name = vector_cases(n, sizes)
+    old: dict[str, float] = {}
+    old_code = ""
+    if args.old:
+        job = {"names": old_names(sizes), "steps": n, "sizes": sizes}
+
+        def one_old_round() -> float:  # a round of the old code, interleaved with the rest
+            nonlocal old_code
+            for name, us in old_round(args.old, job).items():
+                if name == "(code)":
+                    old_code = str(us)
+                else:
+                    old[name] = min(old.get(name, math.inf), float(us))
+            return 0.0
+
+        cases["(old code)"] = one_old_round
+    single = interleaved_best(cases, r)
+    single.pop("(old code)", None)
+    cart = single["CartPole-v1 step"]
+    rows = [(name, us, us / cart) for name, us in single.items()]
+    rows += [(f"{name} (old)", old[name], old[name] / cart) for name in single if name in old]
+
+    vector = interleaved_best(vcases, r)
     vector_rows = [
         (name, us, vector[baselines[name]] if name in baselines else None)
         for name, us in vector.items()
+    ]
+    vector_rows += [
+        (f"{name} (old)", old[name], vector[baselines[name]]) for name in vector if name in old
     ]
     native = vector[f"{rdv} vector N={big}, eo batched"]
     sync = vector[sync_name]
@@ -190,7 +267,7 @@ def main(argv: list[str] | None = None) -> None:
     obs_step = single[f"{obs_id} step"]
     obs_eo, obs_osa = single[f"{obs_id} eo predict"], single[f"{obs_id} osa predict"]
     targets = [
-        ("Rendezvous-v0 step <= 1.5x CartPole-v1 step", env_us / cart, 1.5),
+        ("Rendezvous-v0 step <= 1.3x CartPole-v1 step", env_us / cart, 1.3),
         ("Rendezvous OSA predict <= 3x EO predict", osa / eo, 3.0),
         ("ObstacleAvoidance OSA predict <= 3x EO predict", obs_osa / obs_eo, 3.0),
         ('Rendezvous OSA predict / its step ("well under": <= 0.5)', osa / env_us, 0.5),
@@ -227,6 +304,12 @@ def main(argv: list[str] | None = None) -> None:
         Table("targets", ["target", "measured", "bound", "met"], target_rows),
     ]  # fmt: skip
     setup = f"best of {r} interleaved runs of {n} steps (vector envs: whole episodes)"
+    if old:
+        commit = subprocess.run(
+            ["git", "-C", args.old, "rev-parse", "--short=12", "HEAD"],
+            capture_output=True, text=True, check=False,
+        ).stdout.strip()  # fmt: skip
+        tables[0].notes.append(f"(old) = the code at {old_code} (commit {commit or '?'})")
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}"

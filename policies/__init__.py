@@ -15,6 +15,7 @@ from policies.scripted import (
     OSASuboptimalPolicy,
     ScriptedPolicy,
     make_policy,
+    register_policy,
 )
 
 __all__ = [
@@ -25,4 +26,5 @@ __all__ = [
     "OSASuboptimalPolicy",
     "ScriptedPolicy",
     "make_policy",
+    "register_policy",
 ]

@@ -28,14 +28,12 @@ V_v - V_hat_t across the line of sight (the rendezvous: V_v).
 
 from __future__ import annotations
 
-from typing import Any
-
 from policies.problems import TerminalProblem
 from policies.scripted import OSASuboptimalPolicy, ScriptedPolicy, register_policy
 from vision_guidance_env.camera import measurement_rows
 from vision_guidance_env.filters import ekf
 from vision_guidance_env.linalg3 import mul3, sym3, sym3_inverse
-from vision_guidance_env.ops import Ops
+from vision_guidance_env.ops import Ops, Real
 
 PERP_GAIN = 0.1
 """The ``perp`` heuristic's maneuver, a fraction of a_max."""
@@ -53,18 +51,10 @@ def _sandwich(p: tuple, w: tuple) -> tuple:
 
 
 class _InformationPolicy(OSASuboptimalPolicy):
-    """OSA's maneuver on another information measure (``information_weight``); the analytic
-    gradient only (the finite-difference test path is OSA's objective)."""
-
-    def __init__(self, env: Any, **kwargs: Any) -> None:
-        super().__init__(env, **kwargs)
-        if self.gradient != "analytic":
-            raise ValueError(
-                f"policy {self.name!r} has the analytic gradient only, got {self.gradient!r}"
-            )
+    """OSA's maneuver on another information measure (``information_weight``)."""
 
     def _values(
-        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Ops, s_osa: tuple | None
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Real, ops: Ops, s_osa: tuple | None
     ) -> tuple:
         """``(P^+, P^- - P^+, f_OSA)`` at Delta = 0: the update of P^- by a measurement at the
         predicted estimate (no innovation: only the covariance is used) and OSA's value
@@ -90,7 +80,7 @@ class AOptimalPolicy(_InformationPolicy):
     name = "aopt"
 
     def information_weight(
-        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Ops,
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Real, ops: Ops,
         s_osa: tuple | None = None,
     ) -> tuple | None:  # fmt: skip
         _, drop, f_osa = self._values(pred, cov, att, coeff, ops, s_osa)
@@ -106,7 +96,7 @@ class DOptimalPolicy(_InformationPolicy):
     name = "dopt"
 
     def information_weight(
-        self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Ops,
+        self, pred: tuple, cov: tuple, att: tuple, coeff: Real, ops: Ops,
         s_osa: tuple | None = None,
     ) -> tuple | None:  # fmt: skip
         updated, _, f_osa = self._values(pred, cov, att, coeff, ops, s_osa)

@@ -941,6 +941,12 @@ def check_plannable(name: str, mission: Any, moving_ok: bool = True) -> None:
         raise ValueError(f"policy {name!r} is written for {what}; the {m.name} mission is not")
 
 
+def _distinct(T: Array) -> Array:
+    """The distinct values of the times to go ``T`` ``(n,)`` [s], sorted; one value (a single
+    observation, a batch in step) without a sort."""
+    return T[:1] if (T == T[0]).all() else np.unique(T)
+
+
 class MultiStepPolicy(ScriptedPolicy):
     """Multi-step dual control to t_f (module docstring): EO plus the first block's Delta.
 
@@ -971,10 +977,6 @@ class MultiStepPolicy(ScriptedPolicy):
                 f"policy {self.name!r} predicts the information without process noise; the "
                 f"{self.mission.name} mission's process_noise must be 0 for it, got "
                 f"{self.mission.filter_q!r} [ft^2/s^3]"
-            )
-        if self.gradient != "analytic":
-            raise ValueError(
-                f"policy {self.name!r} has the analytic gradient only, got {self.gradient!r}"
             )
         self._plans: dict[float, Plan] = {}
         self._shifts: dict[tuple[float, float], tuple[Array, Array] | None] = {}
@@ -1090,7 +1092,7 @@ class MultiStepPolicy(ScriptedPolicy):
         incoming = self._state_in
         if incoming is not None and incoming[0].shape[0] != n:
             incoming = None  # not this batch's state (e.g. acceleration() inside predict)
-        times = T[:1] if (T == T[0]).all() else np.unique(T)  # one time to go: no sort
+        times = _distinct(T)
         for t in times:
             if times.size == 1:  # every row (one time to go): no gathers
                 rows, sel = np.arange(n), slice(None)
@@ -1144,8 +1146,7 @@ class MultiStepPolicy(ScriptedPolicy):
         known = previous[np.isfinite(previous)]
         if known.size == 0:
             return None, None, warm
-        # one earlier time to go (a single observation, a batch in step): no sort
-        olds = known[:1] if (known == known[0]).all() else np.unique(known)
+        olds = _distinct(known)  # the earlier decisions' times to go
         for t_old in olds:
             old = self.plan(float(t_old))
             if abs(float(t_old) - float(old.durations[0]) - T) > SHIFT_TOL * max(1.0, T):

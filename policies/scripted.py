@@ -21,7 +21,6 @@ from policies.problems import TerminalProblem, problem_of
 from vision_guidance_env import camera, guidance
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_relative_components
-from vision_guidance_env.layout import unpack_covariance
 from vision_guidance_env.missions.base import Mission, Range
 from vision_guidance_env.ops import ARRAY_OPS, FLOAT_OPS, Ops
 
@@ -52,7 +51,6 @@ class ScriptedPolicy:
     Args:
         env: a vision-guidance env (single or batched, wrappers allowed) or its mission; only
             the mission's static parameters are read.
-        gradient: ``"analytic"`` (eqs. 38-40) or ``"fd"`` (central differences, for tests).
         margin: extra radius [ft] of an avoidance geometry (the obstacle mission's collision
             cone's safety circle for the aiming point). 0 is the paper; a positive margin is
             the labelled ``*-margin`` variant.
@@ -64,21 +62,10 @@ class ScriptedPolicy:
     name = "scripted"
     osa = False
     extra_options: tuple[str, ...] = ()
-    """Keyword options of this law beyond ``gradient`` and ``margin`` (``make_policy``)."""
+    """Keyword options of this law beyond ``margin`` (``make_policy``)."""
 
-    def __init__(
-        self, env: gym.Env | Any, gradient: str = "analytic", margin: float = 0.0,
-        confidence: float = 0.0,
-    ) -> None:  # fmt: skip
+    def __init__(self, env: gym.Env | Any, margin: float = 0.0, confidence: float = 0.0) -> None:
         self.mission = m = mission_of(env)
-        if gradient not in ("analytic", "fd"):
-            raise ValueError(f"gradient must be 'analytic' or 'fd', got {gradient!r}")
-        if gradient == "fd" and m.filter.size != 3:
-            raise ValueError(
-                f"gradient='fd' (the test path) is written for the 3-state filter; the "
-                f"{m.name} mission's has {m.filter.size} states: use 'analytic'"
-            )
-        self.gradient = gradient
         self.margin = MARGIN_RANGE.check("margin", margin, what="")
         self.confidence = CONFIDENCE_RANGE.check("confidence", confidence, what="")
         self.layout = m.layout
@@ -201,25 +188,30 @@ class ScriptedPolicy:
             grad = guidance.osa_gradient_components(pred, p_pred, weight, att, m.sigma, d)
             m0, m1, m2 = m.mask3
             delta = (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
-        elif self.gradient == "fd":
-            delta = self._delta_fd(pred, p.covariance, att, T1, d, p.sx, p.sv)
-        else:  # Delta_a = (Lambda(T1) / (2 beta)) grad f on the controlled axes (eq. 32, 36)
-            coeff, scale = self._time_terms(T1, d, p.sx, p.sv)
-            weight = self.information_weight(pred, p.covariance, att, coeff, ops)
-            if weight is None:  # S_{k+1} = coeff P E P (eq. 36) enters the kernel as (coeff, E)
-                grad = guidance.osa_gradient_components(
-                    pred, p.covariance, None, att, m.sigma, d, coeff, m.mask3
-                )
-            else:
-                grad = guidance.osa_gradient_components(pred, p.covariance, weight, att, m.sigma, d)
-            m0, m1, m2 = m.mask3
-            delta = (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
+        else:
+            delta = self._osa_delta(pred, p.covariance, att, T1, d, p.sx, p.sv, ops)
         where = ops.where
         return (  # (eq. 23)
             a0 + where(expected, delta[0], 0.0),
             a1 + where(expected, delta[1], 0.0),
             a2 + where(expected, delta[2], 0.0),
         )
+
+    def _osa_delta(
+        self, pred: tuple, p6: tuple, att: tuple, T1: Any, d: Any, sx: Any, sv: Any, ops: Ops
+    ) -> tuple:
+        """Delta_a = (Lambda(T1) / (2 beta)) grad f on the controlled axes (eq. 32, 36) for a
+        stationary point: ``pred`` X_hat*^-_{k+1} [ft], ``p6`` P^-_{k+1} (6 entries, ``COV_INDEX``)
+        [ft^2], ``att`` L_c(t_{k+1}) row-major, ``T1`` and ``d`` [s]; components [ft/s^2]."""
+        m = self.mission
+        coeff, scale = self._time_terms(T1, d, sx, sv)
+        weight = self.information_weight(pred, p6, att, coeff, ops)
+        if weight is None:  # S_{k+1} = coeff P E P (eq. 36) enters the kernel as (coeff, E)
+            grad = guidance.osa_gradient_components(pred, p6, None, att, m.sigma, d, coeff, m.mask3)
+        else:
+            grad = guidance.osa_gradient_components(pred, p6, weight, att, m.sigma, d)
+        m0, m1, m2 = m.mask3
+        return (scale * grad[0] * m0, scale * grad[1] * m1, scale * grad[2] * m2)
 
     def information_weight(
         self, pred: tuple, cov: tuple, att: tuple, coeff: Any, ops: Ops,
@@ -248,33 +240,6 @@ class ScriptedPolicy:
                     self._time_cache.clear()
                 self._time_cache[key] = terms
         return terms
-
-    def _delta_fd(
-        self, pred: tuple, p6: tuple, att: tuple, T1: Any, d: Any, sx: Any, sv: Any
-    ) -> tuple:
-        """Delta_a with a central-difference gradient, one filter at a time (the test path)."""
-        n = int(np.size(pred[0]))
-
-        def rows(values: tuple) -> Array:
-            return np.stack([np.broadcast_to(np.asarray(v, float), (n,)) for v in values], -1)
-
-        P = unpack_covariance(rows(tuple(p6)))
-        L, x = rows(att).reshape(n, 3, 3), rows(pred)
-        T1a, da = rows((T1,))[:, 0], rows((d,))[:, 0]
-        sxa, sva = rows((sx,))[:, 0], rows((sv,))[:, 0]
-        m = self.mission
-        out = np.stack(
-            [
-                guidance.osa_delta_a(
-                    x[i], P[i], L[i], T1a[i], float(da[i]), float(sxa[i]), float(sva[i]),
-                    m.sigma, m.axis_mask, gradient="fd",
-                )
-                for i in range(n)
-            ]
-        )  # fmt: skip
-        if isinstance(pred[0], float):
-            return tuple(float(v) for v in out[0])
-        return tuple(out[:, i] for i in range(3))
 
     def _next_attitude(
         self, ops: Ops, boresight: tuple, gimbal: Any, gimbal_ok: Any, velocity_next: tuple
@@ -363,7 +328,7 @@ README's Pareto table that meets the paper scenario's aim)."""
 CC_BASES = ("eo", "osa")
 """The laws with a chance-constrained ``-cc`` variant."""
 
-POLICY_NAMES: tuple[str, ...] = ("eo", "osa", "eo-margin", "osa-margin", "eo-cc", "osa-cc")
+POLICY_NAMES: list[str] = ["eo", "osa", "eo-margin", "osa-margin", "eo-cc", "osa-cc"]
 """Every law's name (with its ``-margin`` variant, and ``-cc`` for ``CC_BASES``), in
 registration order."""
 
@@ -371,12 +336,12 @@ registration order."""
 def register_policy(name: str, policy: type[ScriptedPolicy]) -> None:
     """Make ``make_policy(name)`` (and ``name-margin``) build ``policy``: the one line a new
     law's file adds."""
-    global POLICY_NAMES
     if "-" in name or name in POLICIES:
         raise ValueError(f"policy name {name!r} is taken or has a '-'")
     POLICIES[name] = policy
     bases = list(POLICIES)
-    POLICY_NAMES = (*bases, *(f"{b}-margin" for b in bases), *(f"{b}-cc" for b in CC_BASES))
+    # in place: every module that imported the list sees the new law
+    POLICY_NAMES[:] = [*bases, *(f"{b}-margin" for b in bases), *(f"{b}-cc" for b in CC_BASES)]
 
 
 def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
@@ -395,7 +360,7 @@ def make_policy(name: str, env: gym.Env | Any, **kwargs: Any) -> ScriptedPolicy:
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; choose from {list(POLICY_NAMES)}")
     cc = ("confidence",) if base in CC_BASES else ()  # the chance cone: eo and osa only
-    allowed = ("gradient", "margin", *cc, *POLICIES[base].extra_options)
+    allowed = ("margin", *cc, *POLICIES[base].extra_options)
     unknown = sorted(set(kwargs) - set(allowed))
     if unknown:
         raise ValueError(

@@ -9,10 +9,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from policies.scripted import OSASuboptimalPolicy
+from vision_guidance_env.camera import hbar, inv2, project, to_camera
 from vision_guidance_env.guidance import (
     collision_cone_components,
     lq_gains,
+    lq_lambda,
+    osa_gradient_components,
+    osa_s,
+    osa_scale,
 )
+from vision_guidance_env.layout import COV_INDEX, unpack_covariance
 from vision_guidance_env.ops import ARRAY_OPS
 
 Array = NDArray[np.float64]
@@ -182,3 +189,198 @@ def collision_cone(
         ARRAY_OPS,
     )
     return np.asarray(critical), np.stack(np.broadcast_arrays(*aim), axis=-1)
+
+
+# --------------------------------------------------------------------------------------------
+# The one-step-ahead maneuver in matrix form, and with a finite-difference gradient
+# --------------------------------------------------------------------------------------------
+def osa_weight(P: Array, T1: ArrayLike, sx: float, sv: float, axis_mask: ArrayLike) -> Array:
+    """Scalar form S_{k+1} = (s / Lambda(T1)) P E P (eq. 36), shape ``(..., 3, 3)``.
+
+    Args:
+        P: predicted position covariance P^-_{k+1}, shape ``(..., 3, 3)`` [ft^2].
+        T1: time to go after the step, shape ``(...)`` or scalar [s].
+        axis_mask: diagonal of E, shape ``(3,)`` (1 on controlled axes).
+    """
+    T1a = np.asarray(T1, dtype=float)
+    coeff = np.asarray(osa_s(T1a, sx, sv) / lq_lambda(T1a, sx, sv))
+    pe = P * np.asarray(axis_mask, dtype=float)  # P E
+    return np.asarray(coeff[..., None, None] * (pe @ P))
+
+
+def _osa_terms(
+    pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float
+) -> tuple[Array, Array, Array, Array, Array]:
+    xc = to_camera(attitude, pred_estimate)
+    hb = hbar(project(xc))  # (..., 2, 3)
+    pc = attitude @ P @ np.swapaxes(attitude, -1, -2)  # Pc = L_c P L_c^T
+    sc = attitude @ S @ np.swapaxes(attitude, -1, -2)  # Sc = L_c S L_c^T
+    hbt = np.swapaxes(hb, -1, -2)
+    gamma = hb @ pc @ hbt  # Gamma = Hbar Pc Hbar^T + sigma^2 I
+    gamma[..., 0, 0] += sigma**2
+    gamma[..., 1, 1] += sigma**2
+    return xc, hb, pc, sc, gamma
+
+
+def osa_objective(pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float) -> Array:
+    """Expected cost decrease of the next update, f = tr[Sc Hbar^T Gamma^-1 Hbar] (eq. 30, 38).
+
+    Equal to tr[S H^T (H P H^T + R)^-1 H] because the 1/Xc factors cancel when R uses the
+    predicted depth.
+
+    Args:
+        pred_estimate: X_hat^-_{k+1}(Delta_a), shape ``(..., 3)`` [ft].
+        P: P^-_{k+1}, shape ``(..., 3, 3)`` [ft^2].
+        S: S_{k+1}, shape ``(..., 3, 3)``.
+        attitude: L_c(t_{k+1}), shape ``(..., 3, 3)``.
+        sigma: image noise scale.
+
+    Returns:
+        f, shape ``(...)``.
+    """
+    _, hb, _, sc, gamma = _osa_terms(pred_estimate, P, S, attitude, sigma)
+    m = sc @ np.swapaxes(hb, -1, -2) @ inv2(gamma) @ hb
+    return np.trace(m, axis1=-2, axis2=-1)
+
+
+def _entries(M: Array) -> tuple:
+    """The 6 entries of symmetric ``(..., 3, 3)`` matrices in ``COV_INDEX`` order."""
+    return tuple(M[..., i, j] for i, j in COV_INDEX)
+
+
+def osa_gradient(
+    pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float, d: ArrayLike
+) -> Array:
+    """Analytic gradient of f with respect to Delta_a (eqs. 38-40, corrected), on arrays.
+
+    X_hat^-(Delta_a) = X_hat*^- - (d^2/2) Delta_a, so with dHbar_i = d^2/(2 Xc) [Hbar L_c e_i,
+    0, 0] and dGamma_i = dHbar_i Pc Hbar^T + Hbar Pc dHbar_i^T:
+    df/dDelta_a_i = 2 tr[Sc Hbar^T Gamma^-1 dHbar_i] - tr[Hbar Sc Hbar^T Gamma^-1 dGamma_i
+    Gamma^-1]. Writing dHbar_i = v_i e_1^T, both traces reduce to vector products:
+    grad = (d^2 / Xc) (Hbar L_c)^T (Gamma^-1 Hbar Sc e_1 - Q Hbar Pc e_1),
+    Q = Gamma^-1 Hbar Sc Hbar^T Gamma^-1. L_c is held fixed. Computed by
+    ``osa_gradient_components``.
+
+    Returns:
+        grad f, shape ``(..., 3)`` [1/(ft/s^2) units of f].
+    """
+    x = np.moveaxis(np.asarray(pred_estimate, dtype=float), -1, 0)
+    L = np.asarray(attitude, dtype=float)
+    att = tuple(L[..., i, j] for i in range(3) for j in range(3))
+    grad = osa_gradient_components(
+        tuple(x),
+        _entries(np.asarray(P, float)),
+        _entries(np.asarray(S, float)),
+        att,
+        sigma,
+        np.asarray(d, dtype=float),
+    )
+    return np.stack(np.broadcast_arrays(*grad), axis=-1)
+
+
+def osa_gradient_fd(
+    pred_estimate: Array,
+    P: Array,
+    S: Array,
+    attitude: Array,
+    sigma: float,
+    d: float,
+    step: float | None = None,
+) -> Array:
+    """Central finite-difference gradient of f (test path for ``osa_gradient``), one filter.
+
+    Args:
+        step: perturbation of Delta_a [ft/s^2]; ``None`` scales it to the geometry,
+            2e-5 |Xc| / d^2 (a relative perturbation of the predicted position of 1e-5).
+
+    Returns:
+        grad f, shape ``(3,)``.
+    """
+    if step is None:
+        depth = abs(float(to_camera(attitude, pred_estimate)[..., 0]))
+        step = 2e-5 * max(depth, 1.0) / (d * d)
+    grad = np.empty(3)
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = step
+        plus = osa_objective(pred_estimate - 0.5 * d * d * e, P, S, attitude, sigma)
+        minus = osa_objective(pred_estimate + 0.5 * d * d * e, P, S, attitude, sigma)
+        grad[i] = (plus - minus) / (2.0 * step)
+    return grad
+
+
+def osa_delta_a(
+    pred_estimate: Array,
+    P: Array,
+    attitude: Array,
+    T1: ArrayLike,
+    d: float,
+    sx: float,
+    sv: float,
+    sigma: float,
+    axis_mask: ArrayLike = (1.0, 1.0, 1.0),
+    gradient: str = "analytic",
+) -> Array:
+    """OSA extra maneuver Delta_a = 1/2 B_{k+1}^-1 grad f |_{Delta_a=0} (eq. 32, 36-38).
+
+    Per controlled axis Delta_a = (Lambda(T1) / (2 beta)) df/dDelta_a; zero on uncontrolled
+    axes. The caller sets it to zero where no measurement is expected at t_{k+1}. At the last
+    step T1 = 0, so s = 0 and Delta_a = 0.
+
+    Args:
+        pred_estimate: X_hat*^-_{k+1}, the prediction under the EO acceleration, ``(..., 3)``.
+        P: P^-_{k+1} = P_k, shape ``(..., 3, 3)`` [ft^2].
+        attitude: L_c(t_{k+1}), shape ``(..., 3, 3)``.
+        T1: t_f - t_{k+1} >= 0, shape ``(...)`` or scalar [s].
+        d: step [s].
+        sx, sv: terminal weights.
+        sigma: image noise scale.
+        axis_mask: diagonal of E (1 on controlled axes).
+        gradient: ``"analytic"`` or ``"fd"`` (central differences; one filter only).
+
+    Returns:
+        Delta_a, shape ``(..., 3)`` [ft/s^2].
+    """
+    mask = np.asarray(axis_mask, dtype=float)
+    T1a = np.maximum(np.asarray(T1, dtype=float), 0.0)
+    S = osa_weight(P, T1a, sx, sv, mask)  # (eq. 36)
+    if gradient == "analytic":
+        grad = osa_gradient(pred_estimate, P, S, attitude, sigma, d)
+    elif gradient == "fd":
+        grad = osa_gradient_fd(pred_estimate, P, S, attitude, sigma, d)
+    else:
+        raise ValueError(f"gradient must be 'analytic' or 'fd', got {gradient!r}")
+    scale = np.asarray(osa_scale(T1a, d, sx, sv))  # (eq. 32, 36)
+    return scale[..., None] * grad * mask
+
+
+class FiniteDifferenceOSA(OSASuboptimalPolicy):
+    """The OSA law with Delta_a from ``osa_delta_a(gradient="fd")``: central differences of
+    the matrix objective, one filter at a time, in place of the analytic kernel (3-state
+    filter only)."""
+
+    def _osa_delta(
+        self, pred: tuple, p6: tuple, att: tuple, T1: Any, d: Any, sx: Any, sv: Any, ops: Any
+    ) -> tuple:
+        n = int(np.size(pred[0]))
+
+        def rows(values: tuple) -> Array:
+            return np.stack([np.broadcast_to(np.asarray(v, float), (n,)) for v in values], -1)
+
+        P = unpack_covariance(rows(tuple(p6)))
+        L, x = rows(att).reshape(n, 3, 3), rows(pred)
+        T1a, da = rows((T1,))[:, 0], rows((d,))[:, 0]
+        sxa, sva = rows((sx,))[:, 0], rows((sv,))[:, 0]
+        m = self.mission
+        out = np.stack(
+            [
+                osa_delta_a(
+                    x[i], P[i], L[i], T1a[i], float(da[i]), float(sxa[i]), float(sva[i]),
+                    m.sigma, m.axis_mask, gradient="fd",
+                )
+                for i in range(n)
+            ]
+        )  # fmt: skip
+        if isinstance(pred[0], float):
+            return tuple(float(v) for v in out[0])
+        return tuple(out[:, i] for i in range(3))

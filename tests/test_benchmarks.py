@@ -82,6 +82,23 @@ def test_benchmark_script_runs_and_prints_its_tables(capsys) -> None:
             assert (met == "yes") == (value >= limit if ">=" in name else value <= limit), name
 
 
+def test_the_step_benchmark_times_older_code_beside_the_current(capsys) -> None:
+    """``--old PATH``: the older code's rows (this checkout standing in for it), each with
+    its ratio to this run's CartPole-v1, and the note naming the code timed."""
+    from bench_step import main, old_names
+
+    root = Path(__file__).resolve().parents[1]
+    main(["--steps", "200", "--repeats", "1", "--sizes", "2", "--old", str(root)])
+    out = capsys.readouterr().out
+    single, vector, _ = _printed_tables(out)
+    (cart,) = [row[1] for row in single.rows if row[0] == "CartPole-v1 step"]
+    old = {row[0]: row for row in [*single.rows, *vector.rows] if row[0].endswith(" (old)")}
+    assert set(old) == {f"{name} (old)" for name in old_names([2])}
+    for name, time, ratio in (row for row in single.rows if row[0] in old):
+        _assert_quotient(ratio, time, cart, name)
+    assert f"(old) = the code at {root} (commit " in out
+
+
 def _printed_tables(out: str) -> list[Table]:
     """Every markdown table printed in ``out``, in order."""
     blocks: list[list[str]] = []

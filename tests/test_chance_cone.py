@@ -16,6 +16,7 @@ from policies import POLICY_NAMES, make_policy
 from policies.scripted import CC_CONFIDENCE
 from tests.cli_runner import run_cli
 from tests.extras import needs_plot
+from train import pareto
 from train.evaluate import run_batch
 from vision_guidance_env import guidance
 from vision_guidance_env.ops import ARRAY_OPS, FLOAT_OPS
@@ -143,7 +144,7 @@ def test_the_pareto_command_writes_its_table_and_figure(tmp_path: Path) -> None:
     rows = list(csv.DictReader((out / "pareto.csv").open()))
     families = {r["family"] for r in rows}
     assert families == {"paper law", "eo-margin", "osa-margin", "eo-cc", "osa-cc"}
-    assert len(rows) == 2 * 2 * (1 + 7 + 11)
+    assert len(rows) == len(pareto.SCENARIOS) * len(pareto.settings())  # each cell once
     assert {r["filter"] for r in rows} == {"ekf"}
     assert "| eo-cc | 0 | 10 |" in done.stdout  # EO's family, as a table
     other = run_cli("pareto", "--episodes", "2", "--filter", "iekf", "--out", str(tmp_path / "i"),

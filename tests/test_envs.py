@@ -517,3 +517,22 @@ def test_the_velocity_camera_check_uses_the_start_velocity_the_mission_gives() -
     np.testing.assert_allclose(env.unwrapped.truth().velocity, [10.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="must have a norm >= 0.001"):
         gym.make(RDV, camera="velocity", initial_velocity=[0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("used", [0, 1, 5, 8])
+def test_the_noise_stream_gives_back_what_an_episode_did_not_use(used: int) -> None:
+    """A block holds the draws per-step calls would give, in their order; after ``used``
+    steps of it the generator is given back to where those per-step calls leave it."""
+    from vision_guidance_env.noise import BLOCK, NoiseStream
+
+    rng, per_step = np.random.default_rng(3), np.random.default_rng(3)
+    stream = NoiseStream(rng, n_points=2, dt=0.1)
+    block = stream.block(0.85)  # 8 whole steps remain
+    assert block.shape == (8, 2, 2)
+    np.testing.assert_array_equal(
+        block[:used].reshape(used, 2, 2),
+        np.array([per_step.standard_normal((2, 2)) for _ in range(used)]).reshape(used, 2, 2),
+    )
+    stream.give_back(used)
+    assert rng.standard_normal() == per_step.standard_normal()
+    assert len(stream.block(1e6)) == BLOCK and len(stream.block(0.05)) == 1

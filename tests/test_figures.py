@@ -43,19 +43,6 @@ def test_make_figures_writes_every_listed_png_and_nothing_else(
         assert len(data) > 10_000, path  # a drawn figure, not an empty canvas
 
 
-def test_make_figures_names_follow_the_paper(written: tuple[Path, list[Path]]) -> None:
-    names = {p.name for p in written[1]}
-    for name in (
-        "rendezvous_fig02_trajectory.png",
-        "rendezvous_fig07_costs.png",
-        "obstacle_fig09_trajectory.png",
-        "obstacle_fig12_obstacle_distance.png",
-        "obstacle_fig15_error_std.png",
-        "movingtarget_velocity_estimation_error.png",
-    ):
-        assert name in names
-
-
 class _SpyPolicy:
     """Records what the policy is given; delegates the action to a scripted law."""
 

@@ -590,6 +590,7 @@ def test_the_consistency_command_writes_every_missions_filters(tmp_path) -> None
     import csv
 
     from tests.cli_runner import run_cli
+    from train import consistency
 
     out = tmp_path / "c"
     done = run_cli("consistency", "--episodes", "2", "--out", str(out), cwd=tmp_path, timeout=300)
@@ -599,7 +600,7 @@ def test_the_consistency_command_writes_every_missions_filters(tmp_path) -> None
     assert cells == {(e, f) for e in (RDV, OBS) for f in ("ekf", "idp", "iekf", "bank")} | {
         (MT, "ekf"), (MT, "idp"), (MT, "iekf"),
     }  # fmt: skip
-    assert len(rows) == 11 * 2 * 2
+    assert len(rows) == len(cells) * len(consistency.SCENARIOS) * len(consistency.POLICIES)
     assert (out / "consistency.png").stat().st_size > 10_000
     text = (out / "consistency.md").read_text()
     assert "| MovingTarget-v0 | random | iekf | osa |" in text

@@ -20,7 +20,12 @@ from tests.guidance_reference import (
     lq_accel,
     lq_accel_matrix,
     osa_b_matrix,
+    osa_delta_a,
+    osa_gradient,
+    osa_gradient_fd,
+    osa_objective,
     osa_s_matrix,
+    osa_weight,
     osa_weight_components,
     state_transition,
 )
@@ -31,13 +36,8 @@ from vision_guidance_env.guidance import (
     lq_gains,
     lq_lambda,
     osa_beta,
-    osa_delta_a,
-    osa_gradient,
     osa_gradient_components,
-    osa_gradient_fd,
-    osa_objective,
     osa_s,
-    osa_weight,
 )
 from vision_guidance_env.ops import ARRAY_OPS, FLOAT_OPS
 

@@ -234,6 +234,6 @@ def _full(p: tuple) -> np.ndarray:
     return np.array([[a, b, c], [b, d, e], [c, e, f]])
 
 
-def test_information_laws_have_the_analytic_gradient_only() -> None:
-    with pytest.raises(ValueError, match="analytic gradient only"):
+def test_information_laws_take_no_gradient_option() -> None:
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['gradient'\] of policy 'dopt'"):
         make_policy("dopt", gym.make(RDV), gradient="fd")

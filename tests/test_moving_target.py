@@ -158,7 +158,7 @@ def test_osa_gradient_with_the_six_state_weight_equals_finite_differences(seed: 
     L = attitude_from_boresight(X + rng.normal(size=3))
     Pxx, Sxx = unpack_covariance(np.array(pxx)), unpack_covariance(np.array(sxx))
     grad = guidance.osa_gradient_components(tuple(X), pxx, sxx, tuple(L.ravel()), sigma, d)
-    fd = guidance.osa_gradient_fd(X, Pxx, Sxx, L, sigma, d, step=1e-5)
+    fd = reference.osa_gradient_fd(X, Pxx, Sxx, L, sigma, d, step=1e-5)
     np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-9 * np.abs(fd).max())
     assert np.abs(fd).max() > 0.0
 
@@ -227,7 +227,7 @@ def test_osa_maneuver_from_an_observation_equals_the_matrix_forms(steps: int) ->
     gram = reference.gramian(T1, np.eye(3))
     W = phi.T @ s_f @ gram @ s_f @ np.linalg.inv(np.eye(6) + gram @ s_f) @ phi  # (eq. 29)
     S_xx = (P_pred @ W @ P_pred)[:3, :3]
-    grad = guidance.osa_gradient_fd(x_pred[:3], P_pred[:3, :3], S_xx, np.eye(3), m.sigma, d)
+    grad = reference.osa_gradient_fd(x_pred[:3], P_pred[:3, :3], S_xx, np.eye(3), m.sigma, d)
     delta = 0.5 * np.linalg.solve(B, grad)  # (eq. 32)
     got = osa.acceleration(obs[None, :].astype(float))[0] - a_eo
     assert np.abs(P[:3, 3:]).max() > 1e-3  # the cross-covariances take part

@@ -415,7 +415,7 @@ def test_registered_and_refused_where_it_does_not_apply() -> None:
         "obstacle_avoidance mission is not",
     ):
         make_policy("msa_net", gym.make("VisionGuidance/ObstacleAvoidance-v0"))
-    with pytest.raises(ValueError, match="analytic gradient only"):
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['gradient'\] of policy 'msa'"):
         make_policy("msa", gym.make(RDV), gradient="fd")
 
 

@@ -10,7 +10,6 @@ import vision_guidance_env  # noqa: F401
 from policies import EstimatedOptimalPolicy, OSASuboptimalPolicy, make_policy
 from tests import guidance_reference as reference
 from tests.extras import needs_train
-from vision_guidance_env import guidance
 from vision_guidance_env.layout import unpack_covariance
 
 RDV = "VisionGuidance/Rendezvous-v0"
@@ -122,7 +121,7 @@ def test_osa_analytic_equals_finite_difference_policy() -> None:
         env = gym.make(env_id)
         obs = collect_observations(env_id, 30, seed=5)
         analytic = OSASuboptimalPolicy(env).acceleration(obs.astype(float))
-        fd = OSASuboptimalPolicy(env, gradient="fd").acceleration(obs.astype(float))
+        fd = reference.FiniteDifferenceOSA(env).acceleration(obs.astype(float))
         np.testing.assert_allclose(analytic, fd, rtol=1e-6, atol=1e-8)
 
 
@@ -151,7 +150,7 @@ def test_osa_delta_a_matches_eq32_by_hand() -> None:
         pred = est - vel * d - 0.5 * d * d * a_eo
         S = reference.osa_s_matrix(P, T - d, np.diag([100.0] * 3 + [10.0] * 3), np.eye(3))
         B = reference.osa_b_matrix(T - d, d, np.diag([100.0] * 3 + [10.0] * 3), np.eye(3))
-        grad = guidance.osa_gradient_fd(pred, P, S, np.eye(3), 1.0, d, step=1e-5)
+        grad = reference.osa_gradient_fd(pred, P, S, np.eye(3), 1.0, d, step=1e-5)
         np.testing.assert_allclose(a_osa - a_eo, 0.5 * np.linalg.solve(B, grad), rtol=1e-4)
 
 
@@ -190,8 +189,8 @@ def test_bad_policy_inputs() -> None:
     env = gym.make(RDV)
     with pytest.raises(ValueError, match="unknown policy 'lqr'"):
         make_policy("lqr", env)
-    with pytest.raises(ValueError, match="gradient must be"):
-        OSASuboptimalPolicy(env, gradient="exact")
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['gradient'\] of policy 'osa'"):
+        make_policy("osa", env, gradient="fd")
     with pytest.raises(ValueError, match=r"observation must have shape \(17,\)"):
         EstimatedOptimalPolicy(env).predict(np.zeros(5))
     with pytest.raises(TypeError, match="vision-guidance env"):
@@ -251,8 +250,7 @@ def test_obstacle_mission_noise_free_eo_cuts_slightly_inside_the_circle() -> Non
         ({"margin": -1.0}, r"margin must be in \[0, 1000\] \[ft\] \(its valid range\), got -1.0"),
         ({"margin": float("nan")}, r"margin must be in \[0, 1000\]"),
         ({"margin": 1e300}, r"margin must be in \[0, 1000\]"),
-        ({"gradient": "x"}, r"gradient must be 'analytic' or 'fd', got 'x'"),
-        ({"foo": 1}, r"unknown option\(s\) \['foo'\] of policy 'eo'; allowed: gradient, margin"),
+        ({"foo": 1}, r"unknown option\(s\) \['foo'\] of policy 'eo'; allowed: margin, confidence"),
     ],
 )
 def test_bad_policy_options_are_refused_naming_them(kwargs: dict, pattern: str) -> None:

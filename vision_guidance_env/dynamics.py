@@ -9,12 +9,11 @@ or arrays of one shape) and compute the same expressions in the same order.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vision_guidance_env.ops import Ops
+from vision_guidance_env.ops import Ops, Real
 
 Array = NDArray[np.float64]
 
@@ -74,7 +73,7 @@ def transition_matrices(dt: float) -> tuple[Array, Array]:
 
 
 def propagate_vehicle_components(
-    position: Sequence, velocity: Sequence, accel: Sequence, dt: float
+    position: Sequence, velocity: Sequence, accel: Sequence, dt: Real
 ) -> tuple[list, list]:
     """``propagate_vehicle`` on the three components of each vector (eq. 1, 9).
 
@@ -101,7 +100,7 @@ def propagate_vehicle_components(
 
 
 def propagate_relative_components(
-    rel_position: Sequence, vehicle_velocity: Sequence, accel: Sequence, dt: float
+    rel_position: Sequence, vehicle_velocity: Sequence, accel: Sequence, dt: Real
 ) -> list:
     """``propagate_relative_position`` on the three components of each vector (eq. 3, 9).
 
@@ -120,7 +119,7 @@ CLOSEST_APPROACH_FRACTIONS = tuple(k / 8.0 for k in range(9))
 
 
 def closest_approach_components(
-    start: Sequence, velocity: Sequence, accel: Sequence, dt: Any, points: Sequence,
+    start: Sequence, velocity: Sequence, accel: Sequence, dt: Real, points: Sequence,
     best: Sequence, ops: Ops,
 ) -> list:  # fmt: skip
     """Squared closest approach to each point along one step's exact path (eq. 9), sampled at

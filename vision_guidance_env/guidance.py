@@ -2,9 +2,9 @@
 
 The finite-horizon LQ terminal law (estimated optimal, EO) in closed form and its sampled
 (zero-order-hold) bound, the one-step-ahead (OSA) suboptimal extra maneuver with its analytic
-gradient, and the 3-D collision cone with its aiming point; the matrix forms the tests check
-them against are in ``tests/guidance_reference.py``. A time to go ``T`` [s] may be a float or
-an array of the batch shape.
+gradient, and the 3-D collision cone with its aiming point; the matrix forms and the
+finite-difference gradient the tests check them against are in ``tests/guidance_reference.py``.
+A time to go ``T`` [s] may be a float or an array of the batch shape.
 
 Notation follows the paper: terminal weight S_f = diag(sx I, sv I), control weight B (I
 for the rendezvous; diag(inf, 1, 1) in the obstacle mission, i.e. an axis mask E = diag(0,1,1)),
@@ -19,14 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vision_guidance_env.camera import (
-    hbar,
-    innovation_terms,
-    inv2,
-    project,
-    to_camera,
-)
-from vision_guidance_env.layout import COV_INDEX
+from vision_guidance_env.camera import innovation_terms
 from vision_guidance_env.linalg3 import mul3, sym3
 from vision_guidance_env.ops import Ops, Real
 
@@ -66,7 +59,7 @@ def lq_gains(T: Real, sx: Real, sv: Real) -> tuple[Real, Real]:
 # --------------------------------------------------------------------------------------------
 # One-step-ahead suboptimal law
 # --------------------------------------------------------------------------------------------
-def osa_beta(T1: Real, d: Real, sx: Real, sv: Real, lam: Any = None) -> Real:
+def osa_beta(T1: Real, d: Real, sx: Real, sv: Real, lam: Real | None = None) -> Real:
     """beta_{k+1} of the scalar form B_{k+1} = (beta / Lambda(T1)) I (eq. 36-37).
 
     beta = Lambda(T1) d + sx d^2 (T1 + d/2)^2 + sx sv d^2 T1 (T1^2/3 + T1 d/2 + d^2/4)
@@ -91,7 +84,7 @@ def osa_s(T1: Real, sx: Real, sv: Real) -> Real:
     return sx**2 * T1**3 / 3.0 * (1.0 + sv * T1 / 4.0)  # (eq. 37)
 
 
-def osa_scale(T1: Real, d: Real, sx: Real, sv: Real, lam: Any = None) -> Real:
+def osa_scale(T1: Real, d: Real, sx: Real, sv: Real, lam: Real | None = None) -> Real:
     """Lambda(T1) / (2 beta): Delta_a per unit of grad f on a controlled axis (eq. 32, 36).
 
     0 where the step d is 0 (beta = 0: an episode that has ended has no next measurement).
@@ -105,63 +98,14 @@ def osa_scale(T1: Real, d: Real, sx: Real, sv: Real, lam: Any = None) -> Real:
     return lam / (2.0 * beta) if beta > 0.0 else 0.0
 
 
-def osa_weight(P: Array, T1: ArrayLike, sx: float, sv: float, axis_mask: ArrayLike) -> Array:
-    """Scalar form S_{k+1} = (s / Lambda(T1)) P E P (eq. 36), shape ``(..., 3, 3)``.
-
-    Args:
-        P: predicted position covariance P^-_{k+1}, shape ``(..., 3, 3)`` [ft^2].
-        T1: time to go after the step, shape ``(...)`` or scalar [s].
-        axis_mask: diagonal of E, shape ``(3,)`` (1 on controlled axes).
-    """
-    T1a = np.asarray(T1, dtype=float)
-    coeff = np.asarray(osa_s(T1a, sx, sv) / lq_lambda(T1a, sx, sv))
-    pe = P * np.asarray(axis_mask, dtype=float)  # P E
-    return np.asarray(coeff[..., None, None] * (pe @ P))
-
-
-def _osa_terms(
-    pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float
-) -> tuple[Array, Array, Array, Array, Array]:
-    xc = to_camera(attitude, pred_estimate)
-    hb = hbar(project(xc))  # (..., 2, 3)
-    pc = attitude @ P @ np.swapaxes(attitude, -1, -2)  # Pc = L_c P L_c^T
-    sc = attitude @ S @ np.swapaxes(attitude, -1, -2)  # Sc = L_c S L_c^T
-    hbt = np.swapaxes(hb, -1, -2)
-    gamma = hb @ pc @ hbt  # Gamma = Hbar Pc Hbar^T + sigma^2 I
-    gamma[..., 0, 0] += sigma**2
-    gamma[..., 1, 1] += sigma**2
-    return xc, hb, pc, sc, gamma
-
-
-def osa_objective(pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float) -> Array:
-    """Expected cost decrease of the next update, f = tr[Sc Hbar^T Gamma^-1 Hbar] (eq. 30, 38).
-
-    Equal to tr[S H^T (H P H^T + R)^-1 H] because the 1/Xc factors cancel when R uses the
-    predicted depth.
-
-    Args:
-        pred_estimate: X_hat^-_{k+1}(Delta_a), shape ``(..., 3)`` [ft].
-        P: P^-_{k+1}, shape ``(..., 3, 3)`` [ft^2].
-        S: S_{k+1}, shape ``(..., 3, 3)``.
-        attitude: L_c(t_{k+1}), shape ``(..., 3, 3)``.
-        sigma: image noise scale.
-
-    Returns:
-        f, shape ``(...)``.
-    """
-    _, hb, _, sc, gamma = _osa_terms(pred_estimate, P, S, attitude, sigma)
-    m = sc @ np.swapaxes(hb, -1, -2) @ inv2(gamma) @ hb
-    return np.trace(m, axis1=-2, axis2=-1)
-
-
 def osa_gradient_components(
     x: Sequence,
     p: Sequence,
     w: Sequence | None,
     att: Sequence,
     sigma: float,
-    d: Any,
-    coeff: Any = None,
+    d: Real,
+    coeff: Real | None = None,
     mask: Sequence | None = None,
 ) -> tuple:
     """Analytic OSA gradient (eqs. 38-40, corrected) entry by entry: the fast kernel.
@@ -170,7 +114,8 @@ def osa_gradient_components(
     (2 x 3) and l = the boresight (first row of L_c), the camera-frame products reduce to
     Hbar Pc Hbar^T = M P M^T, Hbar Pc e_1 = M P l, Hbar Sc Hbar^T = M S M^T,
     Hbar Sc e_1 = M S l, and grad = (d^2 / Xc) M^T (Gamma^-1 M S l - Q M P l) with
-    Gamma = M P M^T + sigma^2 I and Q = Gamma^-1 M S M^T Gamma^-1 (see ``osa_gradient``).
+    Gamma = M P M^T + sigma^2 I and Q = Gamma^-1 M S M^T Gamma^-1 (the matrix form's derivation:
+    ``osa_gradient`` in ``tests/guidance_reference.py``).
     S enters only through V = S M^T; for the OSA weight S = coeff P E P (eq. 36) that is
     V = coeff P E U with U = P M^T, cheaper than forming S.
 
@@ -232,117 +177,6 @@ def osa_gradient_components(
     return (k * (m10 * u1 + m20 * u2), k * (m11 * u1 + m21 * u2), k * (m12 * u1 + m22 * u2))
 
 
-def _entries(M: Array) -> tuple:
-    """The 6 entries of symmetric ``(..., 3, 3)`` matrices in ``COV_INDEX`` order."""
-    return tuple(M[..., i, j] for i, j in COV_INDEX)
-
-
-def osa_gradient(
-    pred_estimate: Array, P: Array, S: Array, attitude: Array, sigma: float, d: ArrayLike
-) -> Array:
-    """Analytic gradient of f with respect to Delta_a (eqs. 38-40, corrected), on arrays.
-
-    X_hat^-(Delta_a) = X_hat*^- - (d^2/2) Delta_a, so with dHbar_i = d^2/(2 Xc) [Hbar L_c e_i,
-    0, 0] and dGamma_i = dHbar_i Pc Hbar^T + Hbar Pc dHbar_i^T:
-    df/dDelta_a_i = 2 tr[Sc Hbar^T Gamma^-1 dHbar_i] - tr[Hbar Sc Hbar^T Gamma^-1 dGamma_i
-    Gamma^-1]. Writing dHbar_i = v_i e_1^T, both traces reduce to vector products:
-    grad = (d^2 / Xc) (Hbar L_c)^T (Gamma^-1 Hbar Sc e_1 - Q Hbar Pc e_1),
-    Q = Gamma^-1 Hbar Sc Hbar^T Gamma^-1. L_c is held fixed. Computed by
-    ``osa_gradient_components``.
-
-    Returns:
-        grad f, shape ``(..., 3)`` [1/(ft/s^2) units of f].
-    """
-    x = np.moveaxis(np.asarray(pred_estimate, dtype=float), -1, 0)
-    L = np.asarray(attitude, dtype=float)
-    att = tuple(L[..., i, j] for i in range(3) for j in range(3))
-    grad = osa_gradient_components(
-        tuple(x),
-        _entries(np.asarray(P, float)),
-        _entries(np.asarray(S, float)),
-        att,
-        sigma,
-        np.asarray(d, dtype=float),
-    )
-    return np.stack(np.broadcast_arrays(*grad), axis=-1)
-
-
-def osa_gradient_fd(
-    pred_estimate: Array,
-    P: Array,
-    S: Array,
-    attitude: Array,
-    sigma: float,
-    d: float,
-    step: float | None = None,
-) -> Array:
-    """Central finite-difference gradient of f (test path for ``osa_gradient``), one filter.
-
-    Args:
-        step: perturbation of Delta_a [ft/s^2]; ``None`` scales it to the geometry,
-            2e-5 |Xc| / d^2 (a relative perturbation of the predicted position of 1e-5).
-
-    Returns:
-        grad f, shape ``(3,)``.
-    """
-    if step is None:
-        depth = abs(float(to_camera(attitude, pred_estimate)[..., 0]))
-        step = 2e-5 * max(depth, 1.0) / (d * d)
-    grad = np.empty(3)
-    for i in range(3):
-        e = np.zeros(3)
-        e[i] = step
-        plus = osa_objective(pred_estimate - 0.5 * d * d * e, P, S, attitude, sigma)
-        minus = osa_objective(pred_estimate + 0.5 * d * d * e, P, S, attitude, sigma)
-        grad[i] = (plus - minus) / (2.0 * step)
-    return grad
-
-
-def osa_delta_a(
-    pred_estimate: Array,
-    P: Array,
-    attitude: Array,
-    T1: ArrayLike,
-    d: float,
-    sx: float,
-    sv: float,
-    sigma: float,
-    axis_mask: ArrayLike = (1.0, 1.0, 1.0),
-    gradient: str = "analytic",
-) -> Array:
-    """OSA extra maneuver Delta_a = 1/2 B_{k+1}^-1 grad f |_{Delta_a=0} (eq. 32, 36-38).
-
-    Per controlled axis Delta_a = (Lambda(T1) / (2 beta)) df/dDelta_a; zero on uncontrolled
-    axes. The caller sets it to zero where no measurement is expected at t_{k+1}. At the last
-    step T1 = 0, so s = 0 and Delta_a = 0.
-
-    Args:
-        pred_estimate: X_hat*^-_{k+1}, the prediction under the EO acceleration, ``(..., 3)``.
-        P: P^-_{k+1} = P_k, shape ``(..., 3, 3)`` [ft^2].
-        attitude: L_c(t_{k+1}), shape ``(..., 3, 3)``.
-        T1: t_f - t_{k+1} >= 0, shape ``(...)`` or scalar [s].
-        d: step [s].
-        sx, sv: terminal weights.
-        sigma: image noise scale.
-        axis_mask: diagonal of E (1 on controlled axes).
-        gradient: ``"analytic"`` or ``"fd"`` (central differences; one filter only).
-
-    Returns:
-        Delta_a, shape ``(..., 3)`` [ft/s^2].
-    """
-    mask = np.asarray(axis_mask, dtype=float)
-    T1a = np.maximum(np.asarray(T1, dtype=float), 0.0)
-    S = osa_weight(P, T1a, sx, sv, mask)  # (eq. 36)
-    if gradient == "analytic":
-        grad = osa_gradient(pred_estimate, P, S, attitude, sigma, d)
-    elif gradient == "fd":
-        grad = osa_gradient_fd(pred_estimate, P, S, attitude, sigma, d)
-    else:
-        raise ValueError(f"gradient must be 'analytic' or 'fd', got {gradient!r}")
-    scale = np.asarray(osa_scale(T1a, d, sx, sv))  # (eq. 32, 36)
-    return scale[..., None] * grad * mask
-
-
 # --------------------------------------------------------------------------------------------
 # Collision cone (eq. 44 and Fig. 8)
 # --------------------------------------------------------------------------------------------
@@ -352,7 +186,7 @@ def _normal_part(a: Sequence, e: Sequence) -> tuple:
     return a[0] - s * e[0], a[1] - s * e[1], a[2] - s * e[2]
 
 
-def _norm(a: Sequence, ops: Ops) -> Any:
+def _norm(a: Sequence, ops: Ops) -> Real:
     return ops.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
 
@@ -578,7 +412,7 @@ def osa_w_components(T1: Real, sx: Real, sv: Real) -> tuple[Real, Real, Real]:
 
 
 def osa_moving_weights(
-    pxx: Sequence, pxv: Sequence, pvv: Sequence, d: Any, T1: Real, sx: Real, sv: Real,
+    pxx: Sequence, pxv: Sequence, pvv: Sequence, d: Real, T1: Real, sx: Real, sv: Real,
     q: float = 0.0,
 ) -> tuple[tuple, tuple]:  # fmt: skip
     """P^-_XX and S_XX of the one-step-ahead law for the 6-state [X; V] (eqs. 11, 29).

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from vision_guidance_env import guidance
 from vision_guidance_env.missions.base import Mission
-from vision_guidance_env.ops import Ops
+from vision_guidance_env.ops import Ops, Real
 
 Array = NDArray[np.float64]
 
@@ -53,16 +53,16 @@ class TerminalProblem(NamedTuple):
 
     rel: tuple
     dvel: tuple
-    T: Any
-    sx: Any
-    sv: Any
+    T: Real
+    sx: Real
+    sv: Real
     T_episode: Any
     velocity: tuple
     estimate: tuple
     covariance: tuple
     active: Any
     gimbal: tuple
-    gimbal_ok: Any
+    gimbal_ok: Real
     boresight: tuple
     closing_velocity: tuple | None = None
     cross: tuple | None = None

@@ -4,7 +4,6 @@ the collision cone finds a detected obstacle critical, the aiming point's (eq. 4
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -12,7 +11,7 @@ from numpy.typing import NDArray
 from policies.problems.base import Problem, TerminalProblem
 from vision_guidance_env import guidance
 from vision_guidance_env.missions import ObstacleAvoidance
-from vision_guidance_env.ops import Ops
+from vision_guidance_env.ops import Ops, Real
 
 
 class ObstacleAvoidanceProblem(Problem):
@@ -70,7 +69,7 @@ class ObstacleAvoidanceProblem(Problem):
             avoided_cov = ops.select(closer, tuple(o[c : c + 6]), avoided_cov)
             avoid = avoid | critical
         gimbal: tuple = (0.0, 0.0, 0.0)
-        gimbal_ok: Any = False
+        gimbal_ok: Real = False
         if m.camera_mode == "gimbal":  # the point the gimbal follows (the env's rule)
             estimates, detected = [], []
             for i_det, e, _ in self._obstacle_starts:

@@ -26,11 +26,11 @@ from vision_guidance_env.dynamics import (
 from vision_guidance_env.filters import ekf
 from vision_guidance_env.layout import BOUND_VELOCITY, ObservationLayout, unpack_covariance
 from vision_guidance_env.missions.base import TIME_EPS, Mission, Scenario, initial_estimate
+from vision_guidance_env.noise import NoiseStream
 from vision_guidance_env.ops import FLOAT_OPS
 
 Array = NDArray[np.float64]
 
-_NOISE_BLOCK = 256  # most steps of image noise drawn at once
 _NAN_ROW = (math.nan,) * 5
 
 
@@ -148,9 +148,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._avoids = m.avoids_points
         self._renderer: Any = None
         self._scenario: Scenario | None = None
-        self._noise_buf: list[float] = []  # image noise of the coming steps (_draw_noise)
+        self._noise: NoiseStream | None = None  # the episode's image noise (eq. 6)
+        self._noise_buf: list[float] = []  # its block, flat (NoiseStream.block)
         self._noise_at = 0  # next unused entry of _noise_buf
-        self._noise_state: dict[str, Any] = {}  # generator state before _noise_buf was drawn
 
     # ----------------------------------------------------------------------------------------
     # gymnasium API
@@ -158,11 +158,10 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        if seed is None and self._noise_at < len(self._noise_buf):
-            # the last episode ended early (a reset mid-episode, a time limit): give back the
-            # noise drawn for steps it never took, so the stream goes on as if drawn per step
-            self.np_random.bit_generator.state = self._noise_state
-            self.np_random.standard_normal(self._noise_at)
+        if seed is None and self._noise is not None:
+            # the last episode may have ended early (a reset mid-episode, a time limit): the
+            # noise drawn for steps it never took goes back to the generator
+            self._noise.give_back(self._noise_at // (2 * self._noise.n_points))
         super().reset(seed=seed)
         m = self.mission
         self._scenario = sc = m.draw_scenario(self.np_random)
@@ -195,6 +194,7 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._miss = float("nan")
         self._acc = [0.0, 0.0, 0.0]
         self._min_d2 = [math.inf] * n  # squared closest approach so far [ft^2]
+        self._noise = NoiseStream(self.np_random, n, m.dt)
         self._noise_buf = []
         self._noise_at = 0
         # estimate errors at first sight, drawn now so that the noise stream that follows
@@ -347,7 +347,9 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if m.noise:
             noise, k = self._noise_buf, self._noise_at
             if k == len(noise):  # draw the next block (vs a draw per step: saves 0.54 us)
-                noise, k = self._draw_noise(T), 0
+                assert self._noise is not None
+                noise = self._noise_buf = self._noise.block(T).ravel().tolist()
+                k = 0
             self._noise_at = k + 2 * len(pts)
         pos = self._pos
         px, py, pz = pos
@@ -381,17 +383,6 @@ class VisionGuidanceEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             else:
                 self._est[i] = est
                 self._init_point(i, rel)
-
-    def _draw_noise(self, T: float) -> list[float]:
-        """The next block of image noise: 2 standard normals per point per step, for as many
-        steps as surely remain (at least one, at most ``_NOISE_BLOCK``). The numbers are those
-        a per-step draw from ``np_random`` would give, in the same order; no more are drawn
-        than a full episode uses, and ``reset`` gives back what an episode ended early did not
-        use, so the stream continues identically into the next episode."""
-        steps = min(max(1, int((T - TIME_EPS) / self.mission.dt)), _NOISE_BLOCK)
-        self._noise_state = dict(self.np_random.bit_generator.state)
-        self._noise_buf = self.np_random.standard_normal(2 * len(self._pts) * steps).tolist()
-        return self._noise_buf
 
     def _checked_observation(self, T: float) -> NDArray[np.float32]:
         observed_cov = self.mission.filter.observed_cov

@@ -46,10 +46,11 @@ from numpy.typing import NDArray
 from vision_guidance_env import camera
 from vision_guidance_env.camera import IDENTITY_ROWS as _IDENTITY
 from vision_guidance_env.dynamics import propagate_vehicle
-from vision_guidance_env.envs.single import _NOISE_BLOCK, TIME_EPS, Truth, action_array
+from vision_guidance_env.envs.single import TIME_EPS, Truth, action_array
 from vision_guidance_env.filters import ekf
 from vision_guidance_env.layout import BOUND_VELOCITY, unpack_covariance
 from vision_guidance_env.missions.base import Mission, Scenario, initial_estimate
+from vision_guidance_env.noise import BLOCK, NoiseStream
 from vision_guidance_env.ops import ARRAY_OPS
 
 Array = NDArray[np.float64]
@@ -138,16 +139,14 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         self.min_d2 = np.full((n, n_points), np.inf)  # squared closest approach so far [ft^2]
         self.rules: list[Scenario | None] = [None] * n
         self.prev_done = np.zeros(n, dtype=bool)
-        # one generator per env (see the module docstring) and its image noise drawn in blocks
-        # as the single env does (_draw_noise): noise[k, i] is env i's draw for the k-th step
-        # of its block (step-major: envs in step read one contiguous row), noise_len[i] the
-        # block's steps, noise_state[i] the generator's state before the block was drawn (to
-        # give back the unused draws of an episode cut short)
-        self.rngs: list[np.random.Generator] = [_np_random()[0] for _ in range(n)]
-        self.noise = np.zeros((_NOISE_BLOCK, n, n_points, 2))
+        # one generator per env (see the module docstring), its image noise a NoiseStream as
+        # in the single env: noise[k, i] is env i's draw for the k-th step of its block
+        # (step-major: envs in step read one contiguous row), noise_at[i] the steps of it used,
+        # noise_len[i] its steps
+        self.streams = [NoiseStream(_np_random()[0], n_points, self.mission.dt) for _ in range(n)]
+        self.noise = np.zeros((BLOCK, n, n_points, 2))
         self.noise_at = np.zeros(n, dtype=np.intp)
         self.noise_len = np.zeros(n, dtype=np.intp)
-        self.noise_state: list[dict[str, Any]] = [{} for _ in range(n)]
         self.rows = np.arange(n)
 
     # the state as the mission rules take it: per-point component tuples of (N,) arrays
@@ -174,12 +173,9 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
         scenarios = []
         first_noise = np.empty((len(idx), n_points, 3))
         for j, i in enumerate(idx):  # env i's own stream, in the single env's order
-            rng = self.rngs[i]
-            if self.noise_at[i] < self.noise_len[i]:
-                # the episode ended before its noise block: give back the draws of the steps
-                # it never took, so the stream goes on as if drawn per step (as the single env)
-                rng.bit_generator.state = self.noise_state[i]
-                rng.standard_normal(2 * n_points * int(self.noise_at[i]))
+            stream = self.streams[i]
+            stream.give_back(int(self.noise_at[i]))  # what an episode cut short did not use
+            rng = stream.rng
             scenarios.append(m.draw_scenario(rng))
             first_noise[j] = rng.standard_normal((n_points, 3))
         self.noise_at[idx] = 0
@@ -274,9 +270,9 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Reset every env. ``seed``: an int ``s`` seeds env ``i`` with ``s + i``, a list of
         ``num_envs`` ints (or ``None``) seeds each env, ``None`` continues each env's stream.
-        (The per-env generators are ``rngs``; the ``VectorEnv`` attributes ``np_random`` and
-        ``np_random_seed`` are not used.)"""
-        n = self.num_envs
+        (The per-env generators are ``streams[i].rng``; the ``VectorEnv`` attributes
+        ``np_random`` and ``np_random_seed`` are not used.)"""
+        n, m = self.num_envs, self.mission
         if seed is None:
             seeds: list[int | None] = [None] * n
         elif isinstance(seed, (int, np.integer)):
@@ -289,7 +285,7 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             if s is not None and not isinstance(s, (int, np.integer)):
                 raise ValueError(f"seed of env {i} must be an integer or None, got {s!r}")
             if s is not None:  # a new stream: nothing to give back to the old one
-                self.rngs[i] = _np_random(int(s))[0]
+                self.streams[i] = NoiseStream(_np_random(int(s))[0], m.n_points, m.dt)
                 self.noise_at[i] = self.noise_len[i] = 0
         self._reset_envs(np.arange(n))
         self.prev_done[:] = False
@@ -481,26 +477,23 @@ class VisionGuidanceVectorEnv(gym.vector.VectorEnv):
             info["_nees"] = terminated.copy()
 
     def _step_noise(self, T: Array) -> Array:
-        """Each env's image noise of this step (N, P, 2), from its own block (drawn as the
-        single env's ``_draw_noise``: as many steps as surely remain, at most
-        ``_NOISE_BLOCK``). An env reset this step (NEXT_STEP) draws nothing: its step is
+        """Each env's image noise of this step (N, P, 2), from its own block
+        (``NoiseStream.block``). An env reset this step (NEXT_STEP) draws nothing: its step is
         discarded and the stream is the new episode's."""
         empty = self.noise_at >= self.noise_len
         if empty.any():
-            dt, n_points = self.mission.dt, self.mission.n_points
             for i in np.flatnonzero(empty & ~self.prev_done):
-                steps = min(max(1, int((float(T[i]) - TIME_EPS) / dt)), _NOISE_BLOCK)
-                rng = self.rngs[i]
-                self.noise_state[i] = dict(rng.bit_generator.state)
-                self.noise[:steps, i] = rng.standard_normal((steps, n_points, 2))
+                block = self.streams[i].block(float(T[i]))
+                steps = len(block)
+                self.noise[:steps, i] = block
                 self.noise_at[i] = 0
                 self.noise_len[i] = steps
         at = self.noise_at
         k = int(at[0])
-        if k < _NOISE_BLOCK and (at == k).all():  # envs in step: one row (bench_tricks.py)
+        if k < BLOCK and (at == k).all():  # envs in step: one row (bench_tricks.py)
             noise = self.noise[k]
         else:  # defensive: the missions' envs of a batch end together, so stay in step
-            noise = self.noise[np.minimum(at, _NOISE_BLOCK - 1), self.rows]
+            noise = self.noise[np.minimum(at, BLOCK - 1), self.rows]
         self.noise_at += 1
         if self.prev_done.any():  # a discarded step uses no noise
             self.noise_at[self.prev_done] -= 1

@@ -10,7 +10,9 @@ point; ``position_cov`` and ``observed_cov`` are what the observation publishes.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import Protocol
+
+from vision_guidance_env.ops import Real
 
 
 class Filter(Protocol):
@@ -47,7 +49,7 @@ class Filter(Protocol):
         ...
 
     def predict(
-        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Real
     ) -> tuple:
         """``(x^-, p^-)`` after a step of ``d`` [s] with V_v(t_k) [ft/s] and a_v [ft/s^2]."""
         ...

@@ -21,6 +21,7 @@ from vision_guidance_env.camera import measurement_rows
 from vision_guidance_env.dynamics import propagate_relative_components
 from vision_guidance_env.filters._ud6 import update6_ud
 from vision_guidance_env.layout import COV6_INDEX
+from vision_guidance_env.ops import Real
 
 PIVOT_FLOOR = 2.0**-52
 """Floor of the pivots of P's U D U^T factorisation, relative to P's diagonal entry (plus
@@ -34,7 +35,7 @@ PIVOT_TINY = 1e-300
 velocity with ``v0_std = 0``) gets a variance of 1e-300 instead of dividing 0 by 0."""
 
 
-def _pivot(value: Any, diagonal: Any) -> Any:
+def _pivot(value: Any, diagonal: Any) -> Real:
     """max(value, PIVOT_FLOOR diagonal + PIVOT_TINY), for floats and arrays alike (no branch,
     no numpy call)."""
     floor = PIVOT_FLOOR * diagonal + PIVOT_TINY
@@ -193,7 +194,7 @@ def observed_covariance(p: Sequence, size: int) -> tuple:
     return tuple(v * g for v in p[:size]) + tuple(p[size:])
 
 
-def nees_components(error: Sequence, p: Sequence) -> Any:
+def nees_components(error: Sequence, p: Sequence) -> Real:
     """NEES e^T P^-1 e from the error (ex, ey, ez) [ft] and P's 6 entries (``COV_INDEX``)
     [ft^2], by P's U D U^T factorisation (the update's, ``ud_update2``: the same order and
     pivot floor): with P = U D U^T (U unit upper triangular) and y = U^-1 e,
@@ -265,7 +266,7 @@ class PositionFilter:
         return tuple(self.initial(axis, vehicle_velocity, p0_std)[0])
 
     def predict(
-        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Real
     ) -> tuple:
         """``(x^-, p^-)`` after a step d [s] with V_v(t_k) [ft/s] and a_v [ft/s^2] (eq. 10-11:
         X^- = X - V_v d - a d^2/2, P^- = P)."""
@@ -292,7 +293,7 @@ for _k, (_i, _j) in enumerate(COV6_INDEX):
 
 
 def predict6_components(
-    x: Sequence, p: Sequence, accel: Sequence, d: Any, q: float = 0.0
+    x: Sequence, p: Sequence, accel: Sequence, d: Real, q: float = 0.0
 ) -> tuple[tuple, tuple]:
     """Prediction of the relative state x = [X; V] of a point moving at constant velocity (eq.
     3, 8-11 with V = V_t - V_v unknown): X^- = X + V d - a d^2/2, V^- = V - a d, P^- = Phi P
@@ -383,7 +384,7 @@ class PositionVelocityFilter:
         return tuple(self.initial(axis, vehicle_velocity, p0_std)[0])
 
     def predict(
-        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Real
     ) -> tuple:
         """``(x^-, p^-)`` after a step (``predict6_components``; V_v is not needed: the
         relative velocity is part of the state)."""

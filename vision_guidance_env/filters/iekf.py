@@ -6,7 +6,6 @@ target's [X; V])."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 from vision_guidance_env.camera import measurement_rows
 from vision_guidance_env.filters._ud6 import update6_rows
@@ -18,6 +17,7 @@ from vision_guidance_env.filters.ekf import (
     ud_update2,
 )
 from vision_guidance_env.filters.published import _floor6, condition_floor
+from vision_guidance_env.ops import Real
 
 ITERATIONS = 3
 """Linearisations of the ``"iekf"`` update (1 would be the EKF)."""
@@ -87,7 +87,7 @@ class IteratedPositionVelocityFilter(PositionVelocityFilter):
         return xi, _floor6(pi)
 
     def predict(
-        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Real
     ) -> tuple:
         """The EKF's prediction (``predict6_components``), P_XX floored to the condition bound
         (``_floor6``: Phi P Phi^T + Q may raise it)."""
