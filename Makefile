@@ -69,15 +69,16 @@ test-pythons:
 
 # Ray, RLlib and rl-baselines3-zoo in their own venv (RLlib pins its own gymnasium): the
 # sweep's Ray backend against the serial one, one RLlib PPO iteration, a tiny rl_zoo3.train
-# run and rl_zoo3.enjoy on an exported agent (tests/test_ray.py, tests/test_zoo.py)
+# run and rl_zoo3.enjoy on an exported agent (tests/test_ray.py, tests/test_zoo.py); on 2
+# workers, each file on one
 RAY_VENV ?= .venv-ray
 test-ray:
 	$(PYTHON) -m venv $(RAY_VENV)
 	$(RAY_VENV)/bin/python -m pip install -q --no-compile -r requirements/pip.txt
 	$(RAY_VENV)/bin/pip install -q --no-compile -r requirements/ray.txt
 	$(RAY_VENV)/bin/pip install -q $(NO_DEPS)
-	$(RAY_VENV)/bin/python -m pytest -p no:cacheprovider tests/test_ray.py tests/test_zoo.py \
-		"tests/test_results.py::test_the_ray_backend_stores_the_serial_records"
+	$(RAY_VENV)/bin/python -m pytest -p no:cacheprovider -n 2 --dist loadfile tests/test_ray.py \
+		tests/test_zoo.py "tests/test_results.py::test_the_ray_backend_stores_the_serial_records"
 
 lint: install-dev
 	$(BIN)/ruff check .

@@ -137,7 +137,9 @@ def test_registered_with_their_documented_setting() -> None:
 
 @pytest.mark.slow
 @needs_plot
-def test_the_pareto_command_writes_its_table_and_figure(tmp_path: Path) -> None:
+def test_the_pareto_command_writes_its_table_and_figure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     out = tmp_path / "p"
     done = run_cli("pareto", "--episodes", "3", "--out", str(out), cwd=tmp_path, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -147,6 +149,9 @@ def test_the_pareto_command_writes_its_table_and_figure(tmp_path: Path) -> None:
     assert len(rows) == len(pareto.SCENARIOS) * len(pareto.settings())  # each cell once
     assert {r["filter"] for r in rows} == {"ekf"}
     assert "| eo-cc | 0 | 10 |" in done.stdout  # EO's family, as a table
+    # --filter reaches every cell (on each family's first setting: the grid ran above)
+    firsts = {family: (family, law, options) for family, law, options in pareto.settings()[::-1]}
+    monkeypatch.setattr(pareto, "settings", lambda: list(firsts.values()))
     other = run_cli("pareto", "--episodes", "2", "--filter", "iekf", "--out", str(tmp_path / "i"),
                     cwd=tmp_path, timeout=300)  # fmt: skip
     assert other.returncode == 0, other.stderr

@@ -18,6 +18,7 @@ episodes, seeds 0-999 (the held-out blocks say their seeds). The blocks:
 - ``cone-held-out``: the cone's chosen settings on held-out seeds;
 - ``consistency/<Mission>``: the filters' consistency test (``train.consistency``);
 - ``horizon/<scenario>``: msa's maneuver horizon on the rendezvous (``train.horizon``);
+- ``best``: each mission and scenario's best law and best agent kind (its worst seed);
 - ``who-wins/<Mission>``: each scenario's policies ranked by median J.
 """
 
@@ -267,6 +268,108 @@ def _who_wins(env_id: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+SAFE_RATE = 0.01
+"""Largest share of runs violating d_min of a policy that counts on the obstacle mission in
+``best``."""
+
+
+def _best_cells() -> list[Cell]:
+    """Every mission and scenario's policies (``policy_cells``, full), and on the obstacle
+    mission EO's Pareto families with each of ``PARETO_FILTERS`` too."""
+    from train.demo import DEMO_ENVS, SCENARIOS
+    from train.pareto import ENV_ID
+
+    cells = [c for e in DEMO_ENVS for s in SCENARIOS for c in policy_cells(e, s, full=True)]
+    if ENV_ID in DEMO_ENVS:
+        cells += [c for f in PARETO_FILTERS for s in SCENARIOS for c in pareto_cells(f, s)]
+    return cells
+
+
+def _law_name(cell: Cell) -> str:
+    """A law's cell as the tables name it: the law (a Pareto setting by its family: ``-cc``
+    with its k, ``-margin`` with its margin), its filter if not the EKF."""
+    from train.demo import label
+
+    options = dict(cell.options)
+    name, extra = label(cell.policy), []
+    if "confidence" in options:
+        name, extra = f"{cell.policy}-cc", [f"k = {options['confidence']:g}"]
+    elif "margin" in options:
+        name, extra = f"{cell.policy}-margin", [f"{options['margin']:g} ft"]
+    filter_name = cell.env_kwargs.get("filter", "ekf")
+    if filter_name != "ekf":
+        extra.append(f"{filter_name} filter")
+    return name + (f" ({', '.join(extra)})" if extra else "")
+
+
+def _best() -> str:
+    """For each mission and scenario the best law and the best agent kind by median J (the
+    obstacle mission: J_t + J_c, among those whose share of runs violating d_min is at most
+    ``SAFE_RATE``), an agent kind counted by its worst training seed (its highest median, its
+    highest violation rate); the oracle is a bound, not a law, and is left out. The lower of
+    the two wins where their 95 % CIs are apart."""
+    from train.demo import DEMO_ENVS, SCENARIOS, significant
+    from train.report import rows
+
+    def safe(s: dict[str, Any]) -> bool:  # no violation rate: a mission without obstacles
+        return s.get("violation_rate", 0.0) <= SAFE_RATE
+
+    def text(name: str, s: dict[str, Any], metric: str) -> str:
+        v = s[metric]
+        out = f"{name}: {significant(v['median'])} [{significant(v['ci95'][0])}, "
+        out += f"{significant(v['ci95'][1])}]"
+        if "violation_rate" in s:
+            out += f", {100 * s['violation_rate']:.1f} % violating"
+        return out
+
+    lines = [
+        "| mission | scenario | best law: median [95 % CI] | best agent kind, its worst seed: "
+        "median [95 % CI] | lower |",
+        "|---|---|---|---|---|",
+    ]
+    all_cells = _best_cells()
+    summaries = dict(zip(map(id, all_cells), _summaries(all_cells), strict=True))
+    for env_id in DEMO_ENVS:
+        for scenario in SCENARIOS:
+            config = policy_cells(env_id, scenario, full=True)[0].env_kwargs
+            cells = [c for c in all_cells if c.env_id == env_id
+                     and c.env_kwargs.get("scenario") == config.get("scenario")]  # fmt: skip
+            first = summaries[id(cells[0])]
+            avoid = "violation_rate" in first
+            metric = "cost_paper" if avoid else "cost"
+
+            laws = [(c, summaries[id(c)]) for c in cells
+                    if not c.policy.startswith("ppo:") and c.policy != "oracle"]  # fmt: skip
+            laws = [(c, s) for c, s in laws if safe(s)]
+            agents = [c for c in cells if c.policy.startswith("ppo:")]
+            kinds = []
+            for label, members in rows([summaries[id(c)] for c in agents]):
+                worst = max(members, key=lambda m: m[metric]["median"])
+                if all(safe(m) for m in members):
+                    kinds.append((label, worst))
+            law = min(laws, key=lambda cs: cs[1][metric]["median"], default=None)
+            agent = min(kinds, key=lambda ks: ks[1][metric]["median"], default=None)
+            law_text = "none" if law is None else text(_law_name(law[0]), law[1], metric)
+            agent_text = "none" if agent is None else text(agent[0], agent[1], metric)
+            if law is None or agent is None:
+                lower = (
+                    "law"
+                    if agent is None and law is not None
+                    else ("agent" if agent is not None else "-")
+                )
+            else:
+                (l_lo, l_hi), (a_lo, a_hi) = law[1][metric]["ci95"], agent[1][metric]["ci95"]
+                lower = "law" if l_hi < a_lo else "agent" if a_hi < l_lo else "within CIs"
+            head = f"{_mission(env_id).removesuffix('-v0')}"
+            if avoid:
+                head += " (J_t+J_c)"
+            lines.append(f"| {head} | {scenario} | {law_text} | {agent_text} | {lower} |")
+    first_cell = all_cells[0]
+    note = (f"\nOn the obstacle mission only policies with at most {100 * SAFE_RATE:g} % of runs "
+            "violating d_min count (\"none\": no such policy).")  # fmt: skip
+    return f"{_seeds(first_cell)}:\n\n" + "\n".join(lines) + "\n" + note + "\n"
+
+
 # --------------------------------------------------------------------------------------------
 # the filters' consistency and msa's horizon
 # --------------------------------------------------------------------------------------------
@@ -369,6 +472,7 @@ def _blocks() -> dict[str, Block]:
         blocks[f"horizon/{scenario}"] = Block(
             partial(horizon_cells, scenario), partial(_horizon, scenario)
         )
+    blocks["best"] = Block(_best_cells, _best)
     for env_id in DEMO_ENVS:
         blocks[f"who-wins/{_mission(env_id)}"] = Block(
             partial(_mission_cells, env_id), partial(_who_wins, env_id)
