@@ -7,6 +7,7 @@ and the consistency tooling (chi-square quantiles against mpmath)."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -417,9 +418,7 @@ def test_batched_env_equals_single_envs(env_id: str, name: str) -> None:
     env's in the last bits there, as the EKF's does: the camera attitude's numpy arithmetic on
     one axis and on a batch; the float32 observation, and so every action, is the same; the
     moving target's idp to 1e-3: under EO its covariance is ill-conditioned, and the NEES,
-    e^T P^-1 e, magnifies those bits to 8e-5 in one run). The
-    bank's NEES likewise to 1e-9 (numpy's exp on arrays and Python's differ in the last bit
-    of one value in about twenty), its costs bit for bit."""
+    e^T P^-1 e, magnifies those bits to 8e-5 in one run)."""
     from train.evaluate import evaluate
 
     for camera in ("inertial", "gimbal"):
@@ -429,7 +428,7 @@ def test_batched_env_equals_single_envs(env_id: str, name: str) -> None:
         for x, y in zip(a, b, strict=True):
             for ex, ey in zip(x.episodes, y.episodes, strict=True):
                 assert (ex["cost"], ex["miss_distance"]) == (ey["cost"], ey["miss_distance"])
-                if camera == "inertial" and name != "bank":
+                if camera == "inertial":
                     assert (ex["nees_time_avg"], ex["nees_in_band"]) == (
                         ey["nees_time_avg"], ey["nees_in_band"]
                     )  # fmt: skip
@@ -908,3 +907,56 @@ def test_alternative_filters_keep_the_condition_bound_where_they_passed_it(
         if terminated or truncated:  # the next episode of the stream, as the fuzz ran it
             obs, _ = env.reset()
     assert CONDITION_BOUND / 10.0 < worst <= CONDITION_BOUND * (1.0 + 1e-4)
+
+
+@pytest.mark.parametrize(("env_id", "camera"), [(RDV, "gimbal"), (OBS, "inertial")])
+def test_the_compiled_bank_is_its_reference_form_bit_for_bit(env_id: str, camera: str) -> None:
+    """Every update and prediction of EO's episodes with the bank (first measurements and
+    tracked updates, components behind the camera among them on the obstacle mission): the
+    compiled form (``RangeBankFilter.update`` / ``predict``) gives the float form's
+    (``update_reference`` / ``predict_reference``) numbers exactly, one point at a time and
+    as the rows of one batch."""
+    from policies import make_policy
+
+    bank = RangeBankFilter()
+    updates: list[tuple] = []
+    predictions: list[tuple] = []
+    compiled_update, compiled_predict = RangeBankFilter.update, RangeBankFilter.predict
+
+    def spy_update(self: RangeBankFilter, *args: Any) -> tuple:
+        updates.append(args)
+        return compiled_update(self, *args)
+
+    def spy_predict(self: RangeBankFilter, *args: Any) -> tuple:
+        predictions.append(args)
+        return compiled_predict(self, *args)
+
+    env = gym.make(env_id, filter="bank", scenario="random", camera=camera)
+    eo = make_policy("eo", env)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(RangeBankFilter, "update", spy_update)
+        mp.setattr(RangeBankFilter, "predict", spy_predict)
+        for seed in range(2):
+            obs, _ = env.reset(seed=seed)
+            done = False
+            while not done:
+                obs, _, terminated, truncated, _ = env.step(eo.predict(obs)[0])
+                done = terminated or truncated
+    assert sum(args[0][-1] > 0.0 for args in updates) >= 2  # first measurements among them
+    for args in updates:
+        assert bank.update(*args) == bank.update_reference(*args)
+    for args in predictions[::10]:
+        assert bank.predict(*args) == bank.predict_reference(*args)
+    # a batch: the rows of the recorded updates at once (mixed first and tracked), as arrays
+    sigma = updates[0][4]
+    columns = [np.array([args[i][k] for args in updates]) for i in range(4)
+               for k in range(len(updates[0][i]))]  # fmt: skip
+    sizes = [len(updates[0][i]) for i in range(4)]
+    parts, at = [], 0
+    for size in sizes:
+        parts.append(tuple(columns[at : at + size]))
+        at += size
+    new_x, new_p = bank.update(*parts, sigma)
+    for j, args in enumerate(updates):
+        one_x, one_p = bank.update_reference(*args)
+        assert [v[j] for v in new_x] == list(one_x) and [v[j] for v in new_p] == list(one_p)

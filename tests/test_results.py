@@ -272,17 +272,19 @@ def test_the_consistency_rows_from_cells_equal_the_study(store: Path) -> None:
 
 
 def test_no_shared_source_imports_a_law_s_own_sources() -> None:
-    """No file of ``SOURCES`` outside ``OWN_SOURCES`` imports one of them (the package's
-    ``__init__``, which registers the laws, apart): their code and constants reach no other
-    law."""
+    """No file of ``SOURCES`` outside ``OWN_SOURCES`` and ``OWN_FILTER_SOURCES`` imports one of
+    them (the registries, ``policies/__init__.py`` and ``filters/__init__.py``, apart): their
+    code and constants reach no other law or filter."""
     import ast
 
-    owned = {name[:-3].replace("/", ".") for name in results.OWN_SOURCES if name.endswith(".py")}
+    own = [*results.OWN_SOURCES, *results.OWN_FILTER_SOURCES]
+    owned = {name[:-3].replace("/", ".") for name in own if name.endswith(".py")}
+    registries = ("policies/__init__.py", "vision_guidance_env/filters/__init__.py")
     for source in results.SOURCES:
         root = results.ROOT / source
         for path in sorted(root.rglob("*.py")) if root.is_dir() else [root]:
             rel = path.relative_to(results.ROOT).as_posix()
-            if results._own(path) is not None or rel == "policies/__init__.py":
+            if results._own(path) is not None or results._own_filter(path) or rel in registries:
                 continue
             for node in ast.walk(ast.parse(path.read_text())):
                 if isinstance(node, ast.ImportFrom) and node.module:
@@ -307,3 +309,58 @@ def test_the_process_backend_stores_the_serial_records(store: Path) -> None:
         assert got is not None and want is not None
         assert _deterministic(got["summary"]) == _deterministic(want["summary"])
         assert got["key"] == want["key"]
+
+
+def test_a_filter_s_own_sources_enter_only_its_cells(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A change to the range bank's files changes the keys of the bank's cells and the agents',
+    not the EKF's cells'."""
+    ekf = results.Cell.of(OBSTACLES, {}, "eo")
+    bank = results.Cell.of(OBSTACLES, {"filter": "bank"}, "eo")
+    agent = results.Cell.of(OBSTACLES, {}, "ppo:agents/ObstacleAvoidance-v0/x")
+    sources = results.Sources()
+    before = [ekf.key(sources), bank.key(sources), agent.key(sources)]
+    real = results._code
+    for name in ("bank.py", "_bank_jit.py"):
+
+        def edited(path: Path, name: str = name) -> bytes:
+            code = real(path)
+            return code + b"\nX = 1" if path.name == name else code
+
+        monkeypatch.setattr(results, "_code", edited)
+        after = results.Sources()
+        assert ekf.key(after) == before[0], name
+        assert bank.key(after) != before[1], name
+        assert agent.key(after) != before[2], name
+
+
+def test_no_other_filter_runs_a_filter_s_own_sources() -> None:
+    """No cell of another filter runs code of a filter's ``OWN_FILTER_SOURCES`` file: each
+    3-state filter's env steps under EO (two laws' decisions among them) call none of it."""
+    import sys
+
+    import gymnasium as gym
+
+    from policies import make_policy
+    from vision_guidance_env.filters import filter_names
+
+    for env_id in ("VisionGuidance/Rendezvous-v0", OBSTACLES):
+        for name in filter_names(3):
+            others = [f for f, own in results.OWN_FILTER_SOURCES.items() if own != name]
+            seen: set[str] = set()
+
+            def profile(frame: Any, event: str, arg: Any, seen: set[str] = seen) -> None:
+                if event == "call":
+                    seen.add(frame.f_code.co_filename)
+
+            env = gym.make(env_id, filter=name, scenario="random")
+            obs, _ = env.reset(seed=0)
+            sys.setprofile(profile)
+            try:
+                for law in ("eo", "osa"):
+                    policy = make_policy(law, env)
+                    for _ in range(30):
+                        obs, *_ = env.step(policy.predict(obs)[0])
+            finally:
+                sys.setprofile(None)
+            for f in others:
+                assert not any(s.endswith(f) for s in seen), (env_id, name, f)

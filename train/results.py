@@ -70,6 +70,15 @@ OWN_SOURCES = {
 trained agent's) and no other's, so a change to the multi-step planner leaves the other laws'
 cells current. Shared code belongs here only if no other law can reach it."""
 
+OWN_FILTER_SOURCES = {
+    "vision_guidance_env/filters/bank.py": "bank",
+    "vision_guidance_env/filters/_bank_jit.py": "bank",
+}
+"""Files that only the cells of one ``filter`` run (the filter's own code; the registry in
+``filters/__init__.py`` only names its class): they enter those cells' keys (and every trained
+agent's) and no other's, so a change to the range bank leaves the other filters' cells
+current."""
+
 EPISODES = 1000
 """Episodes of a docs cell unless it says otherwise (seeds ``seed .. seed + episodes - 1``)."""
 
@@ -158,12 +167,13 @@ class Cell:
             spec += f"__seeds{self.seed}-{self.seed + self.episodes - 1}"
         return f"{result_stem(self.env_id, self.env_kwargs)}__{_slug(spec)}"
 
-    def key(self, sources: Callable[[str], str]) -> str:
-        """The hash of everything the cell's numbers depend on (``sources``: the policy's
-        ``source_hash``, e.g. a ``Sources``)."""
+    def key(self, sources: Callable[[str, str], str]) -> str:
+        """The hash of everything the cell's numbers depend on (``sources``: the
+        ``source_hash`` of a policy and a filter, e.g. a ``Sources``)."""
         h = hashlib.sha256()
         h.update(json.dumps([self.env_id, self.config, self.policy, self.options]).encode())
-        h.update(f"{self.episodes}:{self.seed}:{CHUNK}:{sources(self.policy)}".encode())
+        code = sources(self.policy, dict(self.config).get("filter", "ekf"))
+        h.update(f"{self.episodes}:{self.seed}:{CHUNK}:{code}".encode())
         if self.policy.startswith("ppo:"):
             h.update(folder_hash(ROOT / self.policy[4:]).encode())
         return h.hexdigest()[:16]
@@ -249,32 +259,47 @@ def _own(path: Path) -> tuple[str, ...] | None:
     return None
 
 
-def source_hash(policy: str | None = None) -> str:
-    """The hash of the sources a cell of ``policy`` runs: every file of ``SOURCES`` but the
-    ``OWN_SOURCES`` of other laws (``None`` or a trained agent: every file)."""
+def _own_filter(path: Path) -> str | None:
+    """The filter whose cells alone run ``path`` (``OWN_FILTER_SOURCES``), ``None`` for a
+    shared file."""
+    return OWN_FILTER_SOURCES.get(path.relative_to(ROOT).as_posix())
+
+
+def source_hash(policy: str | None = None, filter_name: str = "ekf") -> str:
+    """The hash of the sources a cell of ``policy`` with ``filter_name`` runs: every file of
+    ``SOURCES`` but the ``OWN_SOURCES`` of other laws and the ``OWN_FILTER_SOURCES`` of other
+    filters (``None`` or a trained agent: every file)."""
+    every = policy is None or policy.startswith("ppo:")
     files = []
     for s in SOURCES:
         root = ROOT / s
         for f in sorted(root.rglob("*")) if root.is_dir() else [root]:
-            laws = _own(f)
-            if laws is None or policy is None or policy.startswith("ppo:") or policy in laws:
+            if not f.is_file():  # (a folder would bring back the files left out of it)
+                continue
+            laws, own_filter = _own(f), _own_filter(f)
+            if (laws is None or every or policy in laws) and (
+                own_filter is None or every or own_filter == filter_name
+            ):
                 files.append(f)
     return _files_hash(files)[:16]
 
 
 class Sources:
-    """``source_hash`` of each policy, computed once per set of sources (the policies that run
-    the same ``OWN_SOURCES`` share it)."""
+    """``source_hash`` of each policy and filter, computed once per set of sources (the
+    policies and filters that run the same ``OWN_SOURCES`` and ``OWN_FILTER_SOURCES`` share
+    it)."""
 
     def __init__(self) -> None:
-        self._memo: dict[tuple[str, ...], str] = {}
+        self._memo: dict[tuple[tuple[str, ...], tuple[str, ...]], str] = {}
 
-    def __call__(self, policy: str) -> str:
-        group = tuple(
-            own for own, laws in OWN_SOURCES.items() if policy.startswith("ppo:") or policy in laws
+    def __call__(self, policy: str, filter_name: str = "ekf") -> str:
+        agent = policy.startswith("ppo:")
+        group = (
+            tuple(own for own, laws in OWN_SOURCES.items() if agent or policy in laws),
+            tuple(own for own, f in OWN_FILTER_SOURCES.items() if agent or f == filter_name),
         )
         if group not in self._memo:
-            self._memo[group] = source_hash(policy)
+            self._memo[group] = source_hash(policy, filter_name)
         return self._memo[group]
 
 

@@ -1,12 +1,19 @@
 """The range-parameterised bank (``filter="bank"``): a Gaussian sum of ``BANK_SIZE`` iterated
 EKFs placed along the first measured line of sight (Peach 1995), publishing the mixture's
-mean and covariance."""
+mean and covariance.
+
+What the envs run is compiled (``_bank_jit``: numba, point by point over a batch's rows); the
+float-or-array form here (``update_reference``, ``predict_reference``) is the reference it
+equals bit for bit (``tests/test_filters.py``)."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
 from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 from vision_guidance_env.camera import innovation_terms
 from vision_guidance_env.dynamics import propagate_relative_components
@@ -19,7 +26,7 @@ from vision_guidance_env.filters.published import (
 )
 from vision_guidance_env.layout import COV_INDEX
 from vision_guidance_env.linalg3 import sym3_inverse
-from vision_guidance_env.ops import Ops, ops_of
+from vision_guidance_env.ops import Ops, Real, ops_of
 
 BANK_SIZE = 12
 """Components of the ``"bank"`` filter (on EO's random obstacle runs, seeds 0-299, with EKF
@@ -100,17 +107,57 @@ class RangeBankFilter(_PublishedFirst):
         return x, prior * (BANK_SIZE + 1)
 
     def predict(
-        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Any
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Real
     ) -> tuple:
         """Every component and the published estimate move relative to the vehicle (eq. 10);
-        the covariances and weights are unchanged (the point is stationary)."""
+        the covariances and weights are unchanged (the point is stationary). Compiled
+        (``_bank_jit.bank_predict``); ``predict_reference`` is its reference form."""
+        from vision_guidance_env.filters._bank_jit import bank_predict
+
+        if isinstance(x[0], float):  # one point (the single env)
+            out = bank_predict(
+                np.array(x)[:, None], np.array(vehicle_velocity, dtype=float)[:, None],
+                np.array(accel, dtype=float)[:, None], np.array([d], dtype=float),
+            )  # fmt: skip
+            return tuple(out[:, 0].tolist()), p
+        shape = np.broadcast_shapes(np.shape(x[0]), *(np.shape(v) for v in vehicle_velocity),
+                                    *(np.shape(a) for a in accel), np.shape(d))  # fmt: skip
+        out = bank_predict(
+            _rows(x, shape), _rows(vehicle_velocity, shape), _rows(accel, shape),
+            np.broadcast_to(np.asarray(d, dtype=float), shape).reshape(-1),
+        )  # fmt: skip
+        return tuple(out.reshape(-1, *shape)), p
+
+    def predict_reference(
+        self, x: Sequence, p: Sequence, vehicle_velocity: Sequence, accel: Sequence, d: Real
+    ) -> tuple:
+        """``predict`` in the float-or-array form (the reference of the compiled one)."""
         out: list[Any] = []
         for k in range(BANK_SIZE + 1):
             out += propagate_relative_components(x[3 * k : 3 * k + 3], vehicle_velocity, accel, d)
         return (*out, *x[3 * BANK_SIZE + 3 :]), p
 
     def update(self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
-        """``(x, p)`` after the image point ``z`` (class docstring)."""
+        """``(x, p)`` after the image point ``z`` (class docstring). Compiled
+        (``_bank_jit.bank_update``); ``update_reference`` is its reference form."""
+        from vision_guidance_env.filters._bank_jit import bank_update
+
+        if isinstance(x[0], float):  # one point (the single env)
+            new_x, new_p = bank_update(
+                np.array(x)[:, None], np.array(p)[:, None], np.array(z, dtype=float)[:, None],
+                np.array(att, dtype=float)[:, None], sigma,
+            )  # fmt: skip
+            return tuple(new_x[:, 0].tolist()), tuple(new_p[:, 0].tolist())
+        shape = np.broadcast_shapes(np.shape(x[0]), np.shape(z[0]), *(np.shape(a) for a in att))
+        new_x, new_p = bank_update(
+            _rows(x, shape), _rows(p, shape), _rows(z, shape), _rows(att, shape), sigma
+        )
+        return tuple(new_x.reshape(-1, *shape)), tuple(new_p.reshape(-1, *shape))
+
+    def update_reference(
+        self, x: Sequence, p: Sequence, z: Sequence, att: Sequence, sigma: float
+    ) -> tuple:
+        """``update`` in the float-or-array form (the reference of the compiled one)."""
         pending = x[-1]
         ops = ops_of(pending)
         if not ops.any(pending):
@@ -206,3 +253,11 @@ class RangeBankFilter(_PublishedFirst):
             *cov,
             *(e for pk in ps for e in pk),
         )
+
+
+def _rows(values: Sequence, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """``values`` (floats or arrays broadcastable to ``shape``) as the rows of one float64
+    array of shape ``(len(values), prod(shape))``."""
+    return np.stack([np.broadcast_to(np.asarray(v, dtype=float), shape) for v in values]).reshape(
+        len(values), -1
+    )
