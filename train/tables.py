@@ -366,7 +366,9 @@ def _best() -> str:
             lines.append(f"| {head} | {scenario} | {law_text} | {agent_text} | {lower} |")
     first_cell = all_cells[0]
     note = (f"\nOn the obstacle mission only policies with at most {100 * SAFE_RATE:g} % of runs "
-            "violating d_min count (\"none\": no such policy).")  # fmt: skip
+            "violating d_min count (\"none\": no such policy); its laws include EO's Pareto "
+            "settings with each filter, the best of which is chosen on these seeds, not held "
+            "out.")  # fmt: skip
     return f"{_seeds(first_cell)}:\n\n" + "\n".join(lines) + "\n" + note + "\n"
 
 
