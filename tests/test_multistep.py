@@ -450,7 +450,7 @@ def test_the_horizon_option_is_checked() -> None:
     for bad in (0, 2.5, True):
         with pytest.raises(ValueError, match="horizon must be a whole number of steps"):
             make_policy("msa", env, horizon=bad)
-    with pytest.raises(ValueError, match="allowed: gradient, margin, horizon"):
+    with pytest.raises(ValueError, match="allowed: margin, horizon"):
         make_policy("msa", env, weights="x")
 
 
