@@ -23,6 +23,6 @@ def test_the_heap_benchmark_runs_both_settings(capsys) -> None:  # type: ignore[
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     import bench_heap
 
-    bench_heap.main(["--episodes", "2", "--env", "VisionGuidance/Rendezvous-v0"])
+    bench_heap.main(["--episodes", "2", "--env", "VisionGuidance/Rendezvous-v0", "--policy", "eo"])
     out = capsys.readouterr().out
     assert "| glibc defaults |" in out and "| keep_heap |" in out and "x faster (wall)" in out

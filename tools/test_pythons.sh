@@ -5,9 +5,8 @@
 # marked slow), whose tests of a missing extra are skipped with the reason (tests/extras.py).
 # Versions: PYTHON_VERSIONS (default 3.10 3.11 3.12 3.13), each found as a working pythonX.Y
 # on PATH or in pyenv's versions; a version not found fails. SHARDED=1 (CI, where the main
-# Python runs the whole suite in make test): the K versions share the suite's test files, the
-# i-th version the files i, i + K, i + 2K, ... of the sorted list, so every core test runs on
-# one of them.
+# Python runs the whole suite in make test): the K versions share the suite's tests, each test
+# on one of them (VG_TEST_SHARD, tests/conftest.py), so every core test runs once.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 versions=${PYTHON_VERSIONS:-"3.10 3.11 3.12 3.13"}
@@ -31,18 +30,15 @@ for v in $versions; do
     "$venv/bin/pip" install -q --no-deps --no-build-isolation -e .
     echo "== Python $("$venv/bin/python" -c 'import platform; print(platform.python_version())'): core install"
     start=$SECONDS
-    # the main suite (the slow end-to-end tests run once, on the main Python, in make test)
-    # (the other shards' files left out with --ignore, so tests/conftest.py still leaves out
-    # the modules of a missing extra)
-    ignores=()
+    # the main suite (the slow end-to-end tests run once, on the main Python, in make test);
+    # sharded, this version's share of the tests (tests/conftest.py: by a hash of each
+    # test's id)
+    shard=""
     if [ "$sharded" = 1 ]; then
-        mapfile -t files < <(ls tests/test_*.py | sort)
-        for ((k = 0; k < ${#files[@]}; k++)); do
-            if (( k % count != index )); then ignores+=("--ignore=${files[k]}"); fi
-        done
+        shard="$index/$count"
         echo "== Python $v: shard $((index + 1)) of $count"
     fi
-    "$venv/bin/python" -m pytest -n 2 --dist worksteal -m "not slow" "${ignores[@]}" tests
+    VG_TEST_SHARD="$shard" "$venv/bin/python" -m pytest -n 2 --dist worksteal -m "not slow" tests
     echo "== Python $v: suite passed in $((SECONDS - start)) s"
     index=$((index + 1))
 done
