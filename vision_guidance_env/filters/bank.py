@@ -177,15 +177,25 @@ class RangeBankFilter(_PublishedFirst):
             top = ops.maximum(top, v)
         lw = [ops.maximum(v - top, BANK_LOG_FLOOR) for v in lw]
         w = [ops.exp(v) for v in lw]
-        total = sum(w[1:], w[0])
+        total = w[0]
+        for v in w[1:]:  # left to right (Python 3.12's sum() of floats is compensated)
+            total = total + v
         lw = [v - ops.log(total) for v in lw]
         w = [v / total for v in w]
-        m = tuple(sum(w[k] * xs[k][i] for k in range(BANK_SIZE)) for i in range(3))
-        cov = tuple(
-            sum(w[k] * (ps[k][e] + (xs[k][i] - m[i]) * (xs[k][j] - m[j])) for k in range(BANK_SIZE))
-            for e, (i, j) in enumerate(COV_INDEX)
-        )
-        return lw, m, cov
+        m_: list[Any] = []
+        for i in range(3):
+            acc: Any = 0.0
+            for k in range(BANK_SIZE):
+                acc = acc + w[k] * xs[k][i]
+            m_.append(acc)
+        m = tuple(m_)
+        cov_: list[Any] = []
+        for e, (i, j) in enumerate(COV_INDEX):
+            acc = 0.0
+            for k in range(BANK_SIZE):
+                acc = acc + w[k] * (ps[k][e] + (xs[k][i] - m[i]) * (xs[k][j] - m[j]))
+            cov_.append(acc)
+        return lw, m, tuple(cov_)
 
     @staticmethod
     def _first(p: Sequence, x: Sequence, z: Sequence, att: Sequence, sigma: float) -> tuple:
