@@ -80,26 +80,20 @@ def _mixture(xs: NDArray, ps: NDArray, lw: NDArray, w: NDArray, out_x: NDArray,
     for k in range(K):
         lw[k] = lw[k] - log_total
         w[k] = w[k] / total
-    m0 = m1 = m2 = 0.0
+    m0 = m1 = m2 = 0.0  # each sum over k in order, as the reference form's
     for k in range(K):
         m0 += w[k] * xs[k, 0]
-    for k in range(K):
         m1 += w[k] * xs[k, 1]
-    for k in range(K):
         m2 += w[k] * xs[k, 2]
-    c00 = c11 = c22 = c01 = c02 = c12 = 0.0
+    c00 = c11 = c22 = c01 = c02 = c12 = 0.0  # COV_INDEX order
     for k in range(K):
-        c00 += w[k] * (ps[k, 0] + (xs[k, 0] - m0) * (xs[k, 0] - m0))
-    for k in range(K):
-        c11 += w[k] * (ps[k, 1] + (xs[k, 1] - m1) * (xs[k, 1] - m1))
-    for k in range(K):
-        c22 += w[k] * (ps[k, 2] + (xs[k, 2] - m2) * (xs[k, 2] - m2))
-    for k in range(K):
-        c01 += w[k] * (ps[k, 3] + (xs[k, 0] - m0) * (xs[k, 1] - m1))
-    for k in range(K):
-        c02 += w[k] * (ps[k, 4] + (xs[k, 0] - m0) * (xs[k, 2] - m2))
-    for k in range(K):
-        c12 += w[k] * (ps[k, 5] + (xs[k, 1] - m1) * (xs[k, 2] - m2))
+        e0, e1, e2 = xs[k, 0] - m0, xs[k, 1] - m1, xs[k, 2] - m2
+        c00 += w[k] * (ps[k, 0] + e0 * e0)
+        c11 += w[k] * (ps[k, 1] + e1 * e1)
+        c22 += w[k] * (ps[k, 2] + e2 * e2)
+        c01 += w[k] * (ps[k, 3] + e0 * e1)
+        c02 += w[k] * (ps[k, 4] + e0 * e2)
+        c12 += w[k] * (ps[k, 5] + e1 * e2)
     a, d, f, b, c, ee = published.condition_floor((c00, c11, c22, c01, c02, c12))
     out_x[0, j], out_x[1, j], out_x[2, j] = m0, m1, m2
     out_p[0, j], out_p[1, j], out_p[2, j] = a, d, f
